@@ -1,0 +1,128 @@
+"""The ``pistonnes`` command line.
+
+Every error that is the user's to fix ends as one line on stderr, ``pistonnes: error:
+...``, exit status 2, with nothing written into the results folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from . import __version__
+from .errors import OutputError, PistonnesError
+
+EXIT_USAGE = 2
+
+
+def _default_out(config_path: str | None, prefix: str = "") -> Path:
+    stem = Path(config_path).stem if config_path else "default"
+    return Path("results") / f"{prefix}{stem}"
+
+
+def check_output_dir(path: Path) -> Path:
+    """Refuse a results path that is a file or cannot be written, before any work."""
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"--out {str(path)!r} is a file: expected a folder (existing or new)")
+    probe = path
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise OutputError(f"--out {str(path)!r}: {str(probe)!r} is not writable; expected a folder this user can write")
+    return path
+
+
+def cmd_run(args) -> int:
+    from .io.config import load_config
+    from .io.parquet import write_frame
+    from .sweep.single import drive_frame, history_frame, run_single
+
+    cfg = load_config(args.config)
+    out = check_output_dir(Path(args.out) if args.out else _default_out(args.config, "run-"))
+    run = run_single(cfg, device=args.device, stride=args.history_stride)
+    meta = run_metadata(cfg, run.device)
+    write_frame(drive_frame(run.drive), out / "drive.parquet", meta)
+    write_frame(history_frame(run), out / "history.parquet", meta)
+    write_frame(run.metrics, out / "metrics.parquet", meta)
+    if not args.quiet:
+        print(summary_text(run, out))
+    return 0
+
+
+def run_metadata(cfg, device: str) -> dict:
+    import warp
+
+    return {
+        "config": cfg.to_dict(),
+        "config_hash": cfg.hash(),
+        "pistonnes_version": __version__,
+        "warp_version": warp.config.version,
+        "device": device,
+        "precision": cfg.solver.precision,
+    }
+
+
+def summary_text(run, out: Path) -> str:
+    from .layout import METRICS
+
+    lines = [f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; results in {out}/"]
+    m = run.metrics
+    header = f"  {'metric':18s}" + "".join(f"{model:>24s}" for model in m["model"])
+    lines.append(header)
+    for name, unit in METRICS:
+        cells = []
+        for _, row in m.iterrows():
+            v, s = row[name], row[name + "_std"]
+            cells.append("n/a".rjust(24) if v != v else f"{v:.4g} ± {s:.2g}".rjust(24))
+        lines.append(f"  {name:18s}" + "".join(cells) + f"  {unit}")
+    lines.append("  status            " + "".join(f"{s:>24s}" for s in m["status"].astype(str)))
+    if "dV_severity_top" in m:
+        row = m.iloc[-1]
+        parts = []
+        for name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
+            dv, se = row["dV_" + name], row["dV_" + name + "_se"]
+            parts.append(f"{name} n/a" if dv != dv else f"{name} {dv:+.1f} ± {se:.1f} %")
+        lines.append("  improvement (2dof -> 3dof, +: better): " + ", ".join(parts))
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="pistonnes", description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.")
+    parser.add_argument("--version", action="version", version=f"pistonnes {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("run", help="integrate one design and its 2-DOF baseline; write drive, history, metrics and plots")
+    p.add_argument("config", nargs="?", help="TOML config (default: the embedded default)")
+    p.add_argument("--out", help="results folder (default: results/run-<config name>)")
+    p.add_argument("--device", choices=None, help="auto | cpu | cuda | cuda:N (default: the config's [solver] device)")
+    p.add_argument("--history-stride", type=int, default=None, help="keep every n-th step in history.parquet")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(func=cmd_run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "history_stride", None) is not None and args.history_stride < 1:
+        parser.error(f"--history-stride {args.history_stride}: expected an integer >= 1")
+    if getattr(args, "device", None) is not None:
+        from .config import device_name
+
+        expected = device_name(args.device)
+        if expected:
+            parser.error(f"--device {args.device!r}: expected {expected}")
+    try:
+        return args.func(args)
+    except PistonnesError as exc:
+        print(f"pistonnes: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print("pistonnes: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,388 @@
+"""The validated parameters of a run: one frozen dataclass per config section.
+
+Every field carries its unit, a one-line meaning and its admissible range in its
+metadata, so that the default config file, the validation messages and the Parquet
+units all come from one place. Defaults are those of MODEL.md §2; SI units unless the
+key's name says otherwise (``speed_rpm``, ``*_deg``, ``*_bar``).
+
+Nothing here reads files: ``pistonnes.io.config`` turns TOML into the plain dict that
+:func:`config_from_dict` validates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from .errors import ConfigError
+
+# --------------------------------------------------------------------------- checks
+# A check takes a value and returns None when it is admissible, else the phrase that
+# completes "expected ...".
+
+Check = Callable[[Any], "str | None"]
+
+
+def positive(v):
+    return None if v > 0 else "a number > 0"
+
+
+def nonnegative(v):
+    return None if v >= 0 else "a number >= 0"
+
+
+def between(lo, hi):
+    def check(v):
+        return None if lo <= v <= hi else f"a number in [{lo:g}, {hi:g}]"
+
+    return check
+
+
+def below(hi):
+    def check(v):
+        return None if v < hi else f"a number < {hi:g}"
+
+    return check
+
+
+def at_least(lo):
+    def check(v):
+        return None if v >= lo else f"an integer >= {lo}"
+
+    return check
+
+
+def one_of(*choices):
+    def check(v):
+        return None if v in choices else "one of " + ", ".join(repr(c) for c in choices)
+
+    return check
+
+
+def device_name(v):
+    if v in ("auto", "cpu", "cuda") or (v.startswith("cuda:") and v[5:].isdigit()):
+        return None
+    return "'auto', 'cpu', 'cuda' or 'cuda:N'"
+
+
+def param(default, unit: str, doc: str, *checks: Check, kind: type | None = None):
+    """A config field: default, unit (SI unless the key says otherwise), meaning, checks."""
+    kind = kind or type(default)
+    if isinstance(default, (list, tuple)):
+        return field(default=tuple(default), metadata=dict(unit=unit, doc=doc, checks=checks, kind=tuple))
+    return field(default=default, metadata=dict(unit=unit, doc=doc, checks=checks, kind=kind))
+
+
+# ------------------------------------------------------------------------- sections
+
+
+@dataclass(frozen=True, kw_only=True)
+class Engine:
+    """Crank train geometry (MODEL.md §2-3)."""
+
+    bore: float = param(0.096, "m", "cylinder bore B", positive)
+    stroke: float = param(0.0621, "m", "stroke, twice the crank radius r", positive)
+    conrod: float = param(0.1047, "m", "connecting-rod length l, centre to centre", positive)
+    compression_ratio: float = param(12.0, "-", "compression ratio CR", lambda v: None if v > 1 else "a number > 1")
+    crank_offset: float = param(0.0, "m", "crank offset d, lateral, + toward the thrust side")
+    g: float = param(9.81, "m/s^2", "gravity along -y (vertical engine, head up)", nonnegative)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Pressure:
+    """Cylinder pressure p(theta): single-zone Wiebe model or measured traces (MODEL.md §3)."""
+
+    model: str = param("wiebe", "-", "'wiebe' (single-zone closed cycle) or 'trace' (measured)", one_of("wiebe", "trace"))
+    p_crankcase_bar: float = param(1.0, "bar", "crankcase pressure p_cc under the piston", nonnegative)
+    ivc_deg: float = param(-140.0, "deg", "inlet valve closing: start of the closed cycle, after intake BDC", between(-180, 0))
+    p_ivc_bar: float = param(1.0, "bar", "cylinder pressure at inlet valve closing", positive)
+    kappa: float = param(1.32, "-", "ratio of specific heats of the charge", lambda v: None if v > 1 else "a number > 1")
+    soc_deg: float = param(-15.0, "deg", "start of combustion", between(-180, 180))
+    burn_deg: float = param(50.0, "deg", "combustion duration (Wiebe Delta theta)", positive)
+    wiebe_a: float = param(5.0, "-", "Wiebe efficiency factor a_w", positive)
+    wiebe_m: float = param(2.0, "-", "Wiebe form factor m_w", nonnegative)
+    q_total: float = param(900.0, "J", "heat released per cycle Q_tot", nonnegative)
+    evo_deg: float = param(130.0, "deg", "exhaust valve opening: end of the closed cycle", between(0, 360))
+    blowdown_end_deg: float = param(180.0, "deg", "end of blow-down to exhaust pressure", between(0, 360))
+    p_exhaust_bar: float = param(1.1, "bar", "cylinder pressure in the exhaust stroke", positive)
+    p_intake_bar: float = param(0.95, "bar", "cylinder pressure in the intake stroke", positive)
+    gas_exchange_deg: float = param(20.0, "deg", "half-width of the exhaust-to-intake blend around gas-exchange TDC", between(0, 90))
+    trace: str = param("", "-", "trace model: CSV or Parquet with columns speed_rpm, theta_deg, p")
+    trace_unit: str = param("bar", "-", "unit of the trace's p column: 'bar' or 'Pa'", one_of("bar", "Pa"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Speed:
+    """Mean engine speed and the crank-speed model theta_dot(theta) (MODEL.md §3)."""
+
+    speed_rpm: float = param(3500.0, "rpm", "mean engine speed N", positive)
+    model: str = param("flywheel", "-", "'flywheel', 'constant', 'harmonic' or 'trace'", one_of("flywheel", "constant", "harmonic", "trace"))
+    flywheel_inertia: float = param(0.02, "kg m^2", "flywheel model: lumped crank-train inertia J", positive)
+    orders: tuple = param((), "-", "harmonic model: engine orders of the speed ripple (multiples of crank frequency)")
+    amplitudes: tuple = param((), "-", "harmonic model: ripple amplitude per order, as a fraction of the mean speed")
+    phases_deg: tuple = param((), "deg", "harmonic model: phase per order")
+    trace: str = param("", "-", "trace model: CSV or Parquet with columns speed_rpm, theta_deg, omega")
+    trace_unit: str = param("rpm", "-", "unit of the trace's omega column: 'rpm' or 'rad/s'", one_of("rpm", "rad/s"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Piston:
+    """The 2-DOF piston in its clearance, with Hertzian corner contacts (MODEL.md §2, §4)."""
+
+    m_pis: float = param(0.30, "kg", "piston mass", positive)
+    m_pin: float = param(0.06, "kg", "piston-pin mass", nonnegative)
+    I_pis: float = param(2.2e-4, "kg m^2", "piston inertia about its CG, transverse", positive)
+    a: float = param(0.022, "m", "skirt top to pin centre, along the axis", nonnegative)
+    b: float = param(0.014, "m", "skirt top to piston CG, along the axis", nonnegative)
+    L: float = param(0.040, "m", "skirt length", positive)
+    C_p: float = param(0.0, "m", "pin offset from the piston axis, + toward the thrust side")
+    C_g: float = param(0.0, "m", "CG offset from the piston axis, + toward the thrust side")
+    clearance: float = param(18e-6, "m", "radial clearance c", positive)
+    k_H: float = param(7.0e10, "N/m^1.5", "Hertz stiffness coefficient", positive)
+    zeta_H: float = param(0.01, "-", "contact damping ratio", nonnegative)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Absorber:
+    """Pendulum nonlinear energy sink on the piston pin (MODEL.md §2, §4)."""
+
+    enabled: bool = param(True, "-", "integrate the 3-DOF piston with absorber beside its 2-DOF baseline")
+    mass_ratio: float = param(0.125, "-", "absorber mass ratio mu = m_t / (m_pis + m_pin)", positive)
+    L_t: float = param(0.05, "m", "pendulum length", positive)
+    k_t: float = param(65.0, "N m/rad^3", "cubic torsional stiffness", nonnegative)
+    k_l: float = param(0.0, "N m/rad", "linear torsional stiffness", nonnegative)
+    c_t: float = param(0.01, "N m s/rad", "torsional damping", nonnegative)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Solver:
+    """Newmark average acceleration with fixed-point corrector (MODEL.md §5-6)."""
+
+    dt: float = param(5e-6, "s", "time step h", positive, below(1e-3))
+    tol: float = param(1e-2, "-", "relative tolerance on each acceleration component", positive, below(1.0))
+    atol: float = param(1e-3, "m/s^2, rad/s^2", "absolute floor of the convergence test on e_t_dd, e_b_dd, gamma_dd", nonnegative)
+    max_iter: int = param(20, "-", "corrector iterations allowed per step", at_least(1))
+    warmup_cycles: int = param(3, "-", "engine cycles (720 deg each) integrated before measuring", at_least(0))
+    eval_cycles: int = param(10, "-", "engine cycles measured for the cycle statistics", at_least(1))
+    precision: str = param("float64", "-", "floating point of the integration: 'float64' or 'float32'", one_of("float64", "float32"))
+    device: str = param("auto", "-", "'auto' (CUDA if present, else CPU), 'cpu', 'cuda' or 'cuda:N'", device_name)
+    history_stride: int = param(1, "-", "pistonnes run: keep every n-th step in history.parquet", at_least(1))
+
+
+SECTIONS: dict[str, type] = {
+    "engine": Engine,
+    "pressure": Pressure,
+    "speed": Speed,
+    "piston": Piston,
+    "absorber": Absorber,
+    "solver": Solver,
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Config:
+    """A whole validated run configuration. ``sweep`` and ``plots`` stay plain mappings
+    here; the sweep layer validates them against the parameter names below."""
+
+    engine: Engine = field(default_factory=Engine)
+    pressure: Pressure = field(default_factory=Pressure)
+    speed: Speed = field(default_factory=Speed)
+    piston: Piston = field(default_factory=Piston)
+    absorber: Absorber = field(default_factory=Absorber)
+    solver: Solver = field(default_factory=Solver)
+    sweep: dict = field(default_factory=dict)
+    plots: dict = field(default_factory=dict)
+    base_dir: str = field(default=".", compare=False)
+
+    def get(self, name: str):
+        """Value of a dotted parameter name, ``section.key``."""
+        section, key = name.split(".")
+        return getattr(getattr(self, section), key)
+
+    def replace(self, **dotted) -> "Config":
+        """A copy with some ``section.key`` values changed, re-validated."""
+        changes: dict[str, dict] = {}
+        for name, value in dotted.items():
+            section, key = name.split(".")
+            changes.setdefault(section, {})[key] = value
+        new = dataclasses.replace(
+            self,
+            **{s: dataclasses.replace(getattr(self, s), **kv) for s, kv in changes.items()},
+        )
+        check_config(new)
+        return new
+
+    def to_dict(self) -> dict:
+        out = {s: _section_dict(getattr(self, s)) for s in SECTIONS}
+        if self.sweep:
+            out["sweep"] = self.sweep
+        if self.plots:
+            out["plots"] = self.plots
+        return out
+
+    def hash(self) -> str:
+        """SHA-256 of the resolved config (canonical JSON), first 16 hex digits."""
+        text = json.dumps(self.to_dict(), sort_keys=True, default=list)
+        return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _section_dict(section) -> dict:
+    return {f.name: (list(v) if isinstance(v := getattr(section, f.name), tuple) else v) for f in dataclasses.fields(section)}
+
+
+# ------------------------------------------------------------------ parameter index
+
+
+def parameter_names() -> dict[str, list[str]]:
+    """Map each key name to the sections that define it (``trace`` is in two)."""
+    index: dict[str, list[str]] = {}
+    for section, cls in SECTIONS.items():
+        for f in dataclasses.fields(cls):
+            index.setdefault(f.name, []).append(section)
+    return index
+
+
+def resolve_name(name: str) -> str:
+    """``k_t`` -> ``absorber.k_t``; ``section.name`` passes through once checked."""
+    index = parameter_names()
+    if "." in name:
+        section, key = name.split(".", 1)
+        if section in SECTIONS and key in index and section in index[key]:
+            return name
+        raise ConfigError(f"unknown parameter {name!r}: expected section.key of a known parameter", key=name)
+    sections = index.get(name)
+    if not sections:
+        raise ConfigError(f"unknown parameter {name!r}: expected a key of " + ", ".join(f"[{s}]" for s in SECTIONS), key=name)
+    if len(sections) > 1:
+        raise ConfigError(f"parameter {name!r} is in " + " and ".join(f"[{s}]" for s in sections) + ": write it as section.name", key=name)
+    return f"{sections[0]}.{name}"
+
+
+def field_spec(dotted: str) -> dict:
+    section, key = dotted.split(".")
+    for f in dataclasses.fields(SECTIONS[section]):
+        if f.name == key:
+            return dict(f.metadata, default=f.default)
+    raise KeyError(dotted)
+
+
+# ---------------------------------------------------------------------- validation
+
+
+def _coerce(section: str, f: dataclasses.Field, value):
+    """Type-check one value from TOML against its field; returns the typed value."""
+    name = f"[{section}] {f.name} = {value!r}"
+    kind = f.metadata["kind"]
+    unit = f.metadata["unit"]
+    unit_note = f" ({unit})" if unit not in ("-", "") else ""
+    if kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{name}: expected a number{unit_note}", key=f"{section}.{f.name}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: expected a finite number{unit_note}", key=f"{section}.{f.name}")
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{name}: expected an integer", key=f"{section}.{f.name}")
+    elif kind is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: expected true or false", key=f"{section}.{f.name}")
+    elif kind is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{name}: expected a string", key=f"{section}.{f.name}")
+    elif kind is tuple:
+        if not isinstance(value, (list, tuple)) or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in value):
+            raise ConfigError(f"{name}: expected a list of finite numbers{unit_note}", key=f"{section}.{f.name}")
+        value = tuple(float(x) for x in value)
+    for check in f.metadata["checks"]:
+        expected = check(value)
+        if expected:
+            raise ConfigError(f"{name}: expected {expected}{unit_note}", key=f"{section}.{f.name}")
+    return value
+
+
+def _build_section(section: str, raw) -> Any:
+    cls = SECTIONS[section]
+    if not isinstance(raw, dict):
+        raise ConfigError(f"[{section}] = {raw!r}: expected a table of keys", key=section)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    values = {}
+    for key, value in raw.items():
+        if key not in fields:
+            raise ConfigError(
+                f"[{section}] {key} = {value!r}: unknown key; expected one of " + ", ".join(fields),
+                key=f"{section}.{key}",
+            )
+        values[key] = _coerce(section, fields[key], value)
+    return cls(**values)
+
+
+def config_from_dict(raw: dict, base_dir: str = ".") -> Config:
+    """Validate a plain mapping (as read from TOML) into a :class:`Config`."""
+    allowed = list(SECTIONS) + ["sweep", "plots"]
+    for key, value in raw.items():
+        if key not in allowed:
+            raise ConfigError(f"[{key}]: unknown section; expected one of " + ", ".join(f"[{s}]" for s in allowed), key=key)
+    sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS}
+    for s in ("sweep", "plots"):
+        if s in raw and not isinstance(raw[s], dict):
+            raise ConfigError(f"[{s}] = {raw[s]!r}: expected a table of keys", key=s)
+    cfg = Config(**sections, sweep=dict(raw.get("sweep", {})), plots=dict(raw.get("plots", {})), base_dir=base_dir)
+    check_config(cfg)
+    return cfg
+
+
+def check_section_values(cfg: Config) -> None:
+    """Re-run the per-key checks (used after ``replace``, where values skip ``_coerce``)."""
+    for s in SECTIONS:
+        sec = getattr(cfg, s)
+        for f in dataclasses.fields(sec):
+            _coerce(s, f, getattr(sec, f.name))
+
+
+def check_config(cfg: Config) -> None:
+    """Per-key checks, then the checks that involve several keys."""
+    check_section_values(cfg)
+    e, p, pr, s = cfg.engine, cfg.piston, cfg.pressure, cfg.speed
+    if p.a > p.L:
+        raise ConfigError(f"[piston] a = {p.a!r}: expected the pin inside the skirt, 0 <= a <= L = {p.L!r} (m)", key="piston.a")
+    if p.b > p.L:
+        raise ConfigError(f"[piston] b = {p.b!r}: expected the CG inside the skirt, 0 <= b <= L = {p.L!r} (m)", key="piston.b")
+    crank = 0.5 * e.stroke
+    reach = crank + abs(e.crank_offset - p.C_p)
+    if e.conrod <= reach:
+        raise ConfigError(
+            f"[engine] conrod = {e.conrod!r}: expected a rod longer than crank radius + |crank_offset - C_p| = {reach:g} (m)",
+            key="engine.conrod",
+        )
+    if p.clearance >= 0.5 * e.bore:
+        raise ConfigError(f"[piston] clearance = {p.clearance!r}: expected a radial clearance < bore/2 = {0.5 * e.bore:g} (m)", key="piston.clearance")
+    if abs(p.C_p) >= 0.5 * e.bore:
+        raise ConfigError(f"[piston] C_p = {p.C_p!r}: expected |C_p| < bore/2 = {0.5 * e.bore:g} (m)", key="piston.C_p")
+    if pr.model == "wiebe":
+        if not pr.ivc_deg < pr.soc_deg < pr.evo_deg <= pr.blowdown_end_deg:
+            raise ConfigError(
+                f"[pressure] soc_deg = {pr.soc_deg!r}: expected ivc_deg < soc_deg < evo_deg <= blowdown_end_deg "
+                f"({pr.ivc_deg:g} < {pr.soc_deg:g} < {pr.evo_deg:g} <= {pr.blowdown_end_deg:g} deg)",
+                key="pressure.soc_deg",
+            )
+    if pr.model == "trace" and not pr.trace:
+        raise ConfigError("[pressure] trace = '': expected the path of a pressure trace file when model = 'trace'", key="pressure.trace")
+    if s.model == "trace" and not s.trace:
+        raise ConfigError("[speed] trace = '': expected the path of a speed trace file when model = 'trace'", key="speed.trace")
+    if s.model == "harmonic":
+        n = len(s.orders)
+        if n == 0 or len(s.amplitudes) != n or len(s.phases_deg) != n:
+            raise ConfigError(
+                f"[speed] orders = {list(s.orders)!r}: expected one or more orders with as many amplitudes and phases_deg "
+                f"(got {len(s.amplitudes)} amplitudes, {len(s.phases_deg)} phases)",
+                key="speed.orders",
+            )
+        if any(o <= 0 for o in s.orders):
+            raise ConfigError(f"[speed] orders = {list(s.orders)!r}: expected engine orders > 0", key="speed.orders")
+        if sum(abs(x) for x in s.amplitudes) >= 1.0:
+            raise ConfigError(f"[speed] amplitudes = {list(s.amplitudes)!r}: expected a ripple that keeps the crank turning, sum of |amplitude| < 1", key="speed.amplitudes")

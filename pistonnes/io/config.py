@@ -1,0 +1,73 @@
+"""Read a TOML config file into a validated :class:`pistonnes.config.Config`.
+
+Errors come out as one :class:`ConfigError` line that starts with ``FILE:LINE:`` where
+the offending key can be found in the file.
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+
+from ..config import Config, config_from_dict
+from ..errors import ConfigError
+
+DEFAULT_SWEEP = "default_sweep.toml"
+
+
+def _line_of(text: str, dotted: str | None) -> int | None:
+    """Line number (1-based) where ``section.key`` (or a section) is written, if found."""
+    if not dotted:
+        return None
+    section, _, key = dotted.partition(".")
+    current = None
+    header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.]+)\s*\]")
+    for number, line in enumerate(text.splitlines(), start=1):
+        m = header.match(line)
+        if m:
+            current = m.group(1)
+            if not key and current == section:
+                return number
+            continue
+        if key and current == section and re.match(rf"^\s*{re.escape(key)}\s*=", line):
+            return number
+    return None
+
+
+def parse_toml(text: str, where: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        msg = str(exc).splitlines()[0]
+        line = getattr(exc, "lineno", None)
+        prefix = f"{where}:{line}" if line else where
+        raise ConfigError(f"{prefix}: malformed TOML: {msg}") from None
+
+
+def load_config_text(text: str, where: str = "<config>", base_dir: str | Path = ".") -> Config:
+    raw = parse_toml(text, where)
+    try:
+        return config_from_dict(raw, base_dir=str(base_dir))
+    except ConfigError as exc:
+        line = _line_of(text, exc.key)
+        prefix = f"{where}:{line}" if line else where
+        raise ConfigError(f"{prefix}: {exc}", key=exc.key) from None
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Load a config file; ``None`` loads the embedded default sweep."""
+    if path is None:
+        text = resources.files("pistonnes.data").joinpath(DEFAULT_SWEEP).read_text()
+        return load_config_text(text, where=f"<embedded {DEFAULT_SWEEP}>", base_dir=Path.cwd())
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"config file {str(p)!r} does not exist: expected the path of a TOML file")
+    if p.is_dir():
+        raise ConfigError(f"config file {str(p)!r} is a folder: expected the path of a TOML file")
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.__class__.__name__}: {exc}") from None
+    return load_config_text(text, where=str(p), base_dir=p.resolve().parent)

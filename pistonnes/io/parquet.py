@@ -1,0 +1,117 @@
+"""Parquet tables with their units, written atomically.
+
+Each column's unit is in its Arrow field metadata (``unit``) and, all together, in the
+schema metadata under ``pistonnes.units`` (JSON); the schema metadata also carries the
+resolved config and its hash, the versions of pistonnes and warp, the device and the
+precision. Float NaN is written as null: a missing value never becomes a number.
+Files are written beside their target and moved into place with ``os.replace``, so a
+reader sees either the old file or the whole new one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ..layout import HISTORY, METRICS
+
+UNITS: dict[str, str] = {
+    "t": "s",
+    "theta_deg": "deg",
+    "omega": "rad/s",
+    "alpha": "rad/s^2",
+    "ydd": "m/s^2",
+    "tan_phi": "1",
+    "p": "Pa",
+    "F_G": "N",
+    "beta": "rad",
+    "cycles": "1",
+    "iterations_per_step": "1",
+    "maxiter_steps": "1",
+    "bore_margin": "m",
+    **{name: unit for name, unit in HISTORY},
+}
+for _name, _unit in METRICS:
+    UNITS[_name] = _unit
+    UNITS[_name + "_std"] = _unit
+for _name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
+    UNITS["dV_" + _name] = "%"
+    UNITS["dV_" + _name + "_se"] = "%"
+    UNITS["dV_" + _name + "_significant"] = "1"
+
+
+def unit_of(column: str, extra: dict[str, str] | None = None) -> str:
+    if extra and column in extra:
+        return extra[column]
+    if column.startswith("base_"):
+        return unit_of(column[5:], extra)
+    return UNITS.get(column, "")
+
+
+def to_arrow(df: pd.DataFrame, metadata: dict | None = None, units: dict[str, str] | None = None) -> pa.Table:
+    """Arrow table of a DataFrame: NaN -> null, units in field and schema metadata."""
+    arrays, fields, unit_map = [], [], {}
+    for name in df.columns:
+        col = df[name]
+        if pd.api.types.is_float_dtype(col.dtype):
+            values = col.to_numpy(dtype=np.float64)
+            arr = pa.array(values, mask=~np.isfinite(values), type=pa.float64())
+        elif isinstance(col.dtype, pd.CategoricalDtype):
+            arr = pa.array(col.astype(str).to_numpy(dtype=object), type=pa.string())
+        else:
+            arr = pa.Array.from_pandas(col)
+        unit = unit_of(name, units)
+        unit_map[name] = unit
+        fields.append(pa.field(name, arr.type, metadata={"unit": unit} if unit else None))
+        arrays.append(arr)
+    meta = {"pistonnes.units": json.dumps(unit_map)}
+    for key, value in (metadata or {}).items():
+        meta[f"pistonnes.{key}"] = value if isinstance(value, str) else json.dumps(value)
+    return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+
+
+def write_atomic(table: pa.Table, path: str | Path) -> None:
+    """Write ``table`` to ``path`` through a temporary file in the same folder."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        pq.write_table(table, tmp, compression="zstd")
+        os.chmod(tmp, 0o666 & ~_umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_frame(df: pd.DataFrame, path: str | Path, metadata: dict | None = None, units: dict[str, str] | None = None) -> None:
+    write_atomic(to_arrow(df, metadata, units), path)
+
+
+def read_metadata(path: str | Path) -> dict:
+    """The ``pistonnes.*`` schema metadata of a Parquet file, JSON-decoded where it is JSON."""
+    raw = pq.read_schema(path).metadata or {}
+    out = {}
+    for k, v in raw.items():
+        k = k.decode()
+        if k.startswith("pistonnes."):
+            try:
+                out[k[len("pistonnes."):]] = json.loads(v)
+            except json.JSONDecodeError:
+                out[k[len("pistonnes."):]] = v.decode()
+    return out

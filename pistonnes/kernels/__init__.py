@@ -1,0 +1,9 @@
+"""Warp kernels: the physics on the device. Nothing here reads or writes files."""
+
+import warp as wp
+
+wp.config.log_level = wp.LOG_WARNING
+
+from .integrator import integrator_kernel  # noqa: E402
+
+__all__ = ["integrator_kernel", "wp"]

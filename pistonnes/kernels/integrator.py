@@ -1,0 +1,176 @@
+"""The time loop: one thread per design, Newmark average acceleration with a
+fixed-point corrector, metrics accumulated as it goes (MODEL.md §5-6).
+
+Newmark (beta_N = 1/4, gamma_N = 1/2) at a fixed step h:
+    q_{n+1} = q_n + h v_n + h^2/4 (a_n + a_{n+1}),  v_{n+1} = v_n + h/2 (a_n + a_{n+1}).
+The corrector iterates a^(k+1) = M^-1 f(q_{n+1}(a^(k)), v_{n+1}(a^(k)), t_{n+1}) from the
+predictor a^(0) = a_n until every component changes by less than tol |a| + atol. The
+accepted step keeps the state built from the last iterate and the acceleration
+evaluated there, so that state, loads and acceleration of a step are consistent.
+
+A design stops early, flagged diverged, when a state is non-finite or an eccentricity
+exceeds DIVERGENCE_FACTOR clearances.
+"""
+
+import functools
+
+import warp as wp
+
+from ..layout import (
+    DIVERGENCE_FACTOR,
+    FLAG_DIVERGED,
+    H,
+    S_EVALS,
+    S_MAXITER_STEPS,
+    S_STEPS,
+)
+from . import eom, metrics
+
+f64 = wp.float64
+
+
+@functools.cache
+def integrator_kernel(real, with_absorber: bool, record: bool):
+    """The batch kernel for one precision, model (2-DOF or 3-DOF) and history option.
+
+    Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
+    drive [n_ops, n_steps_max + 1] of (ydd + g, tan_phi, F_G), cycle_start [n_ops, K + 1]
+    (int32), n_warmup, n_cycles = K, dt [s], tol, atol, max_iter.
+    Outputs: stats [n, N_STATS] (float64, pre-filled by the host), flags [n] (int32),
+    history [n, n_records, N_HISTORY] (float64; written only when ``record``) every
+    ``stride`` steps.
+    """
+    E = eom.build(real)
+    M = metrics.build()
+    vec3 = E.vec3
+    absorber = 1 if with_absorber else 0
+    accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
+
+    @wp.func
+    def write_history(history: wp.array3d(dtype=f64), i: int, rec: int, q: vec3, v: vec3, acc: vec3, W_t: real, W_b: real, iterations: int):
+        for j in range(3):
+            history[i, rec, wp.static(H["e_t"]) + j] = f64(q[j])
+            history[i, rec, wp.static(H["e_t_d"]) + j] = f64(v[j])
+            history[i, rec, wp.static(H["e_t_dd"]) + j] = f64(acc[j])
+        zero = f64(0.0)
+        history[i, rec, wp.static(H["W_tT"])] = wp.where(q[0] > real(0.0), f64(W_t), zero)
+        history[i, rec, wp.static(H["W_tA"])] = wp.where(q[0] > real(0.0), zero, f64(W_t))
+        history[i, rec, wp.static(H["W_bT"])] = wp.where(q[1] > real(0.0), f64(W_b), zero)
+        history[i, rec, wp.static(H["W_bA"])] = wp.where(q[1] > real(0.0), zero, f64(W_b))
+        history[i, rec, wp.static(H["iterations"])] = f64(iterations)
+
+    @wp.kernel(module="unique")
+    def integrate(
+        params: wp.array2d(dtype=real),
+        op_of: wp.array(dtype=wp.int32),
+        drive: wp.array2d(dtype=vec3),
+        cycle_start: wp.array2d(dtype=wp.int32),
+        n_warmup: int,
+        n_cycles: int,
+        dt: real,
+        tol: real,
+        atol: real,
+        max_iter: int,
+        stats: wp.array2d(dtype=f64),
+        flags: wp.array(dtype=wp.int32),
+        history: wp.array3d(dtype=f64),
+        stride: int,
+    ):
+        i = wp.tid()
+        d = E.load_design(params, i, absorber)
+        op = int(op_of[i])
+        bound = real(DIVERGENCE_FACTOR) * d.clearance
+        half = real(0.5)
+        h = dt
+        h_half = half * h
+        h2_quarter = real(0.25) * h * h
+
+        # MODEL.md §5: piston centred, pendulum along the axis, at rest, theta = -360 deg
+        q = vec3(real(0.0), real(0.0), real(0.0))
+        v = vec3(real(0.0), real(0.0), real(0.0))
+        acc, W_t, W_b, sin_g = accelerations(q, v, drive[op, 0], d)
+
+        cycle = M.new_cycle()
+        walls = M.new_walls()
+        k = int(0)
+        boundary = int(cycle_start[op, 1])
+        n_end = int(cycle_start[op, n_cycles])
+        evals = int(0)
+        maxiter_steps = int(0)
+        iterations = int(0)
+        n = int(0)
+        cycle, walls = M.accumulate(
+            cycle, walls, f64(q[0]), f64(q[1]), f64(q[2]), f64(v[0]), f64(v[1]), f64(acc[0]), f64(acc[1]),
+            f64(W_t), f64(W_b), f64(sin_g), f64(d.clearance), f64(d.m_eq), f64(d.L), f64(d.a), f64(d.L_t),
+            f64(d.C_p), f64(d.half_bore), f64(dt), absorber,
+        )
+        if wp.static(record):
+            write_history(history, i, 0, q, v, acc, W_t, W_b, 0)
+
+        while n < n_end:
+            drive_next = drive[op, n + 1]
+            guess = acc  # predictor a^(0) = a_n
+            q1 = q
+            v1 = v
+            converged = int(0)
+            iterations = int(0)
+            while iterations < max_iter and converged == 0:
+                q1 = q + h * v + h2_quarter * (acc + guess)
+                v1 = v + h_half * (acc + guess)
+                new, W_t, W_b, sin_g = accelerations(q1, v1, drive_next, d)
+                iterations += 1
+                change = new - guess
+                if (
+                    wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
+                    and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
+                    and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
+                ):
+                    converged = 1
+                guess = new
+            q = q1
+            v = v1
+            acc = guess
+            n += 1
+            evals += iterations
+            if converged == 0:
+                maxiter_steps += 1
+
+            healthy = (
+                wp.abs(q[0]) < bound
+                and wp.abs(q[1]) < bound
+                and wp.isfinite(q[2])
+                and wp.isfinite(v[0])
+                and wp.isfinite(v[1])
+                and wp.isfinite(v[2])
+                and wp.isfinite(acc[0])
+                and wp.isfinite(acc[1])
+                and wp.isfinite(acc[2])
+            )
+            if not healthy:
+                flags[i] = wp.int32(FLAG_DIVERGED)
+                break
+
+            if wp.static(record):
+                if n % stride == 0:
+                    write_history(history, i, n // stride, q, v, acc, W_t, W_b, iterations)
+
+            if n == boundary:
+                if k >= n_warmup:
+                    M.close_cycle(stats, i, cycle)
+                cycle = M.new_cycle()
+                k += 1
+                if k >= n_cycles:
+                    break
+                boundary = int(cycle_start[op, k + 1])
+
+            cycle, walls = M.accumulate(
+                cycle, walls, f64(q[0]), f64(q[1]), f64(q[2]), f64(v[0]), f64(v[1]), f64(acc[0]), f64(acc[1]),
+                f64(W_t), f64(W_b), f64(sin_g), f64(d.clearance), f64(d.m_eq), f64(d.L), f64(d.a), f64(d.L_t),
+                f64(d.C_p), f64(d.half_bore), f64(dt), absorber,
+            )
+
+        stats[i, wp.static(S_EVALS)] = f64(evals)
+        stats[i, wp.static(S_MAXITER_STEPS)] = f64(maxiter_steps)
+        stats[i, wp.static(S_STEPS)] = f64(n)
+
+    return integrate

@@ -1,0 +1,183 @@
+"""Impact criteria accumulated step by step inside the kernel (MODEL.md §6).
+
+Per design, a :class:`Cycle` holds the current cycle's running values and a
+:class:`Walls` the contact history that spans cycles. At the end of each evaluation
+cycle the cycle's values are folded into the design's row of ``stats`` by Welford's
+update (mean and sum of squared deviations), so device memory is O(designs), whatever
+the number of steps. Accumulators are float64 whatever the integration precision.
+
+Definitions, per cycle and per skirt end (top t, bottom b):
+- severity: max |e_dd| [m/s^2];
+- contacts: contact onsets, a step where the end is past the clearance on a wall it was
+  not on at the previous step;
+- impacts: side-to-side translations, onsets on the wall opposite to the one that end
+  last touched;
+- energy: sum over corners of int W d(delta) = int W delta_dot dt [J], trapezoidal;
+- slap_ke: sum of 1/2 m_eq delta_dot^2 at onsets [J], delta_dot at the first step in contact;
+- force_peak: largest corner load W [N]; gamma_peak: max |gamma|; rel_angle_peak:
+  max |gamma - beta| [rad]; bore margin: B/2 - |e_pin + C_p - L_t sin(gamma)| [m], smallest.
+"""
+
+import functools
+from types import SimpleNamespace
+
+import warp as wp
+
+from ..layout import N_METRICS, S_BORE_MIN, S_CYCLES
+
+f64 = wp.float64
+
+
+@functools.cache
+def build():
+    @wp.struct
+    class Cycle:
+        severity_top: f64
+        severity_bottom: f64
+        impacts_top: f64
+        impacts_bottom: f64
+        contacts_top: f64
+        contacts_bottom: f64
+        energy: f64
+        slap_ke: f64
+        force_peak: f64
+        gamma_peak: f64
+        rel_angle_peak: f64
+        bore_min: f64
+
+    @wp.struct
+    class Walls:
+        side_top: int  # +1 on the thrust wall, -1 on the anti-thrust wall, 0 free
+        side_bottom: int
+        last_top: int  # the wall last touched, 0 before the first contact
+        last_bottom: int
+        power: f64  # sum of W delta_dot at the previous step [W]
+
+    @wp.func
+    def new_cycle() -> Cycle:
+        c = Cycle()
+        c.severity_top = f64(0.0)
+        c.severity_bottom = f64(0.0)
+        c.impacts_top = f64(0.0)
+        c.impacts_bottom = f64(0.0)
+        c.contacts_top = f64(0.0)
+        c.contacts_bottom = f64(0.0)
+        c.energy = f64(0.0)
+        c.slap_ke = f64(0.0)
+        c.force_peak = f64(0.0)
+        c.gamma_peak = f64(0.0)
+        c.rel_angle_peak = f64(0.0)
+        c.bore_min = f64(1.0e30)
+        return c
+
+    @wp.func
+    def new_walls() -> Walls:
+        w = Walls()
+        w.side_top = 0
+        w.side_bottom = 0
+        w.last_top = 0
+        w.last_bottom = 0
+        w.power = f64(0.0)
+        return w
+
+    @wp.func
+    def wall_side(e: f64, clearance: f64) -> int:
+        side = 0
+        if e > clearance:
+            side = 1
+        elif e < -clearance:
+            side = -1
+        return side
+
+    @wp.func
+    def accumulate(
+        c: Cycle,
+        w: Walls,
+        e_t: f64,
+        e_b: f64,
+        gamma: f64,
+        e_t_d: f64,
+        e_b_d: f64,
+        e_t_dd: f64,
+        e_b_dd: f64,
+        W_t: f64,
+        W_b: f64,
+        sin_gamma: f64,
+        clearance: f64,
+        m_eq: f64,
+        L: f64,
+        a: f64,
+        L_t: f64,
+        C_p: f64,
+        half_bore: f64,
+        dt: f64,
+        with_absorber: int,
+    ):
+        """Fold the state at one step into the cycle's values; returns (cycle, walls)."""
+        r = c
+        s = w
+        r.severity_top = wp.max(r.severity_top, wp.abs(e_t_dd))
+        r.severity_bottom = wp.max(r.severity_bottom, wp.abs(e_b_dd))
+        r.force_peak = wp.max(r.force_peak, wp.max(W_t, W_b))
+
+        side_t = wall_side(e_t, clearance)
+        side_b = wall_side(e_b, clearance)
+        rate_t = f64(side_t) * e_t_d  # delta_dot of the loaded corner, 0 when free
+        rate_b = f64(side_b) * e_b_d
+        if side_t != 0 and side_t != s.side_top:
+            r.contacts_top = r.contacts_top + f64(1.0)
+            r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_t * rate_t
+            if s.last_top != 0 and s.last_top != side_t:
+                r.impacts_top = r.impacts_top + f64(1.0)
+            s.last_top = side_t
+        if side_b != 0 and side_b != s.side_bottom:
+            r.contacts_bottom = r.contacts_bottom + f64(1.0)
+            r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_b * rate_b
+            if s.last_bottom != 0 and s.last_bottom != side_b:
+                r.impacts_bottom = r.impacts_bottom + f64(1.0)
+            s.last_bottom = side_b
+        s.side_top = side_t
+        s.side_bottom = side_b
+
+        power = W_t * rate_t + W_b * rate_b
+        r.energy = r.energy + f64(0.5) * dt * (s.power + power)
+        s.power = power
+
+        if with_absorber != 0:
+            beta = (e_t - e_b) / L
+            r.gamma_peak = wp.max(r.gamma_peak, wp.abs(gamma))
+            r.rel_angle_peak = wp.max(r.rel_angle_peak, wp.abs(gamma - beta))
+            e_pin = (f64(1.0) - a / L) * e_t + (a / L) * e_b
+            r.bore_min = wp.min(r.bore_min, half_bore - wp.abs(e_pin + C_p - L_t * sin_gamma))
+        return r, s
+
+    @wp.func
+    def welford(stats: wp.array2d(dtype=f64), i: int, m: int, x: f64, n: f64):
+        """Fold value x of metric m into row i's running mean and M2; n counts x."""
+        mean = stats[i, 2 * m]
+        delta = x - mean
+        mean = mean + delta / n
+        stats[i, 2 * m] = mean
+        stats[i, 2 * m + 1] = stats[i, 2 * m + 1] + delta * (x - mean)
+
+    @wp.func
+    def close_cycle(stats: wp.array2d(dtype=f64), i: int, c: Cycle):
+        """Fold a finished evaluation cycle into row i of stats."""
+        n = stats[i, wp.static(S_CYCLES)] + f64(1.0)
+        stats[i, wp.static(S_CYCLES)] = n
+        welford(stats, i, 0, c.severity_top, n)
+        welford(stats, i, 1, c.severity_bottom, n)
+        welford(stats, i, 2, c.impacts_top, n)
+        welford(stats, i, 3, c.impacts_bottom, n)
+        welford(stats, i, 4, c.contacts_top, n)
+        welford(stats, i, 5, c.contacts_bottom, n)
+        welford(stats, i, 6, c.energy, n)
+        welford(stats, i, 7, c.slap_ke, n)
+        welford(stats, i, 8, c.force_peak, n)
+        welford(stats, i, 9, c.gamma_peak, n)
+        welford(stats, i, 10, c.rel_angle_peak, n)
+        stats[i, wp.static(S_BORE_MIN)] = wp.min(stats[i, wp.static(S_BORE_MIN)], c.bore_min)
+
+    assert N_METRICS == 11, "close_cycle folds eleven metrics: keep it in step with layout.METRICS"
+
+    return SimpleNamespace(Cycle=Cycle, Walls=Walls, new_cycle=new_cycle, new_walls=new_walls, accumulate=accumulate, close_cycle=close_cycle)

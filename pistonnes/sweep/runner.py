@@ -1,0 +1,129 @@
+"""Prepare the arrays of a batch of designs, launch the integrator once, read back.
+
+A :class:`Batch` is designs (rows of per-design parameters, layout.PARAMS, SI) and the
+drives of the operating points they run at. One Warp launch integrates them all, one
+thread per design; designs at different speeds may share a launch.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import Config, Solver
+from ..drive.tables import Drive
+from ..kernels import integrator_kernel, wp
+from ..layout import N_HISTORY, N_STATS, PARAMS, S_BORE_MIN, S_CYCLES
+
+REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
+
+
+@dataclass(frozen=True)
+class Batch:
+    """params [n, len(PARAMS)] float64 SI; op_index [n] int into ``drives``."""
+
+    params: np.ndarray
+    op_index: np.ndarray
+    drives: tuple[Drive, ...]
+
+    def __post_init__(self):
+        if self.params.ndim != 2 or self.params.shape[1] != len(PARAMS):
+            raise ValueError(f"params must be [n, {len(PARAMS)}], got {self.params.shape}")
+        if len(self.op_index) != len(self.params):
+            raise ValueError("op_index must have one entry per design")
+
+    @property
+    def size(self) -> int:
+        return len(self.params)
+
+
+@dataclass
+class BatchResult:
+    """stats [n, N_STATS] float64; flags [n] int32; history [n, n_records, N_HISTORY]
+    float64 or None; wall times [s] of compilation (first use) and of the launch."""
+
+    stats: np.ndarray
+    flags: np.ndarray
+    history: np.ndarray | None
+    compile_s: float
+    run_s: float
+
+
+def design_row(cfg: Config) -> np.ndarray:
+    """The per-design parameter row of a config, in layout.PARAMS order, SI."""
+    values = {**vars(cfg.piston), **vars(cfg.absorber), "bore": cfg.engine.bore}
+    return np.array([float(values[name]) for name in PARAMS], dtype=np.float64)
+
+
+def _drive_arrays(drives, np_real, device):
+    n_max = max(d.n_steps for d in drives) + 1
+    table = np.zeros((len(drives), n_max, 3), dtype=np_real)
+    k = len(drives[0].cycle_start)
+    starts = np.zeros((len(drives), k), dtype=np.int32)
+    for j, d in enumerate(drives):
+        if len(d.cycle_start) != k:
+            raise ValueError("every drive of a batch must cover the same number of cycles")
+        table[j, : d.n_steps + 1] = d.kernel_table()
+        starts[j] = d.cycle_start
+    return table, starts
+
+
+def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, record_stride: int | None = None) -> BatchResult:
+    """Integrate every design of ``batch`` on ``device`` (a resolved Warp alias).
+
+    with_absorber False integrates the 2-DOF piston (the absorber parameters are
+    ignored). record_stride, when given, keeps every n-th step's state in ``history``
+    (memory n x steps / stride: for single designs, not for sweeps).
+    """
+    wp_real, np_real = REALS[solver.precision]
+    n_cycles = len(batch.drives[0].cycle_start) - 1
+    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None)
+    table, starts = _drive_arrays(batch.drives, np_real, device)
+    n = batch.size
+
+    stats = np.zeros((n, N_STATS))
+    stats[:, S_BORE_MIN] = 1.0e30
+    stats[:, S_CYCLES] = 0.0
+    if record_stride is not None:
+        n_records = max(d.n_steps for d in batch.drives) // record_stride + 1
+        history_shape = (n, n_records, N_HISTORY)
+        stride = record_stride
+    else:
+        history_shape = (1, 1, 1)
+        stride = 1
+
+    t0 = time.perf_counter()
+    wp.load_module(kernel.module, device=device)
+    compile_s = time.perf_counter() - t0
+
+    with wp.ScopedDevice(device):
+        params_d = wp.array(batch.params.astype(np_real), dtype=wp_real)
+        op_d = wp.array(batch.op_index.astype(np.int32), dtype=wp.int32)
+        drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real))
+        starts_d = wp.array(starts, dtype=wp.int32)
+        stats_d = wp.array(stats, dtype=wp.float64)
+        flags_d = wp.zeros(n, dtype=wp.int32)
+        history_d = wp.full(history_shape, np.nan, dtype=wp.float64)
+        wp.synchronize_device(device)
+        t1 = time.perf_counter()
+        wp.launch(
+            kernel,
+            dim=n,
+            inputs=[
+                params_d, op_d, drive_d, starts_d,
+                int(solver.warmup_cycles), int(n_cycles),
+                np_real(solver.dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
+                stats_d, flags_d, history_d, int(stride),
+            ],
+        )
+        wp.synchronize_device(device)
+        run_s = time.perf_counter() - t1
+        return BatchResult(
+            stats=stats_d.numpy(),
+            flags=flags_d.numpy(),
+            history=history_d.numpy() if record_stride is not None else None,
+            compile_s=compile_s,
+            run_s=run_s,
+        )

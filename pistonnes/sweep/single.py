@@ -1,0 +1,99 @@
+"""One configured design and its 2-DOF baseline, with time histories (``pistonnes run``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ..config import Config
+from ..drive.tables import Drive, OperatingPoint, build_drive
+from ..io.traces import load_pressure_traces, load_speed_traces
+from ..layout import HISTORY
+from ..statistics import improvement_columns, metric_columns
+from .devices import resolve_device
+from .runner import Batch, integrate, design_row
+
+
+@dataclass
+class SingleRun:
+    """The drive, per-model histories ([n_records, N_HISTORY], SI) and metric rows."""
+
+    config: Config
+    device: str
+    drive: Drive
+    histories: dict[str, np.ndarray]
+    metrics: pd.DataFrame
+    stride: int
+    run_s: float
+    compile_s: float
+
+
+def operating_point(cfg: Config) -> OperatingPoint:
+    return OperatingPoint.from_config(cfg, load_pressure_traces(cfg), load_speed_traces(cfg))
+
+
+def run_single(cfg: Config, device: str | None = None, stride: int | None = None) -> SingleRun:
+    """Integrate the config's design (if its absorber is enabled) and its baseline."""
+    alias = resolve_device(device or cfg.solver.device)
+    s = cfg.solver
+    stride = stride or s.history_stride
+    drive = build_drive(operating_point(cfg), s.dt, s.warmup_cycles + s.eval_cycles)
+    batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,))
+    models = [("2dof", False)] + ([("3dof", True)] if cfg.absorber.enabled else [])
+    histories, rows = {}, []
+    run_s = compile_s = 0.0
+    for model, absorber in models:
+        res = integrate(batch, s, absorber, alias, record_stride=stride)
+        histories[model] = res.history[0]
+        row = metric_columns(res.stats, res.flags, absorber)
+        row.insert(0, "model", model)
+        rows.append(row)
+        run_s += res.run_s
+        compile_s += res.compile_s
+    metrics = pd.concat(rows, ignore_index=True)
+    if cfg.absorber.enabled:
+        imp = improvement_columns(metrics.iloc[[1]].reset_index(drop=True), metrics.iloc[[0]].reset_index(drop=True))
+        imp.index = [1]
+        metrics = metrics.join(imp)
+    return SingleRun(cfg, alias, drive, histories, metrics, stride, run_s, compile_s)
+
+
+def history_frame(run: SingleRun) -> pd.DataFrame:
+    """Long table: one row per model and recorded step."""
+    frames = []
+    t_all = run.drive.t
+    theta_all = np.rad2deg(run.drive.theta)
+    for model, h in run.histories.items():
+        idx = np.arange(0, run.drive.n_steps + 1, run.stride)
+        h = h[: len(idx)]
+        cols = {"model": model, "t": t_all[idx], "theta_deg": theta_all[idx]}
+        names = [n for n, _ in HISTORY]
+        for j, name in enumerate(names):
+            cols[name] = h[:, j]
+        L = run.config.piston.L
+        cols["beta"] = (h[:, names.index("e_t")] - h[:, names.index("e_b")]) / L
+        if model == "2dof":
+            for name in ("gamma", "gamma_d", "gamma_dd"):
+                cols[name] = np.full(len(idx), np.nan)
+        frames.append(pd.DataFrame(cols))
+    df = pd.concat(frames, ignore_index=True)
+    df["iterations"] = df["iterations"].astype(np.int32)
+    order = ["model", "t", "theta_deg", "e_t", "e_b", "beta", "gamma", "e_t_d", "e_b_d", "gamma_d", "e_t_dd", "e_b_dd", "gamma_dd", "W_tT", "W_tA", "W_bT", "W_bA", "iterations"]
+    return df[order]
+
+
+def drive_frame(drive: Drive) -> pd.DataFrame:
+    return pd.DataFrame(
+        {
+            "t": drive.t,
+            "theta_deg": np.rad2deg(drive.theta),
+            "omega": drive.omega,
+            "alpha": drive.alpha,
+            "ydd": drive.ydd,
+            "tan_phi": drive.tan_phi,
+            "p": drive.p,
+            "F_G": drive.F_G,
+        }
+    )
