@@ -41,7 +41,10 @@ def parse_toml(text: str, where: str) -> dict:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         msg = str(exc).splitlines()[0]
-        line = getattr(exc, "lineno", None)
+        line = getattr(exc, "lineno", None)  # Python 3.14+; older ones say it in the text
+        found = re.search(r"at line (\d+)", msg)
+        if line is None and found:
+            line = int(found.group(1))
         prefix = f"{where}:{line}" if line else where
         raise ConfigError(f"{prefix}: malformed TOML: {msg}") from None
 

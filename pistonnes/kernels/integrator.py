@@ -34,7 +34,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
     """The batch kernel for one precision, model (2-DOF or 3-DOF) and history option.
 
     Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
-    drive [n_ops, n_steps_max + 1] of (ydd + g, tan_phi, F_G), cycle_start [n_ops, K + 1]
+    initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive [n_ops, n_steps_max + 1] of (ydd + g, tan_phi, F_G), cycle_start [n_ops, K + 1]
     (int32), n_warmup, n_cycles = K, dt [s], tol, atol, max_iter.
     Outputs: stats [n, N_STATS] (float64, pre-filled by the host), flags [n] (int32),
     history [n, n_records, N_HISTORY] (float64; written only when ``record``) every
@@ -63,6 +63,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
     def integrate(
         params: wp.array2d(dtype=real),
         op_of: wp.array(dtype=wp.int32),
+        initial: wp.array2d(dtype=real),
         drive: wp.array2d(dtype=vec3),
         cycle_start: wp.array2d(dtype=wp.int32),
         n_warmup: int,
@@ -85,9 +86,9 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
         h_half = half * h
         h2_quarter = real(0.25) * h * h
 
-        # MODEL.md §5: piston centred, pendulum along the axis, at rest, theta = -360 deg
-        q = vec3(real(0.0), real(0.0), real(0.0))
-        v = vec3(real(0.0), real(0.0), real(0.0))
+        # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
+        q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
+        v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
         acc, W_t, W_b, sin_g = accelerations(q, v, drive[op, 0], d)
 
         cycle = M.new_cycle()

@@ -22,11 +22,14 @@ REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32
 
 @dataclass(frozen=True)
 class Batch:
-    """params [n, len(PARAMS)] float64 SI; op_index [n] int into ``drives``."""
+    """params [n, len(PARAMS)] float64 SI; op_index [n] int into ``drives``;
+    initial [n, 6] (e_t, e_b, gamma [m, m, rad], then their rates [m/s, m/s, rad/s])
+    at t = 0, or None for MODEL.md's start (centred, along the axis, at rest)."""
 
     params: np.ndarray
     op_index: np.ndarray
     drives: tuple[Drive, ...]
+    initial: np.ndarray | None = None
 
     def __post_init__(self):
         if self.params.ndim != 2 or self.params.shape[1] != len(PARAMS):
@@ -58,6 +61,8 @@ def design_row(cfg: Config) -> np.ndarray:
 
 
 def _drive_arrays(drives, np_real, device):
+    if any(d.dt != drives[0].dt for d in drives):
+        raise ValueError("every drive of a batch must share one time step")
     n_max = max(d.n_steps for d in drives) + 1
     table = np.zeros((len(drives), n_max, 3), dtype=np_real)
     k = len(drives[0].cycle_start)
@@ -74,7 +79,8 @@ def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, re
     """Integrate every design of ``batch`` on ``device`` (a resolved Warp alias).
 
     with_absorber False integrates the 2-DOF piston (the absorber parameters are
-    ignored). record_stride, when given, keeps every n-th step's state in ``history``
+    ignored). The time step is the drives' (they are tabulated on it); ``solver`` gives
+    the tolerances, iteration limit and cycle counts. record_stride, when given, keeps every n-th step's state in ``history``
     (memory n x steps / stride: for single designs, not for sweeps).
     """
     wp_real, np_real = REALS[solver.precision]
@@ -101,6 +107,8 @@ def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, re
     with wp.ScopedDevice(device):
         params_d = wp.array(batch.params.astype(np_real), dtype=wp_real)
         op_d = wp.array(batch.op_index.astype(np.int32), dtype=wp.int32)
+        initial = np.zeros((n, 6)) if batch.initial is None else batch.initial
+        initial_d = wp.array(np.asarray(initial, dtype=np_real), dtype=wp_real)
         drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real))
         starts_d = wp.array(starts, dtype=wp.int32)
         stats_d = wp.array(stats, dtype=wp.float64)
@@ -112,9 +120,9 @@ def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, re
             kernel,
             dim=n,
             inputs=[
-                params_d, op_d, drive_d, starts_d,
+                params_d, op_d, initial_d, drive_d, starts_d,
                 int(solver.warmup_cycles), int(n_cycles),
-                np_real(solver.dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
+                np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
                 stats_d, flags_d, history_d, int(stride),
             ],
         )
@@ -127,3 +135,26 @@ def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, re
             compile_s=compile_s,
             run_s=run_s,
         )
+
+
+def evaluate_accelerations(params: np.ndarray, state: np.ndarray, drive: np.ndarray, with_absorber: bool, device: str = "cpu", precision: str = "float64") -> np.ndarray:
+    """q_dd and corner loads at given states: params [n, P], state [n, 6] (q, q_dot),
+    drive [n, 3] (ydd + g [m/s^2], tan_phi, F_G [N]) -> [n, 5] (e_t_dd, e_b_dd,
+    gamma_dd, W_top, W_bottom)."""
+    from ..kernels.probe import acceleration_kernel
+
+    wp_real, np_real = REALS[precision]
+    kernel = acceleration_kernel(wp_real, bool(with_absorber))
+    with wp.ScopedDevice(device):
+        out = wp.zeros((len(params), 5), dtype=wp_real)
+        wp.launch(
+            kernel,
+            dim=len(params),
+            inputs=[
+                wp.array(params.astype(np_real), dtype=wp_real),
+                wp.array(state.astype(np_real), dtype=wp_real),
+                wp.array(drive.astype(np_real), dtype=wp.types.vector(3, wp_real)),
+                out,
+            ],
+        )
+        return out.numpy().astype(np.float64)

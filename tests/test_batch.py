@@ -1,0 +1,94 @@
+"""MODEL.md §7 items 9 and 8: a design's result does not depend on its neighbours, its
+place in the batch or the batch size; CPU and CUDA agree."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from pistonnes.config import Config
+from pistonnes.layout import METRIC_NAMES, S_CYCLES
+from pistonnes.statistics import metric_columns
+from pistonnes.sweep.runner import Batch, integrate
+
+from .helpers import column, engine_drive, params_array, params_dict, requires_cuda, solver
+
+
+def random_designs(rng, n):
+    return [
+        params_dict(k_t=rng.uniform(10, 110), c_t=rng.uniform(0, 0.045), mass_ratio=rng.uniform(0.05, 0.2), L_t=rng.uniform(0.04, 0.06), clearance=rng.uniform(14e-6, 24e-6))
+        for _ in range(n)
+    ]
+
+
+def two_speed_drives(n_cycles=2):
+    cfg = Config()
+    slow = dataclasses.replace(cfg, speed=dataclasses.replace(cfg.speed, speed_rpm=3000.0))
+    return engine_drive(cfg, n_cycles=n_cycles), engine_drive(slow, n_cycles=n_cycles)
+
+
+def test_design_result_independent_of_batch_place_and_size():
+    """The same design alone, and at position 37 of 64 random designs at two speeds, gives
+    bit-identical statistics: one thread per design, nothing shared but the drive."""
+    rng = np.random.default_rng(9)
+    drives = two_speed_drives()
+    target = params_dict(k_t=42.0, c_t=0.013)
+    s = solver(warmup_cycles=1, eval_cycles=1)
+    alone = integrate(Batch(params_array(target), np.array([1]), drives), s, True, "cpu")
+    others = random_designs(rng, 64)
+    others[37] = target
+    ops = rng.integers(0, 2, size=64)
+    ops[37] = 1
+    crowd = integrate(Batch(params_array(*others), ops, drives), s, True, "cpu")
+    assert alone.stats[0, S_CYCLES] == 1
+    np.testing.assert_array_equal(crowd.stats[37], alone.stats[0])
+    assert crowd.flags[37] == alone.flags[0]
+    # and the neighbours really were different designs
+    assert len({tuple(r) for r in crowd.stats[:, :4]}) > 32
+
+
+@requires_cuda
+def test_cuda_agrees_with_cpu():
+    """float64 on CUDA and on the CPU: the same trajectory to rounding over a short
+    horizon (fused multiply-adds differ, so not bitwise), and cycle statistics that
+    agree within their standard errors over the evaluation cycles."""
+    drive = engine_drive(n_cycles=1)
+    p = params_dict()
+    from .helpers import run
+
+    cpu = run(p, drive, True, device="cpu", stride=1).history[0]
+    gpu = run(p, drive, True, device="cuda:0", stride=1).history[0]
+    m = int(0.05 * drive.n_steps)
+    c = p["clearance"]
+    assert np.abs(column(cpu, "e_t")[:m] - column(gpu, "e_t")[:m]).max() < 1e-9 * c
+    assert np.abs(column(cpu, "gamma")[:m] - column(gpu, "gamma")[:m]).max() < 1e-9
+
+    cfg = Config()
+    full = engine_drive(cfg)
+    designs = random_designs(np.random.default_rng(8), 8)
+    s = solver()
+    stats = {dev: integrate(Batch(params_array(*designs), np.zeros(8, int), (full,)), s, True, dev) for dev in ("cpu", "cuda:0")}
+    a = metric_columns(stats["cpu"].stats, stats["cpu"].flags, True)
+    b = metric_columns(stats["cuda:0"].stats, stats["cuda:0"].flags, True)
+    for name in ("severity_top", "severity_bottom", "energy", "force_peak"):
+        se = np.sqrt((a[name + "_std"] ** 2 + b[name + "_std"] ** 2) / a["cycles"])
+        z = np.abs(a[name] - b[name]) / se
+        assert np.all(z < 4), (name, z.max())
+    assert set(METRIC_NAMES) <= set(a.columns)
+
+
+@requires_cuda
+@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
+def test_cuda_batch_independence(absorber):
+    """On CUDA too, a design's statistics do not depend on its neighbours."""
+    rng = np.random.default_rng(10)
+    drives = two_speed_drives()
+    target = params_dict(k_t=42.0, c_t=0.013)
+    s = solver(warmup_cycles=1, eval_cycles=1)
+    alone = integrate(Batch(params_array(target), np.array([0]), drives), s, absorber, "cuda:0")
+    others = random_designs(rng, 300)
+    others[200] = target
+    ops = rng.integers(0, 2, size=300)
+    ops[200] = 0
+    crowd = integrate(Batch(params_array(*others), ops, drives), s, absorber, "cuda:0")
+    np.testing.assert_array_equal(crowd.stats[200], alone.stats[0])

@@ -1,0 +1,78 @@
+"""MODEL.md §7 items 2 and 3: a single Hertz impact against its closed-form solution, and
+conservation of energy when nothing dissipates."""
+
+import numpy as np
+import pytest
+
+from .helpers import column, constant_drive, params_dict, run
+
+G = 9.81
+
+
+def test_single_hertz_impact_matches_closed_form():
+    """With no crank motion, no gas, m_pin = 0 and b = L/2, a piston thrown sideways at
+    v0 translates without tilting into two parallel Hertz contacts: its largest
+    penetration is (5 m v0^2 / (8 k_H))^(2/5), the contact lasts 2.943 delta_max / v0, and
+    without damping it leaves at -v0."""
+    m, v0, c = 0.3, 0.2, 18e-6
+    p = params_dict(m_pis=m, m_pin=0.0, b=0.02, L=0.04, zeta_H=0.0)
+    delta_max = (5 * m * v0**2 / (8 * p["k_H"])) ** 0.4
+    t_contact = 2.943 * delta_max / v0
+    dt = 1e-7
+    n = int(2 * t_contact / dt)
+    res = run(p, constant_drive(n, dt), False, initial=[c, c, 0, v0, v0, 0], stride=1, tol=1e-12, atol=0.0)
+    h = res.history[0]
+    e_t, e_b = column(h, "e_t"), column(h, "e_b")
+    pen = e_t - c
+    inside = np.flatnonzero(pen > 0)
+    j = inside[-1]
+    t_exit = (j + pen[j] / (pen[j] - pen[j + 1])) * dt  # crossing back through delta = 0
+    assert np.all(np.diff(inside) == 1), "one contact, no bounce"
+    assert pen.max() == pytest.approx(delta_max, rel=1e-4)
+    assert t_exit == pytest.approx(t_contact, rel=5e-4)  # 2.943 is itself rounded (2.9432)
+    assert column(h, "e_t_d")[-1] == pytest.approx(-v0, rel=1e-5)
+    assert np.abs(e_t - e_b).max() < 1e-9 * c, "pure translation"
+
+
+def mechanical_energy(h: np.ndarray, p: dict) -> np.ndarray:
+    """Kinetic energy of piston, pin and pendulum plus the potentials of the contacts,
+    the torsional spring and gravity on the pendulum [J], with the crank locked."""
+    e_t, e_b, g = column(h, "e_t"), column(h, "e_b"), column(h, "gamma")
+    v_t, v_b, v_g = column(h, "e_t_d"), column(h, "e_b_d"), column(h, "gamma_d")
+    L, a, b, L_t = p["L"], p["a"], p["b"], p["L_t"]
+    m_t = p["mass_ratio"] * (p["m_pis"] + p["m_pin"])
+    v_cg = (1 - b / L) * v_t + (b / L) * v_b
+    v_pin = (1 - a / L) * v_t + (a / L) * v_b
+    beta_d = (v_t - v_b) / L
+    vx, vy = v_pin - L_t * np.cos(g) * v_g, L_t * np.sin(g) * v_g
+    kinetic = 0.5 * p["m_pis"] * v_cg**2 + 0.5 * p["I_pis"] * beta_d**2 + 0.5 * p["m_pin"] * v_pin**2 + 0.5 * m_t * (vx**2 + vy**2)
+
+    def hertz(e):
+        d = np.maximum(np.abs(e) - p["clearance"], 0.0)
+        return 0.4 * p["k_H"] * d**2.5
+
+    rel = g - (e_t - e_b) / L
+    potential = hertz(e_t) + hertz(e_b) + p["k_t"] * rel**4 / 4 + p["k_l"] * rel**2 / 2 - m_t * G * L_t * np.cos(g)
+    return kinetic + potential
+
+
+def test_energy_is_conserved_without_dissipation():
+    """Crank locked at theta = 0, no gas, no contact or absorber damping, contacts and
+    cubic spring active: the total energy stays constant over 0.2 s and over a thousand
+    contact onsets, to the integrator's O(h^2) accuracy (the deviation falls about
+    fourfold when h halves)."""
+    p = params_dict(zeta_H=0.0, c_t=0.0, k_t=65.0, k_l=2.0)
+    m_t = p["mass_ratio"] * (p["m_pis"] + p["m_pin"])
+    deviations = []
+    for dt in (2e-6, 1e-6):
+        n = int(0.2 / dt)
+        res = run(p, constant_drive(n, dt, A=G), True, initial=[0, 0, 0.3, 0.25, -0.15, 0], stride=1, tol=1e-12, atol=0.0, max_iter=50)
+        assert res.flags[0] == 0 and res.stats[0, -2] == 0
+        h = res.history[0]
+        energy = mechanical_energy(h, p)
+        scale = energy[0] + m_t * G * p["L_t"]  # energy above the lowest potential
+        onsets = sum(np.sum(np.diff((np.abs(column(h, e)) > p["clearance"]).astype(int)) == 1) for e in ("e_t", "e_b"))
+        assert onsets > 1000
+        deviations.append(np.abs(energy - energy[0]).max() / scale)
+    assert deviations[1] < 3e-5
+    assert deviations[0] / deviations[1] > 3.0

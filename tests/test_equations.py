@@ -1,0 +1,52 @@
+"""MODEL.md §7 item 1: the kernel's equations of motion against an independent
+Newton-Euler derivation (tests/reference/newton_euler.py, which imports no pistonnes
+code), at random states, drive values and designs, with contacts both open and closed."""
+
+import numpy as np
+import pytest
+
+from pistonnes.sweep.runner import evaluate_accelerations
+
+from .helpers import params_array
+from .reference import newton_euler
+
+
+def random_cases(rng, n):
+    designs, states, drives = [], [], []
+    for _ in range(n):
+        L = rng.uniform(0.03, 0.05)
+        c = rng.uniform(10e-6, 30e-6)
+        p = dict(
+            m_pis=rng.uniform(0.2, 0.35), m_pin=rng.uniform(0.0, 0.08), I_pis=rng.uniform(1.5e-4, 3e-4),
+            a=rng.uniform(0.3, 0.7) * L, b=rng.uniform(0.2, 0.6) * L, L=L,
+            C_p=rng.uniform(-1e-3, 1e-3), C_g=rng.uniform(-1e-3, 1e-3), clearance=c,
+            k_H=rng.uniform(6e10, 8e10), zeta_H=rng.uniform(0.0, 0.02),
+            mass_ratio=rng.uniform(0.05, 0.2), L_t=rng.uniform(0.04, 0.06), k_t=rng.uniform(10, 110),
+            k_l=rng.uniform(0, 5), c_t=rng.uniform(0, 0.045), bore=0.096,
+        )
+        designs.append(p)
+        states.append([rng.uniform(-2, 2) * c, rng.uniform(-2, 2) * c, rng.uniform(-1, 1), rng.normal(0, 0.3), rng.normal(0, 0.3), rng.normal(0, 20)])
+        drives.append([rng.uniform(-6000, 6000) + 9.81, rng.uniform(-0.32, 0.32), rng.uniform(-200, 40000)])
+    return designs, np.array(states), np.array(drives)
+
+
+@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
+def test_kernel_equations_of_motion_match_newton_euler(absorber):
+    """M q_dd = f of MODEL.md §4 as coded in the kernel gives the same accelerations and
+    corner loads as free-body diagrams of piston, pin and pendulum solved for the
+    internal forces, to rounding, at 400 random states (about half with a skirt end in
+    contact)."""
+    rng = np.random.default_rng(20261213 + absorber)
+    designs, states, drives = random_cases(rng, 400)
+    got = evaluate_accelerations(params_array(*designs), states, drives, absorber)
+    want = np.zeros_like(got)
+    for i, p in enumerate(designs):
+        qdd, (W_t, W_b) = newton_euler.accelerations(states[i, :3], states[i, 3:], drives[i, 0] - 9.81, drives[i, 1], drives[i, 2], 9.81, p, absorber)
+        want[i, :3] = qdd
+        want[i, 3:] = (W_t, W_b)
+    in_contact = np.mean((np.abs(states[:, 0]) > [p["clearance"] for p in designs]) | (np.abs(states[:, 1]) > [p["clearance"] for p in designs]))
+    assert 0.3 < in_contact < 0.9, "the sample must exercise both open and closed contacts"
+    scale = np.abs(want).max(axis=0) + 1e-300
+    np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-11)
+    if not absorber:
+        assert np.all(got[:, 2] == 0.0)
