@@ -163,7 +163,7 @@ class Solver:
     """Newmark average acceleration with fixed-point corrector (MODEL.md §5-6)."""
 
     dt: float = param(5e-6, "s", "time step h", positive, below(1e-3))
-    tol: float = param(1e-2, "-", "relative tolerance on each acceleration component", positive, below(1.0))
+    tol: float = param(1e-3, "-", "corrector's relative tolerance on each acceleration component (docs/convergence.md)", positive, below(1.0))
     atol: float = param(1e-3, "m/s^2, rad/s^2", "absolute floor of the convergence test on e_t_dd, e_b_dd, gamma_dd", nonnegative)
     max_iter: int = param(20, "-", "corrector iterations allowed per step", at_least(1))
     warmup_cycles: int = param(3, "-", "engine cycles (720 deg each) integrated before measuring", at_least(0))

@@ -4,7 +4,9 @@ fixed-point corrector, metrics accumulated as it goes (MODEL.md §5-6).
 Newmark (beta_N = 1/4, gamma_N = 1/2) at a fixed step h:
     q_{n+1} = q_n + h v_n + h^2/4 (a_n + a_{n+1}),  v_{n+1} = v_n + h/2 (a_n + a_{n+1}).
 The corrector iterates a^(k+1) = M^-1 f(q_{n+1}(a^(k)), v_{n+1}(a^(k)), t_{n+1}) from the
-predictor a^(0) = a_n until every component changes by less than tol |a| + atol. The
+predictor a^(0) = 2 a_n - a_{n-1} (linear extrapolation of the acceleration) until every
+component changes by less than tol |a| + atol. Against the constant predictor a_n this
+cuts the iterations at tol 1e-3 from about 2.5 to 1.8 a step (docs/convergence.md). The
 accepted step keeps the state built from the last iterate and the acceleration
 evaluated there, so that state, loads and acceleration of a step are consistent.
 
@@ -91,6 +93,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
         v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
         acc, W_t, W_b, sin_g = accelerations(q, v, drive[op, 0], d)
 
+        acc_prev = acc
         cycle = M.new_cycle()
         walls = M.new_walls()
         k = int(0)
@@ -110,7 +113,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
 
         while n < n_end:
             drive_next = drive[op, n + 1]
-            guess = acc  # predictor a^(0) = a_n
+            guess = acc + (acc - acc_prev)  # predictor: linear extrapolation
             q1 = q
             v1 = v
             converged = int(0)
@@ -130,6 +133,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
                 guess = new
             q = q1
             v = v1
+            acc_prev = acc
             acc = guess
             n += 1
             evals += iterations

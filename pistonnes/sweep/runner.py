@@ -15,7 +15,7 @@ import numpy as np
 from ..config import Config, Solver
 from ..drive.tables import Drive
 from ..kernels import integrator_kernel, wp
-from ..layout import N_HISTORY, N_STATS, PARAMS, S_BORE_MIN, S_CYCLES
+from ..layout import N_HISTORY, N_STATS, PARAMS, S_BORE_MIN
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
 
@@ -75,23 +75,66 @@ def _drive_arrays(drives, np_real, device):
     return table, starts
 
 
-def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, record_stride: int | None = None) -> BatchResult:
+class Workspace:
+    """Per-design device arrays for up to ``capacity`` designs, reused launch after
+    launch: inputs (params, op index, initial state) and outputs (stats, flags). Their
+    size depends on the number of designs only, never on the number of steps: the
+    metrics are accumulated in place, and no time history is kept."""
+
+    def __init__(self, capacity: int, device: str, precision: str = "float64"):
+        wp_real, _ = REALS[precision]
+        self.capacity, self.device, self.precision = int(capacity), device, precision
+        with wp.ScopedDevice(device):
+            self.params = wp.zeros((capacity, len(PARAMS)), dtype=wp_real)
+            self.op_index = wp.zeros(capacity, dtype=wp.int32)
+            self.initial = wp.zeros((capacity, 6), dtype=wp_real)
+            self.stats = wp.zeros((capacity, N_STATS), dtype=wp.float64)
+            self.flags = wp.zeros(capacity, dtype=wp.int32)
+
+    @property
+    def nbytes(self) -> int:
+        return sum(a.capacity for a in (self.params, self.op_index, self.initial, self.stats, self.flags))
+
+    def load(self, batch: Batch) -> None:
+        """Copy a batch's per-design inputs in and reset the outputs."""
+        n = batch.size
+        if n > self.capacity:
+            raise ValueError(f"batch of {n} designs exceeds the workspace's {self.capacity}")
+        _, np_real = REALS[self.precision]
+        stats = np.zeros((n, N_STATS))
+        stats[:, S_BORE_MIN] = 1.0e30
+        initial = np.zeros((n, 6)) if batch.initial is None else batch.initial
+        for dst, src in (
+            (self.params, batch.params.astype(np_real)),
+            (self.op_index, batch.op_index.astype(np.int32)),
+            (self.initial, np.asarray(initial, dtype=np_real)),
+            (self.stats, stats),
+            (self.flags, np.zeros(n, dtype=np.int32)),
+        ):
+            wp.copy(dst, wp.array(src, dtype=dst.dtype, device=self.device), count=src.size)
+
+
+def integrate(
+    batch: Batch,
+    solver: Solver,
+    with_absorber: bool,
+    device: str,
+    record_stride: int | None = None,
+    workspace: Workspace | None = None,
+) -> BatchResult:
     """Integrate every design of ``batch`` on ``device`` (a resolved Warp alias).
 
     with_absorber False integrates the 2-DOF piston (the absorber parameters are
     ignored). The time step is the drives' (they are tabulated on it); ``solver`` gives
-    the tolerances, iteration limit and cycle counts. record_stride, when given, keeps every n-th step's state in ``history``
-    (memory n x steps / stride: for single designs, not for sweeps).
+    the tolerances, iteration limit and cycle counts. record_stride, when given,
+    keeps every n-th step's state in ``history`` (memory n x steps / stride: for single
+    designs, not for sweeps). A ``workspace`` is reused if given, else made for the batch.
     """
     wp_real, np_real = REALS[solver.precision]
     n_cycles = len(batch.drives[0].cycle_start) - 1
     kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None)
     table, starts = _drive_arrays(batch.drives, np_real, device)
     n = batch.size
-
-    stats = np.zeros((n, N_STATS))
-    stats[:, S_BORE_MIN] = 1.0e30
-    stats[:, S_CYCLES] = 0.0
     if record_stride is not None:
         n_records = max(d.n_steps for d in batch.drives) // record_stride + 1
         history_shape = (n, n_records, N_HISTORY)
@@ -104,15 +147,13 @@ def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, re
     wp.load_module(kernel.module, device=device)
     compile_s = time.perf_counter() - t0
 
+    ws = workspace or Workspace(n, device, solver.precision)
+    if ws.device != device or ws.precision != solver.precision:
+        raise ValueError("the workspace belongs to another device or precision")
+    ws.load(batch)
     with wp.ScopedDevice(device):
-        params_d = wp.array(batch.params.astype(np_real), dtype=wp_real)
-        op_d = wp.array(batch.op_index.astype(np.int32), dtype=wp.int32)
-        initial = np.zeros((n, 6)) if batch.initial is None else batch.initial
-        initial_d = wp.array(np.asarray(initial, dtype=np_real), dtype=wp_real)
         drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real))
         starts_d = wp.array(starts, dtype=wp.int32)
-        stats_d = wp.array(stats, dtype=wp.float64)
-        flags_d = wp.zeros(n, dtype=wp.int32)
         history_d = wp.full(history_shape, np.nan, dtype=wp.float64)
         wp.synchronize_device(device)
         t1 = time.perf_counter()
@@ -120,17 +161,17 @@ def integrate(batch: Batch, solver: Solver, with_absorber: bool, device: str, re
             kernel,
             dim=n,
             inputs=[
-                params_d, op_d, initial_d, drive_d, starts_d,
+                ws.params, ws.op_index, ws.initial, drive_d, starts_d,
                 int(solver.warmup_cycles), int(n_cycles),
                 np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-                stats_d, flags_d, history_d, int(stride),
+                ws.stats, ws.flags, history_d, int(stride),
             ],
         )
         wp.synchronize_device(device)
         run_s = time.perf_counter() - t1
         return BatchResult(
-            stats=stats_d.numpy(),
-            flags=flags_d.numpy(),
+            stats=ws.stats.numpy()[:n].copy(),
+            flags=ws.flags.numpy()[:n].copy(),
             history=history_d.numpy() if record_stride is not None else None,
             compile_s=compile_s,
             run_s=run_s,
