@@ -37,15 +37,18 @@ def check_output_dir(path: Path) -> Path:
 def cmd_run(args) -> int:
     from .io.config import load_config
     from .io.parquet import write_frame
+    from .io.plots_run import draw_run_figures
     from .sweep.single import drive_frame, history_frame, run_single
 
     cfg = load_config(args.config)
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config, "run-"))
     run = run_single(cfg, device=args.device, stride=args.history_stride)
     meta = run_metadata(cfg, run.device)
-    write_frame(drive_frame(run.drive), out / "drive.parquet", meta)
-    write_frame(history_frame(run), out / "history.parquet", meta)
+    drive, history = drive_frame(run.drive), history_frame(run)
+    write_frame(drive, out / "drive.parquet", meta)
+    write_frame(history, out / "history.parquet", meta)
     write_frame(run.metrics, out / "metrics.parquet", meta)
+    draw_run_figures(history, drive, cfg.to_dict(), out / "plots")
     if not args.quiet:
         print(summary_text(run, out))
     return 0
@@ -67,7 +70,7 @@ def run_metadata(cfg, device: str) -> dict:
 def summary_text(run, out: Path) -> str:
     from .layout import METRICS
 
-    lines = [f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; results in {out}/"]
+    lines = [f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; tables in {out}/, figures in {out}/plots/"]
     m = run.metrics
     header = f"  {'metric':18s}" + "".join(f"{model:>24s}" for model in m["model"])
     lines.append(header)

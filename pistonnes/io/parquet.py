@@ -11,8 +11,6 @@ reader sees either the old file or the whole new one.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from ..layout import HISTORY, METRICS
+from .atomic import replacing
 
 UNITS: dict[str, str] = {
     "t": "s",
@@ -79,24 +78,8 @@ def to_arrow(df: pd.DataFrame, metadata: dict | None = None, units: dict[str, st
 
 def write_atomic(table: pa.Table, path: str | Path) -> None:
     """Write ``table`` to ``path`` through a temporary file in the same folder."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
+    with replacing(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def write_frame(df: pd.DataFrame, path: str | Path, metadata: dict | None = None, units: dict[str, str] | None = None) -> None:

@@ -1,0 +1,287 @@
+"""Figures of one finished run, 2-DOF and 3-DOF overlaid (after the seed's figs. 5, 9, 15-19).
+
+``draw_run_figures`` reads the run's ``history`` and ``drive`` tables (SI units, crank
+angle ``theta_deg`` unwrapped from -360 deg, 720 deg per cycle) and writes six PNGs.
+Crank-angle axes show the last evaluation cycle as -360..360 deg (firing TDC at 0), or
+the last three cycles as 0..2160 deg. Spectra use every evaluation cycle.
+
+Figures are built with matplotlib's object API (``Figure``, rendered by Agg) rather than
+pyplot, so no global figure registry holds them: each is freed once saved, and the
+caller's pyplot backend is left alone. NaN samples show as gaps, never as zeros.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+
+from .atomic import save_figure
+
+CYCLE_DEG = 720.0  # one four-stroke cycle [deg]
+START_DEG = -360.0  # crank angle at the start of the run [deg]
+SPECTRUM_STEP_DEG = 0.25  # uniform crank-angle grid for the spectra [deg]
+MAX_ORDER = 8.0  # highest engine order shown [-]
+UM, MRAD = 1.0e6, 1.0e3  # m -> µm, rad -> mrad
+STYLE = {
+    "2dof": {"label": "2-DOF (no absorber)", "color": "tab:blue", "lw": 1.6, "alpha": 0.9},
+    "3dof": {"label": "3-DOF (pendulum absorber)", "color": "tab:red", "lw": 1.0, "alpha": 0.85},
+}
+
+
+def draw_run_figures(history: pd.DataFrame, drive: pd.DataFrame, config: dict, out_dir: Path) -> list[Path]:
+    """Write the run's figures into ``out_dir`` (created) and return their paths.
+
+    ``history``: the long per-model table of a run (``model`` "2dof"/"3dof", states in m,
+    rad, m/s, m/s², corner loads in N); ``drive``: the operating point's drive table
+    (``p`` Pa, ``omega`` rad/s, ``ydd`` m/s², ``F_G`` N); ``config``: the resolved config
+    as a dict (the ``config`` entry of the Parquet metadata). Without 3-DOF rows the
+    2-DOF run is drawn alone and ``hysteresis.png`` is not written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    warmup = int(config["solver"]["warmup_cycles"])
+    total = warmup + int(config["solver"]["eval_cycles"])
+    models = {m: g.sort_values("t") for m, g in history.groupby("model", observed=True) if m in STYLE}
+    models = {m: models[m] for m in STYLE if m in models}
+    figures = {
+        "eccentricities.png": _eccentricities(models, config, total),
+        "accelerations.png": _accelerations(models, total),
+        "motion.png": _motion(models, config, total),
+        "spectra.png": _spectra(models, config, warmup, total),
+        "drive.png": _drive(drive, config, total, "3dof" in models),
+    }
+    if "3dof" in models:
+        figures["hysteresis.png"] = _hysteresis(models["3dof"], config, warmup, total)
+    paths = []
+    for name, fig in figures.items():
+        paths.append(save_figure(fig, out_dir / name))
+    return paths
+
+
+# --- selecting and deriving signals -------------------------------------------------
+
+
+def _select(df: pd.DataFrame, first: int, n: int) -> tuple[pd.DataFrame, float]:
+    """Rows of cycles ``first`` .. ``first + n - 1`` (0-based) and their start angle [deg]."""
+    lo = START_DEG + CYCLE_DEG * first
+    theta = df["theta_deg"].to_numpy()
+    rows = df[(theta >= lo) & (theta < lo + CYCLE_DEG * n)]
+    if rows.empty:
+        raise ValueError(f"the table has no samples in cycles {first}..{first + n - 1} (from {lo:g} deg)")
+    return rows, lo
+
+
+def _last_cycle(df: pd.DataFrame, total: int) -> tuple[pd.DataFrame, np.ndarray]:
+    """The last evaluation cycle's rows and their crank angle on -360..360 deg."""
+    rows, lo = _select(df, total - 1, 1)
+    return rows, rows["theta_deg"].to_numpy() - lo + START_DEG
+
+
+def _pin(df: pd.DataFrame, piston: dict) -> np.ndarray:
+    """Pin eccentricity e_pin = (1 - a/L) e_t + (a/L) e_b [m]."""
+    s = piston["a"] / piston["L"]
+    return (1.0 - s) * df["e_t"].to_numpy() + s * df["e_b"].to_numpy()
+
+
+def _resample(theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``values`` on the uniform crank-angle grid lo, lo + SPECTRUM_STEP_DEG, ... < hi [deg]."""
+    grid = lo + SPECTRUM_STEP_DEG * np.arange(round((hi - lo) / SPECTRUM_STEP_DEG))
+    return np.interp(grid, theta_deg, values)
+
+
+def amplitude_spectrum(theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+    """Single-sided amplitude spectrum of ``values`` over crank angles [lo, hi) deg.
+
+    Resampled on a uniform crank-angle grid (the crank speed fluctuates), mean removed,
+    periodic Hann window, amplitude-corrected so that a sinusoid of amplitude A on a bin
+    reads A (same unit as ``values``). Returns (engine order [-], amplitude): bin j is
+    order j / N_rev with N_rev = (hi - lo) / 360 crank revolutions.
+    """
+    y = _resample(theta_deg, values, lo, hi)
+    n = y.size
+    window = 0.5 * (1.0 - np.cos(2.0 * np.pi * np.arange(n) / n))
+    amplitude = 2.0 * np.abs(np.fft.rfft((y - y.mean()) * window)) / window.sum()
+    return np.arange(amplitude.size) / ((hi - lo) / 360.0), amplitude
+
+
+# --- figure helpers -----------------------------------------------------------------
+
+
+def _figure(nrows: int, title: str) -> tuple[Figure, list]:
+    """A titled figure of ``nrows`` stacked panels sharing x; constrained layout keeps labels apart."""
+    fig = Figure(figsize=(9, 6), dpi=130, layout="constrained")
+    axes = list(fig.subplots(nrows, 1, sharex=True, squeeze=False)[:, 0])
+    fig.suptitle(title)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    return fig, axes
+
+
+def _crank_axis(ax, lo: float, hi: float, step: float, label: str = "crank angle θ [deg]") -> None:
+    ax.set_xlim(lo, hi)
+    ax.set_xticks(np.arange(lo, hi + 0.5 * step, step))
+    ax.set_xlabel(label)
+
+
+def _plot(ax, x: np.ndarray, y: np.ndarray, model: str, **changes) -> None:
+    ax.plot(x, y, **(STYLE[model] | changes))
+
+
+def _legend(ax) -> None:
+    """The figure's legend, in one row above the top panel ``ax``, from its curves."""
+    ncol = len(ax.get_legend_handles_labels()[0])
+    ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=ncol, fontsize=8, frameon=False)
+
+
+def _log_scale(ax, decades: float = 5.0) -> None:
+    """Log y axis showing at most ``decades`` below the largest finite value plotted."""
+    ax.set_yscale("log")
+    values = np.concatenate([line.get_ydata() for line in ax.lines]) if ax.lines else np.array([])
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size:
+        ax.set_ylim(values.max() * 10.0**-decades, values.max() * 2.0)
+
+
+def _cycles(n: int) -> str:
+    return f"{n} evaluation cycle" + ("" if n == 1 else "s")
+
+
+def _no_absorber(ax) -> None:
+    ax.set_yticks([])
+    ax.text(0.5, 0.5, "no absorber in this run", ha="center", va="center", transform=ax.transAxes)
+
+
+# --- the figures ----------------------------------------------------------------------
+
+
+def _eccentricities(models: dict, config: dict, total: int) -> Figure:
+    """Skirt-top and skirt-bottom eccentricities [µm] over the last cycle (seed fig. 17)."""
+    c = config["piston"]["clearance"] * UM
+    fig, axes = _figure(2, "Skirt eccentricities, last evaluation cycle (+ toward thrust side)")
+    for ax, col, name in zip(axes, ("e_t", "e_b"), ("skirt top $e_t$", "skirt bottom $e_b$")):
+        for model, df in models.items():
+            rows, x = _last_cycle(df, total)
+            _plot(ax, x, rows[col].to_numpy() * UM, model)
+        ax.axhline(c, color="k", ls="--", lw=0.9, label=f"clearance ±{c:g} µm")
+        ax.axhline(-c, color="k", ls="--", lw=0.9)
+        ax.set_ylabel(f"{name} [µm]")
+    _legend(axes[0])
+    _crank_axis(axes[-1], -360, 360, 90)
+    return fig
+
+
+def _accelerations(models: dict, total: int) -> Figure:
+    """Skirt-top and skirt-bottom lateral accelerations [m/s²], last three cycles (seed fig. 16)."""
+    n = min(3, total)
+    fig, axes = _figure(2, f"Skirt lateral accelerations, last {n} cycles")
+    for ax, col, name in zip(axes, ("e_t_dd", "e_b_dd"), ("skirt top $\\ddot e_t$", "skirt bottom $\\ddot e_b$")):
+        peaks = []
+        for model, df in models.items():
+            rows, lo = _select(df, total - n, n)
+            values = rows[col].to_numpy()
+            _plot(ax, rows["theta_deg"].to_numpy() - lo, values, model, lw=0.6, alpha=0.7)
+            peaks.append(f"{model[0]}-DOF: {np.nanmax(np.abs(values)):.0f}")
+        ax.text(0.99, 0.03, "max |ë| [m/s²]  " + ",  ".join(peaks), ha="right", va="bottom", fontsize=8,
+                transform=ax.transAxes, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+        ax.set_ylabel(f"{name} [m/s²]")
+    _legend(axes[0])
+    _crank_axis(axes[-1], 0, CYCLE_DEG * n, 180, "crank angle from the start of the three cycles [deg]")
+    return fig
+
+
+def _motion(models: dict, config: dict, total: int) -> Figure:
+    """Pin translation [µm], piston tilt [mrad], pendulum angle [deg], last cycle (seed fig. 18)."""
+    piston = config["piston"]
+    fig, axes = _figure(3, "Piston secondary motion and pendulum angle, last evaluation cycle")
+    for model, df in models.items():
+        rows, x = _last_cycle(df, total)
+        _plot(axes[0], x, _pin(rows, piston) * UM, model)
+        _plot(axes[1], x, rows["beta"].to_numpy() * MRAD, model)
+        if model == "3dof":
+            _plot(axes[2], x, np.degrees(rows["gamma"].to_numpy(dtype=float)), model)
+    axes[0].set_ylabel("translation $e_{pin}$ [µm]")
+    axes[1].set_ylabel("tilt β [mrad]")
+    axes[2].set_ylabel("pendulum γ [deg]")
+    if "3dof" not in models:
+        _no_absorber(axes[2])
+    _legend(axes[0])
+    _crank_axis(axes[-1], -360, 360, 90)
+    return fig
+
+
+def _hysteresis(df: pd.DataFrame, config: dict, warmup: int, total: int) -> Figure:
+    """Absorber moment [N m] against the relative angle γ - β [rad], evaluation cycles (seed fig. 15)."""
+    ab, L = config["absorber"], config["piston"]["L"]
+    rows, _ = _select(df, warmup, total - warmup)
+    r = rows["gamma"].to_numpy(dtype=float) - rows["beta"].to_numpy()
+    r_d = rows["gamma_d"].to_numpy(dtype=float) - (rows["e_t_d"].to_numpy() - rows["e_b_d"].to_numpy()) / L
+    stiffness = ab["k_t"] * r**3 + ab["k_l"] * r
+    damping = ab["c_t"] * r_d
+    fig, (ax,) = _figure(1, f"Pendulum absorber hysteresis, {_cycles(total - warmup)} (3-DOF)")
+    ax.plot(r, stiffness + damping, color="tab:red", lw=0.7, alpha=0.6, label="total $M_t$")
+    ax.plot(r, damping, color="tab:green", lw=0.5, alpha=0.6, label="damping $c_t(\\dot γ - \\dot β)$")
+    order = np.argsort(r)
+    ax.plot(r[order], stiffness[order], color="k", lw=1.4, label="stiffness $k_t r^3 + k_l r$")
+    ax.set_xlabel("relative angle γ − β [rad]")
+    ax.set_ylabel("moment [N m]")
+    ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def _spectra(models: dict, config: dict, warmup: int, total: int) -> Figure:
+    """Amplitude spectra of e_pin [µm], β [mrad], γ [deg] against engine order (seed figs. 5, 19)."""
+    piston = config["piston"]
+    fig, axes = _figure(3, f"Amplitude spectra over {_cycles(total - warmup)}")
+    hi = START_DEG + CYCLE_DEG * total
+    for model, df in models.items():
+        rows, lo = _select(df, warmup, total - warmup)
+        theta = rows["theta_deg"].to_numpy()
+        signals = [_pin(rows, piston) * UM, rows["beta"].to_numpy() * MRAD]
+        if model == "3dof":
+            signals.append(np.degrees(rows["gamma"].to_numpy(dtype=float)))
+        for ax, values in zip(axes, signals):
+            order, amplitude = amplitude_spectrum(theta, values, lo, hi)
+            keep = (order > 0) & (order <= MAX_ORDER)
+            _plot(ax, order[keep], amplitude[keep], model)
+    for ax, name in zip(axes, ("translation $e_{pin}$ [µm]", "tilt β [mrad]", "pendulum γ [deg]")):
+        _log_scale(ax)
+        ax.set_ylabel(name)
+        ax.set_xticks(np.arange(0, MAX_ORDER + 0.25, 0.5), minor=True)
+        ax.grid(which="minor", axis="x", alpha=0.3)
+    if "3dof" not in models:
+        _no_absorber(axes[2])
+    _legend(axes[0])
+    axes[-1].set_xlim(0, MAX_ORDER)
+    axes[-1].set_xlabel("engine order [-]")
+    return fig
+
+
+def _drive(drive: pd.DataFrame, config: dict, total: int, with_absorber: bool) -> Figure:
+    """Cylinder pressure [bar], crank speed [rpm], piston side force [N], last cycle (seed fig. 9).
+
+    The side force of gas and reciprocating inertia, F_side = (F_G + m (ÿ + g)) tan φ, is
+    drawn with m = m_pis + m_pin (2-DOF) and, where the run has an absorber, with the
+    pendulum's mass lumped in, m = (1 + μ)(m_pis + m_pin) (3-DOF, swing terms left out).
+    """
+    piston, g = config["piston"], config["engine"]["g"]
+    rows, x = _last_cycle(drive.sort_values("t"), total)
+    m_rec = piston["m_pis"] + piston["m_pin"]
+    fig, axes = _figure(3, f"Engine drive (shared by both models), {config['speed']['speed_rpm']:g} rpm mean, last cycle")
+    axes[0].plot(x, rows["p"].to_numpy() / 1.0e5, color="k", lw=1.2)
+    axes[1].plot(x, rows["omega"].to_numpy() * 60.0 / (2.0 * np.pi), color="k", lw=1.2)
+    inertia = rows["ydd"].to_numpy() + g
+    masses = {"2dof": m_rec}
+    if with_absorber:
+        masses["3dof"] = m_rec * (1.0 + config["absorber"]["mass_ratio"])
+    for model, m in masses.items():
+        side = (rows["F_G"].to_numpy() + m * inertia) * rows["tan_phi"].to_numpy()
+        _plot(axes[2], x, side, model, label=f"{STYLE[model]['label']}: m = {m * 1e3:.0f} g")
+    axes[0].set_ylabel("cylinder pressure p [bar]")
+    axes[1].set_ylabel("crank speed [rpm]")
+    axes[2].set_ylabel("side force $F_{side}$ [N]")
+    axes[2].legend(loc="upper right", fontsize=8, title="$F_{side} = (F_G + m(\\ddot y + g)) \\tan φ$", title_fontsize=8)
+    _crank_axis(axes[-1], -360, 360, 90)
+    return fig
