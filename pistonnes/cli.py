@@ -91,6 +91,55 @@ def summary_text(run, out: Path) -> str:
     return "\n".join(lines)
 
 
+def cmd_sweep(args) -> int:
+    from .io.config import load_config
+    from .io.progress import Progress
+    from .sweep.scan import run_sweep
+
+    cfg = load_config(args.config)
+    out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
+    progress = Progress(enabled=False if args.quiet else None)
+    try:
+        result = run_sweep(cfg, out, device=args.device, chunk_size=args.chunk_size, resume=args.resume, workers=args.workers, progress=progress, draw_plots=_draw_sweep_plots)
+    finally:
+        progress.close()
+    if not args.quiet:
+        print(sweep_summary(result))
+    return 0
+
+
+def _draw_sweep_plots(folder: Path) -> None:
+    from .io.plots_sweep import draw_from_folder
+
+    draw_from_folder(folder)
+
+
+def sweep_summary(r) -> str:
+    counts = ", ".join(f"{v:,} {k}" for k, v in sorted(r.status_counts.items(), key=lambda kv: -kv[1]))
+    if r.already_complete:
+        return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); plots redrawn in {r.out}/plots/"
+    rate = r.n_designs / r.wall_s if r.wall_s > 0 else float("nan")
+    lines = [
+        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s)",
+        f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
+        f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
+        f"  plots:   {r.out}/plots/",
+    ]
+    return "\n".join(lines)
+
+
+def cmd_plot(args) -> int:
+    from .io.plots_sweep import draw_from_folder
+
+    folder = Path(args.dir)
+    if not (folder / "designs").is_dir():
+        raise OutputError(f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep")
+    paths = draw_from_folder(folder)
+    if not args.quiet:
+        print(f"pistonnes plot: {len(paths)} figure(s) in {folder}/plots/")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pistonnes", description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.")
     parser.add_argument("--version", action="version", version=f"pistonnes {__version__}")
@@ -103,14 +152,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--history-stride", type=int, default=None, help="keep every n-th step in history.parquet")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sweep", help="scan designs over the [sweep] axes; write a Parquet dataset and contour maps")
+    p.add_argument("config", nargs="?", help="TOML config with a [sweep] section (default: the embedded default sweep)")
+    p.add_argument("--out", help="results folder (default: results/<config name>)")
+    p.add_argument("--device", help="auto | cpu | cuda | cuda:N (default: the config's; auto takes every GPU, else the CPU)")
+    p.add_argument("--chunk-size", type=int, help="designs per kernel launch (default: per device)")
+    p.add_argument("--workers", type=int, help="CPU worker processes (default: all cores)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("plot", help="redraw a sweep's contour maps from its dataset")
+    p.add_argument("dir", help="results folder of a sweep")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_plot)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if getattr(args, "history_stride", None) is not None and args.history_stride < 1:
-        parser.error(f"--history-stride {args.history_stride}: expected an integer >= 1")
+    for flag in ("history_stride", "chunk_size", "workers"):
+        value = getattr(args, flag, None)
+        if value is not None and value < 1:
+            parser.error(f"--{flag.replace('_', '-')} {value}: expected an integer >= 1")
     if getattr(args, "device", None) is not None:
         from .config import device_name
 

@@ -224,9 +224,14 @@ class Config:
             out["plots"] = self.plots
         return out
 
-    def hash(self) -> str:
-        """SHA-256 of the resolved config (canonical JSON), first 16 hex digits."""
-        text = json.dumps(self.to_dict(), sort_keys=True, default=list)
+    def hash(self, ignore: tuple[str, ...] = ()) -> str:
+        """SHA-256 of the resolved config (canonical JSON), first 16 hex digits, leaving
+        out the ``section.key`` names in ``ignore``."""
+        d = self.to_dict()
+        for name in ignore:
+            section, key = name.split(".")
+            d.get(section, {}).pop(key, None)
+        text = json.dumps(d, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

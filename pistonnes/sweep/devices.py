@@ -29,3 +29,13 @@ def device_description(alias: str) -> str:
     """Human-readable name of a device alias, e.g. 'cuda:0 (NVIDIA H100 80GB HBM3)'."""
     dev = wp.get_device(alias)
     return f"{alias} ({dev.name})" if dev.is_cuda else "cpu"
+
+
+def resolve_devices(name: str) -> list[str]:
+    """The devices a sweep uses: 'auto' and 'cuda' take every CUDA device (else the CPU
+    for 'auto'); 'cuda:N' one device; 'cpu' the CPU."""
+    if name in ("auto", "cuda"):
+        n = cuda_count()
+        if n > 0:
+            return [f"cuda:{i}" for i in range(n)]
+    return [resolve_device(name)]

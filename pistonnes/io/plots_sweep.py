@@ -1,0 +1,342 @@
+"""Contour maps of a sweep's improvements (after the seed's figs. 10-14).
+
+Each map shows, in one panel per criterion, the improvement of the absorber over the
+2-DOF baseline, %ΔV = (V_2dof − V_3dof)/V_2dof·100 [%] (positive = better), over two
+swept axes: x horizontal, y vertical, every other swept axis held at one value. Colours
+are diverging and symmetric around 0 (blue = better, red = worse); where |ΔV| is under
+two standard errors the map is hatched (open circles on scattered maps). A design that
+is not ok (diverged, not converged, outside the bore) has no value: its cell is left
+grey and marked ×, never drawn as a number.
+
+The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec``).
+Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NoReturn
+
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
+
+from ..errors import ConfigError, OutputError
+from .atomic import save_figure
+from .parquet import read_metadata
+
+CRITERIA = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
+PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
+SPEED = "speed_rpm"  # drawn once per value when a map neither shows nor slices it
+PLOT_KEYS = ("maps", "slice", "metrics")
+NCOLS = 3  # panels per figure row
+CMAP = "RdBu"  # low (worse) red, high (better) blue
+MISSING_COLOR = "0.85"  # background left where there is no value
+MARK = "0.3"  # colour of hatching and markers
+DIMENSIONLESS = ("1", "-")  # units written [-] on axes, left out of titles
+
+
+@dataclass(frozen=True)
+class MapSpec:
+    """One map: the ``metrics`` (criteria) over axis columns ``x`` and ``y``.
+
+    ``held``: each other grid axis and the value to hold it at, in the axis' unit (the
+    nearest swept value is drawn); ``per``: an axis drawn once per swept value (speed),
+    or None.
+    """
+
+    x: str
+    y: str
+    metrics: tuple[str, ...]
+    held: dict[str, float]
+    per: str | None = None
+
+
+# --- the [plots] section ------------------------------------------------------------
+
+
+def plot_spec(config: dict, axes: list[dict]) -> list[MapSpec]:
+    """The maps that the ``[plots]`` section of ``config`` asks for, validated.
+
+    ``axes``: the sweep's axes (dicts with ``name`` "section.key", ``column``, ``sampled``).
+    Keys: ``maps`` (list of [x, y] axis columns; default the pairs of k_t, c_t, speed_rpm
+    that are swept, else the first two axes), ``slice`` ({column = value}: where to hold
+    an axis; default the config's base value, or each speed for maps without speed) and
+    ``metrics`` (criteria, default all five). A sampled axis cannot be held, so it must
+    be x or y of every map. Raises ConfigError, one line, for anything else.
+    """
+    section = config.get("plots") or {}
+    for key, value in section.items():
+        if key not in PLOT_KEYS:
+            _fail(key, value, "unknown key; expected maps, slice or metrics")
+    columns = [a["column"] for a in axes]
+    sampled = {a["column"] for a in axes if a["sampled"]}
+    metrics = _metrics(section.get("metrics", list(CRITERIA)))
+    sliced = _slice(section.get("slice", {}), columns, sampled)
+    pairs = _maps(section["maps"], columns, sampled) if "maps" in section else _default_maps(columns, sampled)
+    base = {a["column"]: _base_value(config, a["name"]) for a in axes}
+    specs = []
+    for x, y in pairs:
+        others = [c for c in columns if c not in (x, y)]
+        per = SPEED if SPEED in others and SPEED not in sliced else None
+        held = {c: float(sliced.get(c, base[c])) for c in others if c != per}
+        specs.append(MapSpec(x, y, metrics, held, per))
+    return specs
+
+
+def _fail(key: str, value, expected: str) -> NoReturn:
+    raise ConfigError(f"[plots] {key} = {value!r}: {expected}", key=f"plots.{key}")
+
+
+def _base_value(config: dict, name: str) -> float:
+    """The config's (non-swept) value of parameter ``name`` ("section.key")."""
+    section, key = name.split(".")
+    return config[section][key]
+
+
+def _drawable(pair, sampled: set[str]) -> bool:
+    return sampled <= set(pair)
+
+
+def _default_maps(columns: list[str], sampled: set[str]) -> list[tuple[str, str]]:
+    pairs = [p for p in PREFERRED_MAPS if set(p) <= set(columns) and _drawable(p, sampled)]
+    return pairs or [p for p in itertools.combinations(columns, 2) if _drawable(p, sampled)][:1]
+
+
+def _maps(value, columns: list[str], sampled: set[str]) -> list[tuple[str, str]]:
+    names = ", ".join(columns)
+    if not isinstance(value, list):
+        _fail("maps", value, f"expected a list of [x, y] pairs of {names}")
+    for pair in value:
+        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
+            _fail("maps", value, f"{pair!r} is not an [x, y] pair; expected two of {names}")
+        for column in pair:
+            if column not in columns:
+                _fail("maps", value, f"{column!r} is not a swept axis; expected two of {names}")
+        if pair[0] == pair[1]:
+            _fail("maps", value, f"{list(pair)!r} names {pair[0]!r} twice; expected two different axes of {names}")
+        if not _drawable(pair, sampled):
+            _fail("maps", value, f"{list(pair)!r} would hold a sampled axis, which has no grid; expected {', '.join(sorted(sampled))} as x or y")
+    return [tuple(p) for p in value]
+
+
+def _slice(value, columns: list[str], sampled: set[str]) -> dict[str, float]:
+    grid = ", ".join(c for c in columns if c not in sampled)
+    if not isinstance(value, dict):
+        _fail("slice", value, f"expected a table {{axis = value}} of {grid}")
+    for column, v in value.items():
+        if column not in columns:
+            _fail("slice", value, f"{column!r} is not a swept axis; expected keys among {grid}")
+        if column in sampled:
+            _fail("slice", value, f"{column!r} is sampled and cannot be held; expected keys among the grid axes {grid}")
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            _fail("slice", value, f"{column} = {v!r} is not a number; expected a finite number in the unit of {column}")
+    return dict(value)
+
+
+def _metrics(value) -> tuple[str, ...]:
+    names = ", ".join(CRITERIA)
+    if not isinstance(value, list) or not value:
+        _fail("metrics", value, f"expected a non-empty list of {names}")
+    for metric in value:
+        if metric not in CRITERIA:
+            _fail("metrics", value, f"{metric!r} is not a criterion; expected some of {names}")
+    return tuple(value)
+
+
+# --- drawing ------------------------------------------------------------------------
+
+
+def draw_from_folder(folder: Path) -> list[Path]:
+    """Draw the maps of the sweep in ``folder`` (its ``designs/`` dataset) into
+    ``folder/plots``; return the PNG paths."""
+    folder = Path(folder)
+    parts = sorted((folder / "designs").glob("*.parquet"))
+    if not parts:
+        raise OutputError(f"{str(folder / 'designs')!r} holds no Parquet files; expected the dataset of a pistonnes sweep")
+    meta = read_metadata(parts[0])
+    columns = [a["column"] for a in meta["axes"]] + [f"dV_{m}{s}" for m in CRITERIA for s in ("", "_se", "_significant")]
+    designs = pd.read_parquet(folder / "designs", columns=columns)
+    return draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], folder / "plots")
+
+
+def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path) -> list[Path]:
+    """Write one PNG per (map, slice) of ``plot_spec(config, axes)`` into ``out_dir``.
+
+    ``designs``: one row per design, with the axis columns (in their units, ``units``
+    maps column -> unit) and per criterion M ``dV_M`` [%], ``dV_M_se`` [%] and
+    ``dV_M_significant`` (null where the design is not ok). Grid maps are filled
+    contours, maps with a sampled axis are triangulated, and a map with one value along
+    x or y is a line of ΔV ± 2 se. Returns the paths written.
+    """
+    sampled = {a["column"] for a in axes if a["sampled"]}
+    paths = []
+    for spec in plot_spec(config, axes):
+        for held, rows in _slices(designs, spec):
+            fig = _map_figure(rows, spec, held, units, scattered=bool(sampled & {spec.x, spec.y}))
+            paths.append(save_figure(fig, Path(out_dir) / _file_name(spec, held)))
+    return paths
+
+
+def _nearest(values: pd.Series, target: float) -> float:
+    swept = np.unique(values.to_numpy(dtype=float))
+    return float(swept[np.argmin(np.abs(swept - target))])
+
+
+def _slices(designs: pd.DataFrame, spec: MapSpec):
+    """Yield (held values, rows) per slice of ``spec``: each held axis at its swept value
+    nearest the target, once per swept value of ``spec.per``."""
+    fixed = {c: _nearest(designs[c], target) for c, target in spec.held.items()}
+    rows = designs
+    for column, value in fixed.items():
+        rows = rows[rows[column] == value]
+    if spec.per is None:
+        yield fixed, rows
+        return
+    for value, group in rows.groupby(spec.per, sort=True):
+        yield {spec.per: float(value)} | fixed, group
+
+
+def _file_name(spec: MapSpec, held: dict[str, float]) -> str:
+    """``map_X-Y[_at_A-a_B-b].png``: letters, digits, '.', '_' and '-' only."""
+    name = f"map_{spec.x}-{spec.y}"
+    if held:
+        name += "_at_" + "_".join(f"{c}-{v:g}" for c, v in held.items())
+    return re.sub(r"[^A-Za-z0-9._-]", "", name) + ".png"
+
+
+def _label(column: str, units: dict) -> str:
+    unit = units.get(column, "")
+    return f"{column} [{'-' if unit in DIMENSIONLESS else unit}]" if unit else column
+
+
+def _title(spec: MapSpec, held: dict[str, float], units: dict) -> str:
+    parts = []
+    for column, value in held.items():
+        unit = units.get(column, "")
+        text = f"{column} = {value:g} {'' if unit in DIMENSIONLESS else unit}".rstrip()
+        target = spec.held.get(column)
+        if target is not None and not np.isclose(value, target):
+            text += f" (nearest to {target:g})"
+        parts.append(text)
+    where = " at " + ", ".join(parts) if parts else ""
+    return f"Improvement over the 2-DOF baseline, {spec.x} × {spec.y}{where}"
+
+
+def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
+    """dV [%], its se [%] and not_sig (1.0 where ok and not significant, 0.0 where
+    significant, NaN where there is no value) of ``metric``, beside the rows' axes."""
+    dv = rows[f"dV_{metric}"].to_numpy(dtype=float)
+    significant = rows[f"dV_{metric}_significant"].astype("boolean").fillna(True).to_numpy(dtype=bool)
+    return rows.assign(dV=dv, se=rows[f"dV_{metric}_se"].to_numpy(dtype=float), not_sig=np.where(np.isfinite(dv), (~significant).astype(float), np.nan))
+
+
+def _levels(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Contour levels [%] symmetric around 0, covering every finite value, with a middle
+    (white) band around 0 so that "no change" is not drawn as better or worse; and the
+    colour-bar ticks (multiples of the band width)."""
+    finite = np.abs(values[np.isfinite(values)])
+    vmax = finite.max() if finite.size and finite.max() > 0 else 1.0
+    ticks = MaxNLocator(nbins=5).tick_values(0.0, vmax)
+    step = ticks[1] - ticks[0]
+    k = math.ceil(vmax / step - 0.5)
+    return step * (np.arange(-k - 1, k + 1) + 0.5), step * np.arange(-k, k + 1)
+
+
+def _map_figure(rows: pd.DataFrame, spec: MapSpec, held: dict[str, float], units: dict, scattered: bool) -> Figure:
+    """The figure of one slice: a panel per criterion (three per row, unused ones hidden)."""
+    n = len(spec.metrics)
+    ncols = min(n, NCOLS)
+    nrows = math.ceil(n / ncols)
+    fig = Figure(figsize=(5.0 * ncols, 4.0 * nrows + 0.8), dpi=110, layout="constrained")
+    panels = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    single = {c: float(rows[c].iloc[0]) for c in (spec.x, spec.y) if rows[c].nunique() < 2}
+    line = bool(single)
+    for ax, metric in zip(panels, spec.metrics):
+        v = _values(rows, metric)
+        missing = int(v["dV"].isna().sum())
+        ax.set_title(metric + (f"  ({missing} not ok)" if missing else ""), fontsize=10)
+        if line:
+            _line_panel(ax, v, spec, metric, units)
+        else:
+            ax.set_facecolor(MISSING_COLOR)
+            (_scattered_panel if scattered else _grid_panel)(fig, ax, v, spec, metric)
+            ax.set_xlabel(_label(spec.x, units))
+            ax.set_ylabel(_label(spec.y, units))
+    for ax in panels[n:]:
+        ax.set_visible(False)
+    fig.suptitle(_title(spec, held | single, units), fontsize=12, wrap=True)
+    if line:
+        note = "Band: ΔV ± 2 se; open markers: not significant (|ΔV| < 2 se); ×: no value (design not ok)"
+    else:
+        marked = "open circles" if scattered else "hatched"
+        note = f"{marked.capitalize()}: not significant (|ΔV| < 2 se);  grey with ×: no value (design diverged, not converged or outside the bore)"
+    fig.supxlabel(note, fontsize=9, color="0.25", wrap=True)
+    return fig
+
+
+def _colorbar(fig: Figure, ax, mappable, ticks: np.ndarray, metric: str) -> None:
+    bar = fig.colorbar(mappable, ax=ax, shrink=0.95, ticks=ticks)
+    bar.set_label(f"ΔV {metric} [%]  (+ better)", fontsize=9)
+    bar.ax.tick_params(labelsize=8)
+
+
+def _mark_missing(ax, x: np.ndarray, y: np.ndarray) -> None:
+    """× at the designs without a value, unclipped so that those on the frame show whole
+    (none are drawn when there are none: an empty unclipped line upsets the constrained
+    layout)."""
+    if len(x):
+        ax.plot(x, y, "x", color=MARK, ms=5, mew=1.0, clip_on=False)
+
+
+def _grid_panel(fig: Figure, ax, v: pd.DataFrame, spec: MapSpec, metric: str) -> None:
+    """Filled contour of dV on the (y rows, x columns) grid, not-significant cells hatched."""
+    grid = {c: v.pivot(index=spec.y, columns=spec.x, values=c).sort_index().sort_index(axis=1) for c in ("dV", "not_sig")}
+    xs, ys = grid["dV"].columns.to_numpy(dtype=float), grid["dV"].index.to_numpy(dtype=float)
+    z = grid["dV"].to_numpy(dtype=float)
+    if np.isfinite(z).any():
+        levels, ticks = _levels(z)
+        filled = ax.contourf(xs, ys, z, levels=levels, cmap=CMAP)
+        hatched = ax.contourf(xs, ys, grid["not_sig"].to_numpy(dtype=float), levels=[0.5, 1.5], colors="none", hatches=["///"])
+        hatched.set_hatchcolor(MARK)
+        hatched.set_hatch_linewidth(0.5)
+        _colorbar(fig, ax, filled, ticks, metric)
+    gx, gy = np.meshgrid(xs, ys)
+    missing = ~np.isfinite(z)
+    _mark_missing(ax, gx[missing], gy[missing])
+
+
+def _scattered_panel(fig: Figure, ax, v: pd.DataFrame, spec: MapSpec, metric: str) -> None:
+    """Triangulated filled contour of dV over scattered (x, y) designs, not-significant
+    designs as open circles."""
+    ok = v[v["dV"].notna()]
+    if len(ok) >= 3:
+        levels, ticks = _levels(ok["dV"].to_numpy())
+        filled = ax.tricontourf(ok[spec.x], ok[spec.y], ok["dV"], levels=levels, cmap=CMAP)
+        _colorbar(fig, ax, filled, ticks, metric)
+    not_sig = ok[ok["not_sig"] == 1.0]
+    ax.scatter(not_sig[spec.x], not_sig[spec.y], s=14, facecolors="none", edgecolors=MARK, linewidths=0.7)
+    bad = v[v["dV"].isna()]
+    _mark_missing(ax, bad[spec.x].to_numpy(), bad[spec.y].to_numpy())
+
+
+def _line_panel(ax, v: pd.DataFrame, spec: MapSpec, metric: str, units: dict) -> None:
+    """dV ± 2 se along whichever of x, y has several values."""
+    along = spec.x if v[spec.x].nunique() > 1 else spec.y
+    v = v.sort_values(along)
+    t, dv, se = v[along].to_numpy(dtype=float), v["dV"].to_numpy(), v["se"].to_numpy()
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.fill_between(t, dv - 2.0 * se, dv + 2.0 * se, color="tab:blue", alpha=0.25, lw=0)
+    ax.plot(t, dv, "-o", color="tab:blue", ms=4)
+    not_sig = v["not_sig"].to_numpy() == 1.0
+    ax.plot(t[not_sig], dv[not_sig], "o", color="tab:blue", mfc="white", ms=5)
+    missing = ~np.isfinite(dv)
+    _mark_missing(ax, t[missing], np.zeros(missing.sum()))
+    ax.set_xlabel(_label(along, units))
+    ax.set_ylabel(f"ΔV {metric} [%]  (+ better)")
+    ax.grid(alpha=0.3)

@@ -1,0 +1,187 @@
+"""`pistonnes sweep` end to end on the CPU: the CI smoke sweep's dataset, its readers,
+its baselines, its plots; refusal and resumption in a results folder."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+from pistonnes.layout import METRIC_NAMES
+from pistonnes.statistics import IMPROVED
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "pistonnes", *args], capture_output=True, text=True, timeout=900, **kw)
+
+
+def read_designs(out: Path) -> pd.DataFrame:
+    return pd.read_parquet(out / "designs").sort_values("design_id").reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke") / "out"
+    proc = cli("sweep", str(ROOT / "configs" / "smoke.toml"), "--out", str(out), "--device", "cpu")
+    assert proc.returncode == 0, proc.stderr
+    return out, proc
+
+
+def test_smoke_sweep_has_one_row_per_design_and_every_column(smoke):
+    out, proc = smoke
+    df = read_designs(out)
+    assert len(df) == 36 and list(df["design_id"]) == list(range(36))
+    for col in ("speed_rpm", "k_t", "c_t", "mass_ratio"):
+        assert df[col].dtype == np.float64
+    for name in METRIC_NAMES:
+        assert name in df and name + "_std" in df
+        # the 2-DOF baseline has no pendulum
+        assert ("base_" + name in df) == (name not in ("gamma_peak", "rel_angle_peak"))
+    for name in IMPROVED:
+        for suffix in ("", "_se", "_significant"):
+            assert "dV_" + name + suffix in df
+    assert {"status", "cycles", "bore_margin", "op_id", "base_status"} <= set(df.columns)
+    assert (df["cycles"] == 2).all()
+    assert "36 designs" in proc.stdout and "designs/" in proc.stdout
+
+
+def test_dataset_reads_as_one_table_in_pandas_polars_duckdb_with_units(smoke):
+    import duckdb
+    import polars as pl
+
+    out, _ = smoke
+    pdf = pd.read_parquet(out / "designs")
+    lf = pl.scan_parquet(str(out / "designs" / "*.parquet")).collect()
+    con = duckdb.connect()
+    ddf = con.execute(f"SELECT * FROM read_parquet('{out}/designs/*.parquet') ORDER BY design_id").df()
+    assert len(pdf) == len(lf) == len(ddf) == 36
+    assert lf.schema["k_t"] == pl.Float64 and str(ddf["speed_rpm"].dtype) == "float64"
+    np.testing.assert_allclose(np.sort(lf["severity_top"].to_numpy()), np.sort(pdf["severity_top"].to_numpy()))
+    first = sorted((out / "designs").glob("*.parquet"))[0]
+    schema = pq.read_schema(first)
+    assert schema.field("k_t").metadata[b"unit"] == b"N m/rad^3"
+    assert schema.field("speed_rpm").metadata[b"unit"] == b"rpm"
+    assert schema.field("severity_top").metadata[b"unit"] == b"m/s^2"
+    meta = schema.metadata
+    for key in (b"pistonnes.config", b"pistonnes.config_hash", b"pistonnes.pistonnes_version", b"pistonnes.warp_version", b"pistonnes.device", b"pistonnes.precision", b"pistonnes.units"):
+        assert key in meta, key
+    assert json.loads(meta[b"pistonnes.units"])["dV_energy"] == "%"
+
+
+def test_baselines_one_row_per_operating_point_and_consistent(smoke):
+    out, _ = smoke
+    df = read_designs(out)
+    base = pd.read_parquet(out / "baselines.parquet")
+    assert len(base) == 2 and sorted(base["speed_rpm"]) == [3000.0, 4000.0]
+    merged = df.merge(base, on="op_id", suffixes=("", "_b"))
+    assert (merged["speed_rpm"] == merged["speed_rpm_b"]).all()
+    for name in ("severity_top", "energy"):
+        np.testing.assert_array_equal(merged["base_" + name], merged[name + "_b"])
+
+
+def test_vanishing_absorber_matches_its_baseline_within_its_standard_error(smoke):
+    """A 1e-3 mass ratio leaves the cycle statistics of the piston unchanged: at each
+    speed, each such design's cycle mean lies within its standard error of the baseline's
+    (3.5 sigma for the worst of nine), and their average within 2.5 standard errors.
+
+    With two evaluation cycles a single row's std rests on one degree of freedom, so the
+    per-cycle sigma is pooled over the ten runs (nine designs and the baseline) at that
+    speed; the tiny absorber changes the trajectory, not its statistics, so each run is
+    an independent draw of the same cycle-to-cycle variation."""
+    out, _ = smoke
+    df = read_designs(out)
+    tiny = df[(df["mass_ratio"] == 1e-3) & (df["status"] == "ok")]
+    assert len(tiny) >= 16
+    for speed, g in tiny.groupby("speed_rpm"):
+        cycles = g["cycles"].iloc[0]
+        for name in ("severity_top", "severity_bottom", "energy"):
+            base, base_std = g["base_" + name].iloc[0], g["base_" + name + "_std"].iloc[0]
+            sigma = np.sqrt(np.mean(np.r_[g[name + "_std"] ** 2, base_std**2]))
+            z_rows = (g[name] - base) / (sigma * np.sqrt(2 / cycles))
+            z_mean = (g[name].mean() - base) / (sigma * np.sqrt(1 / (len(g) * cycles) + 1 / cycles))
+            assert np.abs(z_rows).max() < 3.5 and abs(z_mean) < 2.5, (speed, name, z_rows.to_numpy(), z_mean)
+
+
+def test_improvements_follow_from_the_severity_columns(smoke):
+    out, _ = smoke
+    df = read_designs(out)
+    ok = df["status"] == "ok"
+    for name in IMPROVED:
+        want = 100 * (df["base_" + name] - df[name]) / df["base_" + name]
+        np.testing.assert_allclose(df.loc[ok, "dV_" + name], want[ok], rtol=1e-12)
+        assert df.loc[~ok, "dV_" + name].isna().all()
+    sig = df.loc[ok, "dV_severity_top_significant"].astype(bool)
+    assert (sig == (df.loc[ok, "dV_severity_top"].abs() >= 2 * df.loc[ok, "dV_severity_top_se"])).all()
+
+
+def test_plots_are_drawn_and_redrawn_from_the_dataset_alone(smoke, tmp_path):
+    out, _ = smoke
+    pngs = sorted((out / "plots").glob("*.png"))
+    assert len(pngs) >= 2
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "designs").symlink_to(out / "designs")
+    proc = cli("plot", str(copy))
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in (copy / "plots").glob("*.png")) == [p.name for p in pngs]
+
+
+def test_same_config_again_reports_complete_other_config_refuses(smoke, tmp_path):
+    out, _ = smoke
+    again = cli("sweep", str(ROOT / "configs" / "smoke.toml"), "--out", str(out), "--device", "cpu")
+    assert again.returncode == 0 and "already holds" in again.stdout
+    other = tmp_path / "other.toml"
+    other.write_text((ROOT / "configs" / "smoke.toml").read_text().replace("eval_cycles = 2", "eval_cycles = 3"))
+    before = sorted(p.name for p in (out / "designs").iterdir())
+    proc = cli("sweep", str(other), "--out", str(out), "--device", "cpu")
+    assert proc.returncode == 2
+    old_hash = json.loads((out / "manifest.json").read_text())["config_hash"]
+    assert old_hash in proc.stderr and "this config is" in proc.stderr
+    assert sorted(p.name for p in (out / "designs").iterdir()) == before
+
+
+def slow_smoke(tmp_path, cycles=40) -> Path:
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text((ROOT / "configs" / "smoke.toml").read_text().replace("eval_cycles = 2", f"eval_cycles = {cycles}"))
+    return cfg
+
+
+def test_killed_sweep_resumes_to_the_uninterrupted_dataset(tmp_path):
+    """SIGKILL a real sweep process after some chunks have landed, resume it: the
+    dataset equals, value for value, an uninterrupted run with another chunk size."""
+    cfg = slow_smoke(tmp_path)
+    full = tmp_path / "full"
+    assert cli("sweep", str(cfg), "--out", str(full), "--device", "cpu", "--chunk-size", "7", "--quiet").returncode == 0
+
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--chunk-size", "1", "--workers", "1", "--quiet"])
+    manifest = out / "manifest.json"
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if manifest.exists():
+            try:
+                m = json.loads(manifest.read_text())
+            except json.JSONDecodeError:
+                m = {}
+            if len(m.get("chunks", {})) >= 5:
+                break
+        time.sleep(0.01)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    m = json.loads(manifest.read_text())
+    assert not m["complete"] and 5 <= len(m["chunks"]) < 36
+    refused = cli("sweep", str(cfg), "--out", str(out), "--device", "cpu")
+    assert refused.returncode == 2 and "--resume" in refused.stderr
+    resumed = cli("sweep", str(cfg), "--out", str(out), "--device", "cpu", "--resume")
+    assert resumed.returncode == 0, resumed.stderr
+    a, b = read_designs(full), read_designs(out)
+    pd.testing.assert_frame_equal(a, b)
