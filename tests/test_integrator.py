@@ -81,3 +81,17 @@ def test_short_horizon_matches_dop853_reference():
         assert gamma_err < 1e-2
     assert errors[0] < 1e-2
     assert errors[1] < errors[0] / 4
+
+
+def test_corrector_converges_through_a_stalling_contact_onset():
+    """At a contact onset c_H ~ delta^(1/4) has an unbounded slope, and plain fixed-point
+    iteration can flip between touching and free without end (this design at 3000 rpm
+    did at one step out of 90,000, with the skirt 1e-13 m from the wall). Bracketing
+    and bisecting a stalled step converges it, and every step of the run converges."""
+    cfg = Config()
+    cfg = dataclasses.replace(cfg, speed=dataclasses.replace(cfg.speed, speed_rpm=3000.0))
+    drive = engine_drive(cfg)
+    res = run(params_dict(k_t=70.0, c_t=0.045), drive, True, stride=1, warmup=3)
+    it = column(res.history[0], "iterations")
+    assert res.stats[0, -2] == 0, "no step ended at max_iter"
+    assert it.max() > 8, "the bracketing branch was exercised"

@@ -29,6 +29,7 @@ from ..layout import (
 from . import eom, metrics
 
 f64 = wp.float64
+BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and bisected
 
 
 @functools.cache
@@ -61,6 +62,20 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
         history[i, rec, wp.static(H["W_bA"])] = wp.where(q[1] > real(0.0), zero, f64(W_b))
         history[i, rec, wp.static(H["iterations"])] = f64(iterations)
 
+    @wp.func
+    def bisect(guess: real, new: real, lo: real, hi: real):
+        """One bracketing step on a component whose iteration stalls: the residual's
+        sign says on which side of the guess the fixed point lies. Returns (next guess,
+        lo, hi); halves the step while the bracket is still open."""
+        if new > guess:
+            lo = wp.max(lo, guess)
+        else:
+            hi = wp.min(hi, guess)
+        nxt = guess + real(0.5) * (new - guess)
+        if lo > real(-1.0e29) and hi < real(1.0e29):
+            nxt = real(0.5) * (lo + hi)
+        return nxt, lo, hi
+
     @wp.kernel(module="unique")
     def integrate(
         params: wp.array2d(dtype=real),
@@ -87,6 +102,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
         h = dt
         h_half = half * h
         h2_quarter = real(0.25) * h * h
+        huge = real(1.0e30)  # open bracket; fits float32 too
 
         # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
         q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
@@ -118,6 +134,8 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
             v1 = v
             converged = int(0)
             iterations = int(0)
+            lo = vec3(-huge, -huge, -huge)
+            hi = vec3(huge, huge, huge)
             while iterations < max_iter and converged == 0:
                 q1 = q + h * v + h2_quarter * (acc + guess)
                 v1 = v + h_half * (acc + guess)
@@ -130,7 +148,19 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
                     and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
                 ):
                     converged = 1
-                guess = new
+                    guess = new
+                elif iterations >= BRACKET_AFTER:
+                    # at a contact onset c_H ~ delta^(1/4) has an unbounded slope and the
+                    # iterates can flip between touching and free forever; the map is
+                    # monotone there, so bracket each component's fixed point and bisect
+                    g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
+                    g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
+                    g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
+                    guess = vec3(g0, g1, g2)
+                    lo = vec3(lo0, lo1, lo2)
+                    hi = vec3(hi0, hi1, hi2)
+                else:
+                    guess = new
             q = q1
             v = v1
             acc_prev = acc
