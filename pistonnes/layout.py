@@ -54,7 +54,8 @@ S_CYCLES = S_BORE_MIN + 1  # evaluation cycles completed
 S_EVALS = S_CYCLES + 1  # force evaluations (corrector iterations) in all steps
 S_MAXITER_STEPS = S_EVALS + 1  # steps that ended at max_iter without converging
 S_STEPS = S_MAXITER_STEPS + 1  # steps integrated
-N_STATS = S_STEPS + 1
+S_BRACKETED = S_STEPS + 1  # steps whose corrector stalled and was bracketed (converged or not)
+N_STATS = S_BRACKETED + 1
 
 # flags[i]
 FLAG_OK = 0

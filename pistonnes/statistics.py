@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .layout import FLAG_DIVERGED, METRIC_NAMES, N_METRICS, S_BORE_MIN, S_CYCLES, S_EVALS, S_MAXITER_STEPS, S_STEPS
+from .layout import FLAG_DIVERGED, METRIC_NAMES, N_METRICS, S_BORE_MIN, S_BRACKETED, S_CYCLES, S_EVALS, S_MAXITER_STEPS, S_STEPS
 
 STATUSES = ("ok", "diverged", "not_converged", "outside_bore")
 IMPROVED = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
@@ -52,6 +52,7 @@ def metric_columns(stats: np.ndarray, flags: np.ndarray, with_absorber: bool) ->
         cols["cycles"] = n.astype(np.int64)
         cols["iterations_per_step"] = np.where(steps > 0, stats[:, S_EVALS] / steps, np.nan)
         cols["maxiter_steps"] = stats[:, S_MAXITER_STEPS].astype(np.int64)
+        cols["bracketed_steps"] = stats[:, S_BRACKETED].astype(np.int64)
     status = np.full(len(stats), "ok", dtype=object)
     status[bore < 0] = "outside_bore"
     status[stats[:, S_MAXITER_STEPS] > 0] = "not_converged"

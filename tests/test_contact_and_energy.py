@@ -4,6 +4,8 @@ conservation of energy when nothing dissipates."""
 import numpy as np
 import pytest
 
+from pistonnes.layout import S_MAXITER_STEPS
+
 from .helpers import column, constant_drive, params_dict, run
 
 G = 9.81
@@ -59,20 +61,22 @@ def mechanical_energy(h: np.ndarray, p: dict) -> np.ndarray:
 def test_energy_is_conserved_without_dissipation():
     """Crank locked at theta = 0, no gas, no contact or absorber damping, contacts and
     cubic spring active: the total energy stays constant over 0.2 s and over a thousand
-    contact onsets, to the integrator's O(h^2) accuracy (the deviation falls about
-    fourfold when h halves)."""
+    contact onsets, to the integrator's O(h^2) accuracy: a step four times smaller
+    makes the largest deviation about sixteen times smaller. (The largest deviation
+    belongs to one trajectory of a non-periodic response, which any change of rounding
+    redraws, so the order is read over a factor four in h, not two.)"""
     p = params_dict(zeta_H=0.0, c_t=0.0, k_t=65.0, k_l=2.0)
     m_t = p["mass_ratio"] * (p["m_pis"] + p["m_pin"])
     deviations = []
-    for dt in (2e-6, 1e-6):
+    for dt in (2e-6, 5e-7):
         n = int(0.2 / dt)
         res = run(p, constant_drive(n, dt, A=G), True, initial=[0, 0, 0.3, 0.25, -0.15, 0], stride=1, tol=1e-12, atol=0.0, max_iter=50)
-        assert res.flags[0] == 0 and res.stats[0, -2] == 0
+        assert res.flags[0] == 0 and res.stats[0, S_MAXITER_STEPS] == 0
         h = res.history[0]
         energy = mechanical_energy(h, p)
         scale = energy[0] + m_t * G * p["L_t"]  # energy above the lowest potential
         onsets = sum(np.sum(np.diff((np.abs(column(h, e)) > p["clearance"]).astype(int)) == 1) for e in ("e_t", "e_b"))
         assert onsets > 1000
         deviations.append(np.abs(energy - energy[0]).max() / scale)
-    assert deviations[1] < 3e-5
-    assert deviations[0] / deviations[1] > 3.0
+    assert deviations[1] < 1e-5
+    assert deviations[0] / deviations[1] > 8.0

@@ -83,15 +83,21 @@ def test_short_horizon_matches_dop853_reference():
     assert errors[1] < errors[0] / 4
 
 
-def test_corrector_converges_through_a_stalling_contact_onset():
+def test_corrector_converges_through_stalling_contact_onsets():
     """At a contact onset c_H ~ delta^(1/4) has an unbounded slope, and plain fixed-point
-    iteration can flip between touching and free without end (this design at 3000 rpm
-    did at one step out of 90,000, with the skirt 1e-13 m from the wall). Bracketing
-    and bisecting a stalled step converges it, and every step of the run converges."""
+    iteration can flip between touching and free without end: about one design in twenty
+    of the seed's grid met such a step (the skirt 1e-13 m from the wall) once in 90,000
+    steps. Bracketing and bisecting a stalled step converges it: over 120 designs the
+    bracketing is exercised, and no step of any design ends at max_iter."""
+    from pistonnes.layout import S_BRACKETED, S_MAXITER_STEPS
+    from pistonnes.sweep.runner import Batch, integrate
+
+    from .helpers import params_array, solver
+
     cfg = Config()
     cfg = dataclasses.replace(cfg, speed=dataclasses.replace(cfg.speed, speed_rpm=3000.0))
     drive = engine_drive(cfg)
-    res = run(params_dict(k_t=70.0, c_t=0.045), drive, True, stride=1, warmup=3)
-    it = column(res.history[0], "iterations")
-    assert res.stats[0, -2] == 0, "no step ended at max_iter"
-    assert it.max() > 8, "the bracketing branch was exercised"
+    designs = [params_dict(k_t=k, c_t=c) for k in np.linspace(10, 110, 12) for c in np.linspace(0.0, 0.045, 10)]
+    res = integrate(Batch(params_array(*designs), np.zeros(len(designs), int), (drive,)), solver(), True, "cpu")
+    assert res.stats[:, S_BRACKETED].sum() >= 1, "the bracketing branch was exercised"
+    assert res.stats[:, S_MAXITER_STEPS].sum() == 0, "no step ended at max_iter"

@@ -3,6 +3,8 @@ piston; a very stiff one behaves as a mass rigidly attached to the piston."""
 
 import numpy as np
 
+from pistonnes.layout import S_MAXITER_STEPS
+
 from .helpers import column, engine_drive, function_drive, params_dict, run
 
 
@@ -62,7 +64,7 @@ def test_stiff_absorber_moves_as_a_rigidly_attached_mass():
     for k_l in (1e6, 1e7):
         c_t = 2 * np.sqrt(k_l * m_t * base["L_t"] ** 2)
         res = run(params_dict(k_t=0.0, k_l=k_l, c_t=c_t), drive, True, stride=1, tol=1e-10, max_iter=100)
-        assert res.flags[0] == 0 and res.stats[0, -2] == 0
+        assert res.flags[0] == 0 and res.stats[0, S_MAXITER_STEPS] == 0
         diffs.append(np.abs(column(res.history[0], "e_t") - e_rigid).max() / c)
     assert diffs[1] < 2e-2
     assert diffs[0] / diffs[1] > 5

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pistonnes.layout import METRIC_NAMES
+from pistonnes.layout import METRIC_NAMES, S_STEPS
 from pistonnes.statistics import improvement_columns, metric_columns
 
 from .helpers import column, engine_drive, params_dict, run
@@ -107,4 +107,4 @@ def test_metric_memory_does_not_grow_with_the_number_of_steps():
         results.append(shared)
         assert ws.nbytes == size and ws.stats.ptr == stats_ptr
     assert results[0].stats.shape == results[1].stats.shape
-    assert results[1].stats[0, -1] > 3.5 * results[0].stats[0, -1]  # four times the steps
+    assert results[1].stats[0, S_STEPS] > 3.5 * results[0].stats[0, S_STEPS]  # four times the steps

@@ -34,6 +34,7 @@ UNITS: dict[str, str] = {
     "cycles": "1",
     "iterations_per_step": "1",
     "maxiter_steps": "1",
+    "bracketed_steps": "1",
     "bore_margin": "m",
     **{name: unit for name, unit in HISTORY},
 }

@@ -15,11 +15,21 @@ with (u1, u2) = ((1 - a/L), a/L) K, the pin's row of K.
 """
 
 import functools
+import math
 from types import SimpleNamespace
 
 import warp as wp
 
 from ..layout import P
+
+# sin and cos on [-pi/4, pi/4]: Taylor coefficients in r^2 (degrees 15 and 16 leave a
+# truncation error below 1e-16 there: under one float64 ulp)
+SIN_COEFFS = tuple((-1) ** k / math.factorial(2 * k + 1) for k in range(8))
+COS_COEFFS = tuple((-1) ** k / math.factorial(2 * k) for k in range(9))
+# pi/2 split for Cody-Waite reduction: HI has 33 significant bits, so k * HI is exact
+# for |k| < 2^20 (|x| < 1.6e6 rad); LO carries the rest of pi/2
+PIO2_HI = 1.5707963267341256
+PIO2_LO = math.pi / 2 - PIO2_HI
 
 
 @functools.cache
@@ -28,18 +38,58 @@ def build(real):
     zero = real(0.0)
     one = real(1.0)
 
+    @wp.func
+    def sincos(x: real):
+        """(sin x, cos x) with one shared Cody-Waite reduction by pi/2 and polynomials
+        on [-pi/4, pi/4]; accurate to about an ulp for |x| < 1.6e6 rad (a pendulum
+        angle beyond that has long left the bore)."""
+        k = wp.round(x * real(wp.static(2.0 / math.pi)))
+        r = (x - k * real(wp.static(PIO2_HI))) - k * real(wp.static(PIO2_LO))
+        r2 = r * r
+        sp = real(wp.static(SIN_COEFFS[7]))
+        sp = sp * r2 + real(wp.static(SIN_COEFFS[6]))
+        sp = sp * r2 + real(wp.static(SIN_COEFFS[5]))
+        sp = sp * r2 + real(wp.static(SIN_COEFFS[4]))
+        sp = sp * r2 + real(wp.static(SIN_COEFFS[3]))
+        sp = sp * r2 + real(wp.static(SIN_COEFFS[2]))
+        sp = sp * r2 + real(wp.static(SIN_COEFFS[1]))
+        sp = sp * r2 * r + r
+        cp = real(wp.static(COS_COEFFS[8]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[7]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[6]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[5]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[4]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[3]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[2]))
+        cp = cp * r2 + real(wp.static(COS_COEFFS[1]))
+        cp = cp * r2 + one
+        # quadrant q = k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s)
+        q = int(k) & 3
+        s = sp
+        c = cp
+        if q == 1:
+            s = cp
+            c = -sp
+        elif q == 2:
+            s = -sp
+            c = -cp
+        elif q == 3:
+            s = -cp
+            c = sp
+        return s, c
+
     @wp.struct
     class Design:
-        """Per-design constants of the equations of motion, SI."""
+        """Per-design constants of the equations of motion, SI. Constants that only the
+        metrics need stay in the parameter row and are read where they are used."""
 
-        m_t: real  # pendulum mass [kg]
         M_r: real  # m_pis + m_pin + m_t [kg]
-        L: real  # skirt length [m]
+        inv_L: real  # 1 / skirt length [1/m]
         a: real  # skirt top to pin [m]
+        arm_b: real  # pin to skirt bottom, L - a [m]
         clearance: real  # [m]
         k_H: real  # [N/m^1.5]
         c_H0: real  # contact damping c_H = c_H0 delta^(1/4) [N s/m^1.25]
-        m_eq: real  # m_pis + m_pin [kg], the contact's equivalent mass
         k11: real  # inverse of the piston block [1/kg, 1/(kg m)]
         k12: real
         k21: real
@@ -47,13 +97,14 @@ def build(real):
         u1: real  # pin row of that inverse
         u2: real
         mL: real  # m_t L_t [kg m]
+        inv_mL: real  # 1 / (m_t L_t)
         L_t: real  # pendulum length [m]
+        mu1: real  # m_t u1 [-]
         k_t: real  # [N m/rad^3]
         k_l: real  # [N m/rad]
         c_t: real  # [N m s/rad]
         C_p: real  # pin offset [m]
         ms_g: real  # (C_g - C_p) m_pis [kg m], for M_s
-        half_bore: real  # [m]
 
     @wp.func
     def load_design(params: wp.array2d(dtype=real), i: int, with_absorber: int) -> Design:
@@ -68,15 +119,14 @@ def build(real):
         m_t = zero
         if with_absorber != 0:
             m_t = params[i, wp.static(P["mass_ratio"])] * (m_pis + m_pin)
-        d.m_t = m_t
         d.M_r = m_pis + m_pin + m_t
-        d.L = L
+        d.inv_L = one / L
         d.a = a
+        d.arm_b = L - a
         d.clearance = params[i, wp.static(P["clearance"])]
         d.k_H = params[i, wp.static(P["k_H"])]
-        d.m_eq = m_pis + m_pin
-        # MODEL.md §4: c_H(delta) = 2 zeta_H sqrt(1.5 k_H delta^(1/2) m_eq)
-        d.c_H0 = real(2.0) * params[i, wp.static(P["zeta_H"])] * wp.sqrt(real(1.5) * d.k_H * d.m_eq)
+        # MODEL.md §4: c_H(delta) = 2 zeta_H sqrt(1.5 k_H delta^(1/2) m_eq), m_eq = m_pis + m_pin
+        d.c_H0 = real(2.0) * params[i, wp.static(P["zeta_H"])] * wp.sqrt(real(1.5) * d.k_H * (m_pis + m_pin))
         # MODEL.md §4 rows 1-2, the piston block
         m11 = m_pis * (one - b / L) + (m_pin + m_t) * (one - a / L)
         m12 = m_pis * b / L + (m_pin + m_t) * a / L
@@ -91,12 +141,15 @@ def build(real):
         d.u2 = (one - a / L) * d.k12 + (a / L) * d.k22
         d.L_t = params[i, wp.static(P["L_t"])]
         d.mL = m_t * d.L_t
+        d.inv_mL = zero
+        if with_absorber != 0:
+            d.inv_mL = one / d.mL
+        d.mu1 = m_t * d.u1
         d.k_t = params[i, wp.static(P["k_t"])]
         d.k_l = params[i, wp.static(P["k_l"])]
         d.c_t = params[i, wp.static(P["c_t"])]
         d.C_p = params[i, wp.static(P["C_p"])]
         d.ms_g = (params[i, wp.static(P["C_g"])] - d.C_p) * m_pis
-        d.half_bore = real(0.5) * params[i, wp.static(P["bore"])]
         return d
 
     @wp.func
@@ -128,7 +181,7 @@ def build(real):
         W_t, F_t, dd_t = hertz_load(q[0], v[0], d)
         W_b, F_b, dd_b = hertz_load(q[1], v[1], d)
         f1 = (F_G + d.M_r * A) * tan_phi + F_t + F_b
-        f2 = d.a * F_t - (d.L - d.a) * F_b - d.C_p * F_G + d.ms_g * A
+        f2 = d.a * F_t - d.arm_b * F_b - d.C_p * F_G + d.ms_g * A
         return vec3(d.k11 * f1 + d.k12 * f2, d.k21 * f1 + d.k22 * f2, zero), W_t, W_b, zero
 
     @wp.func
@@ -141,22 +194,22 @@ def build(real):
         W_t, F_t, dd_t = hertz_load(q[0], v[0], d)
         W_b, F_b, dd_b = hertz_load(q[1], v[1], d)
         gamma = q[2]
-        sg = wp.sin(gamma)
-        cg = wp.cos(gamma)
-        rel = gamma - (q[0] - q[1]) / d.L
-        rel_d = v[2] - (v[0] - v[1]) / d.L
+        sg, cg = sincos(gamma)
+        rel = gamma - (q[0] - q[1]) * d.inv_L
+        rel_d = v[2] - (v[0] - v[1]) * d.inv_L
         # MODEL.md §4: M_t = k_t (gamma - beta)^3 + k_l (gamma - beta) + c_t (gamma_d - beta_d)
         M_t = (d.k_t * rel * rel + d.k_l) * rel + d.c_t * rel_d
         f1 = (F_G + d.M_r * A) * tan_phi + d.mL * v[2] * v[2] * (cg * tan_phi - sg) + F_t + F_b
-        f2 = d.a * F_t - (d.L - d.a) * F_b + M_t - d.C_p * F_G + d.ms_g * A
+        f2 = d.a * F_t - d.arm_b * F_b + M_t - d.C_p * F_G + d.ms_g * A
         f3 = -d.mL * A * sg - M_t
         cs = cg + sg * tan_phi
-        gamma_dd = (f3 / d.mL + cg * (d.u1 * f1 + d.u2 * f2)) / (d.L_t * (one - d.m_t * d.u1 * cg * cs))
+        gamma_dd = (f3 * d.inv_mL + cg * (d.u1 * f1 + d.u2 * f2)) / (d.L_t * (one - d.mu1 * cg * cs))
         f1 = f1 + d.mL * cs * gamma_dd  # f1 - m13 gamma_dd, m13 = -m_t L_t (cos + sin tan_phi)
         return vec3(d.k11 * f1 + d.k12 * f2, d.k21 * f1 + d.k22 * f2, gamma_dd), W_t, W_b, sg
 
     return SimpleNamespace(
         vec3=vec3,
+        sincos=sincos,
         Design=Design,
         load_design=load_design,
         hertz_load=hertz_load,

@@ -22,6 +22,7 @@ from ..layout import (
     DIVERGENCE_FACTOR,
     FLAG_DIVERGED,
     H,
+    S_BRACKETED,
     S_EVALS,
     S_MAXITER_STEPS,
     S_STEPS,
@@ -33,8 +34,9 @@ BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and
 
 
 @functools.cache
-def integrator_kernel(real, with_absorber: bool, record: bool):
-    """The batch kernel for one precision, model (2-DOF or 3-DOF) and history option.
+def integrator_kernel(real, with_absorber: bool, record: bool, max_registers: int | None = None):
+    """The batch kernel for one precision, model (2-DOF or 3-DOF) and history option;
+    on CUDA, ``max_registers`` caps the registers per thread (None: the compiler's choice).
 
     Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
     initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive [n_ops, n_steps_max + 1] of (ydd + g, tan_phi, F_G), cycle_start [n_ops, K + 1]
@@ -44,7 +46,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
     ``stride`` steps.
     """
     E = eom.build(real)
-    M = metrics.build()
+    M = metrics.build(real)
     vec3 = E.vec3
     absorber = 1 if with_absorber else 0
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
@@ -76,7 +78,9 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
             nxt = real(0.5) * (lo + hi)
         return nxt, lo, hi
 
-    @wp.kernel(module="unique")
+    options = {} if max_registers is None else {"cuda_max_registers": int(max_registers)}
+
+    @wp.kernel(module="unique", enable_backward=False, **options)
     def integrate(
         params: wp.array2d(dtype=real),
         op_of: wp.array(dtype=wp.int32),
@@ -117,12 +121,12 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
         n_end = int(cycle_start[op, n_cycles])
         evals = int(0)
         maxiter_steps = int(0)
+        bracketed = int(0)
         iterations = int(0)
         n = int(0)
         cycle, walls = M.accumulate(
-            cycle, walls, f64(q[0]), f64(q[1]), f64(q[2]), f64(v[0]), f64(v[1]), f64(acc[0]), f64(acc[1]),
-            f64(W_t), f64(W_b), f64(sin_g), f64(d.clearance), f64(d.m_eq), f64(d.L), f64(d.a), f64(d.L_t),
-            f64(d.C_p), f64(d.half_bore), f64(dt), absorber,
+            cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
+            W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
         )
         if wp.static(record):
             write_history(history, i, 0, q, v, acc, W_t, W_b, 0)
@@ -169,18 +173,11 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
             evals += iterations
             if converged == 0:
                 maxiter_steps += 1
+            if iterations > BRACKET_AFTER:
+                bracketed += 1
 
-            healthy = (
-                wp.abs(q[0]) < bound
-                and wp.abs(q[1]) < bound
-                and wp.isfinite(q[2])
-                and wp.isfinite(v[0])
-                and wp.isfinite(v[1])
-                and wp.isfinite(v[2])
-                and wp.isfinite(acc[0])
-                and wp.isfinite(acc[1])
-                and wp.isfinite(acc[2])
-            )
+            # a NaN fails every comparison, and one non-finite term makes the sum so
+            healthy = wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
             if not healthy:
                 flags[i] = wp.int32(FLAG_DIVERGED)
                 break
@@ -191,7 +188,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
 
             if n == boundary:
                 if k >= n_warmup:
-                    M.close_cycle(stats, i, cycle)
+                    M.close_cycle(stats, params, i, cycle)
                 cycle = M.new_cycle()
                 k += 1
                 if k >= n_cycles:
@@ -199,13 +196,13 @@ def integrator_kernel(real, with_absorber: bool, record: bool):
                 boundary = int(cycle_start[op, k + 1])
 
             cycle, walls = M.accumulate(
-                cycle, walls, f64(q[0]), f64(q[1]), f64(q[2]), f64(v[0]), f64(v[1]), f64(acc[0]), f64(acc[1]),
-                f64(W_t), f64(W_b), f64(sin_g), f64(d.clearance), f64(d.m_eq), f64(d.L), f64(d.a), f64(d.L_t),
-                f64(d.C_p), f64(d.half_bore), f64(dt), absorber,
+                cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
+                W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
             )
 
         stats[i, wp.static(S_EVALS)] = f64(evals)
         stats[i, wp.static(S_MAXITER_STEPS)] = f64(maxiter_steps)
         stats[i, wp.static(S_STEPS)] = f64(n)
+        stats[i, wp.static(S_BRACKETED)] = f64(bracketed)
 
     return integrate

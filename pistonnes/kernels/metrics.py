@@ -23,13 +23,15 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from ..layout import N_METRICS, S_BORE_MIN, S_CYCLES
+from ..layout import N_METRICS, P, S_BORE_MIN, S_CYCLES
 
 f64 = wp.float64
 
 
 @functools.cache
-def build():
+def build(real):
+    """Metric accumulation for states in floating-point type ``real``."""
+
     @wp.struct
     class Cycle:
         severity_top: f64
@@ -43,7 +45,7 @@ def build():
         force_peak: f64
         gamma_peak: f64
         rel_angle_peak: f64
-        bore_min: f64
+        excursion: f64  # max |e_pin + C_p - L_t sin(gamma)|: the pendulum mass's distance from the axis [m]
 
     @wp.struct
     class Walls:
@@ -67,7 +69,7 @@ def build():
         c.force_peak = f64(0.0)
         c.gamma_peak = f64(0.0)
         c.rel_angle_peak = f64(0.0)
-        c.bore_min = f64(1.0e30)
+        c.excursion = f64(0.0)
         return c
 
     @wp.func
@@ -93,44 +95,47 @@ def build():
     def accumulate(
         c: Cycle,
         w: Walls,
-        e_t: f64,
-        e_b: f64,
-        gamma: f64,
-        e_t_d: f64,
-        e_b_d: f64,
-        e_t_dd: f64,
-        e_b_dd: f64,
-        W_t: f64,
-        W_b: f64,
-        sin_gamma: f64,
-        clearance: f64,
-        m_eq: f64,
-        L: f64,
-        a: f64,
-        L_t: f64,
-        C_p: f64,
-        half_bore: f64,
-        dt: f64,
+        params: wp.array2d(dtype=real),
+        i: int,
+        e_t: real,
+        e_b: real,
+        gamma: real,
+        e_t_d: real,
+        e_b_d: real,
+        e_t_dd: real,
+        e_b_dd: real,
+        W_t: real,
+        W_b: real,
+        sin_gamma: real,
+        clearance: real,
+        inv_L: real,
+        a: real,
+        L_t: real,
+        C_p: real,
+        dt: real,
         with_absorber: int,
     ):
-        """Fold the state at one step into the cycle's values; returns (cycle, walls)."""
+        """Fold the state at one step into the cycle's values; returns (cycle, walls).
+        SI: eccentricities [m], rates [m/s], accelerations [m/s^2], loads [N], dt [s]."""
         r = c
         s = w
-        r.severity_top = wp.max(r.severity_top, wp.abs(e_t_dd))
-        r.severity_bottom = wp.max(r.severity_bottom, wp.abs(e_b_dd))
-        r.force_peak = wp.max(r.force_peak, wp.max(W_t, W_b))
+        r.severity_top = wp.max(r.severity_top, f64(wp.abs(e_t_dd)))
+        r.severity_bottom = wp.max(r.severity_bottom, f64(wp.abs(e_b_dd)))
+        r.force_peak = wp.max(r.force_peak, f64(wp.max(W_t, W_b)))
 
-        side_t = wall_side(e_t, clearance)
-        side_b = wall_side(e_b, clearance)
-        rate_t = f64(side_t) * e_t_d  # delta_dot of the loaded corner, 0 when free
-        rate_b = f64(side_b) * e_b_d
+        side_t = wall_side(f64(e_t), f64(clearance))
+        side_b = wall_side(f64(e_b), f64(clearance))
+        rate_t = f64(side_t) * f64(e_t_d)  # delta_dot of the loaded corner, 0 when free
+        rate_b = f64(side_b) * f64(e_b_d)
         if side_t != 0 and side_t != s.side_top:
+            m_eq = f64(params[i, wp.static(P["m_pis"])] + params[i, wp.static(P["m_pin"])])
             r.contacts_top = r.contacts_top + f64(1.0)
             r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_t * rate_t
             if s.last_top != 0 and s.last_top != side_t:
                 r.impacts_top = r.impacts_top + f64(1.0)
             s.last_top = side_t
         if side_b != 0 and side_b != s.side_bottom:
+            m_eq = f64(params[i, wp.static(P["m_pis"])] + params[i, wp.static(P["m_pin"])])
             r.contacts_bottom = r.contacts_bottom + f64(1.0)
             r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_b * rate_b
             if s.last_bottom != 0 and s.last_bottom != side_b:
@@ -139,16 +144,16 @@ def build():
         s.side_top = side_t
         s.side_bottom = side_b
 
-        power = W_t * rate_t + W_b * rate_b
-        r.energy = r.energy + f64(0.5) * dt * (s.power + power)
+        power = f64(W_t) * rate_t + f64(W_b) * rate_b
+        r.energy = r.energy + f64(0.5) * f64(dt) * (s.power + power)
         s.power = power
 
         if with_absorber != 0:
-            beta = (e_t - e_b) / L
-            r.gamma_peak = wp.max(r.gamma_peak, wp.abs(gamma))
-            r.rel_angle_peak = wp.max(r.rel_angle_peak, wp.abs(gamma - beta))
-            e_pin = (f64(1.0) - a / L) * e_t + (a / L) * e_b
-            r.bore_min = wp.min(r.bore_min, half_bore - wp.abs(e_pin + C_p - L_t * sin_gamma))
+            beta = (e_t - e_b) * inv_L
+            r.gamma_peak = wp.max(r.gamma_peak, f64(wp.abs(gamma)))
+            r.rel_angle_peak = wp.max(r.rel_angle_peak, f64(wp.abs(gamma - beta)))
+            e_pin = e_t + a * inv_L * (e_b - e_t)
+            r.excursion = wp.max(r.excursion, f64(wp.abs(e_pin + C_p - L_t * sin_gamma)))
         return r, s
 
     @wp.func
@@ -161,7 +166,7 @@ def build():
         stats[i, 2 * m + 1] = stats[i, 2 * m + 1] + delta * (x - mean)
 
     @wp.func
-    def close_cycle(stats: wp.array2d(dtype=f64), i: int, c: Cycle):
+    def close_cycle(stats: wp.array2d(dtype=f64), params: wp.array2d(dtype=real), i: int, c: Cycle):
         """Fold a finished evaluation cycle into row i of stats."""
         n = stats[i, wp.static(S_CYCLES)] + f64(1.0)
         stats[i, wp.static(S_CYCLES)] = n
@@ -176,7 +181,8 @@ def build():
         welford(stats, i, 8, c.force_peak, n)
         welford(stats, i, 9, c.gamma_peak, n)
         welford(stats, i, 10, c.rel_angle_peak, n)
-        stats[i, wp.static(S_BORE_MIN)] = wp.min(stats[i, wp.static(S_BORE_MIN)], c.bore_min)
+        margin = f64(real(0.5) * params[i, wp.static(P["bore"])]) - c.excursion
+        stats[i, wp.static(S_BORE_MIN)] = wp.min(stats[i, wp.static(S_BORE_MIN)], margin)
 
     assert N_METRICS == 11, "close_cycle folds eleven metrics: keep it in step with layout.METRICS"
 

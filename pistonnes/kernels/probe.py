@@ -21,7 +21,7 @@ def acceleration_kernel(real, with_absorber: bool):
     absorber = 1 if with_absorber else 0
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
 
-    @wp.kernel(module="unique")
+    @wp.kernel(module="unique", enable_backward=False)
     def probe(params: wp.array2d(dtype=real), state: wp.array2d(dtype=real), drive: wp.array(dtype=vec3), out: wp.array2d(dtype=real)):
         i = wp.tid()
         d = E.load_design(params, i, absorber)
