@@ -131,40 +131,44 @@ def integrator_kernel(real, with_absorber: bool, record: bool, max_registers: in
         if wp.static(record):
             write_history(history, i, 0, q, v, acc, W_t, W_b, 0)
 
+        # One force evaluation per pass of this loop. A lane whose step has converged
+        # starts its next step on the next pass, so the lanes of a warp (designs that
+        # need different numbers of corrector iterations) never wait for one another:
+        # the warp pays the mean iteration count, not the maximum.
+        drive_next = drive[op, 1]
+        guess = acc + (acc - acc_prev)  # predictor: linear extrapolation
+        lo = vec3(-huge, -huge, -huge)
+        hi = vec3(huge, huge, huge)
         while n < n_end:
-            drive_next = drive[op, n + 1]
-            guess = acc + (acc - acc_prev)  # predictor: linear extrapolation
-            q1 = q
-            v1 = v
+            q1 = q + h * v + h2_quarter * (acc + guess)
+            v1 = v + h_half * (acc + guess)
+            new, W_t, W_b, sin_g = accelerations(q1, v1, drive_next, d)
+            iterations += 1
+            change = new - guess
             converged = int(0)
-            iterations = int(0)
-            lo = vec3(-huge, -huge, -huge)
-            hi = vec3(huge, huge, huge)
-            while iterations < max_iter and converged == 0:
-                q1 = q + h * v + h2_quarter * (acc + guess)
-                v1 = v + h_half * (acc + guess)
-                new, W_t, W_b, sin_g = accelerations(q1, v1, drive_next, d)
-                iterations += 1
-                change = new - guess
-                if (
-                    wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
-                    and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
-                    and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
-                ):
-                    converged = 1
-                    guess = new
-                elif iterations >= BRACKET_AFTER:
-                    # at a contact onset c_H ~ delta^(1/4) has an unbounded slope and the
-                    # iterates can flip between touching and free forever; the map is
-                    # monotone there, so bracket each component's fixed point and bisect
-                    g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
-                    g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
-                    g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
-                    guess = vec3(g0, g1, g2)
-                    lo = vec3(lo0, lo1, lo2)
-                    hi = vec3(hi0, hi1, hi2)
-                else:
-                    guess = new
+            if (
+                wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
+                and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
+                and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
+            ):
+                converged = 1
+                guess = new
+            elif iterations >= BRACKET_AFTER:
+                # at a contact onset c_H ~ delta^(1/4) has an unbounded slope and the
+                # iterates can flip between touching and free forever; the map is
+                # monotone there, so bracket each component's fixed point and bisect
+                g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
+                g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
+                g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
+                guess = vec3(g0, g1, g2)
+                lo = vec3(lo0, lo1, lo2)
+                hi = vec3(hi0, hi1, hi2)
+            else:
+                guess = new
+            if converged == 0 and iterations < max_iter:
+                continue
+
+            # the step is accepted
             q = q1
             v = v1
             acc_prev = acc
@@ -199,6 +203,13 @@ def integrator_kernel(real, with_absorber: bool, record: bool, max_registers: in
                 cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
                 W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
             )
+
+            # the next step's predictor
+            iterations = int(0)
+            guess = acc + (acc - acc_prev)
+            lo = vec3(-huge, -huge, -huge)
+            hi = vec3(huge, huge, huge)
+            drive_next = drive[op, n + 1]
 
         stats[i, wp.static(S_EVALS)] = f64(evals)
         stats[i, wp.static(S_MAXITER_STEPS)] = f64(maxiter_steps)

@@ -121,6 +121,7 @@ def integrate(
     device: str,
     record_stride: int | None = None,
     workspace: Workspace | None = None,
+    max_registers: int | None = None,
 ) -> BatchResult:
     """Integrate every design of ``batch`` on ``device`` (a resolved Warp alias).
 
@@ -129,10 +130,11 @@ def integrate(
     the tolerances, iteration limit and cycle counts. record_stride, when given,
     keeps every n-th step's state in ``history`` (memory n x steps / stride: for single
     designs, not for sweeps). A ``workspace`` is reused if given, else made for the batch.
+    ``max_registers`` overrides the kernel's register cap per CUDA thread (benchmarks).
     """
     wp_real, np_real = REALS[solver.precision]
     n_cycles = len(batch.drives[0].cycle_start) - 1
-    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None)
+    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, max_registers)
     table, starts = _drive_arrays(batch.drives, np_real, device)
     n = batch.size
     if record_stride is not None:

@@ -1,0 +1,88 @@
+"""Time kernel variants on one GPU: register caps per thread and precisions, on the same
+designs and steps; the pre-optimisation kernel too, when a copy of that package is given
+(it runs in a subprocess: two packages named pistonnes cannot share one process).
+
+    python benchmarks/gpu_variants.py --caps none,168,128,96 --precisions float64,float32 [--baseline DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+CHILD = r"""
+import dataclasses, json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from pistonnes.config import Config
+from pistonnes.drive.tables import OperatingPoint, build_drive
+from pistonnes.sweep.runner import Batch, integrate, design_row
+from pistonnes.layout import S_STEPS
+n, steps, precision = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+cfg = Config()
+d = build_drive(OperatingPoint.from_config(cfg), cfg.solver.dt, 4)
+cut = slice(0, steps + 1)
+d = dataclasses.replace(d, t=d.t[cut], theta=d.theta[cut], omega=d.omega[cut], alpha=d.alpha[cut], ydd=d.ydd[cut], tan_phi=d.tan_phi[cut], p=d.p[cut], F_G=d.F_G[cut], cycle_start=np.array([0, steps]))
+rng = np.random.default_rng(0)
+params = np.repeat(design_row(cfg)[None, :], n, axis=0)
+s = dataclasses.replace(cfg.solver, precision=precision, warmup_cycles=0, eval_cycles=1)
+batch = Batch(params, np.zeros(n, dtype=np.int64), (d,))
+first = integrate(batch, s, True, "cuda:0")
+times = [integrate(batch, s, True, "cuda:0").run_s for _ in range(3)]
+st = first.stats
+print(json.dumps(dict(steps_per_s=float(st[:, S_STEPS].sum()) / float(np.median(times)), compile_s=first.compile_s)))
+"""
+
+
+def main(argv=None):
+    sys.path.insert(0, str(ROOT))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=262144)
+    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--caps", default="none,168,128,96")
+    ap.add_argument("--precisions", default="float64,float32")
+    ap.add_argument("--baseline", help="folder holding an older pistonnes package")
+    args = ap.parse_args(argv)
+    import dataclasses
+
+    from benchmarks.integrator import horizon_drive, random_designs
+    from pistonnes.config import Config
+    from pistonnes.layout import S_EVALS, S_STEPS
+    from pistonnes.sweep.runner import Batch, Workspace, integrate
+
+    drive = horizon_drive(args.steps)
+    params = random_designs(args.n)
+    rows = []
+    for precision in args.precisions.split(","):
+        s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
+        batch = Batch(params, np.zeros(args.n, dtype=np.int64), (drive,))
+        ws = Workspace(args.n, "cuda:0", precision)
+        for cap in (None if c == "none" else int(c) for c in args.caps.split(",")):
+            first = integrate(batch, s, True, "cuda:0", workspace=ws, max_registers=cap)
+            times = [integrate(batch, s, True, "cuda:0", workspace=ws, max_registers=cap).run_s for _ in range(3)]
+            steps = float(first.stats[:, S_STEPS].sum())
+            rows.append((precision, cap or "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
+            print(f"  {precision} cap {cap or '-'}: {rows[-1][2]:.3g} system-steps/s", flush=True)
+    if args.baseline:
+        for precision in ("float64",):
+            out = subprocess.run([sys.executable, "-c", CHILD, args.baseline, str(args.n), str(args.steps), precision], capture_output=True, text=True, env=dict(os.environ))
+            if out.returncode == 0:
+                r = json.loads(out.stdout.strip().splitlines()[-1])
+                rows.append((precision + " (before tuning)", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
+            else:
+                print(out.stderr[-2000:])
+    print(f"\n| precision | register cap | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
+    for p, cap, sps, it, c in rows:
+        print(f"| {p} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

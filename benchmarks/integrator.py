@@ -1,0 +1,177 @@
+"""Throughput of the integrator: system-steps per second (designs x steps / wall time of
+the integration, metrics on, compile time apart), for batch sizes and precisions on one
+device, with the peers (numpy, numba, JAX) timed on the same designs and steps.
+
+Every design set is checked before it is timed: all designs finish (none diverged or
+unconverged), the first designs of a large batch equal, bit for bit, the same designs
+integrated alone, and each peer agrees with pistonnes on a short horizon
+(benchmarks/peers/check.py).
+
+    python benchmarks/integrator.py --device cuda --sizes 65536,262144,1048576 --precisions float64,float32 --peers jax
+    python benchmarks/integrator.py --device cpu --sizes 1,64,1024 --steps 20000 --peers numpy,numba,jax --cpu-pool
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from pistonnes.config import Config  # noqa: E402
+from pistonnes.drive.tables import Drive, OperatingPoint, build_drive  # noqa: E402
+from pistonnes.layout import FLAG_OK, P, S_EVALS, S_MAXITER_STEPS, S_STEPS  # noqa: E402
+from pistonnes.sweep.devices import device_description, resolve_device  # noqa: E402
+from pistonnes.sweep.runner import Batch, Workspace, design_row, integrate  # noqa: E402
+
+
+def random_designs(n: int, seed: int = 0) -> np.ndarray:
+    """Absorber designs around the defaults: k_t 20-110, c_t 0.005-0.03, mass ratio
+    0.08-0.15, L_t 0.045-0.055 (all converge; a few may leave the bore)."""
+    rng = np.random.default_rng(seed)
+    params = np.repeat(design_row(Config())[None, :], n, axis=0)
+    params[:, P["k_t"]] = rng.uniform(20.0, 110.0, n)
+    params[:, P["c_t"]] = rng.uniform(0.005, 0.03, n)
+    params[:, P["mass_ratio"]] = rng.uniform(0.08, 0.15, n)
+    params[:, P["L_t"]] = rng.uniform(0.045, 0.055, n)
+    return params
+
+
+def horizon_drive(n_steps: int) -> Drive:
+    """The default engine drive cut to n_steps, measured as one 'cycle' (as the peers do)."""
+    cfg = Config()
+    cycles = int(np.ceil(n_steps * cfg.solver.dt / (4 * np.pi / (cfg.speed.speed_rpm * np.pi / 30)))) + 1
+    d = build_drive(OperatingPoint.from_config(cfg), cfg.solver.dt, cycles)
+    cut = slice(0, n_steps + 1)
+    return dataclasses.replace(d, t=d.t[cut], theta=d.theta[cut], omega=d.omega[cut], alpha=d.alpha[cut], ydd=d.ydd[cut], tan_phi=d.tan_phi[cut], p=d.p[cut], F_G=d.F_G[cut], cycle_start=np.array([0, n_steps]))
+
+
+def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: int) -> dict:
+    solver = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
+    params = random_designs(n)
+    batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
+    ws = Workspace(n, device, precision)
+    first = integrate(batch, solver, True, device, workspace=ws)  # compiles or loads the kernel
+    compile_s = first.compile_s
+    bad = int(np.sum((first.flags != FLAG_OK) | (first.stats[:, S_MAXITER_STEPS] > 0)))
+    if bad:
+        raise SystemExit(f"check failed: {bad} of {n} designs diverged or did not converge on {device} {precision}")
+    k = min(n, 16)
+    alone = integrate(Batch(params[:k], np.zeros(k, dtype=np.int64), (drive,)), solver, True, device)
+    if not np.array_equal(alone.stats, first.stats[:k]):
+        raise SystemExit(f"check failed: designs integrated alone differ from the batch on {device} {precision}")
+    times = []
+    for _ in range(repeats):
+        times.append(integrate(batch, solver, True, device, workspace=ws).run_s)
+    run_s = float(np.median(times))
+    steps = float(first.stats[:, S_STEPS].sum())
+    return dict(tool="pistonnes", device=device, precision=precision, n=n, steps=drive.n_steps, iterations_per_step=float(first.stats[:, S_EVALS].sum() / steps), system_steps_per_s=steps / run_s, run_s=run_s, compile_s=compile_s)
+
+
+def time_cpu_pool(n: int, drive: Drive, workers: int) -> dict:
+    """All cores: chunks of the batch across worker processes, as a CPU sweep runs them."""
+    from pistonnes.sweep.executors import CpuProcesses, Job, warm_kernels
+
+    solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
+    compile_s = warm_kernels(solver, "cpu", True)
+    pool = CpuProcesses(workers)
+    params = random_designs(n)
+    chunks = np.array_split(np.arange(n), workers * 4)
+    jobs = [Job(Batch(params[c], np.zeros(len(c), dtype=np.int64), (drive,)), solver, True) for c in chunks]
+    for f in [pool.submit(j) for j in jobs[:workers]]:  # start the processes, load the kernel
+        f.result()
+    t0 = time.perf_counter()
+    results = [f.result() for f in [pool.submit(j) for j in jobs]]
+    wall = time.perf_counter() - t0
+    pool.close()
+    steps = sum(float(r.stats[:, S_STEPS].sum()) for r in results)
+    evals = sum(float(r.stats[:, S_EVALS].sum()) for r in results)
+    return dict(tool=f"pistonnes, {workers} processes", device="cpu", precision="float64", n=n, steps=drive.n_steps, iterations_per_step=evals / steps, system_steps_per_s=steps / wall, run_s=wall, compile_s=compile_s)
+
+
+def time_peers(names, n: int, drive: Drive, repeats: int, jax_device: str | None) -> list[dict]:
+    from benchmarks.peers import check
+    from benchmarks.peers.common import time_peer
+
+    solver = Config().solver
+    rows = []
+    for name in names:
+        # 1,500 steps: beyond ~2,000 float64 round-off alone is amplified past 1e-6 clearances (peers/check.py)
+        deviation = check.check_peer(name, n_designs=8, n_steps=1500)
+        if not deviation < 1e-6:
+            raise SystemExit(f"check failed: peer {name} deviates by {deviation:.2e} clearances from pistonnes")
+        r = time_peer(name, random_designs(n), drive.kernel_table(), drive.dt, solver.tol, solver.atol, solver.max_iter, drive.n_steps, repeats=repeats)
+        rows.append(dict(tool=name, device=jax_device if name == "jax" and jax_device else "cpu", precision="float64", n=n, steps=drive.n_steps, **r))
+    return rows
+
+
+def print_table(rows: list[dict]) -> None:
+    print("| tool | device | precision | N | steps | iterations/step | system-steps/s | run s | compile s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['tool']} | {r['device']} | {r['precision']} | {r['n']:,} | {r['steps']:,} | {r['iterations_per_step']:.2f} | {r['system_steps_per_s']:.3g} | {r['run_s']:.3f} | {r['compile_s']:.2f} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="auto")
+    ap.add_argument("--sizes", default="1,64,1024")
+    ap.add_argument("--precisions", default="float64")
+    ap.add_argument("--steps", type=int, default=20000, help="steps per design (default 20,000 = 0.1 s = 1.5 cycles)")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--peers", default="", help="comma list of numpy, numba, jax")
+    ap.add_argument("--peer-sizes", default="", help="sizes for the peers (default: --sizes)")
+    ap.add_argument("--jax-device", default=None, help="label for the JAX rows (JAX picks its default backend)")
+    ap.add_argument("--cpu-pool", action="store_true", help="also time a CPU process pool over all cores")
+    ap.add_argument("--json", help="write the rows here too")
+    args = ap.parse_args(argv)
+
+    device = resolve_device(args.device)
+    drive = horizon_drive(args.steps)
+    rows = []
+    for precision in args.precisions.split(","):
+        for n in (int(s) for s in args.sizes.split(",")):
+            rows.append(time_pistonnes(device, precision, n, drive, args.repeats))
+            print_row(rows[-1])
+    if args.cpu_pool:
+        import os
+
+        workers = len(os.sched_getaffinity(0))
+        n = max(int(s) for s in args.sizes.split(","))
+        rows.append(time_cpu_pool(max(n, 64 * workers), drive, workers))
+        print_row(rows[-1])
+    if args.peers:
+        for n in (int(s) for s in (args.peer_sizes or args.sizes).split(",")):
+            for r in time_peers(args.peers.split(","), n, drive, args.repeats, args.jax_device):
+                rows.append(r)
+                print_row(r)
+    import warp
+
+    print(f"\nintegrator benchmark, {time.strftime('%Y-%m-%d')}: pistonnes {device_description(device)}, warp {warp.config.version}, python {platform.python_version()}, {platform.processor() or platform.machine()}")
+    print_table(rows)
+    best = {}
+    for r in rows:
+        if r["tool"] == "pistonnes":
+            best[(r["n"], r["precision"])] = r["system_steps_per_s"]
+    ratios = [(r["tool"], r["n"], best[(r["n"], "float64")] / r["system_steps_per_s"]) for r in rows if r["tool"] not in ("pistonnes",) and not r["tool"].startswith("pistonnes") and (r["n"], "float64") in best]
+    if ratios:
+        print("\n| peer | N | pistonnes / peer |\n|---|---|---|")
+        for tool, n, ratio in ratios:
+            print(f"| {tool} | {n:,} | {ratio:.1f}x |")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1))
+
+
+def print_row(r: dict) -> None:
+    print(f"  {r['tool']:>24s} {r['device']:>8s} {r['precision']:>8s} N={r['n']:>9,}  {r['iterations_per_step']:.2f} it/step  {r['system_steps_per_s']:.3g} system-steps/s  ({r['run_s']:.3f} s, compile {r['compile_s']:.2f} s)", flush=True)
+
+
+if __name__ == "__main__":
+    main()
