@@ -23,16 +23,13 @@ import dataclasses, json, sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from pistonnes.config import Config
-from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.sweep.runner import Batch, integrate, design_row
+from pistonnes.sweep.runner import Batch, integrate
 from pistonnes.layout import S_STEPS
+from benchmarks.integrator import horizon_drive, random_designs
 n, steps, precision = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 cfg = Config()
-d = build_drive(OperatingPoint.from_config(cfg), cfg.solver.dt, 4)
-cut = slice(0, steps + 1)
-d = dataclasses.replace(d, t=d.t[cut], theta=d.theta[cut], omega=d.omega[cut], alpha=d.alpha[cut], ydd=d.ydd[cut], tan_phi=d.tan_phi[cut], p=d.p[cut], F_G=d.F_G[cut], cycle_start=np.array([0, steps]))
-rng = np.random.default_rng(0)
-params = np.repeat(design_row(cfg)[None, :], n, axis=0)
+d = horizon_drive(steps)
+params = random_designs(n)  # the same designs as the other rows
 s = dataclasses.replace(cfg.solver, precision=precision, warmup_cycles=0, eval_cycles=1)
 batch = Batch(params, np.zeros(n, dtype=np.int64), (d,))
 first = integrate(batch, s, True, "cuda:0")
@@ -50,6 +47,7 @@ def main(argv=None):
     ap.add_argument("--caps", default="none,168,128,96")
     ap.add_argument("--precisions", default="float64,float32")
     ap.add_argument("--baseline", help="folder holding an older pistonnes package")
+    ap.add_argument("--identical", action="store_true", help="also time N copies of one design (no warp divergence)")
     args = ap.parse_args(argv)
     import dataclasses
 
@@ -71,12 +69,19 @@ def main(argv=None):
             steps = float(first.stats[:, S_STEPS].sum())
             rows.append((precision, cap or "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
             print(f"  {precision} cap {cap or '-'}: {rows[-1][2]:.3g} system-steps/s", flush=True)
+    if args.identical:
+        s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
+        same = Batch(np.repeat(params[:1], args.n, axis=0), np.zeros(args.n, dtype=np.int64), (drive,))
+        first = integrate(same, s, True, "cuda:0")
+        times = [integrate(same, s, True, "cuda:0").run_s for _ in range(3)]
+        steps = float(first.stats[:, S_STEPS].sum())
+        rows.append(("float64, one design repeated", "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
     if args.baseline:
         for precision in ("float64",):
             out = subprocess.run([sys.executable, "-c", CHILD, args.baseline, str(args.n), str(args.steps), precision], capture_output=True, text=True, env=dict(os.environ))
             if out.returncode == 0:
                 r = json.loads(out.stdout.strip().splitlines()[-1])
-                rows.append((precision + " (before tuning)", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
+                rows.append((precision + " (kernel of fb15fd1: nested corrector loop)", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
             else:
                 print(out.stderr[-2000:])
     print(f"\n| precision | register cap | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")

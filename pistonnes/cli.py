@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 from . import __version__
@@ -23,14 +24,20 @@ def _default_out(config_path: str | None, prefix: str = "") -> Path:
 
 
 def check_output_dir(path: Path) -> Path:
-    """Refuse a results path that is a file or cannot be written, before any work."""
+    """Refuse a results path that is a file or cannot be written, before any work: try
+    to make (and remove) a folder where the results would go, which root's permission
+    bits alone would not tell."""
     if path.exists() and not path.is_dir():
         raise OutputError(f"--out {str(path)!r} is a file: expected a folder (existing or new)")
     probe = path
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise OutputError(f"--out {str(path)!r}: {str(probe)!r} is not writable; expected a folder this user can write")
+    if not probe.is_dir():
+        raise OutputError(f"--out {str(path)!r}: {str(probe)!r} is a file: expected a folder (existing or new)")
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".pistonnes-probe-", dir=probe))
+    except OSError as exc:
+        raise OutputError(f"--out {str(path)!r}: {str(probe)!r} is not writable ({exc.strerror}); expected a folder this user can write") from None
     return path
 
 
@@ -45,10 +52,13 @@ def cmd_run(args) -> int:
     run = run_single(cfg, device=args.device, stride=args.history_stride)
     meta = run_metadata(cfg, run.device)
     drive, history = drive_frame(run.drive), history_frame(run)
-    write_frame(drive, out / "drive.parquet", meta)
-    write_frame(history, out / "history.parquet", meta)
-    write_frame(run.metrics, out / "metrics.parquet", meta)
-    draw_run_figures(history, drive, cfg.to_dict(), out / "plots")
+    try:
+        write_frame(drive, out / "drive.parquet", meta)
+        write_frame(history, out / "history.parquet", meta)
+        write_frame(run.metrics, out / "metrics.parquet", meta)
+        draw_run_figures(history, drive, cfg.to_dict(), out / "plots")
+    except OSError as exc:
+        raise OutputError(f"writing into --out {str(out)!r} failed: {exc.strerror or exc}; expected room and permission to write there") from None
     if not args.quiet:
         print(summary_text(run, out))
     return 0
@@ -92,7 +102,8 @@ def summary_text(run, out: Path) -> str:
 
 
 def cmd_sweep(args) -> int:
-    from .io.config import load_config
+    from .errors import ConfigError
+    from .io.config import load_config, locate_later_error
     from .io.progress import Progress
     from .sweep.scan import run_sweep
 
@@ -100,7 +111,9 @@ def cmd_sweep(args) -> int:
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
     progress = Progress(enabled=False if args.quiet else None)
     try:
-        result = run_sweep(cfg, out, device=args.device, chunk_size=args.chunk_size, resume=args.resume, workers=args.workers, progress=progress, draw_plots=_draw_sweep_plots)
+        result = run_sweep(cfg, out, device=args.device, chunk_size=args.chunk_size, resume=args.resume, workers=args.workers, progress=progress, draw_plots=_draw_sweep_plots, processes=args.processes)
+    except ConfigError as exc:
+        raise locate_later_error(cfg, exc) from None
     finally:
         progress.close()
     if not args.quiet:
@@ -140,10 +153,17 @@ def cmd_plot(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors as one line like every other error of the tool."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"pistonnes: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="pistonnes", description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.")
+    parser = _Parser(prog="pistonnes", description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.")
     parser.add_argument("--version", action="version", version=f"pistonnes {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     p = sub.add_parser("run", help="integrate one design and its 2-DOF baseline; write drive, history, metrics and plots")
     p.add_argument("config", nargs="?", help="TOML config (default: the embedded default)")
@@ -158,7 +178,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="results folder (default: results/<config name>)")
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N (default: the config's; auto takes every GPU, else the CPU)")
     p.add_argument("--chunk-size", type=int, help="designs per kernel launch (default: per device)")
-    p.add_argument("--workers", type=int, help="CPU worker processes (default: all cores)")
+    p.add_argument("--workers", type=int, help="CPU workers (default: one per core)")
+    p.add_argument("--processes", action="store_true", help="CPU workers as processes instead of threads")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=cmd_sweep)

@@ -197,6 +197,7 @@ class Config:
     sweep: dict = field(default_factory=dict)
     plots: dict = field(default_factory=dict)
     base_dir: str = field(default=".", compare=False)
+    source: str = field(default="", compare=False)  # the file it was read from, for error locations
 
     def get(self, name: str):
         """Value of a dotted parameter name, ``section.key``."""
@@ -326,7 +327,7 @@ def _build_section(section: str, raw) -> Any:
     return cls(**values)
 
 
-def config_from_dict(raw: dict, base_dir: str = ".") -> Config:
+def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config:
     """Validate a plain mapping (as read from TOML) into a :class:`Config`."""
     allowed = list(SECTIONS) + ["sweep", "plots"]
     for key, value in raw.items():
@@ -336,7 +337,7 @@ def config_from_dict(raw: dict, base_dir: str = ".") -> Config:
     for s in ("sweep", "plots"):
         if s in raw and not isinstance(raw[s], dict):
             raise ConfigError(f"[{s}] = {raw[s]!r}: expected a table of keys", key=s)
-    cfg = Config(**sections, sweep=dict(raw.get("sweep", {})), plots=dict(raw.get("plots", {})), base_dir=base_dir)
+    cfg = Config(**sections, sweep=dict(raw.get("sweep", {})), plots=dict(raw.get("plots", {})), base_dir=base_dir, source=source)
     check_config(cfg)
     return cfg
 

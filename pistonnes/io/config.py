@@ -49,14 +49,31 @@ def parse_toml(text: str, where: str) -> dict:
         raise ConfigError(f"{prefix}: malformed TOML: {msg}") from None
 
 
-def load_config_text(text: str, where: str = "<config>", base_dir: str | Path = ".") -> Config:
+def load_config_text(text: str, where: str = "<config>", base_dir: str | Path = ".", source: str = "") -> Config:
     raw = parse_toml(text, where)
     try:
-        return config_from_dict(raw, base_dir=str(base_dir))
+        return config_from_dict(raw, base_dir=str(base_dir), source=source)
     except ConfigError as exc:
-        line = _line_of(text, exc.key)
-        prefix = f"{where}:{line}" if line else where
-        raise ConfigError(f"{prefix}: {exc}", key=exc.key) from None
+        raise located(exc, text, where) from None
+
+
+def located(exc: ConfigError, text: str, where: str) -> ConfigError:
+    """The same error, prefixed with FILE:LINE where its key is written (or FILE)."""
+    line = _line_of(text, exc.key)
+    prefix = f"{where}:{line}" if line else where
+    return ConfigError(f"{prefix}: {exc}", key=exc.key)
+
+
+def locate_later_error(cfg: Config, exc: ConfigError) -> ConfigError:
+    """Locate an error found after loading (the [sweep] and [plots] sections are read
+    by the sweep layer) in the config's source file, when it has one."""
+    if not cfg.source or exc.key is None:
+        return exc
+    try:
+        text = Path(cfg.source).read_text()
+    except OSError:
+        return exc
+    return located(exc, text, cfg.source)
 
 
 def load_config(path: str | Path | None) -> Config:
@@ -73,4 +90,4 @@ def load_config(path: str | Path | None) -> Config:
         text = p.read_text()
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"config file {str(p)!r} cannot be read: {exc.__class__.__name__}: {exc}") from None
-    return load_config_text(text, where=str(p), base_dir=p.resolve().parent)
+    return load_config_text(text, where=str(p), base_dir=p.resolve().parent, source=str(p))

@@ -183,7 +183,7 @@ def _accelerations(models: dict, total: int) -> Figure:
             rows, lo = _select(df, total - n, n)
             values = rows[col].to_numpy()
             _plot(ax, rows["theta_deg"].to_numpy() - lo, values, model, lw=0.6, alpha=0.7)
-            peaks.append(f"{model[0]}-DOF: {np.nanmax(np.abs(values)):.0f}")
+            peaks.append(f"{model[0]}-DOF: {np.max(np.abs(values)):.0f}")
         ax.text(0.99, 0.03, "max |ë| [m/s²]  " + ",  ".join(peaks), ha="right", va="bottom", fontsize=8,
                 transform=ax.transAxes, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
         ax.set_ylabel(f"{name} [m/s²]")

@@ -229,11 +229,17 @@ def _title(spec: MapSpec, held: dict[str, float], units: dict) -> str:
 
 
 def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
-    """dV [%], its se [%] and not_sig (1.0 where ok and not significant, 0.0 where
-    significant, NaN where there is no value) of ``metric``, beside the rows' axes."""
+    """dV [%], its se [%] and not_sig (1.0 where there is a value not shown significant,
+    0.0 where significant, NaN where there is no value) of ``metric``, beside the rows'
+    axes. An unknown significance (no standard error, e.g. one evaluation cycle) is
+    drawn as not significant."""
     dv = rows[f"dV_{metric}"].to_numpy(dtype=float)
-    significant = rows[f"dV_{metric}_significant"].astype("boolean").fillna(True).to_numpy(dtype=bool)
-    return rows.assign(dV=dv, se=rows[f"dV_{metric}_se"].to_numpy(dtype=float), not_sig=np.where(np.isfinite(dv), (~significant).astype(float), np.nan))
+    flag = rows[f"dV_{metric}_significant"].astype("boolean")
+    known = ~flag.isna().to_numpy()
+    significant = np.zeros(len(rows), dtype=bool)
+    significant[known] = flag[known].to_numpy(dtype=bool)
+    not_sig = np.where(np.isfinite(dv), np.where(significant, 0.0, 1.0), np.nan)
+    return rows.assign(dV=dv, se=rows[f"dV_{metric}_se"].to_numpy(dtype=float), not_sig=not_sig)
 
 
 def _levels(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,11 +1,15 @@
-"""Where batches run: one thread per CUDA device, or worker processes on the CPU.
+"""Where batches run: one thread per CUDA device; on the CPU, one thread per core.
 
-Warp runs a CPU launch on one thread, so on the CPU a sweep's chunks go to a pool of
-worker processes, one Warp CPU context each (started with ``spawn``; the parent compiles
-the kernels first, so each worker only loads them from Warp's kernel cache). On CUDA one
-thread per device launches and waits while the main thread writes results. Every job is
-one batch of designs, integrated independently of the others, so the results do not
-depend on which worker ran them.
+Warp runs a CPU launch on one thread, so a sweep's chunks are spread over the cores.
+Warp calls a CPU kernel through ctypes, which releases the GIL for the call, so threads
+of this process keep every core busy: that is the default (``CpuThreads``). A pool of
+worker processes, one Warp CPU context each, started with ``spawn`` after the parent has
+compiled the kernels, is the alternative (``CpuProcesses``, ``--processes``); measured
+on 2 cores it reached 91 % of two single-core runs against 100 % for threads, and each
+worker takes about 2 s to start (benchmarks/RESULTS.md). On CUDA one thread per device
+launches and waits while the main thread writes results. Every job is one batch of
+designs, integrated independently of the others, so results do not depend on which
+worker ran them.
 """
 
 from __future__ import annotations
@@ -67,6 +71,24 @@ class CpuProcesses:
     @property
     def description(self) -> str:
         return f"cpu ({self.workers} worker process{'es' if self.workers > 1 else ''})"
+
+
+class CpuThreads:
+    """One thread per core, each launching its own CPU batches."""
+
+    def __init__(self, workers: int):
+        self.workers = workers
+        self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pistonnes-cpu")
+
+    def submit(self, job: Job) -> cf.Future:
+        return self._pool.submit(_run_on_cpu, job)
+
+    def close(self, cancel: bool = False) -> None:
+        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
+
+    @property
+    def description(self) -> str:
+        return f"cpu ({self.workers} thread{'s' if self.workers > 1 else ''})"
 
 
 class InlineCpu:

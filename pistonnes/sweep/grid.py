@@ -70,7 +70,10 @@ def _where(name):
 
 
 def _axis_from_spec(key: str, spec, mode: str) -> Axis:
-    name = resolve_name(key)
+    try:
+        name = resolve_name(key)
+    except ConfigError as exc:
+        raise ConfigError(f"[sweep] {exc}", key=f"sweep.{key}") from None
     f = field_spec(name)
     if f["kind"] is not float:
         raise ConfigError(f"{_where(key)} = {spec!r}: {name} is not a numeric parameter; expected an axis of a float parameter", key=f"sweep.{key}")

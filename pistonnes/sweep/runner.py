@@ -84,12 +84,13 @@ class Workspace:
     def __init__(self, capacity: int, device: str, precision: str = "float64"):
         wp_real, _ = REALS[precision]
         self.capacity, self.device, self.precision = int(capacity), device, precision
-        with wp.ScopedDevice(device):
-            self.params = wp.zeros((capacity, len(PARAMS)), dtype=wp_real)
-            self.op_index = wp.zeros(capacity, dtype=wp.int32)
-            self.initial = wp.zeros((capacity, 6), dtype=wp_real)
-            self.stats = wp.zeros((capacity, N_STATS), dtype=wp.float64)
-            self.flags = wp.zeros(capacity, dtype=wp.int32)
+        # devices are named in every call, never through Warp's process-wide default
+        # device, so that threads may drive different devices (or the CPU) at once
+        self.params = wp.zeros((capacity, len(PARAMS)), dtype=wp_real, device=device)
+        self.op_index = wp.zeros(capacity, dtype=wp.int32, device=device)
+        self.initial = wp.zeros((capacity, 6), dtype=wp_real, device=device)
+        self.stats = wp.zeros((capacity, N_STATS), dtype=wp.float64, device=device)
+        self.flags = wp.zeros(capacity, dtype=wp.int32, device=device)
 
     @property
     def nbytes(self) -> int:
@@ -153,31 +154,31 @@ def integrate(
     if ws.device != device or ws.precision != solver.precision:
         raise ValueError("the workspace belongs to another device or precision")
     ws.load(batch)
-    with wp.ScopedDevice(device):
-        drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real))
-        starts_d = wp.array(starts, dtype=wp.int32)
-        history_d = wp.full(history_shape, np.nan, dtype=wp.float64)
-        wp.synchronize_device(device)
-        t1 = time.perf_counter()
-        wp.launch(
-            kernel,
-            dim=n,
-            inputs=[
-                ws.params, ws.op_index, ws.initial, drive_d, starts_d,
-                int(solver.warmup_cycles), int(n_cycles),
-                np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-                ws.stats, ws.flags, history_d, int(stride),
-            ],
-        )
-        wp.synchronize_device(device)
-        run_s = time.perf_counter() - t1
-        return BatchResult(
-            stats=ws.stats.numpy()[:n].copy(),
-            flags=ws.flags.numpy()[:n].copy(),
-            history=history_d.numpy() if record_stride is not None else None,
-            compile_s=compile_s,
-            run_s=run_s,
-        )
+    drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
+    starts_d = wp.array(starts, dtype=wp.int32, device=device)
+    history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
+    wp.synchronize_device(device)
+    t1 = time.perf_counter()
+    wp.launch(
+        kernel,
+        dim=n,
+        inputs=[
+            ws.params, ws.op_index, ws.initial, drive_d, starts_d,
+            int(solver.warmup_cycles), int(n_cycles),
+            np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
+            ws.stats, ws.flags, history_d, int(stride),
+        ],
+        device=device,
+    )
+    wp.synchronize_device(device)
+    run_s = time.perf_counter() - t1
+    return BatchResult(
+        stats=ws.stats.numpy()[:n].copy(),
+        flags=ws.flags.numpy()[:n].copy(),
+        history=history_d.numpy() if record_stride is not None else None,
+        compile_s=compile_s,
+        run_s=run_s,
+    )
 
 
 def evaluate_accelerations(params: np.ndarray, state: np.ndarray, drive: np.ndarray, with_absorber: bool, device: str = "cpu", precision: str = "float64") -> np.ndarray:
@@ -188,16 +189,16 @@ def evaluate_accelerations(params: np.ndarray, state: np.ndarray, drive: np.ndar
 
     wp_real, np_real = REALS[precision]
     kernel = acceleration_kernel(wp_real, bool(with_absorber))
-    with wp.ScopedDevice(device):
-        out = wp.zeros((len(params), 5), dtype=wp_real)
-        wp.launch(
-            kernel,
-            dim=len(params),
-            inputs=[
-                wp.array(params.astype(np_real), dtype=wp_real),
-                wp.array(state.astype(np_real), dtype=wp_real),
-                wp.array(drive.astype(np_real), dtype=wp.types.vector(3, wp_real)),
-                out,
-            ],
-        )
-        return out.numpy().astype(np.float64)
+    out = wp.zeros((len(params), 5), dtype=wp_real, device=device)
+    wp.launch(
+        kernel,
+        dim=len(params),
+        inputs=[
+            wp.array(params.astype(np_real), dtype=wp_real, device=device),
+            wp.array(state.astype(np_real), dtype=wp_real, device=device),
+            wp.array(drive.astype(np_real), dtype=wp.types.vector(3, wp_real), device=device),
+            out,
+        ],
+        device=device,
+    )
+    return out.numpy().astype(np.float64)

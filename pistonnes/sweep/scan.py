@@ -31,7 +31,7 @@ from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import METRIC_NAMES, P
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_devices
-from .executors import CpuProcesses, DeviceThreads, InlineCpu, Job, available_cores, warm_kernels
+from .executors import CpuProcesses, CpuThreads, DeviceThreads, InlineCpu, Job, available_cores, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .runner import Batch, design_row
 
@@ -145,11 +145,13 @@ def _metadata_axes(grid: Grid) -> list[dict]:
     return [dict(name=a.name, column=a.column, kind=a.kind, sampled=a.sampled) for a in grid.axes]
 
 
-def _executor(devices: list[str], workers: int | None, capacity: int, precision: str):
+def _executor(devices: list[str], workers: int | None, capacity: int, precision: str, processes: bool = False):
     if devices[0].startswith("cuda"):
         return DeviceThreads(devices, capacity, precision)
     n = workers or available_cores()
-    return InlineCpu() if n <= 1 else CpuProcesses(n)
+    if n <= 1:
+        return InlineCpu()
+    return CpuProcesses(n) if processes else CpuThreads(n)
 
 
 def _run_chunks(executor, jobs, on_done, window: int):
@@ -185,11 +187,13 @@ def run_sweep(
     workers: int | None = None,
     progress=None,
     draw_plots=None,
+    processes: bool = False,
 ) -> SweepResult:
     """Run (or resume) the sweep of ``cfg`` into folder ``out``.
 
     progress(done, total) is called as designs complete; draw_plots(out) after the
-    dataset is complete. Everything that can be checked is checked before the folder is
+    dataset is complete. On the CPU, ``workers`` threads (or, with ``processes``, worker
+    processes) share the chunks. Everything that can be checked is checked before the folder is
     touched."""
     t_start = time.perf_counter()
     grid = parse_sweep(cfg)
@@ -215,7 +219,10 @@ def run_sweep(
         if manifest is not None and manifest.get("complete"):
             counts = manifest.get("status_counts", {})
             if draw_plots:
-                draw_plots(folder.path)
+                try:
+                    draw_plots(folder.path)
+                except OSError as exc:
+                    raise _write_failed(folder, manifest, exc) from None
             return SweepResult(folder.path, grid.size, grid.n_ops, counts, 0, manifest["n_chunks"], time.perf_counter() - t_start, 0.0, 0.0, manifest.get("device", ""), already_complete=True)
         if manifest is not None and not resume:
             done = len(manifest.get("chunks", {}))
@@ -236,7 +243,7 @@ def run_sweep(
 
         solver = cfg.solver
         compile_s = warm_kernels(solver, devices[0], cfg.absorber.enabled)
-        executor = _executor(devices, workers, size, solver.precision)
+        executor = _executor(devices, workers, size, solver.precision, processes)
         description = executor.description
         meta = _metadata(cfg, grid, description)
         units = parameter_units(grid)
@@ -295,21 +302,31 @@ def run_sweep(
             else:
                 for k in todo:
                     design_done(k, None)
+            executor.close()
+            counts: dict[str, int] = collections.Counter()
+            for c in manifest["chunks"].values():
+                counts.update(c["status"])
+            manifest["status_counts"] = dict(counts)
+            manifest["complete"] = True
+            manifest["device"] = description
+            folder.write_manifest(manifest)
+            if draw_plots:
+                draw_plots(folder.path)
+        except OSError as exc:
+            executor.close(cancel=True)
+            raise _write_failed(folder, manifest, exc) from None
         except BaseException:
             executor.close(cancel=True)
             raise
-        executor.close()
-
-        counts: dict[str, int] = collections.Counter()
-        for c in manifest["chunks"].values():
-            counts.update(c["status"])
-        manifest["status_counts"] = dict(counts)
-        manifest["complete"] = True
-        manifest["device"] = description
-        folder.write_manifest(manifest)
-        if draw_plots:
-            draw_plots(folder.path)
         return SweepResult(folder.path, grid.size, grid.n_ops, dict(counts), chunks_run, len(spans) - len(todo), time.perf_counter() - t_start, integrate_s, compile_s, description)
+
+
+def _write_failed(folder: SweepFolder, manifest: dict, exc: OSError) -> OutputError:
+    done = len(manifest["chunks"])
+    return OutputError(
+        f"writing into --out {str(folder.path)!r} failed: {exc.strerror or exc}; the {done} completed chunk(s) are kept: "
+        "expected room to write; free some and rerun with --resume"
+    )
 
 
 def _baseline_rows(grid: Grid, chunk: Chunk, baselines: pd.DataFrame) -> pd.DataFrame:
