@@ -141,6 +141,15 @@ def sweep_summary(r) -> str:
     return "\n".join(lines)
 
 
+def cmd_reproduce(args) -> int:
+    from .reproduce.report import write_report
+
+    out = check_output_dir(Path(args.out))
+    work = check_output_dir(Path(args.work) if args.work else Path("results") / ("reproduce-reduced" if args.reduced else "reproduce"))
+    write_report(out, work, device=args.device, reduced=args.reduced, log=(lambda *a: None) if args.quiet else print)
+    return 0
+
+
 def cmd_plot(args) -> int:
     from .io.plots_sweep import draw_from_folder
 
@@ -183,6 +192,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write docs/reproduction.md")
+    p.add_argument("--out", default="docs", help="folder of the report (default: docs)")
+    p.add_argument("--work", help="folder of the studies' results (default: results/reproduce)")
+    p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
+    p.add_argument("--reduced", action="store_true", help="four values per axis and three cycles (the CI size)")
+    p.add_argument("--quiet", action="store_true")
+    p.set_defaults(func=cmd_reproduce)
 
     p = sub.add_parser("plot", help="redraw a sweep's contour maps from its dataset")
     p.add_argument("dir", help="results folder of a sweep")

@@ -5,7 +5,8 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
-from pistonnes.io.plots_run import amplitude_spectrum, draw_run_figures
+from pistonnes.io.plots_run import draw_run_figures
+from pistonnes.spectra import amplitude_spectrum
 
 ALL = ["eccentricities.png", "accelerations.png", "motion.png", "spectra.png", "drive.png", "hysteresis.png"]
 CONFIG = {

@@ -18,11 +18,11 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from ..spectra import amplitude_spectrum
 from .atomic import save_figure
 
 CYCLE_DEG = 720.0  # one four-stroke cycle [deg]
 START_DEG = -360.0  # crank angle at the start of the run [deg]
-SPECTRUM_STEP_DEG = 0.25  # uniform crank-angle grid for the spectra [deg]
 MAX_ORDER = 8.0  # highest engine order shown [-]
 UM, MRAD = 1.0e6, 1.0e3  # m -> µm, rad -> mrad
 STYLE = {
@@ -84,27 +84,6 @@ def _pin(df: pd.DataFrame, piston: dict) -> np.ndarray:
     """Pin eccentricity e_pin = (1 - a/L) e_t + (a/L) e_b [m]."""
     s = piston["a"] / piston["L"]
     return (1.0 - s) * df["e_t"].to_numpy() + s * df["e_b"].to_numpy()
-
-
-def _resample(theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    """``values`` on the uniform crank-angle grid lo, lo + SPECTRUM_STEP_DEG, ... < hi [deg]."""
-    grid = lo + SPECTRUM_STEP_DEG * np.arange(round((hi - lo) / SPECTRUM_STEP_DEG))
-    return np.interp(grid, theta_deg, values)
-
-
-def amplitude_spectrum(theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
-    """Single-sided amplitude spectrum of ``values`` over crank angles [lo, hi) deg.
-
-    Resampled on a uniform crank-angle grid (the crank speed fluctuates), mean removed,
-    periodic Hann window, amplitude-corrected so that a sinusoid of amplitude A on a bin
-    reads A (same unit as ``values``). Returns (engine order [-], amplitude): bin j is
-    order j / N_rev with N_rev = (hi - lo) / 360 crank revolutions.
-    """
-    y = _resample(theta_deg, values, lo, hi)
-    n = y.size
-    window = 0.5 * (1.0 - np.cos(2.0 * np.pi * np.arange(n) / n))
-    amplitude = 2.0 * np.abs(np.fft.rfft((y - y.mean()) * window)) / window.sum()
-    return np.arange(amplitude.size) / ((hi - lo) / 360.0), amplitude
 
 
 # --- figure helpers -----------------------------------------------------------------
