@@ -47,3 +47,13 @@ def test_layout_folders_exist():
     root = PKG.parent
     for part in ("pistonnes/kernels", "pistonnes/sweep", "pistonnes/io", "tests", "configs", "results", "benchmarks", "README.md", "pyproject.toml"):
         assert (root / part).exists(), part
+
+
+def test_ci_runs_the_readme_test_command():
+    """.ci/run calls the README's test command, word for word."""
+    root = PKG.parent
+    readme = (root / "README.md").read_text()
+    blocks = [b.strip() for b in readme.split("```bash")[1:3]]
+    commands = [b.split("```")[0].strip() for b in blocks]
+    assert len(commands) == 2 and "pytest" in commands[1] and "pistonnes sweep" in commands[0]
+    assert commands[1] in (root / ".ci" / "run").read_text()

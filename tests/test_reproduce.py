@@ -16,7 +16,8 @@ def test_reduced_reproduction_writes_the_whole_report(tmp_path):
     assert len(rows) == len(ALL) == 9
     for row in rows:
         assert row.rstrip().endswith(("| **agrees** |", "| partly |", "| **disagrees** |")), row
-        assert re.search(r"\d", row.split("|")[4]), "our number is a number"
+        cells = re.split(r"(?<!\\)\|", row)  # cells may hold escaped pipes
+        assert len(cells) == 8 and re.search(r"\d", cells[4]), "our number is a number"
     sections = re.findall(r"^### \d\. .+$", report, re.M)
     assert len(sections) == 4
     for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", report):

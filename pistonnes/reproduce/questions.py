@@ -33,7 +33,7 @@ def noise(r: StudyResults) -> Answer:
     """Q1: how much of a single-cycle map is cycle-to-cycle noise."""
     one = r.designs["noise_one_cycle"].set_index(["k_t", "c_t"])
     many = r.designs["fig12_14"].set_index(["k_t", "c_t"])
-    both = one[["dV_" + METRIC]].join(many[["dV_" + METRIC, "dV_" + METRIC + "_se", "dV_" + METRIC + "_significant"]], lsuffix="_one", rsuffix="_many").dropna()
+    both = one[["dV_" + METRIC]].merge(many[["dV_" + METRIC, "dV_" + METRIC + "_se", "dV_" + METRIC + "_significant"]], left_index=True, right_index=True, suffixes=("_one", "_many")).dropna()
     d1, dm, se = both["dV_" + METRIC + "_one"], both["dV_" + METRIC + "_many"], both["dV_" + METRIC + "_se"]
     sig = both["dV_" + METRIC + "_significant"].astype(bool)
     cycles = int(r.configs["fig12_14"].solver.eval_cycles)
