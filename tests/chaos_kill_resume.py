@@ -3,7 +3,9 @@
 Each trial starts a fresh sweep into its own folder, kills it at a moment drawn
 uniformly over the time an uninterrupted run takes (start-up and kernel compilation
 included: every third trial uses an empty Warp kernel cache, so its first kills land
-during compilation), then resumes and possibly kills again, until a run completes. The
+during compilation), then resumes and possibly kills again, until a run completes. Every
+trial is killed at least once (a first run that outlives its kill time is discarded and
+started again with half the delay). The
 final dataset must equal the uninterrupted run's, value for value. All the while a
 reader thread lists and reads every Parquet file in the folder with pyarrow and queries
 the whole dataset with DuckDB: it must never meet a partial or corrupt file.
@@ -118,12 +120,15 @@ def run_trials(trials: int, seed: int, cycles: int = 6, chunk: int = 2, work: Pa
         reader = Reader(out)
         reader.start()
         kills, resume = 0, False
+        first_delay = rng.uniform(0.0, 1.3 * duration)
         while True:
             errors = work / "stderr.txt"
             with open(errors, "w") as err_file:
                 proc = subprocess.Popen(sweep_cmd(cfg, out, resume, chunk), env=env, stdout=subprocess.DEVNULL, stderr=err_file)
-            # the first kill of a trial always lands; later ones with probability 1/2
-            delay = rng.uniform(0.0, 1.3 * duration) if kills == 0 or rng.random() < 0.5 else None
+            # every trial is killed at least once: a first run that finishes before its
+            # kill is started again from nothing, with half the delay; later kills land
+            # with probability 1/2
+            delay = first_delay if kills == 0 else (rng.uniform(0.0, 1.3 * duration) if rng.random() < 0.5 else None)
             try:
                 proc.wait(timeout=delay)
             except subprocess.TimeoutExpired:
@@ -136,6 +141,10 @@ def run_trials(trials: int, seed: int, cycles: int = 6, chunk: int = 2, work: Pa
             if proc.returncode != 0:
                 reader.stop.set()
                 raise AssertionError(f"trial {trial}: sweep failed after {kills} kill(s): {err}")
+            if kills == 0:
+                shutil.rmtree(out, ignore_errors=True)
+                first_delay *= 0.5
+                continue
             break
         reader.stop.set()
         reader.join()

@@ -110,7 +110,7 @@ def test_kill_and_resume_at_random_moments_reduced():
 
     summary = run_trials(trials=2, seed=5, cycles=4)
     assert summary["matched"] == summary["trials"] == 2
-    assert summary["kills"] >= 2 and summary["reads"] > 100
+    assert summary["kills"] >= summary["trials"] and summary["reads"] > 100
     assert summary["reader_failures"] == []
 
 
