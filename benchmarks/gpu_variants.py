@@ -84,7 +84,7 @@ def main(argv=None):
                 rows.append((precision + " (kernel of fb15fd1: nested corrector loop)", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
             else:
                 print(out.stderr[-2000:])
-    print(f"\n| precision | register cap | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
+    print("\n| precision | register cap | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
     for p, cap, sps, it, c in rows:
         print(f"| {p} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")
 

@@ -79,11 +79,11 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
 def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
     """All cores: chunks of the batch across worker threads or processes, as a CPU sweep
     runs them."""
-    from pistonnes.sweep.executors import CpuProcesses, CpuThreads, Job, warm_kernels
+    from pistonnes.sweep.executors import CpuPool, Job, warm_kernels
 
     solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
     compile_s = warm_kernels(solver, "cpu", True)
-    pool = CpuThreads(workers) if kind == "threads" else CpuProcesses(workers)
+    pool = CpuPool(workers, processes=kind == "processes")
     params = random_designs(n)
     chunks = np.array_split(np.arange(n), workers * 4)
     jobs = [Job(Batch(params[c], np.zeros(len(c), dtype=np.int64), (drive,)), solver, True) for c in chunks]

@@ -68,7 +68,7 @@ def main(argv=None):
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))
     work.mkdir(parents=True, exist_ok=True)
-    print(f"| kernel | precision | register cap | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] |\n|---|---|---|---|---|---|---|")
+    print("| kernel | precision | register cap | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] |\n|---|---|---|---|---|---|---|")
     for cap in (None if c == "none" else int(c) for c in args.caps.split(",")):
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
             for absorber in (False, True):

@@ -27,24 +27,26 @@ def two_speed_drives(n_cycles=2):
     return engine_drive(cfg, n_cycles=n_cycles), engine_drive(slow, n_cycles=n_cycles)
 
 
-def test_design_result_independent_of_batch_place_and_size():
-    """The same design alone, and at position 37 of 64 random designs at two speeds, gives
-    bit-identical statistics: one thread per design, nothing shared but the drive."""
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda:0", marks=requires_cuda)])
+@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
+def test_design_result_independent_of_batch_place_and_size(device, absorber):
+    """The same design alone, and at position 37 of 300 random designs at two speeds,
+    gives bit-identical statistics: one thread per design, nothing shared but the drive."""
     rng = np.random.default_rng(9)
     drives = two_speed_drives()
     target = params_dict(k_t=42.0, c_t=0.013)
     s = solver(warmup_cycles=1, eval_cycles=1)
-    alone = integrate(Batch(params_array(target), np.array([1]), drives), s, True, "cpu")
-    others = random_designs(rng, 64)
+    alone = integrate(Batch(params_array(target), np.array([1]), drives), s, absorber, device)
+    others = random_designs(rng, 300)
     others[37] = target
-    ops = rng.integers(0, 2, size=64)
+    ops = rng.integers(0, 2, size=300)
     ops[37] = 1
-    crowd = integrate(Batch(params_array(*others), ops, drives), s, True, "cpu")
+    crowd = integrate(Batch(params_array(*others), ops, drives), s, absorber, device)
     assert alone.stats[0, S_CYCLES] == 1
     np.testing.assert_array_equal(crowd.stats[37], alone.stats[0])
     assert crowd.flags[37] == alone.flags[0]
     # and the neighbours really were different designs
-    assert len({tuple(r) for r in crowd.stats[:, :4]}) > 32
+    assert len({tuple(r) for r in crowd.stats[:, :4]}) > 150
 
 
 @requires_cuda
@@ -75,20 +77,3 @@ def test_cuda_agrees_with_cpu():
         z = np.abs(a[name] - b[name]) / se
         assert np.all(z < 4), (name, z.max())
     assert set(METRIC_NAMES) <= set(a.columns)
-
-
-@requires_cuda
-@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
-def test_cuda_batch_independence(absorber):
-    """On CUDA too, a design's statistics do not depend on its neighbours."""
-    rng = np.random.default_rng(10)
-    drives = two_speed_drives()
-    target = params_dict(k_t=42.0, c_t=0.013)
-    s = solver(warmup_cycles=1, eval_cycles=1)
-    alone = integrate(Batch(params_array(target), np.array([0]), drives), s, absorber, "cuda:0")
-    others = random_designs(rng, 300)
-    others[200] = target
-    ops = rng.integers(0, 2, size=300)
-    ops[200] = 0
-    crowd = integrate(Batch(params_array(*others), ops, drives), s, absorber, "cuda:0")
-    np.testing.assert_array_equal(crowd.stats[200], alone.stats[0])

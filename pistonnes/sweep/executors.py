@@ -2,9 +2,9 @@
 
 Warp runs a CPU launch on one thread, so a sweep's chunks are spread over the cores.
 Warp calls a CPU kernel through ctypes, which releases the GIL for the call, so threads
-of this process keep every core busy: that is the default (``CpuThreads``). A pool of
+of this process keep every core busy: that is the default (``CpuPool``). A pool of
 worker processes, one Warp CPU context each, started with ``spawn`` after the parent has
-compiled the kernels, is the alternative (``CpuProcesses``, ``--processes``); measured
+compiled the kernels, is the alternative (``CpuPool(processes=True)``, ``--processes``); measured
 on 2 cores it reached 91 % of two single-core runs against 100 % for threads, and each
 worker takes about 2 s to start (benchmarks/RESULTS.md). On CUDA one thread per device
 launches and waits while the main thread writes results. Every job is one batch of
@@ -55,12 +55,17 @@ def warm_kernels(solver: Solver, device: str, with_absorber: bool) -> float:
     return time.perf_counter() - t0
 
 
-class CpuProcesses:
-    """A pool of worker processes, one Warp CPU context each."""
+class CpuPool:
+    """CPU workers: threads of this process (the default), or worker processes with one
+    Warp CPU context each."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, processes: bool = False):
         self.workers = workers
-        self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        self.processes = processes
+        if processes:
+            self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+        else:
+            self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pistonnes-cpu")
 
     def submit(self, job: Job) -> cf.Future:
         return self._pool.submit(_run_on_cpu, job)
@@ -70,25 +75,8 @@ class CpuProcesses:
 
     @property
     def description(self) -> str:
-        return f"cpu ({self.workers} worker process{'es' if self.workers > 1 else ''})"
-
-
-class CpuThreads:
-    """One thread per core, each launching its own CPU batches."""
-
-    def __init__(self, workers: int):
-        self.workers = workers
-        self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pistonnes-cpu")
-
-    def submit(self, job: Job) -> cf.Future:
-        return self._pool.submit(_run_on_cpu, job)
-
-    def close(self, cancel: bool = False) -> None:
-        self._pool.shutdown(wait=not cancel, cancel_futures=cancel)
-
-    @property
-    def description(self) -> str:
-        return f"cpu ({self.workers} thread{'s' if self.workers > 1 else ''})"
+        kind = "worker process" if self.processes else "thread"
+        return f"cpu ({self.workers} {kind}{'es' if self.processes and self.workers > 1 else 's' if self.workers > 1 else ''})"
 
 
 class InlineCpu:

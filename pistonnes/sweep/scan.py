@@ -31,7 +31,7 @@ from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import METRIC_NAMES, P
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_devices
-from .executors import CpuProcesses, CpuThreads, DeviceThreads, InlineCpu, Job, available_cores, warm_kernels
+from .executors import CpuPool, DeviceThreads, InlineCpu, Job, available_cores, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .runner import Batch, design_row
 
@@ -151,7 +151,7 @@ def _executor(devices: list[str], workers: int | None, capacity: int, precision:
     n = workers or available_cores()
     if n <= 1:
         return InlineCpu()
-    return CpuProcesses(n) if processes else CpuThreads(n)
+    return CpuPool(n, processes)
 
 
 def _run_chunks(executor, jobs, on_done, window: int):
