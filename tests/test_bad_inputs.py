@@ -91,6 +91,7 @@ CASES = [
     ("pressure trace short of 720 deg", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(stop=300.0)}, ["run", "bad.toml"], ["covers 660 deg", "720 deg"]),
     ("pressure trace in a wrong declared unit", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(unit_scale=1e5)}, ["run", "bad.toml"], ["trace_unit = 'bar'", "500 bar"]),
     ("pressure trace at one speed, another asked", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(speeds=(3000.0,))}, ["run", "bad.toml"], ["3500", "single mean speed", "3000"]),
+    ("swept speed outside the traces", {"bad.toml": PRESSURE_TRACE + "[sweep]\nspeed_rpm = [3000.0, 4500.0]\n", "p.csv": trace_csv()}, ["sweep", "bad.toml"], ["4500", "outside the measured speeds 3000-4000"]),
     ("pressure trace without its value column", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(column="pressure")}, ["run", "bad.toml"], ["missing column(s) p"]),
     ("speed trace missing", {"bad.toml": SPEED_TRACE}, ["run", "bad.toml"], ["w.csv", "file not found"]),
     ("speed trace in a wrong declared unit", {"bad.toml": SPEED_TRACE, "w.csv": speed_csv(scale=2 * np.pi / 60)}, ["run", "bad.toml"], ["trace_unit = 'rpm'", "within 30 %"]),

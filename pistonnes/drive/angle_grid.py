@@ -63,10 +63,21 @@ def interpolate_traces(traces: dict[float, tuple[np.ndarray, np.ndarray]], speed
 
     The requested speed must be one of the measured speeds or lie between them: a
     polynomial in speed is not extrapolated."""
+    exact = check_trace_speed(traces, speed_rpm, what)
+    if exact is not None:
+        return resample_periodic(*traces[exact])
+    speeds = sorted(traces)
+    w = lagrange_weights(speed_rpm, speeds)
+    return sum(wj * resample_periodic(*traces[s]) for wj, s in zip(w, speeds))
+
+
+def check_trace_speed(traces: dict, speed_rpm: float, what: str) -> float | None:
+    """Refuse a mean speed the traces cannot serve; returns the trace speed it equals,
+    if any (then no interpolation is needed)."""
     speeds = sorted(traces)
     for s in speeds:
         if abs(s - speed_rpm) <= 1e-9 * max(1.0, abs(s)):
-            return resample_periodic(*traces[s])
+            return s
     if len(speeds) < 2:
         raise ConfigError(
             f"{what}: speed_rpm = {speed_rpm:g} needs interpolation across mean speed, but the trace has a single mean speed "
@@ -79,5 +90,4 @@ def interpolate_traces(traces: dict[float, tuple[np.ndarray, np.ndarray]], speed
             "expected a speed inside that range (no extrapolation)",
             key="speed.speed_rpm",
         )
-    w = lagrange_weights(speed_rpm, speeds)
-    return sum(wj * resample_periodic(*traces[s]) for wj, s in zip(w, speeds))
+    return None

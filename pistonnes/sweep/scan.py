@@ -22,6 +22,7 @@ import pandas as pd
 
 from .. import __version__
 from ..config import Config, field_spec
+from ..drive.angle_grid import check_trace_speed
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..errors import OutputError
 from ..io.dataset import FORMAT, SweepFolder
@@ -77,6 +78,17 @@ class Drives:
         self._cache: collections.OrderedDict[int, Drive] = collections.OrderedDict()
         s = grid.base.solver
         self.dt, self.cycles = s.dt, s.warmup_cycles + s.eval_cycles
+
+    def check_all(self) -> None:
+        """Every drive's mean speed against the traces, before anything is written
+        (building a drive is the expensive part; checking its speed is not)."""
+        pressure, speed = self.traces
+        for d in range(self.grid.n_drives):
+            rpm = config_at(self.grid, self.grid.drive_values(d)).speed.speed_rpm
+            if pressure is not None:
+                check_trace_speed(pressure, rpm, "[pressure] trace")
+            if speed is not None:
+                check_trace_speed(speed, rpm, "[speed] trace")
 
     def get(self, drive_id: int) -> Drive:
         drive = self._cache.get(drive_id)
@@ -199,8 +211,8 @@ def run_sweep(
     grid = parse_sweep(cfg)
     plot_spec(cfg.to_dict(), _metadata_axes(grid))  # a bad [plots] fails now, not after the run
     drives = Drives(grid, load_pressure_traces(cfg), load_speed_traces(cfg))
-    for d in range(min(grid.n_drives, DRIVE_CACHE)):  # bad trace speeds fail here, not later
-        drives.get(d)
+    drives.check_all()  # a speed the traces cannot serve fails now, not mid-run
+    drives.get(0)
     devices = resolve_devices(device or cfg.solver.device)
     kind = "cuda" if devices[0].startswith("cuda") else "cpu"
     n_workers = len(devices) if kind == "cuda" else (workers or available_cores())
