@@ -269,15 +269,17 @@ def run_sweep(
             if manifest["baselines"] is None:
                 frames = []
 
-                def baseline_done(span, res):
+                def baseline_done(chunk, res):
                     nonlocal integrate_s, done_work
-                    frames.append(baseline_frame(grid, grid.op_chunk(*span), res))
+                    frames.append(baseline_frame(grid, chunk, res))
                     integrate_s += res.run_s
-                    done_work += span[1] - span[0]
+                    done_work += len(chunk.ids)
                     if progress:
                         progress(done_work, total)
 
-                jobs = ((span, Job(build_batch(grid, grid.op_chunk(*span), drives), solver, False)) for span in _spans(grid.n_ops, size))
+                # each chunk is expanded once and travels with its job to the writer
+                chunks = (grid.op_chunk(*span) for span in _spans(grid.n_ops, size))
+                jobs = ((c, Job(build_batch(grid, c, drives), solver, False)) for c in chunks)
                 _run_chunks(executor, jobs, baseline_done, window)
                 baselines = pd.concat(frames, ignore_index=True)
                 folder.write_baselines(to_arrow(baselines, meta, units))
@@ -293,9 +295,9 @@ def run_sweep(
             todo = [k for k in range(len(spans)) if str(k) not in manifest["chunks"]]
             done_work += sum(manifest["chunks"][k]["rows"] for k in manifest["chunks"]) if cfg.absorber.enabled else 0
 
-            def design_done(k, res):
+            def design_done(key, res):
                 nonlocal integrate_s, done_work, chunks_run
-                chunk = grid.chunk(*spans[k])
+                k, chunk = key
                 frame = design_frame(grid, chunk, res, baselines) if res is not None else _baseline_rows(grid, chunk, baselines)
                 files = folder.write_chunk(k, to_arrow(frame, meta, units))
                 counts = frame["status"].astype(str).value_counts().to_dict()
@@ -308,12 +310,13 @@ def run_sweep(
                 if progress:
                     progress(done_work, total)
 
+            chunks = ((k, grid.chunk(*spans[k])) for k in todo)
             if cfg.absorber.enabled:
-                jobs = ((k, Job(build_batch(grid, grid.chunk(*spans[k]), drives), solver, True)) for k in todo)
+                jobs = (((k, c), Job(build_batch(grid, c, drives), solver, True)) for k, c in chunks)
                 _run_chunks(executor, jobs, design_done, window)
             else:
-                for k in todo:
-                    design_done(k, None)
+                for k, c in chunks:
+                    design_done((k, c), None)
             executor.close()
             counts: dict[str, int] = collections.Counter()
             for c in manifest["chunks"].values():
