@@ -207,3 +207,16 @@ def main(argv=None):
 
 if __name__ == "__main__":
     main()
+
+
+def cramer_solve3(m11, m12, m13, m21, m22, m23, m31, m32, m33, f1, f2, f3):
+    """x of M x = f for a 3x3 M by Cramer's rule, in plain arithmetic: it runs on floats,
+    numpy arrays and JAX tracers alike, and numba compiles it (numba_peer)."""
+    c1 = m22 * m33 - m23 * m32
+    c2 = m21 * m33 - m23 * m31
+    c3 = m21 * m32 - m22 * m31
+    det = m11 * c1 - m12 * c2 + m13 * c3
+    x1 = (f1 * c1 - m12 * (f2 * m33 - m23 * f3) + m13 * (f2 * m32 - m22 * f3)) / det
+    x2 = (m11 * (f2 * m33 - m23 * f3) - f1 * c2 + m13 * (m21 * f3 - f2 * m31)) / det
+    x3 = (m11 * (m22 * f3 - f2 * m32) - m12 * (m21 * f3 - f2 * m31) + f1 * c3) / det
+    return x1, x2, x3

@@ -32,7 +32,7 @@ from jax import lax
 
 from pistonnes.layout import DIVERGENCE_FACTOR, P
 
-from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, M
+from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, M, cramer_solve3
 
 jax.config.update("jax_enable_x64", True)
 
@@ -90,13 +90,7 @@ def accelerations(q, v, drv, d):
     m11, m12, m13 = d["m11"], d["m12"], -mL * (cg + sg * tan_phi)
     m21, m22, m23 = d["m21"], d["m22"], 0.0
     m31, m32, m33 = -mL * (1 - a / L) * cg, -mL * (a / L) * cg, d["m33"]
-    c1 = m22 * m33 - m23 * m32
-    c2 = m21 * m33 - m23 * m31
-    c3 = m21 * m32 - m22 * m31
-    det = m11 * c1 - m12 * c2 + m13 * c3
-    x1 = (f1 * c1 - m12 * (f2 * m33 - m23 * f3) + m13 * (f2 * m32 - m22 * f3)) / det
-    x2 = (m11 * (f2 * m33 - m23 * f3) - f1 * c2 + m13 * (m21 * f3 - f2 * m31)) / det
-    x3 = (m11 * (m22 * f3 - f2 * m32) - m12 * (m21 * f3 - f2 * m31) + f1 * c3) / det
+    x1, x2, x3 = cramer_solve3(m11, m12, m13, m21, m22, m23, m31, m32, m33, f1, f2, f3)
     return jnp.stack([x1, x2, x3]), W_t, W_b, sg
 
 

@@ -31,7 +31,9 @@ from numba import njit, prange
 
 from pistonnes.layout import DIVERGENCE_FACTOR, P
 
-from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN
+from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, cramer_solve3
+
+_cramer = njit(cache=True, inline="always")(cramer_solve3)
 
 EOMS = {"cramer": 0, "pistonnes": 1}
 
@@ -97,13 +99,7 @@ def accelerations(q0, q1, q2, v0, v1, v2, A, tan_phi, F_G, d):
     m23 = 0.0
     m31 = -mL * (1.0 - a / L) * cg
     m32 = -mL * (a / L) * cg
-    c1 = m22 * m33 - m23 * m32
-    c2 = m21 * m33 - m23 * m31
-    c3 = m21 * m32 - m22 * m31
-    det = m11 * c1 - m12 * c2 + m13 * c3
-    x1 = (f1 * c1 - m12 * (f2 * m33 - m23 * f3) + m13 * (f2 * m32 - m22 * f3)) / det
-    x2 = (m11 * (f2 * m33 - m23 * f3) - f1 * c2 + m13 * (m21 * f3 - f2 * m31)) / det
-    x3 = (m11 * (m22 * f3 - f2 * m32) - m12 * (m21 * f3 - f2 * m31) + f1 * c3) / det
+    x1, x2, x3 = _cramer(m11, m12, m13, m21, m22, m23, m31, m32, m33, f1, f2, f3)
     return x1, x2, x3, W_t, W_b, sg
 
 
