@@ -4,6 +4,6 @@ import warp as wp
 
 wp.config.log_level = wp.LOG_WARNING
 
-from .integrator import integrator_kernel  # noqa: E402
+from .integrator import Tuning, carry_struct, integrator_kernel  # noqa: E402
 
-__all__ = ["integrator_kernel", "wp"]
+__all__ = ["Tuning", "carry_struct", "integrator_kernel", "wp"]

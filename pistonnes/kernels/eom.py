@@ -32,6 +32,9 @@ PIO2_HI = 1.5707963267341256
 PIO2_LO = math.pi / 2 - PIO2_HI
 
 
+N_DESIGN = 22  # constants in Design
+
+
 @functools.cache
 def build(real):
     vec3 = wp.types.vector(3, real)
@@ -153,6 +156,61 @@ def build(real):
         return d
 
     @wp.func
+    def store_design(designs: wp.array2d(dtype=real), i: int, d: Design):
+        """Design i into column i of a [N_DESIGN, n] table (one row per constant, so that
+        the 32 designs of a warp read one constant in one coalesced load)."""
+        designs[0, i] = d.M_r
+        designs[1, i] = d.inv_L
+        designs[2, i] = d.a
+        designs[3, i] = d.arm_b
+        designs[4, i] = d.clearance
+        designs[5, i] = d.k_H
+        designs[6, i] = d.c_H0
+        designs[7, i] = d.k11
+        designs[8, i] = d.k12
+        designs[9, i] = d.k21
+        designs[10, i] = d.k22
+        designs[11, i] = d.u1
+        designs[12, i] = d.u2
+        designs[13, i] = d.mL
+        designs[14, i] = d.inv_mL
+        designs[15, i] = d.L_t
+        designs[16, i] = d.mu1
+        designs[17, i] = d.k_t
+        designs[18, i] = d.k_l
+        designs[19, i] = d.c_t
+        designs[20, i] = d.C_p
+        designs[21, i] = d.ms_g
+
+    @wp.func
+    def read_design(designs: wp.array2d(dtype=real), i: int) -> Design:
+        """Design i from a table written by store_design."""
+        d = Design()
+        d.M_r = designs[0, i]
+        d.inv_L = designs[1, i]
+        d.a = designs[2, i]
+        d.arm_b = designs[3, i]
+        d.clearance = designs[4, i]
+        d.k_H = designs[5, i]
+        d.c_H0 = designs[6, i]
+        d.k11 = designs[7, i]
+        d.k12 = designs[8, i]
+        d.k21 = designs[9, i]
+        d.k22 = designs[10, i]
+        d.u1 = designs[11, i]
+        d.u2 = designs[12, i]
+        d.mL = designs[13, i]
+        d.inv_mL = designs[14, i]
+        d.L_t = designs[15, i]
+        d.mu1 = designs[16, i]
+        d.k_t = designs[17, i]
+        d.k_l = designs[18, i]
+        d.c_t = designs[19, i]
+        d.C_p = designs[20, i]
+        d.ms_g = designs[21, i]
+        return d
+
+    @wp.func
     def hertz_load(e: real, e_d: real, d: Design):
         """Load W >= 0 [N] on the wall that skirt end e [m] presses (MODEL.md §4):
         W = max(0, k_H delta^1.5 + c_H(delta) delta_dot), delta = |e| - c. Also the
@@ -212,6 +270,8 @@ def build(real):
         sincos=sincos,
         Design=Design,
         load_design=load_design,
+        store_design=store_design,
+        read_design=read_design,
         hertz_load=hertz_load,
         accelerations_2dof=accelerations_2dof,
         accelerations_3dof=accelerations_3dof,

@@ -3,29 +3,42 @@ fixed-point corrector, metrics accumulated as it goes (MODEL.md §5-6).
 
 Newmark (beta_N = 1/4, gamma_N = 1/2) at a fixed step h:
     q_{n+1} = q_n + h v_n + h^2/4 (a_n + a_{n+1}),  v_{n+1} = v_n + h/2 (a_n + a_{n+1}).
-The corrector iterates a^(k+1) = M^-1 f(q_{n+1}(a^(k)), v_{n+1}(a^(k)), t_{n+1}) from the
-predictor a^(0) = 2 a_n - a_{n-1} (linear extrapolation of the acceleration) until every
-component changes by less than tol |a| + atol. Against the constant predictor a_n this
-cuts the iterations at tol 1e-3 from about 2.5 to 1.8 a step (docs/convergence.md). The
-accepted step keeps the state built from the last iterate and the acceleration
-evaluated there, so that state, loads and acceleration of a step are consistent.
+The corrector iterates a^(k+1) = M^-1 f(q_{n+1}(a^(k)), v_{n+1}(a^(k)), t_{n+1}) from a
+predictor that extrapolates the last accelerations (quadratic 3 a_n - 3 a_{n-1} + a_{n-2}
+in float64, linear 2 a_n - a_{n-1} in float32: see Tuning) until every component changes
+by less than tol |a| + atol. Against the constant predictor a_n the linear one cuts the
+iterations at tol 1e-3 from about 2.5 to 1.86 a step, the quadratic one to 1.73
+(docs/convergence.md). The accepted step keeps the state built from the last iterate and
+the acceleration evaluated there, so that state, loads and acceleration of a step are
+consistent.
+
+One launch integrates one engine cycle of every design (the runner launches once per
+cycle); the state crosses between launches in a small per-design carry.
 
 A design stops early, flagged diverged, when a state is non-finite or an eccentricity
 exceeds DIVERGENCE_FACTOR clearances.
+
+What the GPU kernel's shape is for (measured in benchmarks/RESULTS.md): the FP64 pipe of
+an H100 is latency-bound at low occupancy, so registers decide the speed. The loop
+carries one Lane struct; design constants are read from an array of Design structs at
+each pass (L1 hits, fixed offsets) instead of living in registers; the cycle's maxima are
+float32 and its counts int32; the corrector's bracket for stalled steps lives in memory;
+and the cycle's close (Welford update of stats) runs after the loop, once per launch.
 """
 
 import functools
+from dataclasses import dataclass
 
 import warp as wp
 
 from ..layout import (
     DIVERGENCE_FACTOR,
     FLAG_DIVERGED,
-    H,
     S_BRACKETED,
     S_EVALS,
     S_MAXITER_STEPS,
     S_STEPS,
+    H,
 )
 from . import eom, metrics
 
@@ -34,19 +47,114 @@ BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and
 
 
 @functools.cache
-def integrator_kernel(real, with_absorber: bool, record: bool, max_registers: int | None = None):
-    """The batch kernel for one precision, model (2-DOF or 3-DOF) and history option;
-    on CUDA, ``max_registers`` caps the registers per thread (None: the compiler's choice).
+def carry_struct(real):
+    """What a design carries from one cycle's launch to the next: the state at the
+    cycle's first step (q [m, m, rad], q_dot, q_dd), the previous step's q_dd for the
+    predictor, and the walls its skirt ends touch (metrics.Walls)."""
+    vec3 = eom.build(real).vec3
+    M = metrics.build(real)
+
+    @wp.struct
+    class Carry:
+        q: vec3
+        v: vec3
+        acc: vec3
+        acc_prev: vec3
+        acc_prev2: vec3
+        walls: M.Walls
+
+    return Carry
+
+
+# Warp's own CPU flags, plus floating-point contraction: a * b + c becomes one fused
+# multiply-add, as nvcc does on the GPU by default (fewer instructions, shorter chains)
+CPU_FLAGS = (
+    "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
+    " -mllvm=-slp-recursion-max-depth=4 -ffp-contract=fast"
+)
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """How the kernel is built; none of it changes what is computed beyond rounding,
+    except ``predictor``, which changes the corrector's start (and so its iterations).
+
+    predictor: order of the extrapolation that starts the corrector, 1 linear
+        (2 a_n - a_(n-1)) or 2 quadratic (3 a_n - 3 a_(n-1) + a_(n-2)). None takes the
+        quadratic one in float64 (7 % fewer iterations than linear at tol 1e-3) and the
+        linear one in float32, where the quadratic one's weights of 3 amplify the
+        rounding of the accelerations enough to stall an occasional step.
+    block_dim: CUDA threads per block, fixed at compile time (launch bounds).
+    max_registers: CUDA register cap per thread (None: the compiler's choice).
+    min_blocks: CUDA blocks per SM that the launch bounds ask for, instead of a cap;
+        with smem_spilling, the registers that no longer fit spill to shared memory.
+    """
+
+    predictor: int | None = None  # None: 2 in float64, 1 in float32
+    block_dim: int = 256
+    max_registers: int | None = None
+    min_blocks: int | None = None
+    smem_spilling: bool = False
+    lanes: int = 1  # designs per thread, interleaved pass by pass (ILP for a CPU core)
+    cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
+
+    @classmethod
+    def from_spec(cls, spec: str) -> "Tuning":
+        """'predictor=2,block_dim=64,max_registers=200' (benchmarks); '' is the default."""
+        fields = {}
+        for item in filter(None, (x.strip() for x in spec.split(","))):
+            key, value = item.split("=", 1)
+            if key == "smem_spilling":
+                fields[key] = value.lower() in ("1", "true")
+            elif key == "cpu_flags":
+                fields[key] = value.replace("+", " ")
+            else:
+                fields[key] = int(value)
+        return cls(**fields)
+
+    def kernel_options(self, real) -> dict:
+        module_options = {"block_dim": self.block_dim}
+        # float32 keeps Warp's flags: with contraction its test designs (tests/
+        # test_precision.py) took other rounding paths and 3 of 12 met stalled contact
+        # onsets that ran out of iterations; float64 is unaffected
+        flags = self.cpu_flags if self.cpu_flags is not None else (CPU_FLAGS if real == wp.float64 else "")
+        if flags:
+            module_options["cpu_compiler_flags"] = flags
+        options = dict(module_options=module_options, grid_stride=False)
+        if self.max_registers is not None:
+            options["cuda_max_registers"] = self.max_registers  # Warp allows no launch bounds with it
+        elif self.min_blocks is not None:
+            options["launch_bounds"] = (self.block_dim, self.min_blocks)
+        else:
+            options["launch_bounds"] = self.block_dim
+        if self.smem_spilling:
+            options["enable_cuda_smem_spilling"] = True
+        return options
+
+
+@functools.cache
+def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = Tuning()):
+    """The batch kernel for one precision, model (2-DOF or 3-DOF), history option and
+    :class:`Tuning`.
+
+    One launch integrates one engine cycle k of every design, from step cycle_start[op, k]
+    to cycle_start[op, k + 1], and folds that cycle's metrics into ``stats`` when
+    ``evaluate`` is 1 (0 for a warm-up cycle). The state crosses from one launch to the
+    next in ``carry``; launch k = 0 starts from ``initial``. Keeping the cycle's close
+    out of the time loop keeps its stores (and their addresses) out of the loop's registers.
 
     Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
-    initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive [n_ops, n_steps_max + 1] of (ydd + g, tan_phi, F_G), cycle_start [n_ops, K + 1]
-    (int32), n_warmup, n_cycles = K, dt [s], tol, atol, max_iter.
-    Outputs: stats [n, N_STATS] (float64, pre-filled by the host), flags [n] (int32),
-    history [n, n_records, N_HISTORY] (float64; written only when ``record``) every
-    ``stride`` steps.
+    initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
+    [n_ops, n_steps_max + 1] of (ydd + g [m/s^2], tan_phi, F_G [N]), cycle_start
+    [n_ops, K + 1] (int32), k, evaluate, dt [s], tol, atol [m/s^2], max_iter.
+    In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64, pre-filled by the
+    host), flags [n] (int32; a flagged design is skipped), bracket [n, 2] (vec3 scratch
+    for stalled corrector steps). Output: history [n, n_records, N_HISTORY] (float64;
+    written only when ``record``) every ``stride`` steps.
     """
     E = eom.build(real)
     M = metrics.build(real)
+    Carry = carry_struct(real)
     vec3 = E.vec3
     absorber = 1 if with_absorber else 0
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
@@ -78,142 +186,262 @@ def integrator_kernel(real, with_absorber: bool, record: bool, max_registers: in
             nxt = real(0.5) * (lo + hi)
         return nxt, lo, hi
 
-    options = {} if max_registers is None else {"cuda_max_registers": int(max_registers)}
+    @wp.func
+    def extrapolate(a0: vec3, a1: vec3, a2: vec3):
+        """The predictor from the last accelerations a0 = a_n, a1 = a_(n-1), a2 = a_(n-2)."""
+        if wp.static(predictor == 2):
+            return real(3.0) * (a0 - a1) + a2
+        return a0 + (a0 - a1)
 
-    @wp.kernel(module="unique", enable_backward=False, **options)
+    predictor = tuning.predictor or (2 if real == wp.float64 else 1)
+
+    RUNNING, DONE, DIVERGED, IDLE = 0, 1, 2, 3
+
+    @wp.struct
+    class Lane:
+        """One design on its way through a cycle: its state, the corrector's iterate and
+        counters, and the cycle's metrics so far."""
+
+        q: vec3  # at the last accepted step n [m, m, rad]
+        v: vec3  # [m/s, m/s, rad/s]
+        acc: vec3  # [m/s^2, m/s^2, rad/s^2]
+        acc_prev: vec3  # at step n - 1
+        acc_prev2: vec3  # at step n - 2 (quadratic predictor)
+        guess: vec3  # the corrector's iterate for step n + 1
+        n: int
+        n_end: int
+        iterations: int  # force evaluations of step n + 1 so far
+        evals: int
+        maxiter_steps: int
+        bracketed: int
+        state: int  # RUNNING, DONE, DIVERGED, IDLE (no design, or flagged before)
+        walls: M.Walls
+        cycle: M.Cycle
+
+    @wp.func
+    def start(
+        i: int, d: E.Design, op: int, params: wp.array2d(dtype=real), initial: wp.array2d(dtype=real),
+        drive: wp.array2d(dtype=vec3), cycle_start: wp.array2d(dtype=wp.int32), k: int, dt: real,
+        carry: wp.array(dtype=Carry), history: wp.array3d(dtype=f64),
+    ) -> Lane:
+        """Lane of design i at the first step of cycle k: from carry, or from initial for k = 0."""
+        s = Lane()
+        s.n = int(cycle_start[op, k])
+        s.n_end = int(cycle_start[op, k + 1])
+        c = Carry()
+        if k == 0:
+            # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
+            c.q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
+            c.v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
+            acc_0, W_0t, W_0b, sin_0 = accelerations(c.q, c.v, drive[op, s.n], d)
+            c.acc = acc_0
+            c.acc_prev = acc_0
+            c.acc_prev2 = acc_0
+            c.walls = M.new_walls()
+            if wp.static(record):
+                write_history(history, i, 0, c.q, c.v, c.acc, W_0t, W_0b, 0)
+        else:
+            c = carry[i]
+        s.q = c.q
+        s.v = c.v
+        s.acc = c.acc
+        s.acc_prev = c.acc_prev
+        s.acc_prev2 = c.acc_prev2
+        # the loads at the cycle's first step, for its metrics
+        unused, W_t, W_b, sin_g = accelerations(s.q, s.v, drive[op, s.n], d)
+        cycle, walls = M.accumulate(
+            M.new_cycle(), c.walls, params, i, s.q[0], s.q[1], s.q[2], s.v[0], s.v[1], s.acc[0], s.acc[1],
+            W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+        )
+        s.cycle = cycle
+        s.walls = walls
+        s.guess = extrapolate(s.acc, s.acc_prev, s.acc_prev2)
+        s.iterations = 0
+        s.evals = 0
+        s.maxiter_steps = 0
+        s.bracketed = 0
+        s.state = RUNNING
+        if s.n >= s.n_end:
+            s.state = DONE
+        return s
+
+    @wp.func(inline=True)
+    def advance(
+        lane: Lane, i: int, designs: wp.array(dtype=E.Design), op: int, params: wp.array2d(dtype=real), drive: wp.array2d(dtype=vec3),
+        dt: real, tol: real, atol: real, max_iter: int, bracket: wp.array2d(dtype=vec3),
+        history: wp.array3d(dtype=f64), stride: int,
+    ) -> Lane:
+        """One force evaluation of the lane's next step, and the step's acceptance when
+        the corrector has converged (or given up)."""
+        s = lane
+        # the constants come from memory at every pass (an L1 hit) rather than
+        # living in registers through the loop
+        d = designs[i]
+        h = dt
+        h_half = real(0.5) * h
+        h2_quarter = real(0.25) * h * h
+        huge = real(1.0e30)  # open bracket; fits float32 too
+        guess = s.guess
+        q1 = s.q + h * s.v + h2_quarter * (s.acc + guess)
+        v1 = s.v + h_half * (s.acc + guess)
+        new, W_t, W_b, sin_g = accelerations(q1, v1, drive[op, s.n + 1], d)
+        s.iterations = s.iterations + 1
+        change = new - guess
+        converged = int(0)
+        if (
+            wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
+            and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
+            and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
+        ):
+            converged = 1
+            guess = new
+        elif s.iterations >= BRACKET_AFTER:
+            # at a contact onset c_H ~ delta^(1/4) has an unbounded slope and the
+            # iterates can flip between touching and free forever; the map is
+            # monotone there, so bracket each component's fixed point and bisect.
+            # The bracket lives in memory: it is rare, and registers are not.
+            lo = vec3(-huge, -huge, -huge)
+            hi = vec3(huge, huge, huge)
+            if s.iterations > BRACKET_AFTER:
+                lo = bracket[i, 0]
+                hi = bracket[i, 1]
+            g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
+            g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
+            g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
+            guess = vec3(g0, g1, g2)
+            bracket[i, 0] = vec3(lo0, lo1, lo2)
+            bracket[i, 1] = vec3(hi0, hi1, hi2)
+        else:
+            guess = new
+        s.guess = guess
+        if converged == 0 and s.iterations < max_iter:
+            return s
+
+        # the step is accepted
+        s.q = q1
+        s.v = v1
+        s.acc_prev2 = s.acc_prev
+        s.acc_prev = s.acc
+        s.acc = guess
+        s.n = s.n + 1
+        s.evals = s.evals + s.iterations
+        if converged == 0:
+            s.maxiter_steps = s.maxiter_steps + 1
+        if s.iterations > BRACKET_AFTER:
+            s.bracketed = s.bracketed + 1
+        if wp.static(record):
+            if s.n % stride == 0:
+                write_history(history, i, s.n // stride, s.q, s.v, s.acc, W_t, W_b, s.iterations)
+        s.iterations = 0
+
+        # a NaN fails every comparison, and one non-finite term makes the sum so
+        bound = real(DIVERGENCE_FACTOR) * d.clearance
+        q = s.q
+        v = s.v
+        acc = s.acc
+        healthy = wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
+        if not healthy:
+            s.state = DIVERGED
+        elif s.n < s.n_end:
+            cycle, walls = M.accumulate(
+                s.cycle, s.walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
+                W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+            )
+            s.cycle = cycle
+            s.walls = walls
+            s.guess = extrapolate(s.acc, s.acc_prev, s.acc_prev2)
+        else:
+            s.state = DONE  # the cycle's last state is the next cycle's first
+        return s
+
+    @wp.func
+    def finish(lane: Lane, i: int, evaluate: int, params: wp.array2d(dtype=real), carry: wp.array(dtype=Carry), stats: wp.array2d(dtype=f64), flags: wp.array(dtype=wp.int32)):
+        """Fold a lane's counters and cycle into stats, and carry its state on."""
+        s = lane
+        stats[i, wp.static(S_EVALS)] = stats[i, wp.static(S_EVALS)] + f64(s.evals)
+        stats[i, wp.static(S_MAXITER_STEPS)] = stats[i, wp.static(S_MAXITER_STEPS)] + f64(s.maxiter_steps)
+        stats[i, wp.static(S_STEPS)] = f64(s.n)
+        stats[i, wp.static(S_BRACKETED)] = stats[i, wp.static(S_BRACKETED)] + f64(s.bracketed)
+        if s.state == DIVERGED:
+            flags[i] = wp.int32(FLAG_DIVERGED)
+        else:
+            if evaluate != 0:
+                M.close_cycle(stats, params, i, s.cycle)
+            c = Carry()
+            c.q = s.q
+            c.v = s.v
+            c.acc = s.acc
+            c.acc_prev = s.acc_prev
+            c.acc_prev2 = s.acc_prev2
+            c.walls = s.walls
+            carry[i] = c
+
+    @wp.kernel(module="unique", enable_backward=False, **tuning.kernel_options(real))
     def integrate(
         params: wp.array2d(dtype=real),
         op_of: wp.array(dtype=wp.int32),
         initial: wp.array2d(dtype=real),
         drive: wp.array2d(dtype=vec3),
         cycle_start: wp.array2d(dtype=wp.int32),
-        n_warmup: int,
-        n_cycles: int,
+        k: int,
+        evaluate: int,
         dt: real,
         tol: real,
         atol: real,
         max_iter: int,
+        carry: wp.array(dtype=Carry),
         stats: wp.array2d(dtype=f64),
         flags: wp.array(dtype=wp.int32),
+        bracket: wp.array2d(dtype=vec3),
+        designs: wp.array(dtype=E.Design),
         history: wp.array3d(dtype=f64),
         stride: int,
     ):
-        i = wp.tid()
-        d = E.load_design(params, i, absorber)
-        op = int(op_of[i])
-        bound = real(DIVERGENCE_FACTOR) * d.clearance
-        half = real(0.5)
-        h = dt
-        h_half = half * h
-        h2_quarter = real(0.25) * h * h
-        huge = real(1.0e30)  # open bracket; fits float32 too
-
-        # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
-        q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
-        v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
-        acc, W_t, W_b, sin_g = accelerations(q, v, drive[op, 0], d)
-
-        acc_prev = acc
-        cycle = M.new_cycle()
-        walls = M.new_walls()
-        k = int(0)
-        boundary = int(cycle_start[op, 1])
-        n_end = int(cycle_start[op, n_cycles])
-        evals = int(0)
-        maxiter_steps = int(0)
-        bracketed = int(0)
-        iterations = int(0)
-        n = int(0)
-        cycle, walls = M.accumulate(
-            cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
-            W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
-        )
-        if wp.static(record):
-            write_history(history, i, 0, q, v, acc, W_t, W_b, 0)
-
-        # One force evaluation per pass of this loop. A lane whose step has converged
-        # starts its next step on the next pass, so the lanes of a warp (designs that
-        # need different numbers of corrector iterations) never wait for one another:
-        # the warp pays the mean iteration count, not the maximum.
-        drive_next = drive[op, 1]
-        guess = acc + (acc - acc_prev)  # predictor: linear extrapolation
-        lo = vec3(-huge, -huge, -huge)
-        hi = vec3(huge, huge, huge)
-        while n < n_end:
-            q1 = q + h * v + h2_quarter * (acc + guess)
-            v1 = v + h_half * (acc + guess)
-            new, W_t, W_b, sin_g = accelerations(q1, v1, drive_next, d)
-            iterations += 1
-            change = new - guess
-            converged = int(0)
-            if (
-                wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
-                and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
-                and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
-            ):
-                converged = 1
-                guess = new
-            elif iterations >= BRACKET_AFTER:
-                # at a contact onset c_H ~ delta^(1/4) has an unbounded slope and the
-                # iterates can flip between touching and free forever; the map is
-                # monotone there, so bracket each component's fixed point and bisect
-                g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
-                g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
-                g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
-                guess = vec3(g0, g1, g2)
-                lo = vec3(lo0, lo1, lo2)
-                hi = vec3(hi0, hi1, hi2)
-            else:
-                guess = new
-            if converged == 0 and iterations < max_iter:
-                continue
-
-            # the step is accepted
-            q = q1
-            v = v1
-            acc_prev = acc
-            acc = guess
-            n += 1
-            evals += iterations
-            if converged == 0:
-                maxiter_steps += 1
-            if iterations > BRACKET_AFTER:
-                bracketed += 1
-
-            # a NaN fails every comparison, and one non-finite term makes the sum so
-            healthy = wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
-            if not healthy:
-                flags[i] = wp.int32(FLAG_DIVERGED)
-                break
-
-            if wp.static(record):
-                if n % stride == 0:
-                    write_history(history, i, n // stride, q, v, acc, W_t, W_b, iterations)
-
-            if n == boundary:
-                if k >= n_warmup:
-                    M.close_cycle(stats, params, i, cycle)
-                cycle = M.new_cycle()
-                k += 1
-                if k >= n_cycles:
-                    break
-                boundary = int(cycle_start[op, k + 1])
-
-            cycle, walls = M.accumulate(
-                cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
-                W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
-            )
-
-            # the next step's predictor
-            iterations = int(0)
-            guess = acc + (acc - acc_prev)
-            lo = vec3(-huge, -huge, -huge)
-            hi = vec3(huge, huge, huge)
-            drive_next = drive[op, n + 1]
-
-        stats[i, wp.static(S_EVALS)] = f64(evals)
-        stats[i, wp.static(S_MAXITER_STEPS)] = f64(maxiter_steps)
-        stats[i, wp.static(S_STEPS)] = f64(n)
-        stats[i, wp.static(S_BRACKETED)] = f64(bracketed)
+        if wp.static(tuning.lanes == 1):
+            i = wp.tid()
+            if flags[i] != 0:
+                return
+            d = E.load_design(params, i, absorber)
+            designs[i] = d
+            op = int(op_of[i])
+            s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history)
+            # One force evaluation per pass of this loop. A lane whose step has converged
+            # starts its next step on the next pass, so the lanes of a warp (designs that
+            # need different numbers of corrector iterations) never wait for one another:
+            # the warp pays the mean iteration count, not the maximum.
+            while s.state == RUNNING:
+                s = advance(s, i, designs, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
+            finish(s, i, evaluate, params, carry, stats, flags)
+        else:
+            # two designs a thread, a pass of each in turn: their dependency chains
+            # are independent, so an out-of-order core overlaps them
+            ia = 2 * wp.tid()
+            ib = ia + 1
+            da = E.load_design(params, ia, absorber)
+            designs[ia] = da
+            op_a = int(op_of[ia])
+            a = Lane()
+            a.state = IDLE
+            if flags[ia] == 0:
+                a = start(ia, da, op_a, params, initial, drive, cycle_start, k, dt, carry, history)
+            db = da
+            op_b = op_a
+            b = Lane()
+            b.state = IDLE
+            if ib < params.shape[0]:
+                db = E.load_design(params, ib, absorber)
+                designs[ib] = db
+                op_b = int(op_of[ib])
+                if flags[ib] == 0:
+                    b = start(ib, db, op_b, params, initial, drive, cycle_start, k, dt, carry, history)
+            while a.state == RUNNING or b.state == RUNNING:
+                if a.state == RUNNING:
+                    a = advance(a, ia, designs, op_a, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
+                if b.state == RUNNING:
+                    b = advance(b, ib, designs, op_b, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
+            if a.state != IDLE:
+                finish(a, ia, evaluate, params, carry, stats, flags)
+            if b.state != IDLE:
+                finish(b, ib, evaluate, params, carry, stats, flags)
 
     return integrate

@@ -4,7 +4,10 @@ Per design, a :class:`Cycle` holds the current cycle's running values and a
 :class:`Walls` the contact history that spans cycles. At the end of each evaluation
 cycle the cycle's values are folded into the design's row of ``stats`` by Welford's
 update (mean and sum of squared deviations), so device memory is O(designs), whatever
-the number of steps. Accumulators are float64 whatever the integration precision.
+the number of steps. Sums (energy, slap energy) and the cycle statistics are float64
+whatever the integration precision; a cycle's maxima are rounded once to float32 (6e-8
+relative, far below the cycle-to-cycle scatter) and its counts are int32, to keep the
+time loop's registers few.
 
 Definitions, per cycle and per skirt end (top t, bottom b):
 - severity: max |e_dd| [m/s^2];
@@ -23,8 +26,9 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from ..layout import N_METRICS, P, S_BORE_MIN, S_CYCLES
+from ..layout import N_METRICS, S_BORE_MIN, S_CYCLES, P
 
+f32 = wp.float32
 f64 = wp.float64
 
 
@@ -34,18 +38,21 @@ def build(real):
 
     @wp.struct
     class Cycle:
-        severity_top: f64
-        severity_bottom: f64
-        impacts_top: f64
-        impacts_bottom: f64
-        contacts_top: f64
-        contacts_bottom: f64
+        # maxima are kept in float32 (a selection, not a sum: the cycle's maximum rounded
+        # once to float32, 6e-8 relative) and counts in int32, so that the cycle's values
+        # take 14 registers of the time loop instead of 24; the sums stay float64
+        severity_top: f32
+        severity_bottom: f32
+        impacts_top: int
+        impacts_bottom: int
+        contacts_top: int
+        contacts_bottom: int
         energy: f64
         slap_ke: f64
-        force_peak: f64
-        gamma_peak: f64
-        rel_angle_peak: f64
-        excursion: f64  # max |e_pin + C_p - L_t sin(gamma)|: the pendulum mass's distance from the axis [m]
+        force_peak: f32
+        gamma_peak: f32
+        rel_angle_peak: f32
+        excursion: f32  # max |e_pin + C_p - L_t sin(gamma)|: the pendulum mass's distance from the axis [m]
 
     @wp.struct
     class Walls:
@@ -58,18 +65,18 @@ def build(real):
     @wp.func
     def new_cycle() -> Cycle:
         c = Cycle()
-        c.severity_top = f64(0.0)
-        c.severity_bottom = f64(0.0)
-        c.impacts_top = f64(0.0)
-        c.impacts_bottom = f64(0.0)
-        c.contacts_top = f64(0.0)
-        c.contacts_bottom = f64(0.0)
+        c.severity_top = f32(0.0)
+        c.severity_bottom = f32(0.0)
+        c.impacts_top = 0
+        c.impacts_bottom = 0
+        c.contacts_top = 0
+        c.contacts_bottom = 0
         c.energy = f64(0.0)
         c.slap_ke = f64(0.0)
-        c.force_peak = f64(0.0)
-        c.gamma_peak = f64(0.0)
-        c.rel_angle_peak = f64(0.0)
-        c.excursion = f64(0.0)
+        c.force_peak = f32(0.0)
+        c.gamma_peak = f32(0.0)
+        c.rel_angle_peak = f32(0.0)
+        c.excursion = f32(0.0)
         return c
 
     @wp.func
@@ -119,9 +126,9 @@ def build(real):
         SI: eccentricities [m], rates [m/s], accelerations [m/s^2], loads [N], dt [s]."""
         r = c
         s = w
-        r.severity_top = wp.max(r.severity_top, f64(wp.abs(e_t_dd)))
-        r.severity_bottom = wp.max(r.severity_bottom, f64(wp.abs(e_b_dd)))
-        r.force_peak = wp.max(r.force_peak, f64(wp.max(W_t, W_b)))
+        r.severity_top = wp.max(r.severity_top, f32(wp.abs(e_t_dd)))
+        r.severity_bottom = wp.max(r.severity_bottom, f32(wp.abs(e_b_dd)))
+        r.force_peak = wp.max(r.force_peak, f32(wp.max(W_t, W_b)))
 
         side_t = wall_side(f64(e_t), f64(clearance))
         side_b = wall_side(f64(e_b), f64(clearance))
@@ -129,17 +136,17 @@ def build(real):
         rate_b = f64(side_b) * f64(e_b_d)
         if side_t != 0 and side_t != s.side_top:
             m_eq = f64(params[i, wp.static(P["m_pis"])] + params[i, wp.static(P["m_pin"])])
-            r.contacts_top = r.contacts_top + f64(1.0)
+            r.contacts_top = r.contacts_top + 1
             r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_t * rate_t
             if s.last_top != 0 and s.last_top != side_t:
-                r.impacts_top = r.impacts_top + f64(1.0)
+                r.impacts_top = r.impacts_top + 1
             s.last_top = side_t
         if side_b != 0 and side_b != s.side_bottom:
             m_eq = f64(params[i, wp.static(P["m_pis"])] + params[i, wp.static(P["m_pin"])])
-            r.contacts_bottom = r.contacts_bottom + f64(1.0)
+            r.contacts_bottom = r.contacts_bottom + 1
             r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_b * rate_b
             if s.last_bottom != 0 and s.last_bottom != side_b:
-                r.impacts_bottom = r.impacts_bottom + f64(1.0)
+                r.impacts_bottom = r.impacts_bottom + 1
             s.last_bottom = side_b
         s.side_top = side_t
         s.side_bottom = side_b
@@ -150,10 +157,10 @@ def build(real):
 
         if with_absorber != 0:
             beta = (e_t - e_b) * inv_L
-            r.gamma_peak = wp.max(r.gamma_peak, f64(wp.abs(gamma)))
-            r.rel_angle_peak = wp.max(r.rel_angle_peak, f64(wp.abs(gamma - beta)))
+            r.gamma_peak = wp.max(r.gamma_peak, f32(wp.abs(gamma)))
+            r.rel_angle_peak = wp.max(r.rel_angle_peak, f32(wp.abs(gamma - beta)))
             e_pin = e_t + a * inv_L * (e_b - e_t)
-            r.excursion = wp.max(r.excursion, f64(wp.abs(e_pin + C_p - L_t * sin_gamma)))
+            r.excursion = wp.max(r.excursion, f32(wp.abs(e_pin + C_p - L_t * sin_gamma)))
         return r, s
 
     @wp.func
@@ -170,18 +177,18 @@ def build(real):
         """Fold a finished evaluation cycle into row i of stats."""
         n = stats[i, wp.static(S_CYCLES)] + f64(1.0)
         stats[i, wp.static(S_CYCLES)] = n
-        welford(stats, i, 0, c.severity_top, n)
-        welford(stats, i, 1, c.severity_bottom, n)
-        welford(stats, i, 2, c.impacts_top, n)
-        welford(stats, i, 3, c.impacts_bottom, n)
-        welford(stats, i, 4, c.contacts_top, n)
-        welford(stats, i, 5, c.contacts_bottom, n)
+        welford(stats, i, 0, f64(c.severity_top), n)
+        welford(stats, i, 1, f64(c.severity_bottom), n)
+        welford(stats, i, 2, f64(c.impacts_top), n)
+        welford(stats, i, 3, f64(c.impacts_bottom), n)
+        welford(stats, i, 4, f64(c.contacts_top), n)
+        welford(stats, i, 5, f64(c.contacts_bottom), n)
         welford(stats, i, 6, c.energy, n)
         welford(stats, i, 7, c.slap_ke, n)
-        welford(stats, i, 8, c.force_peak, n)
-        welford(stats, i, 9, c.gamma_peak, n)
-        welford(stats, i, 10, c.rel_angle_peak, n)
-        margin = f64(real(0.5) * params[i, wp.static(P["bore"])]) - c.excursion
+        welford(stats, i, 8, f64(c.force_peak), n)
+        welford(stats, i, 9, f64(c.gamma_peak), n)
+        welford(stats, i, 10, f64(c.rel_angle_peak), n)
+        margin = f64(real(0.5) * params[i, wp.static(P["bore"])]) - f64(c.excursion)
         stats[i, wp.static(S_BORE_MIN)] = wp.min(stats[i, wp.static(S_BORE_MIN)], margin)
 
     assert N_METRICS == 11, "close_cycle folds eleven metrics: keep it in step with layout.METRICS"

@@ -46,12 +46,12 @@ def warm_kernels(solver: Solver, device: str, with_absorber: bool) -> float:
     import time
 
     from ..kernels import integrator_kernel, wp
-    from .runner import REALS
+    from .runner import REALS, TUNING
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
     for absorber in {False, bool(with_absorber)}:
-        wp.load_module(integrator_kernel(real, absorber, False).module, device=device)
+        wp.load_module(integrator_kernel(real, absorber, False, TUNING).module, device=device)
     return time.perf_counter() - t0
 
 

@@ -7,6 +7,7 @@ thread per design; designs at different speeds may share a launch.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass
 
@@ -14,10 +15,13 @@ import numpy as np
 
 from ..config import Config, Solver
 from ..drive.tables import Drive
-from ..kernels import integrator_kernel, wp
+from ..kernels import Tuning, carry_struct, eom, integrator_kernel, wp
 from ..layout import N_HISTORY, N_STATS, PARAMS, S_BORE_MIN
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
+# how the integrator kernel is built (kernels.integrator.Tuning); PISTONNES_TUNING, e.g.
+# "block_dim=64,min_blocks=6", overrides it for a benchmark
+TUNING = Tuning.from_spec(os.environ.get("PISTONNES_TUNING", ""))
 
 
 @dataclass(frozen=True)
@@ -91,10 +95,15 @@ class Workspace:
         self.initial = wp.zeros((capacity, 6), dtype=wp_real, device=device)
         self.stats = wp.zeros((capacity, N_STATS), dtype=wp.float64, device=device)
         self.flags = wp.zeros(capacity, dtype=wp.int32, device=device)
+        # the state between one cycle's launch and the next, and the corrector's
+        # scratch for stalled steps
+        self.carry = wp.zeros(capacity, dtype=carry_struct(wp_real), device=device)
+        self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(3, wp_real), device=device)
+        self.designs = wp.zeros(capacity, dtype=eom.build(wp_real).Design, device=device)
 
     @property
     def nbytes(self) -> int:
-        return sum(a.capacity for a in (self.params, self.op_index, self.initial, self.stats, self.flags))
+        return sum(a.capacity for a in (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket, self.designs))
 
     def load(self, batch: Batch) -> None:
         """Copy a batch's per-design inputs in and reset the outputs."""
@@ -122,7 +131,7 @@ def integrate(
     device: str,
     record_stride: int | None = None,
     workspace: Workspace | None = None,
-    max_registers: int | None = None,
+    tuning: Tuning | None = None,
 ) -> BatchResult:
     """Integrate every design of ``batch`` on ``device`` (a resolved Warp alias).
 
@@ -131,11 +140,12 @@ def integrate(
     the tolerances, iteration limit and cycle counts. record_stride, when given,
     keeps every n-th step's state in ``history`` (memory n x steps / stride: for single
     designs, not for sweeps). A ``workspace`` is reused if given, else made for the batch.
-    ``max_registers`` overrides the kernel's register cap per CUDA thread (benchmarks).
+    ``tuning`` overrides how the kernel is built (TUNING; benchmarks compare others).
     """
     wp_real, np_real = REALS[solver.precision]
     n_cycles = len(batch.drives[0].cycle_start) - 1
-    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, max_registers)
+    tuning = tuning or TUNING
+    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, tuning)
     table, starts = _drive_arrays(batch.drives, np_real, device)
     n = batch.size
     if record_stride is not None:
@@ -159,17 +169,19 @@ def integrate(
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
     wp.synchronize_device(device)
     t1 = time.perf_counter()
-    wp.launch(
-        kernel,
-        dim=n,
-        inputs=[
-            ws.params, ws.op_index, ws.initial, drive_d, starts_d,
-            int(solver.warmup_cycles), int(n_cycles),
-            np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-            ws.stats, ws.flags, history_d, int(stride),
-        ],
-        device=device,
-    )
+    for k in range(n_cycles):  # one launch per engine cycle (see integrator_kernel)
+        wp.launch(
+            kernel,
+            dim=(n + tuning.lanes - 1) // tuning.lanes,
+            inputs=[
+                ws.params, ws.op_index, ws.initial, drive_d, starts_d,
+                k, int(k >= solver.warmup_cycles),
+                np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
+                ws.carry, ws.stats, ws.flags, ws.bracket, ws.designs, history_d, int(stride),
+            ],
+            device=device,
+            block_dim=tuning.block_dim,
+        )
     wp.synchronize_device(device)
     run_s = time.perf_counter() - t1
     return BatchResult(

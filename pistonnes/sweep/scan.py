@@ -32,7 +32,14 @@ from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import METRIC_NAMES, P
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_devices
-from .executors import CpuPool, DeviceThreads, InlineCpu, Job, available_cores, warm_kernels
+from .executors import (
+    CpuPool,
+    DeviceThreads,
+    InlineCpu,
+    Job,
+    available_cores,
+    warm_kernels,
+)
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .runner import Batch, design_row
 

@@ -13,7 +13,7 @@ from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import HISTORY
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_device
-from .runner import Batch, integrate, design_row
+from .runner import Batch, design_row, integrate
 
 
 @dataclass

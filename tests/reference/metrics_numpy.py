@@ -6,6 +6,10 @@ history: dict of per-step arrays (e_t, e_b, gamma [m, m, rad], e_t_d, e_b_d [m/s
 e_t_dd, e_b_dd [m/s^2], W_t, W_b [N]: the load on whichever wall each end touches),
 one sample per step from step 0. cycle_start[k]: first step of cycle k; the last entry
 ends the run.
+
+Like the kernel (pistonnes/kernels/metrics.py), a cycle's maxima (severities, peak
+force, peak angles, the pendulum's largest excursion behind the bore margin) are rounded
+once to float32; rounding is monotone, so that is the float32 of the exact maximum.
 """
 
 from __future__ import annotations
@@ -50,12 +54,23 @@ def per_cycle_metrics(h: dict, cycle_start, clearance, m_eq, dt, geometry=None) 
         beta = (e_t - e_b) / g["L"]
         out["gamma_peak"] = np.zeros(n_cycles)
         out["rel_angle_peak"] = np.zeros(n_cycles)
-        out["bore_margin"] = np.full(n_cycles, np.inf)
+        excursion = np.zeros(n_cycles)
         np.maximum.at(out["gamma_peak"], cycle, np.abs(gamma))
         np.maximum.at(out["rel_angle_peak"], cycle, np.abs(gamma - beta))
         e_pin = (1 - g["a"] / g["L"]) * e_t + g["a"] / g["L"] * e_b
-        np.minimum.at(out["bore_margin"], cycle, 0.5 * g["bore"] - np.abs(e_pin + g["C_p"] - g["L_t"] * np.sin(gamma)))
+        np.maximum.at(excursion, cycle, np.abs(e_pin + g["C_p"] - g["L_t"] * np.sin(gamma)))
+        out["bore_margin"] = 0.5 * g["bore"] - to_float32(excursion)
+    for k in MAXIMA:
+        if k in out:
+            out[k] = to_float32(out[k])
     return out
+
+
+MAXIMA = ("severity_top", "severity_bottom", "force_peak", "gamma_peak", "rel_angle_peak")
+
+
+def to_float32(x: np.ndarray) -> np.ndarray:
+    return np.asarray(x).astype(np.float32).astype(np.float64)
 
 
 def cycle_statistics(per_cycle: dict, n_warmup: int) -> dict[str, tuple[float, float]]:
