@@ -1,8 +1,9 @@
-"""Time kernel variants on one GPU: register caps per thread and precisions, on the same
-designs and steps; the pre-optimisation kernel too, when a copy of that package is given
-(it runs in a subprocess: two packages named pistonnes cannot share one process).
+"""Time kernel variants on one GPU: register caps per thread, threads per block,
+predictor orders and precisions, on the same designs and steps; an older kernel too, when
+a copy of that package is given (it runs in a subprocess: two packages named pistonnes
+cannot share one process).
 
-    python benchmarks/gpu_variants.py --caps none,168,128,96 --precisions float64,float32 [--baseline DIR]
+    python benchmarks/gpu_variants.py --variants "predictor=1;predictor=2,block_dim=64" --precisions float64,float32 [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -44,8 +45,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=262144)
     ap.add_argument("--steps", type=int, default=20000)
-    ap.add_argument("--caps", default="none,168,128,96")
+    ap.add_argument("--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec); '' is the default")
     ap.add_argument("--precisions", default="float64,float32")
+    ap.add_argument("--baseline-label", default="older kernel", help="what the --baseline package is")
     ap.add_argument("--baseline", help="folder holding an older pistonnes package")
     ap.add_argument("--identical", action="store_true", help="also time N copies of one design (no warp divergence)")
     args = ap.parse_args(argv)
@@ -53,6 +55,7 @@ def main(argv=None):
 
     from benchmarks.integrator import horizon_drive, random_designs
     from pistonnes.config import Config
+    from pistonnes.kernels import Tuning
     from pistonnes.layout import S_EVALS, S_STEPS
     from pistonnes.sweep.runner import Batch, Workspace, integrate
 
@@ -63,12 +66,13 @@ def main(argv=None):
         s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
         batch = Batch(params, np.zeros(args.n, dtype=np.int64), (drive,))
         ws = Workspace(args.n, "cuda:0", precision)
-        for cap in (None if c == "none" else int(c) for c in args.caps.split(",")):
-            first = integrate(batch, s, True, "cuda:0", workspace=ws, max_registers=cap)
-            times = [integrate(batch, s, True, "cuda:0", workspace=ws, max_registers=cap).run_s for _ in range(3)]
+        for spec in args.variants.split(";"):
+            opts = dict(workspace=ws, tuning=Tuning.from_spec(spec) if spec else None)
+            first = integrate(batch, s, True, "cuda:0", **opts)
+            times = [integrate(batch, s, True, "cuda:0", **opts).run_s for _ in range(3)]
             steps = float(first.stats[:, S_STEPS].sum())
-            rows.append((precision, cap or "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
-            print(f"  {precision} cap {cap or '-'}: {rows[-1][2]:.3g} system-steps/s", flush=True)
+            rows.append((precision, spec or "default", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
+            print(f"  {precision} {spec or 'default'}: {rows[-1][2]:.3g} system-steps/s", flush=True)
     if args.identical:
         s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
         same = Batch(np.repeat(params[:1], args.n, axis=0), np.zeros(args.n, dtype=np.int64), (drive,))
@@ -81,10 +85,10 @@ def main(argv=None):
             out = subprocess.run([sys.executable, "-c", CHILD, args.baseline, str(args.n), str(args.steps), precision], capture_output=True, text=True, env=dict(os.environ))
             if out.returncode == 0:
                 r = json.loads(out.stdout.strip().splitlines()[-1])
-                rows.append((precision + " (kernel of fb15fd1: nested corrector loop)", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
+                rows.append((f"{precision} ({args.baseline_label})", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
             else:
                 print(out.stderr[-2000:])
-    print("\n| precision | register cap | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
+    print("\n| precision | kernel tuning | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
     for p, cap, sps, it, c in rows:
         print(f"| {p} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")
 

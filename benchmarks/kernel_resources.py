@@ -60,10 +60,14 @@ def main(argv=None):
     ap.add_argument("--arch", type=int, default=90)
     ap.add_argument("--keep", help="keep the PTX and cubins here")
     ap.add_argument("--caps", default="none", help="comma list of register caps per thread, 'none' for the compiler's choice")
+    ap.add_argument("--block-dim", type=int, default=256)
+    ap.add_argument("--smem-spilling", action="store_true")
+    ap.add_argument("--min-blocks", type=int, help="launch bounds' blocks per SM (with --caps none)")
+    ap.add_argument("--predictor", type=int, default=1)
     args = ap.parse_args(argv)
     import warp as wp
 
-    from pistonnes.kernels import integrator_kernel
+    from pistonnes.kernels import Tuning, integrator_kernel
 
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))
@@ -72,7 +76,7 @@ def main(argv=None):
     for cap in (None if c == "none" else int(c) for c in args.caps.split(",")):
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
             for absorber in (False, True):
-                kernel = integrator_kernel(real, absorber, False, cap)
+                kernel = integrator_kernel(real, absorber, False, Tuning(args.predictor, args.block_dim, cap, args.min_blocks, args.smem_spilling))
                 paths = wp.compile_aot_module(kernel.module, arch=args.arch, module_dir=str(work), use_ptx=True)
                 r = report(Path(paths[0]), args.arch, ptxas)
                 print(f"| {'3dof' if absorber else '2dof'} | {precision} | {cap or '-'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} |", flush=True)

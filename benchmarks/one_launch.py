@@ -13,11 +13,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks.integrator import horizon_drive, random_designs  # noqa: E402
 from pistonnes.config import Config  # noqa: E402
+from pistonnes.kernels import Tuning  # noqa: E402
 from pistonnes.sweep.runner import Batch, integrate  # noqa: E402
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 262144
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 2000
 cap = None if len(sys.argv) < 4 or sys.argv[3] == "none" else int(sys.argv[3])
 solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
-res = integrate(Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)), solver, True, "cuda:0", max_registers=cap)
+res = integrate(Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)), solver, True, "cuda:0", tuning=Tuning(max_registers=cap))
 print(f"one launch: {n} designs x {steps} steps in {res.run_s:.3f} s")
