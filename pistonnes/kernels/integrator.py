@@ -84,17 +84,21 @@ class Tuning:
         quadratic one in float64 (7 % fewer iterations than linear at tol 1e-3) and the
         linear one in float32, where the quadratic one's weights of 3 amplify the
         rounding of the accelerations enough to stall an occasional step.
-    block_dim: CUDA threads per block, fixed at compile time (launch bounds).
+    block_dim: CUDA threads per block, fixed at compile time (launch bounds). Small
+        blocks let a register saving become resident warps (at 200 registers a thread,
+        one block of 256 fills an H100 SM's share; blocks of 64 fill it in steps of 2 warps).
     max_registers: CUDA register cap per thread (None: the compiler's choice).
     min_blocks: CUDA blocks per SM that the launch bounds ask for, instead of a cap;
         with smem_spilling, the registers that no longer fit spill to shared memory.
+        The default, 6 blocks of 64 (168 registers, 12 warps an SM, a few bytes spilled
+        to shared memory), was the fastest measured (benchmarks/RESULTS.md).
     """
 
     predictor: int | None = None  # None: 2 in float64, 1 in float32
-    block_dim: int = 256
+    block_dim: int = 64
     max_registers: int | None = None
-    min_blocks: int | None = None
-    smem_spilling: bool = False
+    min_blocks: int | None = 6
+    smem_spilling: bool = True
     lanes: int = 1  # designs per thread, interleaved pass by pass (ILP for a CPU core)
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
 
@@ -109,7 +113,7 @@ class Tuning:
             elif key == "cpu_flags":
                 fields[key] = value.replace("+", " ")
             else:
-                fields[key] = int(value)
+                fields[key] = None if value.lower() == "none" else int(value)
         return cls(**fields)
 
     def kernel_options(self, real) -> dict:
