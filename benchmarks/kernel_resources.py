@@ -60,10 +60,10 @@ def main(argv=None):
     ap.add_argument("--arch", type=int, default=90)
     ap.add_argument("--keep", help="keep the PTX and cubins here")
     ap.add_argument("--caps", default="none", help="comma list of register caps per thread, 'none' for the compiler's choice")
-    ap.add_argument("--block-dim", type=int, default=256)
+    ap.add_argument("--block-dim", type=int, default=256, help="threads per block (256: no launch-bounds occupancy request)")
     ap.add_argument("--smem-spilling", action="store_true")
     ap.add_argument("--min-blocks", type=int, help="launch bounds' blocks per SM (with --caps none)")
-    ap.add_argument("--predictor", type=int, default=1)
+    ap.add_argument("--predictor", type=int, default=None, help="predictor order (default: the kernel's, 2 in float64)")
     args = ap.parse_args(argv)
     import warp as wp
 

@@ -99,7 +99,6 @@ class Tuning:
     max_registers: int | None = None
     min_blocks: int | None = 6
     smem_spilling: bool = True
-    lanes: int = 1  # designs per thread, interleaved pass by pass (ILP for a CPU core)
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
 
     @classmethod
@@ -199,7 +198,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
 
     predictor = tuning.predictor or (2 if real == wp.float64 else 1)
 
-    RUNNING, DONE, DIVERGED, IDLE = 0, 1, 2, 3
+    RUNNING, DONE, DIVERGED = 0, 1, 2
 
     @wp.struct
     class Lane:
@@ -218,7 +217,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         evals: int
         maxiter_steps: int
         bracketed: int
-        state: int  # RUNNING, DONE, DIVERGED, IDLE (no design, or flagged before)
+        state: int  # RUNNING, DONE or DIVERGED
         walls: M.Walls
         cycle: M.Cycle
 
@@ -401,51 +400,19 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         history: wp.array3d(dtype=f64),
         stride: int,
     ):
-        if wp.static(tuning.lanes == 1):
-            i = wp.tid()
-            if flags[i] != 0:
-                return
-            d = E.load_design(params, i, absorber)
-            designs[i] = d
-            op = int(op_of[i])
-            s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history)
-            # One force evaluation per pass of this loop. A lane whose step has converged
-            # starts its next step on the next pass, so the lanes of a warp (designs that
-            # need different numbers of corrector iterations) never wait for one another:
-            # the warp pays the mean iteration count, not the maximum.
-            while s.state == RUNNING:
-                s = advance(s, i, designs, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
-            finish(s, i, evaluate, params, carry, stats, flags)
-        else:
-            # two designs a thread, a pass of each in turn: their dependency chains
-            # are independent, so an out-of-order core overlaps them
-            ia = 2 * wp.tid()
-            ib = ia + 1
-            da = E.load_design(params, ia, absorber)
-            designs[ia] = da
-            op_a = int(op_of[ia])
-            a = Lane()
-            a.state = IDLE
-            if flags[ia] == 0:
-                a = start(ia, da, op_a, params, initial, drive, cycle_start, k, dt, carry, history)
-            db = da
-            op_b = op_a
-            b = Lane()
-            b.state = IDLE
-            if ib < params.shape[0]:
-                db = E.load_design(params, ib, absorber)
-                designs[ib] = db
-                op_b = int(op_of[ib])
-                if flags[ib] == 0:
-                    b = start(ib, db, op_b, params, initial, drive, cycle_start, k, dt, carry, history)
-            while a.state == RUNNING or b.state == RUNNING:
-                if a.state == RUNNING:
-                    a = advance(a, ia, designs, op_a, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
-                if b.state == RUNNING:
-                    b = advance(b, ib, designs, op_b, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
-            if a.state != IDLE:
-                finish(a, ia, evaluate, params, carry, stats, flags)
-            if b.state != IDLE:
-                finish(b, ib, evaluate, params, carry, stats, flags)
+        i = wp.tid()
+        if flags[i] != 0:
+            return
+        d = E.load_design(params, i, absorber)
+        designs[i] = d
+        op = int(op_of[i])
+        s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history)
+        # One force evaluation per pass of this loop. A lane whose step has converged
+        # starts its next step on the next pass, so the lanes of a warp (designs that
+        # need different numbers of corrector iterations) never wait for one another:
+        # the warp pays the mean iteration count, not the maximum.
+        while s.state == RUNNING:
+            s = advance(s, i, designs, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
+        finish(s, i, evaluate, params, carry, stats, flags)
 
     return integrate

@@ -172,7 +172,7 @@ def integrate(
     for k in range(n_cycles):  # one launch per engine cycle (see integrator_kernel)
         wp.launch(
             kernel,
-            dim=(n + tuning.lanes - 1) // tuning.lanes,
+            dim=n,
             inputs=[
                 ws.params, ws.op_index, ws.initial, drive_d, starts_d,
                 k, int(k >= solver.warmup_cycles),
