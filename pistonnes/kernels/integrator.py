@@ -105,14 +105,20 @@ class Tuning:
     def from_spec(cls, spec: str) -> "Tuning":
         """'predictor=2,block_dim=64,max_registers=200' (benchmarks); '' is the default."""
         fields = {}
+        names = cls.__dataclass_fields__
         for item in filter(None, (x.strip() for x in spec.split(","))):
-            key, value = item.split("=", 1)
+            key, sep, value = item.partition("=")
+            if not sep or key not in names:
+                raise ValueError(f"kernel tuning {item!r}: expected key=value with key one of {', '.join(names)}")
             if key == "smem_spilling":
                 fields[key] = value.lower() in ("1", "true")
             elif key == "cpu_flags":
                 fields[key] = value.replace("+", " ")
             else:
-                fields[key] = None if value.lower() == "none" else int(value)
+                try:
+                    fields[key] = None if value.lower() == "none" else int(value)
+                except ValueError:
+                    raise ValueError(f"kernel tuning {item!r}: expected an integer or none") from None
         return cls(**fields)
 
     def kernel_options(self, real) -> dict:
