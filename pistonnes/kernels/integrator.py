@@ -242,22 +242,23 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
             c.q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
             c.v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
-            acc_0, W_0t, W_0b, sin_0 = accelerations(c.q, c.v, drive[op, s.n], d)
+            acc_0, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d)
             c.acc = acc_0
             c.acc_prev = acc_0
             c.acc_prev2 = acc_0
             c.walls = M.new_walls()
             if wp.static(record):
-                write_history(history, i, 0, c.q, c.v, c.acc, W_0t, W_0b, 0)
+                write_history(history, i, 0, c.q, c.v, c.acc, W_t, W_b, 0)
         else:
             c = carry[i]
+            # the loads at the cycle's first step, for its metrics (the same evaluation
+            # as the previous launch's accepted one)
+            unused, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d)
         s.q = c.q
         s.v = c.v
         s.acc = c.acc
         s.acc_prev = c.acc_prev
         s.acc_prev2 = c.acc_prev2
-        # the loads at the cycle's first step, for its metrics
-        unused, W_t, W_b, sin_g = accelerations(s.q, s.v, drive[op, s.n], d)
         cycle, walls = M.accumulate(
             M.new_cycle(), c.walls, params, i, s.q[0], s.q[1], s.q[2], s.v[0], s.v[1], s.acc[0], s.acc[1],
             W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
