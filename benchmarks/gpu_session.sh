@@ -1,7 +1,9 @@
 #!/bin/bash
 # One GPU session's measurements, run on the lent machine after warp is unpacked (see
 # README, "Benchmarks"): WHAT is one of
-#   variants  kernel tunings against the previous kernel (.baseline) and one repeated design
+#   variants  kernel tunings ($VARIANTS), the previous kernel (.baseline, when carried) and one
+#             repeated design; the fastest float64 tuning goes to $HOME/best_tuning.txt
+#   ncu       Nsight Compute's sections for one launch of the kernel ($PISTONNES_TUNING)
 #   bench     the integrator benchmark at 1 to 1M designs, float64 and float32
 #   scans     the 1M-design scan, the paper sweep and configs/scan.toml, end to end
 #   peers     the JAX peer on the same GPU
@@ -17,8 +19,13 @@ nvidia-smi --query-gpu=name,memory.total,driver_version,clocks.max.sm --format=c
 for what in "$@"; do
   case $what in
     variants)
-      timeout 200 python benchmarks/gpu_variants.py --precisions float64 --identical --baseline .baseline --baseline-label "${BASELINE_LABEL:-previous kernel}" \
+      base=(); [ -d .baseline ] && base=(--baseline .baseline --baseline-label "${BASELINE_LABEL:-previous kernel}")
+      timeout 200 python benchmarks/gpu_variants.py --precisions float64 --identical "${base[@]}" --best "$HOME/best_tuning.txt" \
         --variants "${VARIANTS:-}" 2>&1 | quiet | tee "$OUT/variants.txt" | tail -20 ;;
+    ncu)
+      timeout 200 ncu --clock-control none -k regex:integrate --launch-count 1 --section SpeedOfLight --section Occupancy --section LaunchStats \
+        --section WarpStateStats --section SchedulerStats --section ComputeWorkloadAnalysis --section InstructionStats --section MemoryWorkloadAnalysis \
+        python benchmarks/one_launch.py 262144 2000 "${PISTONNES_TUNING:-}" > "$OUT/ncu.txt" 2>&1; grep -E "Throughput|Occupancy|Warp Cycles|Issued|Eligible|Registers|L1/TEX Hit|Executed Ipc|No Eligible|Stall" "$OUT/ncu.txt" | head -40 ;;
     bench)
       timeout 150 python benchmarks/integrator.py --device cuda --sizes 1,1024,65536,262144,1048576 --precisions float64,float32 --steps 20000 2>&1 | quiet | tail -14 | tee "$OUT/integrator.txt" ;;
     scans)

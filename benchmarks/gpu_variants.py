@@ -1,4 +1,4 @@
-"""Time kernel variants on one GPU: register caps per thread, threads per block,
+"""Time kernel variants on one GPU (or check them on the CPU): register caps per thread, threads per block,
 predictor orders and precisions, on the same designs and steps; an older kernel too, when
 a copy of that package is given (it runs in a subprocess: two packages named pistonnes
 cannot share one process).
@@ -50,6 +50,8 @@ def main(argv=None):
     ap.add_argument("--baseline-label", default="older kernel", help="what the --baseline package is")
     ap.add_argument("--baseline", help="folder holding an older pistonnes package")
     ap.add_argument("--identical", action="store_true", help="also time N copies of one design (no warp divergence)")
+    ap.add_argument("--best", help="write the fastest float64 variant's spec to this file")
+    ap.add_argument("--device", default="cuda:0", help="cuda:0, or cpu to check the variants on a machine without a GPU")
     args = ap.parse_args(argv)
     import dataclasses
 
@@ -61,23 +63,31 @@ def main(argv=None):
 
     drive = horizon_drive(args.steps)
     params = random_designs(args.n)
+    device = args.device
     rows = []
     for precision in args.precisions.split(","):
         s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
         batch = Batch(params, np.zeros(args.n, dtype=np.int64), (drive,))
-        ws = Workspace(args.n, "cuda:0", precision)
+        ws = Workspace(args.n, device, precision)
+        reference = None  # the first variant's stats of the same predictor: the others must match
         for spec in args.variants.split(";"):
-            opts = dict(workspace=ws, tuning=Tuning.from_spec(spec) if spec else None)
-            first = integrate(batch, s, True, "cuda:0", **opts)
-            times = [integrate(batch, s, True, "cuda:0", **opts).run_s for _ in range(3)]
+            tuning = Tuning.from_spec(spec) if spec else None
+            first = integrate(batch, s, True, device, workspace=ws, tuning=tuning)
+            times = [integrate(batch, s, True, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
             steps = float(first.stats[:, S_STEPS].sum())
+            if "predictor" not in spec:
+                if reference is None:
+                    reference = first.stats
+                elif not np.array_equal(first.stats, reference, equal_nan=True):
+                    worst = np.nanmax(np.abs(first.stats - reference) / np.maximum(np.abs(reference), 1e-300))
+                    print(f"  {precision} {spec}: stats differ from the first variant's (largest relative {worst:.2g})")
             rows.append((precision, spec or "default", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
             print(f"  {precision} {spec or 'default'}: {rows[-1][2]:.3g} system-steps/s", flush=True)
     if args.identical:
         s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
         same = Batch(np.repeat(params[:1], args.n, axis=0), np.zeros(args.n, dtype=np.int64), (drive,))
-        first = integrate(same, s, True, "cuda:0")
-        times = [integrate(same, s, True, "cuda:0").run_s for _ in range(3)]
+        first = integrate(same, s, True, device)
+        times = [integrate(same, s, True, device).run_s for _ in range(3)]
         steps = float(first.stats[:, S_STEPS].sum())
         rows.append(("float64, one design repeated", "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
     if args.baseline:
@@ -88,6 +98,9 @@ def main(argv=None):
                 rows.append((f"{precision} ({args.baseline_label})", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
             else:
                 print(out.stderr[-2000:])
+    if args.best:
+        timed = [(sps, spec) for p, spec, sps, it, c in rows if p == "float64" and spec != "-"]
+        Path(args.best).write_text(max(timed)[1].replace("default", "") + "\n")
     print("\n| precision | kernel tuning | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
     for p, cap, sps, it, c in rows:
         print(f"| {p} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")

@@ -5,7 +5,7 @@ NVRTC), and ptxas (from a CUDA toolkit on PATH or in /usr/local/cuda/bin) assemb
 with -v: registers per thread, stack frame, spill stores and loads. The PTX is lowered to
 the ptxas's own PTX version when Warp's NVRTC is newer.
 
-    python benchmarks/kernel_resources.py [--arch 90] [--keep DIR]
+    python benchmarks/kernel_resources.py [--arch 90] [--keep DIR] [--variants "min_blocks=none;designs=columns"]
 """
 
 from __future__ import annotations
@@ -50,8 +50,9 @@ def report(ptx: Path, arch: int, ptxas: str) -> dict:
         if "backward" in name:
             continue
         regs = int(re.search(r"Used (\d+) registers", e).group(1))
-        stack, stores, loads = (int(x) for x in re.search(r"(\d+) bytes stack frame, (\d+) bytes spill stores, (\d+) bytes spill loads", e).groups())
-        return dict(registers=regs, stack=stack, spill_stores=stores, spill_loads=loads)
+        stack, stores, loads = (int(x) for x in re.search(r"(-?\d+) bytes stack frame, (-?\d+) bytes spill stores, (-?\d+) bytes spill loads", e).groups())
+        smem = re.search(r"(\d+) bytes smem", e)
+        return dict(registers=regs, stack=stack, spill_stores=stores, spill_loads=loads, smem=int(smem.group(1)) if smem else 0)
     raise SystemExit("no forward kernel in the ptxas report")
 
 
@@ -59,11 +60,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--arch", type=int, default=90)
     ap.add_argument("--keep", help="keep the PTX and cubins here")
-    ap.add_argument("--caps", default="none", help="comma list of register caps per thread, 'none' for the compiler's choice")
-    ap.add_argument("--block-dim", type=int, default=256, help="threads per block (256: no launch-bounds occupancy request)")
-    ap.add_argument("--smem-spilling", action="store_true")
-    ap.add_argument("--min-blocks", type=int, help="launch bounds' blocks per SM (with --caps none)")
-    ap.add_argument("--predictor", type=int, default=None, help="predictor order (default: the kernel's, 2 in float64)")
+    ap.add_argument("--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec); '' is the default")
     args = ap.parse_args(argv)
     import warp as wp
 
@@ -72,14 +69,15 @@ def main(argv=None):
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))
     work.mkdir(parents=True, exist_ok=True)
-    print("| kernel | precision | register cap | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] |\n|---|---|---|---|---|---|---|")
-    for cap in (None if c == "none" else int(c) for c in args.caps.split(",")):
+    print("| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] |\n|---|---|---|---|---|---|---|---|")
+    for spec in args.variants.split(";"):
+        tuning = Tuning.from_spec(spec)
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
             for absorber in (False, True):
-                kernel = integrator_kernel(real, absorber, False, Tuning(args.predictor, args.block_dim, cap, args.min_blocks, args.smem_spilling))
+                kernel = integrator_kernel(real, absorber, False, tuning)
                 paths = wp.compile_aot_module(kernel.module, arch=args.arch, module_dir=str(work), use_ptx=True)
                 r = report(Path(paths[0]), args.arch, ptxas)
-                print(f"| {'3dof' if absorber else '2dof'} | {precision} | {cap or '-'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} |", flush=True)
+                print(f"| {'3dof' if absorber else '2dof'} | {precision} | {spec or 'default'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} | {r['smem']} |", flush=True)
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -1,6 +1,9 @@
 """One launch of the integrator on CUDA, for a profiler to look at.
 
-    ncu --section SpeedOfLight --section Occupancy -k regex:integrate python benchmarks/one_launch.py [N] [STEPS] [CAP]
+    ncu --section SpeedOfLight --section Occupancy -k regex:integrate python benchmarks/one_launch.py [N] [STEPS] [TUNING]
+
+TUNING is a kernel tuning spec (Tuning.from_spec, e.g. "designs=registers,min_blocks=6"),
+the default when left out.
 """
 
 import dataclasses
@@ -18,7 +21,7 @@ from pistonnes.sweep.runner import Batch, integrate  # noqa: E402
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 262144
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 2000
-cap = None if len(sys.argv) < 4 or sys.argv[3] == "none" else int(sys.argv[3])
+tuning = Tuning.from_spec(sys.argv[3] if len(sys.argv) > 3 else "")
 solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
-res = integrate(Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)), solver, True, "cuda:0", tuning=Tuning(max_registers=cap))
+res = integrate(Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)), solver, True, "cuda:0", tuning=tuning)
 print(f"one launch: {n} designs x {steps} steps in {res.run_s:.3f} s")

@@ -36,8 +36,8 @@ def main(argv=None):
             kernels.append(integrator_kernel(real, absorber, True, TUNING))  # histories (tests, pistonnes run)
             kernels.append(acceleration_kernel(real, absorber))
             kernels.append(integrator_kernel(real, absorber, False, TUNING))
-            for spec in filter(None, args.variants.split(";")):
-                kernels.append(integrator_kernel(real, absorber, False, Tuning.from_spec(spec)))
+        for spec in filter(None, args.variants.split(";")):  # gpu_variants.py times the 3-DOF kernel
+            kernels.append(integrator_kernel(real, True, False, Tuning.from_spec(spec)))
     t0 = time.perf_counter()
     for k in kernels:
         for use_ptx in (False, True):

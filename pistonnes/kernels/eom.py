@@ -156,58 +156,58 @@ def build(real):
         return d
 
     @wp.func
-    def store_design(designs: wp.array2d(dtype=real), i: int, d: Design):
-        """Design i into column i of a [N_DESIGN, n] table (one row per constant, so that
-        the 32 designs of a warp read one constant in one coalesced load)."""
-        designs[0, i] = d.M_r
-        designs[1, i] = d.inv_L
-        designs[2, i] = d.a
-        designs[3, i] = d.arm_b
-        designs[4, i] = d.clearance
-        designs[5, i] = d.k_H
-        designs[6, i] = d.c_H0
-        designs[7, i] = d.k11
-        designs[8, i] = d.k12
-        designs[9, i] = d.k21
-        designs[10, i] = d.k22
-        designs[11, i] = d.u1
-        designs[12, i] = d.u2
-        designs[13, i] = d.mL
-        designs[14, i] = d.inv_mL
-        designs[15, i] = d.L_t
-        designs[16, i] = d.mu1
-        designs[17, i] = d.k_t
-        designs[18, i] = d.k_l
-        designs[19, i] = d.c_t
-        designs[20, i] = d.C_p
-        designs[21, i] = d.ms_g
+    def store_design(table: wp.array(dtype=real), base: int, step: int, d: Design):
+        """The constants of a design into a flat table, constant k at base + k step (a
+        layout of columns or of warp-wide tiles: see integrator.Tuning.designs)."""
+        table[base] = d.M_r
+        table[base + 1 * step] = d.inv_L
+        table[base + 2 * step] = d.a
+        table[base + 3 * step] = d.arm_b
+        table[base + 4 * step] = d.clearance
+        table[base + 5 * step] = d.k_H
+        table[base + 6 * step] = d.c_H0
+        table[base + 7 * step] = d.k11
+        table[base + 8 * step] = d.k12
+        table[base + 9 * step] = d.k21
+        table[base + 10 * step] = d.k22
+        table[base + 11 * step] = d.u1
+        table[base + 12 * step] = d.u2
+        table[base + 13 * step] = d.mL
+        table[base + 14 * step] = d.inv_mL
+        table[base + 15 * step] = d.L_t
+        table[base + 16 * step] = d.mu1
+        table[base + 17 * step] = d.k_t
+        table[base + 18 * step] = d.k_l
+        table[base + 19 * step] = d.c_t
+        table[base + 20 * step] = d.C_p
+        table[base + 21 * step] = d.ms_g
 
     @wp.func
-    def read_design(designs: wp.array2d(dtype=real), i: int) -> Design:
-        """Design i from a table written by store_design."""
+    def read_design(table: wp.array(dtype=real), base: int, step: int) -> Design:
+        """A design's constants from a table written by store_design."""
         d = Design()
-        d.M_r = designs[0, i]
-        d.inv_L = designs[1, i]
-        d.a = designs[2, i]
-        d.arm_b = designs[3, i]
-        d.clearance = designs[4, i]
-        d.k_H = designs[5, i]
-        d.c_H0 = designs[6, i]
-        d.k11 = designs[7, i]
-        d.k12 = designs[8, i]
-        d.k21 = designs[9, i]
-        d.k22 = designs[10, i]
-        d.u1 = designs[11, i]
-        d.u2 = designs[12, i]
-        d.mL = designs[13, i]
-        d.inv_mL = designs[14, i]
-        d.L_t = designs[15, i]
-        d.mu1 = designs[16, i]
-        d.k_t = designs[17, i]
-        d.k_l = designs[18, i]
-        d.c_t = designs[19, i]
-        d.C_p = designs[20, i]
-        d.ms_g = designs[21, i]
+        d.M_r = table[base]
+        d.inv_L = table[base + 1 * step]
+        d.a = table[base + 2 * step]
+        d.arm_b = table[base + 3 * step]
+        d.clearance = table[base + 4 * step]
+        d.k_H = table[base + 5 * step]
+        d.c_H0 = table[base + 6 * step]
+        d.k11 = table[base + 7 * step]
+        d.k12 = table[base + 8 * step]
+        d.k21 = table[base + 9 * step]
+        d.k22 = table[base + 10 * step]
+        d.u1 = table[base + 11 * step]
+        d.u2 = table[base + 12 * step]
+        d.mL = table[base + 13 * step]
+        d.inv_mL = table[base + 14 * step]
+        d.L_t = table[base + 15 * step]
+        d.mu1 = table[base + 16 * step]
+        d.k_t = table[base + 17 * step]
+        d.k_l = table[base + 18 * step]
+        d.c_t = table[base + 19 * step]
+        d.C_p = table[base + 20 * step]
+        d.ms_g = table[base + 21 * step]
         return d
 
     @wp.func

@@ -74,6 +74,10 @@ CPU_FLAGS = (
 )
 
 
+DESIGN_LAYOUTS = ("struct", "columns", "tiles", "registers")
+TILE = 32  # designs in one tile of the "tiles" layout: a warp
+
+
 @dataclass(frozen=True)
 class Tuning:
     """How the kernel is built; none of it changes what is computed beyond rounding,
@@ -88,6 +92,15 @@ class Tuning:
         blocks let a register saving become resident warps (at 200 registers a thread,
         one block of 256 fills an H100 SM's share; blocks of 64 fill it in steps of 2 warps).
     max_registers: CUDA register cap per thread (None: the compiler's choice).
+    designs: where each pass of the time loop finds the design's constants (eom.Design):
+        "struct", an array of Design structs (one design's constants contiguous: what a
+        CPU core reads best; on a GPU the 32 lanes of a warp touch 32 cache lines per
+        load); "columns", a flat table with constant k of design i at k n + i (a warp's
+        load of one constant is one coalesced 256-byte read, but each constant needs its
+        own address arithmetic); "tiles", the same by tiles of 32 designs, constant k of
+        design i at (i // 32) 32 N_DESIGN + 32 k + i % 32 (coalesced, and fixed offsets
+        from one address); "registers", loaded once before the loop and kept in
+        registers (no loads; the compiler spills what does not fit).
     min_blocks: CUDA blocks per SM that the launch bounds ask for, instead of a cap;
         with smem_spilling, the registers that no longer fit spill to shared memory.
         The default, 6 blocks of 64 (168 registers, 12 warps an SM, a few bytes spilled
@@ -100,6 +113,11 @@ class Tuning:
     min_blocks: int | None = 6
     smem_spilling: bool = True
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
+    designs: str = "struct"  # where the time loop reads the design constants: DESIGN_LAYOUTS
+
+    def __post_init__(self):
+        if self.designs not in DESIGN_LAYOUTS:
+            raise ValueError(f"kernel tuning designs={self.designs!r}: expected one of {', '.join(DESIGN_LAYOUTS)}")
 
     @classmethod
     def from_spec(cls, spec: str) -> "Tuning":
@@ -110,7 +128,11 @@ class Tuning:
             key, sep, value = item.partition("=")
             if not sep or key not in names:
                 raise ValueError(f"kernel tuning {item!r}: expected key=value with key one of {', '.join(names)}")
-            if key == "smem_spilling":
+            if key == "designs":
+                if value not in DESIGN_LAYOUTS:
+                    raise ValueError(f"kernel tuning {item!r}: expected designs one of {', '.join(DESIGN_LAYOUTS)}")
+                fields[key] = value
+            elif key == "smem_spilling":
                 fields[key] = value.lower() in ("1", "true")
             elif key == "cpu_flags":
                 fields[key] = value.replace("+", " ")
@@ -141,6 +163,21 @@ class Tuning:
         return options
 
 
+def design_table_type(real, layout: str):
+    """The Warp array type of the kernel's ``designs`` argument for a Tuning.designs layout:
+    [n] Design structs, or a flat table of reals (passed, unread, for "registers")."""
+    if layout == "struct":
+        return wp.array(dtype=eom.build(real).Design)
+    return wp.array(dtype=real)
+
+
+def design_table_size(layout: str, n: int) -> int:
+    """Entries of the ``designs`` table for n designs."""
+    if layout == "tiles":
+        return eom.N_DESIGN * TILE * -(-n // TILE)
+    return eom.N_DESIGN * n if layout == "columns" else 1
+
+
 @functools.cache
 def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = Tuning()):
     """The batch kernel for one precision, model (2-DOF or 3-DOF), history option and
@@ -166,6 +203,8 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     Carry = carry_struct(real)
     vec3 = E.vec3
     absorber = 1 if with_absorber else 0
+    layout = tuning.designs
+    DesignTable = design_table_type(real, layout)
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
 
     @wp.func
@@ -180,6 +219,13 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         history[i, rec, wp.static(H["W_bT"])] = wp.where(q[1] > real(0.0), f64(W_b), zero)
         history[i, rec, wp.static(H["W_bA"])] = wp.where(q[1] > real(0.0), zero, f64(W_b))
         history[i, rec, wp.static(H["iterations"])] = f64(iterations)
+
+    @wp.func
+    def design_slot(i: int, designs: DesignTable):
+        """Where design i's constants start in a flat designs table, and their spacing."""
+        if wp.static(layout == "tiles"):
+            return (i // wp.static(TILE)) * wp.static(TILE * eom.N_DESIGN) + i % wp.static(TILE), wp.static(TILE)
+        return i, designs.shape[0] // wp.static(eom.N_DESIGN)
 
     @wp.func
     def bisect(guess: real, new: real, lo: real, hi: real):
@@ -277,16 +323,22 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
 
     @wp.func(inline=True)
     def advance(
-        lane: Lane, i: int, designs: wp.array(dtype=E.Design), op: int, params: wp.array2d(dtype=real), drive: wp.array2d(dtype=vec3),
+        lane: Lane, i: int, designs: DesignTable, d_kept: E.Design, op: int, params: wp.array2d(dtype=real), drive: wp.array2d(dtype=vec3),
         dt: real, tol: real, atol: real, max_iter: int, bracket: wp.array2d(dtype=vec3),
         history: wp.array3d(dtype=f64), stride: int,
     ) -> Lane:
         """One force evaluation of the lane's next step, and the step's acceptance when
         the corrector has converged (or given up)."""
         s = lane
-        # the constants come from memory at every pass (an L1 hit) rather than
-        # living in registers through the loop
-        d = designs[i]
+        # the constants come from memory at every pass (L1 hits) rather than living
+        # in registers through the loop, unless the tuning keeps them (Tuning.designs)
+        if wp.static(layout == "struct"):
+            d = designs[i]
+        elif wp.static(layout == "registers"):
+            d = d_kept
+        else:
+            base, step = design_slot(i, designs)
+            d = E.read_design(designs, base, step)
         h = dt
         h_half = real(0.5) * h
         h2_quarter = real(0.25) * h * h
@@ -403,7 +455,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         stats: wp.array2d(dtype=f64),
         flags: wp.array(dtype=wp.int32),
         bracket: wp.array2d(dtype=vec3),
-        designs: wp.array(dtype=E.Design),
+        designs: DesignTable,
         history: wp.array3d(dtype=f64),
         stride: int,
     ):
@@ -411,7 +463,11 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         if flags[i] != 0:
             return
         d = E.load_design(params, i, absorber)
-        designs[i] = d
+        if wp.static(layout == "struct"):
+            designs[i] = d
+        elif wp.static(layout != "registers"):
+            base, step = design_slot(i, designs)
+            E.store_design(designs, base, step, d)
         op = int(op_of[i])
         s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history)
         # One force evaluation per pass of this loop. A lane whose step has converged
@@ -419,7 +475,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         # need different numbers of corrector iterations) never wait for one another:
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
-            s = advance(s, i, designs, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
+            s = advance(s, i, designs, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
         finish(s, i, evaluate, params, carry, stats, flags)
 
     return integrate

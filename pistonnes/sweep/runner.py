@@ -16,6 +16,7 @@ import numpy as np
 from ..config import Config, Solver
 from ..drive.tables import Drive
 from ..kernels import Tuning, carry_struct, eom, integrator_kernel, wp
+from ..kernels.integrator import design_table_size
 from ..layout import N_HISTORY, N_STATS, PARAMS, S_BORE_MIN
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
@@ -99,11 +100,25 @@ class Workspace:
         # scratch for stalled steps
         self.carry = wp.zeros(capacity, dtype=carry_struct(wp_real), device=device)
         self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(3, wp_real), device=device)
-        self.designs = wp.zeros(capacity, dtype=eom.build(wp_real).Design, device=device)
+        self._design_tables = {}
+        self.design_table(TUNING.designs)
+
+    def design_table(self, layout: str) -> wp.array:
+        """The kernel's per-design constants, in the layout a Tuning.designs names (made
+        on first use: a workspace may serve several tunings in a benchmark)."""
+        if layout not in self._design_tables:
+            wp_real, _ = REALS[self.precision]
+            if layout == "struct":
+                table = wp.zeros(self.capacity, dtype=eom.build(wp_real).Design, device=self.device)
+            else:
+                table = wp.zeros(design_table_size(layout, self.capacity), dtype=wp_real, device=self.device)
+            self._design_tables[layout] = table
+        return self._design_tables[layout]
 
     @property
     def nbytes(self) -> int:
-        return sum(a.capacity for a in (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket, self.designs))
+        arrays = (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket, *self._design_tables.values())
+        return sum(a.capacity for a in arrays)
 
     def load(self, batch: Batch) -> None:
         """Copy a batch's per-design inputs in and reset the outputs."""
@@ -165,6 +180,7 @@ def integrate(
         raise ValueError("the workspace belongs to another device or precision")
     ws.load(batch)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
+    designs_d = ws.design_table(tuning.designs)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
     wp.synchronize_device(device)
@@ -177,7 +193,7 @@ def integrate(
                 ws.params, ws.op_index, ws.initial, drive_d, starts_d,
                 k, int(k >= solver.warmup_cycles),
                 np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-                ws.carry, ws.stats, ws.flags, ws.bracket, ws.designs, history_d, int(stride),
+                ws.carry, ws.stats, ws.flags, ws.bracket, designs_d, history_d, int(stride),
             ],
             device=device,
             block_dim=tuning.block_dim,
