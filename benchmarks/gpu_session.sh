@@ -25,7 +25,7 @@ for what in "$@"; do
     ncu)
       timeout 200 ncu --clock-control none -k regex:integrate --launch-count 1 --section SpeedOfLight --section Occupancy --section LaunchStats \
         --section WarpStateStats --section SchedulerStats --section ComputeWorkloadAnalysis --section InstructionStats --section MemoryWorkloadAnalysis \
-        python benchmarks/one_launch.py 262144 2000 "${PISTONNES_TUNING:-}" > "$OUT/ncu.txt" 2>&1; grep -E "Throughput|Occupancy|Warp Cycles|Issued|Eligible|Registers|L1/TEX Hit|Executed Ipc|No Eligible|Stall" "$OUT/ncu.txt" | head -40 ;;
+        python benchmarks/one_launch.py 262144 2000 "${PISTONNES_TUNING:-$(cat $HOME/best_tuning.txt 2>/dev/null)}" > "$OUT/ncu.txt" 2>&1; grep -E "Throughput|Occupancy|Warp Cycles|Issued|Eligible|Registers|L1/TEX Hit|Executed Ipc|No Eligible|Stall" "$OUT/ncu.txt" | head -40 ;;
     bench)
       timeout 150 python benchmarks/integrator.py --device cuda --sizes 1,1024,65536,262144,1048576 --precisions float64,float32 --steps 20000 2>&1 | quiet | tail -14 | tee "$OUT/integrator.txt" ;;
     scans)
