@@ -9,13 +9,18 @@ is not ok (diverged, not converged, outside the bore) has no value: its cell is 
 grey and marked ×, never drawn as a number.
 
 The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec``).
-Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``.
+Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``. A sweep
+with several figures draws them in worker processes, one per core: drawing (text layout
+and rasterising, about a second a figure) would otherwise take longer than a GPU's sweep.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import itertools
 import math
+import multiprocessing
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -175,12 +180,30 @@ def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units
     x or y is a line of ΔV ± 2 se. Returns the paths written.
     """
     sampled = {a["column"] for a in axes if a["sampled"]}
-    paths = []
-    for spec in plot_spec(config, axes):
-        for held, rows in _slices(designs, spec):
-            fig = _map_figure(rows, spec, held, units, scattered=bool(sampled & {spec.x, spec.y}))
-            paths.append(save_figure(fig, Path(out_dir) / _file_name(spec, held)))
-    return paths
+    tasks = [
+        (rows, spec, held, units, bool(sampled & {spec.x, spec.y}), Path(out_dir) / _file_name(spec, held))
+        for spec in plot_spec(config, axes)
+        for held, rows in _slices(designs, spec)
+    ]
+    workers = min(len(tasks), _cores())
+    if workers < 2:
+        return [_draw_map(task) for task in tasks]
+    # spawn, not fork: the parent may hold a CUDA context and Warp's threads
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        return list(pool.map(_draw_map, tasks))
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def _draw_map(task) -> Path:
+    """Draw and save one figure: (rows, spec, held, units, scattered, path) -> path."""
+    rows, spec, held, units, scattered, path = task
+    return save_figure(_map_figure(rows, spec, held, units, scattered), path)
 
 
 def _nearest(values: pd.Series, target: float) -> float:

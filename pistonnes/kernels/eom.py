@@ -30,6 +30,8 @@ COS_COEFFS = tuple((-1) ** k / math.factorial(2 * k) for k in range(9))
 # for |k| < 2^20 (|x| < 1.6e6 rad); LO carries the rest of pi/2
 PIO2_HI = 1.5707963267341256
 PIO2_LO = math.pi / 2 - PIO2_HI
+# below this |x| [rad], round(x 2/pi) = 0 and the reduction returns x itself
+REDUCE_ABOVE = 0.78
 
 
 N_DESIGN = 22  # constants in Design
@@ -42,12 +44,8 @@ def build(real):
     one = real(1.0)
 
     @wp.func
-    def sincos(x: real):
-        """(sin x, cos x) with one shared Cody-Waite reduction by pi/2 and polynomials
-        on [-pi/4, pi/4]; accurate to about an ulp for |x| < 1.6e6 rad (a pendulum
-        angle beyond that has long left the bore)."""
-        k = wp.round(x * real(wp.static(2.0 / math.pi)))
-        r = (x - k * real(wp.static(PIO2_HI))) - k * real(wp.static(PIO2_LO))
+    def sincos_kernel(r: real):
+        """(sin r, cos r) for |r| <= pi/4: Taylor polynomials in r^2."""
         r2 = r * r
         sp = real(wp.static(SIN_COEFFS[7]))
         sp = sp * r2 + real(wp.static(SIN_COEFFS[6]))
@@ -66,6 +64,20 @@ def build(real):
         cp = cp * r2 + real(wp.static(COS_COEFFS[2]))
         cp = cp * r2 + real(wp.static(COS_COEFFS[1]))
         cp = cp * r2 + one
+        return sp, cp
+
+    @wp.func
+    def sincos(x: real):
+        """(sin x, cos x) with one shared Cody-Waite reduction by pi/2 and polynomials
+        on [-pi/4, pi/4]; accurate to about an ulp for |x| < 1.6e6 rad (a pendulum
+        angle beyond that has long left the bore). A pendulum angle is nearly always
+        inside [-REDUCE_ABOVE, REDUCE_ABOVE], where the reduction is the identity
+        (k = 0): that case skips it, with the same result."""
+        if wp.abs(x) <= real(wp.static(REDUCE_ABOVE)):
+            return sincos_kernel(x)
+        k = wp.round(x * real(wp.static(2.0 / math.pi)))
+        r = (x - k * real(wp.static(PIO2_HI))) - k * real(wp.static(PIO2_LO))
+        sp, cp = sincos_kernel(r)
         # quadrant q = k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s)
         q = int(k) & 3
         s = sp
@@ -268,6 +280,7 @@ def build(real):
     return SimpleNamespace(
         vec3=vec3,
         sincos=sincos,
+        sincos_kernel=sincos_kernel,
         Design=Design,
         load_design=load_design,
         store_design=store_design,

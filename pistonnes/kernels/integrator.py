@@ -19,11 +19,13 @@ A design stops early, flagged diverged, when a state is non-finite or an eccentr
 exceeds DIVERGENCE_FACTOR clearances.
 
 What the GPU kernel's shape is for (measured in benchmarks/RESULTS.md): the FP64 pipe of
-an H100 is latency-bound at low occupancy, so registers decide the speed. The loop
-carries one Lane struct; design constants are read from an array of Design structs at
-each pass (L1 hits, fixed offsets) instead of living in registers; the cycle's maxima are
-float32 and its counts int32; the corrector's bracket for stalled steps lives in memory;
-and the cycle's close (Welford update of stats) runs after the loop, once per launch.
+an H100 or H200 is latency-bound at low occupancy, so registers decide the speed. The loop
+carries one Lane struct; the cycle's maxima are float32 and its counts int32; the
+corrector's bracket for stalled steps lives in memory; and the cycle's close (Welford
+update of stats) runs after the loop, once per launch. The design constants stay in
+registers, with launch bounds that leave 168 a thread and let the compiler spill the
+rest to shared memory: reading them from memory at each pass (Tuning.designs) was slower,
+most of all from an array of structs, whose loads touch 32 cache lines a warp.
 """
 
 import functools
@@ -100,10 +102,12 @@ class Tuning:
         own address arithmetic); "tiles", the same by tiles of 32 designs, constant k of
         design i at (i // 32) 32 N_DESIGN + 32 k + i % 32 (coalesced, and fixed offsets
         from one address); "registers", loaded once before the loop and kept in
-        registers (no loads; the compiler spills what does not fit).
+        registers (no loads; the compiler spills what does not fit), the default: on an
+        H200 2.04e10 system-steps/s against 1.52e10 (struct), 1.63e10 (columns) and
+        1.65e10 (tiles), the same launch bounds for all.
     min_blocks: CUDA blocks per SM that the launch bounds ask for, instead of a cap;
         with smem_spilling, the registers that no longer fit spill to shared memory.
-        The default, 6 blocks of 64 (168 registers, 12 warps an SM, a few bytes spilled
+        The default, 6 blocks of 64 (168 registers, 12 warps an SM, the rest spilled
         to shared memory), was the fastest measured (benchmarks/RESULTS.md).
     """
 
@@ -113,7 +117,7 @@ class Tuning:
     min_blocks: int | None = 6
     smem_spilling: bool = True
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
-    designs: str = "struct"  # where the time loop reads the design constants: DESIGN_LAYOUTS
+    designs: str = "registers"  # where the time loop reads the design constants: DESIGN_LAYOUTS
 
     def __post_init__(self):
         if self.designs not in DESIGN_LAYOUTS:
