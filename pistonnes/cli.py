@@ -133,7 +133,7 @@ def sweep_summary(r) -> str:
         return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); plots redrawn in {r.out}/plots/"
     rate = r.n_designs / r.wall_s if r.wall_s > 0 else float("nan")
     lines = [
-        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s)",
+        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s, kernels {r.integrate_s:.1f} s summed over workers, maps {r.plots_s:.1f} s)",
         f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
         f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
         f"  plots:   {r.out}/plots/",

@@ -160,7 +160,7 @@ def test_a_sampled_axis_is_triangulated(tmp_path, monkeypatch):
     calls = []
     original = Axes.tricontourf
     monkeypatch.setattr(Axes, "tricontourf", lambda self, *a, **k: calls.append(1) or original(self, *a, **k))
-    paths = draw_sweep_maps(designs(sampled_k_t=6), config(), SAMPLED_AXES, UNITS, tmp_path)
+    paths = draw_sweep_maps(designs(sampled_k_t=6), config(), SAMPLED_AXES, UNITS, tmp_path, workers=1)  # in this process, where the patch is
     assert len(paths) == 4  # k_t x c_t at each speed, k_t x speed at c_t = 0.01
     assert len(calls) == 4 * len(CRITERIA)
     for path in paths:

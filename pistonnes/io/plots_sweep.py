@@ -170,14 +170,15 @@ def draw_from_folder(folder: Path) -> list[Path]:
     return draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], folder / "plots")
 
 
-def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path) -> list[Path]:
+def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path, workers: int | None = None) -> list[Path]:
     """Write one PNG per (map, slice) of ``plot_spec(config, axes)`` into ``out_dir``.
 
     ``designs``: one row per design, with the axis columns (in their units, ``units``
     maps column -> unit) and per criterion M ``dV_M`` [%], ``dV_M_se`` [%] and
     ``dV_M_significant`` (null where the design is not ok). Grid maps are filled
     contours, maps with a sampled axis are triangulated, and a map with one value along
-    x or y is a line of ΔV ± 2 se. Returns the paths written.
+    x or y is a line of ΔV ± 2 se. Returns the paths written. ``workers``: processes
+    drawing at once (default: one per core, at most one per figure; 1 draws here).
     """
     sampled = {a["column"] for a in axes if a["sampled"]}
     tasks = [
@@ -185,7 +186,7 @@ def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units
         for spec in plot_spec(config, axes)
         for held, rows in _slices(designs, spec)
     ]
-    workers = min(len(tasks), _cores())
+    workers = min(len(tasks), workers or _cores())
     if workers < 2:
         return [_draw_map(task) for task in tasks]
     # spawn, not fork: the parent may hold a CUDA context and Warp's threads

@@ -43,41 +43,63 @@ def build(real):
     zero = real(0.0)
     one = real(1.0)
 
+    @wp.struct
+    class SinCosPoly:
+        """The Taylor coefficients of sin and cos (SIN_COEFFS[1:], COS_COEFFS[1:]). They
+        reach the kernels as an argument, so that a GPU reads them as operands from its
+        constant memory instead of rebuilding each one in registers at every use."""
+
+        s1: real
+        s2: real
+        s3: real
+        s4: real
+        s5: real
+        s6: real
+        s7: real
+        c1: real
+        c2: real
+        c3: real
+        c4: real
+        c5: real
+        c6: real
+        c7: real
+        c8: real
+
     @wp.func
-    def sincos_kernel(r: real):
+    def sincos_kernel(r: real, p: SinCosPoly):
         """(sin r, cos r) for |r| <= pi/4: Taylor polynomials in r^2."""
         r2 = r * r
-        sp = real(wp.static(SIN_COEFFS[7]))
-        sp = sp * r2 + real(wp.static(SIN_COEFFS[6]))
-        sp = sp * r2 + real(wp.static(SIN_COEFFS[5]))
-        sp = sp * r2 + real(wp.static(SIN_COEFFS[4]))
-        sp = sp * r2 + real(wp.static(SIN_COEFFS[3]))
-        sp = sp * r2 + real(wp.static(SIN_COEFFS[2]))
-        sp = sp * r2 + real(wp.static(SIN_COEFFS[1]))
+        sp = p.s7
+        sp = sp * r2 + p.s6
+        sp = sp * r2 + p.s5
+        sp = sp * r2 + p.s4
+        sp = sp * r2 + p.s3
+        sp = sp * r2 + p.s2
+        sp = sp * r2 + p.s1
         sp = sp * r2 * r + r
-        cp = real(wp.static(COS_COEFFS[8]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[7]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[6]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[5]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[4]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[3]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[2]))
-        cp = cp * r2 + real(wp.static(COS_COEFFS[1]))
+        cp = p.c8
+        cp = cp * r2 + p.c7
+        cp = cp * r2 + p.c6
+        cp = cp * r2 + p.c5
+        cp = cp * r2 + p.c4
+        cp = cp * r2 + p.c3
+        cp = cp * r2 + p.c2
+        cp = cp * r2 + p.c1
         cp = cp * r2 + one
         return sp, cp
 
     @wp.func
-    def sincos(x: real):
+    def sincos(x: real, p: SinCosPoly):
         """(sin x, cos x) with one shared Cody-Waite reduction by pi/2 and polynomials
         on [-pi/4, pi/4]; accurate to about an ulp for |x| < 1.6e6 rad (a pendulum
         angle beyond that has long left the bore). A pendulum angle is nearly always
         inside [-REDUCE_ABOVE, REDUCE_ABOVE], where the reduction is the identity
         (k = 0): that case skips it, with the same result."""
         if wp.abs(x) <= real(wp.static(REDUCE_ABOVE)):
-            return sincos_kernel(x)
+            return sincos_kernel(x, p)
         k = wp.round(x * real(wp.static(2.0 / math.pi)))
         r = (x - k * real(wp.static(PIO2_HI))) - k * real(wp.static(PIO2_LO))
-        sp, cp = sincos_kernel(r)
+        sp, cp = sincos_kernel(r, p)
         # quadrant q = k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s)
         q = int(k) & 3
         s = sp
@@ -242,7 +264,7 @@ def build(real):
         return W, F, delta_d
 
     @wp.func
-    def accelerations_2dof(q: vec3, v: vec3, drive: vec3, d: Design):
+    def accelerations_2dof(q: vec3, v: vec3, drive: vec3, d: Design, p: SinCosPoly):
         """q_dd of the 2-DOF piston. drive = (ydd + g [m/s^2], tan_phi, F_G [N]).
         Returns (q_dd [m/s^2], W_top [N], W_bottom [N], sin(gamma) = 0)."""
         A = drive[0]
@@ -255,7 +277,7 @@ def build(real):
         return vec3(d.k11 * f1 + d.k12 * f2, d.k21 * f1 + d.k22 * f2, zero), W_t, W_b, zero
 
     @wp.func
-    def accelerations_3dof(q: vec3, v: vec3, drive: vec3, d: Design):
+    def accelerations_3dof(q: vec3, v: vec3, drive: vec3, d: Design, p: SinCosPoly):
         """q_dd of the piston with its pendulum absorber; returns as accelerations_2dof,
         with sin(gamma) for the bore check."""
         A = drive[0]
@@ -264,7 +286,7 @@ def build(real):
         W_t, F_t, dd_t = hertz_load(q[0], v[0], d)
         W_b, F_b, dd_b = hertz_load(q[1], v[1], d)
         gamma = q[2]
-        sg, cg = sincos(gamma)
+        sg, cg = sincos(gamma, p)
         rel = gamma - (q[0] - q[1]) * d.inv_L
         rel_d = v[2] - (v[0] - v[1]) * d.inv_L
         # MODEL.md §4: M_t = k_t (gamma - beta)^3 + k_l (gamma - beta) + c_t (gamma_d - beta_d)
@@ -277,8 +299,19 @@ def build(real):
         f1 = f1 + d.mL * cs * gamma_dd  # f1 - m13 gamma_dd, m13 = -m_t L_t (cos + sin tan_phi)
         return vec3(d.k11 * f1 + d.k12 * f2, d.k21 * f1 + d.k22 * f2, gamma_dd), W_t, W_b, sg
 
+    def sincos_poly() -> SinCosPoly:
+        """The coefficients, for a kernel's SinCosPoly argument."""
+        p = SinCosPoly()
+        for k in range(1, 8):
+            setattr(p, f"s{k}", SIN_COEFFS[k])
+        for k in range(1, 9):
+            setattr(p, f"c{k}", COS_COEFFS[k])
+        return p
+
     return SimpleNamespace(
         vec3=vec3,
+        SinCosPoly=SinCosPoly,
+        sincos_poly=sincos_poly,
         sincos=sincos,
         sincos_kernel=sincos_kernel,
         Design=Design,

@@ -199,8 +199,10 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     [n_ops, K + 1] (int32), k, evaluate, dt [s], tol, atol [m/s^2], max_iter.
     In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64, pre-filled by the
     host), flags [n] (int32; a flagged design is skipped), bracket [n, 2] (vec3 scratch
-    for stalled corrector steps). Output: history [n, n_records, N_HISTORY] (float64;
-    written only when ``record``) every ``stride`` steps.
+    for stalled corrector steps), designs (design_table_type: the constants, for a
+    Tuning.designs that reads them from memory). Output: history [n, n_records,
+    N_HISTORY] (float64; written only when ``record``) every ``stride`` steps. Last,
+    poly: eom's sincos_poly() (constants that the GPU reads from its constant memory).
     """
     E = eom.build(real)
     M = metrics.build(real)
@@ -281,7 +283,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     def start(
         i: int, d: E.Design, op: int, params: wp.array2d(dtype=real), initial: wp.array2d(dtype=real),
         drive: wp.array2d(dtype=vec3), cycle_start: wp.array2d(dtype=wp.int32), k: int, dt: real,
-        carry: wp.array(dtype=Carry), history: wp.array3d(dtype=f64),
+        carry: wp.array(dtype=Carry), history: wp.array3d(dtype=f64), poly: E.SinCosPoly,
     ) -> Lane:
         """Lane of design i at the first step of cycle k: from carry, or from initial for k = 0."""
         s = Lane()
@@ -292,7 +294,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
             c.q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
             c.v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
-            acc_0, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d)
+            acc_0, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
             c.acc = acc_0
             c.acc_prev = acc_0
             c.acc_prev2 = acc_0
@@ -303,7 +305,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             c = carry[i]
             # the loads at the cycle's first step, for its metrics (the same evaluation
             # as the previous launch's accepted one)
-            unused, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d)
+            unused, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
         s.q = c.q
         s.v = c.v
         s.acc = c.acc
@@ -329,7 +331,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     def advance(
         lane: Lane, i: int, designs: DesignTable, d_kept: E.Design, op: int, params: wp.array2d(dtype=real), drive: wp.array2d(dtype=vec3),
         dt: real, tol: real, atol: real, max_iter: int, bracket: wp.array2d(dtype=vec3),
-        history: wp.array3d(dtype=f64), stride: int,
+        history: wp.array3d(dtype=f64), stride: int, poly: E.SinCosPoly,
     ) -> Lane:
         """One force evaluation of the lane's next step, and the step's acceptance when
         the corrector has converged (or given up)."""
@@ -350,7 +352,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         guess = s.guess
         q1 = s.q + h * s.v + h2_quarter * (s.acc + guess)
         v1 = s.v + h_half * (s.acc + guess)
-        new, W_t, W_b, sin_g = accelerations(q1, v1, drive[op, s.n + 1], d)
+        new, W_t, W_b, sin_g = accelerations(q1, v1, drive[op, s.n + 1], d, poly)
         s.iterations = s.iterations + 1
         change = new - guess
         converged = int(0)
@@ -462,6 +464,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         designs: DesignTable,
         history: wp.array3d(dtype=f64),
         stride: int,
+        poly: E.SinCosPoly,
     ):
         i = wp.tid()
         if flags[i] != 0:
@@ -473,13 +476,13 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             base, step = design_slot(i, designs)
             E.store_design(designs, base, step, d)
         op = int(op_of[i])
-        s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history)
+        s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history, poly)
         # One force evaluation per pass of this loop. A lane whose step has converged
         # starts its next step on the next pass, so the lanes of a warp (designs that
         # need different numbers of corrector iterations) never wait for one another:
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
-            s = advance(s, i, designs, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride)
+            s = advance(s, i, designs, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
         finish(s, i, evaluate, params, carry, stats, flags)
 
     return integrate

@@ -181,6 +181,7 @@ def integrate(
     ws.load(batch)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     designs_d = ws.design_table(tuning.designs)
+    poly = eom.build(wp_real).sincos_poly()
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
     wp.synchronize_device(device)
@@ -193,7 +194,7 @@ def integrate(
                 ws.params, ws.op_index, ws.initial, drive_d, starts_d,
                 k, int(k >= solver.warmup_cycles),
                 np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-                ws.carry, ws.stats, ws.flags, ws.bracket, designs_d, history_d, int(stride),
+                ws.carry, ws.stats, ws.flags, ws.bracket, designs_d, history_d, int(stride), poly,
             ],
             device=device,
             block_dim=tuning.block_dim,
@@ -226,6 +227,7 @@ def evaluate_accelerations(params: np.ndarray, state: np.ndarray, drive: np.ndar
             wp.array(state.astype(np_real), dtype=wp_real, device=device),
             wp.array(drive.astype(np_real), dtype=wp.types.vector(3, wp_real), device=device),
             out,
+            eom.build(wp_real).sincos_poly(),
         ],
         device=device,
     )

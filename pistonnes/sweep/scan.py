@@ -74,6 +74,7 @@ class SweepResult:
     device: str
     already_complete: bool = False
     files: list = field(default_factory=list)
+    plots_s: float = 0.0  # drawing the maps [s], part of wall_s
 
 
 class Drives:
@@ -332,15 +333,17 @@ def run_sweep(
             manifest["complete"] = True
             manifest["device"] = description
             folder.write_manifest(manifest)
+            t_plots = time.perf_counter()
             if draw_plots:
                 draw_plots(folder.path)
+            plots_s = time.perf_counter() - t_plots
         except OSError as exc:
             executor.close(cancel=True)
             raise _write_failed(folder, manifest, exc) from None
         except BaseException:
             executor.close(cancel=True)
             raise
-        return SweepResult(folder.path, grid.size, grid.n_ops, dict(counts), chunks_run, len(spans) - len(todo), time.perf_counter() - t_start, integrate_s, compile_s, description)
+        return SweepResult(folder.path, grid.size, grid.n_ops, dict(counts), chunks_run, len(spans) - len(todo), time.perf_counter() - t_start, integrate_s, compile_s, description, plots_s=plots_s)
 
 
 def _write_failed(folder: SweepFolder, manifest: dict, exc: OSError) -> OutputError:
