@@ -379,6 +379,16 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             guess = vec3(g0, g1, g2)
             bracket[i, 0] = vec3(lo0, lo1, lo2)
             bracket[i, 1] = vec3(hi0, hi1, hi2)
+            # a component whose bracket is narrower than the tolerance has its fixed
+            # point located as closely as the test above asks; where the rounded map
+            # jumps across such a bracket (float32 at a contact onset) no iterate can
+            # pass that test, so the step is accepted at the bracket's midpoint
+            if (
+                (hi0 - lo0 <= tol * wp.abs(g0) + atol or wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol)
+                and (hi1 - lo1 <= tol * wp.abs(g1) + atol or wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol)
+                and (hi2 - lo2 <= tol * wp.abs(g2) + atol or wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol)
+            ):
+                converged = 1
         else:
             guess = new
         s.guess = guess
