@@ -124,7 +124,7 @@ def cmd_sweep(args) -> int:
 def _draw_sweep_plots(folder: Path) -> None:
     from .io.plots_sweep import draw_from_folder
 
-    draw_from_folder(folder)
+    draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
 
 
 def sweep_summary(r) -> str:
@@ -146,7 +146,7 @@ def cmd_reproduce(args) -> int:
 
     out = check_output_dir(Path(args.out))
     work = check_output_dir(Path(args.work) if args.work else Path("results") / ("reproduce-reduced" if args.reduced else "reproduce"))
-    write_report(out, work, device=args.device, reduced=args.reduced, log=(lambda *a: None) if args.quiet else print)
+    write_report(out, work, device=args.device, reduced=args.reduced, log=(lambda *a: None) if args.quiet else print, plot_workers=0)
     return 0
 
 
@@ -156,7 +156,7 @@ def cmd_plot(args) -> int:
     folder = Path(args.dir)
     if not (folder / "designs").is_dir():
         raise OutputError(f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep")
-    paths = draw_from_folder(folder)
+    paths = draw_from_folder(folder, workers=0)
     if not args.quiet:
         print(f"pistonnes plot: {len(paths)} figure(s) in {folder}/plots/")
     return 0

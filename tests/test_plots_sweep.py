@@ -175,3 +175,14 @@ def test_draw_from_folder_reads_the_dataset_and_its_metadata(tmp_path):
     assert [p.parent for p in paths] == [tmp_path / "plots"] * 3
     for path in paths:
         assert_png_drawn(path)
+
+
+def test_figures_drawn_by_worker_processes_are_those_drawn_in_process(tmp_path):
+    """The command line draws a sweep's figures in one process per core: the same files,
+    byte for byte, as drawing them one after another here."""
+    df = designs()
+    write_frame(df, tmp_path / "designs" / "part-000000-0.parquet", metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES}, units=UNITS)
+    here = [p.read_bytes() for p in draw_from_folder(tmp_path, workers=1)]
+    pooled = draw_from_folder(tmp_path, workers=0)
+    assert len(pooled) == len(here) == 3
+    assert [p.read_bytes() for p in pooled] == here

@@ -9,9 +9,11 @@ is not ok (diverged, not converged, outside the bore) has no value: its cell is 
 grey and marked ×, never drawn as a number.
 
 The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec``).
-Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``. A sweep
-with several figures draws them in worker processes, one per core: drawing (text layout
-and rasterising, about a second a figure) would otherwise take longer than a GPU's sweep.
+Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``. The
+command line draws a sweep's figures in worker processes, one per core (``workers=0``):
+drawing (text layout and rasterising, about a second a figure) would otherwise take longer
+than a GPU's sweep. Called from Python the default is to draw in-process, since spawned
+workers re-import a calling script that has no ``if __name__ == "__main__"`` guard.
 """
 
 from __future__ import annotations
@@ -157,9 +159,9 @@ def _metrics(value) -> tuple[str, ...]:
 # --- drawing ------------------------------------------------------------------------
 
 
-def draw_from_folder(folder: Path) -> list[Path]:
+def draw_from_folder(folder: Path, workers: int = 1) -> list[Path]:
     """Draw the maps of the sweep in ``folder`` (its ``designs/`` dataset) into
-    ``folder/plots``; return the PNG paths."""
+    ``folder/plots``; return the PNG paths. ``workers`` as for draw_sweep_maps."""
     folder = Path(folder)
     parts = sorted((folder / "designs").glob("*.parquet"))
     if not parts:
@@ -167,10 +169,10 @@ def draw_from_folder(folder: Path) -> list[Path]:
     meta = read_metadata(parts[0])
     columns = [a["column"] for a in meta["axes"]] + [f"dV_{m}{s}" for m in CRITERIA for s in ("", "_se", "_significant")]
     designs = pd.read_parquet(folder / "designs", columns=columns)
-    return draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], folder / "plots")
+    return draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], folder / "plots", workers)
 
 
-def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path, workers: int | None = None) -> list[Path]:
+def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path, workers: int = 1) -> list[Path]:
     """Write one PNG per (map, slice) of ``plot_spec(config, axes)`` into ``out_dir``.
 
     ``designs``: one row per design, with the axis columns (in their units, ``units``
@@ -178,7 +180,8 @@ def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units
     ``dV_M_significant`` (null where the design is not ok). Grid maps are filled
     contours, maps with a sampled axis are triangulated, and a map with one value along
     x or y is a line of ΔV ± 2 se. Returns the paths written. ``workers``: processes
-    drawing at once (default: one per core, at most one per figure; 1 draws here).
+    drawing at once, at most one per figure (1, the default: drawn in this process;
+    0: one per core).
     """
     sampled = {a["column"] for a in axes if a["sampled"]}
     tasks = [
@@ -186,7 +189,7 @@ def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units
         for spec in plot_spec(config, axes)
         for held, rows in _slices(designs, spec)
     ]
-    workers = min(len(tasks), workers or _cores())
+    workers = min(len(tasks), workers if workers > 0 else _cores())
     if workers < 2:
         return [_draw_map(task) for task in tasks]
     # spawn, not fork: the parent may hold a CUDA context and Warp's threads

@@ -55,14 +55,14 @@ def _notes(rows) -> list[str]:
     return out
 
 
-def _sweep_maps(study_dir: Path, name: str, fig_dir: Path) -> list[Path]:
+def _sweep_maps(study_dir: Path, name: str, fig_dir: Path, workers: int = 1) -> list[Path]:
     """Draw a study's contour maps and copy them into the report's figure folder."""
     import pandas as pd
 
     part = sorted((study_dir / "designs").glob("*.parquet"))[0]
     meta = read_metadata(part)
     designs = pd.read_parquet(study_dir / "designs")
-    paths = draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], study_dir / "plots")
+    paths = draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], study_dir / "plots", workers)
     out = []
     for p in paths:
         target = fig_dir / f"{name}_{p.name}"
@@ -71,8 +71,9 @@ def _sweep_maps(study_dir: Path, name: str, fig_dir: Path) -> list[Path]:
     return out
 
 
-def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduced: bool = False, log=print) -> Path:
-    """Run every study into work_dir, write out_dir/reproduction.md and its figures."""
+def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduced: bool = False, log=print, plot_workers: int = 1) -> Path:
+    """Run every study into work_dir, write out_dir/reproduction.md and its figures
+    (plot_workers: as io.plots_sweep.draw_sweep_maps's workers)."""
     t0 = time.perf_counter()
     log(f"pistonnes reproduce: studies into {work_dir}/ ({'reduced size' if reduced else 'full size'})")
     r = run_studies(work_dir, device=device, reduced=reduced, log=log)
@@ -83,7 +84,7 @@ def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduc
 
     rows = claims(r)
     qs = answers(r)
-    maps = {name: _sweep_maps(work_dir / "studies" / name, name, fig_dir) for name in ("fig10", "fig11", "fig12_14")}
+    maps = {name: _sweep_maps(work_dir / "studies" / name, name, fig_dir, plot_workers) for name in ("fig10", "fig11", "fig12_14")}
     single = draw_run_figures(r.history, r.drive, r.configs["fig15_19"].to_dict(), fig_dir / "fig15_19")
     cycles = r.configs["fig12_14"].solver.eval_cycles
     q_figs = [
