@@ -265,8 +265,9 @@ def build(real):
 
     @wp.func
     def accelerations_2dof(q: vec3, v: vec3, drive: vec3, d: Design, p: SinCosPoly):
-        """q_dd of the 2-DOF piston. drive = (ydd + g [m/s^2], tan_phi, F_G [N]).
-        Returns (q_dd [m/s^2], W_top [N], W_bottom [N], sin(gamma) = 0)."""
+        """q_dd of the 2-DOF piston. drive = (ydd + g [m/s^2], tan_phi, F_G [N]); p is
+        unused (the signature is accelerations_3dof's). Returns (q_dd [m/s^2], W_top [N],
+        W_bottom [N], sin(gamma) = 0)."""
         A = drive[0]
         tan_phi = drive[1]
         F_G = drive[2]

@@ -10,7 +10,9 @@ by less than tol |a| + atol. Against the constant predictor a_n the linear one c
 iterations at tol 1e-3 from about 2.5 to 1.86 a step, the quadratic one to 1.73
 (docs/convergence.md). The accepted step keeps the state built from the last iterate and
 the acceleration evaluated there, so that state, loads and acceleration of a step are
-consistent.
+consistent. A step still unconverged after BRACKET_AFTER iterations (a contact onset) is
+bracketed and bisected, and accepted once its bracket is narrower than the tolerance
+(docs/model.md, "Stalled steps").
 
 One launch integrates one engine cycle of every design (the runner launches once per
 cycle); the state crosses between launches in a small per-design carry.
@@ -336,8 +338,8 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         """One force evaluation of the lane's next step, and the step's acceptance when
         the corrector has converged (or given up)."""
         s = lane
-        # the constants come from memory at every pass (L1 hits) rather than living
-        # in registers through the loop, unless the tuning keeps them (Tuning.designs)
+        # the design's constants (Tuning.designs): kept in registers through the loop,
+        # the default, or read from memory at every pass (L1 hits)
         if wp.static(layout == "struct"):
             d = designs[i]
         elif wp.static(layout == "registers"):
