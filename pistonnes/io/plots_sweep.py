@@ -22,7 +22,6 @@ import concurrent.futures as cf
 import itertools
 import math
 import multiprocessing
-import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +33,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from ..errors import ConfigError, OutputError
+from ..host import available_cores
 from .atomic import save_figure
 from .parquet import read_metadata
 
@@ -189,19 +189,12 @@ def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units
         for spec in plot_spec(config, axes)
         for held, rows in _slices(designs, spec)
     ]
-    workers = min(len(tasks), workers if workers > 0 else _cores())
+    workers = min(len(tasks), workers if workers > 0 else available_cores())
     if workers < 2:
         return [_draw_map(task) for task in tasks]
     # spawn, not fork: the parent may hold a CUDA context and Warp's threads
     with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         return list(pool.map(_draw_map, tasks))
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def _draw_map(task) -> Path:

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
-import os
 from dataclasses import dataclass
 
 from ..config import Solver
@@ -28,13 +27,6 @@ class Job:
     batch: Batch
     solver: Solver
     with_absorber: bool
-
-
-def available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - not Linux
-        return os.cpu_count() or 1
 
 
 def _run_on_cpu(job: Job) -> BatchResult:

@@ -25,6 +25,7 @@ from ..config import Config, field_spec
 from ..drive.angle_grid import check_trace_speed
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..errors import OutputError
+from ..host import available_cores
 from ..io.dataset import FORMAT, SweepFolder
 from ..io.parquet import to_arrow
 from ..io.plots_sweep import plot_spec
@@ -37,7 +38,6 @@ from .executors import (
     DeviceThreads,
     InlineCpu,
     Job,
-    available_cores,
     warm_kernels,
 )
 from .grid import Chunk, Grid, config_at, parse_sweep
