@@ -27,11 +27,11 @@ from pistonnes.config import Config
 from pistonnes.sweep.runner import Batch, integrate
 from pistonnes.layout import S_STEPS
 from benchmarks.integrator import horizon_drive, random_designs
-n, steps, precision = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+n, steps, precision, tol = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5])
 cfg = Config()
 d = horizon_drive(steps)
 params = random_designs(n)  # the same designs as the other rows
-s = dataclasses.replace(cfg.solver, precision=precision, warmup_cycles=0, eval_cycles=1)
+s = dataclasses.replace(cfg.solver, precision=precision, warmup_cycles=0, eval_cycles=1, tol=tol)
 batch = Batch(params, np.zeros(n, dtype=np.int64), (d,))
 first = integrate(batch, s, True, "cuda:0")
 times = [integrate(batch, s, True, "cuda:0").run_s for _ in range(3)]
@@ -43,7 +43,8 @@ print(json.dumps(dict(steps_per_s=float(st[:, S_STEPS].sum()) / float(np.median(
 def main(argv=None):
     sys.path.insert(0, str(ROOT))
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=262144)
+    ap.add_argument("--n", default="262144", help="batch sizes, comma-separated")
+    ap.add_argument("--tol", type=float, default=None, help="corrector tolerance (default: the solver's, 1e-3)")
     ap.add_argument("--steps", type=int, default=20000)
     ap.add_argument("--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec); '' is the default")
     ap.add_argument("--precisions", default="float64,float32")
@@ -62,13 +63,15 @@ def main(argv=None):
     from pistonnes.sweep.runner import Batch, Workspace, integrate
 
     drive = horizon_drive(args.steps)
-    params = random_designs(args.n)
+    sizes = [int(x) for x in args.n.split(",")]
+    tol = Config().solver.tol if args.tol is None else args.tol
     device = args.device
     rows = []
-    for precision in args.precisions.split(","):
-        s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
-        batch = Batch(params, np.zeros(args.n, dtype=np.int64), (drive,))
-        ws = Workspace(args.n, device, precision)
+    for precision, n in ((p, n) for p in args.precisions.split(",") for n in sizes):
+        params = random_designs(n)
+        s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1, tol=tol)
+        batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
+        ws = Workspace(n, device, precision)
         reference = None  # the first variant's stats of the same predictor: the others must match
         for spec in args.variants.split(";"):
             tuning = Tuning.from_spec(spec) if spec else None
@@ -81,29 +84,31 @@ def main(argv=None):
                 elif not np.array_equal(first.stats, reference, equal_nan=True):
                     worst = np.nanmax(np.abs(first.stats - reference) / np.maximum(np.abs(reference), 1e-300))
                     print(f"  {precision} {spec}: stats differ from the first variant's (largest relative {worst:.2g})")
-            rows.append((precision, spec or "default", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
-            print(f"  {precision} {spec or 'default'}: {rows[-1][2]:.3g} system-steps/s", flush=True)
+            rows.append((precision, n, spec or "default", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
+            print(f"  {precision} N={n} {spec or 'default'}: {rows[-1][3]:.3g} system-steps/s", flush=True)
+    n = sizes[0]
+    params = random_designs(n)
     if args.identical:
-        s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
-        same = Batch(np.repeat(params[:1], args.n, axis=0), np.zeros(args.n, dtype=np.int64), (drive,))
+        s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1, tol=tol)
+        same = Batch(np.repeat(params[:1], n, axis=0), np.zeros(n, dtype=np.int64), (drive,))
         first = integrate(same, s, True, device)
         times = [integrate(same, s, True, device).run_s for _ in range(3)]
         steps = float(first.stats[:, S_STEPS].sum())
-        rows.append(("float64, one design repeated", "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
+        rows.append(("float64, one design repeated", n, "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
     if args.baseline:
         for precision in ("float64",):
-            out = subprocess.run([sys.executable, "-c", CHILD, args.baseline, str(args.n), str(args.steps), precision], capture_output=True, text=True, env=dict(os.environ))
+            out = subprocess.run([sys.executable, "-c", CHILD, args.baseline, str(n), str(args.steps), precision, str(tol)], capture_output=True, text=True, env=dict(os.environ))
             if out.returncode == 0:
                 r = json.loads(out.stdout.strip().splitlines()[-1])
-                rows.append((f"{precision} ({args.baseline_label})", "-", r["steps_per_s"], float("nan"), r["compile_s"]))
+                rows.append((f"{precision} ({args.baseline_label})", n, "-", r["steps_per_s"], float("nan"), r["compile_s"]))
             else:
                 print(out.stderr[-2000:])
     if args.best:
-        timed = [(sps, spec) for p, spec, sps, it, c in rows if p == "float64" and spec != "-"]
+        timed = [(sps, spec) for p, size, spec, sps, it, c in rows if p == "float64" and size == sizes[0] and spec != "-"]
         Path(args.best).write_text(max(timed)[1].replace("default", "") + "\n")
-    print("\n| precision | kernel tuning | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|")
-    for p, cap, sps, it, c in rows:
-        print(f"| {p} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")
+    print(f"\ntol {tol:g}, {args.steps:,} steps\n| precision | N | kernel tuning | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|---|")
+    for p, size, cap, sps, it, c in rows:
+        print(f"| {p} | {size:,} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")
 
 
 if __name__ == "__main__":

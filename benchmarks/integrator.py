@@ -53,8 +53,10 @@ def horizon_drive(n_steps: int) -> Drive:
     return dataclasses.replace(d, t=d.t[cut], theta=d.theta[cut], omega=d.omega[cut], alpha=d.alpha[cut], ydd=d.ydd[cut], tan_phi=d.tan_phi[cut], p=d.p[cut], F_G=d.F_G[cut], cycle_start=np.array([0, n_steps]))
 
 
-def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: int) -> dict:
+def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: int, tol: float | None = None) -> dict:
     solver = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
+    if tol is not None:
+        solver = dataclasses.replace(solver, tol=tol)
     params = random_designs(n)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
     ws = Workspace(n, device, precision)
@@ -98,7 +100,7 @@ def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
     return dict(tool=f"pistonnes, {workers} {kind}", device="cpu", precision="float64", n=n, steps=drive.n_steps, iterations_per_step=evals / steps, system_steps_per_s=steps / wall, run_s=wall, compile_s=compile_s)
 
 
-def time_peers(names, n: int, drive: Drive, repeats: int, jax_device: str | None) -> list[dict]:
+def time_peers(names, n: int, drive: Drive, repeats: int, jax_device: str | None, tol: float | None = None) -> list[dict]:
     from benchmarks.peers import check
     from benchmarks.peers.common import time_peer
 
@@ -109,7 +111,7 @@ def time_peers(names, n: int, drive: Drive, repeats: int, jax_device: str | None
         deviation = check.check_peer(name, n_designs=8, n_steps=1500)
         if not deviation < 1e-6:
             raise SystemExit(f"check failed: peer {name} deviates by {deviation:.2e} clearances from pistonnes")
-        r = time_peer(name, random_designs(n), drive.kernel_table(), drive.dt, solver.tol, solver.atol, solver.max_iter, drive.n_steps, repeats=repeats)
+        r = time_peer(name, random_designs(n), drive.kernel_table(), drive.dt, solver.tol if tol is None else tol, solver.atol, solver.max_iter, drive.n_steps, repeats=repeats)
         rows.append(dict(tool=name, device=jax_device if name == "jax" and jax_device else "cpu", precision="float64", n=n, steps=drive.n_steps, **r))
     return rows
 
@@ -128,6 +130,7 @@ def main(argv=None):
     ap.add_argument("--precisions", default="float64")
     ap.add_argument("--steps", type=int, default=20000, help="steps per design (default 20,000 = 0.1 s = 1.5 cycles)")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--tol", type=float, default=None, help="corrector tolerance, pistonnes and peers (default: the solver's, 1e-3)")
     ap.add_argument("--peers", default="", help="comma list of numpy, numba, jax")
     ap.add_argument("--peer-sizes", default="", help="sizes for the peers (default: --sizes)")
     ap.add_argument("--jax-device", default=None, help="label for the JAX rows (JAX picks its default backend)")
@@ -140,7 +143,7 @@ def main(argv=None):
     rows = []
     for precision in args.precisions.split(","):
         for n in (int(s) for s in args.sizes.split(",")):
-            rows.append(time_pistonnes(device, precision, n, drive, args.repeats))
+            rows.append(time_pistonnes(device, precision, n, drive, args.repeats, args.tol))
             print_row(rows[-1])
     if args.cpu_pool:
         import os
@@ -152,7 +155,7 @@ def main(argv=None):
             print_row(rows[-1])
     if args.peers:
         for n in (int(s) for s in (args.peer_sizes or args.sizes).split(",")):
-            for r in time_peers(args.peers.split(","), n, drive, args.repeats, args.jax_device):
+            for r in time_peers(args.peers.split(","), n, drive, args.repeats, args.jax_device, args.tol):
                 rows.append(r)
                 print_row(r)
     import warp
