@@ -1,8 +1,11 @@
 #!/bin/bash
 # One GPU session's measurements, run on the lent machine after warp is unpacked (see
 # README, "Benchmarks"): WHAT is one of
-#   variants  kernel tunings ($VARIANTS), the previous kernel (.baseline, when carried) and one
-#             repeated design; the fastest float64 tuning goes to $HOME/best_tuning.txt
+#   variants  kernel tunings and launch plans ($VARIANTS) at batch sizes $SIZES (first: 262144)
+#             and tolerance $TOL (the solver's), the previous kernel (.baseline, when carried)
+#             and one repeated design; the fastest float64 tuning at the first size goes to
+#             $HOME/best_tuning.txt, which the later modes run unless PISTONNES_TUNING is set
+#   tol1pc    the 1 %-tolerance rows (the reference): one launch a cycle, and the best
 #   ncu       Nsight Compute's sections for one launch of the kernel ($PISTONNES_TUNING)
 #   bench     the integrator benchmark at 1 to 1M designs, float64 and float32
 #   scans     the 1M-design scan, the paper sweep and configs/scan.toml, end to end
@@ -20,8 +23,12 @@ for what in "$@"; do
   case $what in
     variants)
       base=(); [ -d .baseline ] && base=(--baseline .baseline --baseline-label "${BASELINE_LABEL:-previous kernel}")
-      timeout 200 python benchmarks/gpu_variants.py --precisions float64 --identical "${base[@]}" --best "$HOME/best_tuning.txt" \
-        --variants "${VARIANTS:-}" 2>&1 | quiet | tee "$OUT/variants.txt" | tail -20 ;;
+      timeout 240 python benchmarks/gpu_variants.py --precisions float64 --n "${SIZES:-262144}" ${TOL:+--tol $TOL} --identical "${base[@]}" \
+        --best "$HOME/best_tuning.txt" --variants "${VARIANTS:-}" 2>&1 | quiet | tee "$OUT/variants.txt" | tail -20
+      export PISTONNES_TUNING=${PISTONNES_TUNING-$(cat "$HOME/best_tuning.txt")}; echo "tuning from here on: '$PISTONNES_TUNING'" ;;
+    tol1pc)
+      timeout 90 python benchmarks/gpu_variants.py --precisions float64 --n 262144,1048576 --tol 1e-2 \
+        --variants "slices=1,streams=1;${PISTONNES_TUNING:-}" 2>&1 | quiet | tail -7 | tee "$OUT/tol1pc.txt" ;;
     ncu)
       timeout 200 ncu --clock-control none -k regex:integrate --launch-count 1 --section SpeedOfLight --section Occupancy --section LaunchStats \
         --section WarpStateStats --section SchedulerStats --section ComputeWorkloadAnalysis --section InstructionStats --section MemoryWorkloadAnalysis \

@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from pistonnes.kernels import Tuning
-from pistonnes.kernels.integrator import DESIGN_LAYOUTS
-from pistonnes.layout import S_BRACKETED, S_MAXITER_STEPS, P
+from pistonnes.kernels.integrator import CPU_FLAGS, DESIGN_LAYOUTS
+from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import engine_drive, params_array, params_dict, solver
+from .helpers import engine_drive, params_array, params_dict, requires_cuda, solver
 
 
 def random_absorbers(n: int, seed: int) -> np.ndarray:
@@ -38,10 +38,53 @@ def test_every_design_constant_layout_computes_the_same_designs():
         np.testing.assert_array_equal(stats[layout], stats["registers"], err_msg=layout)
 
 
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(precision):
+    """Tuning.accept = "select" takes an accepted step by selects instead of a branch: the
+    state, the counters and the cycle's metrics it keeps are those of the branch, bit for
+    bit, whenever the compiler contracts neither (float64 is built here without
+    -ffp-contract=fast, whose fused multiply-adds may fall differently in the two code
+    shapes). Three engine cycles of 24 random designs: warm-up and evaluation cycles, contact
+    onsets and impacts, the carry between launches."""
+    params = random_absorbers(24, seed=5)
+    s = solver(precision=precision, warmup_cycles=1, eval_cycles=2)
+    batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=3),))
+    flags = CPU_FLAGS.replace("-ffp-contract=fast", "")
+    branch = integrate(batch, s, True, "cpu", tuning=Tuning(accept="branch", cpu_flags=flags))
+    select = integrate(batch, s, True, "cpu", tuning=Tuning(accept="select", cpu_flags=flags))
+    assert np.all(branch.flags == 0) and np.all(branch.stats[:, 2 * METRIC_NAMES.index("contacts_top")] > 0), "designs that finish and touch the walls"
+    np.testing.assert_array_equal(select.stats, branch.stats)
+    np.testing.assert_array_equal(select.flags, branch.flags)
+
+
+@pytest.mark.parametrize(
+    ("device", "plan"),
+    [("cpu", dict(slices=4)), pytest.param("cuda:0", dict(slices=3, streams=2), marks=requires_cuda)],
+)
+def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(device, plan):
+    """Integrating each engine cycle in several launches (the cycle's metrics so far and
+    the state in the carry), over designs split between CUDA streams, is a launch plan:
+    every design's statistics and flags are those of one launch per cycle, bit for bit.
+    Three cycles (one warm-up) of 24 random designs; on a GPU 32,775 of them, so that each
+    stream holds more than its minimum of designs."""
+    from pistonnes.sweep.runner import MIN_STREAM_DESIGNS
+
+    n = 24 if device == "cpu" else 2 * MIN_STREAM_DESIGNS + 7
+    params = random_absorbers(n, seed=6)
+    s = solver(warmup_cycles=1, eval_cycles=2)
+    batch = Batch(params, np.zeros(n, dtype=np.int64), (engine_drive(n_cycles=3),))
+    whole = integrate(batch, s, True, device, tuning=Tuning(slices=1, streams=1))
+    cut = integrate(batch, s, True, device, tuning=Tuning(**plan))
+    assert np.all(whole.flags == 0) and np.all(whole.stats[:, S_STEPS] > 0)
+    np.testing.assert_array_equal(cut.stats, whole.stats)
+    np.testing.assert_array_equal(cut.flags, whole.flags)
+
+
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
         ("designs=rows", "kernel tuning 'designs=rows': expected designs one of struct, columns, tiles, registers"),
+        ("accept=maybe", "kernel tuning 'accept=maybe': expected accept one of branch, select"),
         ("block_dim=big", "kernel tuning 'block_dim=big': expected an integer or none"),
         ("warps=4", "kernel tuning 'warps=4': expected key=value with key one of"),
     ],

@@ -14,8 +14,9 @@ consistent. A step still unconverged after BRACKET_AFTER iterations (a contact o
 bracketed and bisected, and accepted once its bracket is narrower than the tolerance
 (docs/model.md, "Stalled steps").
 
-One launch integrates one engine cycle of every design (the runner launches once per
-cycle); the state crosses between launches in a small per-design carry.
+One launch integrates one engine cycle, or a slice of one (Tuning.slices), of a range of
+designs; the state, and the cycle's metrics so far, cross between launches in a small
+per-design carry.
 
 A design stops early, flagged diverged, when a state is non-finite or an eccentricity
 exceeds DIVERGENCE_FACTOR clearances.
@@ -31,7 +32,7 @@ most of all from an array of structs, whose loads touch 32 cache lines a warp.
 """
 
 import functools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import warp as wp
 
@@ -52,9 +53,10 @@ BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and
 
 @functools.cache
 def carry_struct(real):
-    """What a design carries from one cycle's launch to the next: the state at the
-    cycle's first step (q [m, m, rad], q_dot, q_dd), the previous step's q_dd for the
-    predictor, and the walls its skirt ends touch (metrics.Walls)."""
+    """What a design carries from one launch to the next: the state at the launch's
+    first step (q [m, m, rad], q_dot, q_dd), the previous steps' q_dd for the predictor,
+    the walls its skirt ends touch (metrics.Walls), and, when a cycle is integrated in
+    several slices (Tuning.slices), the cycle's metrics so far (metrics.Cycle)."""
     vec3 = eom.build(real).vec3
     M = metrics.build(real)
 
@@ -66,6 +68,7 @@ def carry_struct(real):
         acc_prev: vec3
         acc_prev2: vec3
         walls: M.Walls
+        cycle: M.Cycle
 
     return Carry
 
@@ -79,6 +82,9 @@ CPU_FLAGS = (
 
 
 DESIGN_LAYOUTS = ("struct", "columns", "tiles", "registers")
+ACCEPTS = ("branch", "select")
+# (slices, streams) by device kind, where a Tuning leaves them None (see Tuning)
+LAUNCH_DEFAULTS = {"cpu": (1, 1), "cuda": (1, 1)}
 TILE = 32  # designs in one tile of the "tiles" layout: a warp
 
 
@@ -111,6 +117,17 @@ class Tuning:
         with smem_spilling, the registers that no longer fit spill to shared memory.
         The default, 6 blocks of 64 (168 registers, 12 warps an SM, the rest spilled
         to shared memory), was the fastest measured (benchmarks/RESULTS.md).
+    accept: how a pass takes a converged step: "branch", only the lanes that accept run
+        the state update and the metrics (a warp whose lanes accept at different passes
+        runs both paths, with their register shuffles); "select", every lane computes
+        the candidate update and keeps it or not by selects (one straight path). Both
+        compute the same values (tests/test_tuning.py).
+    slices, streams: the launch plan, not the kernel. A GPU runs as many designs at once
+        as its SMs hold (12 warps an SM: 50,688 designs on 132 SMs), each for a whole
+        launch; a batch of 5.2 such waves takes 6 waves' time. Cut into ``slices``
+        launches per engine cycle (the cycle's metrics so far cross in the carry) and
+        split over ``streams`` CUDA streams, the next slice of one part fills the SMs that
+        the last wave of another leaves idle. Computed values do not change.
     """
 
     predictor: int | None = None  # None: 2 in float64, 1 in float32
@@ -120,10 +137,15 @@ class Tuning:
     smem_spilling: bool = True
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
     designs: str = "registers"  # where the time loop reads the design constants: DESIGN_LAYOUTS
+    accept: str = "branch"  # how a pass takes an accepted step: ACCEPTS
+    slices: int | None = None  # launches per engine cycle; None: LAUNCH_DEFAULTS
+    streams: int | None = None  # CUDA streams the designs are split over; None: LAUNCH_DEFAULTS
 
     def __post_init__(self):
         if self.designs not in DESIGN_LAYOUTS:
             raise ValueError(f"kernel tuning designs={self.designs!r}: expected one of {', '.join(DESIGN_LAYOUTS)}")
+        if self.accept not in ACCEPTS:
+            raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
 
     @classmethod
     def from_spec(cls, spec: str) -> "Tuning":
@@ -134,9 +156,10 @@ class Tuning:
             key, sep, value = item.partition("=")
             if not sep or key not in names:
                 raise ValueError(f"kernel tuning {item!r}: expected key=value with key one of {', '.join(names)}")
-            if key == "designs":
-                if value not in DESIGN_LAYOUTS:
-                    raise ValueError(f"kernel tuning {item!r}: expected designs one of {', '.join(DESIGN_LAYOUTS)}")
+            if key in ("designs", "accept"):
+                allowed = DESIGN_LAYOUTS if key == "designs" else ACCEPTS
+                if value not in allowed:
+                    raise ValueError(f"kernel tuning {item!r}: expected {key} one of {', '.join(allowed)}")
                 fields[key] = value
             elif key == "smem_spilling":
                 fields[key] = value.lower() in ("1", "true")
@@ -148,6 +171,15 @@ class Tuning:
                 except ValueError:
                     raise ValueError(f"kernel tuning {item!r}: expected an integer or none") from None
         return cls(**fields)
+
+    def launch_plan(self, device_is_cuda: bool) -> tuple[int, int]:
+        """(slices, streams) for a device: the fields, or LAUNCH_DEFAULTS where None."""
+        slices, streams = LAUNCH_DEFAULTS["cuda" if device_is_cuda else "cpu"]
+        return self.slices or slices, (self.streams or streams) if device_is_cuda else 1
+
+    def kernel(self) -> "Tuning":
+        """This tuning without its launch plan: what the kernel's build depends on."""
+        return replace(self, slices=None, streams=None)
 
     def kernel_options(self, real) -> dict:
         module_options = {"block_dim": self.block_dim}
@@ -184,21 +216,23 @@ def design_table_size(layout: str, n: int) -> int:
     return eom.N_DESIGN * n if layout == "columns" else 1
 
 
-@functools.cache
 def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = Tuning()):
     """The batch kernel for one precision, model (2-DOF or 3-DOF), history option and
-    :class:`Tuning`.
+    :class:`Tuning` (one kernel for all launch plans of a tuning).
 
-    One launch integrates one engine cycle k of every design, from step cycle_start[op, k]
-    to cycle_start[op, k + 1], and folds that cycle's metrics into ``stats`` when
-    ``evaluate`` is 1 (0 for a warm-up cycle). The state crosses from one launch to the
-    next in ``carry``; launch k = 0 starts from ``initial``. Keeping the cycle's close
+    One launch integrates slice ``part`` of ``parts`` of engine cycle k (the steps
+    from cycle_start[op, k] + part L // parts on, L the cycle's length) of the designs
+    first to first + dim - 1, and, at the cycle's last slice, folds that cycle's metrics
+    into ``stats`` when ``evaluate`` is 1 (0 for a warm-up cycle). The state and the
+    cycle so far cross from one launch to the next in ``carry``; slice 0 of k = 0 starts
+    from ``initial``. Keeping the cycle's close
     out of the time loop keeps its stores (and their addresses) out of the loop's registers.
 
     Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
     initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
     [n_ops, n_steps_max + 1] of (ydd + g [m/s^2], tan_phi, F_G [N]), cycle_start
-    [n_ops, K + 1] (int32), k, evaluate, dt [s], tol, atol [m/s^2], max_iter.
+    [n_ops, K + 1] (int32), k, evaluate, part, parts, first, dt [s], tol, atol [m/s^2],
+    max_iter.
     In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64, pre-filled by the
     host), flags [n] (int32; a flagged design is skipped), bracket [n, 2] (vec3 scratch
     for stalled corrector steps), designs (design_table_type: the constants, for a
@@ -206,6 +240,11 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     N_HISTORY] (float64; written only when ``record``) every ``stride`` steps. Last,
     poly: eom's sincos_poly() (constants that the GPU reads from its constant memory).
     """
+    return _integrator_kernel(real, with_absorber, record, tuning.kernel())
+
+
+@functools.cache
+def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     E = eom.build(real)
     M = metrics.build(real)
     Carry = carry_struct(real)
@@ -284,15 +323,18 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     @wp.func
     def start(
         i: int, d: E.Design, op: int, params: wp.array2d(dtype=real), initial: wp.array2d(dtype=real),
-        drive: wp.array2d(dtype=vec3), cycle_start: wp.array2d(dtype=wp.int32), k: int, dt: real,
+        drive: wp.array2d(dtype=vec3), cycle_start: wp.array2d(dtype=wp.int32), k: int, part: int, parts: int, dt: real,
         carry: wp.array(dtype=Carry), history: wp.array3d(dtype=f64), poly: E.SinCosPoly,
     ) -> Lane:
-        """Lane of design i at the first step of cycle k: from carry, or from initial for k = 0."""
+        """Lane of design i at the first step of slice ``part`` of ``parts`` of cycle k:
+        from carry, or from initial at the first slice of k = 0."""
         s = Lane()
-        s.n = int(cycle_start[op, k])
-        s.n_end = int(cycle_start[op, k + 1])
+        first = int(cycle_start[op, k])
+        length = int(cycle_start[op, k + 1]) - first
+        s.n = first + (part * length) // parts
+        s.n_end = first + ((part + 1) * length) // parts
         c = Carry()
-        if k == 0:
+        if k == 0 and part == 0:
             # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
             c.q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
             c.v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
@@ -301,20 +343,25 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             c.acc_prev = acc_0
             c.acc_prev2 = acc_0
             c.walls = M.new_walls()
+            c.cycle = M.new_cycle()
             if wp.static(record):
                 write_history(history, i, 0, c.q, c.v, c.acc, W_t, W_b, 0)
         else:
             c = carry[i]
-            # the loads at the cycle's first step, for its metrics (the same evaluation
+            # the loads at the launch's first step, for its metrics (the same evaluation
             # as the previous launch's accepted one)
             unused, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
+            if part == 0:
+                c.cycle = M.new_cycle()
         s.q = c.q
         s.v = c.v
         s.acc = c.acc
         s.acc_prev = c.acc_prev
         s.acc_prev2 = c.acc_prev2
+        # the launch's first state is the previous launch's last, which no launch has
+        # folded into a cycle yet
         cycle, walls = M.accumulate(
-            M.new_cycle(), c.walls, params, i, s.q[0], s.q[1], s.q[2], s.v[0], s.v[1], s.acc[0], s.acc[1],
+            c.cycle, c.walls, params, i, s.q[0], s.q[1], s.q[2], s.v[0], s.v[1], s.acc[0], s.acc[1],
             W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
         )
         s.cycle = cycle
@@ -327,6 +374,44 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         s.state = RUNNING
         if s.n >= s.n_end:
             s.state = DONE
+        return s
+
+    @wp.func(inline=True)
+    def take_step(
+        lane: Lane, i: int, d: E.Design, params: wp.array2d(dtype=real), dt: real, max_iter: int,
+        converged: int, q1: vec3, v1: vec3, W_t: real, W_b: real, sin_g: real,
+    ) -> Lane:
+        """The acceptance of Tuning.accept = "select": the lane's next state is chosen by
+        selects from the pass's candidate (q1, v1, the iterate in lane.guess), whether the
+        step is taken or not, so that a warp whose lanes accept at different passes runs
+        one straight path (no divergent accept branch, no register shuffles on two paths).
+        What is computed is the "branch" path's, bit for bit."""
+        s = lane
+        take = converged != 0 or s.iterations >= max_iter
+        guess = s.guess
+        bound = real(DIVERGENCE_FACTOR) * d.clearance
+        healthy = wp.abs(q1[0]) < bound and wp.abs(q1[1]) < bound and wp.isfinite(q1[2] + v1[0] + v1[1] + v1[2] + guess[0] + guess[1] + guess[2])
+        n1 = s.n + 1
+        live = take and healthy and n1 < s.n_end
+        cycle, walls = M.accumulate(
+            s.cycle, s.walls, params, i, q1[0], q1[1], q1[2], v1[0], v1[1], guess[0], guess[1],
+            W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+        )
+        s.cycle = M.select_cycle(live, cycle, s.cycle)
+        s.walls = M.select_walls(live, walls, s.walls)
+        predicted = extrapolate(guess, s.acc, s.acc_prev)
+        s.acc_prev2 = wp.where(take, s.acc_prev, s.acc_prev2)
+        s.acc_prev = wp.where(take, s.acc, s.acc_prev)
+        s.acc = wp.where(take, guess, s.acc)
+        s.q = wp.where(take, q1, s.q)
+        s.v = wp.where(take, v1, s.v)
+        s.guess = wp.where(live, predicted, guess)
+        s.n = wp.where(take, n1, s.n)
+        s.evals = s.evals + wp.where(take, s.iterations, 0)
+        s.maxiter_steps = s.maxiter_steps + wp.where(take and converged == 0, 1, 0)
+        s.bracketed = s.bracketed + wp.where(take and s.iterations > BRACKET_AFTER, 1, 0)
+        s.iterations = wp.where(take, 0, s.iterations)
+        s.state = wp.where(take and not healthy, DIVERGED, wp.where(take and n1 >= s.n_end, DONE, RUNNING))
         return s
 
     @wp.func(inline=True)
@@ -394,6 +479,8 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         else:
             guess = new
         s.guess = guess
+        if wp.static(tuning.accept == "select"):
+            return take_step(s, i, d, params, dt, max_iter, converged, q1, v1, W_t, W_b, sin_g)
         if converged == 0 and s.iterations < max_iter:
             return s
 
@@ -435,8 +522,12 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         return s
 
     @wp.func
-    def finish(lane: Lane, i: int, evaluate: int, params: wp.array2d(dtype=real), carry: wp.array(dtype=Carry), stats: wp.array2d(dtype=f64), flags: wp.array(dtype=wp.int32)):
-        """Fold a lane's counters and cycle into stats, and carry its state on."""
+    def finish(
+        lane: Lane, i: int, evaluate: int, closes: int, params: wp.array2d(dtype=real), carry: wp.array(dtype=Carry),
+        stats: wp.array2d(dtype=f64), flags: wp.array(dtype=wp.int32),
+    ):
+        """Fold a lane's counters into stats, and its cycle too when this launch ``closes``
+        the cycle (its last slice); carry the state and the cycle so far on."""
         s = lane
         stats[i, wp.static(S_EVALS)] = stats[i, wp.static(S_EVALS)] + f64(s.evals)
         stats[i, wp.static(S_MAXITER_STEPS)] = stats[i, wp.static(S_MAXITER_STEPS)] + f64(s.maxiter_steps)
@@ -445,7 +536,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         if s.state == DIVERGED:
             flags[i] = wp.int32(FLAG_DIVERGED)
         else:
-            if evaluate != 0:
+            if evaluate != 0 and closes != 0:
                 M.close_cycle(stats, params, i, s.cycle)
             c = Carry()
             c.q = s.q
@@ -454,6 +545,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             c.acc_prev = s.acc_prev
             c.acc_prev2 = s.acc_prev2
             c.walls = s.walls
+            c.cycle = s.cycle
             carry[i] = c
 
     @wp.kernel(module="unique", enable_backward=False, **tuning.kernel_options(real))
@@ -465,6 +557,9 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         cycle_start: wp.array2d(dtype=wp.int32),
         k: int,
         evaluate: int,
+        part: int,
+        parts: int,
+        first: int,
         dt: real,
         tol: real,
         atol: real,
@@ -478,7 +573,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
         stride: int,
         poly: E.SinCosPoly,
     ):
-        i = wp.tid()
+        i = first + wp.tid()
         if flags[i] != 0:
             return
         d = E.load_design(params, i, absorber)
@@ -488,13 +583,13 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
             base, step = design_slot(i, designs)
             E.store_design(designs, base, step, d)
         op = int(op_of[i])
-        s = start(i, d, op, params, initial, drive, cycle_start, k, dt, carry, history, poly)
+        s = start(i, d, op, params, initial, drive, cycle_start, k, part, parts, dt, carry, history, poly)
         # One force evaluation per pass of this loop. A lane whose step has converged
         # starts its next step on the next pass, so the lanes of a warp (designs that
         # need different numbers of corrector iterations) never wait for one another:
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
             s = advance(s, i, designs, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
-        finish(s, i, evaluate, params, carry, stats, flags)
+        finish(s, i, evaluate, int(part == parts - 1), params, carry, stats, flags)
 
     return integrate

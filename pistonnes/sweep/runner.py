@@ -184,21 +184,25 @@ def integrate(
     poly = eom.build(wp_real).sincos_poly()
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
+    slices, parts = _launch_plan(tuning, device, n, starts)
     wp.synchronize_device(device)
     t1 = time.perf_counter()
-    for k in range(n_cycles):  # one launch per engine cycle (see integrator_kernel)
-        wp.launch(
-            kernel,
-            dim=n,
-            inputs=[
-                ws.params, ws.op_index, ws.initial, drive_d, starts_d,
-                k, int(k >= solver.warmup_cycles),
-                np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-                ws.carry, ws.stats, ws.flags, ws.bracket, designs_d, history_d, int(stride), poly,
-            ],
-            device=device,
-            block_dim=tuning.block_dim,
-        )
+    for k in range(n_cycles):  # launches per engine cycle: see integrator_kernel and Tuning
+        for part in range(slices):
+            for (first, count), stream in parts:
+                wp.launch(
+                    kernel,
+                    dim=count,
+                    inputs=[
+                        ws.params, ws.op_index, ws.initial, drive_d, starts_d,
+                        k, int(k >= solver.warmup_cycles), part, slices, first,
+                        np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
+                        ws.carry, ws.stats, ws.flags, ws.bracket, designs_d, history_d, int(stride), poly,
+                    ],
+                    device=device,
+                    stream=stream,
+                    block_dim=tuning.block_dim,
+                )
     wp.synchronize_device(device)
     run_s = time.perf_counter() - t1
     return BatchResult(
@@ -208,6 +212,23 @@ def integrate(
         compile_s=compile_s,
         run_s=run_s,
     )
+
+
+MIN_STREAM_DESIGNS = 16384  # fewer designs than this a stream: one stream (no tail to fill)
+
+
+def _launch_plan(tuning: Tuning, device: str, n: int, starts: np.ndarray):
+    """(slices per cycle, [((first design, count), stream)]) for a batch: Tuning's plan,
+    with no slice shorter than a step and no stream of fewer than MIN_STREAM_DESIGNS."""
+    is_cuda = wp.get_device(device).is_cuda
+    slices, streams = tuning.launch_plan(is_cuda)
+    slices = max(1, min(slices, int(np.diff(starts, axis=1).min())))
+    streams = max(1, min(streams, n // MIN_STREAM_DESIGNS))
+    bounds = np.linspace(0, n, streams + 1).astype(int)
+    ranges = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
+    if streams == 1:
+        return slices, [(ranges[0], None)]
+    return slices, [(r, wp.Stream(device)) for r in ranges]
 
 
 def evaluate_accelerations(params: np.ndarray, state: np.ndarray, drive: np.ndarray, with_absorber: bool, device: str = "cpu", precision: str = "float64") -> np.ndarray:
