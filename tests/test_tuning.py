@@ -45,7 +45,7 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     bit, whenever the compiler contracts neither (float64 is built here without
     -ffp-contract=fast, whose fused multiply-adds may fall differently in the two code
     shapes). Three engine cycles of 24 random designs: warm-up and evaluation cycles, contact
-    onsets and impacts, the carry between launches."""
+    onsets and impacts, the carry between launches; and the recorded time histories."""
     params = random_absorbers(24, seed=5)
     s = solver(precision=precision, warmup_cycles=1, eval_cycles=2)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=3),))
@@ -55,6 +55,13 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     assert np.all(branch.flags == 0) and np.all(branch.stats[:, 2 * METRIC_NAMES.index("contacts_top")] > 0), "designs that finish and touch the walls"
     np.testing.assert_array_equal(select.stats, branch.stats)
     np.testing.assert_array_equal(select.flags, branch.flags)
+    # and the recorded histories (pistonnes run), every 5th step of 3 designs
+    few = Batch(params[:3], np.zeros(3, dtype=np.int64), (engine_drive(n_cycles=1),))
+    one = solver(precision=precision, warmup_cycles=0, eval_cycles=1)
+    h_branch = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="branch", cpu_flags=flags)).history
+    h_select = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="select", cpu_flags=flags)).history
+    assert np.isfinite(h_branch).all()
+    np.testing.assert_array_equal(h_select, h_branch)
 
 
 @pytest.mark.parametrize(

@@ -380,18 +380,23 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     def take_step(
         lane: Lane, i: int, d: E.Design, params: wp.array2d(dtype=real), dt: real, max_iter: int,
         converged: int, q1: vec3, v1: vec3, W_t: real, W_b: real, sin_g: real,
+        history: wp.array3d(dtype=f64), stride: int,
     ) -> Lane:
         """The acceptance of Tuning.accept = "select": the lane's next state is chosen by
         selects from the pass's candidate (q1, v1, the iterate in lane.guess), whether the
         step is taken or not, so that a warp whose lanes accept at different passes runs
         one straight path (no divergent accept branch, no register shuffles on two paths).
-        What is computed is the "branch" path's, bit for bit."""
+        What is computed is the "branch" path's, bit for bit where the compiler fuses the
+        same multiply-adds in both."""
         s = lane
         take = converged != 0 or s.iterations >= max_iter
         guess = s.guess
         bound = real(DIVERGENCE_FACTOR) * d.clearance
         healthy = wp.abs(q1[0]) < bound and wp.abs(q1[1]) < bound and wp.isfinite(q1[2] + v1[0] + v1[1] + v1[2] + guess[0] + guess[1] + guess[2])
         n1 = s.n + 1
+        if wp.static(record):
+            if take and n1 % stride == 0:
+                write_history(history, i, n1 // stride, q1, v1, guess, W_t, W_b, s.iterations)
         live = take and healthy and n1 < s.n_end
         cycle, walls = M.accumulate(
             s.cycle, s.walls, params, i, q1[0], q1[1], q1[2], v1[0], v1[1], guess[0], guess[1],
@@ -480,7 +485,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             guess = new
         s.guess = guess
         if wp.static(tuning.accept == "select"):
-            return take_step(s, i, d, params, dt, max_iter, converged, q1, v1, W_t, W_b, sin_g)
+            return take_step(s, i, d, params, dt, max_iter, converged, q1, v1, W_t, W_b, sin_g, history, stride)
         if converged == 0 and s.iterations < max_iter:
             return s
 
