@@ -402,8 +402,8 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             s.cycle, s.walls, params, i, q1[0], q1[1], q1[2], v1[0], v1[1], guess[0], guess[1],
             W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
         )
-        s.cycle = M.select_cycle(live, cycle, s.cycle)
-        s.walls = M.select_walls(live, walls, s.walls)
+        s.cycle = wp.where(live, cycle, s.cycle)
+        s.walls = wp.where(live, walls, s.walls)
         predicted = extrapolate(guess, s.acc, s.acc_prev)
         s.acc_prev2 = wp.where(take, s.acc_prev, s.acc_prev2)
         s.acc_prev = wp.where(take, s.acc, s.acc_prev)

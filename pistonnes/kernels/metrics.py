@@ -164,35 +164,6 @@ def build(real):
         return r, s
 
     @wp.func
-    def select_cycle(take: bool, new: Cycle, old: Cycle) -> Cycle:
-        """new where take, else old, field by field (selects, no branch)."""
-        r = Cycle()
-        r.severity_top = wp.where(take, new.severity_top, old.severity_top)
-        r.severity_bottom = wp.where(take, new.severity_bottom, old.severity_bottom)
-        r.impacts_top = wp.where(take, new.impacts_top, old.impacts_top)
-        r.impacts_bottom = wp.where(take, new.impacts_bottom, old.impacts_bottom)
-        r.contacts_top = wp.where(take, new.contacts_top, old.contacts_top)
-        r.contacts_bottom = wp.where(take, new.contacts_bottom, old.contacts_bottom)
-        r.energy = wp.where(take, new.energy, old.energy)
-        r.slap_ke = wp.where(take, new.slap_ke, old.slap_ke)
-        r.force_peak = wp.where(take, new.force_peak, old.force_peak)
-        r.gamma_peak = wp.where(take, new.gamma_peak, old.gamma_peak)
-        r.rel_angle_peak = wp.where(take, new.rel_angle_peak, old.rel_angle_peak)
-        r.excursion = wp.where(take, new.excursion, old.excursion)
-        return r
-
-    @wp.func
-    def select_walls(take: bool, new: Walls, old: Walls) -> Walls:
-        """new where take, else old, field by field (selects, no branch)."""
-        r = Walls()
-        r.side_top = wp.where(take, new.side_top, old.side_top)
-        r.side_bottom = wp.where(take, new.side_bottom, old.side_bottom)
-        r.last_top = wp.where(take, new.last_top, old.last_top)
-        r.last_bottom = wp.where(take, new.last_bottom, old.last_bottom)
-        r.power = wp.where(take, new.power, old.power)
-        return r
-
-    @wp.func
     def welford(stats: wp.array2d(dtype=f64), i: int, m: int, x: f64, n: f64):
         """Fold value x of metric m into row i's running mean and M2; n counts x."""
         mean = stats[i, 2 * m]
@@ -222,7 +193,4 @@ def build(real):
 
     assert N_METRICS == 11, "close_cycle folds eleven metrics: keep it in step with layout.METRICS"
 
-    return SimpleNamespace(
-        Cycle=Cycle, Walls=Walls, new_cycle=new_cycle, new_walls=new_walls, accumulate=accumulate,
-        select_cycle=select_cycle, select_walls=select_walls, close_cycle=close_cycle,
-    )
+    return SimpleNamespace(Cycle=Cycle, Walls=Walls, new_cycle=new_cycle, new_walls=new_walls, accumulate=accumulate, close_cycle=close_cycle)
