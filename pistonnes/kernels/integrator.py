@@ -376,6 +376,14 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             s.state = DONE
         return s
 
+    @wp.func
+    def is_healthy(q: vec3, v: vec3, acc: vec3, clearance: real) -> bool:
+        """Whether a state is finite with both skirt ends within DIVERGENCE_FACTOR
+        clearances [m]: a NaN fails every comparison, and one non-finite term makes the
+        sum so."""
+        bound = real(DIVERGENCE_FACTOR) * clearance
+        return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
+
     @wp.func(inline=True)
     def take_step(
         lane: Lane, i: int, d: E.Design, params: wp.array2d(dtype=real), dt: real, max_iter: int,
@@ -391,8 +399,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         s = lane
         take = converged != 0 or s.iterations >= max_iter
         guess = s.guess
-        bound = real(DIVERGENCE_FACTOR) * d.clearance
-        healthy = wp.abs(q1[0]) < bound and wp.abs(q1[1]) < bound and wp.isfinite(q1[2] + v1[0] + v1[1] + v1[2] + guess[0] + guess[1] + guess[2])
+        healthy = is_healthy(q1, v1, guess, d.clearance)
         n1 = s.n + 1
         if wp.static(record):
             if take and n1 % stride == 0:
@@ -506,13 +513,10 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
                 write_history(history, i, s.n // stride, s.q, s.v, s.acc, W_t, W_b, s.iterations)
         s.iterations = 0
 
-        # a NaN fails every comparison, and one non-finite term makes the sum so
-        bound = real(DIVERGENCE_FACTOR) * d.clearance
         q = s.q
         v = s.v
         acc = s.acc
-        healthy = wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
-        if not healthy:
+        if not is_healthy(q, v, acc, d.clearance):
             s.state = DIVERGED
         elif s.n < s.n_end:
             cycle, walls = M.accumulate(
