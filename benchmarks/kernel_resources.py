@@ -71,7 +71,7 @@ def main(argv=None):
     work.mkdir(parents=True, exist_ok=True)
     print("| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] |\n|---|---|---|---|---|---|---|---|")
     for spec in args.variants.split(";"):
-        tuning = Tuning.from_spec(spec)
+        tuning = Tuning.from_spec(spec).for_device(True)
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
             for absorber in (False, True):
                 kernel = integrator_kernel(real, absorber, False, tuning)

@@ -33,11 +33,11 @@ def main(argv=None):
     kernels = []
     for real in (wp.float64, wp.float32):
         for absorber in (False, True):
-            kernels.append(integrator_kernel(real, absorber, True, TUNING))  # histories (tests, pistonnes run)
+            kernels.append(integrator_kernel(real, absorber, True, TUNING.for_device(True)))  # histories (tests, pistonnes run)
             kernels.append(acceleration_kernel(real, absorber))
-            kernels.append(integrator_kernel(real, absorber, False, TUNING))
+            kernels.append(integrator_kernel(real, absorber, False, TUNING.for_device(True)))
         for spec in filter(None, args.variants.split(";")):  # gpu_variants.py times the 3-DOF kernel
-            kernels.append(integrator_kernel(real, True, False, Tuning.from_spec(spec)))
+            kernels.append(integrator_kernel(real, True, False, Tuning.from_spec(spec).for_device(True)))
     t0 = time.perf_counter()
     for k in kernels:
         for use_ptx in (False, True):

@@ -83,8 +83,13 @@ CPU_FLAGS = (
 
 DESIGN_LAYOUTS = ("struct", "columns", "tiles", "registers")
 ACCEPTS = ("branch", "select")
-# (slices, streams) by device kind, where a Tuning leaves them None (see Tuning)
-LAUNCH_DEFAULTS = {"cpu": (1, 1), "cuda": (1, 1)}
+# what a Tuning left None is on each kind of device (Tuning.for_device). The CUDA values
+# were the fastest measured on an H100 (benchmarks/RESULTS.md, fifth session); on the CPU
+# the select acceptance ran 15 % slower than the branch, and slices and streams buy nothing
+DEVICE_DEFAULTS = {
+    "cpu": dict(accept="branch", slices=1, streams=1),
+    "cuda": dict(accept="select", slices=8, streams=3),
+}
 TILE = 32  # designs in one tile of the "tiles" layout: a warp
 
 
@@ -121,13 +126,16 @@ class Tuning:
         the state update and the metrics (a warp whose lanes accept at different passes
         runs both paths, with their register shuffles); "select", every lane computes
         the candidate update and keeps it or not by selects (one straight path). Both
-        compute the same values (tests/test_tuning.py).
+        compute the same values (tests/test_tuning.py). On an H100 "select" is 4 %
+        faster; on a CPU core 15 % slower (DEVICE_DEFAULTS).
     slices, streams: the launch plan, not the kernel. A GPU runs as many designs at once
         as its SMs hold (12 warps an SM: 50,688 designs on 132 SMs), each for a whole
         launch; a batch of 5.2 such waves takes 6 waves' time. Cut into ``slices``
         launches per engine cycle (the cycle's metrics so far cross in the carry) and
         split over ``streams`` CUDA streams, the next slice of one part fills the SMs that
-        the last wave of another leaves idle. Computed values do not change.
+        the last wave of another leaves idle. Computed values do not change. On an H100 at
+        262,144 designs: 2.15e10 system-steps/s in one launch a cycle, 2.30e10 in 4 slices
+        over 2 streams (with "select": 2.24e10 and 2.38e10; 8 slices, 3 streams: 2.39e10).
     """
 
     predictor: int | None = None  # None: 2 in float64, 1 in float32
@@ -137,14 +145,14 @@ class Tuning:
     smem_spilling: bool = True
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
     designs: str = "registers"  # where the time loop reads the design constants: DESIGN_LAYOUTS
-    accept: str = "branch"  # how a pass takes an accepted step: ACCEPTS
-    slices: int | None = None  # launches per engine cycle; None: LAUNCH_DEFAULTS
-    streams: int | None = None  # CUDA streams the designs are split over; None: LAUNCH_DEFAULTS
+    accept: str | None = None  # how a pass takes an accepted step: ACCEPTS; None: DEVICE_DEFAULTS
+    slices: int | None = None  # launches per engine cycle; None: DEVICE_DEFAULTS
+    streams: int | None = None  # CUDA streams the designs are split over; None: DEVICE_DEFAULTS
 
     def __post_init__(self):
         if self.designs not in DESIGN_LAYOUTS:
             raise ValueError(f"kernel tuning designs={self.designs!r}: expected one of {', '.join(DESIGN_LAYOUTS)}")
-        if self.accept not in ACCEPTS:
+        if self.accept is not None and self.accept not in ACCEPTS:
             raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
 
     @classmethod
@@ -172,10 +180,14 @@ class Tuning:
                     raise ValueError(f"kernel tuning {item!r}: expected an integer or none") from None
         return cls(**fields)
 
-    def launch_plan(self, device_is_cuda: bool) -> tuple[int, int]:
-        """(slices, streams) for a device: the fields, or LAUNCH_DEFAULTS where None."""
-        slices, streams = LAUNCH_DEFAULTS["cuda" if device_is_cuda else "cpu"]
-        return self.slices or slices, (self.streams or streams) if device_is_cuda else 1
+    def for_device(self, device_is_cuda: bool) -> "Tuning":
+        """This tuning with the fields it left None taken from DEVICE_DEFAULTS for a CUDA
+        device or the CPU (where streams are always 1)."""
+        defaults = DEVICE_DEFAULTS["cuda" if device_is_cuda else "cpu"]
+        chosen = {key: value if getattr(self, key) is None else getattr(self, key) for key, value in defaults.items()}
+        if not device_is_cuda:
+            chosen["streams"] = 1
+        return replace(self, **chosen)
 
     def kernel(self) -> "Tuning":
         """This tuning without its launch plan: what the kernel's build depends on."""
@@ -216,9 +228,10 @@ def design_table_size(layout: str, n: int) -> int:
     return eom.N_DESIGN * n if layout == "columns" else 1
 
 
-def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = Tuning()):
+def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     """The batch kernel for one precision, model (2-DOF or 3-DOF), history option and
-    :class:`Tuning` (one kernel for all launch plans of a tuning).
+    :class:`Tuning`, resolved for its device (Tuning.for_device); one kernel serves all
+    launch plans of a tuning.
 
     One launch integrates slice ``part`` of ``parts`` of engine cycle k (the steps
     from cycle_start[op, k] + part L // parts on, L the cycle's length) of the designs
@@ -240,6 +253,8 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning = 
     N_HISTORY] (float64; written only when ``record``) every ``stride`` steps. Last,
     poly: eom's sincos_poly() (constants that the GPU reads from its constant memory).
     """
+    if tuning.accept is None:
+        raise ValueError("integrator_kernel needs a tuning resolved for its device: Tuning.for_device")
     return _integrator_kernel(real, with_absorber, record, tuning.kernel())
 
 

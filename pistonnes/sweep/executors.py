@@ -43,7 +43,8 @@ def warm_kernels(solver: Solver, device: str, with_absorber: bool) -> float:
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
     for absorber in {False, bool(with_absorber)}:
-        wp.load_module(integrator_kernel(real, absorber, False, TUNING).module, device=device)
+        tuning = TUNING.for_device(wp.get_device(device).is_cuda)
+        wp.load_module(integrator_kernel(real, absorber, False, tuning).module, device=device)
     return time.perf_counter() - t0
 
 

@@ -159,7 +159,7 @@ def integrate(
     """
     wp_real, np_real = REALS[solver.precision]
     n_cycles = len(batch.drives[0].cycle_start) - 1
-    tuning = tuning or TUNING
+    tuning = (tuning or TUNING).for_device(wp.get_device(device).is_cuda)
     kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, tuning)
     table, starts = _drive_arrays(batch.drives, np_real, device)
     n = batch.size
@@ -218,12 +218,11 @@ MIN_STREAM_DESIGNS = 16384  # fewer designs than this a stream: one stream (no t
 
 
 def _launch_plan(tuning: Tuning, device: str, n: int, starts: np.ndarray):
-    """(slices per cycle, [((first design, count), stream)]) for a batch: Tuning's plan,
-    with no slice shorter than a step and no stream of fewer than MIN_STREAM_DESIGNS."""
-    is_cuda = wp.get_device(device).is_cuda
-    slices, streams = tuning.launch_plan(is_cuda)
-    slices = max(1, min(slices, int(np.diff(starts, axis=1).min())))
-    streams = max(1, min(streams, n // MIN_STREAM_DESIGNS))
+    """(slices per cycle, [((first design, count), stream)]) for a batch: the plan of a
+    tuning resolved for the device, with no slice shorter than a step and no stream of
+    fewer than MIN_STREAM_DESIGNS."""
+    slices = max(1, min(tuning.slices, int(np.diff(starts, axis=1).min())))
+    streams = max(1, min(tuning.streams, n // MIN_STREAM_DESIGNS))
     bounds = np.linspace(0, n, streams + 1).astype(int)
     ranges = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
     if streams == 1:
