@@ -70,3 +70,15 @@ def run(designs, drive: Drive, absorber: bool, device: str = "cpu", initial=None
 def column(history: np.ndarray, name: str) -> np.ndarray:
     """One field of a design's history [n_records, N_HISTORY]."""
     return history[:, H[name]]
+
+
+def cycle_mean_z_scores(a, b, names, cycles: int) -> np.ndarray:
+    """|mean_a - mean_b| / combined standard error, per design and metric, of two
+    metric_columns tables over ``cycles`` evaluation cycles: equal means with no spread
+    score 0, a difference with no spread scores inf."""
+    z = []
+    for name in names:
+        se = np.sqrt((a[name + "_std"] ** 2 + b[name + "_std"] ** 2) / cycles)
+        diff = np.abs(a[name] - b[name])
+        z.extend(np.where(se > 0, diff / np.where(se > 0, se, 1.0), np.where(diff == 0, 0.0, np.inf)))
+    return np.array(z)

@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from benchmarks.peers.check import BOUND, check_peer
-from benchmarks.peers.common import METRIC_NAMES, inputs, peer, time_peer
+from benchmarks.peers.common import METRIC_NAMES, PREDICTOR_WEIGHTS, inputs, peer, time_peer
+from pistonnes.kernels import wp
+from pistonnes.kernels.integrator import DEFAULT_PREDICTOR, predictor_weights
 
 N_DESIGNS, N_STEPS = 4, 1200
 COUNTS = [j for j, name in enumerate(METRIC_NAMES) if name.startswith(("impacts", "contacts"))]
@@ -22,6 +24,12 @@ def _peer(name):
     if name != "numpy":
         pytest.importorskip(name)
     return name
+
+
+def test_peers_start_the_corrector_as_pistonnes_does():
+    """The peers' predictor is pistonnes' float64 default, so that a benchmark compares
+    the same algorithm, with the same corrector iterations a step."""
+    assert PREDICTOR_WEIGHTS == predictor_weights(DEFAULT_PREDICTOR[wp.float64])
 
 
 @pytest.mark.parametrize("name", ["numpy", "numba", "jax"])

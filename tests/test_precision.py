@@ -10,7 +10,7 @@ from pistonnes.config import Config
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import engine_drive, params_array, params_dict
+from .helpers import cycle_mean_z_scores, engine_drive, params_array, params_dict
 
 
 def test_float32_agrees_with_float64_over_the_evaluation_cycles():
@@ -29,11 +29,5 @@ def test_float32_agrees_with_float64_over_the_evaluation_cycles():
         rows[precision] = metric_columns(res.stats, res.flags, True)
     a, b = rows["float64"], rows["float32"]
     assert (b["status"] == "ok").all() and (a["status"] == "ok").all()
-    z = []
-    for name in ("severity_top", "severity_bottom", "energy", "impacts_bottom"):
-        se = np.sqrt((a[name + "_std"] ** 2 + b[name + "_std"] ** 2) / cycles)
-        diff = np.abs(a[name] - b[name])
-        # equal means with no spread agree; a difference with no spread does not
-        z.extend(np.where(se > 0, diff / np.where(se > 0, se, 1.0), np.where(diff == 0, 0.0, np.inf)))
-    z = np.array(z)
+    z = cycle_mean_z_scores(a, b, ("severity_top", "severity_bottom", "energy", "impacts_bottom"), cycles)
     assert z.max() < 4.0 and z.mean() < 1.5, z

@@ -5,11 +5,12 @@ import numpy as np
 import pytest
 
 from pistonnes.kernels import Tuning
-from pistonnes.kernels.integrator import CPU_FLAGS, DESIGN_LAYOUTS
-from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P
+from pistonnes.kernels.integrator import CPU_FLAGS, DESIGN_LAYOUTS, MAX_PREDICTOR, predictor_weights
+from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_EVALS, S_MAXITER_STEPS, S_STEPS, P
+from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import engine_drive, params_array, params_dict, requires_cuda, solver
+from .helpers import cycle_mean_z_scores, engine_drive, params_array, params_dict, requires_cuda, solver
 
 
 def random_absorbers(n: int, seed: int) -> np.ndarray:
@@ -93,6 +94,7 @@ def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(d
         ("designs=rows", "kernel tuning 'designs=rows': expected designs one of struct, columns, tiles, registers"),
         ("accept=maybe", "kernel tuning 'accept=maybe': expected accept one of branch, select"),
         ("block_dim=big", "kernel tuning 'block_dim=big': expected an integer or none"),
+        ("predictor=9", "kernel tuning 'predictor=9': expected an order from 1 to 5"),
         ("warps=4", "kernel tuning 'warps=4': expected key=value with key one of"),
     ],
 )
@@ -102,12 +104,48 @@ def test_a_bad_tuning_spec_is_a_one_line_error_naming_the_item(spec, message):
     assert str(err.value).startswith(message) and "\n" not in str(err.value)
 
 
+@pytest.mark.parametrize("order", range(1, MAX_PREDICTOR + 1))
+def test_the_predictor_of_order_p_extrapolates_polynomials_of_degree_p_exactly(order):
+    """sum_j w_j f(-j) = f(1) for every polynomial f of degree <= order (here (t + 3)^k,
+    whose values are exact integers), and not for degree order + 1: the predictor is the
+    polynomial through the last order + 1 accelerations, taken one step on."""
+    w = predictor_weights(order)
+    assert len(w) == order + 1
+    for degree in range(order + 2):
+        extrapolated = sum(wj * (3.0 - j) ** degree for j, wj in enumerate(w))
+        if degree <= order:
+            assert extrapolated == 4.0**degree
+        else:
+            assert extrapolated != 4.0**degree
+
+
+def test_a_higher_predictor_order_starts_the_corrector_closer_and_keeps_the_statistics():
+    """The predictor only decides where the fixed-point iteration starts. From order 1
+    (linear) to 2 and 4 (quartic, the float64 default) it lands closer to the fixed
+    point, so each order takes fewer iterations a step; the converged steps, and so the
+    cycle statistics, stay those of the same tolerance: over 8 evaluation cycles of 8
+    random designs the means of severity, energy and impacts at orders 2 and 4 lie
+    within the combined standard error (4 sigma for the worst of 32 comparisons, 1.5 on
+    average: the response is not periodic, so single cycles differ)."""
+    params = random_absorbers(8, seed=11)
+    cycles = 8
+    s = solver(warmup_cycles=2, eval_cycles=cycles)
+    batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=2 + cycles),))
+    runs = {order: integrate(batch, s, True, "cpu", tuning=Tuning(predictor=order)) for order in (1, 2, 4)}
+    iterations = {order: r.stats[:, S_EVALS].sum() / r.stats[:, S_STEPS].sum() for order, r in runs.items()}
+    assert iterations[1] > iterations[2] > iterations[4], iterations
+    a, b = (metric_columns(runs[order].stats, runs[order].flags, True) for order in (2, 4))
+    assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
+    z = cycle_mean_z_scores(a, b, ("severity_top", "severity_bottom", "energy", "impacts_bottom"), cycles)
+    assert np.isfinite(z).all() and z.max() < 4.0 and z.mean() < 1.5, z
+
+
 def test_a_stalled_float32_step_ends_by_bisection_not_at_max_iter():
     """At a contact onset the float32 map can jump across the fixed point, so that no
     iterate passes the change test; bisection then narrows a bracket below the tolerance,
     which locates the fixed point as closely as the test asks. Over one engine cycle of 256
-    random designs, 15 steps were bracketed and none ran to max_iter (without the bracket
-    test, 5 of these designs had a step at max_iter)."""
+    random designs, 14 steps were bracketed and none ran to max_iter (15 with the linear
+    predictor; without the bracket test, 5 of these designs had a step at max_iter)."""
     params = random_absorbers(256, seed=0)
     s = solver(precision="float32", warmup_cycles=0, eval_cycles=1)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=1),))

@@ -5,7 +5,7 @@ JAX's default backend, or the one ``run(..., backend="cpu" | "gpu")`` names.
 MODEL.md §4-5 as a JAX user would write it: per design the mass matrix M(q) and
 right-hand side f(q, q_dot) of the 3-DOF piston are formed entry by entry and the 3x3
 system solved by Cramer's rule. Newmark average acceleration with pistonnes' fixed-point
-corrector: predictor a0 = 3 a_n - 3 a_{n-1} + a_{n-2}; iterate until every component changes by at
+corrector: predictor a0 = the quartic extrapolation 5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4} (common.PREDICTOR_WEIGHTS); iterate until every component changes by at
 most tol |a| + atol or max_iter is reached; the accepted state is the one built from the
 last iterate, the acceleration the one evaluated there; like pistonnes (since fb15fd1),
 a design still unconverged after BRACKET_AFTER = 8 iterations brackets each component
@@ -32,7 +32,7 @@ from jax import lax
 
 from pistonnes.layout import DIVERGENCE_FACTOR, P
 
-from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, M, cramer_solve3
+from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, PREDICTOR_WEIGHTS, M, cramer_solve3
 
 jax.config.update("jax_enable_x64", True)
 
@@ -171,10 +171,12 @@ def simulate(p, drive, dt, tol, atol, max_iter, n_steps, record, eom):
     vals = jnp.zeros(N_METRICS, dtype=jnp.float64).at[M["bore_min"]].set(1.0e30)
     walls = jnp.zeros(4, dtype=jnp.int64)
     zero_i = jnp.zeros((), dtype=jnp.int64)
-    carry = (q, v, acc, acc, acc, W_t, W_b, sg, vals, walls, jnp.zeros((), jnp.float64), zero_i, zero_i, jnp.zeros((), bool))
+    weights = jnp.asarray(PREDICTOR_WEIGHTS, dtype=jnp.float64)
+    previous = jnp.tile(acc, (len(PREDICTOR_WEIGHTS) - 1, 1))  # rows a_(n-1), a_(n-2), ...
+    carry = (q, v, acc, previous, W_t, W_b, sg, vals, walls, jnp.zeros((), jnp.float64), zero_i, zero_i, jnp.zeros((), bool))
 
     def step(carry, drv):
-        q, v, acc, acc_prev, acc_prev2, W_t, W_b, sg, vals, walls, power, evals, maxiter_steps, diverged = carry
+        q, v, acc, previous, W_t, W_b, sg, vals, walls, power, evals, maxiter_steps, diverged = carry
         vals, walls, power = accumulate(vals, walls, power, q, v, acc, W_t, W_b, sg, d, dt)
 
         def iterate(s, bracket):
@@ -196,14 +198,15 @@ def simulate(p, drive, dt, tol, atol, max_iter, n_steps, record, eom):
         # Two loops, so that under vmap the bracketing work is only done at the (rare)
         # steps where some design of the batch needs it.
         plain_limit = jnp.minimum(max_iter, BRACKET_AFTER - 1)
-        guess = 3.0 * (acc - acc_prev) + acc_prev2  # predictor: quadratic extrapolation
+        guess = weights[0] * acc + weights[1:] @ previous  # predictor: polynomial extrapolation
         open_ = jnp.full(3, OPEN, dtype=jnp.float64)
         s = (zero_i, jnp.zeros((), bool), guess, -open_, open_, q, v, W_t, W_b, sg)
         s = lax.while_loop(lambda s: (s[0] < plain_limit) & ~s[1], lambda s: iterate(s, False), s)
         s = lax.while_loop(lambda s: (s[0] < max_iter) & ~s[1], lambda s: iterate(s, True), s)
         it, converged, new, _, _, q1, v1, W_t, W_b, sg = s
         healthy = (jnp.abs(q1[0]) < bound) & (jnp.abs(q1[1]) < bound) & jnp.isfinite(q1[2]) & jnp.all(jnp.isfinite(v1)) & jnp.all(jnp.isfinite(new))
-        carry = (q1, v1, new, acc, acc_prev, W_t, W_b, sg, vals, walls, power, evals + it, maxiter_steps + (~converged).astype(jnp.int64), diverged | ~healthy)
+        previous = jnp.concatenate([acc[None], previous[:-1]])
+        carry = (q1, v1, new, previous, W_t, W_b, sg, vals, walls, power, evals + it, maxiter_steps + (~converged).astype(jnp.int64), diverged | ~healthy)
         return carry, (q1 if record else None)
 
     carry, ys = lax.scan(step, carry, drive[1 : n_steps + 1])

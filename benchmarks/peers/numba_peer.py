@@ -4,7 +4,7 @@ each design inside (``@njit(parallel=True, fastmath=False)``), scalars throughou
 MODEL.md §4-5 as a Numba user would write it: per design the mass matrix M(q) and
 right-hand side f(q, q_dot) of the 3-DOF piston are formed entry by entry and the 3x3
 system solved by Cramer's rule. Newmark average acceleration with pistonnes' fixed-point
-corrector: predictor a0 = 3 a_n - 3 a_{n-1} + a_{n-2}; iterate until every component changes by at
+corrector: predictor a0 = the quartic extrapolation 5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4} (common.PREDICTOR_WEIGHTS); iterate until every component changes by at
 most tol |a| + atol or max_iter is reached; the accepted state is the one built from the
 last iterate, the acceleration the one evaluated there; like pistonnes (since fb15fd1),
 a design still unconverged after BRACKET_AFTER = 8 iterations brackets each component
@@ -31,7 +31,11 @@ from numba import njit, prange
 
 from pistonnes.layout import DIVERGENCE_FACTOR, P
 
-from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, cramer_solve3
+from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, PREDICTOR_WEIGHTS, cramer_solve3
+
+# the predictor's weights on a_n, ..., a_(n-4), as the compiled loop's constants (the
+# scalars below hold four previous accelerations)
+W0, W1, W2, W3, W4 = PREDICTOR_WEIGHTS
 
 _cramer = njit(cache=True, inline="always")(cramer_solve3)
 
@@ -172,8 +176,10 @@ def integrate(params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_ou
             a0, a1, a2, W_t, W_b, sg = accelerations(q0, q1, q2, v0, v1, v2, drive[0, 0], drive[0, 1], drive[0, 2], d)
         else:
             a0, a1, a2, W_t, W_b, sg = accelerations_pistonnes(q0, q1, q2, v0, v1, v2, drive[0, 0], drive[0, 1], drive[0, 2], d)
-        p0, p1, p2 = a0, a1, a2  # acceleration of the previous step
-        r0, r1, r2 = a0, a1, a2  # and of the one before
+        p0, p1, p2 = a0, a1, a2  # acceleration at step n - 1
+        r0, r1, r2 = a0, a1, a2  # n - 2
+        s0, s1, s2 = a0, a1, a2  # n - 3
+        u0, u1, u2 = a0, a1, a2  # n - 4
         sev_t = sev_b = imp_t = imp_b = con_t = con_b = energy = slap = force = gpeak = rpeak = 0.0
         bore_min = 1.0e30
         side_top = side_bottom = last_top = last_bottom = 0
@@ -220,9 +226,9 @@ def integrate(params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_ou
             A = drive[n + 1, 0]
             tan_phi = drive[n + 1, 1]
             F_G = drive[n + 1, 2]
-            g0 = 3.0 * (a0 - p0) + r0  # predictor: quadratic extrapolation
-            g1 = 3.0 * (a1 - p1) + r1
-            g2 = 3.0 * (a2 - p2) + r2
+            g0 = W0 * a0 + W1 * p0 + W2 * r0 + W3 * s0 + W4 * u0  # predictor: quartic extrapolation
+            g1 = W0 * a1 + W1 * p1 + W2 * r1 + W3 * s1 + W4 * u1
+            g2 = W0 * a2 + W1 * p2 + W2 * r2 + W3 * s2 + W4 * u2
             n0, n1, n2 = q0, q1, q2
             w0, w1, w2 = v0, v1, v2
             converged = False
@@ -257,6 +263,8 @@ def integrate(params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_ou
                 n_maxiter += 1
             q0, q1, q2 = n0, n1, n2
             v0, v1, v2 = w0, w1, w2
+            u0, u1, u2 = s0, s1, s2
+            s0, s1, s2 = r0, r1, r2
             r0, r1, r2 = p0, p1, p2
             p0, p1, p2 = a0, a1, a2
             a0, a1, a2 = g0, g1, g2

@@ -3,7 +3,7 @@
 MODEL.md §4-5, written as a NumPy user would: the mass matrix M(q) and right-hand side
 f(q, q_dot) of the 3-DOF piston are assembled entry by entry as [N] arrays and the 3x3
 system is solved by Cramer's rule (vectorised over designs). Newmark average
-acceleration with pistonnes' fixed-point corrector: predictor a0 = 3 a_n - 3 a_{n-1} + a_{n-2};
+acceleration with pistonnes' fixed-point corrector: predictor a0 = the quartic extrapolation 5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4} (common.PREDICTOR_WEIGHTS);
 iterate until every component changes by at most tol |a| + atol or max_iter is reached;
 the accepted state is the one built from the last iterate, the acceleration the one
 evaluated there. Like pistonnes (since fb15fd1), a design still unconverged after
@@ -31,7 +31,7 @@ import numpy as np
 
 from pistonnes.layout import DIVERGENCE_FACTOR, P
 
-from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, M, cramer_solve3
+from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, PREDICTOR_WEIGHTS, M, cramer_solve3
 
 
 class Design:
@@ -179,7 +179,7 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, eom
     q = np.zeros((3, n))
     v = np.zeros((3, n))
     acc, W_t, W_b, sg = accelerations(q, v, *drive[0], d)
-    acc_prev = acc_prev2 = acc
+    previous = [acc] * (len(PREDICTOR_WEIGHTS) - 1)  # a_(n-1), a_(n-2), ...
     metrics = Metrics(n)
     evals = 0
     sweeps = 0
@@ -190,7 +190,9 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, eom
     for step in range(n_steps):
         metrics.accumulate(q, v, acc, W_t, W_b, sg, d, dt)
         A, tan_phi, F_G = drive[step + 1]
-        guess = 3.0 * (acc - acc_prev) + acc_prev2  # predictor: quadratic extrapolation
+        guess = PREDICTOR_WEIGHTS[0] * acc  # predictor: polynomial extrapolation
+        for w, a_old in zip(PREDICTOR_WEIGHTS[1:], previous):
+            guess = guess + w * a_old
         q1, v1 = q, v
         active = np.ones(n, dtype=bool)
         lo = np.full((3, n), -OPEN)
@@ -223,7 +225,8 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, eom
                 break
         maxiter_steps += active
         q, v = q1, v1
-        acc_prev2, acc_prev, acc = acc_prev, acc, guess
+        previous = [acc] + previous[:-1]
+        acc = guess
         healthy = (np.abs(q[0]) < bound) & (np.abs(q[1]) < bound) & np.isfinite(q[2]) & np.isfinite(v).all(axis=0) & np.isfinite(acc).all(axis=0)
         diverged |= ~healthy
         if record:

@@ -4,11 +4,11 @@ fixed-point corrector, metrics accumulated as it goes (MODEL.md §5-6).
 Newmark (beta_N = 1/4, gamma_N = 1/2) at a fixed step h:
     q_{n+1} = q_n + h v_n + h^2/4 (a_n + a_{n+1}),  v_{n+1} = v_n + h/2 (a_n + a_{n+1}).
 The corrector iterates a^(k+1) = M^-1 f(q_{n+1}(a^(k)), v_{n+1}(a^(k)), t_{n+1}) from a
-predictor that extrapolates the last accelerations (quadratic 3 a_n - 3 a_{n-1} + a_{n-2}
-in float64, linear 2 a_n - a_{n-1} in float32: see Tuning) until every component changes
-by less than tol |a| + atol. Against the constant predictor a_n the linear one cuts the
-iterations at tol 1e-3 from about 2.5 to 1.86 a step, the quadratic one to 1.73
-(docs/convergence.md). The accepted step keeps the state built from the last iterate and
+predictor that extrapolates the last accelerations by a polynomial (quartic by default,
+5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4}: predictor_weights, Tuning) until
+every component changes by less than tol |a| + atol. At tol 1e-3 the constant predictor
+a_n takes about 2.5 iterations a step, the linear one 1.86, the quadratic one 1.73 and
+the quartic one 1.37 (docs/convergence.md). The accepted step keeps the state built from the last iterate and
 the acceleration evaluated there, so that state, loads and acceleration of a step are
 consistent. A step still unconverged after BRACKET_AFTER iterations (a contact onset) is
 bracketed and bisected, and accepted once its bracket is narrower than the tolerance
@@ -32,6 +32,7 @@ most of all from an array of structs, whose loads touch 32 cache lines a warp.
 """
 
 import functools
+import math
 from dataclasses import dataclass, replace
 
 import warp as wp
@@ -49,14 +50,32 @@ from . import eom, metrics
 
 f64 = wp.float64
 BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and bisected
+MAX_PREDICTOR = 5  # highest order of the predictor's extrapolation (Tuning.predictor)
+
+
+def predictor_weights(order: int) -> tuple:
+    """Weights w_0..w_order of the predictor a_(n+1) ~ sum_j w_j a_(n-j): the polynomial
+    of degree ``order`` through the last order + 1 accelerations, at the next step,
+    w_j = (-1)^j C(order + 1, j + 1) (order 2: 3, -3, 1). They sum to 1."""
+    if not 1 <= order <= MAX_PREDICTOR:
+        raise ValueError(f"kernel tuning predictor={order!r}: expected an order from 1 to {MAX_PREDICTOR}")
+    return tuple(float((-1) ** j * math.comb(order + 1, j + 1)) for j in range(order + 1))
+
+
+@functools.cache
+def history_type(real, rows: int):
+    """The previous accelerations a_(n-1), ..., a_(n-rows) as the rows of a matrix."""
+    return wp.types.matrix(shape=(rows, 3), dtype=real)
 
 
 @functools.cache
 def carry_struct(real):
     """What a design carries from one launch to the next: the state at the launch's
-    first step (q [m, m, rad], q_dot, q_dd), the previous steps' q_dd for the predictor,
-    the walls its skirt ends touch (metrics.Walls), and, when a cycle is integrated in
-    several slices (Tuning.slices), the cycle's metrics so far (metrics.Cycle)."""
+    first step (q [m, m, rad], q_dot, q_dd), the previous steps' q_dd for the predictor
+    (rows a_(n-1), a_(n-2), ...: as many as the predictor's order uses, up to
+    MAX_PREDICTOR), the walls its skirt ends touch (metrics.Walls), and, when a cycle is
+    integrated in several slices (Tuning.slices), the cycle's metrics so far
+    (metrics.Cycle)."""
     vec3 = eom.build(real).vec3
     M = metrics.build(real)
 
@@ -65,8 +84,7 @@ def carry_struct(real):
         q: vec3
         v: vec3
         acc: vec3
-        acc_prev: vec3
-        acc_prev2: vec3
+        history: history_type(real, MAX_PREDICTOR)
         walls: M.Walls
         cycle: M.Cycle
 
@@ -91,6 +109,8 @@ DEVICE_DEFAULTS = {
     "cuda": dict(accept="select", slices=8, streams=3),
 }
 TILE = 32  # designs in one tile of the "tiles" layout: a warp
+# the predictor's order when a Tuning leaves it None (docs/convergence.md, "Predictor order")
+DEFAULT_PREDICTOR = {wp.float64: 4, wp.float32: 4}
 
 
 @dataclass(frozen=True)
@@ -98,11 +118,9 @@ class Tuning:
     """How the kernel is built; none of it changes what is computed beyond rounding,
     except ``predictor``, which changes the corrector's start (and so its iterations).
 
-    predictor: order of the extrapolation that starts the corrector, 1 linear
-        (2 a_n - a_(n-1)) or 2 quadratic (3 a_n - 3 a_(n-1) + a_(n-2)). None takes the
-        quadratic one in float64 (7 % fewer iterations than linear at tol 1e-3) and the
-        linear one in float32, where the quadratic one's weights of 3 amplify the
-        rounding of the accelerations enough to stall an occasional step.
+    predictor: order of the polynomial extrapolation that starts the corrector, 1 to
+        MAX_PREDICTOR (predictor_weights): 1 linear (2 a_n - a_(n-1)), 2 quadratic
+        (3 a_n - 3 a_(n-1) + a_(n-2)), ... None takes DEFAULT_PREDICTOR of the precision.
     block_dim: CUDA threads per block, fixed at compile time (launch bounds). Small
         blocks let a register saving become resident warps (at 200 registers a thread,
         one block of 256 fills an H100 SM's share; blocks of 64 fill it in steps of 2 warps).
@@ -138,7 +156,7 @@ class Tuning:
         over 2 streams (with "select": 2.24e10 and 2.38e10; 8 slices, 3 streams: 2.39e10).
     """
 
-    predictor: int | None = None  # None: 2 in float64, 1 in float32
+    predictor: int | None = None  # None: DEFAULT_PREDICTOR of the precision
     block_dim: int = 64
     max_registers: int | None = None
     min_blocks: int | None = 6
@@ -154,6 +172,12 @@ class Tuning:
             raise ValueError(f"kernel tuning designs={self.designs!r}: expected one of {', '.join(DESIGN_LAYOUTS)}")
         if self.accept is not None and self.accept not in ACCEPTS:
             raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
+        if self.predictor is not None:
+            predictor_weights(self.predictor)  # raises on an order out of range
+
+    def predictor_order(self, real) -> int:
+        """The predictor's order for precision ``real``."""
+        return self.predictor or DEFAULT_PREDICTOR[real]
 
     @classmethod
     def from_spec(cls, spec: str) -> "Tuning":
@@ -178,6 +202,8 @@ class Tuning:
                     fields[key] = None if value.lower() == "none" else int(value)
                 except ValueError:
                     raise ValueError(f"kernel tuning {item!r}: expected an integer or none") from None
+                if key == "predictor" and fields[key] is not None and not 1 <= fields[key] <= MAX_PREDICTOR:
+                    raise ValueError(f"kernel tuning {item!r}: expected an order from 1 to {MAX_PREDICTOR}")
         return cls(**fields)
 
     def for_device(self, device_is_cuda: bool) -> "Tuning":
@@ -264,6 +290,9 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     M = metrics.build(real)
     Carry = carry_struct(real)
     vec3 = E.vec3
+    order = tuning.predictor_order(real)
+    weights = predictor_weights(order)
+    History = history_type(real, order)
     absorber = 1 if with_absorber else 0
     layout = tuning.designs
     DesignTable = design_table_type(real, layout)
@@ -304,13 +333,21 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         return nxt, lo, hi
 
     @wp.func
-    def extrapolate(a0: vec3, a1: vec3, a2: vec3):
-        """The predictor from the last accelerations a0 = a_n, a1 = a_(n-1), a2 = a_(n-2)."""
-        if wp.static(predictor == 2):
-            return real(3.0) * (a0 - a1) + a2
-        return a0 + (a0 - a1)
+    def extrapolate(a: vec3, previous: History):
+        """The predictor of a_(n+1) from a = a_n and the previous accelerations."""
+        guess = real(wp.static(weights[0])) * a
+        for j in range(wp.static(order)):
+            guess = guess + real(wp.static(weights[j + 1])) * previous[j]
+        return guess
 
-    predictor = tuning.predictor or (2 if real == wp.float64 else 1)
+    @wp.func
+    def shifted(a: vec3, previous: History):
+        """The previous accelerations one step on: a = a_n becomes the first row."""
+        out = History()
+        out[0] = a
+        for j in range(wp.static(order - 1)):
+            out[j + 1] = previous[j]
+        return out
 
     RUNNING, DONE, DIVERGED = 0, 1, 2
 
@@ -322,8 +359,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         q: vec3  # at the last accepted step n [m, m, rad]
         v: vec3  # [m/s, m/s, rad/s]
         acc: vec3  # [m/s^2, m/s^2, rad/s^2]
-        acc_prev: vec3  # at step n - 1
-        acc_prev2: vec3  # at step n - 2 (quadratic predictor)
+        previous: History  # the accelerations at steps n - 1, ..., n - order
         guess: vec3  # the corrector's iterate for step n + 1
         n: int
         n_end: int
@@ -355,8 +391,8 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             c.v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
             acc_0, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
             c.acc = acc_0
-            c.acc_prev = acc_0
-            c.acc_prev2 = acc_0
+            for j in range(wp.static(order)):
+                c.history[j] = acc_0
             c.walls = M.new_walls()
             c.cycle = M.new_cycle()
             if wp.static(record):
@@ -371,8 +407,8 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         s.q = c.q
         s.v = c.v
         s.acc = c.acc
-        s.acc_prev = c.acc_prev
-        s.acc_prev2 = c.acc_prev2
+        for j in range(wp.static(order)):
+            s.previous[j] = c.history[j]
         # the launch's first state is the previous launch's last, which no launch has
         # folded into a cycle yet
         cycle, walls = M.accumulate(
@@ -381,7 +417,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         )
         s.cycle = cycle
         s.walls = walls
-        s.guess = extrapolate(s.acc, s.acc_prev, s.acc_prev2)
+        s.guess = extrapolate(s.acc, s.previous)
         s.iterations = 0
         s.evals = 0
         s.maxiter_steps = 0
@@ -426,9 +462,9 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         )
         s.cycle = wp.where(live, cycle, s.cycle)
         s.walls = wp.where(live, walls, s.walls)
-        predicted = extrapolate(guess, s.acc, s.acc_prev)
-        s.acc_prev2 = wp.where(take, s.acc_prev, s.acc_prev2)
-        s.acc_prev = wp.where(take, s.acc, s.acc_prev)
+        previous = shifted(s.acc, s.previous)
+        predicted = extrapolate(guess, previous)
+        s.previous = wp.where(take, previous, s.previous)
         s.acc = wp.where(take, guess, s.acc)
         s.q = wp.where(take, q1, s.q)
         s.v = wp.where(take, v1, s.v)
@@ -514,8 +550,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         # the step is accepted
         s.q = q1
         s.v = v1
-        s.acc_prev2 = s.acc_prev
-        s.acc_prev = s.acc
+        s.previous = shifted(s.acc, s.previous)
         s.acc = guess
         s.n = s.n + 1
         s.evals = s.evals + s.iterations
@@ -540,7 +575,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             )
             s.cycle = cycle
             s.walls = walls
-            s.guess = extrapolate(s.acc, s.acc_prev, s.acc_prev2)
+            s.guess = extrapolate(s.acc, s.previous)
         else:
             s.state = DONE  # the cycle's last state is the next cycle's first
         return s
@@ -566,8 +601,8 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             c.q = s.q
             c.v = s.v
             c.acc = s.acc
-            c.acc_prev = s.acc_prev
-            c.acc_prev2 = s.acc_prev2
+            for j in range(wp.static(order)):
+                c.history[j] = s.previous[j]
             c.walls = s.walls
             c.cycle = s.cycle
             carry[i] = c
