@@ -72,13 +72,13 @@ def main(argv=None):
         s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1, tol=tol)
         batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
         ws = Workspace(n, device, precision)
-        reference = None  # the first variant's stats of the same predictor: the others must match
+        reference = None  # the first variant's stats: the others that compute the same must match
         for spec in args.variants.split(";"):
             tuning = Tuning.from_spec(spec) if spec else None
             first = integrate(batch, s, True, device, workspace=ws, tuning=tuning)
             times = [integrate(batch, s, True, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
             steps = float(first.stats[:, S_STEPS].sum())
-            if "predictor" not in spec:
+            if "predictor" not in spec and "history_float32" not in spec:  # those change the corrector's start
                 if reference is None:
                     reference = first.stats
                 elif not np.array_equal(first.stats, reference, equal_nan=True):

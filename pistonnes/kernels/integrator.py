@@ -140,6 +140,11 @@ class Tuning:
         with smem_spilling, the registers that no longer fit spill to shared memory.
         The default, 6 blocks of 64 (168 registers, 12 warps an SM, the rest spilled
         to shared memory), was the fastest measured (benchmarks/RESULTS.md).
+    history_float32: keep the previous accelerations a_(n-1), ... that only the predictor
+        reads in float32 through the loop (half the registers in float64). The predictor
+        is a starting guess: its weighted sum rounded to float32 moves it by about 1e-6 of
+        |a|, against the tolerance's 1e-3, and every step is still accepted by the same
+        test on float64 values.
     accept: how a pass takes a converged step: "branch", only the lanes that accept run
         the state update and the metrics (a warp whose lanes accept at different passes
         runs both paths, with their register shuffles); "select", every lane computes
@@ -161,6 +166,7 @@ class Tuning:
     max_registers: int | None = None
     min_blocks: int | None = 6
     smem_spilling: bool = True
+    history_float32: bool = False  # the predictor's previous accelerations in float32 (GPU registers)
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
     designs: str = "registers"  # where the time loop reads the design constants: DESIGN_LAYOUTS
     accept: str | None = None  # how a pass takes an accepted step: ACCEPTS; None: DEVICE_DEFAULTS
@@ -193,7 +199,7 @@ class Tuning:
                 if value not in allowed:
                     raise ValueError(f"kernel tuning {item!r}: expected {key} one of {', '.join(allowed)}")
                 fields[key] = value
-            elif key == "smem_spilling":
+            elif key in ("smem_spilling", "history_float32"):
                 fields[key] = value.lower() in ("1", "true")
             elif key == "cpu_flags":
                 fields[key] = value.replace("+", " ")
@@ -292,7 +298,10 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     vec3 = E.vec3
     order = tuning.predictor_order(real)
     weights = predictor_weights(order)
-    History = history_type(real, order)
+    # the previous accelerations in the loop: in ``real``, or in float32 (Tuning.history_float32)
+    hreal = wp.float32 if tuning.history_float32 else real
+    History = history_type(hreal, order)
+    hvec = wp.types.vector(3, hreal)
     absorber = 1 if with_absorber else 0
     layout = tuning.designs
     DesignTable = design_table_type(real, layout)
@@ -334,17 +343,23 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
 
     @wp.func
     def extrapolate(a: vec3, previous: History):
-        """The predictor of a_(n+1) from a = a_n and the previous accelerations."""
-        guess = real(wp.static(weights[0])) * a
-        for j in range(wp.static(order)):
-            guess = guess + real(wp.static(weights[j + 1])) * previous[j]
-        return guess
+        """The predictor of a_(n+1) from a = a_n and the previous accelerations (their
+        weighted sum in the history's precision)."""
+        if wp.static(hreal == real):
+            guess = real(wp.static(weights[0])) * a
+            for j in range(wp.static(order)):
+                guess = guess + real(wp.static(weights[j + 1])) * previous[j]
+            return guess
+        rest = hreal(wp.static(weights[1])) * previous[0]
+        for j in range(wp.static(order - 1)):
+            rest = rest + hreal(wp.static(weights[j + 2])) * previous[j + 1]
+        return real(wp.static(weights[0])) * a + vec3(rest)
 
     @wp.func
     def shifted(a: vec3, previous: History):
         """The previous accelerations one step on: a = a_n becomes the first row."""
         out = History()
-        out[0] = a
+        out[0] = hvec(a)
         for j in range(wp.static(order - 1)):
             out[j + 1] = previous[j]
         return out
@@ -408,7 +423,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         s.v = c.v
         s.acc = c.acc
         for j in range(wp.static(order)):
-            s.previous[j] = c.history[j]
+            s.previous[j] = hvec(c.history[j])
         # the launch's first state is the previous launch's last, which no launch has
         # folded into a cycle yet
         cycle, walls = M.accumulate(
@@ -602,7 +617,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             c.v = s.v
             c.acc = s.acc
             for j in range(wp.static(order)):
-                c.history[j] = s.previous[j]
+                c.history[j] = vec3(s.previous[j])
             c.walls = s.walls
             c.cycle = s.cycle
             carry[i] = c
