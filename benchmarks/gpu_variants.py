@@ -78,7 +78,7 @@ def main(argv=None):
             first = integrate(batch, s, True, device, workspace=ws, tuning=tuning)
             times = [integrate(batch, s, True, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
             steps = float(first.stats[:, S_STEPS].sum())
-            if "predictor" not in spec and "history_float32" not in spec:  # those change the corrector's start
+            if "predictor" not in spec:  # the predictor changes the corrector's start
                 if reference is None:
                     reference = first.stats
                 elif not np.array_equal(first.stats, reference, equal_nan=True):

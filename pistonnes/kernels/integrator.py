@@ -109,7 +109,9 @@ DEVICE_DEFAULTS = {
     "cuda": dict(accept="select", slices=8, streams=3),
 }
 TILE = 32  # designs in one tile of the "tiles" layout: a warp
-# the predictor's order when a Tuning leaves it None (docs/convergence.md, "Predictor order")
+# the predictor's order when a Tuning leaves it None (docs/convergence.md, "Predictor order"):
+# on an H100, float64, orders 2 to 5 ran at 2.41e10, 2.52e10, 2.84e10 and 2.80e10
+# system-steps/s (1.73, 1.56, 1.37, 1.31 iterations a step); on a CPU core order 5 equals 4
 DEFAULT_PREDICTOR = {wp.float64: 4, wp.float32: 4}
 
 
@@ -140,17 +142,13 @@ class Tuning:
         with smem_spilling, the registers that no longer fit spill to shared memory.
         The default, 6 blocks of 64 (168 registers, 12 warps an SM, the rest spilled
         to shared memory), was the fastest measured (benchmarks/RESULTS.md).
-    history_float32: keep the previous accelerations a_(n-1), ... that only the predictor
-        reads in float32 through the loop (half the registers in float64). The predictor
-        is a starting guess: its weighted sum rounded to float32 moves it by about 1e-6 of
-        |a|, against the tolerance's 1e-3, and every step is still accepted by the same
-        test on float64 values.
     accept: how a pass takes a converged step: "branch", only the lanes that accept run
         the state update and the metrics (a warp whose lanes accept at different passes
         runs both paths, with their register shuffles); "select", every lane computes
         the candidate update and keeps it or not by selects (one straight path). Both
         compute the same values (tests/test_tuning.py). On an H100 "select" is 4 %
-        faster; on a CPU core 15 % slower (DEVICE_DEFAULTS).
+        faster with the quadratic predictor, 8 % with the quartic one; on a CPU core
+        15 % slower (DEVICE_DEFAULTS).
     slices, streams: the launch plan, not the kernel. A GPU runs as many designs at once
         as its SMs hold (12 warps an SM: 50,688 designs on 132 SMs), each for a whole
         launch; a batch of 5.2 such waves takes 6 waves' time. Cut into ``slices``
@@ -166,7 +164,6 @@ class Tuning:
     max_registers: int | None = None
     min_blocks: int | None = 6
     smem_spilling: bool = True
-    history_float32: bool = False  # the predictor's previous accelerations in float32 (GPU registers)
     cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
     designs: str = "registers"  # where the time loop reads the design constants: DESIGN_LAYOUTS
     accept: str | None = None  # how a pass takes an accepted step: ACCEPTS; None: DEVICE_DEFAULTS
@@ -199,7 +196,7 @@ class Tuning:
                 if value not in allowed:
                     raise ValueError(f"kernel tuning {item!r}: expected {key} one of {', '.join(allowed)}")
                 fields[key] = value
-            elif key in ("smem_spilling", "history_float32"):
+            elif key == "smem_spilling":
                 fields[key] = value.lower() in ("1", "true")
             elif key == "cpu_flags":
                 fields[key] = value.replace("+", " ")
@@ -298,10 +295,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     vec3 = E.vec3
     order = tuning.predictor_order(real)
     weights = predictor_weights(order)
-    # the previous accelerations in the loop: in ``real``, or in float32 (Tuning.history_float32)
-    hreal = wp.float32 if tuning.history_float32 else real
-    History = history_type(hreal, order)
-    hvec = wp.types.vector(3, hreal)
+    History = history_type(real, order)
     absorber = 1 if with_absorber else 0
     layout = tuning.designs
     DesignTable = design_table_type(real, layout)
@@ -343,23 +337,17 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
 
     @wp.func
     def extrapolate(a: vec3, previous: History):
-        """The predictor of a_(n+1) from a = a_n and the previous accelerations (their
-        weighted sum in the history's precision)."""
-        if wp.static(hreal == real):
-            guess = real(wp.static(weights[0])) * a
-            for j in range(wp.static(order)):
-                guess = guess + real(wp.static(weights[j + 1])) * previous[j]
-            return guess
-        rest = hreal(wp.static(weights[1])) * previous[0]
-        for j in range(wp.static(order - 1)):
-            rest = rest + hreal(wp.static(weights[j + 2])) * previous[j + 1]
-        return real(wp.static(weights[0])) * a + vec3(rest)
+        """The predictor of a_(n+1) from a = a_n and the previous accelerations."""
+        guess = real(wp.static(weights[0])) * a
+        for j in range(wp.static(order)):
+            guess = guess + real(wp.static(weights[j + 1])) * previous[j]
+        return guess
 
     @wp.func
     def shifted(a: vec3, previous: History):
         """The previous accelerations one step on: a = a_n becomes the first row."""
         out = History()
-        out[0] = hvec(a)
+        out[0] = a
         for j in range(wp.static(order - 1)):
             out[j + 1] = previous[j]
         return out
@@ -423,7 +411,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         s.v = c.v
         s.acc = c.acc
         for j in range(wp.static(order)):
-            s.previous[j] = hvec(c.history[j])
+            s.previous[j] = c.history[j]
         # the launch's first state is the previous launch's last, which no launch has
         # folded into a cycle yet
         cycle, walls = M.accumulate(
@@ -617,7 +605,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             c.v = s.v
             c.acc = s.acc
             for j in range(wp.static(order)):
-                c.history[j] = vec3(s.previous[j])
+                c.history[j] = s.previous[j]
             c.walls = s.walls
             c.cycle = s.cycle
             carry[i] = c
