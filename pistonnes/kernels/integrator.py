@@ -8,9 +8,9 @@ predictor that extrapolates the last accelerations by a polynomial (quartic by d
 5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4}: predictor_weights, Tuning) until
 every component changes by less than tol |a| + atol. At tol 1e-3 the constant predictor
 a_n takes about 2.5 iterations a step, the linear one 1.86, the quadratic one 1.73 and
-the quartic one 1.37 (docs/convergence.md). The accepted step keeps the state built from the last iterate and
-the acceleration evaluated there, so that state, loads and acceleration of a step are
-consistent. A step still unconverged after BRACKET_AFTER iterations (a contact onset) is
+the quartic one 1.37 (docs/convergence.md). The accepted step keeps the state built from
+the last iterate and the acceleration evaluated there, so that state, loads and
+acceleration of a step are consistent. A step still unconverged after BRACKET_AFTER iterations (a contact onset) is
 bracketed and bisected, and accepted once its bracket is narrower than the tolerance
 (docs/model.md, "Stalled steps").
 
