@@ -13,7 +13,6 @@ import pytest
 
 from benchmarks.peers.check import BOUND, check_peer
 from benchmarks.peers.common import METRIC_NAMES, PREDICTOR_WEIGHTS, inputs, peer, time_peer
-from pistonnes.kernels import wp
 from pistonnes.kernels.integrator import DEFAULT_PREDICTOR, predictor_weights
 
 N_DESIGNS, N_STEPS = 4, 1200
@@ -27,9 +26,9 @@ def _peer(name):
 
 
 def test_peers_start_the_corrector_as_pistonnes_does():
-    """The peers' predictor is pistonnes' float64 default, so that a benchmark compares
+    """The peers' predictor is pistonnes' default, so that a benchmark compares
     the same algorithm, with the same corrector iterations a step."""
-    assert PREDICTOR_WEIGHTS == predictor_weights(DEFAULT_PREDICTOR[wp.float64])
+    assert PREDICTOR_WEIGHTS == predictor_weights(DEFAULT_PREDICTOR)
 
 
 @pytest.mark.parametrize("name", ["numpy", "numba", "jax"])

@@ -46,7 +46,7 @@ N_METRICS = len(METRIC_NAMES)
 BRACKET_AFTER = 8
 OPEN = 1.0e30
 BRACKET_OPEN = 1.0e29
-# pistonnes' float64 predictor: the quartic through a_n, ..., a_(n-4), evaluated at the
+# pistonnes' default predictor: the quartic through a_n, ..., a_(n-4), evaluated at the
 # next step, a_(n+1) ~ 5 a_n - 10 a_(n-1) + 10 a_(n-2) - 5 a_(n-3) + a_(n-4) (the weights
 # of a fourth difference that vanishes; tests/test_peers.py checks them against the kernel's)
 PREDICTOR_WEIGHTS = (5.0, -10.0, 10.0, -5.0, 1.0)

@@ -112,7 +112,7 @@ TILE = 32  # designs in one tile of the "tiles" layout: a warp
 # the predictor's order when a Tuning leaves it None (docs/convergence.md, "Predictor order"):
 # on an H100, float64, orders 2 to 5 ran at 2.41e10, 2.52e10, 2.84e10 and 2.80e10
 # system-steps/s (1.73, 1.56, 1.37, 1.31 iterations a step); on a CPU core order 5 equals 4
-DEFAULT_PREDICTOR = {wp.float64: 4, wp.float32: 4}
+DEFAULT_PREDICTOR = 4  # in float64 and float32 alike
 
 
 @dataclass(frozen=True)
@@ -122,7 +122,7 @@ class Tuning:
 
     predictor: order of the polynomial extrapolation that starts the corrector, 1 to
         MAX_PREDICTOR (predictor_weights): 1 linear (2 a_n - a_(n-1)), 2 quadratic
-        (3 a_n - 3 a_(n-1) + a_(n-2)), ... None takes DEFAULT_PREDICTOR of the precision.
+        (3 a_n - 3 a_(n-1) + a_(n-2)), ... None takes DEFAULT_PREDICTOR.
     block_dim: CUDA threads per block, fixed at compile time (launch bounds). Small
         blocks let a register saving become resident warps (at 200 registers a thread,
         one block of 256 fills an H100 SM's share; blocks of 64 fill it in steps of 2 warps).
@@ -159,7 +159,7 @@ class Tuning:
         over 2 streams (with "select": 2.24e10 and 2.38e10; 8 slices, 3 streams: 2.39e10).
     """
 
-    predictor: int | None = None  # None: DEFAULT_PREDICTOR of the precision
+    predictor: int | None = None  # None: DEFAULT_PREDICTOR
     block_dim: int = 64
     max_registers: int | None = None
     min_blocks: int | None = 6
@@ -178,9 +178,9 @@ class Tuning:
         if self.predictor is not None:
             predictor_weights(self.predictor)  # raises on an order out of range
 
-    def predictor_order(self, real) -> int:
-        """The predictor's order for precision ``real``."""
-        return self.predictor or DEFAULT_PREDICTOR[real]
+    def predictor_order(self) -> int:
+        """The predictor's order."""
+        return self.predictor or DEFAULT_PREDICTOR
 
     @classmethod
     def from_spec(cls, spec: str) -> "Tuning":
@@ -293,7 +293,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     M = metrics.build(real)
     Carry = carry_struct(real)
     vec3 = E.vec3
-    order = tuning.predictor_order(real)
+    order = tuning.predictor_order()
     weights = predictor_weights(order)
     History = history_type(real, order)
     absorber = 1 if with_absorber else 0
