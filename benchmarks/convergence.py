@@ -40,7 +40,16 @@ def study(device: str, dts, tols, cycles, warmup: int):
                     t0 = time.perf_counter()
                     res = integrate(batch, solver, absorber, device)
                     m = metric_columns(res.stats, res.flags, absorber).iloc[0]
-                    rows.append({**{k: m[k] for k in m.index}, "model": model, "dt_us": dt * 1e6, "tol": tol, "cycles": n_eval, "wall_s": time.perf_counter() - t0})
+                    rows.append(
+                        {
+                            **{k: m[k] for k in m.index},
+                            "model": model,
+                            "dt_us": dt * 1e6,
+                            "tol": tol,
+                            "cycles": n_eval,
+                            "wall_s": time.perf_counter() - t0,
+                        }
+                    )
     return rows
 
 
@@ -53,8 +62,12 @@ def render(rows) -> str:
     for model in ("2dof", "3dof"):
         mine = [r for r in rows if r["model"] == model]
         ref = max(mine, key=lambda r: (r["cycles"], -r["dt_us"], -r["tol"]))
-        out.append(f"\n**{model}** (reference for z: dt {ref['dt_us']:g} us, tol {ref['tol']:g}, {ref['cycles']} cycles)\n")
-        out.append("| dt [us] | tol | cycles | iter/step | severity_top [m/s^2] | severity_bottom [m/s^2] | impacts_top | impacts_bottom | energy [mJ] | z sev. top | z sev. bottom |")
+        out.append(
+            f"\n**{model}** (reference for z: dt {ref['dt_us']:g} us, tol {ref['tol']:g}, {ref['cycles']} cycles)\n"
+        )
+        out.append(
+            "| dt [us] | tol | cycles | iter/step | severity_top [m/s^2] | severity_bottom [m/s^2] | impacts_top | impacts_bottom | energy [mJ] | z sev. top | z sev. bottom |"
+        )
         out.append("|---|---|---|---|---|---|---|---|---|---|---|")
         for r in sorted(mine, key=lambda r: (r["cycles"], -r["dt_us"], -r["tol"])):
             cells = [f"{r['dt_us']:g}", f"{r['tol']:g}", f"{r['cycles']}", f"{r['iterations_per_step']:.2f}"]
@@ -84,7 +97,9 @@ def main(argv=None):
     cycles = [int(c) for c in args.cycles.split(",")] + ([args.long] if args.long else [])
     rows = study(device, (5e-6, 2.5e-6), [float(t) for t in args.tols.split(",")], cycles, args.warmup)
     text = render(rows)
-    print(f"convergence study on {device}: default design, 3500 rpm, {args.warmup} warm-up cycles; mean ± standard error")
+    print(
+        f"convergence study on {device}: default design, 3500 rpm, {args.warmup} warm-up cycles; mean ± standard error"
+    )
     print(text)
     if args.out:
         with open(args.out, "w") as f:

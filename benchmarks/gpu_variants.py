@@ -52,7 +52,9 @@ def main(argv=None):
     ap.add_argument("--baseline", help="folder holding an older pistonnes package")
     ap.add_argument("--identical", action="store_true", help="also time N copies of one design (no warp divergence)")
     ap.add_argument("--best", help="write the fastest float64 variant's spec to this file")
-    ap.add_argument("--device", default="cuda:0", help="cuda:0, or cpu to check the variants on a machine without a GPU")
+    ap.add_argument(
+        "--device", default="cuda:0", help="cuda:0, or cpu to check the variants on a machine without a GPU"
+    )
     args = ap.parse_args(argv)
     import dataclasses
 
@@ -84,7 +86,16 @@ def main(argv=None):
                 elif not np.array_equal(first.stats, reference, equal_nan=True):
                     worst = np.nanmax(np.abs(first.stats - reference) / np.maximum(np.abs(reference), 1e-300))
                     print(f"  {precision} {spec}: stats differ from the first variant's (largest relative {worst:.2g})")
-            rows.append((precision, n, spec or "default", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
+            rows.append(
+                (
+                    precision,
+                    n,
+                    spec or "default",
+                    steps / np.median(times),
+                    float(first.stats[:, S_EVALS].sum()) / steps,
+                    first.compile_s,
+                )
+            )
             print(f"  {precision} N={n} {spec or 'default'}: {rows[-1][3]:.3g} system-steps/s", flush=True)
     n = sizes[0]
     params = random_designs(n)
@@ -94,19 +105,39 @@ def main(argv=None):
         first = integrate(same, s, True, device)
         times = [integrate(same, s, True, device).run_s for _ in range(3)]
         steps = float(first.stats[:, S_STEPS].sum())
-        rows.append(("float64, one design repeated", n, "-", steps / np.median(times), float(first.stats[:, S_EVALS].sum()) / steps, first.compile_s))
+        rows.append(
+            (
+                "float64, one design repeated",
+                n,
+                "-",
+                steps / np.median(times),
+                float(first.stats[:, S_EVALS].sum()) / steps,
+                first.compile_s,
+            )
+        )
     if args.baseline:
         for precision in ("float64",):
-            out = subprocess.run([sys.executable, "-c", CHILD, args.baseline, str(n), str(args.steps), precision, str(tol)], capture_output=True, text=True, env=dict(os.environ))
+            out = subprocess.run(
+                [sys.executable, "-c", CHILD, args.baseline, str(n), str(args.steps), precision, str(tol)],
+                capture_output=True,
+                text=True,
+                env=dict(os.environ),
+            )
             if out.returncode == 0:
                 r = json.loads(out.stdout.strip().splitlines()[-1])
-                rows.append((f"{precision} ({args.baseline_label})", n, "-", r["steps_per_s"], float("nan"), r["compile_s"]))
+                rows.append(
+                    (f"{precision} ({args.baseline_label})", n, "-", r["steps_per_s"], float("nan"), r["compile_s"])
+                )
             else:
                 print(out.stderr[-2000:])
     if args.best:
-        timed = [(sps, spec) for p, size, spec, sps, it, c in rows if p == "float64" and size == sizes[0] and spec != "-"]
+        timed = [
+            (sps, spec) for p, size, spec, sps, it, c in rows if p == "float64" and size == sizes[0] and spec != "-"
+        ]
         Path(args.best).write_text(max(timed)[1].replace("default", "") + "\n")
-    print(f"\ntol {tol:g}, {args.steps:,} steps\n| precision | N | kernel tuning | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|---|")
+    print(
+        f"\ntol {tol:g}, {args.steps:,} steps\n| precision | N | kernel tuning | system-steps/s | iterations/step | compile/load s |\n|---|---|---|---|---|---|"
+    )
     for p, size, cap, sps, it, c in rows:
         print(f"| {p} | {size:,} | {cap} | {sps:.3g} | {it:.2f} | {c:.1f} |")
 

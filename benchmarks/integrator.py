@@ -27,7 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive  # noqa: E402
-from pistonnes.layout import FLAG_OK, P, S_EVALS, S_MAXITER_STEPS, S_STEPS  # noqa: E402
+from pistonnes.layout import FLAG_OK, S_EVALS, S_MAXITER_STEPS, S_STEPS, P  # noqa: E402
 from pistonnes.sweep.devices import device_description, resolve_device  # noqa: E402
 from pistonnes.sweep.runner import Batch, Workspace, design_row, integrate  # noqa: E402
 
@@ -50,7 +50,18 @@ def horizon_drive(n_steps: int) -> Drive:
     cycles = int(np.ceil(n_steps * cfg.solver.dt / (4 * np.pi / (cfg.speed.speed_rpm * np.pi / 30)))) + 1
     d = build_drive(OperatingPoint.from_config(cfg), cfg.solver.dt, cycles)
     cut = slice(0, n_steps + 1)
-    return dataclasses.replace(d, t=d.t[cut], theta=d.theta[cut], omega=d.omega[cut], alpha=d.alpha[cut], ydd=d.ydd[cut], tan_phi=d.tan_phi[cut], p=d.p[cut], F_G=d.F_G[cut], cycle_start=np.array([0, n_steps]))
+    return dataclasses.replace(
+        d,
+        t=d.t[cut],
+        theta=d.theta[cut],
+        omega=d.omega[cut],
+        alpha=d.alpha[cut],
+        ydd=d.ydd[cut],
+        tan_phi=d.tan_phi[cut],
+        p=d.p[cut],
+        F_G=d.F_G[cut],
+        cycle_start=np.array([0, n_steps]),
+    )
 
 
 def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: int, tol: float | None = None) -> dict:
@@ -65,7 +76,9 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
     flagged = int(np.sum((first.flags != FLAG_OK) | (first.stats[:, S_MAXITER_STEPS] > 0)))
     ok = first.flags == FLAG_OK
     if flagged > 0.01 * n or not np.all(np.isfinite(first.stats[ok, :4])):
-        raise SystemExit(f"check failed: {flagged} of {n} designs flagged, or non-finite statistics, on {device} {precision}")
+        raise SystemExit(
+            f"check failed: {flagged} of {n} designs flagged, or non-finite statistics, on {device} {precision}"
+        )
     k = min(n, 16)
     alone = integrate(Batch(params[:k], np.zeros(k, dtype=np.int64), (drive,)), solver, True, device)
     if not np.array_equal(alone.stats, first.stats[:k]):
@@ -75,7 +88,17 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
         times.append(integrate(batch, solver, True, device, workspace=ws).run_s)
     run_s = float(np.median(times))
     steps = float(first.stats[:, S_STEPS].sum())
-    return dict(tool="pistonnes", device=device, precision=precision, n=n, steps=drive.n_steps, iterations_per_step=float(first.stats[:, S_EVALS].sum() / steps), system_steps_per_s=steps / run_s, run_s=run_s, compile_s=compile_s)
+    return dict(
+        tool="pistonnes",
+        device=device,
+        precision=precision,
+        n=n,
+        steps=drive.n_steps,
+        iterations_per_step=float(first.stats[:, S_EVALS].sum() / steps),
+        system_steps_per_s=steps / run_s,
+        run_s=run_s,
+        compile_s=compile_s,
+    )
 
 
 def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
@@ -97,10 +120,22 @@ def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
     pool.close()
     steps = sum(float(r.stats[:, S_STEPS].sum()) for r in results)
     evals = sum(float(r.stats[:, S_EVALS].sum()) for r in results)
-    return dict(tool=f"pistonnes, {workers} {kind}", device="cpu", precision="float64", n=n, steps=drive.n_steps, iterations_per_step=evals / steps, system_steps_per_s=steps / wall, run_s=wall, compile_s=compile_s)
+    return dict(
+        tool=f"pistonnes, {workers} {kind}",
+        device="cpu",
+        precision="float64",
+        n=n,
+        steps=drive.n_steps,
+        iterations_per_step=evals / steps,
+        system_steps_per_s=steps / wall,
+        run_s=wall,
+        compile_s=compile_s,
+    )
 
 
-def time_peers(names, n: int, drive: Drive, repeats: int, jax_device: str | None, tol: float | None = None) -> list[dict]:
+def time_peers(
+    names, n: int, drive: Drive, repeats: int, jax_device: str | None, tol: float | None = None
+) -> list[dict]:
     from benchmarks.peers import check
     from benchmarks.peers.common import time_peer
 
@@ -111,8 +146,27 @@ def time_peers(names, n: int, drive: Drive, repeats: int, jax_device: str | None
         deviation = check.check_peer(name, n_designs=8, n_steps=1500)
         if not deviation < 1e-6:
             raise SystemExit(f"check failed: peer {name} deviates by {deviation:.2e} clearances from pistonnes")
-        r = time_peer(name, random_designs(n), drive.kernel_table(), drive.dt, solver.tol if tol is None else tol, solver.atol, solver.max_iter, drive.n_steps, repeats=repeats)
-        rows.append(dict(tool=name, device=jax_device if name == "jax" and jax_device else "cpu", precision="float64", n=n, steps=drive.n_steps, **r))
+        r = time_peer(
+            name,
+            random_designs(n),
+            drive.kernel_table(),
+            drive.dt,
+            solver.tol if tol is None else tol,
+            solver.atol,
+            solver.max_iter,
+            drive.n_steps,
+            repeats=repeats,
+        )
+        rows.append(
+            dict(
+                tool=name,
+                device=jax_device if name == "jax" and jax_device else "cpu",
+                precision="float64",
+                n=n,
+                steps=drive.n_steps,
+                **r,
+            )
+        )
     return rows
 
 
@@ -120,7 +174,9 @@ def print_table(rows: list[dict]) -> None:
     print("| tool | device | precision | N | steps | iterations/step | system-steps/s | run s | compile s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['tool']} | {r['device']} | {r['precision']} | {r['n']:,} | {r['steps']:,} | {r['iterations_per_step']:.2f} | {r['system_steps_per_s']:.3g} | {r['run_s']:.3f} | {r['compile_s']:.2f} |")
+        print(
+            f"| {r['tool']} | {r['device']} | {r['precision']} | {r['n']:,} | {r['steps']:,} | {r['iterations_per_step']:.2f} | {r['system_steps_per_s']:.3g} | {r['run_s']:.3f} | {r['compile_s']:.2f} |"
+        )
 
 
 def main(argv=None):
@@ -130,7 +186,9 @@ def main(argv=None):
     ap.add_argument("--precisions", default="float64")
     ap.add_argument("--steps", type=int, default=20000, help="steps per design (default 20,000 = 0.1 s = 1.5 cycles)")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--tol", type=float, default=None, help="corrector tolerance, pistonnes and peers (default: the solver's, 1e-3)")
+    ap.add_argument(
+        "--tol", type=float, default=None, help="corrector tolerance, pistonnes and peers (default: the solver's, 1e-3)"
+    )
     ap.add_argument("--peers", default="", help="comma list of numpy, numba, jax")
     ap.add_argument("--peer-sizes", default="", help="sizes for the peers (default: --sizes)")
     ap.add_argument("--jax-device", default=None, help="label for the JAX rows (JAX picks its default backend)")
@@ -160,13 +218,20 @@ def main(argv=None):
                 print_row(r)
     import warp
 
-    print(f"\nintegrator benchmark, {time.strftime('%Y-%m-%d')}: pistonnes {device_description(device)}, warp {warp.config.version}, python {platform.python_version()}, {platform.processor() or platform.machine()}")
+    print(
+        f"\nintegrator benchmark, {time.strftime('%Y-%m-%d')}: pistonnes {device_description(device)}, warp {warp.config.version}, python {platform.python_version()}, {platform.processor() or platform.machine()}"
+    )
     print_table(rows)
+
     # a peer against pistonnes on the same device and N, each on its whole device: on the
     # CPU the threads row (every core) against numba's prange (every core), numpy (one
     # core, vectorised) and JAX (its own threads)
     def mine(r):
-        same = [m for m in rows if m["tool"].startswith("pistonnes") and m["device"] == r["device"] and m["precision"] == "float64"]
+        same = [
+            m
+            for m in rows
+            if m["tool"].startswith("pistonnes") and m["device"] == r["device"] and m["precision"] == "float64"
+        ]
         pool = [m for m in same if "threads" in m["tool"]]
         exact = [m for m in same if m["n"] == r["n"] and m["tool"] == "pistonnes"]
         pick = pool if r["device"] == "cpu" and pool else exact
@@ -175,15 +240,22 @@ def main(argv=None):
     pairs = [(r, mine(r)) for r in rows if not r["tool"].startswith("pistonnes")]
     pairs = [(r, m) for r, m in pairs if m is not None]
     if pairs:
-        print("\n| peer | device | N | peer system-steps/s | pistonnes row | pistonnes / peer |\n|---|---|---|---|---|---|")
+        print(
+            "\n| peer | device | N | peer system-steps/s | pistonnes row | pistonnes / peer |\n|---|---|---|---|---|---|"
+        )
         for r, m in pairs:
-            print(f"| {r['tool']} | {r['device']} | {r['n']:,} | {r['system_steps_per_s']:.3g} | {m['tool']}, N = {m['n']:,}: {m['system_steps_per_s']:.3g} | {m['system_steps_per_s'] / r['system_steps_per_s']:.1f}x |")
+            print(
+                f"| {r['tool']} | {r['device']} | {r['n']:,} | {r['system_steps_per_s']:.3g} | {m['tool']}, N = {m['n']:,}: {m['system_steps_per_s']:.3g} | {m['system_steps_per_s'] / r['system_steps_per_s']:.1f}x |"
+            )
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
 
 
 def print_row(r: dict) -> None:
-    print(f"  {r['tool']:>24s} {r['device']:>8s} {r['precision']:>8s} N={r['n']:>9,}  {r['iterations_per_step']:.2f} it/step  {r['system_steps_per_s']:.3g} system-steps/s  ({r['run_s']:.3f} s, compile {r['compile_s']:.2f} s)", flush=True)
+    print(
+        f"  {r['tool']:>24s} {r['device']:>8s} {r['precision']:>8s} N={r['n']:>9,}  {r['iterations_per_step']:.2f} it/step  {r['system_steps_per_s']:.3g} system-steps/s  ({r['run_s']:.3f} s, compile {r['compile_s']:.2f} s)",
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

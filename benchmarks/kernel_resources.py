@@ -40,7 +40,11 @@ def report(ptx: Path, arch: int, ptxas: str) -> dict:
     text = re.sub(r"^\.version \S+", f".version {ptx_version(ptxas)}", text, count=1, flags=re.M)
     src = ptx.with_suffix(".fixed.ptx")
     src.write_text(text)
-    out = subprocess.run([ptxas, f"-arch=sm_{arch}", "-v", str(src), "-o", str(ptx.with_suffix(".cubin"))], capture_output=True, text=True)
+    out = subprocess.run(
+        [ptxas, f"-arch=sm_{arch}", "-v", str(src), "-o", str(ptx.with_suffix(".cubin"))],
+        capture_output=True,
+        text=True,
+    )
     if out.returncode:
         raise SystemExit(out.stderr)
     # the forward kernel is the entry whose name has no "backward"
@@ -50,9 +54,16 @@ def report(ptx: Path, arch: int, ptxas: str) -> dict:
         if "backward" in name:
             continue
         regs = int(re.search(r"Used (\d+) registers", e).group(1))
-        stack, stores, loads = (int(x) for x in re.search(r"(-?\d+) bytes stack frame, (-?\d+) bytes spill stores, (-?\d+) bytes spill loads", e).groups())
+        stack, stores, loads = (
+            int(x)
+            for x in re.search(
+                r"(-?\d+) bytes stack frame, (-?\d+) bytes spill stores, (-?\d+) bytes spill loads", e
+            ).groups()
+        )
         smem = re.search(r"(\d+) bytes smem", e)
-        return dict(registers=regs, stack=stack, spill_stores=stores, spill_loads=loads, smem=int(smem.group(1)) if smem else 0)
+        return dict(
+            registers=regs, stack=stack, spill_stores=stores, spill_loads=loads, smem=int(smem.group(1)) if smem else 0
+        )
     raise SystemExit("no forward kernel in the ptxas report")
 
 
@@ -69,7 +80,9 @@ def main(argv=None):
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))
     work.mkdir(parents=True, exist_ok=True)
-    print("| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] |\n|---|---|---|---|---|---|---|---|")
+    print(
+        "| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] |\n|---|---|---|---|---|---|---|---|"
+    )
     for spec in args.variants.split(";"):
         tuning = Tuning.from_spec(spec).for_device(True)
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
@@ -77,7 +90,10 @@ def main(argv=None):
                 kernel = integrator_kernel(real, absorber, False, tuning)
                 paths = wp.compile_aot_module(kernel.module, arch=args.arch, module_dir=str(work), use_ptx=True)
                 r = report(Path(paths[0]), args.arch, ptxas)
-                print(f"| {'3dof' if absorber else '2dof'} | {precision} | {spec or 'default'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} | {r['smem']} |", flush=True)
+                print(
+                    f"| {'3dof' if absorber else '2dof'} | {precision} | {spec or 'default'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} | {r['smem']} |",
+                    flush=True,
+                )
     if not args.keep:
         shutil.rmtree(work, ignore_errors=True)
 

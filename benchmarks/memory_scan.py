@@ -59,7 +59,20 @@ def main(argv=None):
         for n in (int(d) for d in args.designs.split(",")):
             work = Path(tempfile.mkdtemp(prefix="pistonnes-mem-"))
             try:
-                proc = subprocess.run([sys.executable, "-c", CHILD, scan_config(n), str(work / "out"), args.device, str(chunk), str(args.workers)], capture_output=True, text=True)
+                proc = subprocess.run(
+                    [
+                        sys.executable,
+                        "-c",
+                        CHILD,
+                        scan_config(n),
+                        str(work / "out"),
+                        args.device,
+                        str(chunk),
+                        str(args.workers),
+                    ],
+                    capture_output=True,
+                    text=True,
+                )
                 if proc.returncode != 0:
                     sys.exit(proc.stderr)
                 r = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -69,9 +82,14 @@ def main(argv=None):
             if r["status"].get("diverged"):
                 sys.exit(f"expected complete rows, got {r['status']}")
             rows.append((r["n"], chunk, r["self_mb"], r["child_mb"], r["wall"], size))
-            print(f"  designs {r['n']:>11,}  chunk {chunk:>8,}  peak RSS main {r['self_mb']:7.0f} MB  workers {r['child_mb']:6.0f} MB  wall {r['wall']:7.1f} s  dataset {size:7.0f} MB", flush=True)
+            print(
+                f"  designs {r['n']:>11,}  chunk {chunk:>8,}  peak RSS main {r['self_mb']:7.0f} MB  workers {r['child_mb']:6.0f} MB  wall {r['wall']:7.1f} s  dataset {size:7.0f} MB",
+                flush=True,
+            )
     print(f"\nmemory_scan on {args.device} ({time.strftime('%Y-%m-%d')}): peak host memory per process")
-    print("| designs | chunk size | peak RSS, main process [MB] | peak RSS, largest worker [MB] | wall [s] | dataset on disk [MB] |")
+    print(
+        "| designs | chunk size | peak RSS, main process [MB] | peak RSS, largest worker [MB] | wall [s] | dataset on disk [MB] |"
+    )
     print("|---|---|---|---|---|---|")
     for n, chunk, a, b, w, s in rows:
         print(f"| {n:,} | {chunk:,} | {a:.0f} | {b:.0f} | {w:.1f} | {s:.0f} |")

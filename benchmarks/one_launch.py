@@ -23,5 +23,11 @@ n = int(sys.argv[1]) if len(sys.argv) > 1 else 262144
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 2000
 tuning = Tuning.from_spec(sys.argv[3] if len(sys.argv) > 3 else "")
 solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
-res = integrate(Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)), solver, True, "cuda:0", tuning=tuning)
+res = integrate(
+    Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)),
+    solver,
+    True,
+    "cuda:0",
+    tuning=tuning,
+)
 print(f"one launch: {n} designs x {steps} steps in {res.run_s:.3f} s")

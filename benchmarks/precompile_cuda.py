@@ -20,7 +20,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("cache")
     ap.add_argument("--arch", type=int, default=90)
-    ap.add_argument("--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec) besides the default")
+    ap.add_argument(
+        "--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec) besides the default"
+    )
     args = ap.parse_args(argv)
     import warp as wp
 
@@ -33,7 +35,9 @@ def main(argv=None):
     kernels = []
     for real in (wp.float64, wp.float32):
         for absorber in (False, True):
-            kernels.append(integrator_kernel(real, absorber, True, TUNING.for_device(True)))  # histories (tests, pistonnes run)
+            kernels.append(
+                integrator_kernel(real, absorber, True, TUNING.for_device(True))
+            )  # histories (tests, pistonnes run)
             kernels.append(acceleration_kernel(real, absorber))
             kernels.append(integrator_kernel(real, absorber, False, TUNING.for_device(True)))
         for spec in filter(None, args.variants.split(";")):  # gpu_variants.py times the 3-DOF kernel
@@ -42,7 +46,9 @@ def main(argv=None):
     for k in kernels:
         for use_ptx in (False, True):
             wp.compile_aot_module(k.module, arch=args.arch, use_ptx=use_ptx)
-    print(f"{len(kernels)} kernels compiled for sm_{args.arch} into {wp.config.kernel_cache_dir} in {time.perf_counter() - t0:.0f} s")
+    print(
+        f"{len(kernels)} kernels compiled for sm_{args.arch} into {wp.config.kernel_cache_dir} in {time.perf_counter() - t0:.0f} s"
+    )
 
 
 if __name__ == "__main__":

@@ -37,7 +37,9 @@ def check_output_dir(path: Path) -> Path:
     try:
         os.rmdir(tempfile.mkdtemp(prefix=".pistonnes-probe-", dir=probe))
     except OSError as exc:
-        raise OutputError(f"--out {str(path)!r}: {str(probe)!r} is not writable ({exc.strerror}); expected a folder this user can write") from None
+        raise OutputError(
+            f"--out {str(path)!r}: {str(probe)!r} is not writable ({exc.strerror}); expected a folder this user can write"
+        ) from None
     return path
 
 
@@ -58,7 +60,9 @@ def cmd_run(args) -> int:
         write_frame(run.metrics, out / "metrics.parquet", meta)
         draw_run_figures(history, drive, cfg.to_dict(), out / "plots")
     except OSError as exc:
-        raise OutputError(f"writing into --out {str(out)!r} failed: {exc.strerror or exc}; expected room and permission to write there") from None
+        raise OutputError(
+            f"writing into --out {str(out)!r} failed: {exc.strerror or exc}; expected room and permission to write there"
+        ) from None
     if not args.quiet:
         print(summary_text(run, out))
     return 0
@@ -80,7 +84,9 @@ def run_metadata(cfg, device: str) -> dict:
 def summary_text(run, out: Path) -> str:
     from .layout import METRICS
 
-    lines = [f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; tables in {out}/, figures in {out}/plots/"]
+    lines = [
+        f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; tables in {out}/, figures in {out}/plots/"
+    ]
     m = run.metrics
     header = f"  {'metric':18s}" + "".join(f"{model:>24s}" for model in m["model"])
     lines.append(header)
@@ -111,7 +117,17 @@ def cmd_sweep(args) -> int:
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
     progress = Progress(enabled=False if args.quiet else None)
     try:
-        result = run_sweep(cfg, out, device=args.device, chunk_size=args.chunk_size, resume=args.resume, workers=args.workers, progress=progress, draw_plots=_draw_sweep_plots, processes=args.processes)
+        result = run_sweep(
+            cfg,
+            out,
+            device=args.device,
+            chunk_size=args.chunk_size,
+            resume=args.resume,
+            workers=args.workers,
+            progress=progress,
+            draw_plots=_draw_sweep_plots,
+            processes=args.processes,
+        )
     except ConfigError as exc:
         raise locate_later_error(cfg, exc) from None
     finally:
@@ -145,8 +161,17 @@ def cmd_reproduce(args) -> int:
     from .reproduce.report import write_report
 
     out = check_output_dir(Path(args.out))
-    work = check_output_dir(Path(args.work) if args.work else Path("results") / ("reproduce-reduced" if args.reduced else "reproduce"))
-    write_report(out, work, device=args.device, reduced=args.reduced, log=(lambda *a: None) if args.quiet else print, plot_workers=0)
+    work = check_output_dir(
+        Path(args.work) if args.work else Path("results") / ("reproduce-reduced" if args.reduced else "reproduce")
+    )
+    write_report(
+        out,
+        work,
+        device=args.device,
+        reduced=args.reduced,
+        log=(lambda *a: None) if args.quiet else print,
+        plot_workers=0,
+    )
     return 0
 
 
@@ -155,7 +180,9 @@ def cmd_plot(args) -> int:
 
     folder = Path(args.dir)
     if not (folder / "designs").is_dir():
-        raise OutputError(f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep")
+        raise OutputError(
+            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
+        )
     paths = draw_from_folder(folder, workers=0)
     if not args.quiet:
         print(f"pistonnes plot: {len(paths)} figure(s) in {folder}/plots/")
@@ -170,11 +197,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="pistonnes", description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.")
+    parser = _Parser(
+        prog="pistonnes",
+        description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.",
+    )
     parser.add_argument("--version", action="version", version=f"pistonnes {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
-    p = sub.add_parser("run", help="integrate one design and its 2-DOF baseline; write drive, history, metrics and plots")
+    p = sub.add_parser(
+        "run", help="integrate one design and its 2-DOF baseline; write drive, history, metrics and plots"
+    )
     p.add_argument("config", nargs="?", help="TOML config (default: the embedded default)")
     p.add_argument("--out", help="results folder (default: results/run-<config name>)")
     p.add_argument("--device", choices=None, help="auto | cpu | cuda | cuda:N (default: the config's [solver] device)")
@@ -185,7 +217,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="scan designs over the [sweep] axes; write a Parquet dataset and contour maps")
     p.add_argument("config", nargs="?", help="TOML config with a [sweep] section (default: the embedded default sweep)")
     p.add_argument("--out", help="results folder (default: results/<config name>)")
-    p.add_argument("--device", help="auto | cpu | cuda | cuda:N (default: the config's; auto takes every GPU, else the CPU)")
+    p.add_argument(
+        "--device", help="auto | cpu | cuda | cuda:N (default: the config's; auto takes every GPU, else the CPU)"
+    )
     p.add_argument("--chunk-size", type=int, help="designs per kernel launch (default: per device)")
     p.add_argument("--workers", type=int, help="CPU workers (default: one per core)")
     p.add_argument("--processes", action="store_true", help="CPU workers as processes instead of threads")

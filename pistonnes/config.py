@@ -15,8 +15,9 @@ import dataclasses
 import hashlib
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 from .errors import ConfigError
 
@@ -96,11 +97,17 @@ class Engine:
 class Pressure:
     """Cylinder pressure p(theta): single-zone Wiebe model or measured traces (MODEL.md §3)."""
 
-    model: str = param("wiebe", "-", "'wiebe' (single-zone closed cycle) or 'trace' (measured)", one_of("wiebe", "trace"))
+    model: str = param(
+        "wiebe", "-", "'wiebe' (single-zone closed cycle) or 'trace' (measured)", one_of("wiebe", "trace")
+    )
     p_crankcase_bar: float = param(1.0, "bar", "crankcase pressure p_cc under the piston", nonnegative)
-    ivc_deg: float = param(-140.0, "deg", "inlet valve closing: start of the closed cycle, after intake BDC", between(-180, 0))
+    ivc_deg: float = param(
+        -140.0, "deg", "inlet valve closing: start of the closed cycle, after intake BDC", between(-180, 0)
+    )
     p_ivc_bar: float = param(1.0, "bar", "cylinder pressure at inlet valve closing", positive)
-    kappa: float = param(1.32, "-", "ratio of specific heats of the charge", lambda v: None if v > 1 else "a number > 1")
+    kappa: float = param(
+        1.32, "-", "ratio of specific heats of the charge", lambda v: None if v > 1 else "a number > 1"
+    )
     soc_deg: float = param(-15.0, "deg", "start of combustion", between(-180, 180))
     burn_deg: float = param(50.0, "deg", "combustion duration (Wiebe Delta theta)", positive)
     wiebe_a: float = param(5.0, "-", "Wiebe efficiency factor a_w", positive)
@@ -110,7 +117,9 @@ class Pressure:
     blowdown_end_deg: float = param(180.0, "deg", "end of blow-down to exhaust pressure", between(0, 360))
     p_exhaust_bar: float = param(1.1, "bar", "cylinder pressure in the exhaust stroke", positive)
     p_intake_bar: float = param(0.95, "bar", "cylinder pressure in the intake stroke", positive)
-    gas_exchange_deg: float = param(20.0, "deg", "half-width of the exhaust-to-intake blend around gas-exchange TDC", between(0, 90))
+    gas_exchange_deg: float = param(
+        20.0, "deg", "half-width of the exhaust-to-intake blend around gas-exchange TDC", between(0, 90)
+    )
     trace: str = param("", "-", "trace model: CSV or Parquet with columns speed_rpm, theta_deg, p")
     trace_unit: str = param("bar", "-", "unit of the trace's p column: 'bar' or 'Pa'", one_of("bar", "Pa"))
 
@@ -120,7 +129,12 @@ class Speed:
     """Mean engine speed and the crank-speed model theta_dot(theta) (MODEL.md §3)."""
 
     speed_rpm: float = param(3500.0, "rpm", "mean engine speed N", positive)
-    model: str = param("flywheel", "-", "'flywheel', 'constant', 'harmonic' or 'trace'", one_of("flywheel", "constant", "harmonic", "trace"))
+    model: str = param(
+        "flywheel",
+        "-",
+        "'flywheel', 'constant', 'harmonic' or 'trace'",
+        one_of("flywheel", "constant", "harmonic", "trace"),
+    )
     flywheel_inertia: float = param(0.02, "kg m^2", "flywheel model: lumped crank-train inertia J", positive)
     orders: tuple = param((), "-", "harmonic model: engine orders of the speed ripple (multiples of crank frequency)")
     amplitudes: tuple = param((), "-", "harmonic model: ripple amplitude per order, as a fraction of the mean speed")
@@ -163,12 +177,22 @@ class Solver:
     """Newmark average acceleration with fixed-point corrector (MODEL.md §5-6)."""
 
     dt: float = param(5e-6, "s", "time step h", positive, below(1e-3))
-    tol: float = param(1e-3, "-", "corrector's relative tolerance on each acceleration component (docs/convergence.md)", positive, below(1.0))
-    atol: float = param(1e-3, "m/s^2, rad/s^2", "absolute floor of the convergence test on e_t_dd, e_b_dd, gamma_dd", nonnegative)
+    tol: float = param(
+        1e-3,
+        "-",
+        "corrector's relative tolerance on each acceleration component (docs/convergence.md)",
+        positive,
+        below(1.0),
+    )
+    atol: float = param(
+        1e-3, "m/s^2, rad/s^2", "absolute floor of the convergence test on e_t_dd, e_b_dd, gamma_dd", nonnegative
+    )
     max_iter: int = param(20, "-", "corrector iterations allowed per step", at_least(1))
     warmup_cycles: int = param(3, "-", "engine cycles (720 deg each) integrated before measuring", at_least(0))
     eval_cycles: int = param(10, "-", "engine cycles measured for the cycle statistics", at_least(1))
-    precision: str = param("float64", "-", "floating point of the integration: 'float64' or 'float32'", one_of("float64", "float32"))
+    precision: str = param(
+        "float64", "-", "floating point of the integration: 'float64' or 'float32'", one_of("float64", "float32")
+    )
     device: str = param("auto", "-", "'auto' (CUDA if present, else CPU), 'cpu', 'cuda' or 'cuda:N'", device_name)
     history_stride: int = param(1, "-", "pistonnes run: keep every n-th step in history.parquet", at_least(1))
 
@@ -204,7 +228,7 @@ class Config:
         section, key = name.split(".")
         return getattr(getattr(self, section), key)
 
-    def replace(self, **dotted) -> "Config":
+    def replace(self, **dotted) -> Config:
         """A copy with some ``section.key`` values changed, re-validated."""
         changes: dict[str, dict] = {}
         for name, value in dotted.items():
@@ -237,7 +261,10 @@ class Config:
 
 
 def _section_dict(section) -> dict:
-    return {f.name: (list(v) if isinstance(v := getattr(section, f.name), tuple) else v) for f in dataclasses.fields(section)}
+    return {
+        f.name: (list(v) if isinstance(v := getattr(section, f.name), tuple) else v)
+        for f in dataclasses.fields(section)
+    }
 
 
 # ------------------------------------------------------------------ parameter index
@@ -262,9 +289,14 @@ def resolve_name(name: str) -> str:
         raise ConfigError(f"unknown parameter {name!r}: expected section.key of a known parameter", key=name)
     sections = index.get(name)
     if not sections:
-        raise ConfigError(f"unknown parameter {name!r}: expected a key of " + ", ".join(f"[{s}]" for s in SECTIONS), key=name)
+        raise ConfigError(
+            f"unknown parameter {name!r}: expected a key of " + ", ".join(f"[{s}]" for s in SECTIONS), key=name
+        )
     if len(sections) > 1:
-        raise ConfigError(f"parameter {name!r} is in " + " and ".join(f"[{s}]" for s in sections) + ": write it as section.name", key=name)
+        raise ConfigError(
+            f"parameter {name!r} is in " + " and ".join(f"[{s}]" for s in sections) + ": write it as section.name",
+            key=name,
+        )
     return f"{sections[0]}.{name}"
 
 
@@ -301,7 +333,9 @@ def _coerce(section: str, f: dataclasses.Field, value):
         if not isinstance(value, str):
             raise ConfigError(f"{name}: expected a string", key=f"{section}.{f.name}")
     elif kind is tuple:
-        if not isinstance(value, (list, tuple)) or any(isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in value):
+        if not isinstance(value, (list, tuple)) or any(
+            isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) for x in value
+        ):
             raise ConfigError(f"{name}: expected a list of finite numbers{unit_note}", key=f"{section}.{f.name}")
         value = tuple(float(x) for x in value)
     for check in f.metadata["checks"]:
@@ -330,14 +364,18 @@ def _build_section(section: str, raw) -> Any:
 def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config:
     """Validate a plain mapping (as read from TOML) into a :class:`Config`."""
     allowed = list(SECTIONS) + ["sweep", "plots"]
-    for key, value in raw.items():
+    for key in raw:
         if key not in allowed:
-            raise ConfigError(f"[{key}]: unknown section; expected one of " + ", ".join(f"[{s}]" for s in allowed), key=key)
+            raise ConfigError(
+                f"[{key}]: unknown section; expected one of " + ", ".join(f"[{s}]" for s in allowed), key=key
+            )
     sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS}
     for s in ("sweep", "plots"):
         if s in raw and not isinstance(raw[s], dict):
             raise ConfigError(f"[{s}] = {raw[s]!r}: expected a table of keys", key=s)
-    cfg = Config(**sections, sweep=dict(raw.get("sweep", {})), plots=dict(raw.get("plots", {})), base_dir=base_dir, source=source)
+    cfg = Config(
+        **sections, sweep=dict(raw.get("sweep", {})), plots=dict(raw.get("plots", {})), base_dir=base_dir, source=source
+    )
     check_config(cfg)
     return cfg
 
@@ -355,9 +393,13 @@ def check_config(cfg: Config) -> None:
     check_section_values(cfg)
     e, p, pr, s = cfg.engine, cfg.piston, cfg.pressure, cfg.speed
     if p.a > p.L:
-        raise ConfigError(f"[piston] a = {p.a!r}: expected the pin inside the skirt, 0 <= a <= L = {p.L!r} (m)", key="piston.a")
+        raise ConfigError(
+            f"[piston] a = {p.a!r}: expected the pin inside the skirt, 0 <= a <= L = {p.L!r} (m)", key="piston.a"
+        )
     if p.b > p.L:
-        raise ConfigError(f"[piston] b = {p.b!r}: expected the CG inside the skirt, 0 <= b <= L = {p.L!r} (m)", key="piston.b")
+        raise ConfigError(
+            f"[piston] b = {p.b!r}: expected the CG inside the skirt, 0 <= b <= L = {p.L!r} (m)", key="piston.b"
+        )
     crank = 0.5 * e.stroke
     reach = crank + abs(e.crank_offset - p.C_p)
     if e.conrod <= reach:
@@ -366,7 +408,10 @@ def check_config(cfg: Config) -> None:
             key="engine.conrod",
         )
     if p.clearance >= 0.5 * e.bore:
-        raise ConfigError(f"[piston] clearance = {p.clearance!r}: expected a radial clearance < bore/2 = {0.5 * e.bore:g} (m)", key="piston.clearance")
+        raise ConfigError(
+            f"[piston] clearance = {p.clearance!r}: expected a radial clearance < bore/2 = {0.5 * e.bore:g} (m)",
+            key="piston.clearance",
+        )
     if abs(p.C_p) >= 0.5 * e.bore:
         raise ConfigError(f"[piston] C_p = {p.C_p!r}: expected |C_p| < bore/2 = {0.5 * e.bore:g} (m)", key="piston.C_p")
     if pr.model == "wiebe":
@@ -377,9 +422,14 @@ def check_config(cfg: Config) -> None:
                 key="pressure.soc_deg",
             )
     if pr.model == "trace" and not pr.trace:
-        raise ConfigError("[pressure] trace = '': expected the path of a pressure trace file when model = 'trace'", key="pressure.trace")
+        raise ConfigError(
+            "[pressure] trace = '': expected the path of a pressure trace file when model = 'trace'",
+            key="pressure.trace",
+        )
     if s.model == "trace" and not s.trace:
-        raise ConfigError("[speed] trace = '': expected the path of a speed trace file when model = 'trace'", key="speed.trace")
+        raise ConfigError(
+            "[speed] trace = '': expected the path of a speed trace file when model = 'trace'", key="speed.trace"
+        )
     if s.model == "harmonic":
         n = len(s.orders)
         if n == 0 or len(s.amplitudes) != n or len(s.phases_deg) != n:
@@ -391,4 +441,7 @@ def check_config(cfg: Config) -> None:
         if any(o <= 0 for o in s.orders):
             raise ConfigError(f"[speed] orders = {list(s.orders)!r}: expected engine orders > 0", key="speed.orders")
         if sum(abs(x) for x in s.amplitudes) >= 1.0:
-            raise ConfigError(f"[speed] amplitudes = {list(s.amplitudes)!r}: expected a ripple that keeps the crank turning, sum of |amplitude| < 1", key="speed.amplitudes")
+            raise ConfigError(
+                f"[speed] amplitudes = {list(s.amplitudes)!r}: expected a ripple that keeps the crank turning, sum of |amplitude| < 1",
+                key="speed.amplitudes",
+            )

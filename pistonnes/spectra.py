@@ -13,7 +13,9 @@ def resample(theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float) ->
     return np.interp(grid, theta_deg, values)
 
 
-def amplitude_spectrum(theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray]:
+def amplitude_spectrum(
+    theta_deg: np.ndarray, values: np.ndarray, lo: float, hi: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Single-sided amplitude spectrum of ``values`` over crank angles [lo, hi) deg.
 
     Resampled on a uniform crank-angle grid (the crank speed fluctuates), mean removed,

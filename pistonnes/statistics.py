@@ -19,7 +19,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .layout import FLAG_DIVERGED, METRIC_NAMES, N_METRICS, S_BORE_MIN, S_BRACKETED, S_CYCLES, S_EVALS, S_MAXITER_STEPS, S_STEPS
+from .layout import (
+    FLAG_DIVERGED,
+    METRIC_NAMES,
+    N_METRICS,
+    S_BORE_MIN,
+    S_BRACKETED,
+    S_CYCLES,
+    S_EVALS,
+    S_MAXITER_STEPS,
+    S_STEPS,
+)
 
 STATUSES = ("ok", "diverged", "not_converged", "outside_bore")
 IMPROVED = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
@@ -85,7 +95,9 @@ def improvement_columns(design: pd.DataFrame, base: pd.DataFrame) -> pd.DataFram
         valid = ok & np.isfinite(dv) & (v2 != 0)
         dv = np.where(valid, dv, np.nan)
         se = np.where(valid, se, np.nan)
-        significant = pd.array(np.where(valid & np.isfinite(se), (np.abs(dv) >= 2.0 * se) & (dv != 0), False), dtype="boolean")
+        significant = pd.array(
+            np.where(valid & np.isfinite(se), (np.abs(dv) >= 2.0 * se) & (dv != 0), False), dtype="boolean"
+        )
         significant[~(valid & np.isfinite(se))] = pd.NA
         out["dV_" + name] = dv
         out["dV_" + name + "_se"] = se

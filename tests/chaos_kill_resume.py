@@ -47,7 +47,22 @@ mass_ratio = [1e-3, 0.125]
 
 
 def sweep_cmd(cfg: Path, out: Path, resume: bool, chunk: int) -> list[str]:
-    cmd = [sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--chunk-size", str(chunk), "--workers", "1", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pistonnes",
+        "sweep",
+        str(cfg),
+        "--out",
+        str(out),
+        "--device",
+        "cpu",
+        "--chunk-size",
+        str(chunk),
+        "--workers",
+        "1",
+        "--quiet",
+    ]
     return cmd + (["--resume"] if resume else [])
 
 
@@ -78,10 +93,16 @@ class Reader(threading.Thread):
                     self.failures.append(f"pyarrow {f.name}: {exc}")
             if files:
                 try:
-                    con.execute(f"SELECT count(*), sum(severity_top) FROM read_parquet('{designs}/*.parquet')").fetchall()
+                    con.execute(
+                        f"SELECT count(*), sum(severity_top) FROM read_parquet('{designs}/*.parquet')"
+                    ).fetchall()
                     self.reads += 1
                 except Exception as exc:  # noqa: BLE001
-                    if "No files found" not in str(exc) and "does not exist" not in str(exc) and "No such file" not in str(exc):
+                    if (
+                        "No files found" not in str(exc)
+                        and "does not exist" not in str(exc)
+                        and "No such file" not in str(exc)
+                    ):
                         self.failures.append(f"duckdb: {exc}")
             manifest = self.folder / "manifest.json"
             if manifest.exists():
@@ -124,7 +145,9 @@ def run_trials(trials: int, seed: int, cycles: int = 6, chunk: int = 2, work: Pa
         while True:
             errors = work / "stderr.txt"
             with open(errors, "w") as err_file:
-                proc = subprocess.Popen(sweep_cmd(cfg, out, resume, chunk), env=env, stdout=subprocess.DEVNULL, stderr=err_file)
+                proc = subprocess.Popen(
+                    sweep_cmd(cfg, out, resume, chunk), env=env, stdout=subprocess.DEVNULL, stderr=err_file
+                )
             # every trial is killed at least once: a first run that finishes before its
             # kill is started again from nothing, with half the delay; later kills land
             # with probability 1/2
@@ -156,7 +179,9 @@ def run_trials(trials: int, seed: int, cycles: int = 6, chunk: int = 2, work: Pa
         summary["matched"] += 1
         summary["reads"] += reader.reads
         summary["reader_failures"] += reader.failures
-        log(f"trial {trial:2d}: {kills} kill(s), dataset matches the uninterrupted run, {reader.reads} reads, {len(reader.failures)} reader failures")
+        log(
+            f"trial {trial:2d}: {kills} kill(s), dataset matches the uninterrupted run, {reader.reads} reads, {len(reader.failures)} reader failures"
+        )
         shutil.rmtree(out, ignore_errors=True)
     return summary
 
@@ -168,8 +193,10 @@ def main(argv=None):
     ap.add_argument("--cycles", type=int, default=6)
     args = ap.parse_args(argv)
     s = run_trials(args.trials, args.seed, args.cycles)
-    print(f"\n{s['trials']} trials, {s['kills']} SIGKILLs, {s['matched']} datasets equal to the uninterrupted run, "
-          f"{s['reads']} concurrent reads, {len(s['reader_failures'])} reader failures (uninterrupted run {s['reference_s']:.1f} s)")
+    print(
+        f"\n{s['trials']} trials, {s['kills']} SIGKILLs, {s['matched']} datasets equal to the uninterrupted run, "
+        f"{s['reads']} concurrent reads, {len(s['reader_failures'])} reader failures (uninterrupted run {s['reference_s']:.1f} s)"
+    )
     for f in s["reader_failures"][:10]:
         print("  ", f)
     return 0 if not s["reader_failures"] and s["matched"] == s["trials"] else 1

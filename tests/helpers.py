@@ -9,7 +9,7 @@ import pytest
 
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
-from pistonnes.layout import H, PARAMS
+from pistonnes.layout import PARAMS, H
 from pistonnes.sweep.runner import Batch, design_row, integrate
 
 
@@ -25,7 +25,7 @@ requires_cuda = pytest.mark.skipif(not cuda_available(), reason="no CUDA device 
 def params_dict(cfg: Config | None = None, **changes) -> dict:
     """The per-design parameters of a config (default: MODEL.md's), with changes, SI."""
     row = design_row(cfg or Config())
-    p = dict(zip(PARAMS, row))
+    p = dict(zip(PARAMS, row, strict=True))
     p.update(changes)
     return p
 
@@ -48,7 +48,20 @@ def function_drive(n_steps: int, dt: float, fn) -> Drive:
     t = np.arange(n_steps + 1) * dt
     A, tan_phi, F_G = fn(t)
     zeros = np.zeros_like(t)
-    return Drive(dt=dt, period=n_steps * dt, g=0.0, t=t, theta=zeros, omega=zeros, alpha=zeros, ydd=A, tan_phi=tan_phi, p=zeros, F_G=F_G, cycle_start=np.array([0, n_steps]))
+    return Drive(
+        dt=dt,
+        period=n_steps * dt,
+        g=0.0,
+        t=t,
+        theta=zeros,
+        omega=zeros,
+        alpha=zeros,
+        ydd=A,
+        tan_phi=tan_phi,
+        p=zeros,
+        F_G=F_G,
+        cycle_start=np.array([0, n_steps]),
+    )
 
 
 def engine_drive(cfg: Config | None = None, n_cycles: int | None = None, dt: float | None = None) -> Drive:
@@ -57,13 +70,27 @@ def engine_drive(cfg: Config | None = None, n_cycles: int | None = None, dt: flo
     return build_drive(OperatingPoint.from_config(cfg), dt or s.dt, n_cycles or (s.warmup_cycles + s.eval_cycles))
 
 
-def run(designs, drive: Drive, absorber: bool, device: str = "cpu", initial=None, stride: int | None = None, warmup: int = 0, **solver_changes):
+def run(
+    designs,
+    drive: Drive,
+    absorber: bool,
+    device: str = "cpu",
+    initial=None,
+    stride: int | None = None,
+    warmup: int = 0,
+    **solver_changes,
+):
     """Integrate a list of design dicts on one drive (all its cycles, the first
     ``warmup`` unmeasured); returns the BatchResult."""
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
     n_cycles = len(drive.cycle_start) - 1
     s = solver(warmup_cycles=warmup, eval_cycles=n_cycles - warmup, **solver_changes)
-    batch = Batch(params=params_array(*designs), op_index=np.zeros(len(designs), dtype=np.int64), drives=(drive,), initial=None if initial is None else np.atleast_2d(np.asarray(initial, dtype=float)))
+    batch = Batch(
+        params=params_array(*designs),
+        op_index=np.zeros(len(designs), dtype=np.int64),
+        drives=(drive,),
+        initial=None if initial is None else np.atleast_2d(np.asarray(initial, dtype=float)),
+    )
     return integrate(batch, s, absorber, device, record_stride=stride)
 
 

@@ -21,7 +21,9 @@ from pistonnes.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def trace_csv(speeds=(3000.0, 4000.0), unit_scale=1.0, column="p", value=None, step=5.0, start=-360.0, stop=355.0) -> str:
+def trace_csv(
+    speeds=(3000.0, 4000.0), unit_scale=1.0, column="p", value=None, step=5.0, start=-360.0, stop=355.0
+) -> str:
     """A pressure trace in long format (bar unless unit_scale says otherwise)."""
     from pistonnes.config import Config
     from pistonnes.drive.angle_grid import theta_grid_deg
@@ -53,48 +55,205 @@ SPEED_TRACE = '[speed]\nmodel = "trace"\ntrace = "w.csv"\n'
 CASES = [
     ("malformed TOML", {"bad.toml": "[piston\nm_pis = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:1", "malformed TOML"]),
     ("unknown key", {"bad.toml": "[piston]\nmass = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:2", "mass", "unknown key"]),
-    ("unknown section", {"bad.toml": "[pistons]\nm_pis = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:1", "pistons", "unknown section"]),
-    ("string for a number", {"bad.toml": '[piston]\nk_H = "stiff"\n'}, ["run", "bad.toml"], ["k_H", "'stiff'", "expected a number"]),
-    ("float for an integer", {"bad.toml": "[solver]\neval_cycles = 2.5\n"}, ["run", "bad.toml"], ["eval_cycles", "2.5", "integer"]),
-    ("boolean for a number", {"bad.toml": "[piston]\nm_pis = true\n"}, ["run", "bad.toml"], ["m_pis", "True", "number"]),
+    (
+        "unknown section",
+        {"bad.toml": "[pistons]\nm_pis = 0.3\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:1", "pistons", "unknown section"],
+    ),
+    (
+        "string for a number",
+        {"bad.toml": '[piston]\nk_H = "stiff"\n'},
+        ["run", "bad.toml"],
+        ["k_H", "'stiff'", "expected a number"],
+    ),
+    (
+        "float for an integer",
+        {"bad.toml": "[solver]\neval_cycles = 2.5\n"},
+        ["run", "bad.toml"],
+        ["eval_cycles", "2.5", "integer"],
+    ),
+    (
+        "boolean for a number",
+        {"bad.toml": "[piston]\nm_pis = true\n"},
+        ["run", "bad.toml"],
+        ["m_pis", "True", "number"],
+    ),
     ("NaN value", {"bad.toml": "[absorber]\nc_t = nan\n"}, ["run", "bad.toml"], ["c_t", "nan", "finite"]),
     ("infinite value", {"bad.toml": "[absorber]\nk_t = inf\n"}, ["run", "bad.toml"], ["k_t", "inf", "finite"]),
-    ("zero mass", {"bad.toml": "[piston]\nm_pis = 0.0\n"}, ["run", "bad.toml"], ["bad.toml:2", "m_pis", "0.0", "> 0", "kg"]),
+    (
+        "zero mass",
+        {"bad.toml": "[piston]\nm_pis = 0.0\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "m_pis", "0.0", "> 0", "kg"],
+    ),
     ("negative mass", {"bad.toml": "[piston]\nm_pin = -0.06\n"}, ["run", "bad.toml"], ["m_pin", "-0.06", ">= 0", "kg"]),
     ("negative length", {"bad.toml": "[piston]\nL = -0.04\n"}, ["run", "bad.toml"], ["L", "-0.04", "> 0", "(m)"]),
     ("zero clearance", {"bad.toml": "[piston]\nclearance = 0.0\n"}, ["run", "bad.toml"], ["clearance", "0.0", "> 0"]),
     ("zero step", {"bad.toml": "[solver]\ndt = 0.0\n"}, ["run", "bad.toml"], ["dt", "0.0", "> 0", "(s)"]),
     ("step too coarse", {"bad.toml": "[solver]\ndt = 0.01\n"}, ["run", "bad.toml"], ["dt", "0.01", "< 0.001"]),
-    ("zero evaluation cycles", {"bad.toml": "[solver]\neval_cycles = 0\n"}, ["run", "bad.toml"], ["eval_cycles", "0", ">= 1"]),
-    ("negative warm-up cycles", {"bad.toml": "[solver]\nwarmup_cycles = -1\n"}, ["run", "bad.toml"], ["warmup_cycles", "-1", ">= 0"]),
-    ("CG outside the skirt", {"bad.toml": "[piston]\nb = 0.05\n"}, ["run", "bad.toml"], ["bad.toml:2", "b", "0.05", "inside the skirt"]),
-    ("pin outside the skirt", {"bad.toml": "[piston]\na = 0.045\n"}, ["run", "bad.toml"], ["a", "0.045", "inside the skirt"]),
+    (
+        "zero evaluation cycles",
+        {"bad.toml": "[solver]\neval_cycles = 0\n"},
+        ["run", "bad.toml"],
+        ["eval_cycles", "0", ">= 1"],
+    ),
+    (
+        "negative warm-up cycles",
+        {"bad.toml": "[solver]\nwarmup_cycles = -1\n"},
+        ["run", "bad.toml"],
+        ["warmup_cycles", "-1", ">= 0"],
+    ),
+    (
+        "CG outside the skirt",
+        {"bad.toml": "[piston]\nb = 0.05\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "b", "0.05", "inside the skirt"],
+    ),
+    (
+        "pin outside the skirt",
+        {"bad.toml": "[piston]\na = 0.045\n"},
+        ["run", "bad.toml"],
+        ["a", "0.045", "inside the skirt"],
+    ),
     ("pin above the skirt", {"bad.toml": "[piston]\na = -0.001\n"}, ["run", "bad.toml"], ["a", "-0.001", ">= 0"]),
-    ("rod shorter than the crank", {"bad.toml": "[engine]\nconrod = 0.02\n"}, ["run", "bad.toml"], ["conrod", "0.02", "longer than crank radius"]),
+    (
+        "rod shorter than the crank",
+        {"bad.toml": "[engine]\nconrod = 0.02\n"},
+        ["run", "bad.toml"],
+        ["conrod", "0.02", "longer than crank radius"],
+    ),
     ("tolerance of 1 or more", {"bad.toml": "[solver]\ntol = 1.5\n"}, ["run", "bad.toml"], ["tol", "1.5", "< 1"]),
-    ("unknown precision", {"bad.toml": '[solver]\nprecision = "float16"\n'}, ["run", "bad.toml"], ["precision", "float16", "'float64'"]),
-    ("unknown device in the config", {"bad.toml": '[solver]\ndevice = "gpu"\n'}, ["run", "bad.toml"], ["device", "gpu", "'cuda:N'"]),
-    ("harmonic speed without orders", {"bad.toml": '[speed]\nmodel = "harmonic"\n'}, ["run", "bad.toml"], ["orders", "amplitudes"]),
-    ("sweep axis empty", {"bad.toml": "[sweep]\nk_t = []\n"}, ["sweep", "bad.toml"], ["bad.toml:2", "k_t", "at least one value"]),
-    ("sweep axis with NaN", {"bad.toml": "[sweep]\nc_t = [0.01, nan]\n"}, ["sweep", "bad.toml"], ["c_t", "nan", "finite"]),
-    ("sweep axis of an unknown parameter", {"bad.toml": "[sweep]\nk_zz = [1.0]\n"}, ["sweep", "bad.toml"], ["bad.toml:2", "k_zz", "unknown parameter"]),
-    ("sweep axis of an ambiguous name", {"bad.toml": "[sweep]\ntrace = [1.0]\n"}, ["sweep", "bad.toml"], ["trace", "section.name"]),
-    ("sweep axis of a solver setting", {"bad.toml": "[sweep]\ndt = [5e-6, 2.5e-6]\n"}, ["sweep", "bad.toml"], ["dt", "cannot be swept"]),
-    ("sampled axis that changes the baseline", {"bad.toml": "[sweep]\nmode = 'random'\nn = 10\nspeed_rpm = {start = 3000.0, stop = 4000.0}\n"}, ["sweep", "bad.toml"], ["speed_rpm", "only absorber parameters can be sampled"]),
-    ("grid over the design limit", {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 5000}\nc_t = {start = 0.0, stop = 1.0, num = 5000}\n"}, ["sweep", "bad.toml"], ["25,000,000", "limit of 20,000,000", "raise it explicitly"]),
-    ("invalid combination on a grid", {"bad.toml": "[sweep]\na = [0.01, 0.03]\nL = [0.025, 0.04]\n"}, ["sweep", "bad.toml"], ["combination", "a = 0.03", "L = 0.025", "inside the skirt"]),
-    ("map of an axis that is not swept", {"bad.toml": "[sweep]\nk_t = [20.0, 40.0]\nc_t = [0.0, 0.01]\n[plots]\nmaps = [['k_t', 'zz']]\n"}, ["sweep", "bad.toml"], ["maps", "'zz' is not a swept axis"]),
+    (
+        "unknown precision",
+        {"bad.toml": '[solver]\nprecision = "float16"\n'},
+        ["run", "bad.toml"],
+        ["precision", "float16", "'float64'"],
+    ),
+    (
+        "unknown device in the config",
+        {"bad.toml": '[solver]\ndevice = "gpu"\n'},
+        ["run", "bad.toml"],
+        ["device", "gpu", "'cuda:N'"],
+    ),
+    (
+        "harmonic speed without orders",
+        {"bad.toml": '[speed]\nmodel = "harmonic"\n'},
+        ["run", "bad.toml"],
+        ["orders", "amplitudes"],
+    ),
+    (
+        "sweep axis empty",
+        {"bad.toml": "[sweep]\nk_t = []\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "k_t", "at least one value"],
+    ),
+    (
+        "sweep axis with NaN",
+        {"bad.toml": "[sweep]\nc_t = [0.01, nan]\n"},
+        ["sweep", "bad.toml"],
+        ["c_t", "nan", "finite"],
+    ),
+    (
+        "sweep axis of an unknown parameter",
+        {"bad.toml": "[sweep]\nk_zz = [1.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "k_zz", "unknown parameter"],
+    ),
+    (
+        "sweep axis of an ambiguous name",
+        {"bad.toml": "[sweep]\ntrace = [1.0]\n"},
+        ["sweep", "bad.toml"],
+        ["trace", "section.name"],
+    ),
+    (
+        "sweep axis of a solver setting",
+        {"bad.toml": "[sweep]\ndt = [5e-6, 2.5e-6]\n"},
+        ["sweep", "bad.toml"],
+        ["dt", "cannot be swept"],
+    ),
+    (
+        "sampled axis that changes the baseline",
+        {"bad.toml": "[sweep]\nmode = 'random'\nn = 10\nspeed_rpm = {start = 3000.0, stop = 4000.0}\n"},
+        ["sweep", "bad.toml"],
+        ["speed_rpm", "only absorber parameters can be sampled"],
+    ),
+    (
+        "grid over the design limit",
+        {
+            "bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 5000}\nc_t = {start = 0.0, stop = 1.0, num = 5000}\n"
+        },
+        ["sweep", "bad.toml"],
+        ["25,000,000", "limit of 20,000,000", "raise it explicitly"],
+    ),
+    (
+        "invalid combination on a grid",
+        {"bad.toml": "[sweep]\na = [0.01, 0.03]\nL = [0.025, 0.04]\n"},
+        ["sweep", "bad.toml"],
+        ["combination", "a = 0.03", "L = 0.025", "inside the skirt"],
+    ),
+    (
+        "map of an axis that is not swept",
+        {"bad.toml": "[sweep]\nk_t = [20.0, 40.0]\nc_t = [0.0, 0.01]\n[plots]\nmaps = [['k_t', 'zz']]\n"},
+        ["sweep", "bad.toml"],
+        ["maps", "'zz' is not a swept axis"],
+    ),
     ("pressure trace missing", {"bad.toml": PRESSURE_TRACE}, ["run", "bad.toml"], ["p.csv", "file not found"]),
-    ("pressure trace empty", {"bad.toml": PRESSURE_TRACE, "p.csv": "speed_rpm,theta_deg,p\n"}, ["run", "bad.toml"], ["p.csv", "no rows"]),
-    ("pressure trace not numeric", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv().replace("\n3000.0,-355.0,", "\n3000.0,-355.0,high", 1)}, ["run", "bad.toml"], ["column p row", "expected a finite number"]),
-    ("pressure trace not monotonic", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv().replace("3000.0,-355.0,", "3000.0,-365.0,", 1)}, ["run", "bad.toml"], ["not increasing", "-360", "-365"]),
-    ("pressure trace short of 720 deg", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(stop=300.0)}, ["run", "bad.toml"], ["covers 660 deg", "720 deg"]),
-    ("pressure trace in a wrong declared unit", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(unit_scale=1e5)}, ["run", "bad.toml"], ["trace_unit = 'bar'", "500 bar"]),
-    ("pressure trace at one speed, another asked", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(speeds=(3000.0,))}, ["run", "bad.toml"], ["3500", "single mean speed", "3000"]),
-    ("swept speed outside the traces", {"bad.toml": PRESSURE_TRACE + "[sweep]\nspeed_rpm = [3000.0, 4500.0]\n", "p.csv": trace_csv()}, ["sweep", "bad.toml"], ["4500", "outside the measured speeds 3000-4000"]),
-    ("pressure trace without its value column", {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(column="pressure")}, ["run", "bad.toml"], ["missing column(s) p"]),
+    (
+        "pressure trace empty",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": "speed_rpm,theta_deg,p\n"},
+        ["run", "bad.toml"],
+        ["p.csv", "no rows"],
+    ),
+    (
+        "pressure trace not numeric",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv().replace("\n3000.0,-355.0,", "\n3000.0,-355.0,high", 1)},
+        ["run", "bad.toml"],
+        ["column p row", "expected a finite number"],
+    ),
+    (
+        "pressure trace not monotonic",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv().replace("3000.0,-355.0,", "3000.0,-365.0,", 1)},
+        ["run", "bad.toml"],
+        ["not increasing", "-360", "-365"],
+    ),
+    (
+        "pressure trace short of 720 deg",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(stop=300.0)},
+        ["run", "bad.toml"],
+        ["covers 660 deg", "720 deg"],
+    ),
+    (
+        "pressure trace in a wrong declared unit",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(unit_scale=1e5)},
+        ["run", "bad.toml"],
+        ["trace_unit = 'bar'", "500 bar"],
+    ),
+    (
+        "pressure trace at one speed, another asked",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(speeds=(3000.0,))},
+        ["run", "bad.toml"],
+        ["3500", "single mean speed", "3000"],
+    ),
+    (
+        "swept speed outside the traces",
+        {"bad.toml": PRESSURE_TRACE + "[sweep]\nspeed_rpm = [3000.0, 4500.0]\n", "p.csv": trace_csv()},
+        ["sweep", "bad.toml"],
+        ["4500", "outside the measured speeds 3000-4000"],
+    ),
+    (
+        "pressure trace without its value column",
+        {"bad.toml": PRESSURE_TRACE, "p.csv": trace_csv(column="pressure")},
+        ["run", "bad.toml"],
+        ["missing column(s) p"],
+    ),
     ("speed trace missing", {"bad.toml": SPEED_TRACE}, ["run", "bad.toml"], ["w.csv", "file not found"]),
-    ("speed trace in a wrong declared unit", {"bad.toml": SPEED_TRACE, "w.csv": speed_csv(scale=2 * np.pi / 60)}, ["run", "bad.toml"], ["trace_unit = 'rpm'", "within 30 %"]),
+    (
+        "speed trace in a wrong declared unit",
+        {"bad.toml": SPEED_TRACE, "w.csv": speed_csv(scale=2 * np.pi / 60)},
+        ["run", "bad.toml"],
+        ["trace_unit = 'rpm'", "within 30 %"],
+    ),
     ("config file missing", {}, ["run", "nowhere.toml"], ["nowhere.toml", "does not exist"]),
     ("config path is a folder", {"cfgdir/x": ""}, ["run", "cfgdir"], ["cfgdir", "is a folder"]),
     ("output path is a file", {"afile": "x"}, ["run", "--out", "afile"], ["afile", "is a file"]),
@@ -156,9 +315,16 @@ def test_the_table_has_at_least_thirty_distinct_cases():
 def render_table() -> str:
     import tempfile
 
-    rows = ["# Bad input and what pistonnes says", "", "Every row is a test in CI (`tests/test_bad_inputs.py`): one line on stderr, exit status 2,",
-            "no traceback, nothing written into the results folder. Regenerate with",
-            "`python -m tests.test_bad_inputs > docs/bad_inputs.md`.", "", "| input | command | message |", "|---|---|---|"]
+    rows = [
+        "# Bad input and what pistonnes says",
+        "",
+        "Every row is a test in CI (`tests/test_bad_inputs.py`): one line on stderr, exit status 2,",
+        "no traceback, nothing written into the results folder. Regenerate with",
+        "`python -m tests.test_bad_inputs > docs/bad_inputs.md`.",
+        "",
+        "| input | command | message |",
+        "|---|---|---|",
+    ]
     for case, files, argv, _ in CASES:
         with tempfile.TemporaryDirectory() as d:
             rc, err, _ = run_case(Path(d), files, argv)
@@ -173,7 +339,9 @@ def render_table() -> str:
 def test_docs_table_holds_the_current_messages():
     if cuda_present():
         pytest.skip("the table is written on a machine without CUDA")
-    assert (ROOT / "docs" / "bad_inputs.md").read_text() == render_table(), "regenerate: python -m tests.test_bad_inputs > docs/bad_inputs.md"
+    assert (ROOT / "docs" / "bad_inputs.md").read_text() == render_table(), (
+        "regenerate: python -m tests.test_bad_inputs > docs/bad_inputs.md"
+    )
 
 
 if __name__ == "__main__":

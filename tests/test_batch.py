@@ -16,7 +16,13 @@ from .helpers import column, engine_drive, params_array, params_dict, requires_c
 
 def random_designs(rng, n):
     return [
-        params_dict(k_t=rng.uniform(10, 110), c_t=rng.uniform(0, 0.045), mass_ratio=rng.uniform(0.05, 0.2), L_t=rng.uniform(0.04, 0.06), clearance=rng.uniform(14e-6, 24e-6))
+        params_dict(
+            k_t=rng.uniform(10, 110),
+            c_t=rng.uniform(0, 0.045),
+            mass_ratio=rng.uniform(0.05, 0.2),
+            L_t=rng.uniform(0.04, 0.06),
+            clearance=rng.uniform(14e-6, 24e-6),
+        )
         for _ in range(n)
     ]
 
@@ -69,7 +75,10 @@ def test_cuda_agrees_with_cpu():
     full = engine_drive(cfg)
     designs = random_designs(np.random.default_rng(8), 8)
     s = solver()
-    stats = {dev: integrate(Batch(params_array(*designs), np.zeros(8, int), (full,)), s, True, dev) for dev in ("cpu", "cuda:0")}
+    stats = {
+        dev: integrate(Batch(params_array(*designs), np.zeros(8, int), (full,)), s, True, dev)
+        for dev in ("cpu", "cuda:0")
+    }
     a = metric_columns(stats["cpu"].stats, stats["cpu"].flags, True)
     b = metric_columns(stats["cuda:0"].stats, stats["cuda:0"].flags, True)
     for name in ("severity_top", "severity_bottom", "energy", "force_peak"):

@@ -17,7 +17,12 @@ def test_run_writes_drive_history_metrics_and_figures(tmp_path):
     cfg = tmp_path / "short.toml"
     cfg.write_text("[solver]\nwarmup_cycles = 1\neval_cycles = 2\nhistory_stride = 2\n")
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "pistonnes", "run", str(cfg), "--out", str(out), "--device", "cpu"], capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-m", "pistonnes", "run", str(cfg), "--out", str(out), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr
     assert "severity_top" in proc.stdout and "improvement" in proc.stdout
 
@@ -27,7 +32,21 @@ def test_run_writes_drive_history_metrics_and_figures(tmp_path):
 
     history = pd.read_parquet(out / "history.parquet")
     assert set(history["model"]) == {"2dof", "3dof"}
-    for col in ("t", "theta_deg", "e_t", "e_b", "beta", "gamma", "e_t_dd", "e_b_dd", "gamma_dd", "W_tT", "W_tA", "W_bT", "W_bA"):
+    for col in (
+        "t",
+        "theta_deg",
+        "e_t",
+        "e_b",
+        "beta",
+        "gamma",
+        "e_t_dd",
+        "e_b_dd",
+        "gamma_dd",
+        "W_tT",
+        "W_tA",
+        "W_bT",
+        "W_bA",
+    ):
         assert col in history.columns, col
     per_model = history[history["model"] == "3dof"]
     assert np.allclose(np.diff(per_model["t"]), 2 * 5e-6), "history_stride keeps every 2nd step"

@@ -38,13 +38,13 @@ def test_every_key_is_optional():
         ("[piston]\nmass = 1.0\n", ["<t>:2", "unknown key", "mass"]),
         ("[solver]\ndt = 0.0\n", ["<t>:2", "dt", "0.0", "> 0"]),
         ("[solver]\nwarmup_cycles = 2.5\n", ["warmup_cycles", "2.5", "integer"]),
-        ("[piston]\nk_H = \"stiff\"\n", ["k_H", "'stiff'", "number"]),
+        ('[piston]\nk_H = "stiff"\n', ["k_H", "'stiff'", "number"]),
         ("[enginee]\nbore = 0.09\n", ["<t>:1", "enginee", "unknown section"]),
         ("[piston]\nb = 0.05\n", ["b", "0.05", "inside the skirt"]),
         ("[piston]\na = -0.001\n", ["a", "-0.001", ">= 0"]),
         ("[absorber]\nc_t = nan\n", ["c_t", "nan", "finite"]),
         ("[engine]\nconrod = 0.02\n", ["conrod", "0.02", "longer than crank radius"]),
-        ("[solver]\nprecision = \"float16\"\n", ["precision", "float16", "'float64'"]),
+        ('[solver]\nprecision = "float16"\n', ["precision", "float16", "'float64'"]),
         ("[pressure\nmodel = 1\n", ["<t>:1", "malformed TOML"]),
     ],
 )
@@ -68,7 +68,9 @@ def test_parameter_names_resolve_to_their_section():
 
 
 def run_cli(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "pistonnes", *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "pistonnes", *args], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
 
 
 @pytest.mark.parametrize(
@@ -77,7 +79,7 @@ def run_cli(*args, cwd):
         ("[absorber]\nk_tt = 3\n", ["unknown key", "k_tt"]),
         ("[piston]\nm_pin = -0.06\n", ["m_pin", "-0.06", ">= 0"]),
         ("[solver]\ndt = 0\n", ["dt", "0", "> 0"]),
-        ("[pressure]\nmodel = \"trace\"\ntrace = \"missing.csv\"\n", ["missing.csv", "not found"]),
+        ('[pressure]\nmodel = "trace"\ntrace = "missing.csv"\n', ["missing.csv", "not found"]),
     ],
 )
 def test_cli_rejects_bad_config_in_one_line_without_traceback(tmp_path, body, words):

@@ -47,7 +47,12 @@ def mechanical_energy(h: np.ndarray, p: dict) -> np.ndarray:
     v_pin = (1 - a / L) * v_t + (a / L) * v_b
     beta_d = (v_t - v_b) / L
     vx, vy = v_pin - L_t * np.cos(g) * v_g, L_t * np.sin(g) * v_g
-    kinetic = 0.5 * p["m_pis"] * v_cg**2 + 0.5 * p["I_pis"] * beta_d**2 + 0.5 * p["m_pin"] * v_pin**2 + 0.5 * m_t * (vx**2 + vy**2)
+    kinetic = (
+        0.5 * p["m_pis"] * v_cg**2
+        + 0.5 * p["I_pis"] * beta_d**2
+        + 0.5 * p["m_pin"] * v_pin**2
+        + 0.5 * m_t * (vx**2 + vy**2)
+    )
 
     def hertz(e):
         d = np.maximum(np.abs(e) - p["clearance"], 0.0)
@@ -70,7 +75,16 @@ def test_energy_is_conserved_without_dissipation():
     deviations = []
     for dt in (2e-6, 5e-7):
         n = int(0.2 / dt)
-        res = run(p, constant_drive(n, dt, A=G), True, initial=[0, 0, 0.3, 0.25, -0.15, 0], stride=1, tol=1e-12, atol=0.0, max_iter=50)
+        res = run(
+            p,
+            constant_drive(n, dt, A=G),
+            True,
+            initial=[0, 0, 0.3, 0.25, -0.15, 0],
+            stride=1,
+            tol=1e-12,
+            atol=0.0,
+            max_iter=50,
+        )
         assert res.flags[0] == 0 and res.stats[0, S_MAXITER_STEPS] == 0
         h = res.history[0]
         energy = mechanical_energy(h, p)

@@ -94,7 +94,9 @@ def test_lagrange_interpolation_across_speed():
     shape = 1 + 0.5 * np.cos(np.deg2rad(th))
     traces = {s: (th, shape * (1 + 1e-4 * s + 1e-8 * s * s)) for s in (3000.0, 3600.0, 4200.0)}
     got = interpolate_traces(traces, 3900.0, "[pressure] trace")
-    want = np.interp(theta_grid_deg(), np.append(th, 360.0), np.append(shape, shape[0])) * (1 + 1e-4 * 3900 + 1e-8 * 3900**2)
+    want = np.interp(theta_grid_deg(), np.append(th, 360.0), np.append(shape, shape[0])) * (
+        1 + 1e-4 * 3900 + 1e-8 * 3900**2
+    )
     np.testing.assert_allclose(got, want, rtol=1e-12)
     np.testing.assert_allclose(lagrange_weights(3600.0, [3000.0, 3600.0, 4200.0]), [0, 1, 0], atol=1e-15)
     with pytest.raises(ConfigError, match="single mean speed"):

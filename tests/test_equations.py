@@ -17,15 +17,35 @@ def random_cases(rng, n):
         L = rng.uniform(0.03, 0.05)
         c = rng.uniform(10e-6, 30e-6)
         p = dict(
-            m_pis=rng.uniform(0.2, 0.35), m_pin=rng.uniform(0.0, 0.08), I_pis=rng.uniform(1.5e-4, 3e-4),
-            a=rng.uniform(0.3, 0.7) * L, b=rng.uniform(0.2, 0.6) * L, L=L,
-            C_p=rng.uniform(-1e-3, 1e-3), C_g=rng.uniform(-1e-3, 1e-3), clearance=c,
-            k_H=rng.uniform(6e10, 8e10), zeta_H=rng.uniform(0.0, 0.02),
-            mass_ratio=rng.uniform(0.05, 0.2), L_t=rng.uniform(0.04, 0.06), k_t=rng.uniform(10, 110),
-            k_l=rng.uniform(0, 5), c_t=rng.uniform(0, 0.045), bore=0.096,
+            m_pis=rng.uniform(0.2, 0.35),
+            m_pin=rng.uniform(0.0, 0.08),
+            I_pis=rng.uniform(1.5e-4, 3e-4),
+            a=rng.uniform(0.3, 0.7) * L,
+            b=rng.uniform(0.2, 0.6) * L,
+            L=L,
+            C_p=rng.uniform(-1e-3, 1e-3),
+            C_g=rng.uniform(-1e-3, 1e-3),
+            clearance=c,
+            k_H=rng.uniform(6e10, 8e10),
+            zeta_H=rng.uniform(0.0, 0.02),
+            mass_ratio=rng.uniform(0.05, 0.2),
+            L_t=rng.uniform(0.04, 0.06),
+            k_t=rng.uniform(10, 110),
+            k_l=rng.uniform(0, 5),
+            c_t=rng.uniform(0, 0.045),
+            bore=0.096,
         )
         designs.append(p)
-        states.append([rng.uniform(-2, 2) * c, rng.uniform(-2, 2) * c, rng.uniform(-1, 1), rng.normal(0, 0.3), rng.normal(0, 0.3), rng.normal(0, 20)])
+        states.append(
+            [
+                rng.uniform(-2, 2) * c,
+                rng.uniform(-2, 2) * c,
+                rng.uniform(-1, 1),
+                rng.normal(0, 0.3),
+                rng.normal(0, 0.3),
+                rng.normal(0, 20),
+            ]
+        )
         drives.append([rng.uniform(-6000, 6000) + 9.81, rng.uniform(-0.32, 0.32), rng.uniform(-200, 40000)])
     return designs, np.array(states), np.array(drives)
 
@@ -41,10 +61,15 @@ def test_kernel_equations_of_motion_match_newton_euler(absorber):
     got = evaluate_accelerations(params_array(*designs), states, drives, absorber)
     want = np.zeros_like(got)
     for i, p in enumerate(designs):
-        qdd, (W_t, W_b) = newton_euler.accelerations(states[i, :3], states[i, 3:], drives[i, 0] - 9.81, drives[i, 1], drives[i, 2], 9.81, p, absorber)
+        qdd, (W_t, W_b) = newton_euler.accelerations(
+            states[i, :3], states[i, 3:], drives[i, 0] - 9.81, drives[i, 1], drives[i, 2], 9.81, p, absorber
+        )
         want[i, :3] = qdd
         want[i, 3:] = (W_t, W_b)
-    in_contact = np.mean((np.abs(states[:, 0]) > [p["clearance"] for p in designs]) | (np.abs(states[:, 1]) > [p["clearance"] for p in designs]))
+    in_contact = np.mean(
+        (np.abs(states[:, 0]) > [p["clearance"] for p in designs])
+        | (np.abs(states[:, 1]) > [p["clearance"] for p in designs])
+    )
     assert 0.3 < in_contact < 0.9, "the sample must exercise both open and closed contacts"
     scale = np.abs(want).max(axis=0) + 1e-300
     np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-11)

@@ -14,7 +14,9 @@ def grid_of(text: str):
 
 
 def test_axis_forms_and_product():
-    g = grid_of("[sweep]\nk_t = [20.0, 80.0]\nspeed_rpm = {start = 3000.0, stop = 4200.0, step = 200.0}\nc_t = {start = 0.0, stop = 0.02, num = 5}\n[sweep.piston]\nclearance = [15e-6, 20e-6]\n")
+    g = grid_of(
+        "[sweep]\nk_t = [20.0, 80.0]\nspeed_rpm = {start = 3000.0, stop = 4200.0, step = 200.0}\nc_t = {start = 0.0, stop = 0.02, num = 5}\n[sweep.piston]\nclearance = [15e-6, 20e-6]\n"
+    )
     cols = {a.column: a.values for a in g.axes}
     np.testing.assert_allclose(cols["speed_rpm"], np.arange(3000.0, 4200.1, 200.0))  # stop included
     np.testing.assert_allclose(cols["c_t"], np.linspace(0, 0.02, 5))
@@ -25,7 +27,9 @@ def test_axis_forms_and_product():
 
 
 def test_chunks_are_lazy_and_independent_of_chunking():
-    g = grid_of("[sweep]\nspeed_rpm = [3000.0, 3500.0]\nk_t = {start = 10.0, stop = 110.0, num = 11}\nc_t = {start = 0.0, stop = 0.045, num = 10}\n")
+    g = grid_of(
+        "[sweep]\nspeed_rpm = [3000.0, 3500.0]\nk_t = {start = 10.0, stop = 110.0, num = 11}\nc_t = {start = 0.0, stop = 0.045, num = 10}\n"
+    )
     whole = g.chunk(0, g.size)
     parts = [g.chunk(a, min(a + 37, g.size)) for a in range(0, g.size, 37)]
     for name in whole.values:
@@ -36,7 +40,7 @@ def test_chunks_are_lazy_and_independent_of_chunking():
     for op in (0, 1):
         assert len(set(whole.values["speed.speed_rpm"][whole.op_id == op])) == 1
     # all combinations, each once
-    combos = set(zip(*(whole.values[n] for n in whole.values)))
+    combos = set(zip(*(whole.values[n] for n in whole.values), strict=True))
     assert len(combos) == g.size
 
 
@@ -70,10 +74,16 @@ def test_sampling_is_reproducible_whatever_the_chunking(mode):
         ("k_zz = [1.0]", ["k_zz", "unknown parameter"]),
         ("trace = [1.0]", ["trace", "section.name"]),
         ("k_t = {start = 10.0, stop = 110.0}", ["k_t", "sampled", "num or step"]),
-        ("mode = 'random'\nn = 10\nspeed_rpm = {start = 3000.0, stop = 4000.0}", ["speed_rpm", "only absorber parameters can be sampled"]),
+        (
+            "mode = 'random'\nn = 10\nspeed_rpm = {start = 3000.0, stop = 4000.0}",
+            ["speed_rpm", "only absorber parameters can be sampled"],
+        ),
         ("m_pis = [0.3, -0.1]", ["m_pis", "-0.1", "> 0"]),
         ("a = [0.01, 0.05]", ["0.05", "inside the skirt"]),
-        ("k_t = {start = 1.0, stop = 2.0, num = 100000}\nc_t = {start = 0.0, stop = 1.0, num = 1000}", ["100,000,000", "limit"]),
+        (
+            "k_t = {start = 1.0, stop = 2.0, num = 100000}\nc_t = {start = 0.0, stop = 1.0, num = 1000}",
+            ["100,000,000", "limit"],
+        ),
         ("warmup_cycles = [1.0, 2.0]", ["warmup_cycles", "numeric"]),
         ("dt = [5e-6, 2.5e-6]", ["dt", "solver settings cannot be swept"]),
         ("mode = 'sobol'\nk_t = [1.0]", ["sobol", "one of"]),

@@ -2,6 +2,7 @@
 against a high-accuracy reference integrator (scipy's DOP853)."""
 
 import dataclasses
+import itertools
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -29,7 +30,7 @@ def test_newmark_is_second_order_without_contact():
     ref = finals[2.5e-6 / 16]
     errors = [np.abs(finals[dt] - ref) for dt in (2e-5, 1e-5, 5e-6)]
     assert np.all(np.abs(ref) > 0.05), "the piston and pendulum really moved"
-    for coarse, fine in zip(errors, errors[1:]):
+    for coarse, fine in itertools.pairwise(errors):
         np.testing.assert_allclose(coarse / fine, 4.0, rtol=0.05)
 
 

@@ -33,19 +33,37 @@ def test_kernels_import_nothing_from_io():
 
 def test_io_imports_no_warp():
     for path in (PKG / "io").glob("*.py"):
-        bad = {m for m in imported_modules(path) if m.split(".")[0] == "warp" or m.startswith(("pistonnes.kernels", "pistonnes.sweep"))}
+        bad = {
+            m
+            for m in imported_modules(path)
+            if m.split(".")[0] == "warp" or m.startswith(("pistonnes.kernels", "pistonnes.sweep"))
+        }
         assert not bad, (path.name, bad)
 
 
 def test_importing_io_does_not_load_warp():
     mods = sorted(p.stem for p in (PKG / "io").glob("*.py") if p.stem != "__init__")
-    code = "import sys\n" + "".join(f"import pistonnes.io.{m}\n" for m in mods) + "assert 'warp' not in sys.modules, 'warp was loaded'\n"
+    code = (
+        "import sys\n"
+        + "".join(f"import pistonnes.io.{m}\n" for m in mods)
+        + "assert 'warp' not in sys.modules, 'warp was loaded'\n"
+    )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
 def test_layout_folders_exist():
     root = PKG.parent
-    for part in ("pistonnes/kernels", "pistonnes/sweep", "pistonnes/io", "tests", "configs", "results", "benchmarks", "README.md", "pyproject.toml"):
+    for part in (
+        "pistonnes/kernels",
+        "pistonnes/sweep",
+        "pistonnes/io",
+        "tests",
+        "configs",
+        "results",
+        "benchmarks",
+        "README.md",
+        "pyproject.toml",
+    ):
         assert (root / part).exists(), part
 
 

@@ -1,6 +1,8 @@
 """MODEL.md §7 item 5: the absorber's limits. A vanishing absorber gives back the 2-DOF
 piston; a very stiff one behaves as a mass rigidly attached to the piston."""
 
+import itertools
+
 import numpy as np
 
 from pistonnes.layout import S_MAXITER_STEPS
@@ -28,7 +30,7 @@ def test_vanishing_absorber_reproduces_the_2dof_piston():
         assert res.flags[0] == 0
         diffs.append(np.abs(column(res.history[0], "e_t")[:m] - e_2dof).max() / c)
     assert diffs[-1] < 1e-5
-    for big, small in zip(diffs, diffs[1:]):
+    for big, small in itertools.pairwise(diffs):
         assert 5 < big / small < 20
 
 

@@ -54,7 +54,7 @@ def test_peers_agree_on_metrics():
     names = ["numpy"] + [n for n in ("numba", "jax") if importlib.util.find_spec(n) is not None]
     out = {name: peer(name).run(**kw) for name in names}
     ref = out["numpy"]["metrics"]
-    for name, o in out.items():
+    for o in out.values():
         np.testing.assert_array_equal(o["metrics"][:, COUNTS], ref[:, COUNTS])
         np.testing.assert_allclose(o["metrics"], ref, rtol=1e-9, atol=0)
         np.testing.assert_allclose(o["q"], out["numpy"]["q"], rtol=1e-9, atol=1e-15)

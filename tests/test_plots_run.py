@@ -29,18 +29,42 @@ def synthetic(samples_per_cycle: int = 300, cycles: int = 2) -> tuple[pd.DataFra
         e_t = gain * 20e-6 * np.sin(x)
         e_b = gain * 15e-6 * np.sin(x + 0.5)
         gamma = 0.3 * np.sin(0.5 * x) if model == "3dof" else np.full_like(x, np.nan)
-        frames.append(pd.DataFrame({
-            "model": model, "t": t, "theta_deg": theta, "e_t": e_t, "e_b": e_b, "beta": (e_t - e_b) / 0.04,
-            "gamma": gamma, "e_t_d": omega * gain * 20e-6 * np.cos(x), "e_b_d": omega * gain * 15e-6 * np.cos(x + 0.5),
-            "gamma_d": 0.15 * omega * np.cos(0.5 * x) if model == "3dof" else np.nan,
-            "e_t_dd": -omega**2 * e_t, "e_b_dd": -omega**2 * e_b, "gamma_dd": -0.25 * omega**2 * gamma,
-            "W_tT": 0.0, "W_tA": 0.0, "W_bT": 0.0, "W_bA": 0.0, "iterations": 2,
-        }))
-    drive = pd.DataFrame({
-        "t": t, "theta_deg": theta, "omega": omega * (1.0 + 0.05 * np.sin(x)), "alpha": 0.0,
-        "ydd": -omega**2 * 0.031 * np.cos(x), "tan_phi": 0.3 * np.sin(x),
-        "p": 1e5 + 50e5 * np.exp(-((np.mod(theta + 360.0, 720.0) - 375.0) / 30.0) ** 2), "F_G": 1000.0 * np.exp(-(x / 0.5) ** 2),
-    })
+        frames.append(
+            pd.DataFrame(
+                {
+                    "model": model,
+                    "t": t,
+                    "theta_deg": theta,
+                    "e_t": e_t,
+                    "e_b": e_b,
+                    "beta": (e_t - e_b) / 0.04,
+                    "gamma": gamma,
+                    "e_t_d": omega * gain * 20e-6 * np.cos(x),
+                    "e_b_d": omega * gain * 15e-6 * np.cos(x + 0.5),
+                    "gamma_d": 0.15 * omega * np.cos(0.5 * x) if model == "3dof" else np.nan,
+                    "e_t_dd": -(omega**2) * e_t,
+                    "e_b_dd": -(omega**2) * e_b,
+                    "gamma_dd": -0.25 * omega**2 * gamma,
+                    "W_tT": 0.0,
+                    "W_tA": 0.0,
+                    "W_bT": 0.0,
+                    "W_bA": 0.0,
+                    "iterations": 2,
+                }
+            )
+        )
+    drive = pd.DataFrame(
+        {
+            "t": t,
+            "theta_deg": theta,
+            "omega": omega * (1.0 + 0.05 * np.sin(x)),
+            "alpha": 0.0,
+            "ydd": -(omega**2) * 0.031 * np.cos(x),
+            "tan_phi": 0.3 * np.sin(x),
+            "p": 1e5 + 50e5 * np.exp(-(((np.mod(theta + 360.0, 720.0) - 375.0) / 30.0) ** 2)),
+            "F_G": 1000.0 * np.exp(-((x / 0.5) ** 2)),
+        }
+    )
     return pd.concat(frames, ignore_index=True), drive
 
 

@@ -41,7 +41,9 @@ def designs(speeds=SPEEDS, k_t=K_T, c_t=C_T, sampled_k_t: int = 0) -> pd.DataFra
         k = rng.uniform(10.0, 110.0, s.size)
     else:
         s, k, c = (a.ravel() for a in np.meshgrid(speeds, k_t, c_t, indexing="ij"))
-    df = pd.DataFrame({"design_id": np.arange(s.size), "op_id": np.searchsorted(speeds, s), "speed_rpm": s, "k_t": k, "c_t": c})
+    df = pd.DataFrame(
+        {"design_id": np.arange(s.size), "op_id": np.searchsorted(speeds, s), "speed_rpm": s, "k_t": k, "c_t": c}
+    )
     df["status"] = "ok"
     bad = rng.choice(s.size, 4, replace=False)
     df.loc[bad, "status"] = "diverged"
@@ -73,7 +75,14 @@ def test_default_maps_are_the_three_pairs_and_k_t_c_t_is_drawn_per_speed():
 
 
 def test_explicit_maps_slice_and_metrics():
-    specs = plot_spec(config(maps=[["c_t", "k_t"], ["speed_rpm", "k_t"]], slice={"speed_rpm": 3600, "c_t": 0.02}, metrics=["energy", "severity_top"]), AXES)
+    specs = plot_spec(
+        config(
+            maps=[["c_t", "k_t"], ["speed_rpm", "k_t"]],
+            slice={"speed_rpm": 3600, "c_t": 0.02},
+            metrics=["energy", "severity_top"],
+        ),
+        AXES,
+    )
     assert specs == [
         MapSpec("c_t", "k_t", ("energy", "severity_top"), {"speed_rpm": 3600.0}),
         MapSpec("speed_rpm", "k_t", ("energy", "severity_top"), {"c_t": 0.02}),
@@ -81,19 +90,28 @@ def test_explicit_maps_slice_and_metrics():
 
 
 def test_without_preferred_pairs_the_first_two_axes_and_with_one_axis_no_map():
-    axes = [{"name": "absorber.L_t", "column": "L_t", "sampled": False}, {"name": "absorber.mass_ratio", "column": "mass_ratio", "sampled": False}, AXES[1]]
+    axes = [
+        {"name": "absorber.L_t", "column": "L_t", "sampled": False},
+        {"name": "absorber.mass_ratio", "column": "mass_ratio", "sampled": False},
+        AXES[1],
+    ]
     assert [(s.x, s.y, s.held) for s in plot_spec(config(), axes)] == [("L_t", "mass_ratio", {"k_t": 65.0})]
     assert plot_spec(config(), AXES[1:2]) == []
 
 
 def test_a_sampled_axis_is_never_held():
-    assert [(s.x, s.y, s.per) for s in plot_spec(config(), SAMPLED_AXES)] == [("k_t", "c_t", "speed_rpm"), ("k_t", "speed_rpm", None)]
+    assert [(s.x, s.y, s.per) for s in plot_spec(config(), SAMPLED_AXES)] == [
+        ("k_t", "c_t", "speed_rpm"),
+        ("k_t", "speed_rpm", None),
+    ]
 
 
 def test_the_error_message_names_key_value_and_expectation():
     with pytest.raises(ConfigError) as e:
         plot_spec(config(maps=[["k_t", "zz"]]), AXES)
-    assert str(e.value) == "[plots] maps = [['k_t', 'zz']]: 'zz' is not a swept axis; expected two of speed_rpm, k_t, c_t"
+    assert (
+        str(e.value) == "[plots] maps = [['k_t', 'zz']]: 'zz' is not a swept axis; expected two of speed_rpm, k_t, c_t"
+    )
     assert e.value.key == "plots.maps"
 
 
@@ -129,7 +147,8 @@ def test_bad_plots_sections_raise_one_line(plots, axes, bad):
 def test_one_png_per_map_and_slice(tmp_path):
     paths = draw_sweep_maps(designs(), config(), AXES, UNITS, tmp_path / "plots")
     assert sorted(p.name for p in paths) == sorted(
-        [f"map_k_t-c_t_at_speed_rpm-{s:g}.png" for s in SPEEDS] + ["map_k_t-speed_rpm_at_c_t-0.01.png", "map_c_t-speed_rpm_at_k_t-76.6667.png"]
+        [f"map_k_t-c_t_at_speed_rpm-{s:g}.png" for s in SPEEDS]
+        + ["map_k_t-speed_rpm_at_c_t-0.01.png", "map_c_t-speed_rpm_at_k_t-76.6667.png"]
     )
     for path in paths:
         assert_png_drawn(path)
@@ -160,7 +179,9 @@ def test_a_sampled_axis_is_triangulated(tmp_path, monkeypatch):
     calls = []
     original = Axes.tricontourf
     monkeypatch.setattr(Axes, "tricontourf", lambda self, *a, **k: calls.append(1) or original(self, *a, **k))
-    paths = draw_sweep_maps(designs(sampled_k_t=6), config(), SAMPLED_AXES, UNITS, tmp_path, workers=1)  # in this process, where the patch is
+    paths = draw_sweep_maps(
+        designs(sampled_k_t=6), config(), SAMPLED_AXES, UNITS, tmp_path, workers=1
+    )  # in this process, where the patch is
     assert len(paths) == 4  # k_t x c_t at each speed, k_t x speed at c_t = 0.01
     assert len(calls) == 4 * len(CRITERIA)
     for path in paths:
@@ -170,7 +191,12 @@ def test_a_sampled_axis_is_triangulated(tmp_path, monkeypatch):
 def test_draw_from_folder_reads_the_dataset_and_its_metadata(tmp_path):
     df = designs()
     for part, rows in enumerate(np.array_split(np.arange(len(df)), 2)):
-        write_frame(df.iloc[rows], tmp_path / "designs" / f"part-{part:06d}-0.parquet", metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES}, units=UNITS)
+        write_frame(
+            df.iloc[rows],
+            tmp_path / "designs" / f"part-{part:06d}-0.parquet",
+            metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES},
+            units=UNITS,
+        )
     paths = draw_from_folder(tmp_path)
     assert [p.parent for p in paths] == [tmp_path / "plots"] * 3
     for path in paths:
@@ -181,7 +207,12 @@ def test_figures_drawn_by_worker_processes_are_those_drawn_in_process(tmp_path):
     """The command line draws a sweep's figures in one process per core: the same files,
     byte for byte, as drawing them one after another here."""
     df = designs()
-    write_frame(df, tmp_path / "designs" / "part-000000-0.parquet", metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES}, units=UNITS)
+    write_frame(
+        df,
+        tmp_path / "designs" / "part-000000-0.parquet",
+        metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES},
+        units=UNITS,
+    )
     here = [p.read_bytes() for p in draw_from_folder(tmp_path, workers=1)]
     pooled = draw_from_folder(tmp_path, workers=0)
     assert len(pooled) == len(here) == 3

@@ -47,7 +47,9 @@ def test_a_failed_write_ends_in_a_clear_error_and_a_resumable_state(tmp_path, mo
 
     monkeypatch.setattr(SweepFolder, "write_chunk", full_disk)
     out = tmp_path / "out"
-    rc = main(["sweep", str(SMOKE), "--out", str(out), "--device", "cpu", "--chunk-size", "6", "--workers", "1", "--quiet"])
+    rc = main(
+        ["sweep", str(SMOKE), "--out", str(out), "--device", "cpu", "--chunk-size", "6", "--workers", "1", "--quiet"]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1
     assert "No space left on device" in err[0] and str(out) in err[0] and "--resume" in err[0]
@@ -69,16 +71,55 @@ def slow_config(tmp_path) -> Path:
 def test_a_second_sweep_into_a_busy_folder_refuses_and_a_dead_one_holds_no_lock(tmp_path):
     cfg = slow_config(tmp_path)
     out = tmp_path / "out"
-    first = subprocess.Popen([sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--chunk-size", "1", "--workers", "1", "--quiet"])
+    first = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pistonnes",
+            "sweep",
+            str(cfg),
+            "--out",
+            str(out),
+            "--device",
+            "cpu",
+            "--chunk-size",
+            "1",
+            "--workers",
+            "1",
+            "--quiet",
+        ]
+    )
     deadline = time.time() + 120
     while time.time() < deadline and not (out / "manifest.json").exists():
         time.sleep(0.02)
-    second = subprocess.run([sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--resume"], capture_output=True, text=True, timeout=300)
+    second = subprocess.run(
+        [sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--resume"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert second.returncode == 2
     assert re.search(r"in use by a running pistonnes sweep \(pid \d+\)", second.stderr), second.stderr
     first.send_signal(signal.SIGKILL)
     first.wait()
-    third = subprocess.run([sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--resume", "--quiet"], capture_output=True, text=True, timeout=600)
+    third = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pistonnes",
+            "sweep",
+            str(cfg),
+            "--out",
+            str(out),
+            "--device",
+            "cpu",
+            "--resume",
+            "--quiet",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert third.returncode == 0, third.stderr
     assert len(designs(out)) == 36
 
@@ -119,7 +160,9 @@ def test_a_sweep_with_failing_designs_completes_flags_and_counts_them(tmp_path, 
     designs come out flagged, with null metrics and improvements, the sweep completes,
     its summary counts them, and the maps mask them."""
     cfg = tmp_path / "failing.toml"
-    cfg.write_text("[solver]\nwarmup_cycles = 1\neval_cycles = 2\n[sweep]\nk_l = [0.0, 1e13]\nc_t = [0.005, 0.01, 0.02]\n[plots]\nmaps = [['k_l', 'c_t']]\n")
+    cfg.write_text(
+        "[solver]\nwarmup_cycles = 1\neval_cycles = 2\n[sweep]\nk_l = [0.0, 1e13]\nc_t = [0.005, 0.01, 0.02]\n[plots]\nmaps = [['k_l', 'c_t']]\n"
+    )
     out = tmp_path / "out"
     assert main(["sweep", str(cfg), "--out", str(out), "--device", "cpu", "--workers", "1"]) == 0
     summary = capsys.readouterr().out
@@ -134,7 +177,16 @@ def test_a_sweep_with_failing_designs_completes_flags_and_counts_them(tmp_path, 
     assert list((out / "plots").glob("*.png"))
 
 
-FORBIDDEN = [r"nan_to_num", r"\.fillna\(", r"nan\s*=\s*0", r"np\.nanmean", r"np\.nansum", r"np\.nanmax", r"np\.nanmin", r"isnan\([^)]*\)\s*,\s*0"]
+FORBIDDEN = [
+    r"nan_to_num",
+    r"\.fillna\(",
+    r"nan\s*=\s*0",
+    r"np\.nanmean",
+    r"np\.nansum",
+    r"np\.nanmax",
+    r"np\.nanmin",
+    r"isnan\([^)]*\)\s*,\s*0",
+]
 
 
 def test_no_code_path_turns_a_nan_into_a_number():
@@ -156,7 +208,13 @@ def test_no_code_path_turns_a_nan_into_a_number():
 
 def test_the_limit_on_designs_has_an_explicit_override():
     with pytest.raises(Exception, match="raise it explicitly"):
-        run_sweep(load_config_text("[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 5000}\nc_t = {start = 0.0, stop = 1.0, num = 5000}\n"), "/tmp/never-written", device="cpu")
+        run_sweep(
+            load_config_text(
+                "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 5000}\nc_t = {start = 0.0, stop = 1.0, num = 5000}\n"
+            ),
+            "/tmp/never-written",
+            device="cpu",
+        )
     assert not Path("/tmp/never-written").exists()
 
 

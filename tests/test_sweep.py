@@ -72,7 +72,15 @@ def test_dataset_reads_as_one_table_in_pandas_polars_duckdb_with_units(smoke):
     assert schema.field("speed_rpm").metadata[b"unit"] == b"rpm"
     assert schema.field("severity_top").metadata[b"unit"] == b"m/s^2"
     meta = schema.metadata
-    for key in (b"pistonnes.config", b"pistonnes.config_hash", b"pistonnes.pistonnes_version", b"pistonnes.warp_version", b"pistonnes.device", b"pistonnes.precision", b"pistonnes.units"):
+    for key in (
+        b"pistonnes.config",
+        b"pistonnes.config_hash",
+        b"pistonnes.pistonnes_version",
+        b"pistonnes.warp_version",
+        b"pistonnes.device",
+        b"pistonnes.precision",
+        b"pistonnes.units",
+    ):
         assert key in meta, key
     assert json.loads(meta[b"pistonnes.units"])["dV_energy"] == "%"
 
@@ -163,7 +171,24 @@ def test_killed_sweep_resumes_to_the_uninterrupted_dataset(tmp_path):
     assert cli("sweep", str(cfg), "--out", str(full), "--device", "cpu", "--chunk-size", "7", "--quiet").returncode == 0
 
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu", "--chunk-size", "1", "--workers", "1", "--quiet"])
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "pistonnes",
+            "sweep",
+            str(cfg),
+            "--out",
+            str(out),
+            "--device",
+            "cpu",
+            "--chunk-size",
+            "1",
+            "--workers",
+            "1",
+            "--quiet",
+        ]
+    )
     manifest = out / "manifest.json"
     deadline = time.time() + 300
     while time.time() < deadline:

@@ -53,14 +53,20 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     flags = CPU_FLAGS.replace("-ffp-contract=fast", "")
     branch = integrate(batch, s, True, "cpu", tuning=Tuning(accept="branch", cpu_flags=flags))
     select = integrate(batch, s, True, "cpu", tuning=Tuning(accept="select", cpu_flags=flags))
-    assert np.all(branch.flags == 0) and np.all(branch.stats[:, 2 * METRIC_NAMES.index("contacts_top")] > 0), "designs that finish and touch the walls"
+    assert np.all(branch.flags == 0) and np.all(branch.stats[:, 2 * METRIC_NAMES.index("contacts_top")] > 0), (
+        "designs that finish and touch the walls"
+    )
     np.testing.assert_array_equal(select.stats, branch.stats)
     np.testing.assert_array_equal(select.flags, branch.flags)
     # and the recorded histories (pistonnes run), every 5th step of 3 designs
     few = Batch(params[:3], np.zeros(3, dtype=np.int64), (engine_drive(n_cycles=1),))
     one = solver(precision=precision, warmup_cycles=0, eval_cycles=1)
-    h_branch = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="branch", cpu_flags=flags)).history
-    h_select = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="select", cpu_flags=flags)).history
+    h_branch = integrate(
+        few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="branch", cpu_flags=flags)
+    ).history
+    h_select = integrate(
+        few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="select", cpu_flags=flags)
+    ).history
     assert np.isfinite(h_branch).all()
     np.testing.assert_array_equal(h_select, h_branch)
 

@@ -35,8 +35,8 @@ import dataclasses
 import numpy as np
 
 from pistonnes.config import Config
-from pistonnes.layout import H, METRIC_NAMES as PISTONNES_METRICS
-from pistonnes.layout import P, S_EVALS, S_MAXITER_STEPS
+from pistonnes.layout import METRIC_NAMES as PISTONNES_METRICS
+from pistonnes.layout import S_EVALS, S_MAXITER_STEPS, H, P
 from pistonnes.sweep.runner import Batch, integrate
 
 from .common import METRIC_NAMES, engine_drive, peer, random_designs
@@ -69,10 +69,14 @@ def compare(params, ref, out, n_steps) -> dict:
         ]
     )
     # pistonnes' stats: mean of each metric over its one cycle, then bore_min
-    theirs = np.concatenate([ref.stats[:, 0 : 2 * len(PISTONNES_METRICS) : 2], ref.stats[:, [2 * len(PISTONNES_METRICS)]]], axis=1)
+    theirs = np.concatenate(
+        [ref.stats[:, 0 : 2 * len(PISTONNES_METRICS) : 2], ref.stats[:, [2 * len(PISTONNES_METRICS)]]], axis=1
+    )
     ours = np.asarray(out["metrics"])
     scale = np.maximum(np.abs(theirs), 1e-300)
-    metric_dev = {name: float(np.max(np.abs(ours[:, j] - theirs[:, j]) / scale[:, j])) for j, name in enumerate(METRIC_NAMES)}
+    metric_dev = {
+        name: float(np.max(np.abs(ours[:, j] - theirs[:, j]) / scale[:, j])) for j, name in enumerate(METRIC_NAMES)
+    }
     by_step = np.max(dev, axis=(0, 1))
     over = np.flatnonzero(~(by_step < BOUND))
     return dict(
@@ -97,7 +101,15 @@ def check_peer(name: str, n_designs: int = 8, n_steps: int = 4000, seed: int = 1
     params = random_designs(n_designs, 0.1, seed)
     ref, drive, solver = pistonnes_reference(params, n_steps)
     out = peer(name).run(
-        params, drive.kernel_table(), solver.dt, solver.tol, solver.atol, solver.max_iter, n_steps, record=True, **run_kwargs
+        params,
+        drive.kernel_table(),
+        solver.dt,
+        solver.tol,
+        solver.atol,
+        solver.max_iter,
+        n_steps,
+        record=True,
+        **run_kwargs,
     )
     result = compare(params, ref, out, n_steps)
     return (result["trajectory"], result) if details else result["trajectory"]
@@ -111,7 +123,12 @@ def rounding_floor(n_designs: int = 8, n_steps: int = 4000, seed: int = 1) -> fl
     ref, _, _ = pistonnes_reference(params, n_steps)
     nudged, _, _ = pistonnes_reference(np.nextafter(params, np.inf), n_steps)
     traj = nudged.history[..., [H["e_t"], H["e_b"], H["gamma"]]]
-    return compare(params, ref, dict(traj=traj, metrics=np.zeros((n_designs, len(METRIC_NAMES))), evals=0, maxiter_steps=0), n_steps)["trajectory"]
+    return compare(
+        params,
+        ref,
+        dict(traj=traj, metrics=np.zeros((n_designs, len(METRIC_NAMES))), evals=0, maxiter_steps=0),
+        n_steps,
+    )["trajectory"]
 
 
 def main(argv=None):
@@ -122,7 +139,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
     floor = rounding_floor(args.designs, args.steps, args.seed)
-    print(f"rounding floor (pistonnes vs pistonnes with parameters nudged by 1 ulp) over {args.steps} steps: {floor:.3e} clearances")
+    print(
+        f"rounding floor (pistonnes vs pistonnes with parameters nudged by 1 ulp) over {args.steps} steps: {floor:.3e} clearances"
+    )
     for name in args.peers:
         dev, r = check_peer(name, args.designs, args.steps, args.seed, details=True)
         same = check_peer(name, args.designs, args.steps, args.seed, eom="pistonnes")

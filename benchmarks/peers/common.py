@@ -34,7 +34,7 @@ import numpy as np
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
 from pistonnes.layout import METRIC_NAMES as PISTONNES_METRICS
-from pistonnes.layout import P, S_EVALS, S_STEPS
+from pistonnes.layout import S_EVALS, S_STEPS, P
 
 PEERS = ("numpy", "numba", "jax")
 METRIC_NAMES = PISTONNES_METRICS + ("bore_min",)
@@ -93,7 +93,9 @@ def engine_drive(n_steps: int, dt: float | None = None, cfg: Config | None = Non
     return dataclasses.replace(drive, **arrays, cycle_start=np.array([0, n_steps], dtype=np.int64))
 
 
-def inputs(n_designs: int, n_steps: int, spread: float = 0.1, seed: int = 0, cfg: Config | None = None, **solver_changes) -> dict:
+def inputs(
+    n_designs: int, n_steps: int, spread: float = 0.1, seed: int = 0, cfg: Config | None = None, **solver_changes
+) -> dict:
     """Keyword arguments of a peer's run(): random designs, the default drive, and the
     solver of Config() (dt, tol, atol, max_iter) with ``solver_changes``."""
     cfg = cfg or Config()
@@ -150,7 +152,9 @@ def time_peer(name, params, drive_table, dt, tol, atol, max_iter, n_steps, repea
     )
 
 
-def time_pistonnes(params, n_steps, solver: Solver | None = None, repeats=3, device="cpu", cfg: Config | None = None) -> dict:
+def time_pistonnes(
+    params, n_steps, solver: Solver | None = None, repeats=3, device="cpu", cfg: Config | None = None
+) -> dict:
     """pistonnes' own throughput on the same case: integrate(batch, solver, True,
     device) on the default drive truncated to n_steps (solver: Config()'s by default).
     run_s is the median kernel time pistonnes reports (launch to synchronise),
@@ -187,7 +191,9 @@ def main(argv=None):
     ap.add_argument("--peers", nargs="+", default=[*PEERS, "pistonnes"])
     args = ap.parse_args(argv)
     kw = inputs(args.designs, args.steps)
-    print(f"N = {args.designs} designs, {args.steps} steps, dt {kw['dt']:g} s, tol {kw['tol']:g}, atol {kw['atol']:g}, max_iter {kw['max_iter']}, {os.cpu_count()} CPUs")
+    print(
+        f"N = {args.designs} designs, {args.steps} steps, dt {kw['dt']:g} s, tol {kw['tol']:g}, atol {kw['atol']:g}, max_iter {kw['max_iter']}, {os.cpu_count()} CPUs"
+    )
     print("| implementation | compile [s] | run [s] | system-steps/s | iterations/step |")
     print("|---|---|---|---|---|")
     for name in args.peers:
@@ -206,7 +212,10 @@ def main(argv=None):
                 import jax
 
                 label += f" ({args.jax_backend or jax.default_backend()})"
-        print(f"| {label} | {r['compile_s']:.2f} | {r['run_s']:.3f} | {r['system_steps_per_s']:.4g} | {r['iterations_per_step']:.3f} |", flush=True)
+        print(
+            f"| {label} | {r['compile_s']:.2f} | {r['run_s']:.3f} | {r['system_steps_per_s']:.4g} | {r['iterations_per_step']:.3f} |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

@@ -44,14 +44,27 @@ def design(p):
     m_t = p[P["mass_ratio"]] * m_eq
     L_t = p[P["L_t"]]
     d = dict(
-        m_t=m_t, M_r=m_eq + m_t, L=L, a=a, c=p[P["clearance"]], k_H=p[P["k_H"]], zeta_H=p[P["zeta_H"]], m_eq=m_eq,
+        m_t=m_t,
+        M_r=m_eq + m_t,
+        L=L,
+        a=a,
+        c=p[P["clearance"]],
+        k_H=p[P["k_H"]],
+        zeta_H=p[P["zeta_H"]],
+        m_eq=m_eq,
         m11=m_pis * (1 - b / L) + (m_pin + m_t) * (1 - a / L),
         m12=m_pis * b / L + (m_pin + m_t) * a / L,
         m21=I_pis / L + m_pis * (a - b) * (1 - b / L),
         m22=-I_pis / L + m_pis * (a - b) * b / L,
-        m33=m_t * L_t * L_t, L_t=L_t, mL=m_t * L_t,
-        k_t=p[P["k_t"]], k_l=p[P["k_l"]], c_t=p[P["c_t"]], C_p=p[P["C_p"]],
-        ms_g=(p[P["C_g"]] - p[P["C_p"]]) * m_pis, half_bore=0.5 * p[P["bore"]],
+        m33=m_t * L_t * L_t,
+        L_t=L_t,
+        mL=m_t * L_t,
+        k_t=p[P["k_t"]],
+        k_l=p[P["k_l"]],
+        c_t=p[P["c_t"]],
+        C_p=p[P["C_p"]],
+        ms_g=(p[P["C_g"]] - p[P["C_p"]]) * m_pis,
+        half_bore=0.5 * p[P["bore"]],
     )
     # for eom="pistonnes": the inverse of the piston block and its pin row
     det = d["m11"] * d["m22"] - d["m12"] * d["m21"]
@@ -173,7 +186,21 @@ def simulate(p, drive, dt, tol, atol, max_iter, n_steps, record, eom):
     zero_i = jnp.zeros((), dtype=jnp.int64)
     weights = jnp.asarray(PREDICTOR_WEIGHTS, dtype=jnp.float64)
     previous = jnp.tile(acc, (len(PREDICTOR_WEIGHTS) - 1, 1))  # rows a_(n-1), a_(n-2), ...
-    carry = (q, v, acc, previous, W_t, W_b, sg, vals, walls, jnp.zeros((), jnp.float64), zero_i, zero_i, jnp.zeros((), bool))
+    carry = (
+        q,
+        v,
+        acc,
+        previous,
+        W_t,
+        W_b,
+        sg,
+        vals,
+        walls,
+        jnp.zeros((), jnp.float64),
+        zero_i,
+        zero_i,
+        jnp.zeros((), bool),
+    )
 
     def step(carry, drv):
         q, v, acc, previous, W_t, W_b, sg, vals, walls, power, evals, maxiter_steps, diverged = carry
@@ -204,9 +231,29 @@ def simulate(p, drive, dt, tol, atol, max_iter, n_steps, record, eom):
         s = lax.while_loop(lambda s: (s[0] < plain_limit) & ~s[1], lambda s: iterate(s, False), s)
         s = lax.while_loop(lambda s: (s[0] < max_iter) & ~s[1], lambda s: iterate(s, True), s)
         it, converged, new, _, _, q1, v1, W_t, W_b, sg = s
-        healthy = (jnp.abs(q1[0]) < bound) & (jnp.abs(q1[1]) < bound) & jnp.isfinite(q1[2]) & jnp.all(jnp.isfinite(v1)) & jnp.all(jnp.isfinite(new))
+        healthy = (
+            (jnp.abs(q1[0]) < bound)
+            & (jnp.abs(q1[1]) < bound)
+            & jnp.isfinite(q1[2])
+            & jnp.all(jnp.isfinite(v1))
+            & jnp.all(jnp.isfinite(new))
+        )
         previous = jnp.concatenate([acc[None], previous[:-1]])
-        carry = (q1, v1, new, previous, W_t, W_b, sg, vals, walls, power, evals + it, maxiter_steps + (~converged).astype(jnp.int64), diverged | ~healthy)
+        carry = (
+            q1,
+            v1,
+            new,
+            previous,
+            W_t,
+            W_b,
+            sg,
+            vals,
+            walls,
+            power,
+            evals + it,
+            maxiter_steps + (~converged).astype(jnp.int64),
+            diverged | ~healthy,
+        )
         return carry, (q1 if record else None)
 
     carry, ys = lax.scan(step, carry, drive[1 : n_steps + 1])
@@ -225,7 +272,9 @@ def integrate(params, drive, dt, tol, atol, max_iter, n_steps, record=False, eom
     return out
 
 
-def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, backend=None, to_numpy=True, eom="cramer") -> dict:
+def run(
+    params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, backend=None, to_numpy=True, eom="cramer"
+) -> dict:
     """Integrate every design of ``params`` [N, P] over ``n_steps`` of ``drive_table``
     from MODEL.md §5's start, on ``backend`` (None: JAX's default). With to_numpy=False
     the results stay on the device, not yet synchronised (call block_until_ready)."""
@@ -235,7 +284,9 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, bac
         raise ValueError(f"the drive table has {drive.shape[0]} rows, {n_steps + 1} needed")
     params_d = jax.device_put(np.asarray(params, dtype=np.float64), device)
     drive_d = jax.device_put(drive, device)
-    out = integrate(params_d, drive_d, float(dt), float(tol), float(atol), int(max_iter), int(n_steps), bool(record), eom)
+    out = integrate(
+        params_d, drive_d, float(dt), float(tol), float(atol), int(max_iter), int(n_steps), bool(record), eom
+    )
     if not to_numpy:
         return out
     out = {k: np.asarray(jax.block_until_ready(x)) for k, x in out.items()}

@@ -63,10 +63,34 @@ def design(p):
     u2 = (1.0 - a / L) * k12 + (a / L) * k22
     c_H0 = 2.0 * p[_zeta_H] * math.sqrt(1.5 * p[_k_H] * m_eq)
     return (
-        m_t, m_eq + m_t, L, a, p[_c], p[_k_H], p[_zeta_H], m_eq,
-        m11, m12, m21, m22, m_t * L_t * L_t, L_t, m_t * L_t,
-        p[_k_t], p[_k_l], p[_c_t], p[_C_p], (p[_C_g] - p[_C_p]) * m_pis, 0.5 * p[_bore],
-        k11, k12, k21, k22, u1, u2, c_H0,
+        m_t,
+        m_eq + m_t,
+        L,
+        a,
+        p[_c],
+        p[_k_H],
+        p[_zeta_H],
+        m_eq,
+        m11,
+        m12,
+        m21,
+        m22,
+        m_t * L_t * L_t,
+        L_t,
+        m_t * L_t,
+        p[_k_t],
+        p[_k_l],
+        p[_c_t],
+        p[_C_p],
+        (p[_C_g] - p[_C_p]) * m_pis,
+        0.5 * p[_bore],
+        k11,
+        k12,
+        k21,
+        k22,
+        u1,
+        u2,
+        c_H0,
     )
 
 
@@ -87,8 +111,36 @@ def hertz(e, e_d, c, k_H, zeta_H, m_eq):
 @njit(fastmath=False, cache=True)
 def accelerations(q0, q1, q2, v0, v1, v2, A, tan_phi, F_G, d):
     """(e_t_dd, e_b_dd, gamma_dd, W_top, W_bottom, sin gamma): MODEL.md §4, Cramer's rule."""
-    (m_t, M_r, L, a, c, k_H, zeta_H, m_eq, m11, m12, m21, m22, m33, L_t, mL,
-     k_t, k_l, c_t, C_p, ms_g, half_bore, k11, k12, k21, k22, u1, u2, c_H0) = d
+    (
+        m_t,
+        M_r,
+        L,
+        a,
+        c,
+        k_H,
+        zeta_H,
+        m_eq,
+        m11,
+        m12,
+        m21,
+        m22,
+        m33,
+        L_t,
+        mL,
+        k_t,
+        k_l,
+        c_t,
+        C_p,
+        ms_g,
+        half_bore,
+        k11,
+        k12,
+        k21,
+        k22,
+        u1,
+        u2,
+        c_H0,
+    ) = d
     W_t, F_t = hertz(q0, v0, c, k_H, zeta_H, m_eq)
     W_b, F_b = hertz(q1, v1, c, k_H, zeta_H, m_eq)
     sg = math.sin(q2)
@@ -121,8 +173,36 @@ def hertz_pistonnes(e, e_d, c, k_H, c_H0):
 @njit(fastmath=False, cache=True)
 def accelerations_pistonnes(q0, q1, q2, v0, v1, v2, A, tan_phi, F_G, d):
     """As :func:`accelerations`, in pistonnes' operation order (kernels/eom.py)."""
-    (m_t, M_r, L, a, c, k_H, zeta_H, m_eq, m11, m12, m21, m22, m33, L_t, mL,
-     k_t, k_l, c_t, C_p, ms_g, half_bore, k11, k12, k21, k22, u1, u2, c_H0) = d
+    (
+        m_t,
+        M_r,
+        L,
+        a,
+        c,
+        k_H,
+        zeta_H,
+        m_eq,
+        m11,
+        m12,
+        m21,
+        m22,
+        m33,
+        L_t,
+        mL,
+        k_t,
+        k_l,
+        c_t,
+        C_p,
+        ms_g,
+        half_bore,
+        k11,
+        k12,
+        k21,
+        k22,
+        u1,
+        u2,
+        c_H0,
+    ) = d
     W_t, F_t = hertz_pistonnes(q0, v0, c, k_H, c_H0)
     W_b, F_b = hertz_pistonnes(q1, v1, c, k_H, c_H0)
     sg = math.sin(q2)
@@ -161,7 +241,9 @@ def wall_side(e, c):
 
 
 @njit(parallel=True, fastmath=False, cache=True)
-def integrate(params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_out, metrics, evals, maxiter_steps, diverged, traj):
+def integrate(
+    params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_out, metrics, evals, maxiter_steps, diverged, traj
+):
     """Fill q_out, qd_out [N, 3], metrics [N, N_METRICS], evals, maxiter_steps [N],
     diverged [N] and traj[:n_rec] ([n_rec, n_steps + 1, 3], n_rec = 0 for none)."""
     n_rec = traj.shape[0]
@@ -175,7 +257,9 @@ def integrate(params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_ou
         if eom == 0:
             a0, a1, a2, W_t, W_b, sg = accelerations(q0, q1, q2, v0, v1, v2, drive[0, 0], drive[0, 1], drive[0, 2], d)
         else:
-            a0, a1, a2, W_t, W_b, sg = accelerations_pistonnes(q0, q1, q2, v0, v1, v2, drive[0, 0], drive[0, 1], drive[0, 2], d)
+            a0, a1, a2, W_t, W_b, sg = accelerations_pistonnes(
+                q0, q1, q2, v0, v1, v2, drive[0, 0], drive[0, 1], drive[0, 2], d
+            )
         p0, p1, p2 = a0, a1, a2  # acceleration at step n - 1
         r0, r1, r2 = a0, a1, a2  # n - 2
         s0, s1, s2 = a0, a1, a2  # n - 3
@@ -273,9 +357,15 @@ def integrate(params, drive, dt, tol, atol, max_iter, n_steps, eom, q_out, qd_ou
                 traj[i, n + 1, 1] = q1
                 traj[i, n + 1, 2] = q2
             healthy = (
-                abs(q0) < bound and abs(q1) < bound and math.isfinite(q2)
-                and math.isfinite(v0) and math.isfinite(v1) and math.isfinite(v2)
-                and math.isfinite(a0) and math.isfinite(a1) and math.isfinite(a2)
+                abs(q0) < bound
+                and abs(q1) < bound
+                and math.isfinite(q2)
+                and math.isfinite(v0)
+                and math.isfinite(v1)
+                and math.isfinite(v2)
+                and math.isfinite(a0)
+                and math.isfinite(a1)
+                and math.isfinite(a2)
             )
             if not healthy:
                 diverged[i] = True
@@ -309,7 +399,23 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, thr
     if threads:
         numba.set_num_threads(int(threads))
     try:
-        integrate(params, drive, float(dt), float(tol), float(atol), int(max_iter), int(n_steps), EOMS[eom], q, qd, metrics, evals, maxiter_steps, diverged, traj)
+        integrate(
+            params,
+            drive,
+            float(dt),
+            float(tol),
+            float(atol),
+            int(max_iter),
+            int(n_steps),
+            EOMS[eom],
+            q,
+            qd,
+            metrics,
+            evals,
+            maxiter_steps,
+            diverged,
+            traj,
+        )
     finally:
         numba.set_num_threads(previous)
     out = dict(q=q, qd=qd, metrics=metrics, evals=int(evals.sum()), maxiter_steps=maxiter_steps, diverged=diverged)

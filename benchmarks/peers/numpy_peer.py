@@ -191,7 +191,7 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, eom
         metrics.accumulate(q, v, acc, W_t, W_b, sg, d, dt)
         A, tan_phi, F_G = drive[step + 1]
         guess = PREDICTOR_WEIGHTS[0] * acc  # predictor: polynomial extrapolation
-        for w, a_old in zip(PREDICTOR_WEIGHTS[1:], previous):
+        for w, a_old in zip(PREDICTOR_WEIGHTS[1:], previous, strict=False):
             guess = guess + w * a_old
         q1, v1 = q, v
         active = np.ones(n, dtype=bool)
@@ -227,12 +227,26 @@ def run(params, drive_table, dt, tol, atol, max_iter, n_steps, record=False, eom
         q, v = q1, v1
         previous = [acc] + previous[:-1]
         acc = guess
-        healthy = (np.abs(q[0]) < bound) & (np.abs(q[1]) < bound) & np.isfinite(q[2]) & np.isfinite(v).all(axis=0) & np.isfinite(acc).all(axis=0)
+        healthy = (
+            (np.abs(q[0]) < bound)
+            & (np.abs(q[1]) < bound)
+            & np.isfinite(q[2])
+            & np.isfinite(v).all(axis=0)
+            & np.isfinite(acc).all(axis=0)
+        )
         diverged |= ~healthy
         if record:
             traj.append(q.T.copy())
 
-    out = dict(q=q.T.copy(), qd=v.T.copy(), metrics=metrics.values.T.copy(), evals=evals, sweeps=sweeps, maxiter_steps=maxiter_steps, diverged=diverged)
+    out = dict(
+        q=q.T.copy(),
+        qd=v.T.copy(),
+        metrics=metrics.values.T.copy(),
+        evals=evals,
+        sweeps=sweeps,
+        maxiter_steps=maxiter_steps,
+        diverged=diverged,
+    )
     if record:
         out["traj"] = np.stack(traj, axis=1)
     return out

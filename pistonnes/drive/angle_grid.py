@@ -68,7 +68,7 @@ def interpolate_traces(traces: dict[float, tuple[np.ndarray, np.ndarray]], speed
         return resample_periodic(*traces[exact])
     speeds = sorted(traces)
     w = lagrange_weights(speed_rpm, speeds)
-    return sum(wj * resample_periodic(*traces[s]) for wj, s in zip(w, speeds))
+    return sum(wj * resample_periodic(*traces[s]) for wj, s in zip(w, speeds, strict=True))
 
 
 def check_trace_speed(traces: dict, speed_rpm: float, what: str) -> float | None:

@@ -50,7 +50,7 @@ def harmonic_speed(speed: Speed, omega_mean: float) -> CrankSpeed:
     th = theta_grid()
     shape = np.ones(NODES)
     dshape = np.zeros(NODES)
-    for k, amp, ph in zip(speed.orders, speed.amplitudes, np.deg2rad(speed.phases_deg)):
+    for k, amp, ph in zip(speed.orders, speed.amplitudes, np.deg2rad(speed.phases_deg), strict=True):
         shape += amp * np.cos(k * th + ph)
         dshape -= amp * k * np.sin(k * th + ph)
     scale = omega_mean * _cycle_time(shape) / (4.0 * np.pi)
@@ -58,7 +58,9 @@ def harmonic_speed(speed: Speed, omega_mean: float) -> CrankSpeed:
     return CrankSpeed(omega=omega, alpha=omega * scale * dshape, period=4.0 * np.pi / omega_mean)
 
 
-def flywheel_speed(omega_mean: float, inertia: float, m_rec: float, gas_force: np.ndarray, y1: np.ndarray, y2: np.ndarray) -> CrankSpeed:
+def flywheel_speed(
+    omega_mean: float, inertia: float, m_rec: float, gas_force: np.ndarray, y1: np.ndarray, y2: np.ndarray
+) -> CrankSpeed:
     """1-DOF crank train driven by the gas torque against a constant load torque.
 
     gas_force: F_G [N] on the grid; y1 [m/rad], y2 [m/rad^2]: pin kinematics on the grid.
@@ -108,7 +110,10 @@ def trace_speed(traces: dict[float, tuple[np.ndarray, np.ndarray]], speed_rpm: f
     shape = np.append(shape, shape[0])
     dshape = np.append(dshape, dshape[0])
     if shape.min() <= 0:
-        raise ConfigError(f"[speed] trace: the interpolated crank speed at {speed_rpm:g} rpm is not positive everywhere; expected omega > 0", key="speed.trace")
+        raise ConfigError(
+            f"[speed] trace: the interpolated crank speed at {speed_rpm:g} rpm is not positive everywhere; expected omega > 0",
+            key="speed.trace",
+        )
     scale = omega_mean * _cycle_time(shape) / (4.0 * np.pi)
     omega = scale * shape
     return CrankSpeed(omega=omega, alpha=omega * scale * dshape, period=4.0 * np.pi / omega_mean)

@@ -24,7 +24,9 @@ class CrankKinematics:
     tan_phi: np.ndarray
 
 
-def crank_kinematics(theta, crank_radius: float, conrod: float, crank_offset: float, pin_offset: float) -> CrankKinematics:
+def crank_kinematics(
+    theta, crank_radius: float, conrod: float, crank_offset: float, pin_offset: float
+) -> CrankKinematics:
     """MODEL.md §3: sin phi = (r sin theta - d + C_p)/l, y = r cos theta + l cos phi,
     y' = -r sin theta - r cos theta tan phi,
     y'' = -r cos theta + r sin theta tan phi - r^2 cos^2 theta / (l cos^3 phi)."""

@@ -82,9 +82,9 @@ def wiebe_pressure(engine: Engine, pressure: Pressure, pin_offset: float) -> np.
     if gx > 0:
         # exhaust -> intake across gas-exchange TDC (+360 deg is the same as -360 deg)
         lead = deg > 360.0 - gx
-        p[lead] = (p_ex + (p_in - p_ex) * _blend((deg[lead] - (360.0 - gx)) / (2 * gx)))
+        p[lead] = p_ex + (p_in - p_ex) * _blend((deg[lead] - (360.0 - gx)) / (2 * gx))
         trail = deg < -360.0 + gx
-        p[trail] = (p_ex + (p_in - p_ex) * _blend((deg[trail] + 360.0 + gx) / (2 * gx)))
+        p[trail] = p_ex + (p_in - p_ex) * _blend((deg[trail] + 360.0 + gx) / (2 * gx))
     else:
         p[-1] = p[0]
     return p

@@ -34,7 +34,9 @@ class OperatingPoint:
     speed_traces: Traces | None = field(default=None, compare=False, hash=False)
 
     @classmethod
-    def from_config(cls, cfg: Config, pressure_traces: Traces | None = None, speed_traces: Traces | None = None) -> "OperatingPoint":
+    def from_config(
+        cls, cfg: Config, pressure_traces: Traces | None = None, speed_traces: Traces | None = None
+    ) -> OperatingPoint:
         return cls(
             engine=cfg.engine,
             pressure=cfg.pressure,

@@ -53,7 +53,9 @@ class SweepFolder:
             holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
             os.close(fd)
             if exc.errno in (errno.EAGAIN, errno.EACCES):
-                raise OutputError(f"--out {str(self.path)!r} is in use by a running pistonnes sweep ({holder}); expected a folder no other sweep is writing") from None
+                raise OutputError(
+                    f"--out {str(self.path)!r} is in use by a running pistonnes sweep ({holder}); expected a folder no other sweep is writing"
+                ) from None
             raise
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
@@ -80,7 +82,9 @@ class SweepFolder:
         try:
             return json.loads(p.read_text())
         except (OSError, json.JSONDecodeError) as exc:
-            raise OutputError(f"{str(p)!r} cannot be read ({exc.__class__.__name__}); expected a pistonnes manifest") from None
+            raise OutputError(
+                f"{str(p)!r} cannot be read ({exc.__class__.__name__}); expected a pistonnes manifest"
+            ) from None
 
     def write_manifest(self, manifest: dict) -> None:
         self.staging.mkdir(parents=True, exist_ok=True)
@@ -93,7 +97,9 @@ class SweepFolder:
 
     def has_foreign_results(self) -> bool:
         """Results without a manifest: not ours to overwrite."""
-        return (self.path / MANIFEST).exists() is False and (self.designs.exists() or (self.path / "baselines.parquet").exists())
+        return (self.path / MANIFEST).exists() is False and (
+            self.designs.exists() or (self.path / "baselines.parquet").exists()
+        )
 
     # ----------------------------------------------------------------- files
     def reset_staging(self) -> None:

@@ -83,7 +83,9 @@ def write_atomic(table: pa.Table, path: str | Path) -> None:
         pq.write_table(table, tmp, compression="zstd")
 
 
-def write_frame(df: pd.DataFrame, path: str | Path, metadata: dict | None = None, units: dict[str, str] | None = None) -> None:
+def write_frame(
+    df: pd.DataFrame, path: str | Path, metadata: dict | None = None, units: dict[str, str] | None = None
+) -> None:
     write_atomic(to_arrow(df, metadata, units), path)
 
 
@@ -95,7 +97,7 @@ def read_metadata(path: str | Path) -> dict:
         k = k.decode()
         if k.startswith("pistonnes."):
             try:
-                out[k[len("pistonnes."):]] = json.loads(v)
+                out[k[len("pistonnes.") :]] = json.loads(v)
             except json.JSONDecodeError:
-                out[k[len("pistonnes."):]] = v.decode()
+                out[k[len("pistonnes.") :]] = v.decode()
     return out

@@ -24,10 +24,19 @@ def _map_panel(fig, ax, df: pd.DataFrame, title: str, levels, hatch_not_signific
     norm = BoundaryNorm(levels, 256)
     cs = ax.contourf(x, y, z, levels=levels, cmap="RdBu", norm=norm, extend="both")
     if hatch_not_significant:
-        sig = df.assign(s=df["dV_" + METRIC + "_significant"].astype("boolean")).pivot_table(index="c_t", columns="k_t", values="s", aggfunc="first")
+        sig = df.assign(s=df["dV_" + METRIC + "_significant"].astype("boolean")).pivot_table(
+            index="c_t", columns="k_t", values="s", aggfunc="first"
+        )
         known = sig.notna().to_numpy()
         not_sig = np.where(known, ~sig.to_numpy(dtype=bool, na_value=False), True).astype(float)
-        ax.contourf(x, y, np.ma.masked_invalid(np.where(np.isfinite(z.filled(np.nan)), not_sig, np.nan)), levels=[0.5, 1.5], colors="none", hatches=["///"])
+        ax.contourf(
+            x,
+            y,
+            np.ma.masked_invalid(np.where(np.isfinite(z.filled(np.nan)), not_sig, np.nan)),
+            levels=[0.5, 1.5],
+            colors="none",
+            hatches=["///"],
+        )
     ax.set_title(title)
     ax.set_xlabel("k_t [N m/rad³]")
     ax.set_ylabel("c_t [N m s/rad]")
@@ -50,7 +59,16 @@ def noise_figure(one: pd.DataFrame, many: pd.DataFrame, cycles: int, path: Path)
 def _curves(ax, curves: dict[str, pd.DataFrame], x: str = "speed_rpm") -> None:
     for i, (label, df) in enumerate(curves.items()):
         df = df.sort_values(x)
-        ax.errorbar(df[x], df["dV_" + METRIC], yerr=2 * df["dV_" + METRIC + "_se"], marker="o", ms=4, capsize=3, label=label, color=f"C{i}")
+        ax.errorbar(
+            df[x],
+            df["dV_" + METRIC],
+            yerr=2 * df["dV_" + METRIC + "_se"],
+            marker="o",
+            ms=4,
+            capsize=3,
+            label=label,
+            color=f"C{i}",
+        )
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("engine speed [rpm]")
     ax.set_ylabel("ΔV severity_top [%]  (+ better)")
@@ -63,8 +81,28 @@ def cubic_linear_figure(pairs: pd.DataFrame, path: Path) -> Path:
     ax = fig.subplots()
     for i, (k_t, g) in enumerate(pairs.groupby("k_t")):
         g = g.sort_values("speed_rpm")
-        ax.errorbar(g["speed_rpm"] - 15, g["dV_" + METRIC + "_cubic"], yerr=2 * g["dV_" + METRIC + "_se_cubic"], marker="o", ms=4, capsize=3, color=f"C{i}", label=f"cubic k_t = {k_t:g}")
-        ax.errorbar(g["speed_rpm"] + 15, g["dV_" + METRIC + "_linear"], yerr=2 * g["dV_" + METRIC + "_se_linear"], marker="s", ms=4, capsize=3, color=f"C{i}", ls="--", mfc="none", label=f"linear k_l = {g['k_l'].iloc[0]:.3g} N m/rad")
+        ax.errorbar(
+            g["speed_rpm"] - 15,
+            g["dV_" + METRIC + "_cubic"],
+            yerr=2 * g["dV_" + METRIC + "_se_cubic"],
+            marker="o",
+            ms=4,
+            capsize=3,
+            color=f"C{i}",
+            label=f"cubic k_t = {k_t:g}",
+        )
+        ax.errorbar(
+            g["speed_rpm"] + 15,
+            g["dV_" + METRIC + "_linear"],
+            yerr=2 * g["dV_" + METRIC + "_se_linear"],
+            marker="s",
+            ms=4,
+            capsize=3,
+            color=f"C{i}",
+            ls="--",
+            mfc="none",
+            label=f"linear k_l = {g['k_l'].iloc[0]:.3g} N m/rad",
+        )
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("engine speed [rpm]")
     ax.set_ylabel("ΔV severity_top [%]  (+ better)")
@@ -86,6 +124,12 @@ def robust_figure(robust: pd.DataFrame, best: pd.DataFrame, label: str, path: Pa
     ax = fig.subplots()
     _curves(ax, {label: robust, "best design at each speed": best})
     for _, row in best.iterrows():
-        ax.annotate(f"{row['k_t']:g}, {row['c_t']:g}", (row["speed_rpm"], row["dV_" + METRIC]), textcoords="offset points", xytext=(4, 6), fontsize=7)
+        ax.annotate(
+            f"{row['k_t']:g}, {row['c_t']:g}",
+            (row["speed_rpm"], row["dV_" + METRIC]),
+            textcoords="offset points",
+            xytext=(4, 6),
+            fontsize=7,
+        )
     fig.suptitle("The design whose worst speed is best, against the best design at each speed (labels: k_t, c_t)")
     return save_figure(fig, path)

@@ -140,7 +140,7 @@ def _eccentricities(models: dict, config: dict, total: int) -> Figure:
     """Skirt-top and skirt-bottom eccentricities [µm] over the last cycle (seed fig. 17)."""
     c = config["piston"]["clearance"] * UM
     fig, axes = _figure(2, "Skirt eccentricities, last evaluation cycle (+ toward thrust side)")
-    for ax, col, name in zip(axes, ("e_t", "e_b"), ("skirt top $e_t$", "skirt bottom $e_b$")):
+    for ax, col, name in zip(axes, ("e_t", "e_b"), ("skirt top $e_t$", "skirt bottom $e_b$"), strict=True):
         for model, df in models.items():
             rows, x = _last_cycle(df, total)
             _plot(ax, x, rows[col].to_numpy() * UM, model)
@@ -156,15 +156,25 @@ def _accelerations(models: dict, total: int) -> Figure:
     """Skirt-top and skirt-bottom lateral accelerations [m/s²], last three cycles (seed fig. 16)."""
     n = min(3, total)
     fig, axes = _figure(2, f"Skirt lateral accelerations, last {n} cycles")
-    for ax, col, name in zip(axes, ("e_t_dd", "e_b_dd"), ("skirt top $\\ddot e_t$", "skirt bottom $\\ddot e_b$")):
+    for ax, col, name in zip(
+        axes, ("e_t_dd", "e_b_dd"), ("skirt top $\\ddot e_t$", "skirt bottom $\\ddot e_b$"), strict=True
+    ):
         peaks = []
         for model, df in models.items():
             rows, lo = _select(df, total - n, n)
             values = rows[col].to_numpy()
             _plot(ax, rows["theta_deg"].to_numpy() - lo, values, model, lw=0.6, alpha=0.7)
             peaks.append(f"{model[0]}-DOF: {np.max(np.abs(values)):.0f}")
-        ax.text(0.99, 0.03, "max |ë| [m/s²]  " + ",  ".join(peaks), ha="right", va="bottom", fontsize=8,
-                transform=ax.transAxes, bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+        ax.text(
+            0.99,
+            0.03,
+            "max |ë| [m/s²]  " + ",  ".join(peaks),
+            ha="right",
+            va="bottom",
+            fontsize=8,
+            transform=ax.transAxes,
+            bbox={"facecolor": "white", "alpha": 0.8, "lw": 0},
+        )
         ax.set_ylabel(f"{name} [m/s²]")
     _legend(axes[0])
     _crank_axis(axes[-1], 0, CYCLE_DEG * n, 180, "crank angle from the start of the three cycles [deg]")
@@ -221,11 +231,11 @@ def _spectra(models: dict, config: dict, warmup: int, total: int) -> Figure:
         signals = [_pin(rows, piston) * UM, rows["beta"].to_numpy() * MRAD]
         if model == "3dof":
             signals.append(np.degrees(rows["gamma"].to_numpy(dtype=float)))
-        for ax, values in zip(axes, signals):
+        for ax, values in zip(axes, signals, strict=False):
             order, amplitude = amplitude_spectrum(theta, values, lo, hi)
             keep = (order > 0) & (order <= MAX_ORDER)
             _plot(ax, order[keep], amplitude[keep], model)
-    for ax, name in zip(axes, ("translation $e_{pin}$ [µm]", "tilt β [mrad]", "pendulum γ [deg]")):
+    for ax, name in zip(axes, ("translation $e_{pin}$ [µm]", "tilt β [mrad]", "pendulum γ [deg]"), strict=True):
         _log_scale(ax)
         ax.set_ylabel(name)
         ax.set_xticks(np.arange(0, MAX_ORDER + 0.25, 0.5), minor=True)
@@ -248,7 +258,9 @@ def _drive(drive: pd.DataFrame, config: dict, total: int, with_absorber: bool) -
     piston, g = config["piston"], config["engine"]["g"]
     rows, x = _last_cycle(drive.sort_values("t"), total)
     m_rec = piston["m_pis"] + piston["m_pin"]
-    fig, axes = _figure(3, f"Engine drive (shared by both models), {config['speed']['speed_rpm']:g} rpm mean, last cycle")
+    fig, axes = _figure(
+        3, f"Engine drive (shared by both models), {config['speed']['speed_rpm']:g} rpm mean, last cycle"
+    )
     axes[0].plot(x, rows["p"].to_numpy() / 1.0e5, color="k", lw=1.2)
     axes[1].plot(x, rows["omega"].to_numpy() * 60.0 / (2.0 * np.pi), color="k", lw=1.2)
     inertia = rows["ydd"].to_numpy() + g
@@ -261,6 +273,8 @@ def _drive(drive: pd.DataFrame, config: dict, total: int, with_absorber: bool) -
     axes[0].set_ylabel("cylinder pressure p [bar]")
     axes[1].set_ylabel("crank speed [rpm]")
     axes[2].set_ylabel("side force $F_{side}$ [N]")
-    axes[2].legend(loc="upper right", fontsize=8, title="$F_{side} = (F_G + m(\\ddot y + g)) \\tan φ$", title_fontsize=8)
+    axes[2].legend(
+        loc="upper right", fontsize=8, title="$F_{side} = (F_G + m(\\ddot y + g)) \\tan φ$", title_fontsize=8
+    )
     _crank_axis(axes[-1], -360, 360, 90)
     return fig

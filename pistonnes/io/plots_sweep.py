@@ -128,7 +128,11 @@ def _maps(value, columns: list[str], sampled: set[str]) -> list[tuple[str, str]]
         if pair[0] == pair[1]:
             _fail("maps", value, f"{list(pair)!r} names {pair[0]!r} twice; expected two different axes of {names}")
         if not _drawable(pair, sampled):
-            _fail("maps", value, f"{list(pair)!r} would hold a sampled axis, which has no grid; expected {', '.join(sorted(sampled))} as x or y")
+            _fail(
+                "maps",
+                value,
+                f"{list(pair)!r} would hold a sampled axis, which has no grid; expected {', '.join(sorted(sampled))} as x or y",
+            )
     return [tuple(p) for p in value]
 
 
@@ -165,14 +169,20 @@ def draw_from_folder(folder: Path, workers: int = 1) -> list[Path]:
     folder = Path(folder)
     parts = sorted((folder / "designs").glob("*.parquet"))
     if not parts:
-        raise OutputError(f"{str(folder / 'designs')!r} holds no Parquet files; expected the dataset of a pistonnes sweep")
+        raise OutputError(
+            f"{str(folder / 'designs')!r} holds no Parquet files; expected the dataset of a pistonnes sweep"
+        )
     meta = read_metadata(parts[0])
-    columns = [a["column"] for a in meta["axes"]] + [f"dV_{m}{s}" for m in CRITERIA for s in ("", "_se", "_significant")]
+    columns = [a["column"] for a in meta["axes"]] + [
+        f"dV_{m}{s}" for m in CRITERIA for s in ("", "_se", "_significant")
+    ]
     designs = pd.read_parquet(folder / "designs", columns=columns)
     return draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], folder / "plots", workers)
 
 
-def draw_sweep_maps(designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path, workers: int = 1) -> list[Path]:
+def draw_sweep_maps(
+    designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path, workers: int = 1
+) -> list[Path]:
     """Write one PNG per (map, slice) of ``plot_spec(config, axes)`` into ``out_dir``.
 
     ``designs``: one row per design, with the axis columns (in their units, ``units``
@@ -283,7 +293,7 @@ def _map_figure(rows: pd.DataFrame, spec: MapSpec, held: dict[str, float], units
     panels = fig.subplots(nrows, ncols, squeeze=False).ravel()
     single = {c: float(rows[c].iloc[0]) for c in (spec.x, spec.y) if rows[c].nunique() < 2}
     line = bool(single)
-    for ax, metric in zip(panels, spec.metrics):
+    for ax, metric in zip(panels, spec.metrics, strict=False):
         v = _values(rows, metric)
         missing = int(v["dV"].isna().sum())
         ax.set_title(metric + (f"  ({missing} not ok)" if missing else ""), fontsize=10)
@@ -322,13 +332,17 @@ def _mark_missing(ax, x: np.ndarray, y: np.ndarray) -> None:
 
 def _grid_panel(fig: Figure, ax, v: pd.DataFrame, spec: MapSpec, metric: str) -> None:
     """Filled contour of dV on the (y rows, x columns) grid, not-significant cells hatched."""
-    grid = {c: v.pivot(index=spec.y, columns=spec.x, values=c).sort_index().sort_index(axis=1) for c in ("dV", "not_sig")}
+    grid = {
+        c: v.pivot(index=spec.y, columns=spec.x, values=c).sort_index().sort_index(axis=1) for c in ("dV", "not_sig")
+    }
     xs, ys = grid["dV"].columns.to_numpy(dtype=float), grid["dV"].index.to_numpy(dtype=float)
     z = grid["dV"].to_numpy(dtype=float)
     if np.isfinite(z).any():
         levels, ticks = _levels(z)
         filled = ax.contourf(xs, ys, z, levels=levels, cmap=CMAP)
-        hatched = ax.contourf(xs, ys, grid["not_sig"].to_numpy(dtype=float), levels=[0.5, 1.5], colors="none", hatches=["///"])
+        hatched = ax.contourf(
+            xs, ys, grid["not_sig"].to_numpy(dtype=float), levels=[0.5, 1.5], colors="none", hatches=["///"]
+        )
         hatched.set_hatchcolor(MARK)
         hatched.set_hatch_linewidth(0.5)
         _colorbar(fig, ax, filled, ticks, metric)

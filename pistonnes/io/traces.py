@@ -30,7 +30,9 @@ def _read_table(path: Path, what: str) -> pd.DataFrame:
         return pd.read_csv(path)
     except Exception as exc:  # any reader failure is the file's fault, say so in one line
         first = str(exc).splitlines()[0] if str(exc) else exc.__class__.__name__
-        raise ConfigError(f"{what} = {str(path)!r}: cannot be read as {'Parquet' if path.suffix.lower() in ('.parquet', '.pq') else 'CSV'}: {first}") from None
+        raise ConfigError(
+            f"{what} = {str(path)!r}: cannot be read as {'Parquet' if path.suffix.lower() in ('.parquet', '.pq') else 'CSV'}: {first}"
+        ) from None
 
 
 def read_traces(path: Path, value_column: str, scale: float, what: str) -> dict[float, tuple[np.ndarray, np.ndarray]]:
@@ -39,7 +41,9 @@ def read_traces(path: Path, value_column: str, scale: float, what: str) -> dict[
     needed = ["speed_rpm", "theta_deg", value_column]
     missing = [c for c in needed if c not in df.columns]
     if missing:
-        raise ConfigError(f"{what} = {str(path)!r}: missing column(s) {', '.join(missing)}; expected columns {', '.join(needed)}")
+        raise ConfigError(
+            f"{what} = {str(path)!r}: missing column(s) {', '.join(missing)}; expected columns {', '.join(needed)}"
+        )
     if len(df) == 0:
         raise ConfigError(f"{what} = {str(path)!r}: the file has no rows; expected one 720 deg cycle per mean speed")
     for c in needed:
@@ -47,14 +51,18 @@ def read_traces(path: Path, value_column: str, scale: float, what: str) -> dict[
         bad = values.isna() | ~np.isfinite(values.to_numpy(dtype=float, na_value=np.nan))
         if bad.any():
             row = int(np.flatnonzero(bad.to_numpy())[0])
-            raise ConfigError(f"{what} = {str(path)!r}: column {c} row {row + 1} is {df[c].iloc[row]!r}; expected a finite number")
+            raise ConfigError(
+                f"{what} = {str(path)!r}: column {c} row {row + 1} is {df[c].iloc[row]!r}; expected a finite number"
+            )
         df[c] = values.astype(float)
     out = {}
     for speed, group in df.groupby("speed_rpm", sort=True):
         theta = group["theta_deg"].to_numpy()
         values = group[value_column].to_numpy() * scale
         if len(theta) < 8:
-            raise ConfigError(f"{what} = {str(path)!r}: the trace at {speed:g} rpm has {len(theta)} samples; expected at least 8 over 720 deg")
+            raise ConfigError(
+                f"{what} = {str(path)!r}: the trace at {speed:g} rpm has {len(theta)} samples; expected at least 8 over 720 deg"
+            )
         steps = np.diff(theta)
         if np.any(steps <= 0):
             j = int(np.flatnonzero(steps <= 0)[0])

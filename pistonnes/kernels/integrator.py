@@ -302,7 +302,17 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
 
     @wp.func
-    def write_history(history: wp.array3d(dtype=f64), i: int, rec: int, q: vec3, v: vec3, acc: vec3, W_t: real, W_b: real, iterations: int):
+    def write_history(
+        history: wp.array3d(dtype=f64),
+        i: int,
+        rec: int,
+        q: vec3,
+        v: vec3,
+        acc: vec3,
+        W_t: real,
+        W_b: real,
+        iterations: int,
+    ):
         for j in range(3):
             history[i, rec, wp.static(H["e_t"]) + j] = f64(q[j])
             history[i, rec, wp.static(H["e_t_d"]) + j] = f64(v[j])
@@ -376,9 +386,20 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
 
     @wp.func
     def start(
-        i: int, d: E.Design, op: int, params: wp.array2d(dtype=real), initial: wp.array2d(dtype=real),
-        drive: wp.array2d(dtype=vec3), cycle_start: wp.array2d(dtype=wp.int32), k: int, part: int, parts: int, dt: real,
-        carry: wp.array(dtype=Carry), history: wp.array3d(dtype=f64), poly: E.SinCosPoly,
+        i: int,
+        d: E.Design,
+        op: int,
+        params: wp.array2d(dtype=real),
+        initial: wp.array2d(dtype=real),
+        drive: wp.array2d(dtype=vec3),
+        cycle_start: wp.array2d(dtype=wp.int32),
+        k: int,
+        part: int,
+        parts: int,
+        dt: real,
+        carry: wp.array(dtype=Carry),
+        history: wp.array3d(dtype=f64),
+        poly: E.SinCosPoly,
     ) -> Lane:
         """Lane of design i at the first step of slice ``part`` of ``parts`` of cycle k:
         from carry, or from initial at the first slice of k = 0."""
@@ -415,8 +436,27 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         # the launch's first state is the previous launch's last, which no launch has
         # folded into a cycle yet
         cycle, walls = M.accumulate(
-            c.cycle, c.walls, params, i, s.q[0], s.q[1], s.q[2], s.v[0], s.v[1], s.acc[0], s.acc[1],
-            W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+            c.cycle,
+            c.walls,
+            params,
+            i,
+            s.q[0],
+            s.q[1],
+            s.q[2],
+            s.v[0],
+            s.v[1],
+            s.acc[0],
+            s.acc[1],
+            W_t,
+            W_b,
+            sin_g,
+            d.clearance,
+            d.inv_L,
+            d.a,
+            d.L_t,
+            d.C_p,
+            dt,
+            absorber,
         )
         s.cycle = cycle
         s.walls = walls
@@ -436,13 +476,28 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         clearances [m]: a NaN fails every comparison, and one non-finite term makes the
         sum so."""
         bound = real(DIVERGENCE_FACTOR) * clearance
-        return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
+        return (
+            wp.abs(q[0]) < bound
+            and wp.abs(q[1]) < bound
+            and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
+        )
 
     @wp.func(inline=True)
     def take_step(
-        lane: Lane, i: int, d: E.Design, params: wp.array2d(dtype=real), dt: real, max_iter: int,
-        converged: int, q1: vec3, v1: vec3, W_t: real, W_b: real, sin_g: real,
-        history: wp.array3d(dtype=f64), stride: int,
+        lane: Lane,
+        i: int,
+        d: E.Design,
+        params: wp.array2d(dtype=real),
+        dt: real,
+        max_iter: int,
+        converged: int,
+        q1: vec3,
+        v1: vec3,
+        W_t: real,
+        W_b: real,
+        sin_g: real,
+        history: wp.array3d(dtype=f64),
+        stride: int,
     ) -> Lane:
         """The acceptance of Tuning.accept = "select": the lane's next state is chosen by
         selects from the pass's candidate (q1, v1, the iterate in lane.guess), whether the
@@ -460,8 +515,27 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
                 write_history(history, i, n1 // stride, q1, v1, guess, W_t, W_b, s.iterations)
         live = take and healthy and n1 < s.n_end
         cycle, walls = M.accumulate(
-            s.cycle, s.walls, params, i, q1[0], q1[1], q1[2], v1[0], v1[1], guess[0], guess[1],
-            W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+            s.cycle,
+            s.walls,
+            params,
+            i,
+            q1[0],
+            q1[1],
+            q1[2],
+            v1[0],
+            v1[1],
+            guess[0],
+            guess[1],
+            W_t,
+            W_b,
+            sin_g,
+            d.clearance,
+            d.inv_L,
+            d.a,
+            d.L_t,
+            d.C_p,
+            dt,
+            absorber,
         )
         s.cycle = wp.where(live, cycle, s.cycle)
         s.walls = wp.where(live, walls, s.walls)
@@ -482,9 +556,21 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
 
     @wp.func(inline=True)
     def advance(
-        lane: Lane, i: int, designs: DesignTable, d_kept: E.Design, op: int, params: wp.array2d(dtype=real), drive: wp.array2d(dtype=vec3),
-        dt: real, tol: real, atol: real, max_iter: int, bracket: wp.array2d(dtype=vec3),
-        history: wp.array3d(dtype=f64), stride: int, poly: E.SinCosPoly,
+        lane: Lane,
+        i: int,
+        designs: DesignTable,
+        d_kept: E.Design,
+        op: int,
+        params: wp.array2d(dtype=real),
+        drive: wp.array2d(dtype=vec3),
+        dt: real,
+        tol: real,
+        atol: real,
+        max_iter: int,
+        bracket: wp.array2d(dtype=vec3),
+        history: wp.array3d(dtype=f64),
+        stride: int,
+        poly: E.SinCosPoly,
     ) -> Lane:
         """One force evaluation of the lane's next step, and the step's acceptance when
         the corrector has converged (or given up)."""
@@ -508,7 +594,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         new, W_t, W_b, sin_g = accelerations(q1, v1, drive[op, s.n + 1], d, poly)
         s.iterations = s.iterations + 1
         change = new - guess
-        converged = int(0)
+        converged = 0
         if (
             wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
             and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
@@ -573,8 +659,27 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             s.state = DIVERGED
         elif s.n < s.n_end:
             cycle, walls = M.accumulate(
-                s.cycle, s.walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1],
-                W_t, W_b, sin_g, d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+                s.cycle,
+                s.walls,
+                params,
+                i,
+                q[0],
+                q[1],
+                q[2],
+                v[0],
+                v[1],
+                acc[0],
+                acc[1],
+                W_t,
+                W_b,
+                sin_g,
+                d.clearance,
+                d.inv_L,
+                d.a,
+                d.L_t,
+                d.C_p,
+                dt,
+                absorber,
             )
             s.cycle = cycle
             s.walls = walls
@@ -585,8 +690,14 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
 
     @wp.func
     def finish(
-        lane: Lane, i: int, evaluate: int, closes: int, params: wp.array2d(dtype=real), carry: wp.array(dtype=Carry),
-        stats: wp.array2d(dtype=f64), flags: wp.array(dtype=wp.int32),
+        lane: Lane,
+        i: int,
+        evaluate: int,
+        closes: int,
+        params: wp.array2d(dtype=real),
+        carry: wp.array(dtype=Carry),
+        stats: wp.array2d(dtype=f64),
+        flags: wp.array(dtype=wp.int32),
     ):
         """Fold a lane's counters into stats, and its cycle too when this launch ``closes``
         the cycle (its last slice); carry the state and the cycle so far on."""

@@ -193,4 +193,11 @@ def build(real):
 
     assert N_METRICS == 11, "close_cycle folds eleven metrics: keep it in step with layout.METRICS"
 
-    return SimpleNamespace(Cycle=Cycle, Walls=Walls, new_cycle=new_cycle, new_walls=new_walls, accumulate=accumulate, close_cycle=close_cycle)
+    return SimpleNamespace(
+        Cycle=Cycle,
+        Walls=Walls,
+        new_cycle=new_cycle,
+        new_walls=new_walls,
+        accumulate=accumulate,
+        close_cycle=close_cycle,
+    )

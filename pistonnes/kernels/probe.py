@@ -22,7 +22,13 @@ def acceleration_kernel(real, with_absorber: bool):
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
 
     @wp.kernel(module="unique", enable_backward=False)
-    def probe(params: wp.array2d(dtype=real), state: wp.array2d(dtype=real), drive: wp.array(dtype=vec3), out: wp.array2d(dtype=real), poly: E.SinCosPoly):
+    def probe(
+        params: wp.array2d(dtype=real),
+        state: wp.array2d(dtype=real),
+        drive: wp.array(dtype=vec3),
+        out: wp.array2d(dtype=real),
+        poly: E.SinCosPoly,
+    ):
         i = wp.tid()
         d = E.load_design(params, i, absorber)
         q = vec3(state[i, 0], state[i, 1], state[i, 2])

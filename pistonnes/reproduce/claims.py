@@ -153,10 +153,25 @@ def robust_over_speed(r: StudyResults) -> Claim:
     rows = []
     for name, axis in (("fig10", "k_t"), ("fig11", "c_t")):
         df = _ok(r.designs[name])
-        per = df.groupby(axis).apply(lambda g: pd.Series({"improved": float((g["dV_severity_top"] > 0).mean()), "significant": float(((g["dV_severity_top"] > 0) & g["dV_severity_top_significant"].astype(bool)).mean()), "min": g["dV_severity_top"].min(), "max": g["dV_severity_top"].max()}), include_groups=False)
+        per = df.groupby(axis).apply(
+            lambda g: pd.Series(
+                {
+                    "improved": float((g["dV_severity_top"] > 0).mean()),
+                    "significant": float(
+                        ((g["dV_severity_top"] > 0) & g["dV_severity_top_significant"].astype(bool)).mean()
+                    ),
+                    "min": g["dV_severity_top"].min(),
+                    "max": g["dV_severity_top"].max(),
+                }
+            ),
+            include_groups=False,
+        )
         best = per["significant"].idxmax()
         rows.append((name, axis, best, per.loc[best]))
-    text = "; ".join(f"{name} (best {axis} = {best:g}): significantly better at {100 * s['significant']:.0f} % of speeds, ΔV from {s['min']:+.1f} to {s['max']:+.1f} %" for name, axis, best, s in rows)
+    text = "; ".join(
+        f"{name} (best {axis} = {best:g}): significantly better at {100 * s['significant']:.0f} % of speeds, ΔV from {s['min']:+.1f} to {s['max']:+.1f} %"
+        for name, axis, best, s in rows
+    )
     robust = all(s["significant"] >= 6 / 7 - 1e-9 for *_, s in rows)
     some = any(s["improved"] >= 6 / 7 - 1e-9 for *_, s in rows)
     note = "Improvements of a few per cent with standard errors of 2-3 % change sign from speed to speed; question 3 compares the spread with speed against the conventional remedies'."
@@ -186,7 +201,11 @@ def impacts_tradeoff(r: StudyResults) -> Claim:
     note = (
         f"About six impacts a cycle at each end: one impact more or less is ±{100 / base['impacts_top']:.0f} %, so the seed's ±25 % is about ±1.5 impacts a cycle. "
         f"From a single cycle the same band gives {lo_t:+.0f} to {hi_t:+.0f} % at the top and {lo_b:+.0f} to {hi_b:+.0f} % at the bottom: "
-        + ("a single cycle can show the seed's pattern here, twenty cycles do not." if reach else "our model does not show the seed's pattern even in a single cycle; the contact pattern at the skirt ends is where our parameters and the seed's differ.")
+        + (
+            "a single cycle can show the seed's pattern here, twenty cycles do not."
+            if reach
+            else "our model does not show the seed's pattern even in a single cycle; the contact pattern at the skirt ends is where our parameters and the seed's differ."
+        )
     )
     return Claim(
         "Impacts at the top down about 25 % and at the bottom up about 25 % for c_t 0.01-0.02 (3500 rpm)",
@@ -257,7 +276,17 @@ def pendulum(r: StudyResults) -> Claim:
     )
 
 
-ALL = (six_translations, thrust_side, spectra, severity_near_001, robust_over_speed, impacts_tradeoff, energy_unchanged, stiffness_vs_damping, pendulum)
+ALL = (
+    six_translations,
+    thrust_side,
+    spectra,
+    severity_near_001,
+    robust_over_speed,
+    impacts_tradeoff,
+    energy_unchanged,
+    stiffness_vs_damping,
+    pendulum,
+)
 
 
 def claims(r: StudyResults) -> list[Claim]:

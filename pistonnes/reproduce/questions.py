@@ -33,7 +33,16 @@ def noise(r: StudyResults) -> Answer:
     """Q1: how much of a single-cycle map is cycle-to-cycle noise."""
     one = r.designs["noise_one_cycle"].set_index(["k_t", "c_t"])
     many = r.designs["fig12_14"].set_index(["k_t", "c_t"])
-    both = one[["dV_" + METRIC]].merge(many[["dV_" + METRIC, "dV_" + METRIC + "_se", "dV_" + METRIC + "_significant"]], left_index=True, right_index=True, suffixes=("_one", "_many")).dropna()
+    both = (
+        one[["dV_" + METRIC]]
+        .merge(
+            many[["dV_" + METRIC, "dV_" + METRIC + "_se", "dV_" + METRIC + "_significant"]],
+            left_index=True,
+            right_index=True,
+            suffixes=("_one", "_many"),
+        )
+        .dropna()
+    )
     d1, dm, se = both["dV_" + METRIC + "_one"], both["dV_" + METRIC + "_many"], both["dV_" + METRIC + "_se"]
     sig = both["dV_" + METRIC + "_significant"].astype(bool)
     cycles = int(r.configs["fig12_14"].solver.eval_cycles)
@@ -51,7 +60,11 @@ def noise(r: StudyResults) -> Answer:
         f"the sign wrong in {100 * flips:.0f} % of cells. Contours drawn from one cycle, as the seed's were, cannot be read "
         f"at the scale of its reported gains."
     )
-    return Answer("How much of a single-cycle map is noise?", text, {"one": r.designs["noise_one_cycle"], "many": r.designs["fig12_14"]})
+    return Answer(
+        "How much of a single-cycle map is noise?",
+        text,
+        {"one": r.designs["noise_one_cycle"], "many": r.designs["fig12_14"]},
+    )
 
 
 def cubic_vs_linear(r: StudyResults) -> Answer:
@@ -63,7 +76,9 @@ def cubic_vs_linear(r: StudyResults) -> Answer:
     k_l_matched = k_t * r_peak.to_numpy(float) ** 2  # as studies.linear_config chose them
     partner = k_t[np.abs(linear["k_l"].to_numpy(float)[:, None] - k_l_matched[None, :]).argmin(axis=1)]
     linear = linear.assign(k_t_matched=partner)
-    merged = cubic.merge(linear, left_on=["k_t", "speed_rpm"], right_on=["k_t_matched", "speed_rpm"], suffixes=("_cubic", "_linear"))
+    merged = cubic.merge(
+        linear, left_on=["k_t", "speed_rpm"], right_on=["k_t_matched", "speed_rpm"], suffixes=("_cubic", "_linear")
+    )
     diff = merged["dV_" + METRIC + "_cubic"] - merged["dV_" + METRIC + "_linear"]
     se = np.hypot(merged["dV_" + METRIC + "_se_cubic"], merged["dV_" + METRIC + "_se_linear"])
     mean, mean_se = float(diff.mean()), float(np.sqrt(np.sum(se**2)) / max(len(se), 1))
@@ -83,7 +98,11 @@ def cubic_vs_linear(r: StudyResults) -> Answer:
     return Answer("Is a cubic spring better than a linear one?", text, {"pairs": merged})
 
 
-REMEDIES = (("remedy_crank_offset", "crank_offset", "crank offset", 1e3, "mm"), ("remedy_pin_offset", "C_p", "pin offset", 1e3, "mm"), ("remedy_clearance", "clearance", "clearance", 1e6, "µm"))
+REMEDIES = (
+    ("remedy_crank_offset", "crank_offset", "crank offset", 1e3, "mm"),
+    ("remedy_pin_offset", "C_p", "pin offset", 1e3, "mm"),
+    ("remedy_clearance", "clearance", "clearance", 1e6, "µm"),
+)
 
 
 def _complete(grid: pd.DataFrame) -> pd.DataFrame:
@@ -103,7 +122,11 @@ def _against_default(df: pd.DataFrame, axis: str, default: float) -> pd.DataFram
 def remedies(r: StudyResults) -> Answer:
     """Q3: the absorber against crank offset, pin offset and a smaller clearance."""
     rows, curves = [], {}
-    defaults = {"crank_offset": r.configs["remedy_crank_offset"].engine.crank_offset, "C_p": r.configs["remedy_pin_offset"].piston.C_p, "clearance": r.configs["remedy_clearance"].piston.clearance}
+    defaults = {
+        "crank_offset": r.configs["remedy_crank_offset"].engine.crank_offset,
+        "C_p": r.configs["remedy_pin_offset"].piston.C_p,
+        "clearance": r.configs["remedy_clearance"].piston.clearance,
+    }
     for study, axis, label, scale, unit in REMEDIES:
         imp = _against_default(r.designs[study], axis, defaults[axis])
         others = imp[~np.isclose(imp[axis], defaults[axis])]
@@ -120,7 +143,10 @@ def remedies(r: StudyResults) -> Answer:
     curve = grid[(grid["k_t"] == kt) & (grid["c_t"] == ct)].sort_values("speed_rpm")
     curves[f"absorber k_t {kt:g}, c_t {ct:g}"] = curve
     rows.append((f"absorber k_t {kt:g}, c_t {ct:g}", per_design.loc[(kt, ct)]))
-    parts = [f"{name}: mean {s['mean']:+.1f} %, worst speed {s['min']:+.1f} %, spread over speed {s['std']:.1f} %" for name, s in rows]
+    parts = [
+        f"{name}: mean {s['mean']:+.1f} %, worst speed {s['min']:+.1f} %, spread over speed {s['std']:.1f} %"
+        for name, s in rows
+    ]
     absorber = rows[-1][1]
     best_remedy = max(rows[:-1], key=lambda x: x[1]["mean"])
     steadier = absorber["std"] < min(s["std"] for _, s in rows[:-1])
@@ -158,7 +184,9 @@ def robust_design(r: StudyResults) -> Answer:
         "estimates, which favours lucky designs: the best single-speed values are biased upward by up to a few standard errors, "
         "the robust design's worst case less so (it is a minimum first)."
     )
-    return Answer("Which design works at every speed?", text, {"robust": robust.reset_index(), "best": best.reset_index()})
+    return Answer(
+        "Which design works at every speed?", text, {"robust": robust.reset_index(), "best": best.reset_index()}
+    )
 
 
 def answers(r: StudyResults) -> list[Answer]:

@@ -71,7 +71,9 @@ def _sweep_maps(study_dir: Path, name: str, fig_dir: Path, workers: int = 1) -> 
     return out
 
 
-def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduced: bool = False, log=print, plot_workers: int = 1) -> Path:
+def write_report(
+    out_dir: Path, work_dir: Path, device: str | None = None, reduced: bool = False, log=print, plot_workers: int = 1
+) -> Path:
     """Run every study into work_dir, write out_dir/reproduction.md and its figures
     (plot_workers: as io.plots_sweep.draw_sweep_maps's workers)."""
     t0 = time.perf_counter()
@@ -84,14 +86,19 @@ def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduc
 
     rows = claims(r)
     qs = answers(r)
-    maps = {name: _sweep_maps(work_dir / "studies" / name, name, fig_dir, plot_workers) for name in ("fig10", "fig11", "fig12_14")}
+    maps = {
+        name: _sweep_maps(work_dir / "studies" / name, name, fig_dir, plot_workers)
+        for name in ("fig10", "fig11", "fig12_14")
+    }
     single = draw_run_figures(r.history, r.drive, r.configs["fig15_19"].to_dict(), fig_dir / "fig15_19")
     cycles = r.configs["fig12_14"].solver.eval_cycles
     q_figs = [
         noise_figure(qs[0].tables["one"], qs[0].tables["many"], cycles, fig_dir / "q1_noise.png"),
         cubic_linear_figure(qs[1].tables["pairs"], fig_dir / "q2_cubic_linear.png"),
         remedies_figure(qs[2].tables, fig_dir / "q3_remedies.png"),
-        robust_figure(qs[3].tables["robust"], qs[3].tables["best"], "worst-case-best design", fig_dir / "q4_robust.png"),
+        robust_figure(
+            qs[3].tables["robust"], qs[3].tables["best"], "worst-case-best design", fig_dir / "q4_robust.png"
+        ),
     ]
     n_designs = sum(len(d) for d in r.designs.values()) + 1
     lines = [
@@ -104,7 +111,10 @@ def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduc
         "",
     ]
     if reduced:
-        lines += ["> **Reduced size** (four values per axis, three evaluation cycles): this checks the machinery; its numbers are not the reproduction.", ""]
+        lines += [
+            "> **Reduced size** (four values per axis, three evaluation cycles): this checks the machinery; its numbers are not the reproduction.",
+            "",
+        ]
     agree = sum(c.verdict == "agrees" for c in rows)
     partly = sum(c.verdict == "partly" for c in rows)
     lines += [
@@ -130,7 +140,7 @@ def write_report(out_dir: Path, work_dir: Path, device: str | None = None, reduc
     lines += ["Figs. 15-19, the indicative design (k_t = 65, c_t = 0.01, 3500 rpm), 2-DOF and 3-DOF overlaid:", ""]
     lines += [f"![{p.stem}]({rel(p)})" for p in single] + [""]
     lines += ["## The questions the seed left open", ""]
-    for k, (q, fig) in enumerate(zip(qs, q_figs), 1):
+    for k, (q, fig) in enumerate(zip(qs, q_figs, strict=True), 1):
         lines += [f"### {k}. {q.title}", "", f"![{q.title}]({rel(fig)})", "", q.text, ""]
     lines += ["## Run times", "", "| study | designs | wall [s] |", "|---|---|---|"]
     lines += [f"| {name} | {len(r.designs.get(name, [])) or 1} | {s:.1f} |" for name, s in r.wall_s.items()]

@@ -21,14 +21,26 @@ from ..io.default_file import toml_value
 from ..sweep.scan import run_sweep
 from ..sweep.single import drive_frame, history_frame, run_single
 
-SWEEPS = ("fig10", "fig11", "fig12_14", "noise_one_cycle", "robust", "cubic", "remedy_crank_offset", "remedy_pin_offset", "remedy_clearance")
+SWEEPS = (
+    "fig10",
+    "fig11",
+    "fig12_14",
+    "noise_one_cycle",
+    "robust",
+    "cubic",
+    "remedy_crank_offset",
+    "remedy_pin_offset",
+    "remedy_clearance",
+)
 SINGLE = "fig15_19"
 
 
 def config_dir() -> Path:
     here = Path(__file__).resolve().parents[2] / "configs" / "paper"
     if not here.is_dir():
-        raise PistonnesError(f"{str(here)!r} not found: pistonnes reproduce runs from a source checkout, which holds configs/paper/")
+        raise PistonnesError(
+            f"{str(here)!r} not found: pistonnes reproduce runs from a source checkout, which holds configs/paper/"
+        )
     return here
 
 
@@ -130,4 +142,3 @@ def run_studies(out: Path, device: str | None = None, reduced: bool = False, log
     res.wall_s["linear"] = time.perf_counter() - t0
     log(f"  linear: {len(res.designs['linear'])} designs, {res.wall_s['linear']:.1f} s")
     return res
-

@@ -18,7 +18,9 @@ def resolve_device(name: str) -> str:
     if name == "cuda" or name.startswith("cuda:"):
         index = 0 if name == "cuda" else int(name.split(":", 1)[1])
         if n == 0:
-            raise DeviceError(f"device = {name!r}: no CUDA device is available on this machine; expected 'cpu' or 'auto'")
+            raise DeviceError(
+                f"device = {name!r}: no CUDA device is available on this machine; expected 'cpu' or 'auto'"
+            )
         if index >= n:
             raise DeviceError(f"device = {name!r}: this machine has {n} CUDA device(s), cuda:0 to cuda:{n - 1}")
         return f"cuda:{index}"

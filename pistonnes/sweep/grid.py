@@ -76,9 +76,15 @@ def _axis_from_spec(key: str, spec, mode: str) -> Axis:
         raise ConfigError(f"[sweep] {exc}", key=f"sweep.{key}") from None
     f = field_spec(name)
     if f["kind"] is not float:
-        raise ConfigError(f"{_where(key)} = {spec!r}: {name} is not a numeric parameter; expected an axis of a float parameter", key=f"sweep.{key}")
+        raise ConfigError(
+            f"{_where(key)} = {spec!r}: {name} is not a numeric parameter; expected an axis of a float parameter",
+            key=f"sweep.{key}",
+        )
     if name.split(".")[0] == "solver":
-        raise ConfigError(f"{_where(key)} = {spec!r}: solver settings cannot be swept; expected a parameter of [engine], [pressure], [speed], [piston] or [absorber]", key=f"sweep.{key}")
+        raise ConfigError(
+            f"{_where(key)} = {spec!r}: solver settings cannot be swept; expected a parameter of [engine], [pressure], [speed], [piston] or [absorber]",
+            key=f"sweep.{key}",
+        )
 
     def number(v, what):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
@@ -108,13 +114,19 @@ def _axis_from_spec(key: str, spec, mode: str) -> Axis:
                 raise ConfigError(f"{_where(key)} = {spec!r}: expected step > 0 and stop >= start", key=f"sweep.{key}")
             count = int(math.floor((stop - start) / step + 1e-9)) + 1
             if count > 10_000_000:
-                raise ConfigError(f"{_where(key)} = {spec!r}: {count} values on one axis; expected fewer than 10 million", key=f"sweep.{key}")
+                raise ConfigError(
+                    f"{_where(key)} = {spec!r}: {count} values on one axis; expected fewer than 10 million",
+                    key=f"sweep.{key}",
+                )
             values = start + step * np.arange(count)
             values[-1] = min(values[-1], stop)
             return Axis(name, values)
         if keys == {"start", "stop"}:
             if mode == "grid":
-                raise ConfigError(f"{_where(key)} = {spec!r}: a range without num or step is sampled; expected num or step, or mode = 'random' or 'lhs'", key=f"sweep.{key}")
+                raise ConfigError(
+                    f"{_where(key)} = {spec!r}: a range without num or step is sampled; expected num or step, or mode = 'random' or 'lhs'",
+                    key=f"sweep.{key}",
+                )
             low, high = number(spec["start"], "start"), number(spec["stop"], "stop")
             if not high > low:
                 raise ConfigError(f"{_where(key)} = {spec!r}: expected stop > start", key=f"sweep.{key}")
@@ -125,7 +137,8 @@ def _axis_from_spec(key: str, spec, mode: str) -> Axis:
                 )
             return Axis(name, None, low, high)
     raise ConfigError(
-        f"{_where(key)} = {spec!r}: expected a list, {{start, stop, num}}, {{start, stop, step}} or (random/lhs) {{start, stop}}", key=f"sweep.{key}"
+        f"{_where(key)} = {spec!r}: expected a list, {{start, stop, num}}, {{start, stop, step}} or (random/lhs) {{start, stop}}",
+        key=f"sweep.{key}",
     )
 
 
@@ -193,7 +206,7 @@ class Grid:
             idx = idx * len(a.values) + digits[a.name]
         return idx
 
-    def chunk(self, start: int, stop: int) -> "Chunk":
+    def chunk(self, start: int, stop: int) -> Chunk:
         """Designs [start, stop): their parameter values and ids."""
         ids = np.arange(start, stop, dtype=np.int64)
         d = self.digits(ids)
@@ -202,9 +215,14 @@ class Grid:
             u = self._unit_samples(d["sample"], self._compose(d, self.grid_axes))
             for j, a in enumerate(self.sampled_axes):
                 values[a.name] = a.low + (a.high - a.low) * u[:, j]
-        return Chunk(ids=ids, values=values, op_id=self._compose(d, self.base_axes) if self.base_axes else np.zeros(len(ids), np.int64), drive_id=self._compose(d, self.drive_axes) if self.drive_axes else np.zeros(len(ids), np.int64))
+        return Chunk(
+            ids=ids,
+            values=values,
+            op_id=self._compose(d, self.base_axes) if self.base_axes else np.zeros(len(ids), np.int64),
+            drive_id=self._compose(d, self.drive_axes) if self.drive_axes else np.zeros(len(ids), np.int64),
+        )
 
-    def op_chunk(self, start: int, stop: int) -> "Chunk":
+    def op_chunk(self, start: int, stop: int) -> Chunk:
         """Operating points [start, stop) (baselines): values of the base axes."""
         ids = np.arange(start, stop, dtype=np.int64)
         rest = ids.copy()
@@ -266,7 +284,9 @@ def feistel_permutation(i: np.ndarray, n: int, key) -> np.ndarray:
     mask = np.uint64((1 << half) - 1)
     seed_a, seed_b, point = key
     point = np.broadcast_to(np.asarray(point, dtype=np.uint64), i.shape).copy()
-    round_keys = [np.uint64((seed_a * 0x9E3779B1 + seed_b * 0x85EBCA77 + r * 0xC2B2AE3D) & 0xFFFFFFFF) for r in range(4)]
+    round_keys = [
+        np.uint64((seed_a * 0x9E3779B1 + seed_b * 0x85EBCA77 + r * 0xC2B2AE3D) & 0xFFFFFFFF) for r in range(4)
+    ]
 
     def mix(x, rk, pt):
         z = (x ^ rk ^ (pt * np.uint64(0x27D4EB2F))) * np.uint64(0x9E3779B97F4A7C15)
@@ -295,23 +315,37 @@ def parse_sweep(cfg: Config) -> Grid:
     raw = dict(cfg.sweep)
     mode = raw.pop("mode", "grid")
     if mode not in MODES:
-        raise ConfigError(f"[sweep] mode = {mode!r}: expected one of " + ", ".join(repr(m) for m in MODES), key="sweep.mode")
+        raise ConfigError(
+            f"[sweep] mode = {mode!r}: expected one of " + ", ".join(repr(m) for m in MODES), key="sweep.mode"
+        )
     n = raw.pop("n", None)
     seed = raw.pop("seed", 0)
     limit = raw.pop("limit", DEFAULT_LIMIT)
     if mode == "grid" and n is not None:
-        raise ConfigError(f"[sweep] n = {n!r}: sample counts go with mode = 'random' or 'lhs'; expected no n in a grid sweep", key="sweep.n")
+        raise ConfigError(
+            f"[sweep] n = {n!r}: sample counts go with mode = 'random' or 'lhs'; expected no n in a grid sweep",
+            key="sweep.n",
+        )
     if mode != "grid" and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-        raise ConfigError(f"[sweep] n = {n!r}: expected the number of samples, an integer >= 1, for mode = {mode!r}", key="sweep.n")
+        raise ConfigError(
+            f"[sweep] n = {n!r}: expected the number of samples, an integer >= 1, for mode = {mode!r}", key="sweep.n"
+        )
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"[sweep] seed = {seed!r}: expected an integer >= 0", key="sweep.seed")
     if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
-        raise ConfigError(f"[sweep] limit = {limit!r}: expected an integer >= 1 (the most designs this sweep may have)", key="sweep.limit")
+        raise ConfigError(
+            f"[sweep] limit = {limit!r}: expected an integer >= 1 (the most designs this sweep may have)",
+            key="sweep.limit",
+        )
 
     # nested tables ([sweep.piston] clearance = ...) are section.name axes
     flat = {}
     for key, spec in raw.items():
-        if isinstance(spec, dict) and key in ("engine", "pressure", "speed", "piston", "absorber", "solver") and not ({"start", "stop"} & set(spec)):
+        if (
+            isinstance(spec, dict)
+            and key in ("engine", "pressure", "speed", "piston", "absorber", "solver")
+            and not ({"start", "stop"} & set(spec))
+        ):
             for sub, subspec in spec.items():
                 flat[f"{key}.{sub}"] = subspec
         else:
@@ -321,16 +355,26 @@ def parse_sweep(cfg: Config) -> Grid:
     for key, spec in flat.items():
         axis = _axis_from_spec(key, spec, mode)
         if axis.name in seen:
-            raise ConfigError(f"[sweep] {key}: {axis.name} is swept twice; expected one axis per parameter", key=f"sweep.{key}")
+            raise ConfigError(
+                f"[sweep] {key}: {axis.name} is swept twice; expected one axis per parameter", key=f"sweep.{key}"
+            )
         seen.add(axis.name)
         axes.append(axis)
     if mode != "grid" and not any(a.sampled for a in axes):
-        raise ConfigError(f"[sweep] mode = {mode!r}: expected at least one sampled axis written {{start, stop}}", key="sweep.mode")
+        raise ConfigError(
+            f"[sweep] mode = {mode!r}: expected at least one sampled axis written {{start, stop}}", key="sweep.mode"
+        )
     if any(a.kind == "absorber" for a in axes) and not cfg.absorber.enabled:
-        raise ConfigError("[sweep] sweeps absorber parameters but [absorber] enabled = false; expected enabled = true", key="absorber.enabled")
+        raise ConfigError(
+            "[sweep] sweeps absorber parameters but [absorber] enabled = false; expected enabled = true",
+            key="absorber.enabled",
+        )
     grid = Grid(base=cfg, axes=tuple(axes), mode=mode, n_samples=int(n or 1), seed=int(seed))
     if grid.size > limit:
-        raise ConfigError(f"[sweep]: {grid.size:,} designs exceed the limit of {limit:,}; expected a smaller grid, or raise it explicitly with [sweep] limit = N", key="sweep.limit")
+        raise ConfigError(
+            f"[sweep]: {grid.size:,} designs exceed the limit of {limit:,}; expected a smaller grid, or raise it explicitly with [sweep] limit = N",
+            key="sweep.limit",
+        )
     _check_combinations(grid)
     return grid
 
@@ -346,18 +390,19 @@ def _check_combinations(grid: Grid) -> None:
             try:
                 base.replace(**{a.name: float(v)})
             except ConfigError as exc:
-                raise ConfigError(f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}") from None
+                raise ConfigError(
+                    f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}"
+                ) from None
     if 1 < len(grid.axes) <= 12:
         for corner in itertools.product(*(a.extremes() for a in grid.axes)):
-            changes = {a.name: v for a, v in zip(grid.axes, corner)}
+            changes = {a.name: v for a, v in zip(grid.axes, corner, strict=True)}
             try:
                 base.replace(**changes)
             except ConfigError as exc:
-                combo = ", ".join(f"{a.column} = {v:g}" for a, v in zip(grid.axes, corner))
+                combo = ", ".join(f"{a.column} = {v:g}" for a, v in zip(grid.axes, corner, strict=True))
                 raise ConfigError(f"[sweep]: the combination {combo} is not admissible: {exc}", key="sweep") from None
 
 
 def config_at(grid: Grid, values: dict[str, float]) -> Config:
     """The full config of one design or operating point (validated)."""
     return grid.base.replace(**values) if values else grid.base
-

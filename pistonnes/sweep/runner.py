@@ -7,6 +7,7 @@ thread per design; designs at different speeds may share a launch.
 
 from __future__ import annotations
 
+import itertools
 import os
 import time
 from dataclasses import dataclass
@@ -117,7 +118,16 @@ class Workspace:
 
     @property
     def nbytes(self) -> int:
-        arrays = (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket, *self._design_tables.values())
+        arrays = (
+            self.params,
+            self.op_index,
+            self.initial,
+            self.stats,
+            self.flags,
+            self.carry,
+            self.bracket,
+            *self._design_tables.values(),
+        )
         return sum(a.capacity for a in arrays)
 
     def load(self, batch: Batch) -> None:
@@ -194,10 +204,28 @@ def integrate(
                     kernel,
                     dim=count,
                     inputs=[
-                        ws.params, ws.op_index, ws.initial, drive_d, starts_d,
-                        k, int(k >= solver.warmup_cycles), part, slices, first,
-                        np_real(batch.drives[0].dt), np_real(solver.tol), np_real(solver.atol), int(solver.max_iter),
-                        ws.carry, ws.stats, ws.flags, ws.bracket, designs_d, history_d, int(stride), poly,
+                        ws.params,
+                        ws.op_index,
+                        ws.initial,
+                        drive_d,
+                        starts_d,
+                        k,
+                        int(k >= solver.warmup_cycles),
+                        part,
+                        slices,
+                        first,
+                        np_real(batch.drives[0].dt),
+                        np_real(solver.tol),
+                        np_real(solver.atol),
+                        int(solver.max_iter),
+                        ws.carry,
+                        ws.stats,
+                        ws.flags,
+                        ws.bracket,
+                        designs_d,
+                        history_d,
+                        int(stride),
+                        poly,
                     ],
                     device=device,
                     stream=stream,
@@ -224,13 +252,20 @@ def _launch_plan(tuning: Tuning, device: str, n: int, starts: np.ndarray):
     slices = max(1, min(tuning.slices, int(np.diff(starts, axis=1).min())))
     streams = max(1, min(tuning.streams, n // MIN_STREAM_DESIGNS))
     bounds = np.linspace(0, n, streams + 1).astype(int)
-    ranges = [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
+    ranges = [(int(a), int(b - a)) for a, b in itertools.pairwise(bounds)]
     if streams == 1:
         return slices, [(ranges[0], None)]
     return slices, [(r, wp.Stream(device)) for r in ranges]
 
 
-def evaluate_accelerations(params: np.ndarray, state: np.ndarray, drive: np.ndarray, with_absorber: bool, device: str = "cpu", precision: str = "float64") -> np.ndarray:
+def evaluate_accelerations(
+    params: np.ndarray,
+    state: np.ndarray,
+    drive: np.ndarray,
+    with_absorber: bool,
+    device: str = "cpu",
+    precision: str = "float64",
+) -> np.ndarray:
     """q_dd and corner loads at given states: params [n, P], state [n, 6] (q, q_dot),
     drive [n, 3] (ydd + g [m/s^2], tan_phi, F_G [N]) -> [n, 5] (e_t_dd, e_b_dd,
     gamma_dd, W_top, W_bottom)."""

@@ -132,7 +132,9 @@ def parameter_units(grid: Grid) -> dict[str, str]:
 
 
 def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
-    df = metric_columns(res.stats, res.flags, False).drop(columns=["gamma_peak", "gamma_peak_std", "rel_angle_peak", "rel_angle_peak_std", "bore_margin"])
+    df = metric_columns(res.stats, res.flags, False).drop(
+        columns=["gamma_peak", "gamma_peak_std", "rel_angle_peak", "rel_angle_peak_std", "bore_margin"]
+    )
     lead = pd.DataFrame({"op_id": chunk.ids, **{name.split(".")[1]: v for name, v in chunk.values.items()}})
     return pd.concat([lead, df], axis=1)
 
@@ -140,9 +142,15 @@ def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
 def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.DataFrame:
     metrics = metric_columns(res.stats, res.flags, True)
     base = baselines.iloc[chunk.op_id].reset_index(drop=True)
-    lead = pd.DataFrame({"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}})
+    lead = pd.DataFrame(
+        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
+    )
     improvements = improvement_columns(metrics, base)
-    base_cols = {"base_" + c: base[c] for c in base.columns if c in METRIC_NAMES or c.endswith("_std") or c in ("status", "cycles")}
+    base_cols = {
+        "base_" + c: base[c]
+        for c in base.columns
+        if c in METRIC_NAMES or c.endswith("_std") or c in ("status", "cycles")
+    }
     return pd.concat([lead, metrics, improvements, pd.DataFrame(base_cols)], axis=1)
 
 
@@ -231,7 +239,9 @@ def run_sweep(
     with folder:
         manifest = folder.read_manifest()
         if manifest is None and folder.has_foreign_results():
-            raise OutputError(f"--out {str(folder.path)!r} holds results without a pistonnes manifest; expected an empty folder or a pistonnes sweep's")
+            raise OutputError(
+                f"--out {str(folder.path)!r} holds results without a pistonnes manifest; expected an empty folder or a pistonnes sweep's"
+            )
         if manifest is not None and manifest.get("config_hash") != config_hash:
             raise OutputError(
                 f"--out {str(folder.path)!r} holds the results of config {manifest.get('config_hash')}; this config is {config_hash}: expected another --out"
@@ -243,17 +253,42 @@ def run_sweep(
                     draw_plots(folder.path)
                 except OSError as exc:
                     raise _write_failed(folder, manifest, exc) from None
-            return SweepResult(folder.path, grid.size, grid.n_ops, counts, 0, manifest["n_chunks"], time.perf_counter() - t_start, 0.0, 0.0, manifest.get("device", ""), already_complete=True)
+            return SweepResult(
+                folder.path,
+                grid.size,
+                grid.n_ops,
+                counts,
+                0,
+                manifest["n_chunks"],
+                time.perf_counter() - t_start,
+                0.0,
+                0.0,
+                manifest.get("device", ""),
+                already_complete=True,
+            )
         if manifest is not None and not resume:
             done = len(manifest.get("chunks", {}))
             raise OutputError(
                 f"--out {str(folder.path)!r} holds an unfinished run of this config ({done} of {manifest['n_chunks']} chunks); expected --resume to continue it"
             )
         if manifest is not None and manifest.get("device_kind") != kind:
-            raise OutputError(f"--out {str(folder.path)!r} was started on {manifest.get('device_kind')}; expected --device {manifest.get('device_kind')} to resume it (results differ by device)")
+            raise OutputError(
+                f"--out {str(folder.path)!r} was started on {manifest.get('device_kind')}; expected --device {manifest.get('device_kind')} to resume it (results differ by device)"
+            )
         if manifest is None:
             folder.clear_results()
-            manifest = dict(format=FORMAT, config_hash=config_hash, n_designs=grid.size, n_ops=grid.n_ops, chunk_size=size, n_chunks=len(_spans(grid.size, size)), chunks={}, baselines=None, complete=False, device_kind=kind)
+            manifest = dict(
+                format=FORMAT,
+                config_hash=config_hash,
+                n_designs=grid.size,
+                n_ops=grid.n_ops,
+                chunk_size=size,
+                n_chunks=len(_spans(grid.size, size)),
+                chunks={},
+                baselines=None,
+                complete=False,
+                device_kind=kind,
+            )
             folder.reset_staging()
             folder.write_manifest(manifest)
         else:
@@ -306,7 +341,11 @@ def run_sweep(
             def design_done(key, res):
                 nonlocal integrate_s, done_work, chunks_run
                 k, chunk = key
-                frame = design_frame(grid, chunk, res, baselines) if res is not None else _baseline_rows(grid, chunk, baselines)
+                frame = (
+                    design_frame(grid, chunk, res, baselines)
+                    if res is not None
+                    else _baseline_rows(grid, chunk, baselines)
+                )
                 files = folder.write_chunk(k, to_arrow(frame, meta, units))
                 counts = frame["status"].astype(str).value_counts().to_dict()
                 manifest["chunks"][str(k)] = {"files": files, "rows": len(frame), "status": counts}
@@ -343,7 +382,19 @@ def run_sweep(
         except BaseException:
             executor.close(cancel=True)
             raise
-        return SweepResult(folder.path, grid.size, grid.n_ops, dict(counts), chunks_run, len(spans) - len(todo), time.perf_counter() - t_start, integrate_s, compile_s, description, plots_s=plots_s)
+        return SweepResult(
+            folder.path,
+            grid.size,
+            grid.n_ops,
+            dict(counts),
+            chunks_run,
+            len(spans) - len(todo),
+            time.perf_counter() - t_start,
+            integrate_s,
+            compile_s,
+            description,
+            plots_s=plots_s,
+        )
 
 
 def _write_failed(folder: SweepFolder, manifest: dict, exc: OSError) -> OutputError:
@@ -359,5 +410,7 @@ def _baseline_rows(grid: Grid, chunk: Chunk, baselines: pd.DataFrame) -> pd.Data
     base = baselines.iloc[chunk.op_id].reset_index(drop=True).drop(columns=["op_id"])
     for a in grid.axes:
         base = base.drop(columns=[a.column])
-    lead = pd.DataFrame({"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}})
+    lead = pd.DataFrame(
+        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
+    )
     return pd.concat([lead, base], axis=1)

@@ -80,7 +80,26 @@ def history_frame(run: SingleRun) -> pd.DataFrame:
         frames.append(pd.DataFrame(cols))
     df = pd.concat(frames, ignore_index=True)
     df["iterations"] = df["iterations"].astype(np.int32)
-    order = ["model", "t", "theta_deg", "e_t", "e_b", "beta", "gamma", "e_t_d", "e_b_d", "gamma_d", "e_t_dd", "e_b_dd", "gamma_dd", "W_tT", "W_tA", "W_bT", "W_bA", "iterations"]
+    order = [
+        "model",
+        "t",
+        "theta_deg",
+        "e_t",
+        "e_b",
+        "beta",
+        "gamma",
+        "e_t_d",
+        "e_b_d",
+        "gamma_d",
+        "e_t_dd",
+        "e_b_dd",
+        "gamma_dd",
+        "W_tT",
+        "W_tA",
+        "W_bT",
+        "W_bA",
+        "iterations",
+    ]
     return df[order]
 
 

@@ -27,9 +27,25 @@ def per_cycle_metrics(h: dict, cycle_start, clearance, m_eq, dt, geometry=None) 
     def side(e):
         return np.where(e > clearance, 1, np.where(e < -clearance, -1, 0))
 
-    out = {k: np.zeros(n_cycles) for k in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "contacts_top", "contacts_bottom", "energy", "slap_ke", "force_peak")}
+    out = {
+        k: np.zeros(n_cycles)
+        for k in (
+            "severity_top",
+            "severity_bottom",
+            "impacts_top",
+            "impacts_bottom",
+            "contacts_top",
+            "contacts_bottom",
+            "energy",
+            "slap_ke",
+            "force_peak",
+        )
+    }
     power = np.zeros(len(steps))
-    for end, e_key, v_key, a_key, w_key in (("top", "e_t", "e_t_d", "e_t_dd", "W_t"), ("bottom", "e_b", "e_b_d", "e_b_dd", "W_b")):
+    for end, e_key, v_key, a_key, w_key in (
+        ("top", "e_t", "e_t_d", "e_t_dd", "W_t"),
+        ("bottom", "e_b", "e_b_d", "e_b_dd", "W_b"),
+    ):
         e, v, a, w = (np.asarray(h[k])[steps] for k in (e_key, v_key, a_key, w_key))
         s = side(e)
         rate = s * v
