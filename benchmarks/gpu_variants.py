@@ -3,7 +3,7 @@ predictor orders and precisions, on the same designs and steps; an older kernel 
 a copy of that package is given (it runs in a subprocess: two packages named pistonnes
 cannot share one process).
 
-    python benchmarks/gpu_variants.py --variants "predictor=1;predictor=2,block_dim=64" --precisions float64,float32 [--baseline DIR]
+    python benchmarks/gpu_variants.py --variants "predictor=1;predictor=2,block_dim=128" --precisions float64,float32 [--baseline DIR]
 """
 
 from __future__ import annotations
@@ -58,9 +58,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import dataclasses
 
-    from benchmarks.integrator import horizon_drive, random_designs
+    from benchmarks.integrator import horizon_drive, random_designs, variant
     from pistonnes.config import Config
-    from pistonnes.kernels import Tuning
     from pistonnes.layout import S_EVALS, S_STEPS
     from pistonnes.sweep.runner import Batch, Workspace, integrate
 
@@ -76,9 +75,10 @@ def main(argv=None):
         ws = Workspace(n, device, precision)
         reference = None  # the first variant's stats: the others that compute the same must match
         for spec in args.variants.split(";"):
-            tuning = Tuning.from_spec(spec) if spec else None
-            first = integrate(batch, s, True, device, workspace=ws, tuning=tuning)
-            times = [integrate(batch, s, True, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
+            tuning, predictor = variant(spec)
+            sv = dataclasses.replace(s, predictor=predictor or s.predictor)
+            first = integrate(batch, sv, True, device, workspace=ws, tuning=tuning)
+            times = [integrate(batch, sv, True, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
             steps = float(first.stats[:, S_STEPS].sum())
             if "predictor" not in spec:  # the predictor changes the corrector's start
                 if reference is None:

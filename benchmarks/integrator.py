@@ -44,6 +44,22 @@ def random_designs(n: int, seed: int = 0) -> np.ndarray:
     return params
 
 
+def variant(spec: str):
+    """(Tuning, predictor order or None) of a benchmark variant spec: a kernel tuning
+    (Tuning.from_spec) that may also name ``predictor=N``, which is a [solver] setting
+    (it changes the corrector's start, so what is computed)."""
+    from pistonnes.kernels import Tuning
+
+    items = [x.strip() for x in spec.split(",") if x.strip()]
+    predictor = None
+    for item in list(items):
+        key, _, value = item.partition("=")
+        if key == "predictor":
+            predictor = int(value)
+            items.remove(item)
+    return Tuning.from_spec(",".join(items)), predictor
+
+
 def horizon_drive(n_steps: int) -> Drive:
     """The default engine drive cut to n_steps, measured as one 'cycle' (as the peers do)."""
     cfg = Config()

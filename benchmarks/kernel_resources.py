@@ -5,7 +5,7 @@ NVRTC), and ptxas (from a CUDA toolkit on PATH or in /usr/local/cuda/bin) assemb
 with -v: registers per thread, stack frame, spill stores and loads. The PTX is lowered to
 the ptxas's own PTX version when Warp's NVRTC is newer.
 
-    python benchmarks/kernel_resources.py [--arch 90] [--keep DIR] [--variants "min_blocks=none;designs=columns"]
+    python benchmarks/kernel_resources.py [--arch 90] [--keep DIR] [--variants "min_blocks=none;accept=branch"]
 """
 
 from __future__ import annotations
@@ -75,7 +75,9 @@ def main(argv=None):
     args = ap.parse_args(argv)
     import warp as wp
 
-    from pistonnes.kernels import Tuning, integrator_kernel
+    from benchmarks.integrator import variant
+    from pistonnes.config import Config
+    from pistonnes.kernels import integrator_kernel
 
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))
@@ -84,10 +86,12 @@ def main(argv=None):
         "| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] |\n|---|---|---|---|---|---|---|---|"
     )
     for spec in args.variants.split(";"):
-        tuning = Tuning.from_spec(spec).for_device(True)
+        tuning, predictor = variant(spec)
+        tuning = tuning.for_device(True)
+        predictor = predictor or Config().solver.predictor
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
             for absorber in (False, True):
-                kernel = integrator_kernel(real, absorber, False, tuning)
+                kernel = integrator_kernel(real, absorber, False, tuning, predictor)
                 paths = wp.compile_aot_module(kernel.module, arch=args.arch, module_dir=str(work), use_ptx=True)
                 r = report(Path(paths[0]), args.arch, ptxas)
                 print(

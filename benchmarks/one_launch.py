@@ -2,7 +2,7 @@
 
     ncu --section SpeedOfLight --section Occupancy -k regex:integrate python benchmarks/one_launch.py [N] [STEPS] [TUNING]
 
-TUNING is a kernel tuning spec (Tuning.from_spec, e.g. "designs=registers,min_blocks=6"),
+TUNING is a kernel tuning spec (Tuning.from_spec, e.g. "accept=branch,min_blocks=6"),
 the default when left out.
 """
 

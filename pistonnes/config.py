@@ -43,6 +43,13 @@ def between(lo, hi):
     return check
 
 
+def integer_from(lo, hi):
+    def check(v):
+        return None if lo <= v <= hi else f"an integer from {lo} to {hi}"
+
+    return check
+
+
 def below(hi):
     def check(v):
         return None if v < hi else f"a number < {hi:g}"
@@ -188,6 +195,12 @@ class Solver:
         1e-3, "m/s^2, rad/s^2", "absolute floor of the convergence test on e_t_dd, e_b_dd, gamma_dd", nonnegative
     )
     max_iter: int = param(20, "-", "corrector iterations allowed per step", at_least(1))
+    predictor: int = param(
+        4,
+        "-",
+        "order of the polynomial through the last accelerations that starts each step's corrector, 1 to 5 (docs/convergence.md)",
+        integer_from(1, 5),
+    )
     warmup_cycles: int = param(3, "-", "engine cycles (720 deg each) integrated before measuring", at_least(0))
     eval_cycles: int = param(10, "-", "engine cycles measured for the cycle statistics", at_least(1))
     precision: str = param(

@@ -13,7 +13,8 @@ import pytest
 
 from benchmarks.peers.check import BOUND, check_peer
 from benchmarks.peers.common import METRIC_NAMES, PREDICTOR_WEIGHTS, inputs, peer, time_peer
-from pistonnes.kernels.integrator import DEFAULT_PREDICTOR, predictor_weights
+from pistonnes.config import Solver
+from pistonnes.kernels.integrator import predictor_weights
 
 N_DESIGNS, N_STEPS = 4, 1200
 COUNTS = [j for j, name in enumerate(METRIC_NAMES) if name.startswith(("impacts", "contacts"))]
@@ -28,7 +29,7 @@ def _peer(name):
 def test_peers_start_the_corrector_as_pistonnes_does():
     """The peers' predictor is pistonnes' default, so that a benchmark compares
     the same algorithm, with the same corrector iterations a step."""
-    assert PREDICTOR_WEIGHTS == predictor_weights(DEFAULT_PREDICTOR)
+    assert PREDICTOR_WEIGHTS == predictor_weights(Solver().predictor)
 
 
 @pytest.mark.parametrize("name", ["numpy", "numba", "jax"])

@@ -1,11 +1,14 @@
-"""How the kernel is built (kernels.Tuning) changes its speed, not what it computes; and
-the corrector's way out of a stalled step."""
+"""How the kernel is built and launched (kernels.Tuning) changes its speed, not what it
+computes; the predictor's order ([solver] predictor) changes the corrector's work, not
+the statistics; and the corrector's way out of a stalled step."""
+
+import dataclasses
 
 import numpy as np
 import pytest
 
 from pistonnes.kernels import Tuning
-from pistonnes.kernels.integrator import CPU_FLAGS, DESIGN_LAYOUTS, MAX_PREDICTOR, predictor_weights
+from pistonnes.kernels.integrator import MAX_PREDICTOR, predictor_weights
 from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_EVALS, S_MAXITER_STEPS, S_STEPS, P
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
@@ -25,34 +28,19 @@ def random_absorbers(n: int, seed: int) -> np.ndarray:
     return params
 
 
-def test_every_design_constant_layout_computes_the_same_designs():
-    """Reading the design constants from structs, columns or warp-wide tiles, or keeping
-    them in registers, is a matter of memory traffic: the statistics of every design are
-    bit-identical (float32 on the CPU, whose build does not contract a*b + c, so that no
-    layout can change the rounding). 37 designs: the last tile of 32 is partly filled."""
-    params = random_absorbers(37, seed=3)
-    s = solver(precision="float32", warmup_cycles=0, eval_cycles=1)
-    batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=1),))
-    stats = {layout: integrate(batch, s, True, "cpu", tuning=Tuning(designs=layout)).stats for layout in DESIGN_LAYOUTS}
-    assert np.all(np.isfinite(stats["registers"][:, :4]))
-    for layout in DESIGN_LAYOUTS:
-        np.testing.assert_array_equal(stats[layout], stats["registers"], err_msg=layout)
-
-
 @pytest.mark.parametrize("precision", ["float64", "float32"])
 def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(precision):
     """Tuning.accept = "select" takes an accepted step by selects instead of a branch: the
     state, the counters and the cycle's metrics it keeps are those of the branch, bit for
-    bit, whenever the compiler contracts neither (float64 is built here without
-    -ffp-contract=fast, whose fused multiply-adds may fall differently in the two code
-    shapes). Three engine cycles of 24 random designs: warm-up and evaluation cycles, contact
-    onsets and impacts, the carry between launches; and the recorded time histories."""
+    bit, with the compiler flags of each precision (float64 contracts a * b + c into
+    fused multiply-adds, which fall the same in both code shapes). Three engine cycles of
+    24 random designs: warm-up and evaluation cycles, contact onsets and impacts, the carry
+    between launches; and the recorded time histories."""
     params = random_absorbers(24, seed=5)
     s = solver(precision=precision, warmup_cycles=1, eval_cycles=2)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=3),))
-    flags = CPU_FLAGS.replace("-ffp-contract=fast", "")
-    branch = integrate(batch, s, True, "cpu", tuning=Tuning(accept="branch", cpu_flags=flags))
-    select = integrate(batch, s, True, "cpu", tuning=Tuning(accept="select", cpu_flags=flags))
+    branch = integrate(batch, s, True, "cpu", tuning=Tuning(accept="branch"))
+    select = integrate(batch, s, True, "cpu", tuning=Tuning(accept="select"))
     assert np.all(branch.flags == 0) and np.all(branch.stats[:, 2 * METRIC_NAMES.index("contacts_top")] > 0), (
         "designs that finish and touch the walls"
     )
@@ -61,12 +49,8 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     # and the recorded histories (pistonnes run), every 5th step of 3 designs
     few = Batch(params[:3], np.zeros(3, dtype=np.int64), (engine_drive(n_cycles=1),))
     one = solver(precision=precision, warmup_cycles=0, eval_cycles=1)
-    h_branch = integrate(
-        few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="branch", cpu_flags=flags)
-    ).history
-    h_select = integrate(
-        few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="select", cpu_flags=flags)
-    ).history
+    h_branch = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="branch")).history
+    h_select = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="select")).history
     assert np.isfinite(h_branch).all()
     np.testing.assert_array_equal(h_select, h_branch)
 
@@ -97,10 +81,11 @@ def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(d
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
-        ("designs=rows", "kernel tuning 'designs=rows': expected designs one of struct, columns, tiles, registers"),
         ("accept=maybe", "kernel tuning 'accept=maybe': expected accept one of branch, select"),
         ("block_dim=big", "kernel tuning 'block_dim=big': expected an integer or none"),
-        ("predictor=9", "kernel tuning 'predictor=9': expected an order from 1 to 5"),
+        ("slices=0", "kernel tuning slices=0: expected an integer >= 1"),
+        ("smem_spilling=maybe", "kernel tuning 'smem_spilling=maybe': expected smem_spilling true or false"),
+        ("predictor=4", "kernel tuning 'predictor=4': expected key=value with key one of"),
         ("warps=4", "kernel tuning 'warps=4': expected key=value with key one of"),
     ],
 )
@@ -137,7 +122,7 @@ def test_a_higher_predictor_order_starts_the_corrector_closer_and_keeps_the_stat
     cycles = 8
     s = solver(warmup_cycles=2, eval_cycles=cycles)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=2 + cycles),))
-    runs = {order: integrate(batch, s, True, "cpu", tuning=Tuning(predictor=order)) for order in (1, 2, 4)}
+    runs = {order: integrate(batch, dataclasses.replace(s, predictor=order), True, "cpu") for order in (1, 2, 4)}
     iterations = {order: r.stats[:, S_EVALS].sum() / r.stats[:, S_STEPS].sum() for order, r in runs.items()}
     assert iterations[1] > iterations[2] > iterations[4], iterations
     a, b = (metric_columns(runs[order].stats, runs[order].flags, True) for order in (2, 4))

@@ -34,9 +34,6 @@ PIO2_LO = math.pi / 2 - PIO2_HI
 REDUCE_ABOVE = 0.78
 
 
-N_DESIGN = 22  # constants in Design
-
-
 @functools.cache
 def build(real):
     vec3 = wp.types.vector(3, real)
@@ -190,61 +187,6 @@ def build(real):
         return d
 
     @wp.func
-    def store_design(table: wp.array(dtype=real), base: int, step: int, d: Design):
-        """The constants of a design into a flat table, constant k at base + k step (a
-        layout of columns or of warp-wide tiles: see integrator.Tuning.designs)."""
-        table[base] = d.M_r
-        table[base + 1 * step] = d.inv_L
-        table[base + 2 * step] = d.a
-        table[base + 3 * step] = d.arm_b
-        table[base + 4 * step] = d.clearance
-        table[base + 5 * step] = d.k_H
-        table[base + 6 * step] = d.c_H0
-        table[base + 7 * step] = d.k11
-        table[base + 8 * step] = d.k12
-        table[base + 9 * step] = d.k21
-        table[base + 10 * step] = d.k22
-        table[base + 11 * step] = d.u1
-        table[base + 12 * step] = d.u2
-        table[base + 13 * step] = d.mL
-        table[base + 14 * step] = d.inv_mL
-        table[base + 15 * step] = d.L_t
-        table[base + 16 * step] = d.mu1
-        table[base + 17 * step] = d.k_t
-        table[base + 18 * step] = d.k_l
-        table[base + 19 * step] = d.c_t
-        table[base + 20 * step] = d.C_p
-        table[base + 21 * step] = d.ms_g
-
-    @wp.func
-    def read_design(table: wp.array(dtype=real), base: int, step: int) -> Design:
-        """A design's constants from a table written by store_design."""
-        d = Design()
-        d.M_r = table[base]
-        d.inv_L = table[base + 1 * step]
-        d.a = table[base + 2 * step]
-        d.arm_b = table[base + 3 * step]
-        d.clearance = table[base + 4 * step]
-        d.k_H = table[base + 5 * step]
-        d.c_H0 = table[base + 6 * step]
-        d.k11 = table[base + 7 * step]
-        d.k12 = table[base + 8 * step]
-        d.k21 = table[base + 9 * step]
-        d.k22 = table[base + 10 * step]
-        d.u1 = table[base + 11 * step]
-        d.u2 = table[base + 12 * step]
-        d.mL = table[base + 13 * step]
-        d.inv_mL = table[base + 14 * step]
-        d.L_t = table[base + 15 * step]
-        d.mu1 = table[base + 16 * step]
-        d.k_t = table[base + 17 * step]
-        d.k_l = table[base + 18 * step]
-        d.c_t = table[base + 19 * step]
-        d.C_p = table[base + 20 * step]
-        d.ms_g = table[base + 21 * step]
-        return d
-
-    @wp.func
     def hertz_load(e: real, e_d: real, d: Design):
         """Load W >= 0 [N] on the wall that skirt end e [m] presses (MODEL.md §4):
         W = max(0, k_H delta^1.5 + c_H(delta) delta_dot), delta = |e| - c. Also the
@@ -317,8 +259,6 @@ def build(real):
         sincos_kernel=sincos_kernel,
         Design=Design,
         load_design=load_design,
-        store_design=store_design,
-        read_design=read_design,
         hertz_load=hertz_load,
         accelerations_2dof=accelerations_2dof,
         accelerations_3dof=accelerations_3dof,

@@ -5,7 +5,7 @@ Newmark (beta_N = 1/4, gamma_N = 1/2) at a fixed step h:
     q_{n+1} = q_n + h v_n + h^2/4 (a_n + a_{n+1}),  v_{n+1} = v_n + h/2 (a_n + a_{n+1}).
 The corrector iterates a^(k+1) = M^-1 f(q_{n+1}(a^(k)), v_{n+1}(a^(k)), t_{n+1}) from a
 predictor that extrapolates the last accelerations by a polynomial (quartic by default,
-5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4}: predictor_weights, Tuning) until
+5 a_n - 10 a_{n-1} + 10 a_{n-2} - 5 a_{n-3} + a_{n-4}: predictor_weights, [solver] predictor) until
 every component changes by less than tol |a| + atol. At tol 1e-3 the constant predictor
 a_n takes about 2.5 iterations a step, the linear one 1.86, the quadratic one 1.73 and
 the quartic one 1.37 (docs/convergence.md). The accepted step keeps the state built from
@@ -27,13 +27,14 @@ carries one Lane struct; the cycle's maxima are float32 and its counts int32; th
 corrector's bracket for stalled steps lives in memory; and the cycle's close (Welford
 update of stats) runs after the loop, once per launch. The design constants stay in
 registers, with launch bounds that leave 168 a thread and let the compiler spill the
-rest to shared memory: reading them from memory at each pass (Tuning.designs) was slower,
-most of all from an array of structs, whose loads touch 32 cache lines a warp.
+rest to shared memory: reading them from memory at each pass was slower on an H200
+(1.52e10 system-steps/s from an array of structs, whose loads touch 32 cache lines a
+warp, 1.63e10 from columns, 1.65e10 from warp-wide tiles, against 2.04e10 in registers;
+benchmarks/RESULTS.md, fourth session: those layouts are in the git history).
 """
 
 import functools
 import math
-from dataclasses import dataclass, replace
 
 import warp as wp
 
@@ -47,10 +48,11 @@ from ..layout import (
     H,
 )
 from . import eom, metrics
+from .tuning import Tuning
 
 f64 = wp.float64
 BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and bisected
-MAX_PREDICTOR = 5  # highest order of the predictor's extrapolation (Tuning.predictor)
+MAX_PREDICTOR = 5  # highest order of the predictor's extrapolation ([solver] predictor)
 
 
 def predictor_weights(order: int) -> tuple:
@@ -58,7 +60,7 @@ def predictor_weights(order: int) -> tuple:
     of degree ``order`` through the last order + 1 accelerations, at the next step,
     w_j = (-1)^j C(order + 1, j + 1) (order 2: 3, -3, 1). They sum to 1."""
     if not 1 <= order <= MAX_PREDICTOR:
-        raise ValueError(f"kernel tuning predictor={order!r}: expected an order from 1 to {MAX_PREDICTOR}")
+        raise ValueError(f"predictor = {order!r}: expected an order from 1 to {MAX_PREDICTOR}")
     return tuple(float((-1) ** j * math.comb(order + 1, j + 1)) for j in range(order + 1))
 
 
@@ -91,176 +93,11 @@ def carry_struct(real):
     return Carry
 
 
-# Warp's own CPU flags, plus floating-point contraction: a * b + c becomes one fused
-# multiply-add, as nvcc does on the GPU by default (fewer instructions, shorter chains)
-CPU_FLAGS = (
-    "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
-    " -mllvm=-slp-recursion-max-depth=4 -ffp-contract=fast"
-)
-
-
-DESIGN_LAYOUTS = ("struct", "columns", "tiles", "registers")
-ACCEPTS = ("branch", "select")
-# what a Tuning left None is on each kind of device (Tuning.for_device). The CUDA values
-# were the fastest measured on an H100 (benchmarks/RESULTS.md, fifth session); on the CPU
-# the select acceptance ran 15 % slower than the branch, and slices and streams buy nothing
-DEVICE_DEFAULTS = {
-    "cpu": dict(accept="branch", slices=1, streams=1),
-    "cuda": dict(accept="select", slices=8, streams=3),
-}
-TILE = 32  # designs in one tile of the "tiles" layout: a warp
-# the predictor's order when a Tuning leaves it None (docs/convergence.md, "Predictor order"):
-# on an H100, float64, orders 2 to 5 ran at 2.41e10, 2.52e10, 2.84e10 and 2.80e10
-# system-steps/s (1.73, 1.56, 1.37, 1.31 iterations a step); on a CPU core order 5 equals 4
-DEFAULT_PREDICTOR = 4  # in float64 and float32 alike
-
-
-@dataclass(frozen=True)
-class Tuning:
-    """How the kernel is built; none of it changes what is computed beyond rounding,
-    except ``predictor``, which changes the corrector's start (and so its iterations).
-
-    predictor: order of the polynomial extrapolation that starts the corrector, 1 to
-        MAX_PREDICTOR (predictor_weights): 1 linear (2 a_n - a_(n-1)), 2 quadratic
-        (3 a_n - 3 a_(n-1) + a_(n-2)), ... None takes DEFAULT_PREDICTOR.
-    block_dim: CUDA threads per block, fixed at compile time (launch bounds). Small
-        blocks let a register saving become resident warps (at 200 registers a thread,
-        one block of 256 fills an H100 SM's share; blocks of 64 fill it in steps of 2 warps).
-    max_registers: CUDA register cap per thread (None: the compiler's choice).
-    designs: where each pass of the time loop finds the design's constants (eom.Design):
-        "struct", an array of Design structs (one design's constants contiguous: what a
-        CPU core reads best; on a GPU the 32 lanes of a warp touch 32 cache lines per
-        load); "columns", a flat table with constant k of design i at k n + i (a warp's
-        load of one constant is one coalesced 256-byte read, but each constant needs its
-        own address arithmetic); "tiles", the same by tiles of 32 designs, constant k of
-        design i at (i // 32) 32 N_DESIGN + 32 k + i % 32 (coalesced, and fixed offsets
-        from one address); "registers", loaded once before the loop and kept in
-        registers (no loads; the compiler spills what does not fit), the default: on an
-        H200 2.04e10 system-steps/s against 1.52e10 (struct), 1.63e10 (columns) and
-        1.65e10 (tiles), the same launch bounds for all.
-    min_blocks: CUDA blocks per SM that the launch bounds ask for, instead of a cap;
-        with smem_spilling, the registers that no longer fit spill to shared memory.
-        The default, 6 blocks of 64 (168 registers, 12 warps an SM, the rest spilled
-        to shared memory), was the fastest measured (benchmarks/RESULTS.md).
-    accept: how a pass takes a converged step: "branch", only the lanes that accept run
-        the state update and the metrics (a warp whose lanes accept at different passes
-        runs both paths, with their register shuffles); "select", every lane computes
-        the candidate update and keeps it or not by selects (one straight path). Both
-        compute the same values (tests/test_tuning.py). On an H100 "select" is 4 %
-        faster with the quadratic predictor, 8 % with the quartic one; on a CPU core
-        15 % slower (DEVICE_DEFAULTS).
-    slices, streams: the launch plan, not the kernel. A GPU runs as many designs at once
-        as its SMs hold (12 warps an SM: 50,688 designs on 132 SMs), each for a whole
-        launch; a batch of 5.2 such waves takes 6 waves' time. Cut into ``slices``
-        launches per engine cycle (the cycle's metrics so far cross in the carry) and
-        split over ``streams`` CUDA streams, the next slice of one part fills the SMs that
-        the last wave of another leaves idle. Computed values do not change. On an H100 at
-        262,144 designs: 2.15e10 system-steps/s in one launch a cycle, 2.30e10 in 4 slices
-        over 2 streams (with "select": 2.24e10 and 2.38e10; 8 slices, 3 streams: 2.39e10).
-    """
-
-    predictor: int | None = None  # None: DEFAULT_PREDICTOR
-    block_dim: int = 64
-    max_registers: int | None = None
-    min_blocks: int | None = 6
-    smem_spilling: bool = True
-    cpu_flags: str | None = None  # clang flags for the CPU kernel; None: CPU_FLAGS in float64, Warp's in float32
-    designs: str = "registers"  # where the time loop reads the design constants: DESIGN_LAYOUTS
-    accept: str | None = None  # how a pass takes an accepted step: ACCEPTS; None: DEVICE_DEFAULTS
-    slices: int | None = None  # launches per engine cycle; None: DEVICE_DEFAULTS
-    streams: int | None = None  # CUDA streams the designs are split over; None: DEVICE_DEFAULTS
-
-    def __post_init__(self):
-        if self.designs not in DESIGN_LAYOUTS:
-            raise ValueError(f"kernel tuning designs={self.designs!r}: expected one of {', '.join(DESIGN_LAYOUTS)}")
-        if self.accept is not None and self.accept not in ACCEPTS:
-            raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
-        if self.predictor is not None:
-            predictor_weights(self.predictor)  # raises on an order out of range
-
-    def predictor_order(self) -> int:
-        """The predictor's order."""
-        return self.predictor or DEFAULT_PREDICTOR
-
-    @classmethod
-    def from_spec(cls, spec: str) -> "Tuning":
-        """'predictor=2,block_dim=64,max_registers=200' (benchmarks); '' is the default."""
-        fields = {}
-        names = cls.__dataclass_fields__
-        for item in filter(None, (x.strip() for x in spec.split(","))):
-            key, sep, value = item.partition("=")
-            if not sep or key not in names:
-                raise ValueError(f"kernel tuning {item!r}: expected key=value with key one of {', '.join(names)}")
-            if key in ("designs", "accept"):
-                allowed = DESIGN_LAYOUTS if key == "designs" else ACCEPTS
-                if value not in allowed:
-                    raise ValueError(f"kernel tuning {item!r}: expected {key} one of {', '.join(allowed)}")
-                fields[key] = value
-            elif key == "smem_spilling":
-                fields[key] = value.lower() in ("1", "true")
-            elif key == "cpu_flags":
-                fields[key] = value.replace("+", " ")
-            else:
-                try:
-                    fields[key] = None if value.lower() == "none" else int(value)
-                except ValueError:
-                    raise ValueError(f"kernel tuning {item!r}: expected an integer or none") from None
-                if key == "predictor" and fields[key] is not None and not 1 <= fields[key] <= MAX_PREDICTOR:
-                    raise ValueError(f"kernel tuning {item!r}: expected an order from 1 to {MAX_PREDICTOR}")
-        return cls(**fields)
-
-    def for_device(self, device_is_cuda: bool) -> "Tuning":
-        """This tuning with the fields it left None taken from DEVICE_DEFAULTS for a CUDA
-        device or the CPU (where streams are always 1)."""
-        defaults = DEVICE_DEFAULTS["cuda" if device_is_cuda else "cpu"]
-        chosen = {key: value if getattr(self, key) is None else getattr(self, key) for key, value in defaults.items()}
-        if not device_is_cuda:
-            chosen["streams"] = 1
-        return replace(self, **chosen)
-
-    def kernel(self) -> "Tuning":
-        """This tuning without its launch plan: what the kernel's build depends on."""
-        return replace(self, slices=None, streams=None)
-
-    def kernel_options(self, real) -> dict:
-        module_options = {"block_dim": self.block_dim}
-        # float32 keeps Warp's flags: with contraction its test designs (tests/
-        # test_precision.py) took other rounding paths and 3 of 12 met stalled contact
-        # onsets that ran out of iterations; float64 is unaffected
-        flags = self.cpu_flags if self.cpu_flags is not None else (CPU_FLAGS if real == wp.float64 else "")
-        if flags:
-            module_options["cpu_compiler_flags"] = flags
-        options = dict(module_options=module_options, grid_stride=False)
-        if self.max_registers is not None:
-            options["cuda_max_registers"] = self.max_registers  # Warp allows no launch bounds with it
-        elif self.min_blocks is not None:
-            options["launch_bounds"] = (self.block_dim, self.min_blocks)
-        else:
-            options["launch_bounds"] = self.block_dim
-        if self.smem_spilling:
-            options["enable_cuda_smem_spilling"] = True
-        return options
-
-
-def design_table_type(real, layout: str):
-    """The Warp array type of the kernel's ``designs`` argument for a Tuning.designs layout:
-    [n] Design structs, or a flat table of reals (passed, unread, for "registers")."""
-    if layout == "struct":
-        return wp.array(dtype=eom.build(real).Design)
-    return wp.array(dtype=real)
-
-
-def design_table_size(layout: str, n: int) -> int:
-    """Entries of the ``designs`` table for n designs."""
-    if layout == "tiles":
-        return eom.N_DESIGN * TILE * -(-n // TILE)
-    return eom.N_DESIGN * n if layout == "columns" else 1
-
-
-def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
-    """The batch kernel for one precision, model (2-DOF or 3-DOF), history option and
-    :class:`Tuning`, resolved for its device (Tuning.for_device); one kernel serves all
-    launch plans of a tuning.
+def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, predictor: int):
+    """The batch kernel for one precision, model (2-DOF or 3-DOF), history option,
+    :class:`Tuning` resolved for its device (Tuning.for_device; one kernel serves all
+    launch plans of a tuning) and predictor order (``[solver] predictor``, 1 to
+    MAX_PREDICTOR: predictor_weights).
 
     One launch integrates slice ``part`` of ``parts`` of engine cycle k (the steps
     from cycle_start[op, k] + part L // parts on, L the cycle's length) of the designs
@@ -277,28 +114,26 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     max_iter.
     In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64, pre-filled by the
     host), flags [n] (int32; a flagged design is skipped), bracket [n, 2] (vec3 scratch
-    for stalled corrector steps), designs (design_table_type: the constants, for a
-    Tuning.designs that reads them from memory). Output: history [n, n_records,
+    for stalled corrector steps). Output: history [n, n_records,
     N_HISTORY] (float64; written only when ``record``) every ``stride`` steps. Last,
     poly: eom's sincos_poly() (constants that the GPU reads from its constant memory).
     """
     if tuning.accept is None:
         raise ValueError("integrator_kernel needs a tuning resolved for its device: Tuning.for_device")
-    return _integrator_kernel(real, with_absorber, record, tuning.kernel())
+    predictor_weights(predictor)  # raises on an order out of range
+    return _integrator_kernel(real, with_absorber, record, tuning.kernel(), int(predictor))
 
 
 @functools.cache
-def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
+def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, predictor: int):
     E = eom.build(real)
     M = metrics.build(real)
     Carry = carry_struct(real)
     vec3 = E.vec3
-    order = tuning.predictor_order()
+    order = predictor
     weights = predictor_weights(order)
     History = history_type(real, order)
     absorber = 1 if with_absorber else 0
-    layout = tuning.designs
-    DesignTable = design_table_type(real, layout)
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
 
     @wp.func
@@ -323,13 +158,6 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         history[i, rec, wp.static(H["W_bT"])] = wp.where(q[1] > real(0.0), f64(W_b), zero)
         history[i, rec, wp.static(H["W_bA"])] = wp.where(q[1] > real(0.0), zero, f64(W_b))
         history[i, rec, wp.static(H["iterations"])] = f64(iterations)
-
-    @wp.func
-    def design_slot(i: int, designs: DesignTable):
-        """Where design i's constants start in a flat designs table, and their spacing."""
-        if wp.static(layout == "tiles"):
-            return (i // wp.static(TILE)) * wp.static(TILE * eom.N_DESIGN) + i % wp.static(TILE), wp.static(TILE)
-        return i, designs.shape[0] // wp.static(eom.N_DESIGN)
 
     @wp.func
     def bisect(guess: real, new: real, lo: real, hi: real):
@@ -558,8 +386,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
     def advance(
         lane: Lane,
         i: int,
-        designs: DesignTable,
-        d_kept: E.Design,
+        d: E.Design,
         op: int,
         params: wp.array2d(dtype=real),
         drive: wp.array2d(dtype=vec3),
@@ -575,15 +402,6 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         """One force evaluation of the lane's next step, and the step's acceptance when
         the corrector has converged (or given up)."""
         s = lane
-        # the design's constants (Tuning.designs): kept in registers through the loop,
-        # the default, or read from memory at every pass (L1 hits)
-        if wp.static(layout == "struct"):
-            d = designs[i]
-        elif wp.static(layout == "registers"):
-            d = d_kept
-        else:
-            base, step = design_slot(i, designs)
-            d = E.read_design(designs, base, step)
         h = dt
         h_half = real(0.5) * h
         h2_quarter = real(0.25) * h * h
@@ -721,7 +539,9 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
             c.cycle = s.cycle
             carry[i] = c
 
-    @wp.kernel(module="unique", enable_backward=False, **tuning.kernel_options(real))
+    @wp.kernel(
+        module="unique", enable_backward=False, **tuning.kernel_options("float64" if real == wp.float64 else "float32")
+    )
     def integrate(
         params: wp.array2d(dtype=real),
         op_of: wp.array(dtype=wp.int32),
@@ -741,7 +561,6 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         stats: wp.array2d(dtype=f64),
         flags: wp.array(dtype=wp.int32),
         bracket: wp.array2d(dtype=vec3),
-        designs: DesignTable,
         history: wp.array3d(dtype=f64),
         stride: int,
         poly: E.SinCosPoly,
@@ -750,11 +569,6 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         if flags[i] != 0:
             return
         d = E.load_design(params, i, absorber)
-        if wp.static(layout == "struct"):
-            designs[i] = d
-        elif wp.static(layout != "registers"):
-            base, step = design_slot(i, designs)
-            E.store_design(designs, base, step, d)
         op = int(op_of[i])
         s = start(i, d, op, params, initial, drive, cycle_start, k, part, parts, dt, carry, history, poly)
         # One force evaluation per pass of this loop. A lane whose step has converged
@@ -762,7 +576,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning):
         # need different numbers of corrector iterations) never wait for one another:
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
-            s = advance(s, i, designs, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
+            s = advance(s, i, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
         finish(s, i, evaluate, int(part == parts - 1), params, carry, stats, flags)
 
     return integrate

@@ -37,14 +37,14 @@ def warm_kernels(solver: Solver, device: str, with_absorber: bool) -> float:
     """Compile (or load) the sweep's kernels once; returns the seconds it took."""
     import time
 
-    from ..kernels import integrator_kernel, wp
-    from .runner import REALS, TUNING
+    from ..kernels import Tuning, integrator_kernel, wp
+    from .runner import REALS
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
+    tuning = Tuning().for_device(wp.get_device(device).is_cuda)
     for absorber in {False, bool(with_absorber)}:
-        tuning = TUNING.for_device(wp.get_device(device).is_cuda)
-        wp.load_module(integrator_kernel(real, absorber, False, tuning).module, device=device)
+        wp.load_module(integrator_kernel(real, absorber, False, tuning, solver.predictor).module, device=device)
     return time.perf_counter() - t0
 
 

@@ -8,7 +8,6 @@ thread per design; designs at different speeds may share a launch.
 from __future__ import annotations
 
 import itertools
-import os
 import time
 from dataclasses import dataclass
 
@@ -17,13 +16,9 @@ import numpy as np
 from ..config import Config, Solver
 from ..drive.tables import Drive
 from ..kernels import Tuning, carry_struct, eom, integrator_kernel, wp
-from ..kernels.integrator import design_table_size
 from ..layout import N_HISTORY, N_STATS, PARAMS, S_BORE_MIN
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
-# how the integrator kernel is built (kernels.integrator.Tuning); PISTONNES_TUNING, e.g.
-# "block_dim=64,min_blocks=6", overrides it for a benchmark
-TUNING = Tuning.from_spec(os.environ.get("PISTONNES_TUNING", ""))
 
 
 @dataclass(frozen=True)
@@ -101,20 +96,6 @@ class Workspace:
         # scratch for stalled steps
         self.carry = wp.zeros(capacity, dtype=carry_struct(wp_real), device=device)
         self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(3, wp_real), device=device)
-        self._design_tables = {}
-        self.design_table(TUNING.designs)
-
-    def design_table(self, layout: str) -> wp.array:
-        """The kernel's per-design constants, in the layout a Tuning.designs names (made
-        on first use: a workspace may serve several tunings in a benchmark)."""
-        if layout not in self._design_tables:
-            wp_real, _ = REALS[self.precision]
-            if layout == "struct":
-                table = wp.zeros(self.capacity, dtype=eom.build(wp_real).Design, device=self.device)
-            else:
-                table = wp.zeros(design_table_size(layout, self.capacity), dtype=wp_real, device=self.device)
-            self._design_tables[layout] = table
-        return self._design_tables[layout]
 
     @property
     def nbytes(self) -> int:
@@ -126,7 +107,6 @@ class Workspace:
             self.flags,
             self.carry,
             self.bracket,
-            *self._design_tables.values(),
         )
         return sum(a.capacity for a in arrays)
 
@@ -165,12 +145,12 @@ def integrate(
     the tolerances, iteration limit and cycle counts. record_stride, when given,
     keeps every n-th step's state in ``history`` (memory n x steps / stride: for single
     designs, not for sweeps). A ``workspace`` is reused if given, else made for the batch.
-    ``tuning`` overrides how the kernel is built (TUNING; benchmarks compare others).
+    ``tuning`` says how the kernel is built and launched (speed only; None: Tuning()).
     """
     wp_real, np_real = REALS[solver.precision]
     n_cycles = len(batch.drives[0].cycle_start) - 1
-    tuning = (tuning or TUNING).for_device(wp.get_device(device).is_cuda)
-    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, tuning)
+    tuning = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
+    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, tuning, solver.predictor)
     table, starts = _drive_arrays(batch.drives, np_real, device)
     n = batch.size
     if record_stride is not None:
@@ -190,7 +170,6 @@ def integrate(
         raise ValueError("the workspace belongs to another device or precision")
     ws.load(batch)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
-    designs_d = ws.design_table(tuning.designs)
     poly = eom.build(wp_real).sincos_poly()
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
@@ -222,7 +201,6 @@ def integrate(
                         ws.stats,
                         ws.flags,
                         ws.bracket,
-                        designs_d,
                         history_d,
                         int(stride),
                         poly,
