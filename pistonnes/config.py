@@ -201,13 +201,30 @@ class Solver:
         "order of the polynomial through the last accelerations that starts each step's corrector, 1 to 5 (docs/convergence.md)",
         integer_from(1, 5),
     )
-    warmup_cycles: int = param(3, "-", "engine cycles (720 deg each) integrated before measuring", at_least(0))
+    warmup_cycles: int = param(
+        3,
+        "-",
+        "engine cycles (720 deg each) integrated before measuring, at least; more where a design's start-up transient needs them",
+        at_least(0),
+    )
     eval_cycles: int = param(10, "-", "engine cycles measured for the cycle statistics", at_least(1))
+    max_warmup_cycles: int = param(
+        40,
+        "-",
+        "most warm-up cycles a design may take to become stationary before it is flagged unsettled (docs/convergence.md)",
+        at_least(0),
+    )
     precision: str = param(
         "float64", "-", "floating point of the integration: 'float64' or 'float32'", one_of("float64", "float32")
     )
     device: str = param("auto", "-", "'auto' (CUDA if present, else CPU), 'cpu', 'cuda' or 'cuda:N'", device_name)
     history_stride: int = param(1, "-", "pistonnes run: keep every n-th step in history.parquet", at_least(1))
+
+    @property
+    def max_cycles(self) -> int:
+        """Engine cycles a design may run at most: max_warmup_cycles + eval_cycles (the
+        drive tables cover as many)."""
+        return self.max_warmup_cycles + self.eval_cycles
 
 
 SECTIONS: dict[str, type] = {
@@ -405,6 +422,12 @@ def check_config(cfg: Config) -> None:
     """Per-key checks, then the checks that involve several keys."""
     check_section_values(cfg)
     e, p, pr, s = cfg.engine, cfg.piston, cfg.pressure, cfg.speed
+    sv = cfg.solver
+    if sv.max_warmup_cycles < sv.warmup_cycles:
+        raise ConfigError(
+            f"[solver] max_warmup_cycles = {sv.max_warmup_cycles}: expected at least warmup_cycles = {sv.warmup_cycles}",
+            key="solver.max_warmup_cycles",
+        )
     if p.a > p.L:
         raise ConfigError(
             f"[piston] a = {p.a!r}: expected the pin inside the skirt, 0 <= a <= L = {p.L!r} (m)", key="piston.a"

@@ -47,13 +47,31 @@ METRICS = (
 METRIC_NAMES = tuple(m for m, _ in METRICS)
 N_METRICS = len(METRICS)
 
-# stats[i, 2 m] = mean of metric m over the evaluation cycles, stats[i, 2 m + 1] = the
-# sum of squared deviations (Welford's M2); then the scalar columns below.
-S_BORE_MIN = 2 * N_METRICS  # smallest bore margin over the evaluation cycles [m]
-S_CYCLES = S_BORE_MIN + 1  # evaluation cycles completed
-S_EVALS = S_CYCLES + 1  # force evaluations (corrector iterations) in all steps
+# Per cycle and design, the kernels write series[i, k, :] (float32): each metric's value
+# in cycle k (warm-up cycles included), then the pendulum mass's largest distance from
+# the cylinder axis [m] (the bore margin of the cycle is bore/2 minus it).
+SERIES = (*METRIC_NAMES, "excursion")
+N_SERIES = len(SERIES)
+SERIES_BYTES = 4 * N_SERIES  # device memory a design takes per engine cycle of its series
+
+# stats[i, :] (float64), from the series of design i over its evaluation window
+# (kernels/series.py) and the integrator's counters:
+MEAN, STD, SE = 0, 1, 2  # stats[i, 3 m + MEAN]: metric m's mean over the window, its
+# standard deviation (ddof = 1) and the standard error of the mean (cycles correlated)
+
+
+def stat_column(metric: str, which: int) -> int:
+    """Column of stats holding ``which`` (MEAN, STD or SE) of a metric of METRIC_NAMES."""
+    return 3 * METRIC_NAMES.index(metric) + which
+
+
+S_BORE_MIN = 3 * N_METRICS  # smallest bore margin over the evaluation window [m]
+S_CYCLES = S_BORE_MIN + 1  # evaluation cycles in the window
+S_WARMUP = S_CYCLES + 1  # warm-up cycles before the window (the window's first cycle)
+S_STATIONARY = S_WARMUP + 1  # 1 when the design was found stationary within its budget, else 0
+S_EVALS = S_STATIONARY + 1  # force evaluations (corrector iterations) in all steps
 S_MAXITER_STEPS = S_EVALS + 1  # steps that ended at max_iter without converging
-S_STEPS = S_MAXITER_STEPS + 1  # steps integrated
+S_STEPS = S_MAXITER_STEPS + 1  # steps integrated (warm-up, window and any cycle after it)
 S_BRACKETED = S_STEPS + 1  # steps whose corrector stalled and was bracketed (converged or not)
 N_STATS = S_BRACKETED + 1
 

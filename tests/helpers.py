@@ -78,10 +78,12 @@ def run(
     initial=None,
     stride: int | None = None,
     warmup: int = 0,
+    keep_series: bool = False,
     **solver_changes,
 ):
     """Integrate a list of design dicts on one drive (all its cycles, the first
-    ``warmup`` unmeasured); returns the BatchResult."""
+    ``warmup`` unmeasured: a fixed warm-up, since the drive holds no more cycles);
+    returns the BatchResult."""
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
     n_cycles = len(drive.cycle_start) - 1
     s = solver(warmup_cycles=warmup, eval_cycles=n_cycles - warmup, **solver_changes)
@@ -91,7 +93,7 @@ def run(
         drives=(drive,),
         initial=None if initial is None else np.atleast_2d(np.asarray(initial, dtype=float)),
     )
-    return integrate(batch, s, absorber, device, record_stride=stride)
+    return integrate(batch, s, absorber, device, record_stride=stride, keep_series=keep_series)
 
 
 def column(history: np.ndarray, name: str) -> np.ndarray:

@@ -15,7 +15,8 @@ FIGURES = ("eccentricities.png", "accelerations.png", "motion.png", "hysteresis.
 
 def test_run_writes_drive_history_metrics_and_figures(tmp_path):
     cfg = tmp_path / "short.toml"
-    cfg.write_text("[solver]\nwarmup_cycles = 1\neval_cycles = 2\nhistory_stride = 2\n")
+    # a fixed warm-up (max_warmup_cycles = warmup_cycles): this test is about the files written
+    cfg.write_text("[solver]\nwarmup_cycles = 1\nmax_warmup_cycles = 1\neval_cycles = 2\nhistory_stride = 2\n")
     out = tmp_path / "out"
     proc = subprocess.run(
         [sys.executable, "-m", "pistonnes", "run", str(cfg), "--out", str(out), "--device", "cpu"],

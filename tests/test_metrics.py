@@ -6,43 +6,60 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pistonnes.layout import METRIC_NAMES, S_STEPS
+from pistonnes.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES
 from pistonnes.statistics import improvement_columns, metric_columns
 
 from .helpers import column, engine_drive, params_dict, run
-from .reference.metrics_numpy import cycle_statistics, per_cycle_metrics
+from .reference.metrics_numpy import per_cycle_metrics
 
 
 @pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
 def test_in_kernel_metrics_match_numpy_on_the_recorded_history(absorber):
     """Severity, impacts, contacts, energy, slap energy, peak force, pendulum angles and
-    bore margin, accumulated step by step on the device, equal the same definitions
-    applied to the full recorded history afterwards (means and stds over 3 cycles)."""
+    pendulum excursion, accumulated step by step on the device and written once a cycle
+    to the per-cycle series (float32), equal the same definitions applied to the full
+    recorded history afterwards, cycle by cycle: maxima and counts exactly (the float32
+    of the exact value), the energy sums to float32 rounding of a float64 sum (2 ulp).
+    The window's means and stds are those of the series over the window (3 cycles after
+    1 warm-up cycle, a fixed warm-up here)."""
     drive = engine_drive(n_cycles=4)
     p = params_dict(k_t=40.0, c_t=0.015)
-    res = run(p, drive, absorber, stride=1, warmup=1)
+    res = run(p, drive, absorber, stride=1, warmup=1, keep_series=True)
     h = res.history[0]
     hist = {k: column(h, k) for k in ("e_t", "e_b", "gamma", "e_t_d", "e_b_d", "e_t_dd", "e_b_dd")}
     hist["W_t"] = column(h, "W_tT") + column(h, "W_tA")
     hist["W_b"] = column(h, "W_bT") + column(h, "W_bA")
     geometry = dict(L=p["L"], a=p["a"], L_t=p["L_t"], C_p=p["C_p"], bore=p["bore"]) if absorber else None
     per_cycle = per_cycle_metrics(hist, drive.cycle_start, p["clearance"], p["m_pis"] + p["m_pin"], drive.dt, geometry)
-    want = cycle_statistics(per_cycle, 1)
-    got = metric_columns(res.stats, res.flags, absorber).iloc[0]
-    assert got["cycles"] == 3 and got["status"] == "ok"
-    assert want["impacts_top"][0] > 2 and want["energy"][0] > 0  # the criteria are exercised
+    series = res.series[0]
+    assert series.shape == (4, len(SERIES))
+    assert per_cycle["impacts_top"][1:].min() > 2 and per_cycle["energy"].min() > 0  # the criteria are exercised
     for name in METRIC_NAMES:
-        if name not in want:
+        got = series[:, SERIES.index(name)]
+        if name not in per_cycle:
             assert not absorber and name in ("gamma_peak", "rel_angle_peak")
-            assert np.isnan(got[name])
+            assert (got == 0).all()
             continue
-        mean, std = want[name]
-        assert got[name] == pytest.approx(mean, rel=1e-10, abs=1e-300), name
-        assert got[name + "_std"] == pytest.approx(std, rel=1e-8, abs=1e-12 * abs(mean)), name
+        want = np.asarray(per_cycle[name], dtype=np.float32)
+        if name in ("energy", "slap_ke"):
+            np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=name)
     if absorber:
-        assert got["bore_margin"] == pytest.approx(want["bore_margin"][0], rel=1e-12)
-    else:
-        assert np.isnan(got["bore_margin"])
+        np.testing.assert_array_equal(
+            0.5 * p["bore"] - series[:, SERIES.index("excursion")].astype(float), per_cycle["bore_margin"]
+        )
+
+    table = metric_columns(res.stats, res.flags, absorber).iloc[0]
+    assert table["cycles"] == 3 and table["warmup_used"] == 1 and table["status"] == "ok"
+    window = series[1:].astype(np.float64)
+    for name in METRIC_NAMES:
+        if not absorber and name in ("gamma_peak", "rel_angle_peak"):
+            assert np.isnan(table[name])
+            continue
+        x = window[:, SERIES.index(name)]
+        assert table[name] == pytest.approx(x.mean(), rel=1e-12, abs=1e-300), name
+        assert table[name + "_std"] == pytest.approx(x.std(ddof=1), rel=1e-9, abs=1e-12 * abs(x.mean())), name
 
 
 def test_diverging_design_is_flagged_and_never_becomes_a_number(tmp_path):
@@ -87,24 +104,29 @@ def test_diverging_design_is_flagged_and_never_becomes_a_number(tmp_path):
 
 
 def test_metric_memory_does_not_grow_with_the_number_of_steps():
-    """Two runs of different lengths (2 and 8 cycles) use one workspace: the same device
-    allocation holds the statistics of both, and gives the same values as fresh runs."""
+    """Device memory is O(designs x cycles), never O(steps): two runs of three cycles
+    whose cycles take 4,200 and 2,100 rpm's steps (twice as many) share one workspace
+    untouched, with the values of fresh runs; and each extra cycle of series a workspace
+    holds costs SERIES_BYTES a design."""
+    from pistonnes.config import Config
+    from pistonnes.drive.tables import OperatingPoint, build_drive
     from pistonnes.sweep.runner import Batch, Workspace, integrate
 
     from .helpers import params_array, solver
 
     designs = [params_dict(k_t=k) for k in (30.0, 60.0, 90.0)]
-    ws = Workspace(len(designs), "cpu")
+    ws = Workspace(len(designs), "cpu", cycles=3)
     size, stats_ptr = ws.nbytes, ws.stats.ptr
     results = []
-    for cycles in (2, 8):
-        drive = engine_drive(n_cycles=cycles)
+    for rpm in (4200.0, 2100.0):
+        cfg = Config().replace(**{"speed.speed_rpm": rpm})
+        drive = build_drive(OperatingPoint.from_config(cfg), cfg.solver.dt, 3)
         batch = Batch(params_array(*designs), np.zeros(3, int), (drive,))
-        s = solver(warmup_cycles=1, eval_cycles=cycles - 1)
+        s = solver(warmup_cycles=1, eval_cycles=2)
         shared = integrate(batch, s, True, "cpu", workspace=ws)
         fresh = integrate(batch, s, True, "cpu")
         np.testing.assert_array_equal(shared.stats, fresh.stats)
         results.append(shared)
         assert ws.nbytes == size and ws.stats.ptr == stats_ptr
-    assert results[0].stats.shape == results[1].stats.shape
-    assert results[1].stats[0, S_STEPS] > 3.5 * results[0].stats[0, S_STEPS]  # four times the steps
+    assert results[1].stats[0, S_STEPS] > 1.9 * results[0].stats[0, S_STEPS]  # twice the steps
+    assert Workspace(len(designs), "cpu", cycles=13).nbytes - size == 10 * len(designs) * SERIES_BYTES

@@ -35,8 +35,8 @@ import dataclasses
 import numpy as np
 
 from pistonnes.config import Config
+from pistonnes.layout import MEAN, S_BORE_MIN, S_EVALS, S_MAXITER_STEPS, H, P, stat_column
 from pistonnes.layout import METRIC_NAMES as PISTONNES_METRICS
-from pistonnes.layout import S_EVALS, S_MAXITER_STEPS, H, P
 from pistonnes.sweep.runner import Batch, integrate
 
 from .common import METRIC_NAMES, engine_drive, peer, random_designs
@@ -49,7 +49,7 @@ def pistonnes_reference(params: np.ndarray, n_steps: int, dt: float = 5e-6, tol:
     """pistonnes' BatchResult on the default drive truncated to n_steps (one cycle,
     no warm-up, history at every step), and the drive."""
     cfg = Config()
-    solver = dataclasses.replace(cfg.solver, dt=dt, tol=tol, warmup_cycles=0)
+    solver = dataclasses.replace(cfg.solver, dt=dt, tol=tol, warmup_cycles=0, eval_cycles=1)
     drive = engine_drive(n_steps, dt, cfg)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (drive,))
     return integrate(batch, solver, True, "cpu", record_stride=1), drive, solver
@@ -69,9 +69,8 @@ def compare(params, ref, out, n_steps) -> dict:
         ]
     )
     # pistonnes' stats: mean of each metric over its one cycle, then bore_min
-    theirs = np.concatenate(
-        [ref.stats[:, 0 : 2 * len(PISTONNES_METRICS) : 2], ref.stats[:, [2 * len(PISTONNES_METRICS)]]], axis=1
-    )
+    means = [stat_column(name, MEAN) for name in PISTONNES_METRICS]
+    theirs = np.concatenate([ref.stats[:, means], ref.stats[:, [S_BORE_MIN]]], axis=1)
     ours = np.asarray(out["metrics"])
     scale = np.maximum(np.abs(theirs), 1e-300)
     metric_dev = {

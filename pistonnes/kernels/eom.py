@@ -14,13 +14,13 @@ per design; the pendulum column m13 and row 3 are then eliminated by hand:
 with (u1, u2) = ((1 - a/L), a/L) K, the pin's row of K.
 """
 
-import functools
 import math
 from types import SimpleNamespace
 
 import warp as wp
 
 from ..layout import P
+from .cache import built_once
 
 # sin and cos on [-pi/4, pi/4]: Taylor coefficients in r^2 (degrees 15 and 16 leave a
 # truncation error below 1e-16 there: under one float64 ulp)
@@ -34,7 +34,7 @@ PIO2_LO = math.pi / 2 - PIO2_HI
 REDUCE_ABOVE = 0.78
 
 
-@functools.cache
+@built_once
 def build(real):
     vec3 = wp.types.vector(3, real)
     zero = real(0.0)

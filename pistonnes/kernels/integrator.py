@@ -33,7 +33,6 @@ warp, 1.63e10 from columns, 1.65e10 from warp-wide tiles, against 2.04e10 in reg
 benchmarks/RESULTS.md, fourth session: those layouts are in the git history).
 """
 
-import functools
 import math
 
 import warp as wp
@@ -48,8 +47,10 @@ from ..layout import (
     H,
 )
 from . import eom, metrics
+from .cache import built_once
 from .tuning import Tuning
 
+f32 = wp.float32
 f64 = wp.float64
 BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and bisected
 MAX_PREDICTOR = 5  # highest order of the predictor's extrapolation ([solver] predictor)
@@ -64,13 +65,13 @@ def predictor_weights(order: int) -> tuple:
     return tuple(float((-1) ** j * math.comb(order + 1, j + 1)) for j in range(order + 1))
 
 
-@functools.cache
+@built_once
 def history_type(real, rows: int):
     """The previous accelerations a_(n-1), ..., a_(n-rows) as the rows of a matrix."""
     return wp.types.matrix(shape=(rows, 3), dtype=real)
 
 
-@functools.cache
+@built_once
 def carry_struct(real):
     """What a design carries from one launch to the next: the state at the launch's
     first step (q [m, m, rad], q_dot, q_dd), the previous steps' q_dd for the predictor
@@ -124,7 +125,7 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, p
     return _integrator_kernel(real, with_absorber, record, tuning.kernel(), int(predictor))
 
 
-@functools.cache
+@built_once
 def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, predictor: int):
     E = eom.build(real)
     M = metrics.build(real)
@@ -189,6 +190,40 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         for j in range(wp.static(order - 1)):
             out[j + 1] = previous[j]
         return out
+
+    @wp.func
+    def is_healthy(q: vec3, v: vec3, acc: vec3, clearance: real) -> bool:
+        """Whether a state is finite with both skirt ends within DIVERGENCE_FACTOR
+        clearances [m]: a NaN fails every comparison, and one non-finite term makes the
+        sum so."""
+        bound = real(DIVERGENCE_FACTOR) * clearance
+        return (
+            wp.abs(q[0]) < bound
+            and wp.abs(q[1]) < bound
+            and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
+        )
+
+    @wp.func
+    def fold(
+        cycle: M.Cycle,
+        walls: M.Walls,
+        params: wp.array2d(dtype=real),
+        i: int,
+        q: vec3,
+        v: vec3,
+        acc: vec3,
+        W_t: real,
+        W_b: real,
+        sin_g: real,
+        d: E.Design,
+        dt: real,
+    ):
+        """The state (q [m, m, rad], v, acc, skirt loads W_t, W_b [N]) of one step folded
+        into the cycle's metrics; returns (cycle, walls)."""
+        return M.accumulate(
+            cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1], W_t, W_b, sin_g,
+            d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+        )  # fmt: skip
 
     RUNNING, DONE, DIVERGED = 0, 1, 2
 
@@ -263,29 +298,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
             s.previous[j] = c.history[j]
         # the launch's first state is the previous launch's last, which no launch has
         # folded into a cycle yet
-        cycle, walls = M.accumulate(
-            c.cycle,
-            c.walls,
-            params,
-            i,
-            s.q[0],
-            s.q[1],
-            s.q[2],
-            s.v[0],
-            s.v[1],
-            s.acc[0],
-            s.acc[1],
-            W_t,
-            W_b,
-            sin_g,
-            d.clearance,
-            d.inv_L,
-            d.a,
-            d.L_t,
-            d.C_p,
-            dt,
-            absorber,
-        )
+        cycle, walls = fold(c.cycle, c.walls, params, i, s.q, s.v, s.acc, W_t, W_b, sin_g, d, dt)
         s.cycle = cycle
         s.walls = walls
         s.guess = extrapolate(s.acc, s.previous)
@@ -298,27 +311,15 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
             s.state = DONE
         return s
 
-    @wp.func
-    def is_healthy(q: vec3, v: vec3, acc: vec3, clearance: real) -> bool:
-        """Whether a state is finite with both skirt ends within DIVERGENCE_FACTOR
-        clearances [m]: a NaN fails every comparison, and one non-finite term makes the
-        sum so."""
-        bound = real(DIVERGENCE_FACTOR) * clearance
-        return (
-            wp.abs(q[0]) < bound
-            and wp.abs(q[1]) < bound
-            and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
-        )
-
     @wp.func(inline=True)
-    def take_step(
+    def accepted(
         lane: Lane,
         i: int,
         d: E.Design,
         params: wp.array2d(dtype=real),
         dt: real,
-        max_iter: int,
         converged: int,
+        take: bool,
         q1: vec3,
         v1: vec3,
         W_t: real,
@@ -327,59 +328,36 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         history: wp.array3d(dtype=f64),
         stride: int,
     ) -> Lane:
-        """The acceptance of Tuning.accept = "select": the lane's next state is chosen by
-        selects from the pass's candidate (q1, v1, the iterate in lane.guess), whether the
-        step is taken or not, so that a warp whose lanes accept at different passes runs
-        one straight path (no divergent accept branch, no register shuffles on two paths).
-        What is computed is the "branch" path's, bit for bit where the compiler fuses the
-        same multiply-adds in both."""
+        """The lane once step n + 1 is taken at the corrector's iterate (lane.guess) and
+        the candidate state q1, v1 built from it: the state moves on, the counters count
+        the step, the cycle's metrics take the new state while the lane runs on (not
+        once it diverged or reached its slice's end) and the predictor starts the next
+        step. Both acceptances (Tuning.accept) use it: "branch" calls it where the step
+        is taken, "select" computes it at every pass and keeps it where ``take``; so both
+        compute the same values. ``take`` only guards the recorded history's store."""
         s = lane
-        take = converged != 0 or s.iterations >= max_iter
-        guess = s.guess
-        healthy = is_healthy(q1, v1, guess, d.clearance)
         n1 = s.n + 1
+        acc = s.guess
         if wp.static(record):
             if take and n1 % stride == 0:
-                write_history(history, i, n1 // stride, q1, v1, guess, W_t, W_b, s.iterations)
-        live = take and healthy and n1 < s.n_end
-        cycle, walls = M.accumulate(
-            s.cycle,
-            s.walls,
-            params,
-            i,
-            q1[0],
-            q1[1],
-            q1[2],
-            v1[0],
-            v1[1],
-            guess[0],
-            guess[1],
-            W_t,
-            W_b,
-            sin_g,
-            d.clearance,
-            d.inv_L,
-            d.a,
-            d.L_t,
-            d.C_p,
-            dt,
-            absorber,
-        )
+                write_history(history, i, n1 // stride, q1, v1, acc, W_t, W_b, s.iterations)
+        healthy = is_healthy(q1, v1, acc, d.clearance)
+        live = healthy and n1 < s.n_end
+        cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
         s.cycle = wp.where(live, cycle, s.cycle)
         s.walls = wp.where(live, walls, s.walls)
-        previous = shifted(s.acc, s.previous)
-        predicted = extrapolate(guess, previous)
-        s.previous = wp.where(take, previous, s.previous)
-        s.acc = wp.where(take, guess, s.acc)
-        s.q = wp.where(take, q1, s.q)
-        s.v = wp.where(take, v1, s.v)
-        s.guess = wp.where(live, predicted, guess)
-        s.n = wp.where(take, n1, s.n)
-        s.evals = s.evals + wp.where(take, s.iterations, 0)
-        s.maxiter_steps = s.maxiter_steps + wp.where(take and converged == 0, 1, 0)
-        s.bracketed = s.bracketed + wp.where(take and s.iterations > BRACKET_AFTER, 1, 0)
-        s.iterations = wp.where(take, 0, s.iterations)
-        s.state = wp.where(take and not healthy, DIVERGED, wp.where(take and n1 >= s.n_end, DONE, RUNNING))
+        s.previous = shifted(s.acc, s.previous)
+        s.acc = acc
+        s.q = q1
+        s.v = v1
+        s.guess = wp.where(live, extrapolate(acc, s.previous), acc)
+        s.n = n1
+        s.evals = s.evals + s.iterations
+        s.maxiter_steps = s.maxiter_steps + wp.where(converged == 0, 1, 0)
+        s.bracketed = s.bracketed + wp.where(s.iterations > BRACKET_AFTER, 1, 0)
+        s.iterations = 0
+        # the cycle's last state is the next cycle's first: DONE leaves it to the carry
+        s.state = wp.where(not healthy, DIVERGED, wp.where(n1 >= s.n_end, DONE, RUNNING))
         return s
 
     @wp.func(inline=True)
@@ -449,76 +427,31 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         else:
             guess = new
         s.guess = guess
+        take = converged != 0 or s.iterations >= max_iter
         if wp.static(tuning.accept == "select"):
-            return take_step(s, i, d, params, dt, max_iter, converged, q1, v1, W_t, W_b, sin_g, history, stride)
-        if converged == 0 and s.iterations < max_iter:
-            return s
-
-        # the step is accepted
-        s.q = q1
-        s.v = v1
-        s.previous = shifted(s.acc, s.previous)
-        s.acc = guess
-        s.n = s.n + 1
-        s.evals = s.evals + s.iterations
-        if converged == 0:
-            s.maxiter_steps = s.maxiter_steps + 1
-        if s.iterations > BRACKET_AFTER:
-            s.bracketed = s.bracketed + 1
-        if wp.static(record):
-            if s.n % stride == 0:
-                write_history(history, i, s.n // stride, s.q, s.v, s.acc, W_t, W_b, s.iterations)
-        s.iterations = 0
-
-        q = s.q
-        v = s.v
-        acc = s.acc
-        if not is_healthy(q, v, acc, d.clearance):
-            s.state = DIVERGED
-        elif s.n < s.n_end:
-            cycle, walls = M.accumulate(
-                s.cycle,
-                s.walls,
-                params,
-                i,
-                q[0],
-                q[1],
-                q[2],
-                v[0],
-                v[1],
-                acc[0],
-                acc[1],
-                W_t,
-                W_b,
-                sin_g,
-                d.clearance,
-                d.inv_L,
-                d.a,
-                d.L_t,
-                d.C_p,
-                dt,
-                absorber,
+            # one straight path for the warp: the taken step is computed at every pass
+            # and kept by selects where it is taken (no divergent accept branch)
+            return wp.where(
+                take, accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride), s
             )
-            s.cycle = cycle
-            s.walls = walls
-            s.guess = extrapolate(s.acc, s.previous)
-        else:
-            s.state = DONE  # the cycle's last state is the next cycle's first
-        return s
+        if not take:
+            return s
+        return accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride)
 
     @wp.func
     def finish(
         lane: Lane,
         i: int,
-        evaluate: int,
+        k: int,
         closes: int,
-        params: wp.array2d(dtype=real),
         carry: wp.array(dtype=Carry),
         stats: wp.array2d(dtype=f64),
         flags: wp.array(dtype=wp.int32),
+        series: wp.array3d(dtype=f32),
     ):
-        """Fold a lane's counters into stats, and its cycle too when this launch ``closes``
-        the cycle (its last slice); carry the state and the cycle so far on."""
+        """Fold a lane's counters into stats, and write its cycle k into ``series`` when
+        this launch ``closes`` the cycle (its last slice); carry the state and the cycle
+        so far on."""
         s = lane
         stats[i, wp.static(S_EVALS)] = stats[i, wp.static(S_EVALS)] + f64(s.evals)
         stats[i, wp.static(S_MAXITER_STEPS)] = stats[i, wp.static(S_MAXITER_STEPS)] + f64(s.maxiter_steps)
@@ -527,8 +460,8 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         if s.state == DIVERGED:
             flags[i] = wp.int32(FLAG_DIVERGED)
         else:
-            if evaluate != 0 and closes != 0:
-                M.close_cycle(stats, params, i, s.cycle)
+            if closes != 0:
+                M.record_cycle(series, i, k, s.cycle)
             c = Carry()
             c.q = s.q
             c.v = s.v
@@ -539,20 +472,18 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
             c.cycle = s.cycle
             carry[i] = c
 
-    @wp.kernel(
-        module="unique", enable_backward=False, **tuning.kernel_options("float64" if real == wp.float64 else "float32")
-    )
+    @wp.kernel(module="unique", enable_backward=False, **tuning.kernel_options(wp.types.type_repr(real)))
     def integrate(
         params: wp.array2d(dtype=real),
         op_of: wp.array(dtype=wp.int32),
         initial: wp.array2d(dtype=real),
         drive: wp.array2d(dtype=vec3),
         cycle_start: wp.array2d(dtype=wp.int32),
+        active: wp.array(dtype=wp.int32),
+        first: int,
         k: int,
-        evaluate: int,
         part: int,
         parts: int,
-        first: int,
         dt: real,
         tol: real,
         atol: real,
@@ -561,11 +492,12 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         stats: wp.array2d(dtype=f64),
         flags: wp.array(dtype=wp.int32),
         bracket: wp.array2d(dtype=vec3),
+        series: wp.array3d(dtype=f32),
         history: wp.array3d(dtype=f64),
         stride: int,
         poly: E.SinCosPoly,
     ):
-        i = first + wp.tid()
+        i = int(active[first + wp.tid()])
         if flags[i] != 0:
             return
         d = E.load_design(params, i, absorber)
@@ -577,6 +509,6 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
             s = advance(s, i, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
-        finish(s, i, evaluate, int(part == parts - 1), params, carry, stats, flags)
+        finish(s, i, k, int(part == parts - 1), carry, stats, flags, series)
 
     return integrate

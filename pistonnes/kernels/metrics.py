@@ -1,13 +1,14 @@
 """Impact criteria accumulated step by step inside the kernel (MODEL.md §6).
 
 Per design, a :class:`Cycle` holds the current cycle's running values and a
-:class:`Walls` the contact history that spans cycles. At the end of each evaluation
-cycle the cycle's values are folded into the design's row of ``stats`` by Welford's
-update (mean and sum of squared deviations), so device memory is O(designs), whatever
-the number of steps. Sums (energy, slap energy) and the cycle statistics are float64
-whatever the integration precision; a cycle's maxima are rounded once to float32 (6e-8
-relative, far below the cycle-to-cycle scatter) and its counts are int32, to keep the
-time loop's registers few.
+:class:`Walls` the contact history that spans cycles. At the end of every engine cycle,
+warm-up included, the cycle's values are written to the design's row of the per-cycle
+``series`` [n, K, N_SERIES] (float32: 48 bytes a cycle), from which kernels/series.py
+decides when the design is stationary and computes its statistics; memory is O(designs
+x cycles), whatever the number of steps. Sums (energy, slap energy) are float64 while a
+cycle runs, whatever the integration precision; a cycle's maxima are rounded once to
+float32 (6e-8 relative, far below the cycle-to-cycle scatter) and its counts are int32,
+to keep the time loop's registers few.
 
 Definitions, per cycle and per skirt end (top t, bottom b):
 - severity: max |e_dd| [m/s^2];
@@ -21,18 +22,18 @@ Definitions, per cycle and per skirt end (top t, bottom b):
   max |gamma - beta| [rad]; bore margin: B/2 - |e_pin + C_p - L_t sin(gamma)| [m], smallest.
 """
 
-import functools
 from types import SimpleNamespace
 
 import warp as wp
 
-from ..layout import N_METRICS, S_BORE_MIN, S_CYCLES, P
+from ..layout import METRIC_NAMES, SERIES, P
+from .cache import built_once
 
 f32 = wp.float32
 f64 = wp.float64
 
 
-@functools.cache
+@built_once
 def build(real):
     """Metric accumulation for states in floating-point type ``real``."""
 
@@ -164,34 +165,22 @@ def build(real):
         return r, s
 
     @wp.func
-    def welford(stats: wp.array2d(dtype=f64), i: int, m: int, x: f64, n: f64):
-        """Fold value x of metric m into row i's running mean and M2; n counts x."""
-        mean = stats[i, 2 * m]
-        delta = x - mean
-        mean = mean + delta / n
-        stats[i, 2 * m] = mean
-        stats[i, 2 * m + 1] = stats[i, 2 * m + 1] + delta * (x - mean)
+    def record_cycle(series: wp.array3d(dtype=f32), i: int, k: int, c: Cycle):
+        """Cycle k's values into row i of ``series`` [n, K, N_SERIES] (layout.SERIES order)."""
+        series[i, k, 0] = c.severity_top
+        series[i, k, 1] = c.severity_bottom
+        series[i, k, 2] = f32(c.impacts_top)
+        series[i, k, 3] = f32(c.impacts_bottom)
+        series[i, k, 4] = f32(c.contacts_top)
+        series[i, k, 5] = f32(c.contacts_bottom)
+        series[i, k, 6] = f32(c.energy)
+        series[i, k, 7] = f32(c.slap_ke)
+        series[i, k, 8] = c.force_peak
+        series[i, k, 9] = c.gamma_peak
+        series[i, k, 10] = c.rel_angle_peak
+        series[i, k, 11] = c.excursion
 
-    @wp.func
-    def close_cycle(stats: wp.array2d(dtype=f64), params: wp.array2d(dtype=real), i: int, c: Cycle):
-        """Fold a finished evaluation cycle into row i of stats."""
-        n = stats[i, wp.static(S_CYCLES)] + f64(1.0)
-        stats[i, wp.static(S_CYCLES)] = n
-        welford(stats, i, 0, f64(c.severity_top), n)
-        welford(stats, i, 1, f64(c.severity_bottom), n)
-        welford(stats, i, 2, f64(c.impacts_top), n)
-        welford(stats, i, 3, f64(c.impacts_bottom), n)
-        welford(stats, i, 4, f64(c.contacts_top), n)
-        welford(stats, i, 5, f64(c.contacts_bottom), n)
-        welford(stats, i, 6, c.energy, n)
-        welford(stats, i, 7, c.slap_ke, n)
-        welford(stats, i, 8, f64(c.force_peak), n)
-        welford(stats, i, 9, f64(c.gamma_peak), n)
-        welford(stats, i, 10, f64(c.rel_angle_peak), n)
-        margin = f64(real(0.5) * params[i, wp.static(P["bore"])]) - f64(c.excursion)
-        stats[i, wp.static(S_BORE_MIN)] = wp.min(stats[i, wp.static(S_BORE_MIN)], margin)
-
-    assert N_METRICS == 11, "close_cycle folds eleven metrics: keep it in step with layout.METRICS"
+    assert SERIES == (*METRIC_NAMES, "excursion"), "record_cycle writes layout.SERIES in this order"
 
     return SimpleNamespace(
         Cycle=Cycle,
@@ -199,5 +188,5 @@ def build(real):
         new_cycle=new_cycle,
         new_walls=new_walls,
         accumulate=accumulate,
-        close_cycle=close_cycle,
+        record_cycle=record_cycle,
     )

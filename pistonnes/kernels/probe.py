@@ -4,14 +4,13 @@ For validation (MODEL.md §7 item 1) and for checking peers: q_dd = M^-1 f at ar
 states, drive values and designs, with the same Warp functions the integrator uses.
 """
 
-import functools
-
 import warp as wp
 
 from . import eom
+from .cache import built_once
 
 
-@functools.cache
+@built_once
 def acceleration_kernel(real, with_absorber: bool):
     """Kernel: params [n, P], state [n, 6] (q, q_dot), drive [n] of (ydd + g, tan_phi,
     F_G) -> out [n, 5] of (e_t_dd, e_b_dd, gamma_dd [m/s^2, m/s^2, rad/s^2], W_top,

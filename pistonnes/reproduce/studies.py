@@ -67,10 +67,11 @@ def _reduce_axis(spec):
 
 
 def reduce_config(cfg: Config) -> Config:
-    """The CI size: four values per axis, 1 warm-up and 3 evaluation cycles (1 kept)."""
+    """The CI size: four values per axis, a fixed warm-up of 1 cycle (three evaluation
+    cycles are too few to check stationarity) and 3 evaluation cycles (1 kept)."""
     sweep = {k: _reduce_axis(v) for k, v in cfg.sweep.items()}
     cycles = 1 if cfg.solver.eval_cycles == 1 else 3
-    solver = dataclasses.replace(cfg.solver, warmup_cycles=1, eval_cycles=cycles)
+    solver = dataclasses.replace(cfg.solver, warmup_cycles=1, max_warmup_cycles=1, eval_cycles=cycles)
     return dataclasses.replace(cfg, sweep=sweep, solver=solver)
 
 

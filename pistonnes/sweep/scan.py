@@ -31,7 +31,7 @@ from ..io.parquet import to_arrow
 from ..io.plots_sweep import plot_spec
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import METRIC_NAMES, P
-from ..statistics import improvement_columns, metric_columns
+from ..statistics import PENDULUM_ONLY, improvement_columns, metric_columns
 from .devices import resolve_devices
 from .executors import (
     CpuPool,
@@ -85,7 +85,7 @@ class Drives:
         self.traces = (pressure_traces, speed_traces)
         self._cache: collections.OrderedDict[int, Drive] = collections.OrderedDict()
         s = grid.base.solver
-        self.dt, self.cycles = s.dt, s.warmup_cycles + s.eval_cycles
+        self.dt, self.cycles = s.dt, s.max_cycles
 
     def check_all(self) -> None:
         """Every drive's mean speed against the traces, before anything is written
@@ -132,9 +132,8 @@ def parameter_units(grid: Grid) -> dict[str, str]:
 
 
 def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
-    df = metric_columns(res.stats, res.flags, False).drop(
-        columns=["gamma_peak", "gamma_peak_std", "rel_angle_peak", "rel_angle_peak_std", "bore_margin"]
-    )
+    pendulum = [m + suffix for m in PENDULUM_ONLY for suffix in ("", "_std", "_se")]
+    df = metric_columns(res.stats, res.flags, False).drop(columns=[*pendulum, "bore_margin"])
     lead = pd.DataFrame({"op_id": chunk.ids, **{name.split(".")[1]: v for name, v in chunk.values.items()}})
     return pd.concat([lead, df], axis=1)
 
@@ -149,7 +148,7 @@ def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.D
     base_cols = {
         "base_" + c: base[c]
         for c in base.columns
-        if c in METRIC_NAMES or c.endswith("_std") or c in ("status", "cycles")
+        if c in METRIC_NAMES or c.endswith(("_std", "_se")) or c in ("status", "cycles", "stationary", "warmup_used")
     }
     return pd.concat([lead, metrics, improvements, pd.DataFrame(base_cols)], axis=1)
 

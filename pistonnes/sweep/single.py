@@ -10,7 +10,7 @@ import pandas as pd
 from ..config import Config
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import HISTORY
+from ..layout import HISTORY, S_STEPS
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_device
 from .runner import Batch, design_row, integrate
@@ -18,7 +18,9 @@ from .runner import Batch, design_row, integrate
 
 @dataclass
 class SingleRun:
-    """The drive, per-model histories ([n_records, N_HISTORY], SI) and metric rows."""
+    """The drive, per-model histories ([n_records, N_HISTORY], SI: every ``stride``-th
+    step up to the last one the model ran, which differs between models where their
+    warm-ups do), and metric rows."""
 
     config: Config
     device: str
@@ -39,14 +41,14 @@ def run_single(cfg: Config, device: str | None = None, stride: int | None = None
     alias = resolve_device(device or cfg.solver.device)
     s = cfg.solver
     stride = stride or s.history_stride
-    drive = build_drive(operating_point(cfg), s.dt, s.warmup_cycles + s.eval_cycles)
+    drive = build_drive(operating_point(cfg), s.dt, s.max_cycles)
     batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,))
     models = [("2dof", False)] + ([("3dof", True)] if cfg.absorber.enabled else [])
     histories, rows = {}, []
     run_s = compile_s = 0.0
     for model, absorber in models:
         res = integrate(batch, s, absorber, alias, record_stride=stride)
-        histories[model] = res.history[0]
+        histories[model] = res.history[0][: int(res.stats[0, S_STEPS]) // stride + 1]
         row = metric_columns(res.stats, res.flags, absorber)
         row.insert(0, "model", model)
         rows.append(row)
@@ -66,8 +68,7 @@ def history_frame(run: SingleRun) -> pd.DataFrame:
     t_all = run.drive.t
     theta_all = np.rad2deg(run.drive.theta)
     for model, h in run.histories.items():
-        idx = np.arange(0, run.drive.n_steps + 1, run.stride)
-        h = h[: len(idx)]
+        idx = np.arange(len(h)) * run.stride
         cols = {"model": model, "t": t_all[idx], "theta_deg": theta_all[idx]}
         names = [n for n, _ in HISTORY]
         for j, name in enumerate(names):

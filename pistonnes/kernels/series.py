@@ -1,0 +1,216 @@
+"""Per-cycle series on the device: when a design is stationary, and its statistics.
+
+The integrator writes each engine cycle's metrics of each design into ``series``
+[n, K, N_SERIES] (float32, layout.SERIES). Two kernels read it where the run was:
+
+- ``settle``, after each cycle, for the designs still running: has this design reached
+  the end of an evaluation window that starts after its start-up transient? It writes
+  the window's first cycle (the warm-up used) and whether the design is done, stationary
+  or not (docs/convergence.md, "Warm-up until stationary").
+- ``window_stats``, once per batch: each metric's mean, standard deviation and standard
+  error over the design's window, and its smallest bore margin, into ``stats``.
+
+Nothing here knows about files or the host; the rules are MODEL.md §6's.
+"""
+
+from __future__ import annotations
+
+import warp as wp
+
+from ..layout import (
+    FLAG_DIVERGED,
+    N_METRICS,
+    N_SERIES,
+    S_BORE_MIN,
+    S_CYCLES,
+    S_STATIONARY,
+    S_WARMUP,
+    SERIES,
+    P,
+)
+from .cache import built_once
+
+f32 = wp.float32
+f64 = wp.float64
+EXCURSION = SERIES.index("excursion")
+
+RUNNING, SETTLED, UNSETTLED = 0, 1, 2  # settle's verdict on a design, in ``state``
+
+# The stationarity check (docs/convergence.md, "Warm-up until stationary"): the window,
+# the last eval_cycles cycles, is accepted when the eval_cycles before it (the check
+# window) agree with it: for each metric of DETECT the two means differ by less than
+# Z_CHECK combined standard errors, and the pendulum's peak angles (COLLAPSE) keep their
+# cycle-to-cycle spread (a spread that falls VARIANCE_RATIO-fold marks a pendulum locking
+# into a periodic orbit). Chosen from the study in benchmarks/stationarity.py.
+DETECT = tuple(SERIES.index(m) for m in ("severity_top", "severity_bottom", "energy", "gamma_peak", "rel_angle_peak"))
+COLLAPSE = tuple(SERIES.index(m) for m in ("gamma_peak", "rel_angle_peak"))
+COUNTS = tuple(SERIES.index(m) for m in ("impacts_top", "impacts_bottom", "contacts_top", "contacts_bottom"))
+Z_CHECK = 2.0
+VARIANCE_RATIO = 10.0
+RELATIVE_FLOOR = 1.0e-6  # of a mean: float32 rounding, below which two means are equal
+RHO_MIN, RHO_MAX = -0.5, 0.9  # the lag-1 autocorrelation a standard error takes, clipped
+
+
+def _mask(indices):
+    """1 at the series columns in ``indices``, else 0: what a kernel loop can index."""
+    return wp.constant(wp.types.vector(N_SERIES, wp.int32)(*(1 if j in indices else 0 for j in range(N_SERIES))))
+
+
+IS_DETECT, IS_COLLAPSE, IS_COUNT = _mask(DETECT), _mask(COLLAPSE), _mask(COUNTS)
+
+
+assert set(COLLAPSE) <= set(DETECT)
+
+
+def checks_stationarity(warmup_cycles: int, eval_cycles: int, max_cycles: int) -> bool:
+    """Whether a run of at most max_cycles cycles can hold a check window before its first
+    window (eval_cycles >= 2, max_cycles >= warmup_cycles + 2 eval_cycles); if not, the
+    warm-up is warmup_cycles and stationarity is not known."""
+    return eval_cycles >= 2 and max_cycles >= warmup_cycles + 2 * eval_cycles
+
+
+@built_once
+def build(real):
+    """The series kernels for parameters in floating-point type ``real``."""
+
+    @wp.func
+    def segment(series: wp.array3d(dtype=f32), i: int, m: int, start: int, n: int):
+        """Mean and sample variance (ddof 1; 0 for one value) of metric m over cycles
+        start .. start + n - 1 of design i."""
+        total = f64(0.0)
+        for j in range(n):
+            total = total + f64(series[i, start + j, m])
+        mean = total / f64(n)
+        squares = f64(0.0)
+        for j in range(n):
+            dx = f64(series[i, start + j, m]) - mean
+            squares = squares + dx * dx
+        var = f64(0.0)
+        if n > 1:
+            var = squares / f64(n - 1)
+        return mean, var
+
+    @wp.func
+    def agree(series: wp.array3d(dtype=f32), i: int, start: int, n: int) -> bool:
+        """Whether cycles start .. start + n - 1 (check window) and the n after them
+        (window) of design i agree, by the two tests of DETECT and COLLAPSE (every
+        metric of COLLAPSE is one of DETECT)."""
+        ok = True
+        for m in range(N_SERIES):
+            if IS_DETECT[m] != 0:
+                mean_c, var_c = segment(series, i, m, start, n)
+                mean_w, var_w = segment(series, i, m, start + n, n)
+                floor = wp.max(wp.abs(mean_c), wp.abs(mean_w)) * f64(RELATIVE_FLOOR)
+                bound = (var_c + var_w) / f64(n) + floor * floor
+                d = mean_w - mean_c
+                if d * d >= f64(Z_CHECK * Z_CHECK) * bound:
+                    ok = False
+                if IS_COLLAPSE[m] != 0:
+                    hi = wp.sqrt(wp.max(var_c, var_w))
+                    lo = wp.sqrt(wp.min(var_c, var_w))
+                    if hi > f64(1.0e-3) * wp.max(wp.abs(mean_c), wp.abs(mean_w)) and lo * f64(VARIANCE_RATIO) < hi:
+                        ok = False
+        return ok
+
+    @wp.func
+    def standard_error(series: wp.array3d(dtype=f32), i: int, m: int, start: int, n: int, n_mean: int) -> f64:
+        """Standard error of a mean over n_mean cycles of metric m, from its spread and
+        lag-1 autocorrelation over cycles start .. start + n - 1 (the window, and its
+        check window where there is one): sqrt(s^2 (1 + rho) / (1 - rho) / n_mean), rho
+        clipped to [RHO_MIN, RHO_MAX]. A count (COUNTS) that never changed over the n
+        cycles takes the variance 1/(n + 2) of one cycle in n + 2 differing by one (the
+        rule of succession) rather than zero."""
+        mean, var = segment(series, i, m, start, n)
+        lagged = f64(0.0)
+        for j in range(n - 1):
+            lagged = lagged + (f64(series[i, start + j, m]) - mean) * (f64(series[i, start + j + 1, m]) - mean)
+        rho = f64(0.0)
+        if var > f64(0.0):
+            rho = lagged / (var * f64(n - 1))
+        rho = wp.clamp(rho, f64(RHO_MIN), f64(RHO_MAX))
+        if IS_COUNT[m] != 0:
+            var = wp.max(var, f64(1.0) / f64(n + 2))
+        return wp.sqrt(var * (f64(1.0) + rho) / (f64(1.0) - rho) / f64(n_mean))
+
+    @wp.kernel(enable_backward=False)
+    def settle(
+        series: wp.array3d(dtype=f32),
+        active: wp.array(dtype=wp.int32),
+        flags: wp.array(dtype=wp.int32),
+        k: int,
+        warmup_cycles: int,
+        eval_cycles: int,
+        max_cycles: int,
+        stats: wp.array2d(dtype=f64),
+        state: wp.array(dtype=wp.int32),
+    ):
+        """After cycle k (k + 1 cycles recorded) of the designs in ``active``: SETTLED
+        once its last eval_cycles cycles (the window) follow at least warmup_cycles and
+        agree with the eval_cycles before them; UNSETTLED when the run's last cycle
+        (max_cycles - 1) is done without that, with the last cycles as its window. Where
+        the run cannot hold a check (checks_stationarity), the window follows
+        warmup_cycles and stationarity stays unknown (NaN). Writes S_WARMUP (the window's
+        first cycle) and S_STATIONARY of stats."""
+        i = int(active[wp.tid()])
+        if flags[i] == wp.static(FLAG_DIVERGED):
+            state[i] = UNSETTLED
+            return
+        recorded = k + 1
+        n = eval_cycles
+        if not (n >= 2 and max_cycles >= warmup_cycles + 2 * n):
+            if recorded >= warmup_cycles + n:
+                state[i] = SETTLED
+                stats[i, S_WARMUP] = f64(warmup_cycles)
+                stats[i, S_STATIONARY] = f64(wp.nan)
+            return
+        if recorded >= warmup_cycles + 2 * n:
+            if agree(series, i, recorded - 2 * n, n):
+                state[i] = SETTLED
+                stats[i, S_WARMUP] = f64(recorded - n)
+                stats[i, S_STATIONARY] = f64(1.0)
+                return
+        if recorded >= max_cycles:
+            state[i] = UNSETTLED
+            stats[i, S_WARMUP] = f64(recorded - n)
+            stats[i, S_STATIONARY] = f64(0.0)
+
+    @wp.kernel(enable_backward=False)
+    def window_stats(
+        series: wp.array3d(dtype=f32),
+        params: wp.array2d(dtype=real),
+        flags: wp.array(dtype=wp.int32),
+        eval_cycles: int,
+        stats: wp.array2d(dtype=f64),
+    ):
+        """Mean, standard deviation (ddof 1) and standard error (standard_error, over the
+        window and, where stationarity was checked, its check window) of each metric
+        over the window of design i, cycles S_WARMUP .. S_WARMUP + eval_cycles - 1; the
+        window's smallest bore margin B/2 - max excursion [m]; its cycle count."""
+        i = wp.tid()
+        if flags[i] == wp.static(FLAG_DIVERGED):
+            return
+        n = eval_cycles
+        w = int(stats[i, S_WARMUP])
+        checked = not wp.isnan(stats[i, S_STATIONARY])
+        start = w
+        span = n
+        if checked and w >= n:
+            start = w - n
+            span = 2 * n
+        for m in range(N_METRICS):
+            mean, var = segment(series, i, m, w, n)
+            stats[i, 3 * m] = mean
+            if n > 1:
+                stats[i, 3 * m + 1] = wp.sqrt(var)
+                stats[i, 3 * m + 2] = standard_error(series, i, m, start, span, n)
+            else:
+                stats[i, 3 * m + 1] = f64(wp.nan)
+                stats[i, 3 * m + 2] = f64(wp.nan)
+        widest = f32(0.0)
+        for j in range(n):
+            widest = wp.max(widest, series[i, w + j, EXCURSION])
+        stats[i, S_BORE_MIN] = f64(real(0.5) * params[i, wp.static(P["bore"])]) - f64(widest)
+        stats[i, S_CYCLES] = f64(n)
+
+    assert N_SERIES == N_METRICS + 1
+    return settle, window_stats
