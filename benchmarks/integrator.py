@@ -27,7 +27,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive  # noqa: E402
-from pistonnes.layout import FLAG_OK, S_EVALS, S_MAXITER_STEPS, S_STEPS, P  # noqa: E402
+from pistonnes.layout import (  # noqa: E402
+    FLAG_OK,
+    MEAN,
+    S_EVALS,
+    S_MAXITER_STEPS,
+    S_STATIONARY,
+    S_STEPS,
+    S_WARMUP,
+    P,
+    stat_column,
+)
 from pistonnes.sweep.devices import device_description, resolve_device  # noqa: E402
 from pistonnes.sweep.runner import Batch, Workspace, design_row, integrate  # noqa: E402
 
@@ -91,13 +101,14 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
     compile_s = first.compile_s
     flagged = int(np.sum((first.flags != FLAG_OK) | (first.stats[:, S_MAXITER_STEPS] > 0)))
     ok = first.flags == FLAG_OK
-    if flagged > 0.01 * n or not np.all(np.isfinite(first.stats[ok, :4])):
+    means = [stat_column(m, MEAN) for m in ("severity_top", "severity_bottom", "energy")]
+    if flagged > 0.01 * n or not np.all(np.isfinite(first.stats[ok][:, means])):
         raise SystemExit(
             f"check failed: {flagged} of {n} designs flagged, or non-finite statistics, on {device} {precision}"
         )
     k = min(n, 16)
     alone = integrate(Batch(params[:k], np.zeros(k, dtype=np.int64), (drive,)), solver, True, device)
-    if not np.array_equal(alone.stats, first.stats[:k]):
+    if not np.array_equal(alone.stats, first.stats[:k], equal_nan=True):
         raise SystemExit(f"check failed: designs integrated alone differ from the batch on {device} {precision}")
     times = []
     for _ in range(repeats):
@@ -114,6 +125,35 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
         system_steps_per_s=steps / run_s,
         run_s=run_s,
         compile_s=compile_s,
+    )
+
+
+def time_engine_cycles(device: str, n: int, repeats: int, rpm: float = 3500.0) -> dict:
+    """The default solver on whole engine cycles at one speed: every design warms up until
+    stationary (docs/convergence.md), the batch runs on while some design needs cycles,
+    and every step integrated counts (the warm-up, the check window, the window)."""
+    cfg = Config().replace(**{"speed.speed_rpm": rpm})
+    solver = cfg.solver
+    drive = build_drive(OperatingPoint.from_config(cfg), solver.dt, solver.max_cycles)
+    params = random_designs(n)
+    batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
+    ws = Workspace(n, device, solver.precision, solver.max_cycles)
+    first = integrate(batch, solver, True, device, workspace=ws)
+    times = [integrate(batch, solver, True, device, workspace=ws).run_s for _ in range(repeats)]
+    run_s = float(np.median(times))
+    steps = float(first.stats[:, S_STEPS].sum())
+    warmup = first.stats[:, S_WARMUP]
+    return dict(
+        tool=f"pistonnes, engine cycles at {rpm:g} rpm (warm-up {warmup.mean():.1f} cycles on average, "
+        f"{int(np.sum(first.stats[:, S_STATIONARY] == 0))} unsettled)",
+        device=device,
+        precision=solver.precision,
+        n=n,
+        steps=int(steps / n),
+        iterations_per_step=float(first.stats[:, S_EVALS].sum() / steps),
+        system_steps_per_s=steps / run_s,
+        run_s=run_s,
+        compile_s=first.compile_s,
     )
 
 
@@ -209,6 +249,9 @@ def main(argv=None):
     ap.add_argument("--peer-sizes", default="", help="sizes for the peers (default: --sizes)")
     ap.add_argument("--jax-device", default=None, help="label for the JAX rows (JAX picks its default backend)")
     ap.add_argument("--cpu-pool", action="store_true", help="also time a CPU process pool over all cores")
+    ap.add_argument(
+        "--engine-cycles", action="store_true", help="also time whole engine cycles with the default warm-up rule"
+    )
     ap.add_argument("--json", help="write the rows here too")
     args = ap.parse_args(argv)
 
@@ -218,6 +261,10 @@ def main(argv=None):
     for precision in args.precisions.split(","):
         for n in (int(s) for s in args.sizes.split(",")):
             rows.append(time_pistonnes(device, precision, n, drive, args.repeats, args.tol))
+            print_row(rows[-1])
+    if args.engine_cycles:
+        for n in (int(s) for s in args.sizes.split(",")):
+            rows.append(time_engine_cycles(device, n, args.repeats))
             print_row(rows[-1])
     if args.cpu_pool:
         import os
