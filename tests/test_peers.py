@@ -14,7 +14,7 @@ import pytest
 from benchmarks.peers.check import BOUND, check_peer
 from benchmarks.peers.common import METRIC_NAMES, PREDICTOR_WEIGHTS, inputs, peer, time_peer
 from pistonnes.config import Solver
-from pistonnes.kernels.integrator import predictor_weights
+from pistonnes.kernels.corrector import predictor_weights
 
 N_DESIGNS, N_STEPS = 4, 1200
 COUNTS = [j for j, name in enumerate(METRIC_NAMES) if name.startswith(("impacts", "contacts"))]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pistonnes.kernels import Tuning
-from pistonnes.kernels.integrator import MAX_PREDICTOR, predictor_weights
+from pistonnes.kernels.corrector import MAX_PREDICTOR, predictor_weights
 from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_EVALS, S_MAXITER_STEPS, S_STEPS, P
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate

@@ -40,7 +40,7 @@ PEERS = ("numpy", "numba", "jax")
 METRIC_NAMES = PISTONNES_METRICS + ("bore_min",)
 M = {name: i for i, name in enumerate(METRIC_NAMES)}
 N_METRICS = len(METRIC_NAMES)
-# pistonnes' corrector (kernels/integrator.py, since commit fb15fd1): after BRACKET_AFTER
+# pistonnes' corrector (kernels/corrector.py, since commit fb15fd1): after BRACKET_AFTER
 # iterations an unconverged step brackets each acceleration component by the residual's
 # sign and bisects; OPEN is the open bracket, BRACKET_OPEN the test that it has closed.
 BRACKET_AFTER = 8

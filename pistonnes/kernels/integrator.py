@@ -14,9 +14,11 @@ acceleration of a step are consistent. A step still unconverged after BRACKET_AF
 bracketed and bisected, and accepted once its bracket is narrower than the tolerance
 (docs/model.md, "Stalled steps").
 
-One launch integrates one engine cycle, or a slice of one (Tuning.slices), of a range of
-designs; the state, and the cycle's metrics so far, cross between launches in a small
-per-design carry.
+One launch integrates one engine cycle, or a slice of one (Tuning.slices), of the
+designs still running (an active list of their slots, compacted by the host after each
+cycle: kernels/series.py decides which are done); the state, and the cycle's metrics so
+far, cross between launches in a small per-design carry. The predictor and the
+corrector's test are in kernels/corrector.py.
 
 A design stops early, flagged diverged, when a state is non-finite or an eccentricity
 exceeds DIVERGENCE_FACTOR clearances.
@@ -24,16 +26,14 @@ exceeds DIVERGENCE_FACTOR clearances.
 What the GPU kernel's shape is for (measured in benchmarks/RESULTS.md): the FP64 pipe of
 an H100 or H200 is latency-bound at low occupancy, so registers decide the speed. The loop
 carries one Lane struct; the cycle's maxima are float32 and its counts int32; the
-corrector's bracket for stalled steps lives in memory; and the cycle's close (Welford
-update of stats) runs after the loop, once per launch. The design constants stay in
+corrector's bracket for stalled steps lives in memory; and the cycle's close (its
+values into the per-cycle series) runs after the loop, once per launch. The design constants stay in
 registers, with launch bounds that leave 168 a thread and let the compiler spill the
 rest to shared memory: reading them from memory at each pass was slower on an H200
 (1.52e10 system-steps/s from an array of structs, whose loads touch 32 cache lines a
 warp, 1.63e10 from columns, 1.65e10 from warp-wide tiles, against 2.04e10 in registers;
 benchmarks/RESULTS.md, fourth session: those layouts are in the git history).
 """
-
-import math
 
 import warp as wp
 
@@ -46,29 +46,13 @@ from ..layout import (
     S_STEPS,
     H,
 )
-from . import eom, metrics
+from . import corrector, eom, metrics
 from .cache import built_once
+from .corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
 from .tuning import Tuning
 
 f32 = wp.float32
 f64 = wp.float64
-BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and bisected
-MAX_PREDICTOR = 5  # highest order of the predictor's extrapolation ([solver] predictor)
-
-
-def predictor_weights(order: int) -> tuple:
-    """Weights w_0..w_order of the predictor a_(n+1) ~ sum_j w_j a_(n-j): the polynomial
-    of degree ``order`` through the last order + 1 accelerations, at the next step,
-    w_j = (-1)^j C(order + 1, j + 1) (order 2: 3, -3, 1). They sum to 1."""
-    if not 1 <= order <= MAX_PREDICTOR:
-        raise ValueError(f"predictor = {order!r}: expected an order from 1 to {MAX_PREDICTOR}")
-    return tuple(float((-1) ** j * math.comb(order + 1, j + 1)) for j in range(order + 1))
-
-
-@built_once
-def history_type(real, rows: int):
-    """The previous accelerations a_(n-1), ..., a_(n-rows) as the rows of a matrix."""
-    return wp.types.matrix(shape=(rows, 3), dtype=real)
 
 
 @built_once
@@ -102,22 +86,24 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, p
 
     One launch integrates slice ``part`` of ``parts`` of engine cycle k (the steps
     from cycle_start[op, k] + part L // parts on, L the cycle's length) of the designs
-    first to first + dim - 1, and, at the cycle's last slice, folds that cycle's metrics
-    into ``stats`` when ``evaluate`` is 1 (0 for a warm-up cycle). The state and the
-    cycle so far cross from one launch to the next in ``carry``; slice 0 of k = 0 starts
-    from ``initial``. Keeping the cycle's close
-    out of the time loop keeps its stores (and their addresses) out of the loop's registers.
+    whose slots are active[first] to active[first + dim - 1], and, at the cycle's last
+    slice, writes that cycle's metrics to ``series`` at cycle k. The state and the cycle
+    so far cross from one launch to the next in ``carry``; slice 0 of k = 0 starts from
+    ``initial``. Keeping the cycle's close out of the time loop keeps its stores (and
+    their addresses) out of the loop's registers.
 
     Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
     initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
     [n_ops, n_steps_max + 1] of (ydd + g [m/s^2], tan_phi, F_G [N]), cycle_start
-    [n_ops, K + 1] (int32), k, evaluate, part, parts, first, dt [s], tol, atol [m/s^2],
-    max_iter.
-    In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64, pre-filled by the
-    host), flags [n] (int32; a flagged design is skipped), bracket [n, 2] (vec3 scratch
-    for stalled corrector steps). Output: history [n, n_records,
-    N_HISTORY] (float64; written only when ``record``) every ``stride`` steps. Last,
-    poly: eom's sincos_poly() (constants that the GPU reads from its constant memory).
+    [n_ops, K + 1] (int32), active [n] (int32 slots), first, k, part, parts, dt [s],
+    tol, atol [m/s^2], max_iter.
+    In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64: the counters
+    S_EVALS .. S_BRACKETED), flags [n] (int32; a flagged design is skipped), bracket
+    [n, 2] (vec3 scratch for stalled corrector steps). Output: series [n, K, N_SERIES]
+    (float32), history [n, n_records, N_HISTORY] (float64; written only when
+    ``record``) every ``stride`` steps. Last, poly: eom's sincos_poly() (constants that
+    the GPU reads from its constant memory). Launch with runner.launch_inputs, which
+    takes these by name.
     """
     if tuning.accept is None:
         raise ValueError("integrator_kernel needs a tuning resolved for its device: Tuning.for_device")
@@ -132,8 +118,9 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
     Carry = carry_struct(real)
     vec3 = E.vec3
     order = predictor
-    weights = predictor_weights(order)
-    History = history_type(real, order)
+    C = corrector.build(real, order)
+    History = C.History
+    extrapolate, shifted = C.extrapolate, C.shifted
     absorber = 1 if with_absorber else 0
     accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
 
@@ -159,37 +146,6 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         history[i, rec, wp.static(H["W_bT"])] = wp.where(q[1] > real(0.0), f64(W_b), zero)
         history[i, rec, wp.static(H["W_bA"])] = wp.where(q[1] > real(0.0), zero, f64(W_b))
         history[i, rec, wp.static(H["iterations"])] = f64(iterations)
-
-    @wp.func
-    def bisect(guess: real, new: real, lo: real, hi: real):
-        """One bracketing step on a component whose iteration stalls: the residual's
-        sign says on which side of the guess the fixed point lies. Returns (next guess,
-        lo, hi); halves the step while the bracket is still open."""
-        if new > guess:
-            lo = wp.max(lo, guess)
-        else:
-            hi = wp.min(hi, guess)
-        nxt = guess + real(0.5) * (new - guess)
-        if lo > real(-1.0e29) and hi < real(1.0e29):
-            nxt = real(0.5) * (lo + hi)
-        return nxt, lo, hi
-
-    @wp.func
-    def extrapolate(a: vec3, previous: History):
-        """The predictor of a_(n+1) from a = a_n and the previous accelerations."""
-        guess = real(wp.static(weights[0])) * a
-        for j in range(wp.static(order)):
-            guess = guess + real(wp.static(weights[j + 1])) * previous[j]
-        return guess
-
-    @wp.func
-    def shifted(a: vec3, previous: History):
-        """The previous accelerations one step on: a = a_n becomes the first row."""
-        out = History()
-        out[0] = a
-        for j in range(wp.static(order - 1)):
-            out[j + 1] = previous[j]
-        return out
 
     @wp.func
     def is_healthy(q: vec3, v: vec3, acc: vec3, clearance: real) -> bool:
@@ -383,49 +339,12 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         h = dt
         h_half = real(0.5) * h
         h2_quarter = real(0.25) * h * h
-        huge = real(1.0e30)  # open bracket; fits float32 too
         guess = s.guess
         q1 = s.q + h * s.v + h2_quarter * (s.acc + guess)
         v1 = s.v + h_half * (s.acc + guess)
         new, W_t, W_b, sin_g = accelerations(q1, v1, drive[op, s.n + 1], d, poly)
         s.iterations = s.iterations + 1
-        change = new - guess
-        converged = 0
-        if (
-            wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
-            and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
-            and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
-        ):
-            converged = 1
-            guess = new
-        elif s.iterations >= BRACKET_AFTER:
-            # at a contact onset c_H ~ delta^(1/4) has an unbounded slope and the
-            # iterates can flip between touching and free forever; the map is
-            # monotone there, so bracket each component's fixed point and bisect.
-            # The bracket lives in memory: it is rare, and registers are not.
-            lo = vec3(-huge, -huge, -huge)
-            hi = vec3(huge, huge, huge)
-            if s.iterations > BRACKET_AFTER:
-                lo = bracket[i, 0]
-                hi = bracket[i, 1]
-            g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
-            g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
-            g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
-            guess = vec3(g0, g1, g2)
-            bracket[i, 0] = vec3(lo0, lo1, lo2)
-            bracket[i, 1] = vec3(hi0, hi1, hi2)
-            # a component whose bracket is narrower than the tolerance has its fixed
-            # point located as closely as the test above asks; where the rounded map
-            # jumps across such a bracket (float32 at a contact onset) no iterate can
-            # pass that test, so the step is accepted at the bracket's midpoint
-            if (
-                (hi0 - lo0 <= tol * wp.abs(g0) + atol or wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol)
-                and (hi1 - lo1 <= tol * wp.abs(g1) + atol or wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol)
-                and (hi2 - lo2 <= tol * wp.abs(g2) + atol or wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol)
-            ):
-                converged = 1
-        else:
-            guess = new
+        guess, converged = C.correct(guess, new, s.iterations, i, bracket, tol, atol)
         s.guess = guess
         take = converged != 0 or s.iterations >= max_iter
         if wp.static(tuning.accept == "select"):
