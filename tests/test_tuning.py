@@ -57,11 +57,17 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
 
 @pytest.mark.parametrize(
     ("device", "plan"),
-    [("cpu", dict(slices=4)), pytest.param("cuda:0", dict(slices=3, streams=2), marks=requires_cuda)],
+    [
+        ("cpu", dict(slices=4)),
+        ("cpu", dict(order="params")),
+        pytest.param("cuda:0", dict(slices=3, streams=2), marks=requires_cuda),
+        pytest.param("cuda:0", dict(slices=3, streams=2, order="params"), marks=requires_cuda),
+    ],
 )
 def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(device, plan):
     """Integrating each engine cycle in several launches (the cycle's metrics so far and
-    the state in the carry), over designs split between CUDA streams, is a launch plan:
+    the state in the carry), over designs split between CUDA streams, with the threads
+    taking the designs sorted by their parameters (Tuning.order), is a launch plan:
     every design's statistics and flags are those of one launch per cycle, bit for bit.
     Three cycles (one warm-up) of 24 random designs; on a GPU 32,775 of them, so that each
     stream holds more than its minimum of designs."""

@@ -16,6 +16,7 @@ import dataclasses
 from dataclasses import dataclass, replace
 
 ACCEPTS = ("branch", "select")
+ORDERS = ("slots", "params")
 # what a Tuning left None is on each kind of device (Tuning.for_device). The CUDA values
 # were the fastest measured on an H100 (benchmarks/RESULTS.md, fifth session); on the CPU
 # the select acceptance ran 15 % slower than the branch, and slices and streams buy nothing
@@ -63,6 +64,9 @@ class Tuning:
         the last wave of another leaves idle. On an H100 at 262,144 designs: 2.15e10
         system-steps/s in one launch a cycle, 2.39e10 in 8 slices over 3 streams. None:
         the device's default.
+    order: which design each thread integrates: "slots", in the batch's order; "params",
+        sorted by operating point and absorber parameters (runner.thread_order), so that
+        a warp's lanes hold alike designs and diverge less. Rows keep the batch's order.
     """
 
     block_dim: int = 64
@@ -72,10 +76,13 @@ class Tuning:
     accept: str | None = None
     slices: int | None = None
     streams: int | None = None
+    order: str = "slots"
 
     def __post_init__(self):
         if self.accept is not None and self.accept not in ACCEPTS:
             raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
+        if self.order not in ORDERS:
+            raise ValueError(f"kernel tuning order={self.order!r}: expected one of {', '.join(ORDERS)}")
         for key in ("block_dim", "max_registers", "min_blocks", "slices", "streams"):
             value = getattr(self, key)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
@@ -90,9 +97,10 @@ class Tuning:
             key, sep, value = item.partition("=")
             if not sep or key not in names:
                 raise ValueError(f"kernel tuning {item!r}: expected key=value with key one of {', '.join(names)}")
-            if key == "accept":
-                if value not in ACCEPTS:
-                    raise ValueError(f"kernel tuning {item!r}: expected accept one of {', '.join(ACCEPTS)}")
+            if key in ("accept", "order"):
+                allowed = ACCEPTS if key == "accept" else ORDERS
+                if value not in allowed:
+                    raise ValueError(f"kernel tuning {item!r}: expected {key} one of {', '.join(allowed)}")
                 fields[key] = value
             elif key == "smem_spilling":
                 if value.lower() not in ("1", "true", "0", "false"):
@@ -129,7 +137,7 @@ class Tuning:
 
     def kernel(self) -> Tuning:
         """This tuning without its launch plan: what the kernel's build depends on."""
-        return replace(self, slices=None, streams=None)
+        return replace(self, slices=None, streams=None, order="slots")
 
     def kernel_options(self, precision: str) -> dict:
         """Options of ``wp.kernel`` for this tuning and a precision ('float64', 'float32')."""

@@ -18,7 +18,7 @@ from ..drive.tables import Drive
 from ..kernels import Tuning, carry_struct, eom, integrator_kernel, wp
 from ..kernels.series import RUNNING, checks_stationarity
 from ..kernels.series import build as series_kernels
-from ..layout import N_HISTORY, N_SERIES, N_STATS, PARAMS, S_STATIONARY, SERIES_BYTES
+from ..layout import N_HISTORY, N_SERIES, N_STATS, PARAMS, S_STATIONARY, SERIES_BYTES, P
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
 
@@ -127,8 +127,9 @@ class Workspace:
         carry = wp.types.type_size_in_bytes(carry_struct(wp_real))
         return (len(PARAMS) + 6 + 6) * real + 8 * N_STATS + 4 * 3 + carry + SERIES_BYTES * cycles
 
-    def load(self, batch: Batch) -> None:
-        """Copy a batch's per-design inputs in and reset the outputs."""
+    def load(self, batch: Batch, order: np.ndarray | None = None) -> None:
+        """Copy a batch's per-design inputs in and reset the outputs; ``order``, the
+        designs' slots in the order threads take them (default: slot order)."""
         n = batch.size
         if n > self.capacity:
             raise ValueError(f"batch of {n} designs exceeds the workspace's {self.capacity}")
@@ -142,11 +143,23 @@ class Workspace:
             (self.initial, np.asarray(initial, dtype=np_real)),
             (self.stats, stats),
             (self.flags, np.zeros(n, dtype=np.int32)),
-            (self.active, np.arange(n, dtype=np.int32)),
+            (self.active, np.arange(n, dtype=np.int32) if order is None else np.asarray(order, dtype=np.int32)),
             (self.state, np.zeros(n, dtype=np.int32)),
         ):
             wp.copy(dst, wp.array(src, dtype=dst.dtype, device=self.device), count=src.size)
         self.series.zero_()
+
+
+def thread_order(batch: Batch, tuning: Tuning) -> np.ndarray | None:
+    """The slots of a batch's designs in the order consecutive threads take them
+    (Tuning.order): None for slot order, or sorted by operating point and absorber
+    parameters, so that the 32 lanes of a warp integrate alike designs. Rows, and what
+    is computed, stay those of slot order."""
+    if tuning.order == "slots":
+        return None
+    p = batch.params
+    keys = [p[:, P[name]] for name in reversed(("mass_ratio", "L_t", "c_t", "k_t", "k_l"))]
+    return np.lexsort([*keys, batch.op_index]).astype(np.int32)
 
 
 def launch_inputs(kernel, **values) -> list:
@@ -212,7 +225,7 @@ def integrate(
     if ws.device != device or ws.precision != solver.precision:
         raise ValueError("the workspace belongs to another device or precision")
     ws.ensure_cycles(n_cycles)
-    ws.load(batch)
+    ws.load(batch, thread_order(batch, tuning))
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
@@ -289,8 +302,8 @@ def integrate(
 
 
 def _still_running(ws: Workspace, n_active: int) -> int:
-    """Compact the workspace's active list to the designs settle left RUNNING (in slot
-    order); returns their number."""
+    """Compact the workspace's active list to the designs settle left RUNNING (in their
+    order there); returns their number."""
     active = ws.active.numpy()[:n_active]
     running = active[ws.state.numpy()[active] == RUNNING]
     if len(running):
