@@ -123,3 +123,18 @@ def test_a_design_s_result_does_not_depend_on_the_designs_that_finish_beside_it(
     for i in range(len(pairs)):
         alone = integrate(Batch(params[i : i + 1], np.zeros(1, np.int64), (drive,)), s, True, "cpu")
         np.testing.assert_array_equal(alone.stats[0], together.stats[i])
+
+
+def test_the_piston_without_absorber_is_stationary_after_its_first_windows():
+    """The 2-DOF piston has no slow mode (its only motion is the contact-damped rocking
+    in the clearance), so its baseline settles at once: at 3000 and 4200 rpm it is
+    stationary, with at most a few cycles beyond the least warm-up. (Its pendulum
+    columns are zero cycle after cycle, which must count as agreeing.)"""
+    for rpm in (3000.0, 4200.0):
+        cfg = Config().replace(**{"speed.speed_rpm": rpm})
+        s = cfg.solver
+        drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
+        res = integrate(Batch(design_row(cfg)[None, :], np.zeros(1, np.int64), (drive,)), s, False, "cpu")
+        row = metric_columns(res.stats, res.flags, False).iloc[0]
+        assert row["status"] == "ok" and bool(row["stationary"]), rpm
+        assert row["warmup_used"] <= s.warmup_cycles + s.eval_cycles + 5, (rpm, row["warmup_used"])

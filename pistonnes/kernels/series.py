@@ -103,7 +103,7 @@ def build(real):
                 floor = wp.max(wp.abs(mean_c), wp.abs(mean_w)) * f64(RELATIVE_FLOOR)
                 bound = (var_c + var_w) / f64(n) + floor * floor
                 d = mean_w - mean_c
-                if d * d >= f64(Z_CHECK * Z_CHECK) * bound:
+                if d * d > f64(Z_CHECK * Z_CHECK) * bound:
                     ok = False
                 if IS_COLLAPSE[m] != 0:
                     hi = wp.sqrt(wp.max(var_c, var_w))

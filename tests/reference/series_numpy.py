@@ -32,7 +32,7 @@ def agree(check: np.ndarray, window: np.ndarray) -> bool:
         mc, vc = _segment(check[:, m].astype(np.float64))
         mw, vw = _segment(window[:, m].astype(np.float64))
         floor = max(abs(mc), abs(mw)) * RELATIVE_FLOOR
-        if (mw - mc) ** 2 >= Z_CHECK**2 * ((vc + vw) / n + floor**2):
+        if (mw - mc) ** 2 > Z_CHECK**2 * ((vc + vw) / n + floor**2):
             return False
         if m in COLLAPSE:
             hi, lo = np.sqrt(max(vc, vw)), np.sqrt(min(vc, vw))
