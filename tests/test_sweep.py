@@ -210,3 +210,24 @@ def test_killed_sweep_resumes_to_the_uninterrupted_dataset(tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     a, b = read_designs(full), read_designs(out)
     pd.testing.assert_frame_equal(a, b)
+
+
+def test_significance_reads_back_as_a_nullable_boolean_that_masks(smoke, tmp_path):
+    """pd.read_parquet gives dV_*_significant pandas' nullable boolean dtype (null where
+    a design has no value), so a frame can be masked by it directly."""
+    out, _ = smoke
+    df = pd.read_parquet(out / "designs")
+    for name in IMPROVED:
+        assert str(df["dV_" + name + "_significant"].dtype) == "boolean", name
+    picked = df[df.dV_severity_top_significant]
+    assert len(picked) == int(df.dV_severity_top_significant.sum()) > 0
+    assert (picked.dV_severity_top.abs() >= 2 * picked.dV_severity_top_se).all()
+    assert len(df[df.dV_severity_top_significant.fillna(False)]) == len(picked)
+    # a null (no value) reads back as null, and masks as not selected
+    from pistonnes.io.parquet import write_frame
+
+    frame = pd.DataFrame({"x": [1.0, 2.0, 3.0], "flag": pd.array([True, None, False], dtype="boolean")})
+    write_frame(frame, tmp_path / "t.parquet")
+    back = pd.read_parquet(tmp_path / "t.parquet")
+    assert str(back.flag.dtype) == "boolean" and back.flag.isna().tolist() == [False, True, False]
+    assert back[back.flag].x.tolist() == [1.0]

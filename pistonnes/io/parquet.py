@@ -4,6 +4,11 @@ Each column's unit is in its Arrow field metadata (``unit``) and, all together, 
 schema metadata under ``pistonnes.units`` (JSON); the schema metadata also carries the
 resolved config and its hash, the versions of pistonnes and warp, the device and the
 precision. Float NaN is written as null: a missing value never becomes a number.
+Boolean columns (``dV_*_significant``: null where there is no value) carry the pandas
+schema metadata that makes ``pd.read_parquet`` give them pandas' nullable ``boolean``
+dtype, so that ``df[df.dV_severity_top_significant]`` masks (null as False) instead of
+raising on an object column of True/False/None; polars and DuckDB read them as their
+own nullable booleans either way.
 Files are written beside their target and moved into place with ``os.replace``, so a
 reader sees either the old file or the whole new one.
 """
@@ -74,7 +79,19 @@ def to_arrow(df: pd.DataFrame, metadata: dict | None = None, units: dict[str, st
     meta = {"pistonnes.units": json.dumps(unit_map)}
     for key, value in (metadata or {}).items():
         meta[f"pistonnes.{key}"] = value if isinstance(value, str) else json.dumps(value)
+    booleans = [f.name for f in fields if pa.types.is_boolean(f.type)]
+    if booleans:
+        meta["pandas"] = json.dumps(_pandas_booleans(booleans))
     return pa.Table.from_arrays(arrays, schema=pa.schema(fields, metadata=meta))
+
+
+def _pandas_booleans(names: list[str]) -> dict:
+    """pandas' Parquet metadata naming ``names`` as nullable ``boolean`` columns; the
+    other columns, not listed, convert by their Arrow type, and the index is a range."""
+    columns = [
+        {"name": n, "field_name": n, "pandas_type": "bool", "numpy_type": "boolean", "metadata": None} for n in names
+    ]
+    return {"index_columns": [], "column_indexes": [], "columns": columns, "pandas_version": pd.__version__}
 
 
 def write_atomic(table: pa.Table, path: str | Path) -> None:

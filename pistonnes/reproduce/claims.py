@@ -33,6 +33,12 @@ def _ok(df: pd.DataFrame) -> pd.DataFrame:
     return df[df["status"] == "ok"]
 
 
+def significant(flags: pd.Series) -> pd.Series:
+    """The significance flags as plain booleans: unknown (no standard error, e.g. one
+    evaluation cycle) counts as not significant."""
+    return pd.Series(flags.to_numpy(dtype=bool, na_value=False), index=flags.index)
+
+
 def _mean_se(values: pd.Series, ses: pd.Series) -> tuple[float, float]:
     """Mean of several improvements and its standard error (independent runs)."""
     values, ses = values.to_numpy(float), ses.to_numpy(float)
@@ -158,7 +164,7 @@ def robust_over_speed(r: StudyResults) -> Claim:
                 {
                     "improved": float((g["dV_severity_top"] > 0).mean()),
                     "significant": float(
-                        ((g["dV_severity_top"] > 0) & g["dV_severity_top_significant"].astype(bool)).mean()
+                        ((g["dV_severity_top"] > 0) & significant(g["dV_severity_top_significant"])).mean()
                     ),
                     "min": g["dV_severity_top"].min(),
                     "max": g["dV_severity_top"].max(),
@@ -220,7 +226,7 @@ def impacts_tradeoff(r: StudyResults) -> Claim:
 def energy_unchanged(r: StudyResults) -> Claim:
     df = _fig12(r)
     med = float(np.median(np.abs(df["dV_energy"])))
-    frac_sig = float(df["dV_energy_significant"].astype(bool).mean())
+    frac_sig = float(significant(df["dV_energy_significant"]).mean())
     lo, hi = df["dV_energy"].min(), df["dV_energy"].max()
     by_c = df.groupby("c_t")["dV_energy"].mean()
     note = f"The energy criterion moves with the absorber's damping: its mean over k_t goes from {by_c.iloc[0]:+.1f} % at c_t = {by_c.index[0]:g} to {by_c.iloc[-1]:+.1f} % at c_t = {by_c.index[-1]:g} (+ = less energy into the liner)."

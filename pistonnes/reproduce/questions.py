@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..statistics import improvement_columns
+from .claims import significant
 from .studies import StudyResults
 
 METRIC = "severity_top"
@@ -44,7 +45,7 @@ def noise(r: StudyResults) -> Answer:
         .dropna()
     )
     d1, dm, se = both["dV_" + METRIC + "_one"], both["dV_" + METRIC + "_many"], both["dV_" + METRIC + "_se"]
-    sig = both["dV_" + METRIC + "_significant"].astype(bool)
+    sig = significant(both["dV_" + METRIC + "_significant"])
     cycles = int(r.configs["fig12_14"].solver.eval_cycles)
     rms = float(np.sqrt(np.mean((d1 - dm) ** 2)))
     # the spread one cycle would show if only noise: the per-cycle scatter of the improvement
