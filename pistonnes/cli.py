@@ -116,6 +116,7 @@ def cmd_sweep(args) -> int:
     cfg = load_config(args.config)
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
     progress = Progress(enabled=False if args.quiet else None)
+    drawn = []  # the maps' DrawnMaps, for the summary
     try:
         result = run_sweep(
             cfg,
@@ -125,7 +126,7 @@ def cmd_sweep(args) -> int:
             resume=args.resume,
             workers=args.workers,
             progress=progress,
-            draw_plots=_draw_sweep_plots,
+            draw_plots=lambda folder: drawn.append(_draw_sweep_plots(folder)),
             processes=args.processes,
         )
     except ConfigError as exc:
@@ -133,26 +134,33 @@ def cmd_sweep(args) -> int:
     finally:
         progress.close()
     if not args.quiet:
-        print(sweep_summary(result))
+        print(sweep_summary(result, drawn[-1] if drawn else None))
     return 0
 
 
-def _draw_sweep_plots(folder: Path) -> None:
+def _draw_sweep_plots(folder: Path):
     from .io.plots_sweep import draw_from_folder
 
-    draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
+    return draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
 
 
-def sweep_summary(r) -> str:
+def _maps_line(out: Path, drawn) -> str:
+    if drawn is not None and not drawn.paths:
+        return f"  plots:   none ({drawn.reason})"
+    return f"  plots:   {out}/plots/"
+
+
+def sweep_summary(r, drawn=None) -> str:
     counts = ", ".join(f"{v:,} {k}" for k, v in sorted(r.status_counts.items(), key=lambda kv: -kv[1]))
     if r.already_complete:
-        return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); plots redrawn in {r.out}/plots/"
+        maps = f"plots redrawn in {r.out}/plots/" if drawn is None or drawn.paths else f"no plots ({drawn.reason})"
+        return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); {maps}"
     rate = r.n_designs / r.wall_s if r.wall_s > 0 else float("nan")
     lines = [
         f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s, kernels {r.integrate_s:.1f} s summed over workers, maps {r.plots_s:.1f} s)",
         f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
         f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
-        f"  plots:   {r.out}/plots/",
+        _maps_line(r.out, drawn),
     ]
     return "\n".join(lines)
 
@@ -183,9 +191,10 @@ def cmd_plot(args) -> int:
         raise OutputError(
             f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
         )
-    paths = draw_from_folder(folder, workers=0)
+    drawn = draw_from_folder(folder, workers=0)
     if not args.quiet:
-        print(f"pistonnes plot: {len(paths)} figure(s) in {folder}/plots/")
+        where = f"in {folder}/plots/" if drawn.paths else f"({drawn.reason})"
+        print(f"pistonnes plot: {len(drawn.paths)} figure(s) {where}")
     return 0
 
 

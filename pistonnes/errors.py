@@ -24,3 +24,8 @@ class DeviceError(PistonnesError):
 
 class OutputError(PistonnesError):
     """A results folder that cannot be written, or holds another run's results."""
+
+
+class QueryError(PistonnesError):
+    """A question about finished results that they cannot answer: a map or slice outside
+    the swept axes or values, a metric the dataset does not hold."""

@@ -6,12 +6,17 @@ import re
 import numpy as np
 import pandas as pd
 import pytest
-from matplotlib.axes import Axes
+from matplotlib.collections import PatchCollection, PathCollection, QuadMesh
+from matplotlib.container import ErrorbarContainer
+from matplotlib.contour import ContourSet
 from matplotlib.image import imread
 
-from pistonnes.errors import ConfigError
+from pistonnes.errors import ConfigError, QueryError
+from pistonnes.io import plots_sweep
+from pistonnes.io.display import value_se
+from pistonnes.io.map_panels import FAILED, NO_VALUE, UNSETTLED
 from pistonnes.io.parquet import write_frame
-from pistonnes.io.plots_sweep import CRITERIA, MapSpec, draw_from_folder, draw_sweep_maps, plot_spec
+from pistonnes.io.plots_sweep import CRITERIA, MapSpec, draw_from_folder, draw_sweep_maps, figure, map_tasks, plot_spec
 
 SPEEDS = [3000.0, 3500.0, 4000.0]
 K_T = list(np.linspace(10.0, 110.0, 4))
@@ -47,12 +52,16 @@ def designs(speeds=SPEEDS, k_t=K_T, c_t=C_T, sampled_k_t: int = 0) -> pd.DataFra
     df["status"] = "ok"
     bad = rng.choice(s.size, 4, replace=False)
     df.loc[bad, "status"] = "diverged"
+    df["base_status"] = "ok"
+    df["base_cycles"] = 10
     for j, m in enumerate(CRITERIA):
         dv = 20.0 * np.sin(k / 40.0 + j) * np.cos(c * 60.0) - (s - 3500.0) / 100.0
         dv[bad] = np.nan
         df[f"dV_{m}"] = dv
         df[f"dV_{m}_se"] = np.where(np.isnan(dv), np.nan, 2.0)
         df[f"dV_{m}_significant"] = pd.Series([None if np.isnan(v) else bool(abs(v) >= 4.0) for v in dv], dtype=object)
+        df[f"base_{m}"] = 1000.0 + j + (s - 3000.0) / 5.0  # the baseline changes with speed only
+        df[f"base_{m}_std"] = 30.0
     return df
 
 
@@ -143,77 +152,270 @@ def test_bad_plots_sections_raise_one_line(plots, axes, bad):
 # --- drawing ------------------------------------------------------------------------
 
 
+def tasks_of(df, cfg=None, axes=AXES, **request):
+    tasks, reason = map_tasks(df, cfg or config(), axes, UNITS, "/nowhere", **request)
+    assert reason == "" and tasks
+    return tasks
+
+
+def task_named(tasks, name):
+    (task,) = [t for t in tasks if t.path.name == name]
+    return task
+
+
+def value_meshes(fig, n):
+    """The ΔV cell mesh of each of the first n panels."""
+    return [next(c for c in ax.collections if isinstance(c, QuadMesh)) for ax in fig.axes[:n]]
+
+
+def all_text(fig) -> str:
+    texts = [t.get_text() for t in fig.findobj(lambda a: hasattr(a, "get_text"))]
+    return "\n".join(texts)
+
+
 @pytest.mark.filterwarnings("error")
-def test_one_png_per_map_and_slice(tmp_path):
-    paths = draw_sweep_maps(designs(), config(), AXES, UNITS, tmp_path / "plots")
-    assert sorted(p.name for p in paths) == sorted(
+def test_one_png_per_map_and_slice_with_rounded_values_in_the_names(tmp_path):
+    drawn = draw_sweep_maps(designs(), config(), AXES, UNITS, tmp_path / "plots")
+    assert drawn.reason == ""
+    assert sorted(p.name for p in drawn.paths) == sorted(
         [f"map_k_t-c_t_at_speed_rpm-{s:g}.png" for s in SPEEDS]
-        + ["map_k_t-speed_rpm_at_c_t-0.01.png", "map_c_t-speed_rpm_at_k_t-76.6667.png"]
+        + ["map_k_t-speed_rpm_at_c_t-0.01.png", "map_c_t-speed_rpm_at_k_t-77.png"]
     )
-    for path in paths:
+    for path in drawn.paths:
         assert_png_drawn(path)
 
 
-@pytest.mark.filterwarnings("error")
-def test_a_slice_without_any_ok_design_and_fewer_metrics(tmp_path):
+def test_a_grid_map_is_one_cell_per_design_with_its_own_value():
+    """Each design is a cell centred on its grid point, edges midway between grid
+    values, coloured by its own ΔV: nothing is contoured or interpolated."""
     df = designs()
-    at_4000 = df["speed_rpm"] == 4000.0
-    df.loc[at_4000, [c for c in df if c.startswith("dV_")]] = None
-    df.loc[at_4000, "status"] = "diverged"
-    paths = draw_sweep_maps(df, config(maps=[["k_t", "c_t"]], metrics=["energy", "impacts_top"]), AXES, UNITS, tmp_path)
-    assert len(paths) == 3
-    for path in paths:
-        assert_png_drawn(path)
+    task = task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3000.png")
+    fig = figure(task)
+    assert not fig.findobj(ContourSet)
+    rows = df[df["speed_rpm"] == 3000.0]
+    for metric, mesh in zip(CRITERIA, value_meshes(fig, len(CRITERIA)), strict=True):
+        z = mesh.get_array()
+        want = rows.pivot(index="c_t", columns="k_t", values=f"dV_{metric}").sort_index().sort_index(axis=1)
+        assert z.shape == want.shape == (len(C_T), len(K_T))
+        np.testing.assert_array_equal(np.ma.getmaskarray(z), want.isna().to_numpy())
+        np.testing.assert_allclose(z.compressed(), want.to_numpy()[want.notna().to_numpy()])
+        corners = mesh.get_coordinates()
+        np.testing.assert_allclose(corners[0, :, 0], [-6.6667, 26.6667, 60.0, 93.3333, 126.6667], rtol=1e-4)
+        np.testing.assert_allclose(corners[:, 0, 1], [-0.005, 0.005, 0.015, 0.025, 0.035, 0.045], atol=1e-12)
+
+
+def test_failed_and_unsettled_designs_are_masked_each_in_its_own_cell_and_told_apart():
+    """One diverged and one unsettled design at 3000 rpm: their cells alone lose their
+    value, each is filled by its own category with its own marker, and the legend says
+    which is which; every neighbour keeps its colour."""
+    df = designs()
+    df["status"] = "ok"
+    for m in CRITERIA:
+        df[f"dV_{m}"] = df[f"dV_{m}"].fillna(1.0)
+    at = df[(df.speed_rpm == 3000.0)].index
+    failed, unsettled = at[5], at[12]  # k_t index 1, c_t 0 and k_t 2, c_t 2
+    df.loc[failed, "status"] = "diverged"
+    df.loc[unsettled, "status"] = "unsettled"
+    for m in CRITERIA:
+        df.loc[[failed, unsettled], f"dV_{m}"] = np.nan
+    fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3000.png"))
+    ax = fig.axes[0]
+    values, fills = [c for c in ax.collections if isinstance(c, QuadMesh)]
+    assert np.ma.getmaskarray(values.get_array()).sum() == 2
+    assert np.ma.getmaskarray(values.get_array())[0, 1] and np.ma.getmaskarray(values.get_array())[2, 2]
+    codes = fills.get_array()
+    assert codes.count() == 2 and codes[0, 1] == NO_VALUE.index(FAILED) and codes[2, 2] == NO_VALUE.index(UNSETTLED)
+    markers = {line.get_marker(): list(zip(line.get_xdata(), line.get_ydata(), strict=True)) for line in ax.lines}
+    assert markers["x"] == [(K_T[1] * 1.0, 0.0)] and markers["^"] == [(K_T[2], 0.02)]
+    assert len(markers["."]) == len(K_T) * len(C_T) - 2  # every other grid point is marked
+    legend = [t.get_text() for t in fig.legends[0].get_texts()]
+    assert any(t.startswith("failed:") for t in legend) and any(t.startswith("unsettled:") for t in legend)
+    assert "1 failed" in ax.get_title() and "1 unsettled" in ax.get_title()
+
+
+def test_markers_on_the_outermost_grid_points_sit_inside_the_frame():
+    fig = figure(task_named(tasks_of(designs()), "map_k_t-c_t_at_speed_rpm-3000.png"))
+    ax = fig.axes[0]
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    half_x, half_y = (K_T[1] - K_T[0]) / 2, (C_T[1] - C_T[0]) / 2
+    assert x0 == pytest.approx(K_T[0] - half_x) and x1 == pytest.approx(K_T[-1] + half_x)
+    assert y0 == pytest.approx(C_T[0] - half_y) and y1 == pytest.approx(C_T[-1] + half_y)
+
+
+def test_one_colour_scale_per_figure_with_ticks_at_its_band_edges():
+    df = designs()
+    df.loc[df.speed_rpm == 3000.0, "dV_energy"] *= 3.0  # one criterion reaches further
+    fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3000.png"))
+    meshes = value_meshes(fig, len(CRITERIA))
+    assert len({id(m.norm) for m in meshes}) == 1
+    edges = meshes[0].norm.boundaries
+    np.testing.assert_allclose(edges, -edges[::-1])
+    assert len(edges) % 2 == 0 and edges[len(edges) // 2 - 1] < 0 < edges[len(edges) // 2]  # a band around 0
+    rows = df[df.speed_rpm == 3000.0]
+    reach = max(np.nanmax(np.abs(rows[f"dV_{m}"])) for m in CRITERIA)
+    assert edges[-1] >= reach and edges[-2] < reach
+    (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    np.testing.assert_allclose(bar.get_yticks(), edges)
+
+
+def test_labels_are_display_names_with_units_and_values_are_rounded():
+    task = task_named(tasks_of(designs()), "map_c_t-speed_rpm_at_k_t-77.png")
+    fig = figure(task)
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "damping c_t [N m s/rad]" and ax.get_ylabel() == "engine speed [rpm]"
+    assert ax.get_title().startswith("severity at the skirt top")
+    title = fig._suptitle.get_text()
+    assert "cubic stiffness k_t = 77 N m/rad³ (nearest to 65)" in title
+    text = all_text(fig)
+    for raw in ("speed_rpm", "severity_top", "mass_ratio", "N m/rad^3", "76.6667"):
+        assert raw not in text, raw
+
+
+def test_the_last_panel_shows_the_baselines_level_that_the_percentages_are_of():
+    """At one speed the baseline is one number: written as value ± se; along speed it
+    changes, and the panel draws it against speed."""
+    df = designs()
+    tasks = tasks_of(df)
+    at_one = figure(task_named(tasks, "map_k_t-c_t_at_speed_rpm-3000.png"))
+    panel = at_one.axes[len(CRITERIA)]
+    assert panel.get_visible() and "2-DOF baseline: severity at the skirt top" in panel.get_title()
+    want = value_se(1000.0, 30.0 / np.sqrt(10))
+    assert any(want in t.get_text() and "m/s²" in t.get_text() for t in panel.texts), want
+    along = figure(task_named(tasks, "map_k_t-speed_rpm_at_c_t-0.01.png")).axes[len(CRITERIA)]
+    (bars,) = along.containers
+    x, y = bars.lines[0].get_data()
+    np.testing.assert_allclose(x, SPEEDS)
+    np.testing.assert_allclose(y, [1000.0 + (s - 3000.0) / 5.0 for s in SPEEDS])
+
+
+def test_a_logarithmic_axis_gets_geometric_cells():
+    axes = [AXES[0], {"name": "absorber.mass_ratio", "column": "mass_ratio", "kind": "absorber", "sampled": False}]
+    rows = []
+    for s in SPEEDS:
+        for mu in (1e-3, 1e-2, 0.125):
+            rows.append({"speed_rpm": s, "mass_ratio": mu})
+    df = pd.DataFrame(rows).assign(status="ok", base_status="ok")
+    for m in CRITERIA:
+        df[f"dV_{m}"], df[f"dV_{m}_se"], df[f"dV_{m}_significant"] = 5.0, 1.0, True
+    (task,) = tasks_of(df, config(maps=[["mass_ratio", "speed_rpm"]]), axes)
+    ax = figure(task).axes[0]
+    assert ax.get_xscale() == "log"
+    edges = next(c for c in ax.collections if isinstance(c, QuadMesh)).get_coordinates()[0, :, 0]
+    np.testing.assert_allclose(edges[1:3], [np.sqrt(1e-3 * 1e-2), np.sqrt(1e-2 * 0.125)])
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0.001", "0.01", "0.125"]
+
+
+def test_a_sweep_of_one_axis_is_a_line_with_error_bars_of_two_se(tmp_path):
+    df = designs(speeds=[3500.0], c_t=[0.01])
+    drawn = draw_sweep_maps(df, config(), AXES[1:2], UNITS, tmp_path)
+    assert [p.name for p in drawn.paths] == ["line_k_t.png"]
+    assert_png_drawn(drawn.paths[0])
+    (task,) = tasks_of(df, axes=AXES[1:2])
+    ax = figure(task).axes[0]
+    (bars,) = [c for c in ax.containers if isinstance(c, ErrorbarContainer)]
+    ok = df[df["dV_severity_top"].notna()].sort_values("k_t")
+    segments = bars.lines[2][0].get_segments()
+    np.testing.assert_allclose([s[1, 1] - s[0, 1] for s in segments], 4.0 * ok["dV_severity_top_se"])
+    np.testing.assert_allclose([s[0, 0] for s in segments], ok["k_t"])
 
 
 @pytest.mark.filterwarnings("error")
 def test_a_single_value_along_an_axis_is_a_line(tmp_path):
-    paths = draw_sweep_maps(designs(speeds=[3500.0]), config(), AXES, UNITS, tmp_path)
-    assert len(paths) == 3
-    for path in paths:
+    drawn = draw_sweep_maps(designs(speeds=[3500.0]), config(), AXES, UNITS, tmp_path)
+    assert len(drawn.paths) == 3
+    for path in drawn.paths:
         assert_png_drawn(path)
 
 
 @pytest.mark.filterwarnings("error")
-def test_a_sampled_axis_is_triangulated(tmp_path, monkeypatch):
-    calls = []
-    original = Axes.tricontourf
-    monkeypatch.setattr(Axes, "tricontourf", lambda self, *a, **k: calls.append(1) or original(self, *a, **k))
-    paths = draw_sweep_maps(
-        designs(sampled_k_t=6), config(), SAMPLED_AXES, UNITS, tmp_path, workers=1
-    )  # in this process, where the patch is
-    assert len(paths) == 4  # k_t x c_t at each speed, k_t x speed at c_t = 0.01
-    assert len(calls) == 4 * len(CRITERIA)
-    for path in paths:
+def test_a_sampled_axis_is_drawn_as_one_point_per_design(tmp_path):
+    df = designs(sampled_k_t=6)
+    tasks = tasks_of(df, axes=SAMPLED_AXES)
+    assert len(tasks) == 4  # k_t x c_t at each speed, k_t x speed at c_t = 0.01
+    task = task_named(tasks, "map_k_t-c_t_at_speed_rpm-3000.png")
+    fig = figure(task)
+    assert not fig.findobj(ContourSet)
+    points = [c for c in fig.axes[0].collections if isinstance(c, PathCollection)]
+    drawn = np.concatenate([p.get_offsets() for p in points])
+    rows = df[(df.speed_rpm == 3000.0) & df.dV_severity_top.notna()]
+    assert sorted(map(tuple, drawn)) == sorted(zip(rows.k_t, rows.c_t, strict=True))
+    for path in draw_sweep_maps(df, config(), SAMPLED_AXES, UNITS, tmp_path).paths:
         assert_png_drawn(path)
 
 
-def test_draw_from_folder_reads_the_dataset_and_its_metadata(tmp_path):
+def test_not_significant_cells_are_hatched_one_by_one():
     df = designs()
+    fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3000.png"))
+    (hatched,) = [c for c in fig.axes[0].collections if isinstance(c, PatchCollection)]
+    rows = df[df.speed_rpm == 3000.0]
+    not_sig = rows["dV_severity_top"].notna() & ~rows["dV_severity_top_significant"].astype("boolean").fillna(False)
+    assert len(hatched.get_paths()) == int(not_sig.sum()) > 0
+
+
+def test_a_sweep_that_draws_nothing_says_why(tmp_path):
+    three = [dict(a, sampled=True) for a in AXES[1:]] + [
+        {"name": "absorber.mass_ratio", "column": "mass_ratio", "kind": "absorber", "sampled": True}
+    ]
+    df = designs().assign(mass_ratio=0.1)
+    drawn = draw_sweep_maps(df, config(), three, UNITS, tmp_path)
+    assert drawn.paths == [] and "no maps" in drawn.reason and "c_t, k_t, mass_ratio" in drawn.reason
+    no_absorber = designs()[["design_id", "op_id", "speed_rpm", "k_t", "c_t", "status"]]
+    drawn = draw_sweep_maps(no_absorber, config(), AXES, UNITS, tmp_path)
+    assert drawn.paths == [] and "without the absorber" in drawn.reason
+    assert not list(tmp_path.iterdir())
+
+
+def write_dataset(folder, df, cfg):
     for part, rows in enumerate(np.array_split(np.arange(len(df)), 2)):
         write_frame(
             df.iloc[rows],
-            tmp_path / "designs" / f"part-{part:06d}-0.parquet",
-            metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES},
+            folder / "designs" / f"part-{part:06d}-0.parquet",
+            metadata={"config": cfg, "axes": AXES},
             units=UNITS,
         )
-    paths = draw_from_folder(tmp_path)
-    assert [p.parent for p in paths] == [tmp_path / "plots"] * 3
-    for path in paths:
+
+
+def test_draw_from_folder_reads_the_dataset_its_metadata_and_statuses(tmp_path, monkeypatch):
+    df = designs()
+    df.loc[df.index[0], "status"] = "unsettled"
+    df.loc[df.index[0], [f"dV_{m}" for m in CRITERIA]] = np.nan
+    write_dataset(tmp_path, df, config(maps=[["k_t", "c_t"]]))
+    seen = []
+    real = plots_sweep.figure
+    monkeypatch.setattr(plots_sweep, "figure", lambda task: seen.append(task) or real(task))
+    drawn = draw_from_folder(tmp_path)
+    assert [p.parent for p in drawn.paths] == [tmp_path / "plots"] * 3
+    for path in drawn.paths:
         assert_png_drawn(path)
+    statuses = set(pd.concat([t.rows["status"] for t in seen]).astype(str))
+    assert statuses == {"ok", "diverged", "unsettled"}
+    assert {"base_status", "base_severity_top", "base_cycles"} <= set(seen[0].rows.columns)
+
+
+def test_draw_from_folder_draws_any_pair_and_slice_asked_for(tmp_path):
+    write_dataset(tmp_path, designs(), config())
+    drawn = draw_from_folder(tmp_path, maps=[("c_t", "k_t")], slices={"speed_rpm": 4100.0}, metrics=["energy"])
+    assert [p.name for p in drawn.paths] == ["map_c_t-k_t_at_speed_rpm-4000.png"]
+    assert_png_drawn(drawn.paths[0])
+    with pytest.raises(QueryError) as e:
+        draw_from_folder(tmp_path, maps=[("c_t", "k_t")], slices={"speed_rpm": 5000.0})
+    message = str(e.value)
+    assert "\n" not in message and "speed_rpm = 5000" in message and "3000 to 4000 rpm" in message
+    with pytest.raises(ConfigError, match="'zz' is not a swept axis"):
+        draw_from_folder(tmp_path, maps=[("c_t", "zz")])
+
+
+def test_draw_from_folder_refuses_a_missing_folder_in_one_line(tmp_path):
+    with pytest.raises(Exception) as e:
+        draw_from_folder(tmp_path / "nothing")
+    assert "does not exist" in str(e.value) and "\n" not in str(e.value)
 
 
 def test_figures_drawn_by_worker_processes_are_those_drawn_in_process(tmp_path):
     """The command line draws a sweep's figures in one process per core: the same files,
     byte for byte, as drawing them one after another here."""
-    df = designs()
-    write_frame(
-        df,
-        tmp_path / "designs" / "part-000000-0.parquet",
-        metadata={"config": config(maps=[["k_t", "c_t"]]), "axes": AXES},
-        units=UNITS,
-    )
-    here = [p.read_bytes() for p in draw_from_folder(tmp_path, workers=1)]
-    pooled = draw_from_folder(tmp_path, workers=0)
-    assert len(pooled) == len(here) == 3
+    write_dataset(tmp_path, designs(speeds=[3000.0, 3200.0, 3400.0, 3600.0, 3800.0, 4000.0]), config())
+    here = [p.read_bytes() for p in draw_from_folder(tmp_path, workers=1).paths]
+    pooled = draw_from_folder(tmp_path, workers=2).paths
+    assert len(pooled) == len(here) == 8
     assert [p.read_bytes() for p in pooled] == here

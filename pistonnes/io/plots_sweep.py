@@ -1,19 +1,24 @@
-"""Contour maps of a sweep's improvements (after the seed's figs. 10-14).
+"""Maps of a sweep's improvements (after the seed's figs. 10-14).
 
 Each map shows, in one panel per criterion, the improvement of the absorber over the
 2-DOF baseline, %ΔV = (V_2dof − V_3dof)/V_2dof·100 [%] (positive = better), over two
-swept axes: x horizontal, y vertical, every other swept axis held at one value. Colours
-are diverging and symmetric around 0 (blue = better, red = worse); where |ΔV| is under
-two standard errors the map is hatched (open circles on scattered maps). A design that
-is not ok (diverged, not converged, outside the bore) has no value: its cell is left
-grey and marked ×, never drawn as a number.
+swept axes: x horizontal, y vertical, every other swept axis held at one value. A grid
+map draws each design as its own cell, nothing interpolated; sampled designs are points;
+a sweep of one axis, or a map with one value along x or y, is ΔV ± 2 se along the
+other. One diverging colour scale per figure (blue = better, red = worse) with ticks at
+its band edges; not significant (|ΔV| < 2 se) hatched, failed and unsettled designs
+masked each in its own cell (io.map_panels); labels and rounded values from io.display.
+The panel after the criteria shows the 2-DOF baseline's level of the first one: what
+the percentages are of.
 
-The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec``).
-Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``. The
-command line draws a sweep's figures in worker processes, one per core (``workers=0``):
-drawing (text layout and rasterising, about a second a figure) would otherwise take longer
-than a GPU's sweep. Called from Python the default is to draw in-process, since spawned
-workers re-import a calling script that has no ``if __name__ == "__main__"`` guard.
+The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec``);
+``draw_from_folder`` draws any other pair or slice of a finished dataset. Figures are
+built with matplotlib's object API (``Figure``), as in ``plots_run``. The command line
+draws a sweep's figures in worker processes, one per core (``workers=0``), since
+drawing (text layout and rasterising, a fraction of a second to a second a figure) would
+otherwise take longer than a GPU's sweep. Called from Python the default is to draw in-process,
+since spawned workers re-import a calling script that has no ``if __name__ ==
+"__main__"`` guard.
 """
 
 from __future__ import annotations
@@ -29,12 +34,29 @@ from typing import NoReturn
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
+from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 
-from ..errors import ConfigError, OutputError
+from ..errors import ConfigError, OutputError, QueryError
 from ..host import available_cores
 from .atomic import save_figure
+from .display import decimals, display, label, number, shown, value_se
+from .map_panels import (
+    CMAP,
+    NO_VALUE,
+    VALUE,
+    category,
+    cell_edges,
+    grid_panel,
+    grid_ticks,
+    legend_handles,
+    levels,
+    line_panel,
+    log_axis,
+    norm,
+    scatter_panel,
+)
 from .parquet import read_metadata
 
 CRITERIA = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
@@ -42,10 +64,7 @@ PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
 SPEED = "speed_rpm"  # drawn once per value when a map neither shows nor slices it
 PLOT_KEYS = ("maps", "slice", "metrics")
 NCOLS = 3  # panels per figure row
-CMAP = "RdBu"  # low (worse) red, high (better) blue
-MISSING_COLOR = "0.85"  # background left where there is no value
-MARK = "0.3"  # colour of hatching and markers
-DIMENSIONLESS = ("1", "-")  # units written [-] on axes, left out of titles
+STARTUP_FIGURES = 2  # a spawned drawing worker starts in about the time two figures take (~1.5 s)
 
 
 @dataclass(frozen=True)
@@ -163,54 +182,202 @@ def _metrics(value) -> tuple[str, ...]:
 # --- drawing ------------------------------------------------------------------------
 
 
-def draw_from_folder(folder: Path, workers: int = 1) -> list[Path]:
-    """Draw the maps of the sweep in ``folder`` (its ``designs/`` dataset) into
-    ``folder/plots``; return the PNG paths. ``workers`` as for draw_sweep_maps."""
+@dataclass(frozen=True)
+class DrawnMaps:
+    """The figures a call drew; where it drew none, ``reason`` says why in one line,
+    for the caller to print."""
+
+    paths: list[Path]
+    reason: str = ""
+
+
+@dataclass(frozen=True)
+class _Task:
+    """One figure: ``kind`` "grid" (cells), "scatter" (sampled designs) or "line" (ΔV
+    along ``x``; ``y`` None); ``held``: axis -> swept value drawn, ``targets``: axis ->
+    value asked for; ``digits``: axis -> decimals of its display values."""
+
+    kind: str
+    rows: pd.DataFrame
+    x: str
+    y: str | None
+    metrics: tuple[str, ...]
+    held: dict[str, float]
+    targets: dict[str, float]
+    digits: dict[str, int]
+    units: dict
+    path: Path
+    sampled: frozenset = frozenset()
+
+
+def _designs_columns(names: list[str], axes: list[dict]) -> list[str]:
+    """The columns of a designs table that the maps read, of those it has."""
+    wanted = [a["column"] for a in axes] + ["status", "base_status", "base_cycles"]
+    for m in CRITERIA:
+        wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
+    return [c for c in wanted if c in names]
+
+
+def draw_from_folder(
+    folder: Path,
+    workers: int = 1,
+    maps: list[tuple[str, str]] | None = None,
+    slices: dict[str, float] | None = None,
+    metrics: list[str] | None = None,
+) -> DrawnMaps:
+    """Draw the maps of the finished sweep in ``folder`` (its ``designs/`` dataset and
+    metadata) into ``folder/plots``. ``maps``, ``slices`` and ``metrics`` replace the
+    config's ``[plots]`` maps, add to its slice and replace its metrics (see
+    draw_sweep_maps); ``workers`` as there."""
     folder = Path(folder)
+    if not folder.is_dir():
+        raise OutputError(f"{str(folder)!r} does not exist; expected the results folder of a pistonnes sweep")
     parts = sorted((folder / "designs").glob("*.parquet"))
     if not parts:
         raise OutputError(
             f"{str(folder / 'designs')!r} holds no Parquet files; expected the dataset of a pistonnes sweep"
         )
     meta = read_metadata(parts[0])
-    columns = [a["column"] for a in meta["axes"]] + [
-        f"dV_{m}{s}" for m in CRITERIA for s in ("", "_se", "_significant")
-    ]
+    columns = _designs_columns(pq.read_schema(parts[0]).names, meta["axes"])
     designs = pd.read_parquet(folder / "designs", columns=columns)
-    return draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], folder / "plots", workers)
+    return draw_sweep_maps(
+        designs, meta["config"], meta["axes"], meta["units"], folder / "plots", workers, maps, slices, metrics
+    )
 
 
 def draw_sweep_maps(
-    designs: pd.DataFrame, config: dict, axes: list[dict], units: dict, out_dir: Path, workers: int = 1
-) -> list[Path]:
-    """Write one PNG per (map, slice) of ``plot_spec(config, axes)`` into ``out_dir``.
+    designs: pd.DataFrame,
+    config: dict,
+    axes: list[dict],
+    units: dict,
+    out_dir: Path,
+    workers: int = 1,
+    maps: list[tuple[str, str]] | None = None,
+    slices: dict[str, float] | None = None,
+    metrics: list[str] | None = None,
+) -> DrawnMaps:
+    """Write one PNG per (map, slice) of ``plot_spec`` into ``out_dir``.
 
     ``designs``: one row per design, with the axis columns (in their units, ``units``
-    maps column -> unit) and per criterion M ``dV_M`` [%], ``dV_M_se`` [%] and
-    ``dV_M_significant`` (null where the design is not ok). Grid maps are filled
-    contours, maps with a sampled axis are triangulated, and a map with one value along
-    x or y is a line of ΔV ± 2 se. Returns the paths written. ``workers``: processes
+    maps column -> unit), ``status`` (and ``base_status``, the baseline's) and per
+    criterion M ``dV_M`` [%], ``dV_M_se`` [%], ``dV_M_significant`` (null where there is
+    no value) and, for the baseline panel, ``base_M``, ``base_M_std`` and
+    ``base_cycles``. Grid maps draw one cell per design (io.map_panels), maps with a
+    sampled axis one point per design, and a map with one value along x or y, or a
+    sweep of one axis, ΔV ± 2 se along the other. ``maps`` ([x, y] pairs), ``slices``
+    ({axis: value}, the nearest swept value is drawn; a value outside the swept ones is
+    refused) and ``metrics`` override the config's ``[plots]``. ``workers``: processes
     drawing at once, at most one per figure (1, the default: drawn in this process;
-    0: one per core).
+    0: one per core). Returns the paths,
+    or no path and the reason.
     """
-    sampled = {a["column"] for a in axes if a["sampled"]}
+    tasks, reason = map_tasks(designs, config, axes, units, out_dir, maps, slices, metrics)
+    return DrawnMaps(_draw_all(tasks, workers), reason)
+
+
+def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, metrics=None) -> tuple[list, str]:
+    """The figures draw_sweep_maps would draw (``_Task``s, picklable, drawn by
+    ``figure``), or none and the reason."""
+    columns = [a["column"] for a in axes]
+    config = _requested(config, maps, slices, metrics)
+    specs = plot_spec(config, axes)  # validates the request against the axes
+    if designs.empty:
+        return [], "no maps: the dataset holds no designs"
+    if not any(f"dV_{m}" in designs for m in CRITERIA):
+        return [], "no maps: the sweep ran without the absorber, so there is no improvement to map"
+    if slices:
+        _check_slices(designs, slices, units)
+    digits = {c: decimals(shown(c, designs[c].unique(), units)) for c in columns}
+    sampled = frozenset(a["column"] for a in axes if a["sampled"])
+    out_dir = Path(out_dir)
+    if len(columns) == 1:
+        chosen = tuple(config.get("plots", {}).get("metrics", CRITERIA))
+        rows = designs.sort_values(columns[0])
+        name = out_dir / f"line_{columns[0]}.png"
+        return [_Task("line", rows, columns[0], None, chosen, {}, {}, digits, units, name, sampled)], ""
+    if not specs:
+        return [], (
+            f"no maps: a map shows two axes and holds the others at one value, and the sampled axes ({', '.join(sorted(sampled))}) "
+            "have no value to hold; the dataset and pistonnes best hold the results"
+        )
     tasks = [
-        (rows, spec, held, units, bool(sampled & {spec.x, spec.y}), Path(out_dir) / _file_name(spec, held))
-        for spec in plot_spec(config, axes)
+        _task(spec, held, rows, sampled, digits, units, designs, out_dir)
+        for spec in specs
         for held, rows in _slices(designs, spec)
     ]
+    return tasks, ""
+
+
+def _requested(config: dict, maps, slices, metrics) -> dict:
+    """The config with its ``[plots]`` changed as asked."""
+    plots = dict(config.get("plots") or {})
+    if maps is not None:
+        plots["maps"] = [list(p) for p in maps]
+    if slices:
+        plots["slice"] = dict(plots.get("slice") or {}) | dict(slices)
+    if metrics is not None:
+        plots["metrics"] = list(metrics)
+    return dict(config, plots=plots) if plots else config
+
+
+def _check_slices(designs: pd.DataFrame, slices: dict[str, float], units: dict) -> None:
+    """Refuse a slice value beyond half a step outside an axis' swept values."""
+    for column, value in slices.items():
+        swept = np.unique(designs[column].to_numpy(dtype=float))
+        below = (swept[1] - swept[0]) / 2 if len(swept) > 1 else 0.0
+        above = (swept[-1] - swept[-2]) / 2 if len(swept) > 1 else 0.0
+        if not swept[0] - below <= value <= swept[-1] + above and not np.isclose(value, swept[0]):
+            unit = units.get(column, "")
+            unit = f" {unit}" if unit not in ("", "1", "-") else ""
+            raise QueryError(
+                f"slice {column} = {value:g}: outside the swept values of {column}, {swept[0]:g} to {swept[-1]:g}{unit}; "
+                "expected a value within them"
+            )
+
+
+def _task(spec: MapSpec, held, rows, sampled, digits, units, designs, out_dir: Path) -> _Task:
+    """The figure of one slice: a line where x or y holds one value there."""
+    name = _file_name(spec, held, designs)
+    single = [c for c in (spec.x, spec.y) if rows[c].nunique() < 2]
+    targets = {c: v for c, v in spec.held.items() if c in held}
+    if single:
+        along = spec.y if single == [spec.x] else spec.x
+        held = held | {c: float(rows[c].iloc[0]) for c in (spec.x, spec.y) if c != along}
+        rows = rows.sort_values(along)
+        return _Task("line", rows, along, None, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
+    kind = "scatter" if sampled & {spec.x, spec.y} else "grid"
+    return _Task(kind, rows, spec.x, spec.y, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
+
+
+def _draw_all(tasks: list[_Task], workers: int) -> list[Path]:
+    """Draw every task, in this process or, where it saves time, in ``workers``
+    processes (0: one per core): a spawned worker takes about as long to start as
+    STARTUP_FIGURES figures take to draw, so a pool must save more than that."""
     workers = min(len(tasks), workers if workers > 0 else available_cores())
-    if workers < 2:
-        return [_draw_map(task) for task in tasks]
+    if workers < 2 or len(tasks) - math.ceil(len(tasks) / workers) < STARTUP_FIGURES:
+        return [_draw(task) for task in tasks]
     # spawn, not fork: the parent may hold a CUDA context and Warp's threads
-    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return list(pool.map(_draw_map, tasks))
+    pool = cf.ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+    )
+    try:
+        return list(pool.map(_draw, tasks))
+    except BaseException:  # Ctrl-C, a failed figure: the workers end now, not after the queue
+        _end_workers(pool)
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _draw_map(task) -> Path:
-    """Draw and save one figure: (rows, spec, held, units, scattered, path) -> path."""
-    rows, spec, held, units, scattered, path = task
-    return save_figure(_map_figure(rows, spec, held, units, scattered), path)
+def _end_workers(pool: cf.ProcessPoolExecutor) -> None:
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in list((getattr(pool, "_processes", None) or {}).values()):
+        process.kill()
+
+
+def _draw(task: _Task) -> Path:
+    return save_figure(figure(task), task.path)
 
 
 def _nearest(values: pd.Series, target: float) -> float:
@@ -232,151 +399,202 @@ def _slices(designs: pd.DataFrame, spec: MapSpec):
         yield {spec.per: float(value)} | fixed, group
 
 
-def _file_name(spec: MapSpec, held: dict[str, float]) -> str:
-    """``map_X-Y[_at_A-a_B-b].png``: letters, digits, '.', '_' and '-' only."""
+def _file_name(spec: MapSpec, held: dict[str, float], designs: pd.DataFrame) -> str:
+    """``map_X-Y[_at_A-a_B-b].png``, each held value rounded as few digits as keep the
+    axis' swept values apart (in the dataset's unit); letters, digits, '.', '_', '-'."""
     name = f"map_{spec.x}-{spec.y}"
     if held:
-        name += "_at_" + "_".join(f"{c}-{v:g}" for c, v in held.items())
+        name += "_at_" + "_".join(f"{c}-{number(v, decimals(designs[c].unique()))}" for c, v in held.items())
     return re.sub(r"[^A-Za-z0-9._-]", "", name) + ".png"
 
 
-def _label(column: str, units: dict) -> str:
-    unit = units.get(column, "")
-    return f"{column} [{'-' if unit in DIMENSIONLESS else unit}]" if unit else column
+def _named(column: str, units: dict) -> str:
+    d = display(column, units)
+    return f"{d.name} {d.symbol}".rstrip()
 
 
-def _title(spec: MapSpec, held: dict[str, float], units: dict) -> str:
+def _held_text(task: _Task) -> str:
     parts = []
-    for column, value in held.items():
-        unit = units.get(column, "")
-        text = f"{column} = {value:g} {'' if unit in DIMENSIONLESS else unit}".rstrip()
-        target = spec.held.get(column)
+    for column, value in task.held.items():
+        d = display(column, task.units)
+        text = f"{_named(column, task.units)} = {number(value * d.scale, task.digits[column])} {d.unit}".rstrip()
+        target = task.targets.get(column)
         if target is not None and not np.isclose(value, target):
-            text += f" (nearest to {target:g})"
+            text += f" (nearest to {number(target * d.scale, decimals([target * d.scale], 3))})"
         parts.append(text)
-    where = " at " + ", ".join(parts) if parts else ""
-    return f"Improvement over the 2-DOF baseline, {spec.x} × {spec.y}{where}"
+    return ", ".join(parts)
 
 
-def _values(rows: pd.DataFrame, metric: str) -> pd.DataFrame:
-    """dV [%], its se [%] and not_sig (1.0 where there is a value not shown significant,
-    0.0 where significant, NaN where there is no value) of ``metric``, beside the rows'
-    axes. An unknown significance (no standard error, e.g. one evaluation cycle) is
-    drawn as not significant."""
+def _title(task: _Task) -> str:
+    what = _named(task.x, task.units) + (f" × {_named(task.y, task.units)}" if task.y else "")
+    where = _held_text(task)
+    return f"Improvement of the absorber over the 2-DOF piston: {what}" + (f"\nat {where}" if where else "")
+
+
+CAPTION = (
+    "ΔV = 100 (V_2-DOF − V_3-DOF) / V_2-DOF [%] per criterion V, against the 2-DOF piston at the same operating "
+    "point; + = better. "
+)
+DRAWN = {
+    "grid": "One cell per design, coloured by its own value: nothing is interpolated.",
+    "scatter": "One point per sampled design: nothing is interpolated.",
+    "line": "One marker per design; lines join neighbouring grid values.",
+}
+
+
+def _status(rows: pd.DataFrame, column: str) -> np.ndarray:
+    if column not in rows:
+        return np.full(len(rows), None, dtype=object)
+    values = rows[column].astype(object)
+    return values.where(values.notna(), None).to_numpy(dtype=object)
+
+
+def _metric_arrays(rows: pd.DataFrame, metric: str):
+    """dV [%], its se [%], significant (unknown counts as not) and category per design."""
     dv = rows[f"dV_{metric}"].to_numpy(dtype=float)
-    flag = rows[f"dV_{metric}_significant"].astype("boolean")
-    known = ~flag.isna().to_numpy()
-    significant = np.zeros(len(rows), dtype=bool)
-    significant[known] = flag[known].to_numpy(dtype=bool)
-    not_sig = np.where(np.isfinite(dv), np.where(significant, 0.0, 1.0), np.nan)
-    return rows.assign(dV=dv, se=rows[f"dV_{metric}_se"].to_numpy(dtype=float), not_sig=not_sig)
+    se = rows[f"dV_{metric}_se"].to_numpy(dtype=float)
+    sig = rows[f"dV_{metric}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False)
+    cat = category(_status(rows, "status"), _status(rows, "base_status"), np.isfinite(dv))
+    return dv, se, sig, cat
 
 
-def _levels(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Contour levels [%] symmetric around 0, covering every finite value, with a middle
-    (white) band around 0 so that "no change" is not drawn as better or worse; and the
-    colour-bar ticks (multiples of the band width)."""
-    finite = np.abs(values[np.isfinite(values)])
-    vmax = finite.max() if finite.size and finite.max() > 0 else 1.0
-    ticks = MaxNLocator(nbins=5).tick_values(0.0, vmax)
-    step = ticks[1] - ticks[0]
-    k = math.ceil(vmax / step - 0.5)
-    return step * (np.arange(-k - 1, k + 1) + 0.5), step * np.arange(-k, k + 1)
+def _axis(ax, which: str, column: str, values: np.ndarray, task: _Task, ticks: bool) -> None:
+    """Label an axis with its display name and unit; ticks at the grid values, rounded."""
+    axis = ax.xaxis if which == "x" else ax.yaxis
+    (ax.set_xlabel if which == "x" else ax.set_ylabel)(label(column, task.units), fontsize=9)
+    if ticks:
+        grid = np.unique(values)
+        grid_ticks(axis, grid, [number(v, task.digits[column]) for v in grid])
 
 
-def _map_figure(rows: pd.DataFrame, spec: MapSpec, held: dict[str, float], units: dict, scattered: bool) -> Figure:
-    """The figure of one slice: a panel per criterion (three per row, unused ones hidden)."""
-    n = len(spec.metrics)
+def figure(task: _Task) -> Figure:
+    """A panel per criterion, one ΔV colour scale, the baseline's level of the first
+    criterion in the panel after them, a legend of the marks."""
+    rows = task.rows
+    base_metric = task.metrics[0] if f"base_{task.metrics[0]}" in rows else None
+    n = len(task.metrics) + (base_metric is not None)
     ncols = min(n, NCOLS)
     nrows = math.ceil(n / ncols)
-    fig = Figure(figsize=(5.0 * ncols, 4.0 * nrows + 0.8), dpi=110, layout="constrained")
-    panels = fig.subplots(nrows, ncols, squeeze=False).ravel()
-    single = {c: float(rows[c].iloc[0]) for c in (spec.x, spec.y) if rows[c].nunique() < 2}
-    line = bool(single)
-    for ax, metric in zip(panels, spec.metrics, strict=False):
-        v = _values(rows, metric)
-        missing = int(v["dV"].isna().sum())
-        ax.set_title(metric + (f"  ({missing} not ok)" if missing else ""), fontsize=10)
-        if line:
-            _line_panel(ax, v, spec, metric, units)
+    fig = Figure(figsize=(4.3 * ncols + 1.3, 3.5 * nrows + 1.9), dpi=110, layout="constrained")
+    panels = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
+    x = shown(task.x, rows[task.x], task.units)
+    y = shown(task.y, rows[task.y], task.units) if task.y else None
+    arrays = {m: _metric_arrays(rows, m) for m in task.metrics}
+    edges = levels(np.concatenate([a[0][a[3] == VALUE] for a in arrays.values()]))
+    scale = norm(edges)
+    present: set[str] = set()
+    for ax, metric in zip(panels, task.metrics, strict=False):
+        dv, se, sig, cat = arrays[metric]
+        present |= set(cat)
+        counts = [f"{int((cat == c).sum())} {c}" for c in NO_VALUE if (cat == c).any()]
+        ax.set_title(display(metric).name + (f"  ({', '.join(counts)})" if counts else ""), fontsize=10)
+        if task.kind == "line":
+            line_panel(ax, x, dv, se, cat, sig, joined=not _sampled(task, task.x))
+            _axis(ax, "x", task.x, x, task, not _sampled(task, task.x))
+            ax.set_ylabel("ΔV [%]  (+ better)", fontsize=9)
+            continue
+        logx, logy = log_axis(x), log_axis(y)
+        if task.kind == "grid":
+            grid_panel(ax, x, y, np.unique(x), np.unique(y), dv, cat, sig, scale, logx, logy)
         else:
-            ax.set_facecolor(MISSING_COLOR)
-            (_scattered_panel if scattered else _grid_panel)(fig, ax, v, spec, metric)
-            ax.set_xlabel(_label(spec.x, units))
-            ax.set_ylabel(_label(spec.y, units))
+            scatter_panel(ax, x, y, dv, cat, sig, scale, logx, logy)
+        _axis(ax, "x", task.x, x, task, not _sampled(task, task.x))
+        _axis(ax, "y", task.y, y, task, not _sampled(task, task.y))
+    metric_axes = panels[: len(task.metrics)]
+    if task.kind != "line":
+        bar = fig.colorbar(ScalarMappable(norm=scale, cmap=CMAP), ax=metric_axes, ticks=edges, shrink=0.9, aspect=30)
+        bar.set_label("ΔV [%]  (+ better: blue)", fontsize=9)
+        bar.ax.tick_params(labelsize=8)
+    else:
+        _share_y(metric_axes)
+    if base_metric is not None:
+        _baseline_panel(panels[len(task.metrics)], task, base_metric, x, y)
     for ax in panels[n:]:
         ax.set_visible(False)
-    fig.suptitle(_title(spec, held | single, units), fontsize=12, wrap=True)
-    if line:
-        note = "Band: ΔV ± 2 se; open markers: not significant (|ΔV| < 2 se); ×: no value (design not ok)"
-    else:
-        marked = "open circles" if scattered else "hatched"
-        note = f"{marked.capitalize()}: not significant (|ΔV| < 2 se);  grey with ×: no value (design diverged, not converged or outside the bore)"
-    fig.supxlabel(note, fontsize=9, color="0.25", wrap=True)
+    fig.suptitle(_title(task), fontsize=11)
+    handles = legend_handles(task.kind, present)
+    fig.legend(
+        [h for h, _ in handles],
+        [t for _, t in handles],
+        loc="outside lower center",
+        ncol=2,
+        fontsize=8,
+        frameon=False,
+        title=CAPTION + DRAWN[task.kind],
+        title_fontsize=8,
+    )
     return fig
 
 
-def _colorbar(fig: Figure, ax, mappable, ticks: np.ndarray, metric: str) -> None:
-    bar = fig.colorbar(mappable, ax=ax, shrink=0.95, ticks=ticks)
-    bar.set_label(f"ΔV {metric} [%]  (+ better)", fontsize=9)
-    bar.ax.tick_params(labelsize=8)
+def _sampled(task: _Task, column: str) -> bool:
+    """A sampled axis: its values are scattered, not a grid to tick at."""
+    return column in task.sampled
 
 
-def _mark_missing(ax, x: np.ndarray, y: np.ndarray) -> None:
-    """× at the designs without a value, unclipped so that those on the frame show whole
-    (none are drawn when there are none: an empty unclipped line upsets the constrained
-    layout)."""
-    if len(x):
-        ax.plot(x, y, "x", color=MARK, ms=5, mew=1.0, clip_on=False)
+def _share_y(axes) -> None:
+    """One y range over the line panels, so their ΔV compare at a glance."""
+    lows, highs = zip(*(ax.get_ylim() for ax in axes), strict=True)
+    for ax in axes:
+        ax.set_ylim(min(lows), max(highs))
 
 
-def _grid_panel(fig: Figure, ax, v: pd.DataFrame, spec: MapSpec, metric: str) -> None:
-    """Filled contour of dV on the (y rows, x columns) grid, not-significant cells hatched."""
-    grid = {
-        c: v.pivot(index=spec.y, columns=spec.x, values=c).sort_index().sort_index(axis=1) for c in ("dV", "not_sig")
-    }
-    xs, ys = grid["dV"].columns.to_numpy(dtype=float), grid["dV"].index.to_numpy(dtype=float)
-    z = grid["dV"].to_numpy(dtype=float)
-    if np.isfinite(z).any():
-        levels, ticks = _levels(z)
-        filled = ax.contourf(xs, ys, z, levels=levels, cmap=CMAP)
-        hatched = ax.contourf(
-            xs, ys, grid["not_sig"].to_numpy(dtype=float), levels=[0.5, 1.5], colors="none", hatches=["///"]
+def _varies(rows: pd.DataFrame, column: str, along: str, other: str | None) -> bool:
+    """Whether ``column`` changes along axis ``along`` with ``other`` held."""
+    groups = rows.groupby(other, sort=False)[column] if other else [(None, rows[column])]
+    return any(g.nunique(dropna=False) > 1 for _, g in groups)
+
+
+def _baseline_panel(ax, task: _Task, metric: str, x: np.ndarray, y: np.ndarray | None) -> None:
+    """The 2-DOF baseline's level of ``metric`` over the slice, ± 1 se: what the
+    percentages are of. Text where it is one value, a line along the axis it changes
+    with, cells where it changes with both."""
+    rows = task.rows
+    d = display(metric)
+    base = rows[f"base_{metric}"].to_numpy(dtype=float) * d.scale
+    if f"base_{metric}_std" in rows and "base_cycles" in rows:
+        se = rows[f"base_{metric}_std"].to_numpy(dtype=float) / np.sqrt(rows["base_cycles"].to_numpy(dtype=float))
+        se = se * d.scale
+    else:
+        se = np.full(len(rows), np.nan)
+    along = [c for c, other in ((task.x, task.y), (task.y, task.x)) if c and _varies(rows, f"base_{metric}", c, other)]
+    ax.set_title(f"2-DOF baseline: {d.name}\n(what ΔV is a percentage of)", fontsize=10)
+    if not along:
+        ax.set_axis_off()
+        value = "no value (the baseline failed)" if not np.isfinite(base[0]) else value_se(base[0], se[0])
+        if np.isfinite(base[0]) and not np.isfinite(se[0]):
+            value += " (one cycle: no se)"
+        ax.text(
+            0.5,
+            0.5,
+            f"{d.symbol or d.name} = {value} {d.unit}\n(mean ± se over the evaluation cycles)",
+            ha="center",
+            va="center",
+            fontsize=10,
+            transform=ax.transAxes,
+            wrap=True,
         )
-        hatched.set_hatchcolor(MARK)
-        hatched.set_hatch_linewidth(0.5)
-        _colorbar(fig, ax, filled, ticks, metric)
-    gx, gy = np.meshgrid(xs, ys)
-    missing = ~np.isfinite(z)
-    _mark_missing(ax, gx[missing], gy[missing])
-
-
-def _scattered_panel(fig: Figure, ax, v: pd.DataFrame, spec: MapSpec, metric: str) -> None:
-    """Triangulated filled contour of dV over scattered (x, y) designs, not-significant
-    designs as open circles."""
-    ok = v[v["dV"].notna()]
-    if len(ok) >= 3:
-        levels, ticks = _levels(ok["dV"].to_numpy())
-        filled = ax.tricontourf(ok[spec.x], ok[spec.y], ok["dV"], levels=levels, cmap=CMAP)
-        _colorbar(fig, ax, filled, ticks, metric)
-    not_sig = ok[ok["not_sig"] == 1.0]
-    ax.scatter(not_sig[spec.x], not_sig[spec.y], s=14, facecolors="none", edgecolors=MARK, linewidths=0.7)
-    bad = v[v["dV"].isna()]
-    _mark_missing(ax, bad[spec.x].to_numpy(), bad[spec.y].to_numpy())
-
-
-def _line_panel(ax, v: pd.DataFrame, spec: MapSpec, metric: str, units: dict) -> None:
-    """dV ± 2 se along whichever of x, y has several values."""
-    along = spec.x if v[spec.x].nunique() > 1 else spec.y
-    v = v.sort_values(along)
-    t, dv, se = v[along].to_numpy(dtype=float), v["dV"].to_numpy(), v["se"].to_numpy()
-    ax.axhline(0.0, color="0.5", lw=0.8)
-    ax.fill_between(t, dv - 2.0 * se, dv + 2.0 * se, color="tab:blue", alpha=0.25, lw=0)
-    ax.plot(t, dv, "-o", color="tab:blue", ms=4)
-    not_sig = v["not_sig"].to_numpy() == 1.0
-    ax.plot(t[not_sig], dv[not_sig], "o", color="tab:blue", mfc="white", ms=5)
-    missing = ~np.isfinite(dv)
-    _mark_missing(ax, t[missing], np.zeros(missing.sum()))
-    ax.set_xlabel(_label(along, units))
-    ax.set_ylabel(f"ΔV {metric} [%]  (+ better)")
-    ax.grid(alpha=0.3)
+        return
+    if len(along) == 1:
+        column = along[0]
+        t = x if column == task.x else y
+        order = np.argsort(t, kind="stable")
+        t, b, s = t[order], base[order], se[order]
+        _, first = np.unique(t, return_index=True)
+        ax.errorbar(t[first], b[first], yerr=s[first], fmt="-o", color="0.2", ms=4, capsize=3)
+        _axis(ax, "x", column, t, task, not _sampled(task, column))
+        ax.set_ylabel(f"{d.symbol or d.name} [{d.unit}]" if d.unit else d.symbol or d.name, fontsize=9)
+        ax.grid(alpha=0.3)
+        return
+    xs, ys = np.unique(x), np.unique(y)
+    z = np.full((len(ys), len(xs)), np.nan)
+    z[np.searchsorted(ys, y), np.searchsorted(xs, x)] = base
+    logx, logy = log_axis(xs), log_axis(ys)
+    mesh = ax.pcolormesh(cell_edges(xs, logx), cell_edges(ys, logy), np.ma.masked_invalid(z), cmap="viridis")
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    _axis(ax, "x", task.x, x, task, True)
+    _axis(ax, "y", task.y, y, task, True)
+    bar = ax.figure.colorbar(mesh, ax=ax, shrink=0.9)
+    bar.set_label(f"{d.symbol or d.name} [{d.unit}]" if d.unit else d.symbol or d.name, fontsize=9)

@@ -62,7 +62,7 @@ def _sweep_maps(study_dir: Path, name: str, fig_dir: Path, workers: int = 1) -> 
     part = sorted((study_dir / "designs").glob("*.parquet"))[0]
     meta = read_metadata(part)
     designs = pd.read_parquet(study_dir / "designs")
-    paths = draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], study_dir / "plots", workers)
+    paths = draw_sweep_maps(designs, meta["config"], meta["axes"], meta["units"], study_dir / "plots", workers).paths
     out = []
     for p in paths:
         target = fig_dir / f"{name}_{p.name}"
@@ -132,7 +132,8 @@ def write_report(
         "## The seed's figures, redrawn with error bars",
         "",
         "Figs. 10 and 11 (severity over stiffness × speed at c_t = 0.01, and damping × speed at k_t = 40); figs. 12-14 "
-        "(the five criteria over stiffness × damping at 3500 rpm). Hatched: not significant; grey ×: no value.",
+        "(the five criteria over stiffness × damping at 3500 rpm). One cell per design, nothing interpolated; hatched: "
+        "not significant; grey ×: failed; sand △: unsettled. The last panel is the 2-DOF baseline's level, what the percentages are of.",
         "",
     ]
     for name, paths in maps.items():

@@ -1,0 +1,231 @@
+"""Panels of the sweep maps: one cell, point or marker per design, nothing interpolated.
+
+A grid map draws each design as its own cell (``pcolormesh`` on edges midway between
+neighbouring grid values, geometric midpoints on a logarithmic axis), so a cell is
+coloured by its design's value only and a design without a value never borrows a
+neighbour's. Sampled designs are points; one-axis sweeps are lines with error bars.
+The marks are the same on every panel:
+
+- colour: ΔV [%] on one diverging scale per figure, bands of equal width around a white
+  one centred on 0 (blue = better, red = worse), ticks at the band edges; hatched cell or point, open marker on a line: not
+  significant (|ΔV| < 2 se, or no se with one evaluation cycle);
+- a small dot at every grid point;
+- grey cell with ×: *failed*, the design or its 2-DOF baseline diverged, did not
+  converge or left the bore;
+- sand cell with △: *unsettled*, the design or its baseline had not reached a
+  stationary state within its warm-up;
+- light cell with ∅: no value although both ran (the baseline's criterion is zero).
+
+Inputs are arrays already in their display units (io.display); no pandas here.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.collections import PatchCollection
+from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Rectangle
+from matplotlib.ticker import NullLocator
+
+CMAP = colormaps["RdBu"]  # low (worse) red, high (better) blue
+MARK = "0.25"  # hatching and markers
+HATCH = "///"
+VALUE, FAILED, UNSETTLED, UNDEFINED = "value", "failed", "unsettled", "undefined"
+NO_VALUE = (FAILED, UNSETTLED, UNDEFINED)
+FILL = {FAILED: "0.62", UNSETTLED: "#e4cf96", UNDEFINED: "0.9"}
+MARKER = {FAILED: "x", UNSETTLED: "^", UNDEFINED: "$∅$"}
+MEANING = {
+    FAILED: "failed: the design or its 2-DOF baseline diverged, did not converge or left the bore (no value)",
+    UNSETTLED: "unsettled: the design or its baseline was not stationary within its warm-up (no value)",
+    UNDEFINED: "no value: the 2-DOF baseline's criterion is zero",
+}
+NOT_SIGNIFICANT = "not significant: |ΔV| < 2 se (or no se: one evaluation cycle)"
+POINT = 30  # marker area of a sampled design [pt²]
+MAX_MARKED_POINTS = 2500  # above this many cells, the cells themselves show the grid
+MAX_LABELLED_TICKS = 10  # at most this many grid values are written on an axis
+
+
+def category(status: np.ndarray, base_status: np.ndarray, has_value: np.ndarray) -> np.ndarray:
+    """Per design: VALUE where it has a value, else why not (FAILED, UNSETTLED,
+    UNDEFINED), from its own status and its baseline's (strings; None if unknown)."""
+    out = np.full(len(has_value), UNDEFINED, dtype=object)
+    for s in (base_status, status):
+        s = np.asarray(s, dtype=object)
+        out[s == "unsettled"] = UNSETTLED
+    for s in (base_status, status):
+        s = np.asarray(s, dtype=object)
+        out[(s != "ok") & (s != "unsettled") & (s != None)] = FAILED  # noqa: E711 - elementwise
+    out[np.asarray(has_value, dtype=bool)] = VALUE
+    return out
+
+
+def levels(values: np.ndarray, per_side: int = 5) -> np.ndarray:
+    """Band edges [%] of the figure's colour scale: symmetric, a white middle band
+    [-h, h] around 0 (no change is neither better nor worse), bands of width 2h beyond
+    it, h a round number (1, 2, 2.5 or 5 times a power of ten), about ``per_side``
+    bands on each side, covering every finite value."""
+    finite = np.abs(values[np.isfinite(values)])
+    vmax = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+    raw = vmax / (2 * per_side + 1)
+    power = 10.0 ** math.floor(math.log10(raw))
+    h = power * next(m for m in (1.0, 2.0, 2.5, 5.0, 10.0) if m * power >= raw * (1 - 1e-9))
+    k = max(1, math.ceil((vmax / h - 1.0) / 2.0 - 1e-9))
+    outer = h * (2 * np.arange(k + 1) + 1)
+    return np.concatenate([-outer[::-1], outer])
+
+
+def norm(edges: np.ndarray) -> BoundaryNorm:
+    return BoundaryNorm(edges, CMAP.N)
+
+
+def log_axis(values: np.ndarray) -> bool:
+    """Whether an axis reads better logarithmic: positive values spanning a factor 20
+    or more that are at least as evenly spaced in log as in linear terms."""
+    v = np.unique(values[np.isfinite(values)])
+    if len(v) < 2 or v[0] <= 0 or v[-1] / v[0] < 20:
+        return False
+    if len(v) == 2:
+        return True
+
+    def spread(steps):
+        return np.std(steps) / np.mean(steps)
+
+    return bool(spread(np.diff(np.log(v))) <= spread(np.diff(v)))
+
+
+def cell_edges(values: np.ndarray, log: bool) -> np.ndarray:
+    """Edges of the cells centred on sorted distinct ``values``: midway between
+    neighbours (geometrically on a log axis), the outer ones mirrored."""
+    t = np.log(values) if log else np.asarray(values, dtype=float)
+    if len(t) == 1:
+        half = abs(t[0]) * 0.05 or 0.5
+        e = np.array([t[0] - half, t[0] + half])
+    else:
+        mid = 0.5 * (t[1:] + t[:-1])
+        e = np.concatenate([[2 * t[0] - mid[0]], mid, [2 * t[-1] - mid[-1]]])
+    return np.exp(e) if log else e
+
+
+def grid_ticks(axis, values: np.ndarray, texts: list[str]) -> None:
+    """Ticks at the grid values (every k-th where there are many), written as rounded."""
+    step = max(1, math.ceil(len(values) / MAX_LABELLED_TICKS))
+    axis.set_ticks(values[::step], texts[::step])
+    axis.set_minor_locator(NullLocator())
+
+
+def _markers(ax, x, y, cat, points: bool) -> None:
+    if points:
+        ax.plot(x[cat == VALUE], y[cat == VALUE], ".", color=MARK, ms=2.5, zorder=3)
+    for c in NO_VALUE:
+        where = cat == c
+        if where.any():
+            ax.plot(x[where], y[where], MARKER[c], color=MARK, mfc="none", ms=6, mew=1.0, zorder=3, clip_on=False)
+
+
+def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool) -> None:
+    """One cell per grid point (x[i], y[i]) of the grid xs × ys (sorted distinct display
+    values): coloured by dv[i] where cat[i] is VALUE, filled by its category otherwise,
+    hatched where not significant. A grid point without a design stays white."""
+    ix, iy = np.searchsorted(xs, x), np.searchsorted(ys, y)
+    shape = (len(ys), len(xs))
+    z = np.full(shape, np.nan)
+    code = np.full(shape, -1)
+    z[iy, ix] = np.where(cat == VALUE, dv, np.nan)
+    for k, c in enumerate(NO_VALUE):
+        code[iy[cat == c], ix[cat == c]] = k
+    xe, ye = cell_edges(xs, logx), cell_edges(ys, logy)
+    ax.set_facecolor("white")
+    ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
+    if (code >= 0).any():
+        fills = ListedColormap([FILL[c] for c in NO_VALUE])
+        ax.pcolormesh(xe, ye, np.ma.masked_less(code, 0), cmap=fills, vmin=-0.5, vmax=len(NO_VALUE) - 0.5)
+    hatched = (cat == VALUE) & ~sig
+    if hatched.any():
+        cells = [
+            Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j])
+            for i, j in zip(ix[hatched], iy[hatched], strict=True)
+        ]
+        patches = PatchCollection(cells, facecolor="none", edgecolor="none", hatch=HATCH, zorder=2)
+        patches.set_hatchcolor(MARK)
+        patches.set_hatch_linewidth(0.5)
+        ax.add_collection(patches)
+    _markers(ax, np.asarray(x), np.asarray(y), cat, len(x) <= MAX_MARKED_POINTS)
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlim(xe[0], xe[-1])
+    ax.set_ylim(ye[0], ye[-1])
+
+
+def scatter_panel(ax, x, y, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool) -> None:
+    """One point per sampled design, in its ΔV colour, hatched where not significant;
+    its category's marker where it has no value."""
+    ok = cat == VALUE
+    for where, hatch in ((ok & sig, None), (ok & ~sig, HATCH * 2)):
+        points = ax.scatter(
+            x[where],
+            y[where],
+            c=dv[where],
+            cmap=CMAP,
+            norm=scale,
+            s=POINT,
+            edgecolors=MARK,
+            linewidths=0.5,
+            hatch=hatch,
+        )
+        if hatch:
+            points.set_hatchcolor(MARK)
+            points.set_hatch_linewidth(0.5)
+    _markers(ax, np.asarray(x), np.asarray(y), cat, False)
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.margins(0.05)
+
+
+def line_panel(ax, t, dv, se, cat, sig, joined: bool) -> None:
+    """ΔV ± 2 se against ``t`` (sorted): filled markers significant, open not; the line
+    (``joined``, for grid values) breaks where a design has no value, whose marker sits
+    at the panel's foot, never at a number."""
+    value = cat == VALUE
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    if joined:
+        ax.plot(t, np.where(value, dv, np.nan), "-", color="tab:blue", lw=1.0)
+    ax.errorbar(t[value], dv[value], yerr=2.0 * se[value], fmt="none", ecolor="tab:blue", elinewidth=0.9, capsize=3)
+    ax.plot(t[value & sig], dv[value & sig], "o", color="tab:blue", ms=5)
+    ax.plot(t[value & ~sig], dv[value & ~sig], "o", color="tab:blue", mfc="white", ms=5)
+    foot = ax.get_xaxis_transform()  # x in data, y in axes fraction
+    for c in NO_VALUE:
+        where = cat == c
+        if where.any():
+            ax.plot(
+                t[where], np.full(where.sum(), 0.04), MARKER[c], color=MARK, mfc="none", transform=foot, clip_on=False
+            )
+    ax.grid(alpha=0.3)
+
+
+def legend_handles(kind: str, present: set[str]) -> list[tuple]:
+    """(handle, text) pairs explaining the marks of a ``kind`` ("grid", "scatter",
+    "line") figure, for the categories ``present`` in it."""
+    items = []
+    if kind == "grid":
+        items.append((Line2D([], [], ls="none", marker=".", color=MARK), "grid point: one design"))
+        items.append((Patch(facecolor="white", edgecolor=MARK, hatch=HATCH, lw=0.5), NOT_SIGNIFICANT))
+    elif kind == "scatter":
+        items.append((Line2D([], [], ls="none", marker="o", color="tab:blue", mec=MARK), "one design"))
+        items.append((Patch(facecolor="white", edgecolor=MARK, hatch=HATCH, lw=0.5), NOT_SIGNIFICANT))
+    else:
+        items.append((Line2D([], [], marker="o", color="tab:blue"), "ΔV ± 2 se, significant"))
+        items.append((Line2D([], [], ls="none", marker="o", color="tab:blue", mfc="white"), NOT_SIGNIFICANT))
+    for c in NO_VALUE:
+        if c in present:
+            mark = Line2D([], [], ls="none", marker=MARKER[c], color=MARK, mfc="none", ms=6)
+            handle = (Patch(facecolor=FILL[c], edgecolor="none"), mark) if kind == "grid" else mark
+            items.append((handle, MEANING[c]))
+    return items
