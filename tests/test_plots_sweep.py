@@ -409,13 +409,3 @@ def test_draw_from_folder_refuses_a_missing_folder_in_one_line(tmp_path):
     with pytest.raises(Exception) as e:
         draw_from_folder(tmp_path / "nothing")
     assert "does not exist" in str(e.value) and "\n" not in str(e.value)
-
-
-def test_figures_drawn_by_worker_processes_are_those_drawn_in_process(tmp_path):
-    """The command line draws a sweep's figures in one process per core: the same files,
-    byte for byte, as drawing them one after another here."""
-    write_dataset(tmp_path, designs(speeds=[3000.0, 3200.0, 3400.0, 3600.0, 3800.0, 4000.0]), config())
-    here = [p.read_bytes() for p in draw_from_folder(tmp_path, workers=1).paths]
-    pooled = draw_from_folder(tmp_path, workers=2).paths
-    assert len(pooled) == len(here) == 8
-    assert [p.read_bytes() for p in pooled] == here

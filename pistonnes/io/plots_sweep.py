@@ -16,7 +16,8 @@ The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec
 built with matplotlib's object API (``Figure``), as in ``plots_run``. The command line
 draws a sweep's figures in worker processes, one per core (``workers=0``), since
 drawing (text layout and rasterising, a fraction of a second to a second a figure) would
-otherwise take longer than a GPU's sweep. Called from Python the default is to draw in-process,
+otherwise take longer than a GPU's sweep; each worker ends with its parent, however the
+parent ends (host.follow_parent). Called from Python the default is to draw in-process,
 since spawned workers re-import a calling script that has no ``if __name__ ==
 "__main__"`` guard.
 """
@@ -27,6 +28,7 @@ import concurrent.futures as cf
 import itertools
 import math
 import multiprocessing
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -39,7 +41,7 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
 
 from ..errors import ConfigError, OutputError, QueryError
-from ..host import available_cores
+from ..host import available_cores, follow_parent
 from .atomic import save_figure
 from .display import decimals, display, label, number, shown, value_se
 from .map_panels import (
@@ -268,7 +270,7 @@ def draw_sweep_maps(
     ({axis: value}, the nearest swept value is drawn; a value outside the swept ones is
     refused) and ``metrics`` override the config's ``[plots]``. ``workers``: processes
     drawing at once, at most one per figure (1, the default: drawn in this process;
-    0: one per core). Returns the paths,
+    0: one per core); they end with this process, however it ends. Returns the paths,
     or no path and the reason.
     """
     tasks, reason = map_tasks(designs, config, axes, units, out_dir, maps, slices, metrics)
@@ -360,6 +362,8 @@ def _draw_all(tasks: list[_Task], workers: int) -> list[Path]:
     pool = cf.ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
+        initializer=follow_parent,
+        initargs=(os.getpid(),),
     )
     try:
         return list(pool.map(_draw, tasks))

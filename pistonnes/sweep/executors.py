@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import multiprocessing
+import os
 from dataclasses import dataclass
 
 from ..config import Solver
+from ..host import follow_parent
 from .runner import Batch, BatchResult, Workspace, integrate
 
 
@@ -56,7 +58,12 @@ class CpuPool:
         self.workers = workers
         self.processes = processes
         if processes:
-            self._pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+            self._pool = cf.ProcessPoolExecutor(
+                max_workers=workers,
+                mp_context=multiprocessing.get_context("spawn"),
+                initializer=follow_parent,  # no worker outlives the sweep, however it ends
+                initargs=(os.getpid(),),
+            )
         else:
             self._pool = cf.ThreadPoolExecutor(max_workers=workers, thread_name_prefix="pistonnes-cpu")
 

@@ -1,0 +1,152 @@
+"""No process outlives the command that started it: the map-drawing workers of
+`pistonnes plot` and `pistonnes sweep` end with their parent whether it is interrupted
+(SIGINT), terminated (SIGTERM) or killed (SIGKILL), checked by process id; and the
+suite's own leak check (tests/conftest.py) sees a process left running."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from pistonnes.host import available_cores
+from pistonnes.io.plots_sweep import draw_from_folder
+from tests import processes
+from tests.test_plots_sweep import config, designs, write_dataset
+
+ROOT = Path(__file__).resolve().parents[1]
+SPAWNED = "multiprocessing.spawn"  # in the command line of a spawned worker
+WAIT_S = 120.0  # for a command to reach its drawing phase (imports, a sweep) on a busy machine
+GONE_S = 10.0  # for the workers to end once their parent has
+
+pytestmark = [
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads processes from /proc"),
+    pytest.mark.skipif(available_cores() < 2, reason="with one core the maps are drawn in-process: no worker"),
+]
+
+
+@pytest.fixture(scope="module")
+def dataset(tmp_path_factory):
+    """A synthetic sweep folder of six speeds: eight figures, drawn by a pool."""
+    folder = tmp_path_factory.mktemp("dataset")
+    write_dataset(folder, designs(speeds=[3000.0, 3200.0, 3400.0, 3600.0, 3800.0, 4000.0]), config())
+    return folder
+
+
+def start(args: list[str]) -> subprocess.Popen:
+    """A pistonnes command in a session of its own, so that a signal reaches it alone."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "pistonnes", *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+
+
+def workers_of(proc: subprocess.Popen, n: int) -> list[processes.Proc]:
+    """Wait until ``proc`` has ``n`` spawned workers; return every process below it."""
+    deadline = time.monotonic() + WAIT_S
+    while time.monotonic() < deadline and proc.poll() is None:
+        below = processes.descendants(proc.pid)
+        if sum(SPAWNED in p.cmdline for p in below) >= n:
+            return below
+        time.sleep(0.02)
+    raise AssertionError(f"no {n} drawing workers appeared (rc {proc.poll()}): {proc.stderr.read()[-2000:]}")
+
+
+def stop_all(procs) -> None:
+    """Kill, by pid, whatever of ``procs`` is still running (so no failure leaks them)."""
+    for p in procs:
+        if processes.alive(p):
+            os.kill(p.pid, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGINT], ids=["SIGTERM", "SIGKILL", "SIGINT"])
+def test_map_workers_end_with_pistonnes_plot_however_it_ends(dataset, sig):
+    proc = start(["plot", str(dataset)])
+    below = []
+    try:
+        below = workers_of(proc, 2)
+        os.kill(proc.pid, sig)
+        rc = proc.wait(timeout=60)
+        assert rc == {signal.SIGTERM: -signal.SIGTERM, signal.SIGKILL: -signal.SIGKILL, signal.SIGINT: 130}[sig]
+        left = processes.wait_gone(below, GONE_S)
+        assert left == [], f"still running after the parent ended: {left}"
+    finally:
+        proc.kill()
+        proc.wait()
+        stop_all(below)
+
+
+def test_map_workers_end_when_a_sweep_is_killed_while_drawing(tmp_path):
+    """The case of the issue: SIGKILL of `pistonnes sweep` while its workers draw."""
+    cfg = tmp_path / "four_speeds.toml"
+    cfg.write_text(
+        (ROOT / "configs" / "smoke.toml")
+        .read_text()
+        .replace("speed_rpm = [3000.0, 4000.0]", "speed_rpm = [3000.0, 3300.0, 3600.0, 4000.0]")
+    )
+    proc = start(["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu"])
+    below = []
+    try:
+        below = workers_of(proc, 2)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        left = processes.wait_gone(below, GONE_S)
+        assert left == [], f"still running after the sweep was killed: {left}"
+    finally:
+        proc.kill()
+        proc.wait()
+        stop_all(below)
+
+
+def test_cpu_worker_processes_end_when_a_sweep_is_killed(tmp_path):
+    """`--processes` integrates in spawned workers: they end with a killed sweep too."""
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text((ROOT / "configs" / "smoke.toml").read_text().replace("eval_cycles = 2", "eval_cycles = 40"))
+    proc = start(
+        ["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu", "--processes", "--workers", "2"]
+    )
+    below = []
+    try:
+        below = workers_of(proc, 2)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        left = processes.wait_gone(below, GONE_S)
+        assert left == [], f"still running after the sweep was killed: {left}"
+    finally:
+        proc.kill()
+        proc.wait()
+        stop_all(below)
+
+
+def test_figures_drawn_by_worker_processes_are_those_drawn_in_process(dataset, tmp_path):
+    """The command line draws a sweep's figures in one process per core: the same files,
+    byte for byte, as drawing them one after another here."""
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    (copy / "designs").symlink_to(dataset / "designs")
+    proc = start(["plot", str(copy)])
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert "8 figure(s)" in out
+    here = draw_from_folder(dataset, workers=1).paths
+    assert len(here) == 8
+    for path in here:
+        assert (copy / "plots" / path.name).read_bytes() == path.read_bytes(), path.name
+
+
+def test_the_suites_leak_check_sees_a_process_left_running():
+    before = processes.ours()
+    child = subprocess.Popen(["sleep", "60"])
+    try:
+        left = processes.left_behind(before, timeout_s=0.5)
+        assert [p.pid for p in left] == [child.pid]
+    finally:
+        child.kill()
+        child.wait()
+    assert processes.left_behind(before, timeout_s=5.0) == []
