@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
+from pistonnes.io import plots_run
 from pistonnes.io.plots_run import draw_run_figures
 from pistonnes.spectra import amplitude_spectrum
 
@@ -96,3 +97,63 @@ def test_spectrum_reads_amplitude_at_its_engine_order():
     order, amplitude = amplitude_spectrum(theta, 3.0 * np.sin(np.radians(1.5 * theta)) + 7.0, -360.0, 1080.0)
     assert order[np.argmax(amplitude)] == pytest.approx(1.5)
     assert amplitude.max() == pytest.approx(3.0, rel=1e-3)
+
+
+def models_of(history):
+    return {m: g.sort_values("t") for m, g in history.groupby("model")}
+
+
+def test_eccentricities_say_that_beyond_the_clearance_is_hertzian_penetration():
+    """The skirt runs past ±c under load (a compliant Hertzian contact): the figure
+    shades that band and says so."""
+    history, _ = synthetic()
+    fig = plots_run._eccentricities(models_of(history), CONFIG, 2)
+    assert "Hertzian penetration" in fig._supxlabel.get_text()
+    for ax in fig.axes:
+        (lo, hi) = ax.get_ylim()
+        spans = sorted((p.get_y(), p.get_y() + p.get_height()) for p in ax.patches)
+        c = CONFIG["piston"]["clearance"] * 1e6
+        assert spans == [pytest.approx((lo, -c)), pytest.approx((c, hi))]
+        assert hi > 20.0 * 0.8 and lo < -15.0 * 0.8  # the synthetic eccentricities are inside the frame
+
+
+def test_the_hysteresis_legend_defines_r():
+    history, _ = synthetic()
+    fig = plots_run._hysteresis(models_of(history)["3dof"], CONFIG, 1, 2)
+    legend = fig.axes[0].get_legend()
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert any("r" in label for label in labels)
+    assert "r = γ − β" in legend.get_title().get_text()
+    assert "r = γ − β" in fig.axes[0].get_xlabel()
+
+
+def test_spectra_show_no_empty_decade_and_give_the_frequency_in_hz():
+    history, _ = synthetic()
+    fig = plots_run._spectra(models_of(history), CONFIG, 1, 2)
+    panels = [ax for ax in fig.axes if ax.get_yscale() == "log"]
+    assert len(panels) == 3
+    for ax in panels:
+        y = np.concatenate([line.get_ydata() for line in ax.lines])
+        y = y[np.isfinite(y) & (y > 0)]
+        lo, hi = ax.get_ylim()
+        assert lo >= max(y.min(), y.max() * 1e-5) / 10 and hi <= y.max() * 10  # no decade without data
+    hz = CONFIG["speed"]["speed_rpm"] / 60.0
+    assert f"{hz:.1f} Hz" in panels[-1].get_xlabel()
+    (top,) = [c for c in fig.axes[0].child_axes if "Hz" in c.get_xlabel()]
+    forward = top._functions[0]
+    assert forward(1.0) == pytest.approx(hz) and forward(2.0) == pytest.approx(2 * hz)
+
+
+def test_a_log_axis_ends_at_the_data_not_decades_below_it():
+    """Amplitudes over two decades get an axis of about two decades; a round-off
+    floor far below the peak is cut at five decades."""
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+    ax.plot([1, 2, 3], [1e-2, 1.0, 0.3])
+    plots_run._log_scale(ax)
+    lo, hi = ax.get_ylim()
+    assert 1e-2 / 2 <= lo < 1e-2 and 1.0 < hi <= 2.0
+    ax.lines[0].set_ydata([1e-16, 1.0, 0.3])
+    plots_run._log_scale(ax)
+    assert ax.get_ylim()[0] == pytest.approx(1e-5 / 1.5)

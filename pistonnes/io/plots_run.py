@@ -116,12 +116,14 @@ def _legend(ax) -> None:
 
 
 def _log_scale(ax, decades: float = 5.0) -> None:
-    """Log y axis showing at most ``decades`` below the largest finite value plotted."""
+    """Log y axis from the smallest to the largest finite value plotted, at most
+    ``decades`` below the largest (a round-off floor is cut, no empty decade is shown)."""
     ax.set_yscale("log")
     values = np.concatenate([line.get_ydata() for line in ax.lines]) if ax.lines else np.array([])
     values = values[np.isfinite(values) & (values > 0)]
     if values.size:
-        ax.set_ylim(values.max() * 10.0**-decades, values.max() * 2.0)
+        top = values.max()
+        ax.set_ylim(max(values.min(), top * 10.0**-decades) / 1.5, top * 1.5)
 
 
 def _cycles(n: int) -> str:
@@ -146,9 +148,24 @@ def _eccentricities(models: dict, config: dict, total: int) -> Figure:
             _plot(ax, x, rows[col].to_numpy() * UM, model)
         ax.axhline(c, color="k", ls="--", lw=0.9, label=f"clearance ±{c:g} µm")
         ax.axhline(-c, color="k", ls="--", lw=0.9)
+        drawn = np.concatenate([np.asarray(line.get_ydata(), dtype=float) for line in ax.lines])
+        reach = max(c, float(np.abs(drawn[np.isfinite(drawn)]).max(initial=0.0)))  # gaps stay gaps
+        edge = 1.08 * reach
+        ax.set_ylim(-edge, edge)
+        for lo, hi in ((c, edge), (-edge, -c)):
+            ax.axhspan(lo, hi, color="0.5", alpha=0.12, lw=0)
         ax.set_ylabel(f"{name} [µm]")
     _legend(axes[0])
     _crank_axis(axes[-1], -360, 360, 90)
+    k_H = config["piston"].get("k_H")
+    stiffness = f" (k_H = {k_H:.3g} N/m^1.5)" if k_H else ""
+    fig.supxlabel(
+        "Beyond the clearance lines (shaded): Hertzian penetration. The skirt-liner contact is compliant"
+        f"{stiffness}, so under the side force the skirt presses into the wall; it does not leave the bore.",
+        fontsize=8,
+        color="0.25",
+        wrap=True,
+    )
     return fig
 
 
@@ -211,12 +228,12 @@ def _hysteresis(df: pd.DataFrame, config: dict, warmup: int, total: int) -> Figu
     damping = ab["c_t"] * r_d
     fig, (ax,) = _figure(1, f"Pendulum absorber hysteresis, {_cycles(total - warmup)} (3-DOF)")
     ax.plot(r, stiffness + damping, color="tab:red", lw=0.7, alpha=0.6, label="total $M_t$")
-    ax.plot(r, damping, color="tab:green", lw=0.5, alpha=0.6, label="damping $c_t(\\dot γ - \\dot β)$")
+    ax.plot(r, damping, color="tab:green", lw=0.5, alpha=0.6, label="damping $c_t\\,\\dot r$")
     order = np.argsort(r)
     ax.plot(r[order], stiffness[order], color="k", lw=1.4, label="stiffness $k_t r^3 + k_l r$")
-    ax.set_xlabel("relative angle γ − β [rad]")
+    ax.set_xlabel("relative angle r = γ − β [rad]")
     ax.set_ylabel("moment [N m]")
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8, title="r = γ − β: pendulum angle relative to the piston", title_fontsize=8)
     return fig
 
 
@@ -242,9 +259,13 @@ def _spectra(models: dict, config: dict, warmup: int, total: int) -> Figure:
         ax.grid(which="minor", axis="x", alpha=0.3)
     if "3dof" not in models:
         _no_absorber(axes[2])
-    _legend(axes[0])
+    axes[0].legend(loc="upper right", ncol=2, fontsize=8, framealpha=0.85)  # the top edge holds the Hz axis
     axes[-1].set_xlim(0, MAX_ORDER)
-    axes[-1].set_xlabel("engine order [-]")
+    hz = config["speed"]["speed_rpm"] / 60.0  # order 1: once per crank revolution [Hz]
+    axes[-1].set_xlabel(f"engine order [-] (order 1 = once per crank revolution = {hz:.1f} Hz at the mean speed)")
+    top = axes[0].secondary_xaxis("top", functions=(lambda k: k * hz, lambda f: f / hz))
+    top.set_xlabel(f"frequency at {config['speed']['speed_rpm']:g} rpm [Hz]", fontsize=8)
+    top.tick_params(labelsize=8)
     return fig
 
 
