@@ -135,7 +135,19 @@ def cmd_sweep(args) -> int:
         progress.close()
     if not args.quiet:
         print(sweep_summary(result, drawn[-1] if drawn else None))
+        print(_best_lines(result.out))
     return 0
+
+
+def _best_lines(folder: Path) -> str:
+    """The top lines of ``pistonnes best`` for a finished sweep (nothing without an absorber)."""
+    from .errors import QueryError
+    from .io.best import best_from_folder, best_text
+
+    try:
+        return best_text(best_from_folder(folder), folder=folder, short=True)
+    except QueryError as exc:
+        return f"  best: {exc}"
 
 
 def _draw_sweep_plots(folder: Path):
@@ -198,6 +210,18 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_best(args) -> int:
+    from .io.best import best_from_folder, best_text
+
+    folder = Path(args.dir)
+    if not (folder / "designs").is_dir():
+        raise OutputError(
+            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
+        )
+    print(best_text(best_from_folder(folder, metric=args.metric, n=args.n), folder=folder))
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors as one line like every other error of the tool."""
 
@@ -248,13 +272,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="results folder of a sweep")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser(
+        "best", help="the best designs of a finished sweep per operating point, at every one, and the default"
+    )
+    p.add_argument("dir", help="results folder of a sweep")
+    p.add_argument(
+        "--metric", default="severity_top", help="criterion whose improvement ranks the designs (default: severity_top)"
+    )
+    p.add_argument("--n", type=int, default=3, help="designs listed per operating point (default: 3)")
+    p.set_defaults(func=cmd_best)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for flag in ("history_stride", "chunk_size", "workers"):
+    for flag in ("history_stride", "chunk_size", "workers", "n"):
         value = getattr(args, flag, None)
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} {value}: expected an integer >= 1")

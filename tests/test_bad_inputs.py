@@ -262,6 +262,8 @@ CASES = [
     ("chunk size of zero", {}, ["sweep", "--chunk-size", "0"], ["--chunk-size 0", ">= 1"]),
     ("unknown device on the command line", {}, ["sweep", "--device", "tpu"], ["--device 'tpu'", "'cuda:N'"]),
     ("plot of a folder without a dataset", {"empty/x": ""}, ["plot", "empty"], ["empty", "no sweep dataset"]),
+    ("best of a folder without a dataset", {"empty/x": ""}, ["best", "empty"], ["empty", "no sweep dataset"]),
+    ("best, listing no design", {"empty/x": ""}, ["best", "empty", "--n", "0"], ["--n 0", ">= 1"]),
 ]
 IDS = [c[0] for c in CASES]
 
@@ -270,9 +272,9 @@ def run_case(tmp: Path, files: dict, argv: list[str]) -> tuple[int, str, str]:
     for name, text in files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(text)
-    if "--out" not in argv and argv[0] != "plot":
+    if "--out" not in argv and argv[0] not in ("plot", "best"):
         argv = argv + ["--out", "out"]
-    if "--device" not in argv and argv[0] != "plot":
+    if "--device" not in argv and argv[0] not in ("plot", "best"):
         argv = argv + ["--device", "cpu"]
     err, out = io.StringIO(), io.StringIO()
     cwd = os.getcwd()
