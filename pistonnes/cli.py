@@ -180,10 +180,9 @@ def sweep_summary(r, drawn=None) -> str:
 def cmd_reproduce(args) -> int:
     from .reproduce.report import write_report
 
-    out = check_output_dir(Path(args.out))
-    work = check_output_dir(
-        Path(args.work) if args.work else Path("results") / ("reproduce-reduced" if args.reduced else "reproduce")
-    )
+    default = Path("results") / ("reproduce-reduced" if args.reduced else "reproduce")
+    out = check_output_dir(Path(args.out) if args.out else default)
+    work = check_output_dir(Path(args.work) if args.work else default)
     write_report(
         out,
         work,
@@ -260,9 +259,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write docs/reproduction.md")
-    p.add_argument("--out", default="docs", help="folder of the report (default: docs)")
-    p.add_argument("--work", help="folder of the studies' results (default: results/reproduce)")
+    p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write reproduction.md")
+    p.add_argument(
+        "--out", help="folder of the report (default: results/reproduce, or results/reproduce-reduced with --reduced)"
+    )
+    p.add_argument("--work", help="folder of the studies' results (default: as --out's default)")
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--reduced", action="store_true", help="four values per axis and three cycles (the CI size)")
     p.add_argument("--quiet", action="store_true")
