@@ -1,7 +1,8 @@
 """`pistonnes reproduce --reduced`: the reproduction report is regenerated from nothing,
 with a verdict for every claim of the seed and a figure and a conclusion with numbers
-for each open question, stating the commit and size it was made at. (Reduced size:
-the machinery, not the physics.)"""
+for each open question, stating the commit and size it was made at; its numbers match
+the reduced-size reference committed with docs/reproduction.md. (Reduced size: the
+machinery, not the physics.)"""
 
 import copy
 import json
@@ -13,9 +14,10 @@ import pytest
 from pistonnes.cli import main
 from pistonnes.reproduce import report as report_module
 from pistonnes.reproduce.claims import ALL
-from pistonnes.reproduce.report import differences
+from pistonnes.reproduce.report import REGENERATE, differences
 
 ROOT = Path(__file__).resolve().parents[1]
+REFERENCE = ROOT / "docs" / "reproduction-reduced.json"
 
 
 @pytest.fixture(scope="module")
@@ -43,6 +45,17 @@ def test_reduced_reproduction_writes_the_whole_report(reduced):
         assert (out / "reproduction" / f"{q}.png").exists()
     assert "Reduced size" in report
     assert re.search(r"at commit ([0-9a-f]{12}( \+ changes)?|unknown), reduced size", report)
+
+
+def test_the_code_still_gives_the_committed_reports_numbers(reduced):
+    """The committed docs/reproduction-reduced.json was made with docs/reproduction.md
+    (scripts/regenerate_docs.sh): when the code no longer gives its numbers at reduced
+    size, the committed report is out of date."""
+    now = json.loads((reduced / "reproduction.json").read_text())
+    reference = json.loads(REFERENCE.read_text())
+    assert reference["size"] == now["size"] == "reduced"
+    found = differences(now, reference)
+    assert found == [], f"the committed report is out of date; run {REGENERATE}:\n" + "\n".join(found)
 
 
 def test_the_comparison_sees_a_changed_number_and_a_changed_verdict(reduced):
