@@ -114,8 +114,9 @@ def test_no_significant_design_and_no_design_at_every_point_are_said_plainly():
     assert b.best.empty and "no design is significantly better here" in best_text(b)
     sampled = table(failed=())
     sampled.loc[sampled.speed_rpm == 4000.0, "k_t"] += 0.5  # other samples at the other speed
-    b = best_designs(sampled, AXES, CONFIG, UNITS)
-    assert b.robust.empty and "no design was run and ok at every operating point" in best_text(b)
+    axes = [AXES[0], dict(AXES[1], sampled=True), AXES[2]]
+    b = best_designs(sampled, axes, CONFIG, UNITS)
+    assert b.robust.empty and "no design was run and ok at every operating point (sampled designs" in best_text(b)
 
 
 def test_bad_requests_are_one_line_errors():

@@ -107,7 +107,7 @@ def best_designs(
     n_points = int(rows.groupby(points).ngroups) if points else 1
     better = valid[valid["significant"] & (valid["dV"] > 0)]
     best = _top(better, points, design, n)
-    robust, reason, n_complete = _robust(valid, points, design, n_points)
+    robust, reason, n_complete = _robust(valid, points, design, n_points, bool(sampled & set(design)))
     default_design = {a["column"]: _config_value(config, a["name"]) for a in axes if not _point_axis(a)}
     default, exact = _default(rows, points, design, default_design)
     return BestDesigns(
@@ -149,7 +149,7 @@ def _top(better: pd.DataFrame, points: list[str], design: list[str], n: int) -> 
     return top.assign(rank=ranks)[columns].reset_index(drop=True)
 
 
-def _robust(valid: pd.DataFrame, points: list[str], design: list[str], n_points: int):
+def _robust(valid: pd.DataFrame, points: list[str], design: list[str], n_points: int, sampled: bool):
     """(the robust design at each point, why there is none, designs ok at every point)."""
     columns = [*points, *design, "dV", "se", "significant"]
     if not design:  # no absorber axis: the only design is the config's, ok everywhere or not
@@ -160,7 +160,7 @@ def _robust(valid: pd.DataFrame, points: list[str], design: list[str], n_points:
     complete = valid[counts == n_points]
     if complete.empty:
         why = "no design was run and ok at every operating point"
-        if any(valid[c].nunique() > 50 for c in design):
+        if sampled:
             why += " (sampled designs differ from one grid point to the next)"
         return pd.DataFrame(columns=columns), why, 0
     per = complete.groupby(design, sort=True)["dV"].agg(["min", "mean"]).reset_index()
