@@ -116,6 +116,7 @@ def cmd_sweep(args) -> int:
     cfg = load_config(args.config)
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
     progress = Progress(enabled=False if args.quiet else None)
+    drawn = []  # the maps' DrawnMaps, for the summary
     try:
         result = run_sweep(
             cfg,
@@ -125,7 +126,7 @@ def cmd_sweep(args) -> int:
             resume=args.resume,
             workers=args.workers,
             progress=progress,
-            draw_plots=_draw_sweep_plots,
+            draw_plots=lambda folder: drawn.append(_draw_sweep_plots(folder)),
             processes=args.processes,
         )
     except ConfigError as exc:
@@ -133,26 +134,45 @@ def cmd_sweep(args) -> int:
     finally:
         progress.close()
     if not args.quiet:
-        print(sweep_summary(result))
+        print(sweep_summary(result, drawn[-1] if drawn else None))
+        print(_best_lines(result.out))
     return 0
 
 
-def _draw_sweep_plots(folder: Path) -> None:
+def _best_lines(folder: Path) -> str:
+    """The top lines of ``pistonnes best`` for a finished sweep (nothing without an absorber)."""
+    from .errors import QueryError
+    from .io.best import best_from_folder, best_text
+
+    try:
+        return best_text(best_from_folder(folder), folder=folder, short=True)
+    except QueryError as exc:
+        return f"  best: {exc}"
+
+
+def _draw_sweep_plots(folder: Path):
     from .io.plots_sweep import draw_from_folder
 
-    draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
+    return draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
 
 
-def sweep_summary(r) -> str:
+def _maps_line(out: Path, drawn) -> str:
+    if drawn is not None and not drawn.paths:
+        return f"  plots:   none ({drawn.reason})"
+    return f"  plots:   {out}/plots/"
+
+
+def sweep_summary(r, drawn=None) -> str:
     counts = ", ".join(f"{v:,} {k}" for k, v in sorted(r.status_counts.items(), key=lambda kv: -kv[1]))
     if r.already_complete:
-        return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); plots redrawn in {r.out}/plots/"
+        maps = f"plots redrawn in {r.out}/plots/" if drawn is None or drawn.paths else f"no plots ({drawn.reason})"
+        return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); {maps}"
     rate = r.n_designs / r.wall_s if r.wall_s > 0 else float("nan")
     lines = [
         f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s, kernels {r.integrate_s:.1f} s summed over workers, maps {r.plots_s:.1f} s)",
         f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
         f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
-        f"  plots:   {r.out}/plots/",
+        _maps_line(r.out, drawn),
     ]
     return "\n".join(lines)
 
@@ -160,10 +180,9 @@ def sweep_summary(r) -> str:
 def cmd_reproduce(args) -> int:
     from .reproduce.report import write_report
 
-    out = check_output_dir(Path(args.out))
-    work = check_output_dir(
-        Path(args.work) if args.work else Path("results") / ("reproduce-reduced" if args.reduced else "reproduce")
-    )
+    default = Path("results") / ("reproduce-reduced" if args.reduced else "reproduce")
+    out = check_output_dir(Path(args.out) if args.out else default)
+    work = check_output_dir(Path(args.work) if args.work else default)
     write_report(
         out,
         work,
@@ -183,9 +202,22 @@ def cmd_plot(args) -> int:
         raise OutputError(
             f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
         )
-    paths = draw_from_folder(folder, workers=0)
+    drawn = draw_from_folder(folder, workers=0)
     if not args.quiet:
-        print(f"pistonnes plot: {len(paths)} figure(s) in {folder}/plots/")
+        where = f"in {folder}/plots/" if drawn.paths else f"({drawn.reason})"
+        print(f"pistonnes plot: {len(drawn.paths)} figure(s) {where}")
+    return 0
+
+
+def cmd_best(args) -> int:
+    from .io.best import best_from_folder, best_text
+
+    folder = Path(args.dir)
+    if not (folder / "designs").is_dir():
+        raise OutputError(
+            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
+        )
+    print(best_text(best_from_folder(folder, metric=args.metric, n=args.n), folder=folder))
     return 0
 
 
@@ -227,9 +259,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=cmd_sweep)
 
-    p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write docs/reproduction.md")
-    p.add_argument("--out", default="docs", help="folder of the report (default: docs)")
-    p.add_argument("--work", help="folder of the studies' results (default: results/reproduce)")
+    p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write reproduction.md")
+    p.add_argument(
+        "--out", help="folder of the report (default: results/reproduce, or results/reproduce-reduced with --reduced)"
+    )
+    p.add_argument("--work", help="folder of the studies' results (default: as --out's default)")
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--reduced", action="store_true", help="four values per axis and three cycles (the CI size)")
     p.add_argument("--quiet", action="store_true")
@@ -239,13 +273,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("dir", help="results folder of a sweep")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser(
+        "best", help="the best designs of a finished sweep per operating point, at every one, and the default"
+    )
+    p.add_argument("dir", help="results folder of a sweep")
+    p.add_argument(
+        "--metric", default="severity_top", help="criterion whose improvement ranks the designs (default: severity_top)"
+    )
+    p.add_argument("--n", type=int, default=3, help="designs listed per operating point (default: 3)")
+    p.set_defaults(func=cmd_best)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for flag in ("history_stride", "chunk_size", "workers"):
+    for flag in ("history_stride", "chunk_size", "workers", "n"):
         value = getattr(args, flag, None)
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} {value}: expected an integer >= 1")
