@@ -5,21 +5,11 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
-import pytest
 
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
 from pistonnes.layout import PARAMS, H
 from pistonnes.sweep.runner import Batch, design_row, integrate
-
-
-def cuda_available() -> bool:
-    from pistonnes.sweep.devices import cuda_count
-
-    return cuda_count() > 0
-
-
-requires_cuda = pytest.mark.skipif(not cuda_available(), reason="no CUDA device on this machine")
 
 
 def params_dict(cfg: Config | None = None, **changes) -> dict:

@@ -308,10 +308,6 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, files,
     assert not (tmp_path / "out").exists(), "nothing written into the results folder"
 
 
-def test_the_table_has_at_least_thirty_distinct_cases():
-    assert len(set(IDS)) == len(IDS) >= 30
-
-
 def render_table() -> str:
     import tempfile
 

@@ -11,7 +11,7 @@ from pistonnes.layout import METRIC_NAMES, S_CYCLES
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import column, engine_drive, params_array, params_dict, requires_cuda, solver
+from .helpers import column, engine_drive, params_array, params_dict, solver
 
 
 def random_designs(rng, n):
@@ -33,7 +33,7 @@ def two_speed_drives(n_cycles=2):
     return engine_drive(cfg, n_cycles=n_cycles), engine_drive(slow, n_cycles=n_cycles)
 
 
-@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda:0", marks=requires_cuda)])
+@pytest.mark.parametrize("device", ["cpu", pytest.param("cuda:0", marks=pytest.mark.cuda)])
 @pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
 def test_design_result_independent_of_batch_place_and_size(device, absorber):
     """The same design alone, and at position 37 of 300 random designs at two speeds,
@@ -55,7 +55,7 @@ def test_design_result_independent_of_batch_place_and_size(device, absorber):
     assert len({tuple(r) for r in crowd.stats[:, :4]}) > 150
 
 
-@requires_cuda
+@pytest.mark.cuda
 def test_cuda_agrees_with_cpu():
     """float64 on CUDA and on the CPU: the same trajectory to rounding over a short
     horizon (fused multiply-adds differ, so not bitwise), and cycle statistics that

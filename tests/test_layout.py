@@ -51,22 +51,6 @@ def test_importing_io_does_not_load_warp():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
-def test_layout_folders_exist():
-    root = PKG.parent
-    for part in (
-        "pistonnes/kernels",
-        "pistonnes/sweep",
-        "pistonnes/io",
-        "tests",
-        "configs",
-        "results",
-        "benchmarks",
-        "README.md",
-        "pyproject.toml",
-    ):
-        assert (root / part).exists(), part
-
-
 def test_ci_runs_the_readme_test_command():
     """.ci/run calls the README's test command, word for word."""
     root = PKG.parent

@@ -4,9 +4,12 @@ Over a short horizon (1200 steps, 6 ms) the response has not yet amplified round
 differences, so the peers' own arithmetic (Cramer's rule) stays within 1e-6 clearances
 of pistonnes (about 1e-11 here). benchmarks/peers/check.py explains why longer horizons
 are compared with the rounding floor instead.
+
+Every peer named here is installed by the README's test command (numba and JAX on the
+CPU, the [test] extra): a missing one fails, it is not skipped.
 """
 
-import importlib.util
+import importlib
 
 import numpy as np
 import pytest
@@ -18,11 +21,12 @@ from pistonnes.kernels.integrator import predictor_weights
 
 N_DESIGNS, N_STEPS = 4, 1200
 COUNTS = [j for j, name in enumerate(METRIC_NAMES) if name.startswith(("impacts", "contacts"))]
+PEERS = ["numpy", "numba", "jax"]
 
 
 def _peer(name):
-    if name != "numpy":
-        pytest.importorskip(name)
+    """The peer's name, once its library imports (an ImportError fails the test)."""
+    importlib.import_module(name)
     return name
 
 
@@ -32,7 +36,7 @@ def test_peers_start_the_corrector_as_pistonnes_does():
     assert PREDICTOR_WEIGHTS == predictor_weights(Solver().predictor)
 
 
-@pytest.mark.parametrize("name", ["numpy", "numba", "jax"])
+@pytest.mark.parametrize("name", PEERS)
 def test_peer_follows_pistonnes(name):
     dev, r = check_peer(_peer(name), N_DESIGNS, N_STEPS, details=True)
     assert r["finite"]
@@ -41,7 +45,7 @@ def test_peer_follows_pistonnes(name):
     assert max(r["metrics_rel"].values()) < 1e-6, r["metrics_rel"]
 
 
-@pytest.mark.parametrize("name", ["numpy", "numba", "jax"])
+@pytest.mark.parametrize("name", PEERS)
 def test_time_peer(name):
     kw = inputs(8, 50)
     t = time_peer(_peer(name), **kw, repeats=1)
@@ -52,8 +56,7 @@ def test_time_peer(name):
 def test_peers_agree_on_metrics():
     """Counts equal, continuous metrics within 1e-9 between the peers themselves."""
     kw = inputs(6, 800, tol=1e-8)
-    names = ["numpy"] + [n for n in ("numba", "jax") if importlib.util.find_spec(n) is not None]
-    out = {name: peer(name).run(**kw) for name in names}
+    out = {name: peer(_peer(name)).run(**kw) for name in PEERS}
     ref = out["numpy"]["metrics"]
     for o in out.values():
         np.testing.assert_array_equal(o["metrics"][:, COUNTS], ref[:, COUNTS])

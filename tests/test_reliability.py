@@ -146,8 +146,7 @@ def test_kill_and_resume_at_random_moments_reduced():
     compilation), resumed each time, datasets equal to the uninterrupted run, and no
     reader (pyarrow, DuckDB) ever meets a partial file. The full 20-trial run:
     python -m tests.chaos_kill_resume --trials 20."""
-    pytest.importorskip("duckdb")
-    from tests.chaos_kill_resume import run_trials
+    from tests.chaos_kill_resume import run_trials  # its reader uses DuckDB, of the [test] extra
 
     summary = run_trials(trials=2, seed=5, cycles=4)
     assert summary["matched"] == summary["trials"] == 2

@@ -55,8 +55,8 @@ def test_smoke_sweep_has_one_row_per_design_and_every_column(smoke):
 
 
 def test_dataset_reads_as_one_table_in_pandas_polars_duckdb_with_units(smoke):
-    duckdb = pytest.importorskip("duckdb")  # both are in the [test] extras: CI always has them
-    pl = pytest.importorskip("polars")
+    import duckdb  # both are in the [test] extra: a missing reader fails this test
+    import polars as pl
 
     out, _ = smoke
     pdf = pd.read_parquet(out / "designs")

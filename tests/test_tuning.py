@@ -13,7 +13,7 @@ from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_EVALS, S_MAXITER_STEPS
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import cycle_mean_z_scores, engine_drive, params_array, params_dict, requires_cuda, solver
+from .helpers import cycle_mean_z_scores, engine_drive, params_array, params_dict, solver
 
 
 def random_absorbers(n: int, seed: int) -> np.ndarray:
@@ -57,7 +57,7 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
 
 @pytest.mark.parametrize(
     ("device", "plan"),
-    [("cpu", dict(slices=4)), pytest.param("cuda:0", dict(slices=3, streams=2), marks=requires_cuda)],
+    [("cpu", dict(slices=4)), pytest.param("cuda:0", dict(slices=3, streams=2), marks=pytest.mark.cuda)],
 )
 def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(device, plan):
     """Integrating each engine cycle in several launches (the cycle's metrics so far and
