@@ -6,7 +6,9 @@ units all come from one place. Defaults are those of MODEL.md §2; SI units unle
 key's name says otherwise (``speed_rpm``, ``*_deg``, ``*_bar``).
 
 Nothing here reads files: ``pistonnes.io.config`` turns TOML into the plain dict that
-:func:`config_from_dict` validates.
+:func:`config_from_dict` validates. The ``[sweep]`` and ``[plots]`` sections are parsed
+there too, into frozen specs (``pistonnes.sweep.spec.SweepSpec``,
+``pistonnes.io.plot_spec.PlotsSpec``), so that a bad axis or map fails at load.
 """
 
 from __future__ import annotations
@@ -17,9 +19,13 @@ import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .errors import ConfigError
+
+if TYPE_CHECKING:
+    from .io.plot_spec import PlotsSpec
+    from .sweep.spec import SweepSpec
 
 # --------------------------------------------------------------------------- checks
 # A check takes a value and returns None when it is admissible, else the phrase that
@@ -220,10 +226,22 @@ SECTIONS: dict[str, type] = {
 }
 
 
+def _no_sweep() -> SweepSpec:
+    from .sweep.spec import SweepSpec  # the spec modules import this one
+
+    return SweepSpec()
+
+
+def _no_plots() -> PlotsSpec:
+    from .io.plot_spec import PlotsSpec
+
+    return PlotsSpec()
+
+
 @dataclass(frozen=True, kw_only=True)
 class Config:
-    """A whole validated run configuration. ``sweep`` and ``plots`` stay plain mappings
-    here; the sweep layer validates them against the parameter names below."""
+    """A whole validated run configuration: the parameter sections, the design space
+    (``sweep``, a SweepSpec: empty for one design) and the maps (``plots``, a PlotsSpec)."""
 
     engine: Engine = field(default_factory=Engine)
     pressure: Pressure = field(default_factory=Pressure)
@@ -231,8 +249,8 @@ class Config:
     piston: Piston = field(default_factory=Piston)
     absorber: Absorber = field(default_factory=Absorber)
     solver: Solver = field(default_factory=Solver)
-    sweep: dict = field(default_factory=dict)
-    plots: dict = field(default_factory=dict)
+    sweep: SweepSpec = field(default_factory=_no_sweep)
+    plots: PlotsSpec = field(default_factory=_no_plots)
     base_dir: str = field(default=".", compare=False)
     source: str = field(default="", compare=False)  # the file it was read from, for error locations
 
@@ -254,12 +272,20 @@ class Config:
         check_config(new)
         return new
 
+    def with_sweep(self, sweep: SweepSpec, plots: PlotsSpec | None = None) -> Config:
+        """A copy with another design space (and maps), validated against this config."""
+        new = dataclasses.replace(self, sweep=sweep, plots=self.plots if plots is None else plots)
+        check_specs(new)
+        return new
+
     def to_dict(self) -> dict:
+        """The resolved config as plain data (what TOML would hold): config_from_dict
+        reads it back equal."""
         out = {s: _section_dict(getattr(self, s)) for s in SECTIONS}
-        if self.sweep:
-            out["sweep"] = self.sweep
-        if self.plots:
-            out["plots"] = self.plots
+        if not self.sweep.empty:
+            out["sweep"] = self.sweep.to_dict()
+        if not self.plots.empty:
+            out["plots"] = self.plots.to_dict()
         return out
 
     def hash(self, ignore: tuple[str, ...] = ()) -> str:
@@ -382,15 +408,37 @@ def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config
             raise ConfigError(
                 f"[{key}]: unknown section; expected one of " + ", ".join(f"[{s}]" for s in allowed), key=key
             )
+    from .sweep.spec import SweepSpec
+
     sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS}
     for s in ("sweep", "plots"):
         if s in raw and not isinstance(raw[s], dict):
             raise ConfigError(f"[{s}] = {raw[s]!r}: expected a table of keys", key=s)
-    cfg = Config(
-        **sections, sweep=dict(raw.get("sweep", {})), plots=dict(raw.get("plots", {})), base_dir=base_dir, source=source
-    )
+    cfg = Config(**sections, base_dir=base_dir, source=source)
     check_config(cfg)
-    return cfg
+    sweep = SweepSpec.parse(raw.get("sweep", {}))
+    return cfg.with_sweep(sweep, _parse_plots(raw.get("plots", {}), sweep))
+
+
+def _parse_plots(raw: dict, sweep: SweepSpec) -> PlotsSpec:
+    from .io.plot_spec import PlotsSpec
+
+    return PlotsSpec.parse(raw, _axes_of(sweep))
+
+
+def _axes_of(sweep: SweepSpec) -> list[dict]:
+    """The sweep's axes as the maps name them (pistonnes.io.plot_spec)."""
+    return [dict(name=a.name, column=a.column, sampled=a.sampled) for a in sweep.axes]
+
+
+def check_specs(cfg: Config) -> None:
+    """The [sweep] section against the rest of the config, then [plots] against the
+    sweep's axes (the sections themselves are checked by their parsers)."""
+    from .io.plot_spec import PlotsSpec
+    from .sweep.spec import check_sweep
+
+    check_sweep(cfg)
+    PlotsSpec.parse(cfg.plots.to_dict(), _axes_of(cfg.sweep))
 
 
 def check_section_values(cfg: Config) -> None:

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from pistonnes.config import SECTIONS, Config, resolve_name
+from pistonnes.config import SECTIONS, Config, config_from_dict, resolve_name
 from pistonnes.errors import ConfigError
 from pistonnes.io.config import load_config, load_config_text
 from pistonnes.io.default_file import render_default_toml
@@ -55,6 +55,33 @@ def test_bad_values_give_one_line_naming_key_value_and_expectation(text, words):
     assert "\n" not in msg
     for w in words:
         assert w in msg, (w, msg)
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "configs").rglob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_config_round_trips_through_its_dict_and_keeps_its_hash(path):
+    """Config.to_dict, [sweep] and [plots] included, is what the manifest and every
+    file's metadata store: it reads back to the same config, with the same hash."""
+    cfg = load_config(path)
+    again = config_from_dict(cfg.to_dict())
+    assert again == cfg and again.hash() == cfg.hash()
+    assert again.sweep.size() == cfg.sweep.size() and again.plots == cfg.plots
+
+
+def test_a_bad_sweep_or_plots_section_fails_when_the_config_loads():
+    """[sweep] and [plots] are parsed into frozen specs at load: a bad axis or map stops
+    the config there, with its file and line, before anything runs."""
+    with pytest.raises(ConfigError) as err:
+        load_config_text("[sweep]\nk_t = [20.0, 40.0]\nc_t = [0.0, 0.01]\n[plots]\nmaps = [['k_t', 'zz']]\n", "<t>")
+    assert str(err.value) == "<t>:5: [plots] maps = [['k_t', 'zz']]: 'zz' is not a swept axis; expected two of k_t, c_t"
+    with pytest.raises(ConfigError, match=r"^\[sweep\] k_t = \[\]: expected at least one value$"):
+        config_from_dict({"sweep": {"k_t": []}})
+    with pytest.raises(ConfigError, match=r"\[sweep\] m_pis: value -0\.1 is not admissible"):
+        config_from_dict({"sweep": {"m_pis": [0.3, -0.1]}})
+    cfg = load_config(ROOT / "configs" / "smoke.toml")
+    assert [a.column for a in cfg.sweep.axes] == ["speed_rpm", "k_t", "c_t", "mass_ratio"]
+    assert cfg.plots.maps == (("k_t", "c_t"), ("k_t", "speed_rpm"))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.sweep.mode = "lhs"
 
 
 def test_parameter_names_resolve_to_their_section():

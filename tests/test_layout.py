@@ -51,6 +51,20 @@ def test_importing_io_does_not_load_warp():
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
+def test_loading_a_config_loads_neither_warp_nor_matplotlib():
+    """Configs, [sweep] and [plots] included, are validated without Warp or matplotlib
+    (pistonnes.sweep.spec and pistonnes.io.plot_spec): a service can check a submitted
+    config cheaply."""
+    smoke = PKG.parent / "configs" / "smoke.toml"
+    code = (
+        "import sys, pistonnes\n"
+        f"cfg = pistonnes.load_config({str(smoke)!r})\n"
+        "assert cfg.sweep.size() == 36 and cfg.plots.maps\n"
+        "assert not {m.split('.')[0] for m in sys.modules} & {'warp', 'matplotlib'}, 'warp or matplotlib was loaded'\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
 def test_ci_runs_the_readme_test_command():
     """.ci/run calls the README's test command, word for word."""
     root = PKG.parent

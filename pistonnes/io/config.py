@@ -1,4 +1,5 @@
-"""Read a TOML config file into a validated :class:`pistonnes.config.Config`.
+"""Read a TOML config file into a validated :class:`pistonnes.config.Config`, its
+``[sweep]`` and ``[plots]`` sections included.
 
 Errors come out as one :class:`ConfigError` line that starts with ``FILE:LINE:`` where
 the offending key can be found in the file.
@@ -65,8 +66,8 @@ def located(exc: ConfigError, text: str, where: str) -> ConfigError:
 
 
 def locate_later_error(cfg: Config, exc: ConfigError) -> ConfigError:
-    """Locate an error found after loading (the [sweep] and [plots] sections are read
-    by the sweep layer) in the config's source file, when it has one."""
+    """Locate an error found after loading (a trace that cannot serve a swept speed, a
+    sweep of a config changed in Python) in the config's source file, when it has one."""
     if not cfg.source or exc.key is None:
         return exc
     try:

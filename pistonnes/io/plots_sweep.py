@@ -8,7 +8,8 @@ two standard errors the map is hatched (open circles on scattered maps). A desig
 is not ok (diverged, not converged, outside the bore) has no value: its cell is left
 grey and marked ×, never drawn as a number.
 
-The optional ``[plots]`` section of the config chooses the maps (see ``plot_spec``).
+The optional ``[plots]`` section of the config chooses the maps (``pistonnes.io.plot_spec``,
+validated when the config loads, without matplotlib).
 Figures are built with matplotlib's object API (``Figure``), as in ``plots_run``. The
 command line draws a sweep's figures in worker processes, one per core (``workers=0``):
 drawing (text layout and rasterising, about a second a figure) would otherwise take longer
@@ -19,145 +20,27 @@ workers re-import a calling script that has no ``if __name__ == "__main__"`` gua
 from __future__ import annotations
 
 import concurrent.futures as cf
-import itertools
 import math
 import multiprocessing
 import re
-from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
 
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from ..errors import ConfigError, OutputError
+from ..errors import OutputError
 from ..host import available_cores
 from .atomic import save_figure
 from .parquet import read_metadata
+from .plot_spec import CRITERIA, PLOT_KEYS, PREFERRED_MAPS, SPEED, MapSpec, plot_spec  # noqa: F401 (re-exported)
 
-CRITERIA = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
-PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
-SPEED = "speed_rpm"  # drawn once per value when a map neither shows nor slices it
-PLOT_KEYS = ("maps", "slice", "metrics")
 NCOLS = 3  # panels per figure row
 CMAP = "RdBu"  # low (worse) red, high (better) blue
 MISSING_COLOR = "0.85"  # background left where there is no value
 MARK = "0.3"  # colour of hatching and markers
 DIMENSIONLESS = ("1", "-")  # units written [-] on axes, left out of titles
-
-
-@dataclass(frozen=True)
-class MapSpec:
-    """One map: the ``metrics`` (criteria) over axis columns ``x`` and ``y``.
-
-    ``held``: each other grid axis and the value to hold it at, in the axis' unit (the
-    nearest swept value is drawn); ``per``: an axis drawn once per swept value (speed),
-    or None.
-    """
-
-    x: str
-    y: str
-    metrics: tuple[str, ...]
-    held: dict[str, float]
-    per: str | None = None
-
-
-# --- the [plots] section ------------------------------------------------------------
-
-
-def plot_spec(config: dict, axes: list[dict]) -> list[MapSpec]:
-    """The maps that the ``[plots]`` section of ``config`` asks for, validated.
-
-    ``axes``: the sweep's axes (dicts with ``name`` "section.key", ``column``, ``sampled``).
-    Keys: ``maps`` (list of [x, y] axis columns; default the pairs of k_t, c_t, speed_rpm
-    that are swept, else the first two axes), ``slice`` ({column = value}: where to hold
-    an axis; default the config's base value, or each speed for maps without speed) and
-    ``metrics`` (criteria, default all five). A sampled axis cannot be held, so it must
-    be x or y of every map. Raises ConfigError, one line, for anything else.
-    """
-    section = config.get("plots") or {}
-    for key, value in section.items():
-        if key not in PLOT_KEYS:
-            _fail(key, value, "unknown key; expected maps, slice or metrics")
-    columns = [a["column"] for a in axes]
-    sampled = {a["column"] for a in axes if a["sampled"]}
-    metrics = _metrics(section.get("metrics", list(CRITERIA)))
-    sliced = _slice(section.get("slice", {}), columns, sampled)
-    pairs = _maps(section["maps"], columns, sampled) if "maps" in section else _default_maps(columns, sampled)
-    base = {a["column"]: _base_value(config, a["name"]) for a in axes}
-    specs = []
-    for x, y in pairs:
-        others = [c for c in columns if c not in (x, y)]
-        per = SPEED if SPEED in others and SPEED not in sliced else None
-        held = {c: float(sliced.get(c, base[c])) for c in others if c != per}
-        specs.append(MapSpec(x, y, metrics, held, per))
-    return specs
-
-
-def _fail(key: str, value, expected: str) -> NoReturn:
-    raise ConfigError(f"[plots] {key} = {value!r}: {expected}", key=f"plots.{key}")
-
-
-def _base_value(config: dict, name: str) -> float:
-    """The config's (non-swept) value of parameter ``name`` ("section.key")."""
-    section, key = name.split(".")
-    return config[section][key]
-
-
-def _drawable(pair, sampled: set[str]) -> bool:
-    return sampled <= set(pair)
-
-
-def _default_maps(columns: list[str], sampled: set[str]) -> list[tuple[str, str]]:
-    pairs = [p for p in PREFERRED_MAPS if set(p) <= set(columns) and _drawable(p, sampled)]
-    return pairs or [p for p in itertools.combinations(columns, 2) if _drawable(p, sampled)][:1]
-
-
-def _maps(value, columns: list[str], sampled: set[str]) -> list[tuple[str, str]]:
-    names = ", ".join(columns)
-    if not isinstance(value, list):
-        _fail("maps", value, f"expected a list of [x, y] pairs of {names}")
-    for pair in value:
-        if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-            _fail("maps", value, f"{pair!r} is not an [x, y] pair; expected two of {names}")
-        for column in pair:
-            if column not in columns:
-                _fail("maps", value, f"{column!r} is not a swept axis; expected two of {names}")
-        if pair[0] == pair[1]:
-            _fail("maps", value, f"{list(pair)!r} names {pair[0]!r} twice; expected two different axes of {names}")
-        if not _drawable(pair, sampled):
-            _fail(
-                "maps",
-                value,
-                f"{list(pair)!r} would hold a sampled axis, which has no grid; expected {', '.join(sorted(sampled))} as x or y",
-            )
-    return [tuple(p) for p in value]
-
-
-def _slice(value, columns: list[str], sampled: set[str]) -> dict[str, float]:
-    grid = ", ".join(c for c in columns if c not in sampled)
-    if not isinstance(value, dict):
-        _fail("slice", value, f"expected a table {{axis = value}} of {grid}")
-    for column, v in value.items():
-        if column not in columns:
-            _fail("slice", value, f"{column!r} is not a swept axis; expected keys among {grid}")
-        if column in sampled:
-            _fail("slice", value, f"{column!r} is sampled and cannot be held; expected keys among the grid axes {grid}")
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            _fail("slice", value, f"{column} = {v!r} is not a number; expected a finite number in the unit of {column}")
-    return dict(value)
-
-
-def _metrics(value) -> tuple[str, ...]:
-    names = ", ".join(CRITERIA)
-    if not isinstance(value, list) or not value:
-        _fail("metrics", value, f"expected a non-empty list of {names}")
-    for metric in value:
-        if metric not in CRITERIA:
-            _fail("metrics", value, f"{metric!r} is not a criterion; expected some of {names}")
-    return tuple(value)
 
 
 # --- drawing ------------------------------------------------------------------------

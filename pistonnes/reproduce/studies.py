@@ -11,15 +11,14 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from ..config import Config
 from ..errors import PistonnesError
-from ..io.config import load_config, load_config_text
-from ..io.default_file import toml_value
+from ..io.config import load_config
 from ..sweep.scan import run_sweep
 from ..sweep.single import drive_frame, history_frame, run_single
+from ..sweep.spec import AxisSpec, SweepSpec
 
 SWEEPS = (
     "fig10",
@@ -47,31 +46,20 @@ def config_dir() -> Path:
 REDUCED_AT = (0.0, 0.2, 0.55, 1.0)  # where along each axis the reduced size keeps a value
 
 
-def _axis_values(spec) -> list[float]:
-    if isinstance(spec, list):
-        return [float(v) for v in spec]
-    if "num" in spec:
-        return [float(v) for v in np.linspace(spec["start"], spec["stop"], spec["num"])]
-    n = int(np.floor((spec["stop"] - spec["start"]) / spec["step"] + 1e-9)) + 1
-    return [float(spec["start"] + spec["step"] * k) for k in range(n)]
-
-
-def _reduce_axis(spec):
+def _reduce_axis(axis: AxisSpec) -> list[float]:
     """Four values of an axis, at fixed fractions of its length (c_t = 0.01 survives
     on the seed's 0-0.045 grid, as do values above 0.02)."""
-    if isinstance(spec, dict) and "start" not in spec:
-        return {k: _reduce_axis(v) for k, v in spec.items()}
-    values = _axis_values(spec)
+    values = [float(v) for v in axis.values()]
     keep = sorted({round(f * (len(values) - 1)) for f in REDUCED_AT})
     return [values[k] for k in keep]
 
 
 def reduce_config(cfg: Config) -> Config:
     """The CI size: four values per axis, 1 warm-up and 3 evaluation cycles (1 kept)."""
-    sweep = {k: _reduce_axis(v) for k, v in cfg.sweep.items()}
+    sweep = cfg.sweep.with_axes(**{a.key: _reduce_axis(a) for a in cfg.sweep.axes if not a.sampled})
     cycles = 1 if cfg.solver.eval_cycles == 1 else 3
     solver = dataclasses.replace(cfg.solver, warmup_cycles=1, eval_cycles=cycles)
-    return dataclasses.replace(cfg, sweep=sweep, solver=solver)
+    return dataclasses.replace(cfg, solver=solver).with_sweep(sweep)
 
 
 def study_config(name: str, reduced: bool) -> Config:
@@ -105,11 +93,15 @@ def linear_config(cubic: pd.DataFrame, base: Config) -> Config:
     r_peak = ok.groupby("k_t")["rel_angle_peak"].mean()
     k_l = sorted(float(k * r**2) for k, r in r_peak.items())
     speeds = sorted(float(s) for s in cubic["speed_rpm"].unique())
-    text = (
-        f"[absorber]\nk_t = 0.0\nc_t = {toml_value(base.absorber.c_t)}\n[solver]\nwarmup_cycles = {base.solver.warmup_cycles}\n"
-        f"eval_cycles = {base.solver.eval_cycles}\n[sweep]\nspeed_rpm = {toml_value(speeds)}\nk_l = {toml_value(k_l)}\n"
+    cfg = Config().replace(
+        **{
+            "absorber.k_t": 0.0,
+            "absorber.c_t": base.absorber.c_t,
+            "solver.warmup_cycles": base.solver.warmup_cycles,
+            "solver.eval_cycles": base.solver.eval_cycles,
+        }
     )
-    return load_config_text(text, "<linear springs matched to the cubic ones>")
+    return cfg.with_sweep(SweepSpec.parse({"speed_rpm": speeds, "k_l": k_l}))
 
 
 def run_studies(out: Path, device: str | None = None, reduced: bool = False, log=print) -> StudyResults:

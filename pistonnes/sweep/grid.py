@@ -1,44 +1,25 @@
-"""The design space of a sweep: the ``[sweep]`` section, expanded lazily into chunks.
+"""The design space of a sweep: its validated ``[sweep]`` section (pistonnes.sweep.spec),
+expanded lazily into chunks.
 
-Axes are config parameters keyed by name (``k_t``) or ``section.name`` where a name is
-in two sections. Each is a list, ``{start, stop, num}`` or ``{start, stop, step}``
-(stop included): grid axes, whose product is the grid. With ``mode = "random"`` or
-``"lhs"``, axes written ``{start, stop}`` are sampled uniformly (or by Latin hypercube)
-``n`` times with ``seed``, and the samples are crossed with the grid axes.
+Grid axes' product is the grid; with ``mode = "random"`` or ``"lhs"`` the sampled axes
+are drawn ``n`` times per grid point with ``seed`` and crossed with the grid axes.
 
 Ids are arithmetic, so nothing grows with the number of designs:
 - design_id: mixed-radix index over (grid axes..., sample), last axis fastest;
 - op_id: the same over the axes that change the 2-DOF baseline (drive and piston), so
   designs that share an operating point share its baseline;
 - drive_id: the same over the axes that change the engine drive alone.
-Sampled axes may only be absorber parameters: everything that changes the drive or the
-baseline must be a grid axis.
 """
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config, field_spec, resolve_name
-from ..errors import ConfigError
-
-# piston keys that change the drive (reciprocating mass, rod angle) besides the baseline
-DRIVE_PISTON_KEYS = {"piston.m_pis", "piston.m_pin", "piston.C_p"}
-RESERVED = {"mode", "n", "seed", "limit"}
-DEFAULT_LIMIT = 20_000_000
-MODES = ("grid", "random", "lhs")
-
-
-def axis_kind(name: str) -> str:
-    """'drive', 'piston' or 'absorber': what a change of this parameter invalidates."""
-    section = name.split(".")[0]
-    if section in ("engine", "pressure", "speed") or name in DRIVE_PISTON_KEYS:
-        return "drive"
-    return section  # piston or absorber
+from ..config import Config
+from .spec import axis_kind, check_sweep
 
 
 @dataclass(frozen=True)
@@ -63,83 +44,6 @@ class Axis:
 
     def extremes(self) -> tuple[float, float]:
         return (self.low, self.high) if self.sampled else (float(self.values.min()), float(self.values.max()))
-
-
-def _where(name):
-    return f"[sweep] {name}"
-
-
-def _axis_from_spec(key: str, spec, mode: str) -> Axis:
-    try:
-        name = resolve_name(key)
-    except ConfigError as exc:
-        raise ConfigError(f"[sweep] {exc}", key=f"sweep.{key}") from None
-    f = field_spec(name)
-    if f["kind"] is not float:
-        raise ConfigError(
-            f"{_where(key)} = {spec!r}: {name} is not a numeric parameter; expected an axis of a float parameter",
-            key=f"sweep.{key}",
-        )
-    if name.split(".")[0] == "solver":
-        raise ConfigError(
-            f"{_where(key)} = {spec!r}: solver settings cannot be swept; expected a parameter of [engine], [pressure], [speed], [piston] or [absorber]",
-            key=f"sweep.{key}",
-        )
-
-    def number(v, what):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ConfigError(f"{_where(key)} {what} = {v!r}: expected a finite number", key=f"sweep.{key}")
-        return float(v)
-
-    if isinstance(spec, list):
-        if not spec:
-            raise ConfigError(f"{_where(key)} = []: expected at least one value", key=f"sweep.{key}")
-        values = np.array([number(v, "value") for v in spec])
-        if len(np.unique(values)) != len(values):
-            raise ConfigError(f"{_where(key)} = {spec!r}: expected distinct values", key=f"sweep.{key}")
-        return Axis(name, values)
-    if isinstance(spec, dict):
-        keys = set(spec)
-        if keys == {"start", "stop", "num"}:
-            start, stop = number(spec["start"], "start"), number(spec["stop"], "stop")
-            num = spec["num"]
-            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-                raise ConfigError(f"{_where(key)} num = {num!r}: expected an integer >= 1", key=f"sweep.{key}")
-            if num > 1 and stop == start:
-                raise ConfigError(f"{_where(key)} = {spec!r}: expected stop != start for num > 1", key=f"sweep.{key}")
-            return Axis(name, np.linspace(start, stop, num))
-        if keys == {"start", "stop", "step"}:
-            start, stop, step = (number(spec[k], k) for k in ("start", "stop", "step"))
-            if step <= 0 or stop < start:
-                raise ConfigError(f"{_where(key)} = {spec!r}: expected step > 0 and stop >= start", key=f"sweep.{key}")
-            count = int(math.floor((stop - start) / step + 1e-9)) + 1
-            if count > 10_000_000:
-                raise ConfigError(
-                    f"{_where(key)} = {spec!r}: {count} values on one axis; expected fewer than 10 million",
-                    key=f"sweep.{key}",
-                )
-            values = start + step * np.arange(count)
-            values[-1] = min(values[-1], stop)
-            return Axis(name, values)
-        if keys == {"start", "stop"}:
-            if mode == "grid":
-                raise ConfigError(
-                    f"{_where(key)} = {spec!r}: a range without num or step is sampled; expected num or step, or mode = 'random' or 'lhs'",
-                    key=f"sweep.{key}",
-                )
-            low, high = number(spec["start"], "start"), number(spec["stop"], "stop")
-            if not high > low:
-                raise ConfigError(f"{_where(key)} = {spec!r}: expected stop > start", key=f"sweep.{key}")
-            if axis_kind(name) != "absorber":
-                raise ConfigError(
-                    f"{_where(key)} = {spec!r}: only absorber parameters can be sampled; {name} changes the baseline, expected a list or {{start, stop, num}}",
-                    key=f"sweep.{key}",
-                )
-            return Axis(name, None, low, high)
-    raise ConfigError(
-        f"{_where(key)} = {spec!r}: expected a list, {{start, stop, num}}, {{start, stop, step}} or (random/lhs) {{start, stop}}",
-        key=f"sweep.{key}",
-    )
 
 
 @dataclass(frozen=True)
@@ -311,96 +215,12 @@ def feistel_permutation(i: np.ndarray, n: int, key) -> np.ndarray:
 
 
 def parse_sweep(cfg: Config) -> Grid:
-    """The :class:`Grid` of a config's ``[sweep]`` section (an empty one: one design)."""
-    raw = dict(cfg.sweep)
-    mode = raw.pop("mode", "grid")
-    if mode not in MODES:
-        raise ConfigError(
-            f"[sweep] mode = {mode!r}: expected one of " + ", ".join(repr(m) for m in MODES), key="sweep.mode"
-        )
-    n = raw.pop("n", None)
-    seed = raw.pop("seed", 0)
-    limit = raw.pop("limit", DEFAULT_LIMIT)
-    if mode == "grid" and n is not None:
-        raise ConfigError(
-            f"[sweep] n = {n!r}: sample counts go with mode = 'random' or 'lhs'; expected no n in a grid sweep",
-            key="sweep.n",
-        )
-    if mode != "grid" and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
-        raise ConfigError(
-            f"[sweep] n = {n!r}: expected the number of samples, an integer >= 1, for mode = {mode!r}", key="sweep.n"
-        )
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError(f"[sweep] seed = {seed!r}: expected an integer >= 0", key="sweep.seed")
-    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
-        raise ConfigError(
-            f"[sweep] limit = {limit!r}: expected an integer >= 1 (the most designs this sweep may have)",
-            key="sweep.limit",
-        )
-
-    # nested tables ([sweep.piston] clearance = ...) are section.name axes
-    flat = {}
-    for key, spec in raw.items():
-        if (
-            isinstance(spec, dict)
-            and key in ("engine", "pressure", "speed", "piston", "absorber", "solver")
-            and not ({"start", "stop"} & set(spec))
-        ):
-            for sub, subspec in spec.items():
-                flat[f"{key}.{sub}"] = subspec
-        else:
-            flat[key] = spec
-    axes = []
-    seen = set()
-    for key, spec in flat.items():
-        axis = _axis_from_spec(key, spec, mode)
-        if axis.name in seen:
-            raise ConfigError(
-                f"[sweep] {key}: {axis.name} is swept twice; expected one axis per parameter", key=f"sweep.{key}"
-            )
-        seen.add(axis.name)
-        axes.append(axis)
-    if mode != "grid" and not any(a.sampled for a in axes):
-        raise ConfigError(
-            f"[sweep] mode = {mode!r}: expected at least one sampled axis written {{start, stop}}", key="sweep.mode"
-        )
-    if any(a.kind == "absorber" for a in axes) and not cfg.absorber.enabled:
-        raise ConfigError(
-            "[sweep] sweeps absorber parameters but [absorber] enabled = false; expected enabled = true",
-            key="absorber.enabled",
-        )
-    grid = Grid(base=cfg, axes=tuple(axes), mode=mode, n_samples=int(n or 1), seed=int(seed))
-    if grid.size > limit:
-        raise ConfigError(
-            f"[sweep]: {grid.size:,} designs exceed the limit of {limit:,}; expected a smaller grid, or raise it explicitly with [sweep] limit = N",
-            key="sweep.limit",
-        )
-    _check_combinations(grid)
-    return grid
-
-
-def _check_combinations(grid: Grid) -> None:
-    """Every design of the grid must be a valid config: each axis value alone, then the
-    corners of the box for the checks that involve several keys (all are monotone in
-    each parameter, so the corners bound them)."""
-    base = grid.base
-    for a in grid.axes:
-        values = a.extremes() if a.sampled else a.values
-        for v in values:
-            try:
-                base.replace(**{a.name: float(v)})
-            except ConfigError as exc:
-                raise ConfigError(
-                    f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}"
-                ) from None
-    if 1 < len(grid.axes) <= 12:
-        for corner in itertools.product(*(a.extremes() for a in grid.axes)):
-            changes = {a.name: v for a, v in zip(grid.axes, corner, strict=True)}
-            try:
-                base.replace(**changes)
-            except ConfigError as exc:
-                combo = ", ".join(f"{a.column} = {v:g}" for a, v in zip(grid.axes, corner, strict=True))
-                raise ConfigError(f"[sweep]: the combination {combo} is not admissible: {exc}", key="sweep") from None
+    """The :class:`Grid` of a config's ``[sweep]`` section (an empty one: one design),
+    checked against the rest of the config (pistonnes.sweep.spec.check_sweep)."""
+    check_sweep(cfg)
+    spec = cfg.sweep
+    axes = tuple(Axis(a.name, a.values(), *(a.extremes() if a.sampled else (math.nan, math.nan))) for a in spec.axes)
+    return Grid(base=cfg, axes=axes, mode=spec.mode, n_samples=int(spec.n or 1), seed=int(spec.seed))
 
 
 def config_at(grid: Grid, values: dict[str, float]) -> Config:

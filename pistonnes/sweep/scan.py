@@ -28,7 +28,6 @@ from ..errors import OutputError
 from ..host import available_cores
 from ..io.dataset import FORMAT, SweepFolder
 from ..io.parquet import to_arrow
-from ..io.plots_sweep import plot_spec
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import METRIC_NAMES, P
 from ..statistics import improvement_columns, metric_columns
@@ -225,7 +224,6 @@ def run_sweep(
     touched."""
     t_start = time.perf_counter()
     grid = parse_sweep(cfg)
-    plot_spec(cfg.to_dict(), _metadata_axes(grid))  # a bad [plots] fails now, not after the run
     drives = Drives(grid, load_pressure_traces(cfg), load_speed_traces(cfg))
     drives.check_all()  # a speed the traces cannot serve fails now, not mid-run
     drives.get(0)

@@ -1,0 +1,335 @@
+"""The ``[sweep]`` section as a frozen, validated object, parsed when the config loads.
+
+Axes are config parameters keyed by name (``k_t``) or ``section.name`` where a name is
+in two sections (``[sweep.piston] clearance = ...`` is read as ``piston.clearance``).
+Each is a list, ``{start, stop, num}`` or ``{start, stop, step}`` (stop included): grid
+axes, whose product is the grid. With ``mode = "random"`` or ``"lhs"``, axes written
+``{start, stop}`` are sampled ``n`` times with ``seed`` (pistonnes.sweep.grid). Sampled
+axes may only be absorber parameters: everything that changes the drive or the baseline
+must be a grid axis.
+
+:meth:`SweepSpec.parse` checks the section on its own (names, forms, numbers);
+:func:`check_sweep` checks it against the rest of the config (every design admissible,
+the absorber enabled where its parameters are swept, the design limit). Both raise a
+one-line :class:`ConfigError` that names the key, the value and what was expected.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..config import Config, field_spec, resolve_name
+from ..errors import ConfigError
+
+# piston keys that change the drive (reciprocating mass, rod angle) besides the baseline
+DRIVE_PISTON_KEYS = {"piston.m_pis", "piston.m_pin", "piston.C_p"}
+RESERVED = ("mode", "n", "seed", "limit")
+DEFAULT_LIMIT = 20_000_000
+MODES = ("grid", "random", "lhs")
+SECTION_TABLES = ("engine", "pressure", "speed", "piston", "absorber", "solver")
+MAX_AXIS_VALUES = 10_000_000
+
+
+def axis_kind(name: str) -> str:
+    """'drive', 'piston' or 'absorber': what a change of this parameter invalidates."""
+    section = name.split(".")[0]
+    if section in ("engine", "pressure", "speed") or name in DRIVE_PISTON_KEYS:
+        return "drive"
+    return section  # piston or absorber
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """One swept parameter as written: ``key`` as in the section (``k_t``,
+    ``piston.clearance``), ``name`` the dotted parameter (``absorber.k_t``), and its
+    form: "list" (``items``), "num" (``start``, ``stop``, ``num``), "step" (``start``,
+    ``stop``, ``step``) or "range" (``start``, ``stop``: sampled). Values are in the
+    key's unit (SI unless its name says otherwise)."""
+
+    key: str
+    name: str
+    form: str
+    items: tuple[float, ...] = ()
+    start: float | None = None
+    stop: float | None = None
+    num: int | None = None
+    step: float | None = None
+
+    @property
+    def column(self) -> str:
+        """Column name in the dataset: the bare key (``k_t``, ``speed_rpm``)."""
+        return self.name.split(".")[1]
+
+    @property
+    def kind(self) -> str:
+        return axis_kind(self.name)
+
+    @property
+    def sampled(self) -> bool:
+        return self.form == "range"
+
+    def count(self) -> int:
+        """Number of grid values (0 for a sampled axis)."""
+        if self.form == "list":
+            return len(self.items)
+        if self.form == "num":
+            return self.num
+        if self.form == "step":
+            return _step_count(self.start, self.stop, self.step)
+        return 0
+
+    def values(self) -> np.ndarray | None:
+        """The grid values, or None for a sampled axis."""
+        if self.form == "list":
+            return np.array(self.items, dtype=np.float64)
+        if self.form == "num":
+            return np.linspace(self.start, self.stop, self.num)
+        if self.form == "step":
+            values = self.start + self.step * np.arange(self.count())
+            values[-1] = min(values[-1], self.stop)
+            return values
+        return None
+
+    def extremes(self) -> tuple[float, float]:
+        if self.sampled:
+            return (self.start, self.stop)
+        v = self.values()
+        return (float(v.min()), float(v.max()))
+
+    def raw(self):
+        """The axis as TOML writes it (a list or a table)."""
+        if self.form == "list":
+            return list(self.items)
+        if self.form == "num":
+            return {"start": self.start, "stop": self.stop, "num": self.num}
+        if self.form == "step":
+            return {"start": self.start, "stop": self.stop, "step": self.step}
+        return {"start": self.start, "stop": self.stop}
+
+    def with_items(self, values) -> AxisSpec:
+        """The same parameter swept over the listed ``values`` instead."""
+        return AxisSpec(self.key, self.name, "list", tuple(float(v) for v in values))
+
+
+def _step_count(start: float, stop: float, step: float) -> int:
+    return int(math.floor((stop - start) / step + 1e-9)) + 1
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """The ``[sweep]`` section: axes in config order (the last varies fastest in
+    design_id), the sampling ``mode`` with ``n`` samples per grid point and their
+    ``seed``, and the most designs allowed (``limit``). An empty spec is one design."""
+
+    axes: tuple[AxisSpec, ...] = ()
+    mode: str = "grid"
+    n: int | None = None
+    seed: int = 0
+    limit: int = DEFAULT_LIMIT
+
+    @property
+    def empty(self) -> bool:
+        return not self.axes and self.mode == "grid" and self.limit == DEFAULT_LIMIT
+
+    def size(self) -> int:
+        """Number of designs: the product of the grid axes' lengths, times n if sampled."""
+        grid = math.prod(a.count() for a in self.axes if not a.sampled)
+        return grid * (self.n if self.mode != "grid" else 1)
+
+    def axis(self, column: str) -> AxisSpec:
+        for a in self.axes:
+            if a.column == column or a.key == column or a.name == column:
+                return a
+        raise KeyError(column)
+
+    def to_dict(self) -> dict:
+        """The section as TOML would hold it (``SweepSpec.parse`` reads it back equal)."""
+        out = {a.key: a.raw() for a in self.axes}
+        if self.mode != "grid":
+            out.update(mode=self.mode, n=self.n, seed=self.seed)
+        if self.limit != DEFAULT_LIMIT:
+            out["limit"] = self.limit
+        return out
+
+    def with_axes(self, **values) -> SweepSpec:
+        """A copy with some axes (by column or key) swept over listed values instead,
+        in the same order."""
+        unknown = set(values) - {a.column for a in self.axes} - {a.key for a in self.axes}
+        if unknown:
+            raise KeyError(", ".join(sorted(unknown)))
+        axes = tuple(
+            a.with_items(values[a.key if a.key in values else a.column]) if a.key in values or a.column in values else a
+            for a in self.axes
+        )
+        return SweepSpec(axes, self.mode, self.n, self.seed, self.limit)
+
+    @classmethod
+    def parse(cls, raw) -> SweepSpec:
+        """Validate a ``[sweep]`` mapping (as read from TOML) on its own."""
+        if not isinstance(raw, dict):
+            raise ConfigError(f"[sweep] = {raw!r}: expected a table of keys", key="sweep")
+        raw = dict(raw)
+        mode = raw.pop("mode", "grid")
+        if mode not in MODES:
+            raise ConfigError(
+                f"[sweep] mode = {mode!r}: expected one of " + ", ".join(repr(m) for m in MODES), key="sweep.mode"
+            )
+        n = raw.pop("n", None)
+        seed = raw.pop("seed", 0)
+        limit = raw.pop("limit", DEFAULT_LIMIT)
+        if mode == "grid" and n is not None:
+            raise ConfigError(
+                f"[sweep] n = {n!r}: sample counts go with mode = 'random' or 'lhs'; expected no n in a grid sweep",
+                key="sweep.n",
+            )
+        if mode != "grid" and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+            raise ConfigError(
+                f"[sweep] n = {n!r}: expected the number of samples, an integer >= 1, for mode = {mode!r}",
+                key="sweep.n",
+            )
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ConfigError(f"[sweep] seed = {seed!r}: expected an integer >= 0", key="sweep.seed")
+        if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+            raise ConfigError(
+                f"[sweep] limit = {limit!r}: expected an integer >= 1 (the most designs this sweep may have)",
+                key="sweep.limit",
+            )
+        # nested tables ([sweep.piston] clearance = ...) are section.name axes
+        flat = {}
+        for key, spec in raw.items():
+            if isinstance(spec, dict) and key in SECTION_TABLES and not ({"start", "stop"} & set(spec)):
+                for sub, subspec in spec.items():
+                    flat[f"{key}.{sub}"] = subspec
+            else:
+                flat[key] = spec
+        axes = []
+        seen = set()
+        for key, spec in flat.items():
+            axis = _axis_from_spec(key, spec, mode)
+            if axis.name in seen:
+                raise ConfigError(
+                    f"[sweep] {key}: {axis.name} is swept twice; expected one axis per parameter", key=f"sweep.{key}"
+                )
+            seen.add(axis.name)
+            axes.append(axis)
+        if mode != "grid" and not any(a.sampled for a in axes):
+            raise ConfigError(
+                f"[sweep] mode = {mode!r}: expected at least one sampled axis written {{start, stop}}",
+                key="sweep.mode",
+            )
+        return cls(axes=tuple(axes), mode=mode, n=int(n) if mode != "grid" else None, seed=int(seed), limit=int(limit))
+
+
+def _where(name):
+    return f"[sweep] {name}"
+
+
+def _axis_from_spec(key: str, spec, mode: str) -> AxisSpec:
+    try:
+        name = resolve_name(key)
+    except ConfigError as exc:
+        raise ConfigError(f"[sweep] {exc}", key=f"sweep.{key}") from None
+    f = field_spec(name)
+    if f["kind"] is not float:
+        raise ConfigError(
+            f"{_where(key)} = {spec!r}: {name} is not a numeric parameter; expected an axis of a float parameter",
+            key=f"sweep.{key}",
+        )
+    if name.split(".")[0] == "solver":
+        raise ConfigError(
+            f"{_where(key)} = {spec!r}: solver settings cannot be swept; expected a parameter of [engine], [pressure], [speed], [piston] or [absorber]",
+            key=f"sweep.{key}",
+        )
+
+    def number(v, what):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ConfigError(f"{_where(key)} {what} = {v!r}: expected a finite number", key=f"sweep.{key}")
+        return float(v)
+
+    if isinstance(spec, (list, tuple)):
+        if not spec:
+            raise ConfigError(f"{_where(key)} = []: expected at least one value", key=f"sweep.{key}")
+        values = tuple(number(v, "value") for v in spec)
+        if len(set(values)) != len(values):
+            raise ConfigError(f"{_where(key)} = {spec!r}: expected distinct values", key=f"sweep.{key}")
+        return AxisSpec(key, name, "list", values)
+    if isinstance(spec, dict):
+        keys = set(spec)
+        if keys == {"start", "stop", "num"}:
+            start, stop = number(spec["start"], "start"), number(spec["stop"], "stop")
+            num = spec["num"]
+            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+                raise ConfigError(f"{_where(key)} num = {num!r}: expected an integer >= 1", key=f"sweep.{key}")
+            if num > 1 and stop == start:
+                raise ConfigError(f"{_where(key)} = {spec!r}: expected stop != start for num > 1", key=f"sweep.{key}")
+            return AxisSpec(key, name, "num", start=start, stop=stop, num=int(num))
+        if keys == {"start", "stop", "step"}:
+            start, stop, step = (number(spec[k], k) for k in ("start", "stop", "step"))
+            if step <= 0 or stop < start:
+                raise ConfigError(f"{_where(key)} = {spec!r}: expected step > 0 and stop >= start", key=f"sweep.{key}")
+            count = _step_count(start, stop, step)
+            if count > MAX_AXIS_VALUES:
+                raise ConfigError(
+                    f"{_where(key)} = {spec!r}: {count} values on one axis; expected fewer than 10 million",
+                    key=f"sweep.{key}",
+                )
+            return AxisSpec(key, name, "step", start=start, stop=stop, step=step)
+        if keys == {"start", "stop"}:
+            if mode == "grid":
+                raise ConfigError(
+                    f"{_where(key)} = {spec!r}: a range without num or step is sampled; expected num or step, or mode = 'random' or 'lhs'",
+                    key=f"sweep.{key}",
+                )
+            low, high = number(spec["start"], "start"), number(spec["stop"], "stop")
+            if not high > low:
+                raise ConfigError(f"{_where(key)} = {spec!r}: expected stop > start", key=f"sweep.{key}")
+            if axis_kind(name) != "absorber":
+                raise ConfigError(
+                    f"{_where(key)} = {spec!r}: only absorber parameters can be sampled; {name} changes the baseline, expected a list or {{start, stop, num}}",
+                    key=f"sweep.{key}",
+                )
+            return AxisSpec(key, name, "range", start=low, stop=high)
+    raise ConfigError(
+        f"{_where(key)} = {spec!r}: expected a list, {{start, stop, num}}, {{start, stop, step}} or (random/lhs) {{start, stop}}",
+        key=f"sweep.{key}",
+    )
+
+
+def check_sweep(cfg: Config) -> None:
+    """The checks of ``cfg.sweep`` that involve the rest of the config: the absorber
+    enabled where its parameters are swept, the design limit, and every design a valid
+    config (each axis value alone, then the corners of the box for the checks that
+    involve several keys: all are monotone in each parameter, so the corners bound them)."""
+    spec = cfg.sweep
+    if any(a.kind == "absorber" for a in spec.axes) and not cfg.absorber.enabled:
+        raise ConfigError(
+            "[sweep] sweeps absorber parameters but [absorber] enabled = false; expected enabled = true",
+            key="absorber.enabled",
+        )
+    size = spec.size()
+    if size > spec.limit:
+        raise ConfigError(
+            f"[sweep]: {size:,} designs exceed the limit of {spec.limit:,}; expected a smaller grid, or raise it explicitly with [sweep] limit = N",
+            key="sweep.limit",
+        )
+    for a in spec.axes:
+        values = a.extremes() if a.sampled else a.values()
+        for v in map(float, values):  # plain floats: no numpy repr in a message
+            try:
+                cfg.replace(**{a.name: v})
+            except ConfigError as exc:
+                raise ConfigError(
+                    f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}"
+                ) from None
+    if 1 < len(spec.axes) <= 12:
+        for corner in itertools.product(*(a.extremes() for a in spec.axes)):
+            changes = {a.name: v for a, v in zip(spec.axes, corner, strict=True)}
+            try:
+                cfg.replace(**changes)
+            except ConfigError as exc:
+                combo = ", ".join(f"{a.column} = {v:g}" for a, v in zip(spec.axes, corner, strict=True))
+                raise ConfigError(f"[sweep]: the combination {combo} is not admissible: {exc}", key="sweep") from None
