@@ -120,11 +120,19 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
 def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
     """All cores: chunks of the batch across worker threads or processes, as a CPU sweep
     runs them."""
-    from pistonnes.sweep.executors import CpuPool, Job, warm_kernels
+    from pistonnes.kernels import Tuning
+    from pistonnes.sweep.executors import Job, create_executor, warm_kernels
 
     solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
     compile_s = warm_kernels(solver, "cpu", True)
-    pool = CpuPool(workers, processes=kind == "processes")
+    pool = create_executor(
+        "processes" if kind == "processes" else "local",
+        devices=["cpu"],
+        workers=workers,
+        capacity=n,
+        precision=solver.precision,
+        tuning=Tuning(),
+    )
     params = random_designs(n)
     chunks = np.array_split(np.arange(n), workers * 4)
     jobs = [Job(Batch(params[c], np.zeros(len(c), dtype=np.int64), (drive,)), solver, True) for c in chunks]

@@ -1,8 +1,15 @@
 """pistonnes: piston secondary motion with a pendulum nonlinear energy sink, integrated
 for many designs at once on CPU or CUDA with Warp.
 
-The public API is re-exported lazily, so that ``import pistonnes.io`` (configs,
-Parquet, plots) does not load Warp.
+From Python (README, "From Python"):
+
+    cfg = pistonnes.load_config("configs/smoke.toml")   # a path, TOML text or a dict
+    result = pistonnes.run_sweep(cfg, "results/smoke", progress=print, cancel=event)
+    df = pistonnes.read_sweep("results/smoke")          # units in df.attrs["units"]
+
+The public API is re-exported lazily, so that ``import pistonnes`` (and
+``pistonnes.io``: configs, Parquet, plots) does not load Warp until a run needs it.
+Errors are the typed exceptions of ``pistonnes.errors``, also exported here.
 """
 
 __version__ = "0.1.0"
@@ -10,12 +17,38 @@ __version__ = "0.1.0"
 _API = {
     "Config": ("pistonnes.config", "Config"),
     "load_config": ("pistonnes.io.config", "load_config"),
+    "run_sweep": ("pistonnes.sweep.scan", "run_sweep"),
+    "SweepResult": ("pistonnes.sweep.scan", "SweepResult"),
+    "SweepProgress": ("pistonnes.sweep.progress", "SweepProgress"),
+    "read_sweep": ("pistonnes.io.dataset", "read_sweep"),
+    "PartialSweepWarning": ("pistonnes.io.dataset", "PartialSweepWarning"),
     "run_single": ("pistonnes.sweep.single", "run_single"),
+    "Executor": ("pistonnes.sweep.executors", "Executor"),
+    "Job": ("pistonnes.sweep.executors", "Job"),
+    "executor_names": ("pistonnes.sweep.executors", "executor_names"),
+    "Tuning": ("pistonnes.kernels.tuning", "Tuning"),
     "build_drive": ("pistonnes.drive.tables", "build_drive"),
     "OperatingPoint": ("pistonnes.drive.tables", "OperatingPoint"),
     "Batch": ("pistonnes.sweep.runner", "Batch"),
     "integrate": ("pistonnes.sweep.runner", "integrate"),
 }
+_ERRORS = (
+    "PistonnesError",
+    "ConfigError",
+    "TuningError",
+    "DeviceError",
+    "ExecutorError",
+    "OutputError",
+    "FolderBusy",
+    "ForeignResults",
+    "ConfigMismatch",
+    "DeviceKindMismatch",
+    "UnfinishedSweep",
+    "WriteFailed",
+    "NotASweep",
+    "SweepCancelled",
+)
+_API.update({name: ("pistonnes.errors", name) for name in _ERRORS})
 
 __all__ = ["__version__", *_API]
 
@@ -27,3 +60,7 @@ def __getattr__(name):
         module, attr = _API[name]
         return getattr(importlib.import_module(module), attr)
     raise AttributeError(f"module 'pistonnes' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(__all__)

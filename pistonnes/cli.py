@@ -1,7 +1,11 @@
 """The ``pistonnes`` command line.
 
 Every error that is the user's to fix ends as one line on stderr, ``pistonnes: error:
-...``, exit status 2, with nothing written into the results folder.
+...``, exit status 2, with nothing written into the results folder. The library raises
+typed errors (pistonnes.errors) worded for Python; this module words those that name a
+flag (``--out``, ``--resume``, ``--device``) for the command line (cli_message).
+``PISTONNES_TUNING`` (a kernel tuning spec, speed only) is honoured here and recorded in
+every file written.
 """
 
 from __future__ import annotations
@@ -13,9 +17,20 @@ import tempfile
 from pathlib import Path
 
 from . import __version__
-from .errors import OutputError, PistonnesError
+from .errors import (
+    ConfigMismatch,
+    DeviceKindMismatch,
+    FolderBusy,
+    ForeignResults,
+    OutputError,
+    PistonnesError,
+    TuningError,
+    UnfinishedSweep,
+    WriteFailed,
+)
 
 EXIT_USAGE = 2
+TUNING_VARIABLE = "PISTONNES_TUNING"
 
 
 def _default_out(config_path: str | None, prefix: str = "") -> Path:
@@ -43,16 +58,35 @@ def check_output_dir(path: Path) -> Path:
     return path
 
 
+def tuning_from_environment():
+    """The kernel tuning that PISTONNES_TUNING names (None where it is not set)."""
+    spec = os.environ.get(TUNING_VARIABLE)
+    if spec is None:
+        return None
+    from .sweep.kernel_tuning import resolve_tuning
+
+    try:
+        return resolve_tuning(spec)
+    except TuningError as exc:
+        raise TuningError(f"{TUNING_VARIABLE} = {spec!r}: {exc}") from None
+
+
+def _config(path: str | None):
+    from .io.config import load_config, load_config_file
+
+    return load_config(None) if path is None else load_config_file(path)
+
+
 def cmd_run(args) -> int:
-    from .io.config import load_config
     from .io.parquet import write_frame
     from .io.plots_run import draw_run_figures
     from .sweep.single import drive_frame, history_frame, run_single
 
-    cfg = load_config(args.config)
+    cfg = _config(args.config)
+    tuning = tuning_from_environment()
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config, "run-"))
-    run = run_single(cfg, device=args.device, stride=args.history_stride)
-    meta = run_metadata(cfg, run.device)
+    run = run_single(cfg, device=args.device, stride=args.history_stride, tuning=tuning)
+    meta = run_metadata(cfg, run.device, run.tuning)
     drive, history = drive_frame(run.drive), history_frame(run)
     try:
         write_frame(drive, out / "drive.parquet", meta)
@@ -68,8 +102,10 @@ def cmd_run(args) -> int:
     return 0
 
 
-def run_metadata(cfg, device: str) -> dict:
+def run_metadata(cfg, device: str, tuning) -> dict:
     import warp
+
+    from .sweep.kernel_tuning import tuning_metadata
 
     return {
         "config": cfg.to_dict(),
@@ -78,6 +114,7 @@ def run_metadata(cfg, device: str) -> dict:
         "warp_version": warp.config.version,
         "device": device,
         "precision": cfg.solver.precision,
+        "tuning": tuning_metadata(tuning, device.startswith("cuda")),
     }
 
 
@@ -109,24 +146,26 @@ def summary_text(run, out: Path) -> str:
 
 def cmd_sweep(args) -> int:
     from .errors import ConfigError
-    from .io.config import load_config, locate_later_error
+    from .io.config import locate_later_error
     from .io.progress import Progress
     from .sweep.scan import run_sweep
 
-    cfg = load_config(args.config)
+    cfg = _config(args.config)
+    tuning = tuning_from_environment()
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
     progress = Progress(enabled=False if args.quiet else None)
     try:
         result = run_sweep(
             cfg,
             out,
+            executor=args.executor,
             device=args.device,
             chunk_size=args.chunk_size,
             resume=args.resume,
             workers=args.workers,
             progress=progress,
+            tuning=tuning,
             draw_plots=_draw_sweep_plots,
-            processes=args.processes,
         )
     except ConfigError as exc:
         raise locate_later_error(cfg, exc) from None
@@ -151,6 +190,7 @@ def sweep_summary(r) -> str:
     lines = [
         f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s, kernels {r.integrate_s:.1f} s summed over workers, maps {r.plots_s:.1f} s)",
         f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
+        *([f"  kernel tuning: {r.tuning['spec']}"] if r.tuning.get("spec") else []),
         f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
         f"  plots:   {r.out}/plots/",
     ]
@@ -171,6 +211,7 @@ def cmd_reproduce(args) -> int:
         reduced=args.reduced,
         log=(lambda *a: None) if args.quiet else print,
         plot_workers=0,
+        tuning=tuning_from_environment(),
     )
     return 0
 
@@ -189,6 +230,29 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cli_message(exc: PistonnesError, command: str) -> str:
+    """An error's message in the command line's words: ``pistonnes sweep``'s folder
+    errors name --out, --resume and --device; everything else is the library's message."""
+    if command != "sweep" or not isinstance(exc, OutputError) or exc.folder is None:
+        return str(exc)
+    out = f"--out {exc.folder!r}"
+    if isinstance(exc, FolderBusy):
+        return (
+            f"{out} is in use by a running pistonnes sweep ({exc.holder}); expected a folder no other sweep is writing"
+        )
+    if isinstance(exc, ForeignResults):
+        return f"{out} holds results without a pistonnes manifest; expected an empty folder or a pistonnes sweep's"
+    if isinstance(exc, ConfigMismatch):
+        return f"{out} {exc.what()}: expected {exc.same()}, or another --out"
+    if isinstance(exc, UnfinishedSweep):
+        return f"{out} holds an unfinished run of this config ({exc.chunks_done} of {exc.chunks_total} chunks); expected --resume to continue it"
+    if isinstance(exc, DeviceKindMismatch):
+        return f"{out} was started on {exc.started_on}; expected --device {exc.started_on} to resume it (results differ by device)"
+    if isinstance(exc, WriteFailed):
+        return f"writing into {out} failed: {exc.reason}; the {exc.chunks_done} completed chunk(s) are kept: expected room to write; free some and rerun with --resume"
+    return str(exc)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors as one line like every other error of the tool."""
 
@@ -197,6 +261,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .sweep.executors import executor_names
+
     parser = _Parser(
         prog="pistonnes",
         description="Piston slap with a pendulum nonlinear energy sink: single runs and design sweeps.",
@@ -222,7 +288,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--chunk-size", type=int, help="designs per kernel launch (default: per device)")
     p.add_argument("--workers", type=int, help="CPU workers (default: one per core)")
-    p.add_argument("--processes", action="store_true", help="CPU workers as processes instead of threads")
+    p.add_argument(
+        "--executor",
+        default="local",
+        choices=executor_names(),
+        help="where chunks run: local (threads: one per core or per GPU, the default) or processes (worker processes)",
+    )
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
     p.set_defaults(func=cmd_sweep)
@@ -258,7 +329,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return args.func(args)
     except PistonnesError as exc:
-        print(f"pistonnes: error: {exc}", file=sys.stderr)
+        print(f"pistonnes: error: {cli_message(exc, args.command)}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("pistonnes: interrupted", file=sys.stderr)

@@ -434,10 +434,16 @@ def _axes_of(sweep: SweepSpec) -> list[dict]:
 def check_specs(cfg: Config) -> None:
     """The [sweep] section against the rest of the config, then [plots] against the
     sweep's axes (the sections themselves are checked by their parsers)."""
-    from .io.plot_spec import PlotsSpec
     from .sweep.spec import check_sweep
 
     check_sweep(cfg)
+    check_plots(cfg)
+
+
+def check_plots(cfg: Config) -> None:
+    """[plots] against the sweep's axes (a config whose sweep was replaced in Python)."""
+    from .io.plot_spec import PlotsSpec
+
     PlotsSpec.parse(cfg.plots.to_dict(), _axes_of(cfg.sweep))
 
 

@@ -262,11 +262,34 @@ CASES = [
     ("chunk size of zero", {}, ["sweep", "--chunk-size", "0"], ["--chunk-size 0", ">= 1"]),
     ("unknown device on the command line", {}, ["sweep", "--device", "tpu"], ["--device 'tpu'", "'cuda:N'"]),
     ("plot of a folder without a dataset", {"empty/x": ""}, ["plot", "empty"], ["empty", "no sweep dataset"]),
+    (
+        "unknown executor",
+        {},
+        ["sweep", "--executor", "cluster"],
+        ["--executor", "cluster", "local", "processes"],
+    ),
+    (
+        "bad kernel tuning in the environment",
+        {},
+        ["sweep"],
+        ["PISTONNES_TUNING = 'accept=maybe'", "expected accept one of branch, select"],
+    ),
+    (
+        "tuning knob that changes results",
+        {},
+        ["run"],
+        ["PISTONNES_TUNING = 'predictor=2'", "[solver] setting", "changes results"],
+    ),
 ]
 IDS = [c[0] for c in CASES]
+# the environment of a case, where it sets one
+ENVIRONMENTS = {
+    "bad kernel tuning in the environment": {"PISTONNES_TUNING": "accept=maybe"},
+    "tuning knob that changes results": {"PISTONNES_TUNING": "predictor=2"},
+}
 
 
-def run_case(tmp: Path, files: dict, argv: list[str]) -> tuple[int, str, str]:
+def run_case(tmp: Path, files: dict, argv: list[str], env: dict | None = None) -> tuple[int, str, str]:
     for name, text in files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(text)
@@ -276,7 +299,9 @@ def run_case(tmp: Path, files: dict, argv: list[str]) -> tuple[int, str, str]:
         argv = argv + ["--device", "cpu"]
     err, out = io.StringIO(), io.StringIO()
     cwd = os.getcwd()
+    saved = {k: os.environ.get(k) for k in (env or {})}
     os.chdir(tmp)
+    os.environ.update(env or {})
     try:
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(out):
             try:
@@ -285,6 +310,11 @@ def run_case(tmp: Path, files: dict, argv: list[str]) -> tuple[int, str, str]:
                 rc = exc.code
     finally:
         os.chdir(cwd)
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
     return rc, err.getvalue(), out.getvalue()
 
 
@@ -298,7 +328,7 @@ def cuda_present() -> bool:
 def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, files, argv, words):
     if case == "CUDA asked for, none present" and cuda_present():
         pytest.skip("this machine has a CUDA device")
-    rc, err, out = run_case(tmp_path, files, argv)
+    rc, err, out = run_case(tmp_path, files, argv, ENVIRONMENTS.get(case))
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert rc == 2, (case, err)
     assert len(lines) == 1 and lines[0].startswith("pistonnes: error: "), err
@@ -322,13 +352,14 @@ def render_table() -> str:
         "|---|---|---|",
     ]
     for case, files, argv, _ in CASES:
+        env = ENVIRONMENTS.get(case)
         with tempfile.TemporaryDirectory() as d:
-            rc, err, _ = run_case(Path(d), files, argv)
+            rc, err, _ = run_case(Path(d), files, argv, env)
             for folder in {os.path.realpath(d), d}:  # absolute paths of the case's files, shown relative
                 err = err.replace(folder + os.sep, "")
         msg = err.strip().replace("|", "\\|")
-        shown = " ".join(a for a in argv)
-        rows.append(f"| {case} | `pistonnes {shown}` | `{msg}` |")
+        shown = "".join(f"{k}={v} " for k, v in (env or {}).items()) + "pistonnes " + " ".join(argv)
+        rows.append(f"| {case} | `{shown}` | `{msg}` |")
     return "\n".join(rows) + "\n"
 
 

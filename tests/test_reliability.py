@@ -16,7 +16,6 @@ import pyarrow.parquet as pq
 import pytest
 
 from pistonnes.cli import main
-from pistonnes.errors import OutputError
 from pistonnes.io.config import load_config, load_config_text
 from pistonnes.io.dataset import SweepFolder
 from pistonnes.sweep.scan import run_sweep
@@ -215,15 +214,3 @@ def test_the_limit_on_designs_has_an_explicit_override():
             device="cpu",
         )
     assert not Path("/tmp/never-written").exists()
-
-
-def test_resume_of_another_config_names_both_hashes(tmp_path):
-    out = tmp_path / "out"
-    run_sweep(load_config(SMOKE), out, device="cpu", workers=1)
-    other = load_config_text(SMOKE.read_text().replace("eval_cycles = 2", "eval_cycles = 3"))
-    with pytest.raises(OutputError) as err:
-        run_sweep(other, out, device="cpu", resume=True)
-    old = json.loads((out / "manifest.json").read_text())["config_hash"]
-    from pistonnes.sweep.scan import sweep_hash
-
-    assert old in str(err.value) and sweep_hash(other) in str(err.value)

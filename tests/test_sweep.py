@@ -80,9 +80,15 @@ def test_dataset_reads_as_one_table_in_pandas_polars_duckdb_with_units(smoke):
         b"pistonnes.device",
         b"pistonnes.precision",
         b"pistonnes.units",
+        b"pistonnes.tuning",
     ):
         assert key in meta, key
     assert json.loads(meta[b"pistonnes.units"])["dV_energy"] == "%"
+    # the default tuning, and what it is on the CPU
+    tuning = json.loads(meta[b"pistonnes.tuning"])
+    assert tuning["spec"] == "" and tuning["device_kind"] == "cpu"
+    assert tuning["resolved"]["accept"] == "branch" and tuning["resolved"]["streams"] == 1
+    assert json.loads((out / "manifest.json").read_text())["tuning"] == tuning
 
 
 def test_baselines_one_row_per_operating_point_and_consistent(smoke):
@@ -152,8 +158,10 @@ def test_same_config_again_reports_complete_other_config_refuses(smoke, tmp_path
     before = sorted(p.name for p in (out / "designs").iterdir())
     proc = cli("sweep", str(other), "--out", str(out), "--device", "cpu")
     assert proc.returncode == 2
-    old_hash = json.loads((out / "manifest.json").read_text())["config_hash"]
-    assert old_hash in proc.stderr and "this config is" in proc.stderr
+    errors = [ln for ln in proc.stderr.splitlines() if ln.startswith("pistonnes: error:")]
+    assert errors == [
+        f"pistonnes: error: --out {str(out)!r} holds results computed with [solver] eval_cycles = 2; this config has 3: expected the same setting, or another --out"
+    ]
     assert sorted(p.name for p in (out / "designs").iterdir()) == before
 
 

@@ -143,3 +143,133 @@ def test_a_stalled_float32_step_ends_by_bisection_not_at_max_iter():
     res = integrate(batch, s, True, "cpu")
     assert res.stats[:, S_BRACKETED].sum() > 0, "the sample has stalled steps"
     assert res.stats[:, S_MAXITER_STEPS].sum() == 0
+
+
+# --- a whole sweep under each knob --------------------------------------------------
+
+TUNING_SWEEP = {
+    "solver": {"warmup_cycles": 1, "eval_cycles": 2},
+    "sweep": {"speed_rpm": [3000.0, 4000.0], "k_t": [20.0, 65.0, 110.0], "c_t": [0.0, 0.01]},
+}
+# a GPU-sized sweep: 33,024 designs in one chunk, so that two CUDA streams each get more
+# than their minimum (runner.MIN_STREAM_DESIGNS)
+TUNING_SWEEP_CUDA = {
+    "solver": {"warmup_cycles": 1, "eval_cycles": 2},
+    "sweep": {
+        "speed_rpm": [3000.0, 4000.0],
+        "k_t": {"start": 10.0, "stop": 110.0, "num": 129},
+        "c_t": {"start": 0.0, "stop": 0.04, "num": 128},
+    },
+}
+# each knob of Tuning moved off its default (and off the device's default where it has one)
+KNOBS = {
+    "accept": "select",  # the CPU's default is branch
+    "slices": 3,
+    "streams": 2,
+    "block_dim": 32,
+    "min_blocks": 2,
+    "max_registers": 128,
+    "smem_spilling": False,
+}
+
+
+def sweep_dataset(out, config, device, tuning):
+    import pandas as pd
+
+    import pistonnes
+
+    pistonnes.run_sweep(config, out, device=device, tuning=tuning, workers=1)
+    base = pd.read_parquet(out / "baselines.parquet").sort_values("op_id").reset_index(drop=True)
+    return pistonnes.read_sweep(out), base
+
+
+@pytest.fixture(scope="module")
+def default_tuning_datasets(tmp_path_factory):
+    """Per device, the tuning sweep's dataset under the default Tuning (run once)."""
+    cache = {}
+
+    def get(device):
+        if device not in cache:
+            config = TUNING_SWEEP if device == "cpu" else TUNING_SWEEP_CUDA
+            cache[device] = sweep_dataset(tmp_path_factory.mktemp(f"default-{device}"), config, device, Tuning())
+        return cache[device]
+
+    return get
+
+
+# the 2-DOF kernel in float64 on the CPU rounds differently with accept = "select" (the
+# 3-DOF kernel does not): a kernels defect, reported; strict, so that its fix shows
+ACCEPT_ON_CPU = pytest.mark.xfail(
+    strict=True, reason="2-DOF float64 CPU kernel: accept=select differs from branch in the last bits (kernels)"
+)
+
+
+@pytest.mark.parametrize(
+    "device, knob",
+    [("cpu", k) if k != "accept" else pytest.param("cpu", k, marks=ACCEPT_ON_CPU) for k in KNOBS]
+    + [pytest.param("cuda", k, marks=pytest.mark.cuda) for k in KNOBS],
+)
+def test_each_tuning_knob_gives_a_bit_identical_dataset(tmp_path, default_tuning_datasets, device, knob):
+    """A Tuning changes how the kernel is built and launched, never a number: a sweep run
+    with one knob moved off its default gives the default tuning's dataset, designs and
+    baselines, bit for bit, and records the tuning it ran with. KNOBS holds every field
+    of Tuning. On the CPU the selects of accept and the slices of each cycle are real
+    code paths; streams (always 1 on the CPU) and the CUDA build options (block_dim,
+    min_blocks, max_registers, smem_spilling) build another kernel module from the same
+    code, so there they are inert: the CUDA cases (pytest -m cuda) are the ones that
+    test them."""
+    assert set(KNOBS) == {f.name for f in dataclasses.fields(Tuning)}
+    config = TUNING_SWEEP if device == "cpu" else TUNING_SWEEP_CUDA
+    designs, base = default_tuning_datasets(device)
+    assert (designs["status"] == "ok").mean() > 0.9
+    tuning = Tuning(**{knob: KNOBS[knob]})
+    got_designs, got_base = sweep_dataset(tmp_path / knob, config, device, tuning)
+    for got, want in ((got_base, base), (got_designs, designs)):
+        assert list(got.columns) == list(want.columns)
+        for column in want.columns:  # NaN where the reference has NaN, else equal bits
+            np.testing.assert_array_equal(got[column].to_numpy(), want[column].to_numpy(), err_msg=column)
+    recorded = got_designs.attrs["metadata"]["tuning"]
+    assert recorded["spec"] == tuning.spec() and recorded["requested"][knob] == KNOBS[knob]
+
+
+def test_the_command_line_honours_and_records_pistonnes_tuning(tmp_path):
+    """PISTONNES_TUNING reaches the kernels and every file written: the Parquet files'
+    schema metadata (pistonnes.tuning) and the manifest's tuning entry."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    import pyarrow.parquet as pq
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text("[solver]\nwarmup_cycles = 0\neval_cycles = 1\n[sweep]\nk_t = [20.0, 65.0]\n")
+    env = dict(os.environ, PISTONNES_TUNING="accept=select,slices=2")
+    out = tmp_path / "out"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pistonnes", "sweep", str(cfg), "--out", str(out), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "kernel tuning: accept=select,slices=2" in proc.stdout
+    files = sorted((out / "designs").glob("*.parquet")) + [out / "baselines.parquet"]
+    for path in files:
+        recorded = json.loads(pq.read_schema(path).metadata[b"pistonnes.tuning"])
+        assert recorded["spec"] == "accept=select,slices=2"
+        assert recorded["resolved"] == dict(Tuning(accept="select", slices=2).for_device(False).to_dict())
+    assert json.loads((out / "manifest.json").read_text())["tuning"]["spec"] == "accept=select,slices=2"
+    run = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "pistonnes", "run", str(cfg), "--out", str(run), "--device", "cpu", "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stderr
+    for name in ("drive", "history", "metrics"):
+        meta = json.loads(pq.read_schema(run / f"{name}.parquet").metadata[b"pistonnes.tuning"])
+        assert meta["spec"] == "accept=select,slices=2"

@@ -1,5 +1,5 @@
-"""Read a TOML config file into a validated :class:`pistonnes.config.Config`, its
-``[sweep]`` and ``[plots]`` sections included.
+"""Read a config (a TOML file, TOML text or a dict) into a validated
+:class:`pistonnes.config.Config`, its ``[sweep]`` and ``[plots]`` sections included.
 
 Errors come out as one :class:`ConfigError` line that starts with ``FILE:LINE:`` where
 the offending key can be found in the file.
@@ -7,6 +7,7 @@ the offending key can be found in the file.
 
 from __future__ import annotations
 
+import os
 import re
 import tomllib
 from importlib import resources
@@ -77,11 +78,34 @@ def locate_later_error(cfg: Config, exc: ConfigError) -> ConfigError:
     return located(exc, text, cfg.source)
 
 
-def load_config(path: str | Path | None) -> Config:
-    """Load a config file; ``None`` loads the embedded default sweep."""
-    if path is None:
+def looks_like_toml(text: str) -> bool:
+    """A string is TOML text, not a path, when it holds a newline or '=' or opens a table."""
+    return "\n" in text or "=" in text or text.lstrip().startswith("[")
+
+
+def load_config(source: str | os.PathLike | dict | Config | None = None) -> Config:
+    """A validated Config from a TOML file's path, TOML text (a string with a newline,
+    '=' or a table header), a dict of sections (as TOML would read), or a Config (returned
+    as it is); ``None`` loads the embedded default sweep (configs/paper.toml). Relative
+    trace paths are read from the file's folder, else from the current one."""
+    if source is None:
         text = resources.files("pistonnes.data").joinpath(DEFAULT_SWEEP).read_text()
         return load_config_text(text, where=f"<embedded {DEFAULT_SWEEP}>", base_dir=Path.cwd())
+    if isinstance(source, Config):
+        return source
+    if isinstance(source, dict):
+        return config_from_dict(source, base_dir=str(Path.cwd()))
+    if isinstance(source, str) and looks_like_toml(source):
+        return load_config_text(source, where="<config text>", base_dir=Path.cwd())
+    if not isinstance(source, (str, os.PathLike)):
+        raise ConfigError(
+            f"config = {type(source).__name__}: expected a TOML file's path, TOML text, a dict of sections or a Config"
+        )
+    return load_config_file(source)
+
+
+def load_config_file(path: str | os.PathLike) -> Config:
+    """Load a TOML config file."""
     p = Path(path)
     if not p.exists():
         raise ConfigError(f"config file {str(p)!r} does not exist: expected the path of a TOML file")

@@ -2,7 +2,7 @@
 
     DIR/designs/part-CCCCCC-N.parquet   one or more files per chunk (pyarrow.dataset)
     DIR/baselines.parquet               one row per operating point
-    DIR/manifest.json                   config hash, chunking, completed chunks
+    DIR/manifest.json                   config, chunking, completed chunks (io.manifest)
     DIR/.staging/                       files being written (same filesystem)
     DIR/.lock                           held (flock) while a sweep writes here
 
@@ -22,16 +22,16 @@ import os
 import shutil
 from pathlib import Path
 
+import pandas as pd
 import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from ..errors import OutputError
+from ..errors import FolderBusy, OutputError
 from .parquet import write_atomic
 
 MANIFEST = "manifest.json"
 ROWS_PER_FILE = 131_072  # ~20-40 MB a file at ~70 columns
-FORMAT = 1
 
 
 class SweepFolder:
@@ -53,9 +53,7 @@ class SweepFolder:
             holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
             os.close(fd)
             if exc.errno in (errno.EAGAIN, errno.EACCES):
-                raise OutputError(
-                    f"--out {str(self.path)!r} is in use by a running pistonnes sweep ({holder}); expected a folder no other sweep is writing"
-                ) from None
+                raise FolderBusy(str(self.path), holder) from None
             raise
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
@@ -83,7 +81,7 @@ class SweepFolder:
             return json.loads(p.read_text())
         except (OSError, json.JSONDecodeError) as exc:
             raise OutputError(
-                f"{str(p)!r} cannot be read ({exc.__class__.__name__}); expected a pistonnes manifest"
+                f"{str(p)!r} cannot be read ({exc.__class__.__name__}); expected a pistonnes manifest", str(self.path)
             ) from None
 
     def write_manifest(self, manifest: dict) -> None:
@@ -149,3 +147,54 @@ class SweepFolder:
 
     def read_baselines(self) -> pa.Table:
         return pq.read_table(self.path / "baselines.parquet")
+
+
+# ------------------------------------------------------------------- reading
+
+
+def read_sweep(folder: str | Path) -> pd.DataFrame:
+    """The designs table of a sweep folder as one DataFrame, one row per design in
+    design_id order.
+
+    ``df.attrs["units"]``: each column's unit; ``df.attrs["config"]``: the resolved
+    config (a dict that pistonnes.load_config reads back); ``df.attrs["metadata"]``: the
+    rest of the files' ``pistonnes.*`` metadata (config hash, versions, device,
+    precision, axes, tuning). A folder without a pistonnes manifest is refused
+    (NotASweep); an unfinished sweep's table is partial, and a warning
+    (PartialSweepWarning) says so."""
+    import warnings
+
+    from ..errors import NotASweep
+    from .parquet import read_metadata
+
+    sweep = SweepFolder(folder)
+    shown = str(sweep.path)
+    if not sweep.path.is_dir():
+        raise NotASweep(shown, "is not a folder")
+    manifest = sweep.read_manifest()
+    if manifest is None:
+        raise NotASweep(shown, f"holds no {MANIFEST}")
+    listed = sorted(f for c in manifest.get("chunks", {}).values() for f in c["files"])
+    if not manifest.get("complete"):
+        done, total = len(manifest.get("chunks", {})), manifest.get("n_chunks", "?")
+        warnings.warn(
+            f"{shown!r} holds an unfinished sweep ({done} of {total} chunks): its table is partial",
+            PartialSweepWarning,
+            stacklevel=2,
+        )
+    files = [sweep.designs / f for f in listed]
+    if files:
+        table = pads.dataset([str(f) for f in files], format="parquet").to_table()
+        meta = read_metadata(files[0])
+        df = table.to_pandas().sort_values("design_id").reset_index(drop=True)
+    else:
+        meta = {"config": manifest.get("config", {}), "units": {}}
+        df = pd.DataFrame()
+    df.attrs["units"] = meta.pop("units", {})
+    df.attrs["config"] = meta.pop("config", manifest.get("config", {}))
+    df.attrs["metadata"] = meta
+    return df
+
+
+class PartialSweepWarning(UserWarning):
+    """read_sweep of a sweep that is not complete: some designs are missing."""

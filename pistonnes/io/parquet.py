@@ -65,6 +65,13 @@ def to_arrow(df: pd.DataFrame, metadata: dict | None = None, units: dict[str, st
             arr = pa.array(values, mask=~np.isfinite(values), type=pa.float64())
         elif isinstance(col.dtype, pd.CategoricalDtype):
             arr = pa.array(col.astype(str).to_numpy(dtype=object), type=pa.string())
+        elif pd.api.types.is_string_dtype(col.dtype) and (
+            col.dtype != object or pd.api.types.infer_dtype(col, skipna=True) == "string"
+        ):
+            # one Arrow type for text whatever pandas holds it as (object, or the str
+            # dtype of a table read back from Parquet), so that every file of a dataset
+            # has the same schema
+            arr = pa.array(col.astype(object).to_numpy(), type=pa.string(), from_pandas=True)
         else:
             arr = pa.Array.from_pandas(col)
         unit = unit_of(name, units)

@@ -1,4 +1,4 @@
-"""A one-line progress bar for terminals: designs done, designs/s, time left."""
+"""A one-line progress display for terminals, fed by run_sweep's progress callback."""
 
 from __future__ import annotations
 
@@ -14,35 +14,40 @@ def _clock(seconds: float) -> str:
 
 
 class Progress:
-    """Call with (done, total); redraws at most ten times a second on a terminal and
-    prints nothing elsewhere (CI logs get the final summary only)."""
+    """Call with a SweepProgress (pistonnes.sweep.progress); redraws at most ten times a
+    second on a terminal, and at each change of phase, and prints nothing elsewhere (CI
+    logs get the final summary only)."""
 
-    def __init__(self, stream=None, enabled: bool | None = None, label: str = "designs"):
+    def __init__(self, stream=None, enabled: bool | None = None):
         self.stream = stream or sys.stderr
         self.enabled = self.stream.isatty() if enabled is None else enabled
-        self.label = label
-        self.t0 = time.perf_counter()
         self._last = 0.0
-        self._first: tuple[float, int] | None = None
+        self._phase = None
         self._drawn = False
 
-    def __call__(self, done: int, total: int) -> None:
+    def line(self, p) -> str:
+        """The display of one SweepProgress: bar over all integrations, the phase's
+        count, time left."""
+        width = 28
+        filled = int(round(width * p.fraction))
+        bar = "#" * filled + "-" * (width - filled)
+        if p.phase == "baselines":
+            count = f"{p.baselines_done:,}/{p.baselines_total:,} baselines"
+        elif p.phase == "designs":
+            count = f"{p.designs_done:,}/{p.designs_total:,} designs"
+        else:
+            count = "drawing maps"
+        eta = f"ETA {_clock(p.eta_s)}" if p.eta_s is not None else "ETA ?"
+        return f"[{bar}] {count}  {_clock(p.elapsed_s)} elapsed  {eta}  "
+
+    def __call__(self, p) -> None:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if self._first is None:
-            self._first = (now, done)
-        if done < total and now - self._last < 0.1:
+        if p.phase == self._phase and p.fraction < 1.0 and now - self._last < 0.1:
             return
-        self._last = now
-        t_first, d_first = self._first
-        rate = (done - d_first) / (now - t_first) if now > t_first and done > d_first else 0.0
-        eta = (total - done) / rate if rate > 0 else float("nan")
-        width = 28
-        filled = int(width * done / total) if total else width
-        bar = "#" * filled + "-" * (width - filled)
-        eta_text = _clock(eta) if eta == eta else "?"
-        self.stream.write(f"\r[{bar}] {done:,}/{total:,} {self.label}  {rate:,.0f}/s  ETA {eta_text}  ")
+        self._last, self._phase = now, p.phase
+        self.stream.write("\r" + self.line(p))
         self.stream.flush()
         self._drawn = True
 

@@ -72,13 +72,19 @@ def _sweep_maps(study_dir: Path, name: str, fig_dir: Path, workers: int = 1) -> 
 
 
 def write_report(
-    out_dir: Path, work_dir: Path, device: str | None = None, reduced: bool = False, log=print, plot_workers: int = 1
+    out_dir: Path,
+    work_dir: Path,
+    device: str | None = None,
+    reduced: bool = False,
+    log=print,
+    plot_workers: int = 1,
+    tuning=None,
 ) -> Path:
     """Run every study into work_dir, write out_dir/reproduction.md and its figures
-    (plot_workers: as io.plots_sweep.draw_sweep_maps's workers)."""
+    (plot_workers: as io.plots_sweep.draw_sweep_maps's workers; tuning: as for run_sweep)."""
     t0 = time.perf_counter()
     log(f"pistonnes reproduce: studies into {work_dir}/ ({'reduced size' if reduced else 'full size'})")
-    r = run_studies(work_dir, device=device, reduced=reduced, log=log)
+    r = run_studies(work_dir, device=device, reduced=reduced, log=log, tuning=tuning)
     fig_dir = out_dir / "reproduction"
     shutil.rmtree(fig_dir, ignore_errors=True)
     fig_dir.mkdir(parents=True, exist_ok=True)

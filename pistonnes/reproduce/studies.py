@@ -16,6 +16,7 @@ import pandas as pd
 from ..config import Config
 from ..errors import PistonnesError
 from ..io.config import load_config
+from ..io.dataset import read_sweep
 from ..sweep.scan import run_sweep
 from ..sweep.single import drive_frame, history_frame, run_single
 from ..sweep.spec import AxisSpec, SweepSpec
@@ -82,8 +83,7 @@ class StudyResults:
 
 
 def _read(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
-    designs = pd.read_parquet(folder / "designs").sort_values("design_id").reset_index(drop=True)
-    return designs, pd.read_parquet(folder / "baselines.parquet")
+    return read_sweep(folder), pd.read_parquet(folder / "baselines.parquet")
 
 
 def linear_config(cubic: pd.DataFrame, base: Config) -> Config:
@@ -104,15 +104,17 @@ def linear_config(cubic: pd.DataFrame, base: Config) -> Config:
     return cfg.with_sweep(SweepSpec.parse({"speed_rpm": speeds, "k_l": k_l}))
 
 
-def run_studies(out: Path, device: str | None = None, reduced: bool = False, log=print) -> StudyResults:
-    """Every study into out/studies/<name>/ (resumed where complete)."""
+def run_studies(out: Path, device: str | None = None, reduced: bool = False, log=print, tuning=None) -> StudyResults:
+    """Every study into out/studies/<name>/ (kept where complete, resumed where
+    unfinished); ``tuning`` as for
+    run_sweep (speed only)."""
     import time
 
     res = StudyResults()
     studies = out / "studies"
     cfg = study_config(SINGLE, reduced)
     t0 = time.perf_counter()
-    res.single = run_single(cfg, device=device, stride=1)
+    res.single = run_single(cfg, device=device, stride=1, tuning=tuning)
     res.history, res.drive = history_frame(res.single), drive_frame(res.single.drive)
     res.configs[SINGLE] = cfg
     res.wall_s[SINGLE] = time.perf_counter() - t0
@@ -121,14 +123,14 @@ def run_studies(out: Path, device: str | None = None, reduced: bool = False, log
     for name in SWEEPS:
         cfg = study_config(name, reduced)
         t0 = time.perf_counter()
-        r = run_sweep(cfg, studies / name, device=device)
+        r = run_sweep(cfg, studies / name, device=device, tuning=tuning, resume=True)
         res.designs[name], res.baselines[name] = _read(studies / name)
         res.configs[name] = cfg
         res.wall_s[name] = time.perf_counter() - t0
         log(f"  {name}: {r.n_designs} designs, {res.wall_s[name]:.1f} s")
     cfg = linear_config(res.designs["cubic"], res.configs["cubic"])
     t0 = time.perf_counter()
-    run_sweep(cfg, studies / "linear", device=device)
+    run_sweep(cfg, studies / "linear", device=device, tuning=tuning, resume=True)
     res.designs["linear"], res.baselines["linear"] = _read(studies / "linear")
     res.configs["linear"] = cfg
     res.wall_s["linear"] = time.perf_counter() - t0

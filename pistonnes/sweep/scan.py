@@ -1,19 +1,22 @@
-"""``pistonnes sweep``: a design-space scan from config to Parquet dataset.
+"""``run_sweep``: a design-space scan from config to Parquet dataset.
 
-Two phases, each in chunks of designs that one launch integrates:
+Two phases, each in chunks of designs that one job (one launch) integrates:
 1. baselines: the 2-DOF piston at every operating point (op_id), written to
    ``baselines.parquet`` once all are done;
-2. designs: the 3-DOF piston with absorber for every design, each chunk's rows (swept
-   parameters, metrics, improvements over its baseline, the baseline's metrics as
-   ``base_*``) written as Parquet parts, recorded in the manifest as they land.
-An interrupted sweep resumes at the first unrecorded chunk and gives the same dataset.
+2. designs: the 3-DOF piston with absorber for every design, each chunk's rows
+   (pistonnes.sweep.tables) written as Parquet parts and recorded in the manifest as
+   they land (pistonnes.io.manifest).
+Chunks run on an executor (pistonnes.sweep.executors); an interrupted or cancelled sweep
+resumes at the first unrecorded chunk and gives the same dataset.
 """
 
 from __future__ import annotations
 
 import collections
 import math
+import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -21,31 +24,38 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from ..config import Config, field_spec
+from ..config import Config, check_plots
 from ..drive.angle_grid import check_trace_speed
 from ..drive.tables import Drive, OperatingPoint, build_drive
-from ..errors import OutputError
+from ..errors import ExecutorError, SweepCancelled, WriteFailed
 from ..host import available_cores
-from ..io.dataset import FORMAT, SweepFolder
+from ..io.dataset import SweepFolder
+from ..io.manifest import Manifest, open_sweep
 from ..io.parquet import to_arrow
 from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import METRIC_NAMES, P
-from ..statistics import improvement_columns, metric_columns
+from ..layout import P
 from .devices import resolve_devices
-from .executors import (
-    CpuPool,
-    DeviceThreads,
-    InlineCpu,
-    Job,
-    warm_kernels,
-)
+from .executors import DEFAULT_EXECUTOR, Executor, Job, check_executor, create_executor, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
+from .kernel_tuning import resolve_tuning, tuning_metadata
+from .progress import ProgressClock, SweepProgress
 from .runner import Batch, design_row
+from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
 DRIVE_CACHE = 32
 HASH_IGNORES = ("solver.device", "solver.history_stride")
+
+
+def sweep_settings(cfg: Config) -> dict:
+    """What defines a sweep's results: the resolved config without the device choice and
+    the history stride (stored in the manifest, compared setting by setting on resume)."""
+    d = cfg.to_dict()
+    for name in HASH_IGNORES:
+        section, key = name.split(".")
+        d[section].pop(key, None)
+    return d
 
 
 def sweep_hash(cfg: Config) -> str:
@@ -61,6 +71,10 @@ def default_chunk_size(n_designs: int, devices: list[str], workers: int) -> int:
 
 @dataclass
 class SweepResult:
+    """What run_sweep did: the folder, the dataset's size and status counts, the chunks
+    run now and those found done, and wall times [s] (the whole call, the kernels summed
+    over workers, compiling or loading them, drawing the maps)."""
+
     out: Path
     n_designs: int
     n_ops: int
@@ -74,6 +88,7 @@ class SweepResult:
     already_complete: bool = False
     files: list = field(default_factory=list)
     plots_s: float = 0.0  # drawing the maps [s], part of wall_s
+    tuning: dict = field(default_factory=dict)  # pistonnes.tuning of this run's files
 
 
 class Drives:
@@ -122,38 +137,7 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives) -> Batch:
     return Batch(params=params, op_index=inverse.astype(np.int64), drives=tuple(drives.get(int(d)) for d in unique))
 
 
-def parameter_units(grid: Grid) -> dict[str, str]:
-    units = {}
-    for a in grid.axes:
-        u = field_spec(a.name)["unit"]
-        units[a.column] = "1" if u == "-" else u
-    return units
-
-
-def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
-    df = metric_columns(res.stats, res.flags, False).drop(
-        columns=["gamma_peak", "gamma_peak_std", "rel_angle_peak", "rel_angle_peak_std", "bore_margin"]
-    )
-    lead = pd.DataFrame({"op_id": chunk.ids, **{name.split(".")[1]: v for name, v in chunk.values.items()}})
-    return pd.concat([lead, df], axis=1)
-
-
-def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.DataFrame:
-    metrics = metric_columns(res.stats, res.flags, True)
-    base = baselines.iloc[chunk.op_id].reset_index(drop=True)
-    lead = pd.DataFrame(
-        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
-    )
-    improvements = improvement_columns(metrics, base)
-    base_cols = {
-        "base_" + c: base[c]
-        for c in base.columns
-        if c in METRIC_NAMES or c.endswith("_std") or c in ("status", "cycles")
-    }
-    return pd.concat([lead, metrics, improvements, pd.DataFrame(base_cols)], axis=1)
-
-
-def _metadata(cfg: Config, grid: Grid, device: str) -> dict:
+def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
     import warp
 
     return {
@@ -165,6 +149,7 @@ def _metadata(cfg: Config, grid: Grid, device: str) -> dict:
         "precision": cfg.solver.precision,
         "axes": _metadata_axes(grid),
         "mode": grid.mode,
+        "tuning": tuning,
     }
 
 
@@ -172,243 +157,314 @@ def _metadata_axes(grid: Grid) -> list[dict]:
     return [dict(name=a.name, column=a.column, kind=a.kind, sampled=a.sampled) for a in grid.axes]
 
 
-def _executor(devices: list[str], workers: int | None, capacity: int, precision: str, processes: bool = False):
-    if devices[0].startswith("cuda"):
-        return DeviceThreads(devices, capacity, precision)
-    n = workers or available_cores()
-    if n <= 1:
-        return InlineCpu()
-    return CpuPool(n, processes)
+class _Cancelled(Exception):
+    """The cancel event was seen between chunks (run_sweep raises SweepCancelled)."""
 
 
-def _run_chunks(executor, jobs, on_done, window: int):
+def _run_chunks(executor: Executor, jobs, on_done, window: int, cancelled: Callable[[], bool]) -> None:
     """Submit jobs (an iterator of (key, Job)) keeping ``window`` in flight; call
-    on_done(key, result) in submission order."""
+    on_done(key, result) in submission order. Once ``cancelled()``, no job is submitted;
+    those not started are dropped, those running finish and are recorded, and _Cancelled
+    is raised."""
     pending: collections.deque = collections.deque()
     jobs = iter(jobs)
     exhausted = False
-    while True:
-        while not exhausted and len(pending) < window:
-            try:
-                key, job = next(jobs)
-            except StopIteration:
-                exhausted = True
-                break
-            pending.append((key, executor.submit(job)))
-        if not pending:
-            return
-        key, fut = pending.popleft()
-        on_done(key, fut.result())
+    try:
+        while True:
+            while not exhausted and len(pending) < window and not cancelled():
+                try:
+                    key, job = next(jobs)
+                except StopIteration:
+                    exhausted = True
+                    break
+                pending.append((key, executor.submit(job)))
+            if cancelled():
+                for _, fut in pending:
+                    fut.cancel()
+                while pending:
+                    key, fut = pending.popleft()
+                    if not fut.cancelled():
+                        on_done(key, fut.result())
+                raise _Cancelled
+            if not pending:
+                return
+            key, fut = pending.popleft()
+            on_done(key, fut.result())
+    finally:
+        for _, fut in pending:  # an error (or an interrupt) on the way: drop the rest
+            fut.cancel()
 
 
 def _spans(total: int, size: int):
     return [(i, min(i + size, total)) for i in range(0, total, size)]
 
 
-def run_sweep(
-    cfg: Config,
-    out: str | Path,
-    device: str | None = None,
-    chunk_size: int | None = None,
-    resume: bool = False,
-    workers: int | None = None,
-    progress=None,
-    draw_plots=None,
-    processes: bool = False,
-) -> SweepResult:
-    """Run (or resume) the sweep of ``cfg`` into folder ``out``.
+@dataclass
+class _Plan:
+    """A sweep checked and ready to run: nothing written yet."""
 
-    progress(done, total) is called as designs complete; draw_plots(out) after the
-    dataset is complete. On the CPU, ``workers`` threads (or, with ``processes``, worker
-    processes) share the chunks. Everything that can be checked is checked before the folder is
-    touched."""
-    t_start = time.perf_counter()
-    grid = parse_sweep(cfg)
+    cfg: Config
+    grid: Grid
+    drives: Drives
+    devices: list[str]
+    executor_name: str | None  # None: an Executor instance, the caller's
+    executor: Executor | None
+    executor_options: dict
+    workers: int | None
+    chunk_size: int
+    tuning: object
+    tuning_meta: dict
+
+    @property
+    def kind(self) -> str:
+        return "cuda" if self.devices[0].startswith("cuda") else "cpu"
+
+
+def _plan(config, executor, tuning, device, chunk_size, workers, executor_options) -> _Plan:
+    """Everything that can be checked before the folder is touched: the config and its
+    sweep, the traces against every swept speed, the devices, the executor, the tuning."""
+    from ..io.config import load_config
+
+    cfg = config if isinstance(config, Config) else load_config(config)
+    tuning = resolve_tuning(tuning)
+    grid = parse_sweep(cfg)  # checks the sweep against the config (it may come from Python)
+    check_plots(cfg)
     drives = Drives(grid, load_pressure_traces(cfg), load_speed_traces(cfg))
     drives.check_all()  # a speed the traces cannot serve fails now, not mid-run
     drives.get(0)
     devices = resolve_devices(device or cfg.solver.device)
-    kind = "cuda" if devices[0].startswith("cuda") else "cpu"
-    n_workers = len(devices) if kind == "cuda" else (workers or available_cores())
+    cuda = devices[0].startswith("cuda")
+    options = dict(executor_options or {})
+    if executor is None or isinstance(executor, str):
+        name, instance = executor or DEFAULT_EXECUTOR, None
+        check_executor(name, options)  # an unknown name or option fails now
+        n_workers = len(devices) if cuda else (workers or available_cores())
+    elif isinstance(executor, Executor):
+        name, instance, n_workers = None, executor, executor.workers
+    else:
+        raise ExecutorError(
+            f"executor = {type(executor).__name__}: expected a registered executor's name or an Executor instance"
+        )
     size = chunk_size or default_chunk_size(grid.size, devices, n_workers)
-    folder = SweepFolder(out)
-    config_hash = sweep_hash(cfg)
+    return _Plan(
+        cfg, grid, drives, devices, name, instance, options, workers, size, tuning, tuning_metadata(tuning, cuda)
+    )
 
-    with folder:
-        manifest = folder.read_manifest()
-        if manifest is None and folder.has_foreign_results():
-            raise OutputError(
-                f"--out {str(folder.path)!r} holds results without a pistonnes manifest; expected an empty folder or a pistonnes sweep's"
-            )
-        if manifest is not None and manifest.get("config_hash") != config_hash:
-            raise OutputError(
-                f"--out {str(folder.path)!r} holds the results of config {manifest.get('config_hash')}; this config is {config_hash}: expected another --out"
-            )
-        if manifest is not None and manifest.get("complete"):
-            counts = manifest.get("status_counts", {})
-            if draw_plots:
-                try:
-                    draw_plots(folder.path)
-                except OSError as exc:
-                    raise _write_failed(folder, manifest, exc) from None
+
+def run_sweep(
+    config,
+    out: str | Path,
+    *,
+    executor: str | Executor | None = None,
+    resume: bool = False,
+    progress: Callable[[SweepProgress], None] | None = None,
+    cancel: threading.Event | None = None,
+    tuning=None,
+    device: str | None = None,
+    chunk_size: int | None = None,
+    workers: int | None = None,
+    executor_options: dict | None = None,
+    draw_plots: Callable[[Path], None] | None = None,
+) -> SweepResult:
+    """Run (or resume) the sweep of ``config`` into folder ``out``; returns a SweepResult.
+
+    config: a Config, or what pistonnes.load_config reads (a path, TOML text, a dict).
+    executor: a registered executor's name ('local', the default, or 'processes'), or an
+        Executor instance (left open: it is the caller's), which must run jobs on
+        ``device``'s kind of device.
+    resume: continue an unfinished sweep in ``out`` (without it, one is refused).
+    progress: called with a SweepProgress after each chunk and at the start of each phase.
+    cancel: a threading.Event; once set, no chunk starts, those running finish and are
+        recorded, and SweepCancelled is raised, the folder left resumable.
+    tuning: a pistonnes.kernels.Tuning or its spec (speed only; recorded in every file).
+    device: 'auto' | 'cpu' | 'cuda' | 'cuda:N' (default: the config's [solver] device).
+    chunk_size: designs per job (default: per device); workers: CPU workers (default:
+        one per core); executor_options: the named executor's own options.
+    draw_plots: called with the folder once the dataset is complete (the maps phase).
+
+    Everything that can be checked is checked before the folder is touched; the errors
+    are typed (pistonnes.errors): ConfigError, DeviceError, ExecutorError, TuningError,
+    and for the folder ForeignResults, ConfigMismatch, UnfinishedSweep,
+    DeviceKindMismatch, FolderBusy and WriteFailed (docs/api.md)."""
+    t_start = time.perf_counter()
+    plan = _plan(config, executor, tuning, device, chunk_size, workers, executor_options)
+    grid = plan.grid
+    with SweepFolder(out) as folder:
+        manifest = open_sweep(
+            folder,
+            config=sweep_settings(plan.cfg),
+            config_hash=sweep_hash(plan.cfg),
+            device_kind=plan.kind,
+            n_designs=grid.size,
+            n_ops=grid.n_ops,
+            chunk_size=plan.chunk_size,
+            n_chunks=len(_spans(grid.size, plan.chunk_size)),
+            resume=resume,
+            tuning=plan.tuning_meta,
+        )
+        run = _SweepRun(plan, folder, manifest, progress, cancel, t_start)
+        if manifest.complete:
+            plots_s = run.draw(draw_plots)
             return SweepResult(
                 folder.path,
                 grid.size,
                 grid.n_ops,
-                counts,
+                manifest.data.get("status_counts", {}),
                 0,
-                manifest["n_chunks"],
+                manifest.n_chunks,
                 time.perf_counter() - t_start,
                 0.0,
                 0.0,
-                manifest.get("device", ""),
+                manifest.data.get("device", ""),
                 already_complete=True,
+                plots_s=plots_s,
+                tuning=manifest.data.get("tuning", {}),
             )
-        if manifest is not None and not resume:
-            done = len(manifest.get("chunks", {}))
-            raise OutputError(
-                f"--out {str(folder.path)!r} holds an unfinished run of this config ({done} of {manifest['n_chunks']} chunks); expected --resume to continue it"
-            )
-        if manifest is not None and manifest.get("device_kind") != kind:
-            raise OutputError(
-                f"--out {str(folder.path)!r} was started on {manifest.get('device_kind')}; expected --device {manifest.get('device_kind')} to resume it (results differ by device)"
-            )
-        if manifest is None:
-            folder.clear_results()
-            manifest = dict(
-                format=FORMAT,
-                config_hash=config_hash,
-                n_designs=grid.size,
-                n_ops=grid.n_ops,
-                chunk_size=size,
-                n_chunks=len(_spans(grid.size, size)),
-                chunks={},
-                baselines=None,
-                complete=False,
-                device_kind=kind,
-            )
-            folder.reset_staging()
-            folder.write_manifest(manifest)
-        else:
-            size = manifest["chunk_size"]  # a resumed run keeps its chunking, hence its files
-            folder.reset_staging()
-            folder.remove_orphans({f for c in manifest["chunks"].values() for f in c["files"]})
+        return run.run(draw_plots)
 
-        solver = cfg.solver
-        compile_s = warm_kernels(solver, devices[0], cfg.absorber.enabled)
-        executor = _executor(devices, workers, size, solver.precision, processes)
-        description = executor.description
-        meta = _metadata(cfg, grid, description)
-        units = parameter_units(grid)
-        integrate_s = 0.0
-        total = grid.n_ops + (grid.size if cfg.absorber.enabled else 0)
-        done_work = 0
-        window = 2 * executor.workers
-        chunks_run = 0
+
+class _SweepRun:
+    """One run of a sweep in its locked folder: the two phases, the maps, and the
+    records, progress reports and cancel checks between chunks."""
+
+    def __init__(self, plan: _Plan, folder: SweepFolder, manifest: Manifest, progress, cancel, t_start: float):
+        self.plan, self.grid, self.folder, self.manifest = plan, plan.grid, folder, manifest
+        self.progress = progress
+        self.cancelled = cancel.is_set if cancel is not None else (lambda: False)
+        self.t_start = t_start
+        self.clock = ProgressClock(
+            self.grid.size, manifest.n_chunks, self.grid.n_ops, plan.cfg.absorber.enabled, t0=t_start
+        )
+        self.baselines_done = self.grid.n_ops if manifest.baselines_done else 0
+        self.integrate_s = 0.0
+        self.chunks_run = 0
+
+    def report(self, phase: str) -> None:
+        if self.progress:
+            m = self.manifest
+            self.progress(self.clock(phase, m.rows_done(), m.chunks_done, self.baselines_done, m.status_counts()))
+
+    def draw(self, draw_plots) -> float:
+        """The maps phase: draw_plots(folder) once the dataset is complete; seconds it took."""
+        if not draw_plots:
+            return 0.0
+        t0 = time.perf_counter()
+        self.report("maps")
         try:
-            # phase 1: baselines
-            if manifest["baselines"] is None:
-                frames = []
-
-                def baseline_done(chunk, res):
-                    nonlocal integrate_s, done_work
-                    frames.append(baseline_frame(grid, chunk, res))
-                    integrate_s += res.run_s
-                    done_work += len(chunk.ids)
-                    if progress:
-                        progress(done_work, total)
-
-                # each chunk is expanded once and travels with its job to the writer
-                chunks = (grid.op_chunk(*span) for span in _spans(grid.n_ops, size))
-                jobs = ((c, Job(build_batch(grid, c, drives), solver, False)) for c in chunks)
-                _run_chunks(executor, jobs, baseline_done, window)
-                baselines = pd.concat(frames, ignore_index=True)
-                folder.write_baselines(to_arrow(baselines, meta, units))
-                manifest["baselines"] = {"rows": len(baselines)}
-                folder.write_manifest(manifest)
-            else:
-                baselines = folder.read_baselines().to_pandas()
-                done_work += grid.n_ops
-            baselines = baselines.set_index("op_id", drop=False).sort_index()
-
-            # phase 2: designs
-            spans = _spans(grid.size, size)
-            todo = [k for k in range(len(spans)) if str(k) not in manifest["chunks"]]
-            done_work += sum(manifest["chunks"][k]["rows"] for k in manifest["chunks"]) if cfg.absorber.enabled else 0
-
-            def design_done(key, res):
-                nonlocal integrate_s, done_work, chunks_run
-                k, chunk = key
-                frame = (
-                    design_frame(grid, chunk, res, baselines)
-                    if res is not None
-                    else _baseline_rows(grid, chunk, baselines)
-                )
-                files = folder.write_chunk(k, to_arrow(frame, meta, units))
-                counts = frame["status"].astype(str).value_counts().to_dict()
-                manifest["chunks"][str(k)] = {"files": files, "rows": len(frame), "status": counts}
-                folder.write_manifest(manifest)
-                chunks_run += 1
-                if res is not None:
-                    integrate_s += res.run_s
-                    done_work += len(frame)
-                if progress:
-                    progress(done_work, total)
-
-            chunks = ((k, grid.chunk(*spans[k])) for k in todo)
-            if cfg.absorber.enabled:
-                jobs = (((k, c), Job(build_batch(grid, c, drives), solver, True)) for k, c in chunks)
-                _run_chunks(executor, jobs, design_done, window)
-            else:
-                for k, c in chunks:
-                    design_done((k, c), None)
-            executor.close()
-            counts: dict[str, int] = collections.Counter()
-            for c in manifest["chunks"].values():
-                counts.update(c["status"])
-            manifest["status_counts"] = dict(counts)
-            manifest["complete"] = True
-            manifest["device"] = description
-            folder.write_manifest(manifest)
-            t_plots = time.perf_counter()
-            if draw_plots:
-                draw_plots(folder.path)
-            plots_s = time.perf_counter() - t_plots
+            draw_plots(self.folder.path)
         except OSError as exc:
-            executor.close(cancel=True)
-            raise _write_failed(folder, manifest, exc) from None
+            raise WriteFailed(str(self.folder.path), exc.strerror or str(exc), self.manifest.chunks_done) from None
+        self.report("maps")
+        return time.perf_counter() - t0
+
+    def run(self, draw_plots) -> SweepResult:
+        plan, manifest = self.plan, self.manifest
+        skipped = manifest.chunks_done
+        size = manifest.chunk_size  # a resumed run keeps its chunking, hence its files
+        solver = plan.cfg.solver
+        compile_s = warm_kernels(solver, plan.devices[0], plan.cfg.absorber.enabled, plan.tuning)
+        owned = plan.executor_name is not None
+        if owned:
+            runner = create_executor(
+                plan.executor_name,
+                devices=plan.devices,
+                workers=plan.workers,
+                capacity=size,
+                precision=solver.precision,
+                tuning=plan.tuning,
+                **plan.executor_options,
+            )
+        else:
+            runner = plan.executor
+        self.runner, self.window = runner, 2 * runner.workers
+        self.meta = _metadata(plan.cfg, self.grid, runner.description, plan.tuning_meta)
+        self.units = parameter_units(self.grid)
+        try:
+            self.report("baselines")
+            self.clock.start_work(manifest.rows_done(), self.baselines_done)
+            baselines = self.baselines(size)
+            self.report("designs")
+            self.designs(size, baselines)
+            if owned:
+                runner.close()
+            counts = manifest.finish(runner.description)
+            plots_s = self.draw(draw_plots)
+        except _Cancelled:
+            if owned:
+                runner.close()
+            raise SweepCancelled(str(self.folder.path), manifest.chunks_done, manifest.n_chunks) from None
+        except OSError as exc:
+            if owned:
+                runner.close(cancel=True)
+            raise WriteFailed(str(self.folder.path), exc.strerror or str(exc), manifest.chunks_done) from None
         except BaseException:
-            executor.close(cancel=True)
+            if owned:
+                runner.close(cancel=True)
             raise
         return SweepResult(
-            folder.path,
-            grid.size,
-            grid.n_ops,
+            self.folder.path,
+            self.grid.size,
+            self.grid.n_ops,
             dict(counts),
-            chunks_run,
-            len(spans) - len(todo),
-            time.perf_counter() - t_start,
-            integrate_s,
+            self.chunks_run,
+            skipped,
+            time.perf_counter() - self.t_start,
+            self.integrate_s,
             compile_s,
-            description,
+            runner.description,
             plots_s=plots_s,
+            tuning=plan.tuning_meta,
         )
 
+    def baselines(self, size: int) -> pd.DataFrame:
+        """Phase 1: the 2-DOF run of every operating point, written once all are done
+        (or read back when a resumed run finds them), indexed by op_id."""
+        grid, solver = self.grid, self.plan.cfg.solver
+        if self.manifest.baselines_done:
+            baselines = self.folder.read_baselines().to_pandas()
+        else:
+            frames = []
 
-def _write_failed(folder: SweepFolder, manifest: dict, exc: OSError) -> OutputError:
-    done = len(manifest["chunks"])
-    return OutputError(
-        f"writing into --out {str(folder.path)!r} failed: {exc.strerror or exc}; the {done} completed chunk(s) are kept: "
-        "expected room to write; free some and rerun with --resume"
-    )
+            def baseline_done(chunk, res):
+                frames.append(baseline_frame(grid, chunk, res))
+                self.integrate_s += res.run_s
+                self.baselines_done += len(chunk.ids)
+                self.report("baselines")
 
+            # each chunk is expanded once and travels with its job to the writer
+            chunks = (grid.op_chunk(*span) for span in _spans(grid.n_ops, size))
+            jobs = ((c, Job(build_batch(grid, c, self.plan.drives), solver, False)) for c in chunks)
+            _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
+            baselines = pd.concat(frames, ignore_index=True)
+            self.folder.write_baselines(to_arrow(baselines, self.meta, self.units))
+            self.manifest.record_baselines(len(baselines))
+        return baselines.set_index("op_id", drop=False).sort_index()
 
-def _baseline_rows(grid: Grid, chunk: Chunk, baselines: pd.DataFrame) -> pd.DataFrame:
-    """Without an absorber a design is its operating point: its rows are the baseline's."""
-    base = baselines.iloc[chunk.op_id].reset_index(drop=True).drop(columns=["op_id"])
-    for a in grid.axes:
-        base = base.drop(columns=[a.column])
-    lead = pd.DataFrame(
-        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
-    )
-    return pd.concat([lead, base], axis=1)
+    def designs(self, size: int, baselines: pd.DataFrame) -> None:
+        """Phase 2: each design chunk not yet recorded, its rows written and recorded as
+        it lands (in chunk order); without an absorber a design's rows are its baseline's."""
+        grid, manifest = self.grid, self.manifest
+        spans = _spans(grid.size, size)
+
+        def design_done(key, res):
+            k, chunk = key
+            frame = (
+                design_frame(grid, chunk, res, baselines) if res is not None else _baseline_rows(grid, chunk, baselines)
+            )
+            files = self.folder.write_chunk(k, to_arrow(frame, self.meta, self.units))
+            manifest.record_chunk(k, files, len(frame), frame["status"].astype(str).value_counts().to_dict())
+            self.chunks_run += 1
+            if res is not None:
+                self.integrate_s += res.run_s
+            self.report("designs")
+
+        chunks = ((k, grid.chunk(*spans[k])) for k in range(len(spans)) if not manifest.is_done(k))
+        if self.plan.cfg.absorber.enabled:
+            solver = self.plan.cfg.solver
+            jobs = (((k, c), Job(build_batch(grid, c, self.plan.drives), solver, True)) for k, c in chunks)
+            _run_chunks(self.runner, jobs, design_done, self.window, self.cancelled)
+        else:
+            for k, c in chunks:
+                if self.cancelled():
+                    raise _Cancelled
+                design_done((k, c), None)

@@ -28,14 +28,25 @@ class SingleRun:
     stride: int
     run_s: float
     compile_s: float
+    tuning: object = None  # the pistonnes.kernels.Tuning it ran with
 
 
 def operating_point(cfg: Config) -> OperatingPoint:
     return OperatingPoint.from_config(cfg, load_pressure_traces(cfg), load_speed_traces(cfg))
 
 
-def run_single(cfg: Config, device: str | None = None, stride: int | None = None) -> SingleRun:
-    """Integrate the config's design (if its absorber is enabled) and its baseline."""
+def run_single(cfg, device: str | None = None, stride: int | None = None, tuning=None) -> SingleRun:
+    """Integrate the config's design (if its absorber is enabled) and its 2-DOF baseline,
+    keeping every ``stride``-th step's state (default: [solver] history_stride).
+
+    cfg: a Config, or what pistonnes.load_config reads (a path, TOML text, a dict);
+    device: 'auto' | 'cpu' | 'cuda' | 'cuda:N' (default: the config's); tuning: a
+    pistonnes.kernels.Tuning or its spec (speed only)."""
+    from ..io.config import load_config
+    from .kernel_tuning import resolve_tuning
+
+    cfg = load_config(cfg)
+    tuning = resolve_tuning(tuning)
     alias = resolve_device(device or cfg.solver.device)
     s = cfg.solver
     stride = stride or s.history_stride
@@ -45,7 +56,7 @@ def run_single(cfg: Config, device: str | None = None, stride: int | None = None
     histories, rows = {}, []
     run_s = compile_s = 0.0
     for model, absorber in models:
-        res = integrate(batch, s, absorber, alias, record_stride=stride)
+        res = integrate(batch, s, absorber, alias, record_stride=stride, tuning=tuning)
         histories[model] = res.history[0]
         row = metric_columns(res.stats, res.flags, absorber)
         row.insert(0, "model", model)
@@ -57,7 +68,7 @@ def run_single(cfg: Config, device: str | None = None, stride: int | None = None
         imp = improvement_columns(metrics.iloc[[1]].reset_index(drop=True), metrics.iloc[[0]].reset_index(drop=True))
         imp.index = [1]
         metrics = metrics.join(imp)
-    return SingleRun(cfg, alias, drive, histories, metrics, stride, run_s, compile_s)
+    return SingleRun(cfg, alias, drive, histories, metrics, stride, run_s, compile_s, tuning)
 
 
 def history_frame(run: SingleRun) -> pd.DataFrame:

@@ -1,0 +1,155 @@
+"""Where a sweep's chunks run: the :class:`Executor` protocol and the registry by name.
+
+A sweep hands an executor one :class:`Job` per chunk (a batch of designs, the solver
+settings, 2-DOF or 3-DOF) and gets back a ``concurrent.futures.Future`` of its
+``BatchResult``. Every job is integrated independently of the others, so the dataset does
+not depend on which executor, or which of its workers, ran a chunk
+(tests/test_executors.py). Jobs and results are plain picklable data (numpy arrays and
+frozen dataclasses), so an executor may send them to other processes or machines.
+
+Registered executors (``--executor NAME``, ``run_sweep(..., executor=NAME)``):
+
+- ``local`` (the default): threads of this process, one per CPU core, or one per CUDA
+  device (executors/local.py);
+- ``processes``: worker processes, one per CPU core or one per CUDA device
+  (executors/processes.py).
+
+A new executor is one module holding a class that takes the factory's keyword arguments
+(below) and one entry in :data:`EXECUTORS`; nothing in the sweep changes. Its factory
+arguments: ``devices`` (resolved Warp aliases: ['cpu'] or ['cuda:0', ...]), ``workers``
+(CPU workers wanted, None for one per core), ``capacity`` (designs per chunk, for
+workspaces sized once), ``precision`` ('float64' or 'float32'), ``tuning`` (a
+``pistonnes.kernels.Tuning``, speed only) and the options named in the class's
+``OPTIONS`` (e.g. a cluster's ``address``).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import importlib
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+from ...config import Solver
+from ...errors import ExecutorError
+
+if TYPE_CHECKING:
+    from ...kernels import Tuning
+    from ..runner import Batch, BatchResult
+
+# name -> "module:class", imported when asked for (an executor's own dependencies, a
+# cluster client say, load only when it is used)
+EXECUTORS: dict[str, str] = {
+    "local": "pistonnes.sweep.executors.local:LocalExecutor",
+    "processes": "pistonnes.sweep.executors.processes:ProcessExecutor",
+}
+DEFAULT_EXECUTOR = "local"
+
+
+@dataclass(frozen=True)
+class Job:
+    """One chunk's work: integrate ``batch`` with ``solver``'s settings, with the
+    absorber (3-DOF) or without (the 2-DOF baseline)."""
+
+    batch: Batch
+    solver: Solver
+    with_absorber: bool
+
+
+@runtime_checkable
+class Executor(Protocol):
+    """Runs jobs and hands back futures of their results.
+
+    ``workers``: how many jobs it runs at once (the sweep keeps twice as many in flight);
+    ``description``: where they run, in words ('cpu (2 threads)', 'cuda:0 (NVIDIA H100
+    80GB HBM3)'), recorded as the dataset's device."""
+
+    workers: int
+    description: str
+
+    def submit(self, job: Job) -> cf.Future[BatchResult]:
+        """Start ``job``; the future's result is its BatchResult (or its exception)."""
+        ...
+
+    def close(self, cancel: bool = False) -> None:
+        """Release the workers: after every submitted job has run, or, with ``cancel``,
+        dropping the jobs not yet started."""
+        ...
+
+
+def executor_names() -> list[str]:
+    return list(EXECUTORS)
+
+
+def executor_class(name: str) -> type:
+    if name not in EXECUTORS:
+        raise ExecutorError(
+            f"executor = {name!r}: not a registered executor; expected one of " + ", ".join(repr(n) for n in EXECUTORS)
+        )
+    module, _, attr = EXECUTORS[name].partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def check_executor(name: str, options: dict) -> type:
+    """The class of registered executor ``name``, once ``options`` are all its own."""
+    cls = executor_class(name)
+    allowed = getattr(cls, "OPTIONS", ())
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        expected = ("one of " + ", ".join(allowed)) if allowed else "none"
+        raise ExecutorError(
+            f"executor {name!r} option {unknown[0]!r}: not an option of this executor; expected {expected}"
+        )
+    return cls
+
+
+def create_executor(
+    name: str,
+    *,
+    devices: list[str],
+    workers: int | None,
+    capacity: int,
+    precision: str,
+    tuning: Tuning,
+    **options,
+) -> Executor:
+    """The registered executor ``name``, made with the factory's arguments and its own
+    ``options`` (unknown ones are an ExecutorError)."""
+    cls = executor_class(name)
+    allowed = getattr(cls, "OPTIONS", ())
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        expected = ("one of " + ", ".join(allowed)) if allowed else "none"
+        raise ExecutorError(
+            f"executor {name!r} option {unknown[0]!r}: not an option of this executor; expected {expected}"
+        )
+    return cls(devices=devices, workers=workers, capacity=capacity, precision=precision, tuning=tuning, **options)
+
+
+def warm_kernels(solver: Solver, device: str, with_absorber: bool, tuning: Tuning | None = None) -> float:
+    """Compile (or load from Warp's kernel cache) the sweep's kernels for ``device`` once,
+    before its chunks start; returns the seconds it took. Worker processes then load them
+    from the cache."""
+    from ...kernels import Tuning, integrator_kernel, wp
+    from ..runner import REALS
+
+    t0 = time.perf_counter()
+    real = REALS[solver.precision][0]
+    resolved = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
+    for absorber in {False, bool(with_absorber)}:
+        wp.load_module(integrator_kernel(real, absorber, False, resolved, solver.predictor).module, device=device)
+    return time.perf_counter() - t0
+
+
+__all__ = [
+    "DEFAULT_EXECUTOR",
+    "EXECUTORS",
+    "Executor",
+    "Job",
+    "check_executor",
+    "create_executor",
+    "executor_class",
+    "executor_names",
+    "warm_kernels",
+]

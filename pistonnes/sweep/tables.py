@@ -1,0 +1,67 @@
+"""A chunk's rows: from the kernels' results to the sweep's tables (host-side pandas, no
+Warp, no files).
+
+- ``baselines.parquet``: one row per operating point (op_id), the swept parameters that
+  define it, and the 2-DOF metrics (baseline_frame);
+- ``designs/``: one row per design (design_id, op_id), its swept parameters, the 3-DOF
+  metrics, the improvements over its baseline and the baseline's metrics as ``base_*``
+  (design_frame); without an absorber a design's row is its baseline's (_baseline_rows).
+
+Units of the swept parameters come from the config schema (parameter_units); those of
+the metrics from pistonnes.io.parquet.UNITS.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from ..config import field_spec
+from ..layout import METRIC_NAMES
+from ..statistics import improvement_columns, metric_columns
+from .grid import Chunk, Grid
+
+
+def parameter_units(grid: Grid) -> dict[str, str]:
+    """Unit of each swept parameter's column ('1' for a dimensionless one)."""
+    units = {}
+    for a in grid.axes:
+        u = field_spec(a.name)["unit"]
+        units[a.column] = "1" if u == "-" else u
+    return units
+
+
+def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
+    """Rows of a chunk of operating points from its 2-DOF BatchResult."""
+    df = metric_columns(res.stats, res.flags, False).drop(
+        columns=["gamma_peak", "gamma_peak_std", "rel_angle_peak", "rel_angle_peak_std", "bore_margin"]
+    )
+    lead = pd.DataFrame({"op_id": chunk.ids, **{name.split(".")[1]: v for name, v in chunk.values.items()}})
+    return pd.concat([lead, df], axis=1)
+
+
+def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.DataFrame:
+    """Rows of a chunk of designs from its 3-DOF BatchResult and the baselines table
+    (indexed by op_id)."""
+    metrics = metric_columns(res.stats, res.flags, True)
+    base = baselines.iloc[chunk.op_id].reset_index(drop=True)
+    lead = pd.DataFrame(
+        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
+    )
+    improvements = improvement_columns(metrics, base)
+    base_cols = {
+        "base_" + c: base[c]
+        for c in base.columns
+        if c in METRIC_NAMES or c.endswith("_std") or c in ("status", "cycles")
+    }
+    return pd.concat([lead, metrics, improvements, pd.DataFrame(base_cols)], axis=1)
+
+
+def _baseline_rows(grid: Grid, chunk: Chunk, baselines: pd.DataFrame) -> pd.DataFrame:
+    """Without an absorber a design is its operating point: its rows are the baseline's."""
+    base = baselines.iloc[chunk.op_id].reset_index(drop=True).drop(columns=["op_id"])
+    for a in grid.axes:
+        base = base.drop(columns=[a.column])
+    lead = pd.DataFrame(
+        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
+    )
+    return pd.concat([lead, base], axis=1)
