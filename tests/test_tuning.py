@@ -161,7 +161,8 @@ TUNING_SWEEP_CUDA = {
         "c_t": {"start": 0.0, "stop": 0.04, "num": 128},
     },
 }
-# each knob of Tuning moved off its default (and off the device's default where it has one)
+# each knob of Tuning moved off its default (and off the device's default where it has one:
+# CUDA_KNOBS)
 KNOBS = {
     "accept": "select",  # the CPU's default is branch
     "slices": 3,
@@ -171,6 +172,7 @@ KNOBS = {
     "max_registers": 128,
     "smem_spilling": False,
 }
+CUDA_KNOBS = {**KNOBS, "accept": "branch"}  # CUDA's default is select
 
 
 def sweep_dataset(out, config, device, tuning):
@@ -222,14 +224,17 @@ def test_each_tuning_knob_gives_a_bit_identical_dataset(tmp_path, default_tuning
     config = TUNING_SWEEP if device == "cpu" else TUNING_SWEEP_CUDA
     designs, base = default_tuning_datasets(device)
     assert (designs["status"] == "ok").mean() > 0.9
-    tuning = Tuning(**{knob: KNOBS[knob]})
+    value = (KNOBS if device == "cpu" else CUDA_KNOBS)[knob]
+    tuning = Tuning(**{knob: value})
+    if device == "cuda":  # every knob is live there (on the CPU streams resolve to 1 whatever is asked)
+        assert tuning.for_device(True) != Tuning().for_device(True)
     got_designs, got_base = sweep_dataset(tmp_path / knob, config, device, tuning)
     for got, want in ((got_base, base), (got_designs, designs)):
         assert list(got.columns) == list(want.columns)
         for column in want.columns:  # NaN where the reference has NaN, else equal bits
             np.testing.assert_array_equal(got[column].to_numpy(), want[column].to_numpy(), err_msg=column)
     recorded = got_designs.attrs["metadata"]["tuning"]
-    assert recorded["spec"] == tuning.spec() and recorded["requested"][knob] == KNOBS[knob]
+    assert recorded["spec"] == tuning.spec() and recorded["requested"][knob] == value
 
 
 def test_the_command_line_honours_and_records_pistonnes_tuning(tmp_path):
