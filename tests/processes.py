@@ -72,12 +72,26 @@ def ours(pid: int | None = None) -> set[Proc]:
     return {p for p in every() if p.pid != pid and p.state != "Z" and (p.ppid == pid or p.pgid == group)}
 
 
+# multiprocessing's resource tracker: one per process that used a process pool, it reads
+# a pipe from that process and ends when the process does (so it cannot outlive it)
+RESOURCE_TRACKER = "from multiprocessing.resource_tracker import main"
+
+
 def left_behind(before: set[Proc], timeout_s: float = 10.0, pid: int | None = None) -> list[Proc]:
     """Processes of ours that were not there ``before`` and are still alive after up to
-    ``timeout_s`` seconds (a process that is ending is given that long)."""
+    ``timeout_s`` seconds (a process that is ending is given that long); the resource
+    tracker of the process ``pid`` (default: this one) does not count, since it ends with
+    that process."""
     deadline = time.monotonic() + timeout_s
+    parent = os.getpid() if pid is None else pid
     while True:
-        new = [p for p in ours(pid) if (p.pid, p.start) not in {(b.pid, b.start) for b in before} and alive(p)]
+        new = [
+            p
+            for p in ours(pid)
+            if (p.pid, p.start) not in {(b.pid, b.start) for b in before}
+            and alive(p)
+            and not (RESOURCE_TRACKER in p.cmdline and p.ppid == parent)
+        ]
         if not new or time.monotonic() > deadline:
             return new
         time.sleep(0.1)

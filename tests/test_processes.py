@@ -105,11 +105,22 @@ def test_map_workers_end_when_a_sweep_is_killed_while_drawing(tmp_path):
 
 
 def test_cpu_worker_processes_end_when_a_sweep_is_killed(tmp_path):
-    """`--processes` integrates in spawned workers: they end with a killed sweep too."""
+    """`--executor processes` integrates in spawned workers: they end with a killed sweep too."""
     cfg = tmp_path / "slow.toml"
     cfg.write_text((ROOT / "configs" / "smoke.toml").read_text().replace("eval_cycles = 2", "eval_cycles = 40"))
     proc = start(
-        ["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu", "--processes", "--workers", "2"]
+        [
+            "sweep",
+            str(cfg),
+            "--out",
+            str(tmp_path / "out"),
+            "--device",
+            "cpu",
+            "--executor",
+            "processes",
+            "--workers",
+            "2",
+        ]
     )
     below = []
     try:

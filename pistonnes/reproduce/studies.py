@@ -11,15 +11,15 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from ..config import Config
 from ..errors import PistonnesError
-from ..io.config import load_config, load_config_text
-from ..io.default_file import toml_value
+from ..io.config import load_config
+from ..io.dataset import read_sweep
 from ..sweep.scan import run_sweep
 from ..sweep.single import drive_frame, history_frame, run_single
+from ..sweep.spec import AxisSpec, SweepSpec
 
 SWEEPS = (
     "fig10",
@@ -47,21 +47,10 @@ def config_dir() -> Path:
 REDUCED_AT = (0.0, 0.2, 0.55, 1.0)  # where along each axis the reduced size keeps a value
 
 
-def _axis_values(spec) -> list[float]:
-    if isinstance(spec, list):
-        return [float(v) for v in spec]
-    if "num" in spec:
-        return [float(v) for v in np.linspace(spec["start"], spec["stop"], spec["num"])]
-    n = int(np.floor((spec["stop"] - spec["start"]) / spec["step"] + 1e-9)) + 1
-    return [float(spec["start"] + spec["step"] * k) for k in range(n)]
-
-
-def _reduce_axis(spec):
+def _reduce_axis(axis: AxisSpec) -> list[float]:
     """Four values of an axis, at fixed fractions of its length (c_t = 0.01 survives
     on the seed's 0-0.045 grid, as do values above 0.02)."""
-    if isinstance(spec, dict) and "start" not in spec:
-        return {k: _reduce_axis(v) for k, v in spec.items()}
-    values = _axis_values(spec)
+    values = [float(v) for v in axis.values()]
     keep = sorted({round(f * (len(values) - 1)) for f in REDUCED_AT})
     return [values[k] for k in keep]
 
@@ -69,10 +58,10 @@ def _reduce_axis(spec):
 def reduce_config(cfg: Config) -> Config:
     """The CI size: four values per axis, a fixed warm-up of 1 cycle (three evaluation
     cycles are too few to check stationarity) and 3 evaluation cycles (1 kept)."""
-    sweep = {k: _reduce_axis(v) for k, v in cfg.sweep.items()}
+    sweep = cfg.sweep.with_axes(**{a.key: _reduce_axis(a) for a in cfg.sweep.axes if not a.sampled})
     cycles = 1 if cfg.solver.eval_cycles == 1 else 3
     solver = dataclasses.replace(cfg.solver, warmup_cycles=1, max_warmup_cycles=1, eval_cycles=cycles)
-    return dataclasses.replace(cfg, sweep=sweep, solver=solver)
+    return dataclasses.replace(cfg, solver=solver).with_sweep(sweep)
 
 
 def study_config(name: str, reduced: bool) -> Config:
@@ -95,8 +84,7 @@ class StudyResults:
 
 
 def _read(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
-    designs = pd.read_parquet(folder / "designs").sort_values("design_id").reset_index(drop=True)
-    return designs, pd.read_parquet(folder / "baselines.parquet")
+    return read_sweep(folder), pd.read_parquet(folder / "baselines.parquet")
 
 
 def linear_config(cubic: pd.DataFrame, base: Config) -> Config:
@@ -106,22 +94,28 @@ def linear_config(cubic: pd.DataFrame, base: Config) -> Config:
     r_peak = ok.groupby("k_t")["rel_angle_peak"].mean()
     k_l = sorted(float(k * r**2) for k, r in r_peak.items())
     speeds = sorted(float(s) for s in cubic["speed_rpm"].unique())
-    text = (
-        f"[absorber]\nk_t = 0.0\nc_t = {toml_value(base.absorber.c_t)}\n[solver]\nwarmup_cycles = {base.solver.warmup_cycles}\n"
-        f"eval_cycles = {base.solver.eval_cycles}\n[sweep]\nspeed_rpm = {toml_value(speeds)}\nk_l = {toml_value(k_l)}\n"
+    cfg = Config().replace(
+        **{
+            "absorber.k_t": 0.0,
+            "absorber.c_t": base.absorber.c_t,
+            "solver.warmup_cycles": base.solver.warmup_cycles,
+            "solver.eval_cycles": base.solver.eval_cycles,
+        }
     )
-    return load_config_text(text, "<linear springs matched to the cubic ones>")
+    return cfg.with_sweep(SweepSpec.parse({"speed_rpm": speeds, "k_l": k_l}))
 
 
-def run_studies(out: Path, device: str | None = None, reduced: bool = False, log=print) -> StudyResults:
-    """Every study into out/studies/<name>/ (resumed where complete)."""
+def run_studies(out: Path, device: str | None = None, reduced: bool = False, log=print, tuning=None) -> StudyResults:
+    """Every study into out/studies/<name>/ (kept where complete, resumed where
+    unfinished); ``tuning`` as for
+    run_sweep (speed only)."""
     import time
 
     res = StudyResults()
     studies = out / "studies"
     cfg = study_config(SINGLE, reduced)
     t0 = time.perf_counter()
-    res.single = run_single(cfg, device=device, stride=1)
+    res.single = run_single(cfg, device=device, stride=1, tuning=tuning)
     res.history, res.drive = history_frame(res.single), drive_frame(res.single.drive)
     res.configs[SINGLE] = cfg
     res.wall_s[SINGLE] = time.perf_counter() - t0
@@ -130,14 +124,14 @@ def run_studies(out: Path, device: str | None = None, reduced: bool = False, log
     for name in SWEEPS:
         cfg = study_config(name, reduced)
         t0 = time.perf_counter()
-        r = run_sweep(cfg, studies / name, device=device)
+        r = run_sweep(cfg, studies / name, device=device, tuning=tuning, resume=True)
         res.designs[name], res.baselines[name] = _read(studies / name)
         res.configs[name] = cfg
         res.wall_s[name] = time.perf_counter() - t0
         log(f"  {name}: {r.n_designs} designs, {res.wall_s[name]:.1f} s")
     cfg = linear_config(res.designs["cubic"], res.configs["cubic"])
     t0 = time.perf_counter()
-    run_sweep(cfg, studies / "linear", device=device)
+    run_sweep(cfg, studies / "linear", device=device, tuning=tuning, resume=True)
     res.designs["linear"], res.baselines["linear"] = _read(studies / "linear")
     res.configs["linear"] = cfg
     res.wall_s["linear"] = time.perf_counter() - t0
