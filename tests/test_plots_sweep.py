@@ -409,3 +409,32 @@ def test_draw_from_folder_refuses_a_missing_folder_in_one_line(tmp_path):
     with pytest.raises(Exception) as e:
         draw_from_folder(tmp_path / "nothing")
     assert "does not exist" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_large_grid_is_an_image_of_its_cells_with_faded_not_significant_ones():
+    """Beyond MAX_HATCHED_CELLS cells (here 60 x 60) a grid is drawn as an image, one
+    pixel of data a design, still nothing interpolated: each design's own ΔV, a
+    not-significant design under a white veil instead of a hatch a cell (which took
+    minutes on large grids), no marker a cell, and the legend says so."""
+    from matplotlib.image import AxesImage
+
+    from pistonnes.io.map_panels import MAX_HATCHED_CELLS, NOT_SIGNIFICANT_FADED
+
+    k_t, c_t = np.linspace(10.0, 110.0, 60), np.linspace(0.0, 0.045, 60)
+    assert len(k_t) * len(c_t) > MAX_HATCHED_CELLS
+    df = designs(speeds=[3500.0], k_t=k_t, c_t=c_t)
+    for m in CRITERIA:
+        df[f"dV_{m}_significant"] = pd.array(df[f"dV_{m}"].abs() > 3.0 * df[f"dV_{m}_se"], dtype="boolean")
+    fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3500.png"))
+    ax = fig.axes[0]
+    values, fills, veil = [c for c in ax.images if isinstance(c, AxesImage)]
+    assert fills.get_array().count() == int((df["status"] != "ok").sum())  # the failed designs' own cells
+    want = df.pivot(index="c_t", columns="k_t", values="dV_severity_top").sort_index().sort_index(axis=1)
+    z = values.get_array()
+    np.testing.assert_array_equal(np.ma.getmaskarray(z), want.isna().to_numpy())
+    np.testing.assert_allclose(z.compressed(), want.to_numpy()[want.notna().to_numpy()])
+    faded = df.pivot(index="c_t", columns="k_t", values="dV_severity_top_significant").sort_index().sort_index(axis=1)
+    shown = ~np.ma.getmaskarray(veil.get_array())
+    np.testing.assert_array_equal(shown, want.notna().to_numpy() & ~faded.fillna(True).to_numpy(dtype=bool))
+    assert not [c for c in ax.collections if isinstance(c, PatchCollection)] and not ax.lines
+    assert NOT_SIGNIFICANT_FADED in [t.get_text() for t in fig.legends[0].get_texts()]

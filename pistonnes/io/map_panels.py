@@ -7,9 +7,12 @@ neighbour's. Sampled designs are points; one-axis sweeps are lines with error ba
 The marks are the same on every panel:
 
 - colour: ΔV [%] on one diverging scale per figure, bands of equal width around a white
-  one centred on 0 (blue = better, red = worse), ticks at the band edges; hatched cell or point, open marker on a line: not
-  significant (|ΔV| < 2 se, or no se with one evaluation cycle);
-- a small dot at every grid point;
+  one centred on 0 (blue = better, red = worse), ticks at the band edges; hatched cell or
+  point, open marker on a line: not significant (|ΔV| < 2 se, or no se with one
+  evaluation cycle); on a grid of more than MAX_HATCHED_CELLS cells, where cells are
+  too small to hatch, a not-significant cell is faded instead (a white veil);
+- a small dot at every grid point (up to MAX_MARKED_POINTS of them; beyond, the cells
+  show the grid and the fills alone say which cells have no value);
 - grey cell with ×: *failed*, the design or its 2-DOF baseline diverged, did not
   converge or left the bore;
 - sand cell with △: *unsettled*, the design or its baseline had not reached a
@@ -44,9 +47,14 @@ MEANING = {
     UNDEFINED: "no value: the 2-DOF baseline's criterion is zero",
 }
 NOT_SIGNIFICANT = "not significant: |ΔV| < 2 se (or no se: one evaluation cycle)"
+NOT_SIGNIFICANT_FADED = "faded: not significant, |ΔV| < 2 se (or no se: one evaluation cycle)"
+FADE = (1.0, 1.0, 1.0, 0.6)  # veil over a not-significant cell where cells are too many to hatch
+MAX_HATCHED_CELLS = 600  # above this many cells a grid fades its not-significant cells instead
+# (hatching draws a patch a cell: at 4,096 cells it took 5 s a figure, at 65,536 two minutes)
 POINT = 30  # marker area of a sampled design [pt²]
 MAX_MARKED_POINTS = 2500  # above this many cells, the cells themselves show the grid
 MAX_LABELLED_TICKS = 10  # at most this many grid values are written on an axis
+MAX_GRID_TICKED = 40  # an axis of more grid values than this takes matplotlib's round ticks
 
 
 def category(status: np.ndarray, base_status: np.ndarray, has_value: np.ndarray) -> np.ndarray:
@@ -126,10 +134,27 @@ def _markers(ax, x, y, cat, points: bool) -> None:
             ax.plot(x[where], y[where], MARKER[c], color=MARK, mfc="none", ms=6, mew=1.0, zorder=3, clip_on=False)
 
 
+def _cells(ax, xe: np.ndarray, ye: np.ndarray, log: bool, large: bool):
+    """A function drawing one value a cell on the edges xe, ye: on a ``large`` grid whose
+    cells are evenly spaced on linear axes, an image (as exact, and far faster than a
+    mesh: 1,024 x 1,024 cells), else pcolormesh."""
+    even = large and not log and np.allclose(np.diff(xe), xe[1] - xe[0]) and np.allclose(np.diff(ye), ye[1] - ye[0])
+    if even:
+        extent = (xe[0], xe[-1], ye[0], ye[-1])
+        return lambda z, **kw: ax.imshow(z, extent=extent, origin="lower", aspect="auto", interpolation="nearest", **kw)
+    return lambda z, **kw: ax.pcolormesh(xe, ye, z, **kw)
+
+
+def fades(n_cells: int) -> bool:
+    """Whether a grid of n_cells marks its not-significant cells by fading, not hatching."""
+    return n_cells > MAX_HATCHED_CELLS
+
+
 def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool) -> None:
     """One cell per grid point (x[i], y[i]) of the grid xs × ys (sorted distinct display
     values): coloured by dv[i] where cat[i] is VALUE, filled by its category otherwise,
-    hatched where not significant. A grid point without a design stays white."""
+    hatched (faded, on a large grid: ``fades``) where not significant. A grid point
+    without a design stays white."""
     ix, iy = np.searchsorted(xs, x), np.searchsorted(ys, y)
     shape = (len(ys), len(xs))
     z = np.full(shape, np.nan)
@@ -139,12 +164,17 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
         code[iy[cat == c], ix[cat == c]] = k
     xe, ye = cell_edges(xs, logx), cell_edges(ys, logy)
     ax.set_facecolor("white")
-    ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
+    cells = _cells(ax, xe, ye, logx or logy, large=fades(len(xs) * len(ys)))
+    cells(np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
     if (code >= 0).any():
         fills = ListedColormap([FILL[c] for c in NO_VALUE])
-        ax.pcolormesh(xe, ye, np.ma.masked_less(code, 0), cmap=fills, vmin=-0.5, vmax=len(NO_VALUE) - 0.5)
+        cells(np.ma.masked_less(code, 0), cmap=fills, vmin=-0.5, vmax=len(NO_VALUE) - 0.5)
     hatched = (cat == VALUE) & ~sig
-    if hatched.any():
+    if hatched.any() and fades(len(xs) * len(ys)):
+        veil = np.zeros(shape)
+        veil[iy[hatched], ix[hatched]] = 1.0
+        cells(np.ma.masked_equal(veil, 0.0), cmap=ListedColormap([FADE]), vmin=0.5, vmax=1.5)
+    elif hatched.any():
         cells = [
             Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j])
             for i, j in zip(ix[hatched], iy[hatched], strict=True)
@@ -153,7 +183,8 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
         patches.set_hatchcolor(MARK)
         patches.set_hatch_linewidth(0.5)
         ax.add_collection(patches)
-    _markers(ax, np.asarray(x), np.asarray(y), cat, len(x) <= MAX_MARKED_POINTS)
+    if len(x) <= MAX_MARKED_POINTS:
+        _markers(ax, np.asarray(x), np.asarray(y), cat, True)
     if logx:
         ax.set_xscale("log")
     if logy:
@@ -210,13 +241,19 @@ def line_panel(ax, t, dv, se, cat, sig, joined: bool) -> None:
     ax.grid(alpha=0.3)
 
 
-def legend_handles(kind: str, present: set[str]) -> list[tuple]:
+def legend_handles(kind: str, present: set[str], n_cells: int = 0) -> list[tuple]:
     """(handle, text) pairs explaining the marks of a ``kind`` ("grid", "scatter",
-    "line") figure, for the categories ``present`` in it."""
+    "line") figure of ``n_cells`` grid cells, for the categories ``present`` in it."""
     items = []
+    marked = kind != "grid" or n_cells <= MAX_MARKED_POINTS
     if kind == "grid":
-        items.append((Line2D([], [], ls="none", marker=".", color=MARK), "grid point: one design"))
-        items.append((Patch(facecolor="white", edgecolor=MARK, hatch=HATCH, lw=0.5), NOT_SIGNIFICANT))
+        if marked:
+            items.append((Line2D([], [], ls="none", marker=".", color=MARK), "grid point: one design"))
+        if fades(n_cells):
+            faded = Patch(facecolor=CMAP(0.85), edgecolor=MARK, lw=0.5, alpha=1 - FADE[3])
+            items.append((faded, NOT_SIGNIFICANT_FADED))
+        else:
+            items.append((Patch(facecolor="white", edgecolor=MARK, hatch=HATCH, lw=0.5), NOT_SIGNIFICANT))
     elif kind == "scatter":
         items.append((Line2D([], [], ls="none", marker="o", color="tab:blue", mec=MARK), "one design"))
         items.append((Patch(facecolor="white", edgecolor=MARK, hatch=HATCH, lw=0.5), NOT_SIGNIFICANT))
@@ -226,6 +263,7 @@ def legend_handles(kind: str, present: set[str]) -> list[tuple]:
     for c in NO_VALUE:
         if c in present:
             mark = Line2D([], [], ls="none", marker=MARKER[c], color=MARK, mfc="none", ms=6)
-            handle = (Patch(facecolor=FILL[c], edgecolor="none"), mark) if kind == "grid" else mark
+            fill = Patch(facecolor=FILL[c], edgecolor="none")
+            handle = (fill, mark) if kind == "grid" and marked else fill if kind == "grid" else mark
             items.append((handle, MEANING[c]))
     return items

@@ -45,6 +45,7 @@ from .atomic import save_figure
 from .display import decimals, display, label, number, shown, value_se
 from .map_panels import (
     CMAP,
+    MAX_GRID_TICKED,
     NO_VALUE,
     VALUE,
     category,
@@ -350,8 +351,8 @@ def _axis(ax, which: str, column: str, values: np.ndarray, task: _Task, ticks: b
     """Label an axis with its display name and unit; ticks at the grid values, rounded."""
     axis = ax.xaxis if which == "x" else ax.yaxis
     (ax.set_xlabel if which == "x" else ax.set_ylabel)(label(column, task.units), fontsize=9)
-    if ticks:
-        grid = np.unique(values)
+    grid = np.unique(values)
+    if ticks and len(grid) <= MAX_GRID_TICKED:
         grid_ticks(axis, grid, [number(v, task.digits[column]) for v in grid])
 
 
@@ -400,7 +401,8 @@ def figure(task: _Task) -> Figure:
     for ax in panels[n:]:
         ax.set_visible(False)
     fig.suptitle(_title(task), fontsize=11)
-    handles = legend_handles(task.kind, present)
+    n_cells = len(np.unique(x)) * len(np.unique(y)) if task.kind == "grid" else 0
+    handles = legend_handles(task.kind, present, n_cells)
     fig.legend(
         [h for h, _ in handles],
         [t for _, t in handles],
