@@ -5,7 +5,13 @@ NVRTC), and ptxas (from a CUDA toolkit on PATH or in /usr/local/cuda/bin) assemb
 with -v: registers per thread, stack frame, spill stores and loads. The PTX is lowered to
 the ptxas's own PTX version when Warp's NVRTC is newer.
 
-    python benchmarks/kernel_resources.py [--arch 90] [--keep DIR] [--variants "min_blocks=none;accept=branch"]
+    python benchmarks/kernel_resources.py [--arch 90] [--keep DIR] [--variants "min_blocks=none;accept=branch"] [--pendulums 0,1,2,3]
+
+``--pendulums`` picks the models (0: the 2-DOF baseline, 1: the one-pendulum model, n:
+n pendulums on the pin). Besides ptxas's report, each row counts the kernel's PTX
+instructions (all, and the floating-point arithmetic of its precision: fma, mul,
+add/sub, div, sqrt), a measure of its work that does not depend on the register
+allocation.
 """
 
 from __future__ import annotations
@@ -35,6 +41,20 @@ def ptx_version(ptxas: str) -> str:
     return f"{major - 4}.{minor}"  # CUDA 13.0 -> PTX 9.0, 12.8 -> 8.8
 
 
+FLOAT_OPS = ("fma", "mul", "add", "sub", "div", "sqrt")
+
+
+def ptx_counts(text: str, precision: str) -> dict:
+    """Instructions of the forward kernel's PTX: all of them, and those of FLOAT_OPS on
+    the precision's type (f64 or f32)."""
+    body = text.split(".entry", 1)[1] if ".entry" in text else text
+    lines = [ln.strip() for ln in body.splitlines()]
+    code = [ln for ln in lines if ln and not ln.startswith(("//", ".", "{", "}", "$")) and ln.endswith(";")]
+    kind = "f64" if precision == "float64" else "f32"
+    ops = {op: sum(1 for ln in code if ln.startswith(op + ".") and f".{kind}" in ln.split()[0]) for op in FLOAT_OPS}
+    return dict(instructions=len(code), **ops)
+
+
 def report(ptx: Path, arch: int, ptxas: str) -> dict:
     text = ptx.read_bytes().replace(b"\x00", b"").decode()
     text = re.sub(r"^\.version \S+", f".version {ptx_version(ptxas)}", text, count=1, flags=re.M)
@@ -62,7 +82,12 @@ def report(ptx: Path, arch: int, ptxas: str) -> dict:
         )
         smem = re.search(r"(\d+) bytes smem", e)
         return dict(
-            registers=regs, stack=stack, spill_stores=stores, spill_loads=loads, smem=int(smem.group(1)) if smem else 0
+            registers=regs,
+            stack=stack,
+            spill_stores=stores,
+            spill_loads=loads,
+            smem=int(smem.group(1)) if smem else 0,
+            text=text,
         )
     raise SystemExit("no forward kernel in the ptxas report")
 
@@ -72,30 +97,35 @@ def main(argv=None):
     ap.add_argument("--arch", type=int, default=90)
     ap.add_argument("--keep", help="keep the PTX and cubins here")
     ap.add_argument("--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec); '' is the default")
+    ap.add_argument("--pendulums", default="0,1", help="models: pendulums on the pin, comma-separated (0: 2-DOF)")
     args = ap.parse_args(argv)
     import warp as wp
 
     from benchmarks.integrator import variant
     from pistonnes.config import Config
     from pistonnes.kernels import integrator_kernel
+    from pistonnes.layout import pendulums
 
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))
     work.mkdir(parents=True, exist_ok=True)
     print(
-        "| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] |\n|---|---|---|---|---|---|---|---|"
+        "| kernel | precision | tuning | registers/thread | stack frame [B] | spill stores [B] | spill loads [B] | shared memory a block [B] | PTX instructions | fma | mul | add | sub | div | sqrt |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     )
     for spec in args.variants.split(";"):
         tuning, predictor = variant(spec)
         tuning = tuning.for_device(True)
         predictor = predictor or Config().solver.predictor
         for precision, real in (("float64", wp.float64), ("float32", wp.float32)):
-            for absorber in (False, True):
-                kernel = integrator_kernel(real, absorber, False, tuning, predictor)
+            for n in (int(x) for x in args.pendulums.split(",")):
+                model = pendulums(n)
+                kernel = integrator_kernel(real, model, False, tuning, predictor)
                 paths = wp.compile_aot_module(kernel.module, arch=args.arch, module_dir=str(work), use_ptx=True)
                 r = report(Path(paths[0]), args.arch, ptxas)
+                c = ptx_counts(r["text"], precision)
+                ops = " | ".join(str(c[op]) for op in FLOAT_OPS)
                 print(
-                    f"| {'3dof' if absorber else '2dof'} | {precision} | {spec or 'default'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} | {r['smem']} |",
+                    f"| {model.name} | {precision} | {spec or 'default'} | {r['registers']} | {r['stack']} | {r['spill_stores']} | {r['spill_loads']} | {r['smem']} | {c['instructions']} | {ops} |",
                     flush=True,
                 )
     if not args.keep:

@@ -1,13 +1,36 @@
 """Column layouts shared by the kernels and the host code (no Warp, no I/O here).
 
-A batch of designs is a [n_designs, len(PARAMS)] array of per-design parameters, an
-operating-point index per design, and the operating points' drive tables. The kernels
-return a [n_designs, N_STATS] array of cycle statistics and a flag per design.
+A **model** (:class:`Model`) is the piston in its clearance with a contact law at its
+skirt corners (``CONTACTS``) and n absorbers of one type on its pin (``ABSORBERS``): the
+2-DOF baseline has none, the one-pendulum model of the seed one, an n-pendulum model n,
+each with its own parameters. Everything the kernels and the host code need to know of
+a model comes from it: the per-design parameter row, the state's size, the per-cycle
+series, the statistics and the recorded history. A new contact law or absorber type is
+one kernel module (pistonnes/kernels) and its entry here, which names its columns.
+
+A batch of designs is a [n_designs, len(model.params)] array of per-design parameters,
+an operating-point index per design, and the operating points' drive tables. The
+kernels return a [n_designs, model.n_stats] array of cycle statistics and a flag per
+design.
+
+**Layout rule.** The first absorber sits where the one-pendulum model has always had
+it; absorbers 2..n append one block each at the end of every layout (parameter row,
+series, stats, history). So the one-pendulum layout is the one the module constants
+below describe (PARAMS, SERIES, N_STATS, HISTORY), the counters (S_BORE_MIN .. S_BRACKETED)
+sit at the same columns in every model, and the 2-DOF baseline keeps the one-pendulum
+layout with its absorber slot unused (zero in the series and the history; its
+absorber parameters are not read). A model of two or more absorbers names each
+absorber's columns with its number, ``k_t_1``, ``k_t_2``, ``gamma_peak_2`` (Model.column);
+models of at most one keep the plain names.
 """
 
-# Per-design parameters, SI: the piston's (they define the 2-DOF baseline) and the
-# absorber's. Any of them can vary across a batch without recompiling.
-PARAMS = (
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+# The piston's own parameters, SI: with the contact law's they define the 2-DOF baseline.
+PISTON_GEOMETRY = (
     "m_pis",  # piston mass [kg]
     "m_pin",  # pin mass [kg]
     "I_pis",  # piston inertia about its CG [kg m^2]
@@ -17,21 +40,51 @@ PARAMS = (
     "C_p",  # pin offset [m]
     "C_g",  # CG offset [m]
     "clearance",  # radial clearance [m]
-    "k_H",  # Hertz coefficient [N/m^1.5]
-    "zeta_H",  # contact damping ratio [-]
-    "mass_ratio",  # m_t / (m_pis + m_pin) [-]
-    "L_t",  # pendulum length [m]
-    "k_t",  # cubic torsional stiffness [N m/rad^3]
-    "k_l",  # linear torsional stiffness [N m/rad]
-    "c_t",  # torsional damping [N m s/rad]
-    "bore",  # cylinder bore [m], for the pendulum's bore check
 )
-P = {name: i for i, name in enumerate(PARAMS)}
-PISTON_PARAMS = PARAMS[:11]
-ABSORBER_PARAMS = PARAMS[11:16]
+BORE = "bore"  # cylinder bore [m], for the absorbers' bore check
 
-# Per-cycle metrics (MODEL.md §6), in the order the kernels accumulate them, with units.
-METRICS = (
+
+@dataclass(frozen=True)
+class Kind:
+    """A contact law or an absorber type: its parameters ((name, unit) per instance, SI),
+    for an absorber its metrics recorded per cycle ((name, unit)) and its coordinate
+    ((name, unit): one degree of freedom per absorber), and ``kernel``, the module of
+    pistonnes.kernels that implements it."""
+
+    params: tuple[tuple[str, str], ...]
+    kernel: str
+    metrics: tuple[tuple[str, str], ...] = ()
+    coordinate: tuple[str, str] | None = None
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(name for name, _ in self.params)
+
+
+CONTACTS = {
+    # MODEL.md §4: W = max(0, k_H delta^1.5 + c_H(delta) delta_dot) at each skirt corner
+    "hertz": Kind(params=(("k_H", "N/m^1.5"), ("zeta_H", "-")), kernel="contact_hertz"),
+}
+ABSORBERS = {
+    # MODEL.md §4: a point mass on a link from the pin, a cubic and linear torsional spring
+    # and a damper between link and piston
+    "pendulum": Kind(
+        params=(
+            ("mass_ratio", "-"),  # m_t / (m_pis + m_pin)
+            ("L_t", "m"),  # pendulum length
+            ("k_t", "N m/rad^3"),  # cubic torsional stiffness
+            ("k_l", "N m/rad"),  # linear torsional stiffness
+            ("c_t", "N m s/rad"),  # torsional damping
+        ),
+        metrics=(("gamma_peak", "rad"), ("rel_angle_peak", "rad")),  # max |gamma|, max |gamma - beta|
+        coordinate=("gamma", "rad"),
+        kernel="absorber_pendulum",
+    ),
+}
+MAX_ABSORBERS = 8  # the kernels unroll their loops over the absorbers
+
+# Per-cycle metrics of the piston (MODEL.md §6), in the order the kernels accumulate them.
+PISTON_METRICS = (
     ("severity_top", "m/s^2"),  # max |e_t_dd| over the cycle
     ("severity_bottom", "m/s^2"),  # max |e_b_dd|
     ("impacts_top", "1/cycle"),  # side-to-side translations of the skirt top
@@ -41,31 +94,17 @@ METRICS = (
     ("energy", "J/cycle"),  # sum over corners of the integral of W d(delta)
     ("slap_ke", "J/cycle"),  # sum of 1/2 m_eq delta_dot^2 at contact onsets
     ("force_peak", "N"),  # largest corner load
-    ("gamma_peak", "rad"),  # max |gamma|
-    ("rel_angle_peak", "rad"),  # max |gamma - beta|
 )
-METRIC_NAMES = tuple(m for m, _ in METRICS)
-N_METRICS = len(METRICS)
-
-# Per cycle and design, the kernels write series[i, k, :] (float32): each metric's value
-# in cycle k (warm-up cycles included), then the pendulum mass's largest distance from
-# the cylinder axis [m] (the bore margin of the cycle is bore/2 minus it).
-SERIES = (*METRIC_NAMES, "excursion")
-N_SERIES = len(SERIES)
-SERIES_BYTES = 4 * N_SERIES  # device memory a design takes per engine cycle of its series
+# after each cycle's metrics, the series holds the absorber masses' largest distance from
+# the cylinder axis [m] (the bore margin of the cycle is bore/2 minus it)
+EXCURSION = "excursion"
 
 # stats[i, :] (float64), from the series of design i over its evaluation window
 # (kernels/series.py) and the integrator's counters:
 MEAN, STD, SE = 0, 1, 2  # stats[i, 3 m + MEAN]: metric m's mean over the window, its
 # standard deviation (ddof = 1) and the standard error of the mean (cycles correlated)
-
-
-def stat_column(metric: str, which: int) -> int:
-    """Column of stats holding ``which`` (MEAN, STD or SE) of a metric of METRIC_NAMES."""
-    return 3 * METRIC_NAMES.index(metric) + which
-
-
-S_BORE_MIN = 3 * N_METRICS  # smallest bore margin over the evaluation window [m]
+_FIRST_METRICS = len(PISTON_METRICS) + len(ABSORBERS["pendulum"].metrics)  # before the counters: 11
+S_BORE_MIN = 3 * _FIRST_METRICS  # smallest bore margin over the evaluation window [m]
 S_CYCLES = S_BORE_MIN + 1  # evaluation cycles in the window
 S_WARMUP = S_CYCLES + 1  # warm-up cycles before the window (the window's first cycle)
 S_STATIONARY = S_WARMUP + 1  # 1 when the design was found stationary within its budget, else 0
@@ -73,29 +112,224 @@ S_EVALS = S_STATIONARY + 1  # force evaluations (corrector iterations) in all st
 S_MAXITER_STEPS = S_EVALS + 1  # steps that ended at max_iter without converging
 S_STEPS = S_MAXITER_STEPS + 1  # steps integrated (warm-up, window and any cycle after it)
 S_BRACKETED = S_STEPS + 1  # steps whose corrector stalled and was bracketed (converged or not)
-N_STATS = S_BRACKETED + 1
+_COUNTERS_END = S_BRACKETED + 1  # the extra absorbers' metrics follow, 3 columns each
 
 # flags[i]
 FLAG_OK = 0
 FLAG_DIVERGED = 1  # a state became non-finite or |e| > DIVERGENCE_FACTOR * clearance
 DIVERGENCE_FACTOR = 100.0
 
-# history[i, record, field], written every `stride` steps when recording
-HISTORY = (
-    ("e_t", "m"),
-    ("e_b", "m"),
-    ("gamma", "rad"),
-    ("e_t_d", "m/s"),
-    ("e_b_d", "m/s"),
-    ("gamma_d", "rad/s"),
-    ("e_t_dd", "m/s^2"),
-    ("e_b_dd", "m/s^2"),
-    ("gamma_dd", "rad/s^2"),
-    ("W_tT", "N"),
-    ("W_tA", "N"),
-    ("W_bT", "N"),
-    ("W_bA", "N"),
-    ("iterations", "1"),
-)
-H = {name: i for i, (name, _) in enumerate(HISTORY)}
-N_HISTORY = len(HISTORY)
+# history[i, record, field], written every `stride` steps when recording: the state
+# (q, q_dot, q_dd of e_t, e_b and the first absorber), the corner loads, the iterations
+_PISTON_COORDINATES = (("e_t", "m"), ("e_b", "m"))
+_LOADS = (("W_tT", "N"), ("W_tA", "N"), ("W_bT", "N"), ("W_bA", "N"), ("iterations", "1"))
+
+
+def _rates(name: str, unit: str) -> tuple[tuple[str, str], ...]:
+    """A coordinate, its rate and its acceleration, with units."""
+    return (name, unit), (name + "_d", unit + "/s"), (name + "_dd", unit + "/s^2")
+
+
+@dataclass(frozen=True)
+class Model:
+    """The piston, its contact law and ``absorbers`` absorbers of one type on its pin.
+
+    absorbers: 0 for the 2-DOF baseline, 1 for the one-pendulum model, up to MAX_ABSORBERS.
+    absorber, contact: keys of ABSORBERS and CONTACTS.
+
+    The kernels are built for one model (its loops over the absorbers unrolled); the
+    state is q = (e_t, e_b, q_1 .. q_n) [m, m, then the absorbers' coordinates], of
+    ``dofs`` components (the baseline keeps an unused one: see the layout rule).
+    """
+
+    absorbers: int = 1
+    absorber: str = "pendulum"
+    contact: str = "hertz"
+
+    def __post_init__(self):
+        n = self.absorbers
+        if isinstance(n, bool) or not isinstance(n, int) or not 0 <= n <= MAX_ABSORBERS:
+            raise ValueError(f"model absorbers = {n}: expected an integer from 0 to {MAX_ABSORBERS}")
+        if self.absorber not in ABSORBERS:
+            raise ValueError(f"model absorber = {self.absorber}: expected one of {', '.join(ABSORBERS)}")
+        if self.contact not in CONTACTS:
+            raise ValueError(f"model contact = {self.contact}: expected one of {', '.join(CONTACTS)}")
+
+    @property
+    def name(self) -> str:
+        """'2dof', '3dof', '4dof', ... (degrees of freedom), with the absorber type
+        and the contact law where they are not the defaults."""
+        tags = [t for t, default in ((self.absorber, "pendulum"), (self.contact, "hertz")) if t != default]
+        return "_".join([f"{2 + self.absorbers}dof", *tags])
+
+    @property
+    def slots(self) -> int:
+        """Absorber places in the layouts: the absorbers, or one unused for the baseline."""
+        return max(self.absorbers, 1)
+
+    @property
+    def dofs(self) -> int:
+        """Components of the state vector q (the baseline's third is always zero)."""
+        return 2 + self.slots
+
+    @property
+    def kind(self) -> Kind:
+        return ABSORBERS[self.absorber]
+
+    @property
+    def contact_kind(self) -> Kind:
+        return CONTACTS[self.contact]
+
+    def column(self, base: str, j: int) -> str:
+        """Name of absorber j's (1 .. slots) column ``base`` (a parameter, metric or
+        history field of its type): ``base`` in models of at most one absorber, else
+        ``base_j``."""
+        if not 1 <= j <= self.slots:
+            raise ValueError(f"absorber {j}: expected 1 to {self.slots}")
+        return base if self.slots == 1 else f"{base}_{j}"
+
+    # parameter rows
+
+    @cached_property
+    def params(self) -> tuple[str, ...]:
+        """The per-design parameter row: piston, contact law, absorber 1, bore, absorbers 2..n."""
+        block = self.kind.param_names
+        first = tuple(self.column(p, 1) for p in block)
+        rest = tuple(self.column(p, j) for j in range(2, self.slots + 1) for p in block)
+        return (*PISTON_GEOMETRY, *self.contact_kind.param_names, *first, BORE, *rest)
+
+    @cached_property
+    def P(self) -> dict[str, int]:
+        """Column of each parameter in the row."""
+        return {name: i for i, name in enumerate(self.params)}
+
+    def absorber_params(self, j: int) -> dict[str, int]:
+        """{parameter of the absorber type: its column} for absorber j (1 .. slots)."""
+        return {p: self.P[self.column(p, j)] for p in self.kind.param_names}
+
+    @property
+    def piston_params(self) -> tuple[str, ...]:
+        """The parameters the 2-DOF baseline reads (with the bore)."""
+        return (*PISTON_GEOMETRY, *self.contact_kind.param_names)
+
+    # per-cycle series and statistics
+
+    @cached_property
+    def metrics(self) -> tuple[tuple[str, str], ...]:
+        """(name, unit) of every per-cycle metric, in the order of the series (the
+        excursion left out): the piston's, absorber 1's, then absorbers 2..n's."""
+        own = self.kind.metrics
+        return (
+            *PISTON_METRICS,
+            *((self.column(m, 1), u) for m, u in own),
+            *((self.column(m, j), u) for j in range(2, self.slots + 1) for m, u in own),
+        )
+
+    @cached_property
+    def metric_names(self) -> tuple[str, ...]:
+        return tuple(m for m, _ in self.metrics)
+
+    @property
+    def n_metrics(self) -> int:
+        return len(self.metrics)
+
+    @cached_property
+    def series(self) -> tuple[str, ...]:
+        """Columns of series[i, k, :] (float32): the metrics of the piston and absorber 1,
+        the excursion, then the metrics of absorbers 2..n."""
+        first = len(PISTON_METRICS) + len(self.kind.metrics)
+        return (*self.metric_names[:first], EXCURSION, *self.metric_names[first:])
+
+    @property
+    def n_series(self) -> int:
+        return len(self.series)
+
+    @property
+    def series_bytes(self) -> int:
+        """Device memory a design takes per engine cycle of its series [B]."""
+        return 4 * self.n_series
+
+    def series_column(self, name: str) -> int:
+        return self.series.index(name)
+
+    def stat_column(self, metric: str, which: int) -> int:
+        """Column of stats holding ``which`` (MEAN, STD or SE) of a metric of metric_names:
+        the piston's and absorber 1's before the counters, absorbers 2..n's after them."""
+        m = self.metric_names.index(metric)
+        first = len(PISTON_METRICS) + len(self.kind.metrics)
+        return 3 * m + which if m < first else _COUNTERS_END + 3 * (m - first) + which
+
+    @property
+    def n_stats(self) -> int:
+        return _COUNTERS_END + 3 * (self.n_metrics - len(PISTON_METRICS) - len(self.kind.metrics))
+
+    # recorded histories
+
+    @cached_property
+    def history(self) -> tuple[tuple[str, str], ...]:
+        """(name, unit) of history[i, record, :]: q, q_dot and q_dd of e_t, e_b and
+        absorber 1, the corner loads, the corrector's iterations, then absorbers 2..n's
+        coordinate, rate and acceleration."""
+        own = _rates(*self.kind.coordinate)
+        coords = [_rates(*c) for c in _PISTON_COORDINATES] + [tuple((self.column(f, 1), u) for f, u in own)]
+        states = tuple(c[level] for level in range(3) for c in coords)
+        rest = tuple((self.column(f, j), u) for j in range(2, self.slots + 1) for f, u in own)
+        return (*states, *_LOADS, *rest)
+
+    @cached_property
+    def H(self) -> dict[str, int]:
+        return {name: i for i, (name, _) in enumerate(self.history)}
+
+    @property
+    def n_history(self) -> int:
+        return len(self.history)
+
+    def history_columns(self, k: int) -> tuple[int, int, int]:
+        """History columns of state component k (0 .. dofs - 1): its value, rate and
+        acceleration."""
+        if k < 3:
+            return k, 3 + k, 6 + k
+        first = 9 + len(_LOADS) + 3 * (k - 3)
+        return first, first + 1, first + 2
+
+
+BASELINE = Model(absorbers=0)  # the 2-DOF piston
+ONE_PENDULUM = Model(absorbers=1)  # the seed's 3-DOF piston with its pendulum
+
+
+def pendulums(n: int) -> Model:
+    """The piston with n pendulums on its pin (0: the 2-DOF baseline)."""
+    return Model(absorbers=n)
+
+
+def as_model(model) -> Model:
+    """A Model, or the ``with_absorber`` flag of the older calls: False is the 2-DOF
+    baseline, True the one-pendulum model."""
+    if isinstance(model, Model):
+        return model
+    if type(model).__name__ in ("bool", "bool_") or (isinstance(model, int) and model in (0, 1)):
+        return ONE_PENDULUM if model else BASELINE
+    raise TypeError(f"expected a layout.Model or a with_absorber flag, got {type(model).__name__}")
+
+
+# The one-pendulum layout (and the baseline's), under the names the host code has always used.
+PARAMS = ONE_PENDULUM.params
+P = ONE_PENDULUM.P
+PISTON_PARAMS = PARAMS[:11]
+ABSORBER_PARAMS = PARAMS[11:16]
+METRICS = ONE_PENDULUM.metrics
+METRIC_NAMES = ONE_PENDULUM.metric_names
+N_METRICS = ONE_PENDULUM.n_metrics
+SERIES = ONE_PENDULUM.series
+N_SERIES = ONE_PENDULUM.n_series
+SERIES_BYTES = ONE_PENDULUM.series_bytes  # device memory a design takes per engine cycle of its series
+N_STATS = ONE_PENDULUM.n_stats
+HISTORY = ONE_PENDULUM.history
+H = ONE_PENDULUM.H
+N_HISTORY = ONE_PENDULUM.n_history
+
+
+def stat_column(metric: str, which: int) -> int:
+    """Column of stats holding ``which`` (MEAN, STD or SE) of a metric of METRIC_NAMES
+    (the one-pendulum model's; Model.stat_column for any model)."""
+    return ONE_PENDULUM.stat_column(metric, which)

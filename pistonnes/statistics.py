@@ -2,6 +2,9 @@
 
 Host-side numpy/pandas, no Warp, no files. Units: see layout.METRICS.
 
+- The columns are the model's (layout.Model.metric_names): the piston's, and each
+  absorber's (``gamma_peak``, ``rel_angle_peak`` for one pendulum; ``gamma_peak_1``,
+  ``gamma_peak_2``, ... for several); ``bore_margin`` is the smallest over all of them.
 - ``<metric>`` is the mean over the design's evaluation window (``cycles`` cycles after
   ``warmup_used`` warm-up cycles), ``<metric>_std`` the sample standard deviation of its
   cycles (ddof = 1; null with a single cycle) and ``<metric>_se`` the standard error of
@@ -29,7 +32,7 @@ import pandas as pd
 from .layout import (
     FLAG_DIVERGED,
     MEAN,
-    METRIC_NAMES,
+    PISTON_METRICS,
     S_BORE_MIN,
     S_BRACKETED,
     S_CYCLES,
@@ -40,30 +43,35 @@ from .layout import (
     S_WARMUP,
     SE,
     STD,
-    stat_column,
+    Model,
+    as_model,
 )
 
 STATUSES = ("ok", "unsettled", "diverged", "not_converged", "outside_bore")
 IMPROVED = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
-PENDULUM_ONLY = ("gamma_peak", "rel_angle_peak")
+PENDULUM_ONLY = ("gamma_peak", "rel_angle_peak")  # the one-pendulum model's absorber metrics
 
 
-def metric_columns(stats: np.ndarray, flags: np.ndarray, with_absorber: bool) -> pd.DataFrame:
-    """One row per design: metric means, stds and standard errors, bore margin,
-    stationarity and warm-up, counters, status."""
+def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model | bool) -> pd.DataFrame:
+    """One row per design of ``model`` (layout.Model, or the older with_absorber flag:
+    False the 2-DOF baseline, True one pendulum): metric means, stds and standard
+    errors, bore margin, stationarity and warm-up, counters, status."""
+    model = as_model(model)
     stats = np.asarray(stats, dtype=np.float64)
     n = stats[:, S_CYCLES]
     diverged = np.asarray(flags) == FLAG_DIVERGED
+    baseline = model.absorbers == 0
+    piston = {m for m, _ in PISTON_METRICS}
     cols: dict[str, np.ndarray] = {}
-    for name in METRIC_NAMES:
+    for name in model.metric_names:
         for suffix, which in (("", MEAN), ("_std", STD), ("_se", SE)):
-            values = stats[:, stat_column(name, which)].copy()
+            values = stats[:, model.stat_column(name, which)].copy()
             values[(n < (1 if which == MEAN else 2)) | diverged] = np.nan
-            if not with_absorber and name in PENDULUM_ONLY:
+            if baseline and name not in piston:
                 values[:] = np.nan
             cols[name + suffix] = values
     bore = stats[:, S_BORE_MIN].copy()
-    bore[(n < 1) | diverged | (not with_absorber)] = np.nan
+    bore[(n < 1) | diverged | baseline] = np.nan
     cols["bore_margin"] = bore
     verdict = stats[:, S_STATIONARY]  # 1 stationary, 0 not within the budget, NaN not checked
     stationary = pd.array(verdict == 1.0, dtype="boolean")

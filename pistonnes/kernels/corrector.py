@@ -31,17 +31,19 @@ def predictor_weights(order: int) -> tuple:
 
 
 @built_once
-def history_type(real, rows: int):
-    """The previous accelerations a_(n-1), ..., a_(n-rows) as the rows of a matrix."""
-    return wp.types.matrix(shape=(rows, 3), dtype=real)
+def history_type(real, rows: int, dofs: int = 3):
+    """The previous accelerations a_(n-1), ..., a_(n-rows) of a state of ``dofs``
+    components as the rows of a matrix."""
+    return wp.types.matrix(shape=(rows, dofs), dtype=real)
 
 
 @built_once
-def build(real, order: int):
-    """The corrector's functions for states in ``real`` and a predictor of ``order``."""
-    vec3 = wp.types.vector(3, real)
+def build(real, order: int, dofs: int = 3):
+    """The corrector's functions for states of ``dofs`` components in ``real`` and a
+    predictor of ``order``."""
+    state = wp.types.vector(dofs, real)
     weights = predictor_weights(order)
-    History = history_type(real, order)
+    History = history_type(real, order, dofs)
 
     @wp.func
     def bisect(guess: real, new: real, lo: real, hi: real):
@@ -58,7 +60,7 @@ def build(real, order: int):
         return nxt, lo, hi
 
     @wp.func
-    def extrapolate(a: vec3, previous: History):
+    def extrapolate(a: state, previous: History):
         """The predictor of a_(n+1) from a = a_n and the previous accelerations."""
         guess = real(wp.static(weights[0])) * a
         for j in range(wp.static(order)):
@@ -66,7 +68,7 @@ def build(real, order: int):
         return guess
 
     @wp.func
-    def shifted(a: vec3, previous: History):
+    def shifted(a: state, previous: History):
         """The previous accelerations one step on: a = a_n becomes the first row."""
         out = History()
         out[0] = a
@@ -76,19 +78,18 @@ def build(real, order: int):
 
     @wp.func(inline=True)
     def correct(
-        guess: vec3, new: vec3, iterations: int, i: int, bracket: wp.array2d(dtype=vec3), tol: real, atol: real
+        guess: state, new: state, iterations: int, i: int, bracket: wp.array2d(dtype=state), tol: real, atol: real
     ):
         """One corrector iteration of design i: ``new`` = M^-1 f evaluated at the iterate
-        ``guess`` [m/s^2, m/s^2, rad/s^2], ``iterations`` evaluations of this step so far.
-        Returns (next iterate, 1 if the step has converged else 0)."""
+        ``guess`` [m/s^2, m/s^2, then rad/s^2], ``iterations`` evaluations of this step
+        so far. Returns (next iterate, 1 if the step has converged else 0)."""
         huge = real(1.0e30)  # open bracket; fits float32 too
         change = new - guess
         converged = 0
-        if (
-            wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
-            and wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol
-            and wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol
-        ):
+        within = wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
+        for j in range(1, wp.static(dofs)):
+            within = within and wp.abs(change[j]) <= tol * wp.abs(new[j]) + atol
+        if within:
             converged = 1
             guess = new
         elif iterations >= BRACKET_AFTER:
@@ -96,26 +97,32 @@ def build(real, order: int):
             # iterates can flip between touching and free forever; the map is
             # monotone there, so bracket each component's fixed point and bisect.
             # The bracket lives in memory: it is rare, and registers are not.
-            lo = vec3(-huge, -huge, -huge)
-            hi = vec3(huge, huge, huge)
+            lo = state(-huge)
+            hi = state(huge)
             if iterations > BRACKET_AFTER:
                 lo = bracket[i, 0]
                 hi = bracket[i, 1]
-            g0, lo0, hi0 = bisect(guess[0], new[0], lo[0], hi[0])
-            g1, lo1, hi1 = bisect(guess[1], new[1], lo[1], hi[1])
-            g2, lo2, hi2 = bisect(guess[2], new[2], lo[2], hi[2])
-            guess = vec3(g0, g1, g2)
-            bracket[i, 0] = vec3(lo0, lo1, lo2)
-            bracket[i, 1] = vec3(hi0, hi1, hi2)
+            g = state()
+            lo1 = state()
+            hi1 = state()
+            for j in range(wp.static(dofs)):
+                gj, loj, hij = bisect(guess[j], new[j], lo[j], hi[j])
+                g[j] = gj
+                lo1[j] = loj
+                hi1[j] = hij
+            guess = g
+            bracket[i, 0] = lo1
+            bracket[i, 1] = hi1
             # a component whose bracket is narrower than the tolerance has its fixed
             # point located as closely as the test above asks; where the rounded map
             # jumps across such a bracket (float32 at a contact onset) no iterate can
             # pass that test, so the step is accepted at the bracket's midpoint
-            if (
-                (hi0 - lo0 <= tol * wp.abs(g0) + atol or wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol)
-                and (hi1 - lo1 <= tol * wp.abs(g1) + atol or wp.abs(change[1]) <= tol * wp.abs(new[1]) + atol)
-                and (hi2 - lo2 <= tol * wp.abs(g2) + atol or wp.abs(change[2]) <= tol * wp.abs(new[2]) + atol)
-            ):
+            located = hi1[0] - lo1[0] <= tol * wp.abs(g[0]) + atol or wp.abs(change[0]) <= tol * wp.abs(new[0]) + atol
+            for j in range(1, wp.static(dofs)):
+                located = located and (
+                    hi1[j] - lo1[j] <= tol * wp.abs(g[j]) + atol or wp.abs(change[j]) <= tol * wp.abs(new[j]) + atol
+                )
+            if located:
                 converged = 1
         else:
             guess = new

@@ -44,9 +44,10 @@ from ..layout import (
     S_EVALS,
     S_MAXITER_STEPS,
     S_STEPS,
-    H,
+    Model,
+    as_model,
 )
-from . import corrector, eom, metrics
+from . import corrector, eom, metrics, models
 from .cache import built_once
 from .corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
 from .tuning import Tuning
@@ -55,31 +56,37 @@ f32 = wp.float32
 f64 = wp.float64
 
 
+def carry_struct(real, model=True):
+    """What a design of ``model`` (layout.Model, or the older with_absorber flag; both
+    2-DOF and one-pendulum designs carry the same) carries from one launch to the next:
+    the state at the launch's first step (q [m, m, then the absorbers' rad], q_dot, q_dd),
+    the previous steps' q_dd for the predictor (rows a_(n-1), a_(n-2), ...: as many as the
+    predictor's order uses, up to MAX_PREDICTOR), the walls its skirt ends touch
+    (metrics.Walls), and, when a cycle is integrated in several slices (Tuning.slices),
+    the cycle's metrics so far (metrics.Cycle)."""
+    return _carry_struct(real, models.shape(as_model(model)))
+
+
 @built_once
-def carry_struct(real):
-    """What a design carries from one launch to the next: the state at the launch's
-    first step (q [m, m, rad], q_dot, q_dd), the previous steps' q_dd for the predictor
-    (rows a_(n-1), a_(n-2), ...: as many as the predictor's order uses, up to
-    MAX_PREDICTOR), the walls its skirt ends touch (metrics.Walls), and, when a cycle is
-    integrated in several slices (Tuning.slices), the cycle's metrics so far
-    (metrics.Cycle)."""
-    vec3 = eom.build(real).vec3
-    M = metrics.build(real)
+def _carry_struct(real, shape: Model):
+    Vec = wp.types.vector(shape.dofs, real)
+    M = metrics.structs(real, shape)
 
     @wp.struct
     class Carry:
-        q: vec3
-        v: vec3
-        acc: vec3
-        history: history_type(real, MAX_PREDICTOR)
+        q: Vec
+        v: Vec
+        acc: Vec
+        history: history_type(real, MAX_PREDICTOR, shape.dofs)
         walls: M.Walls
         cycle: M.Cycle
 
     return Carry
 
 
-def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, predictor: int):
-    """The batch kernel for one precision, model (2-DOF or 3-DOF), history option,
+def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int):
+    """The batch kernel for one precision, model (layout.Model, or the older
+    with_absorber flag: False the 2-DOF baseline, True the one-pendulum model), history option,
     :class:`Tuning` resolved for its device (Tuning.for_device; one kernel serves all
     launch plans of a tuning) and predictor order (``[solver] predictor``, 1 to
     MAX_PREDICTOR: predictor_weights).
@@ -92,15 +99,15 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, p
     ``initial``. Keeping the cycle's close out of the time loop keeps its stores (and
     their addresses) out of the loop's registers.
 
-    Inputs: params [n, len(PARAMS)] (real), op_of [n] (int32: row of the drive tables),
-    initial [n, 6] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
+    Inputs: params [n, len(model.params)] (real), op_of [n] (int32: row of the drive
+    tables), initial [n, 2 model.dofs] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
     [n_ops, n_steps_max + 1] of (ydd + g [m/s^2], tan_phi, F_G [N]), cycle_start
     [n_ops, K + 1] (int32), active [n] (int32 slots), first, k, part, parts, dt [s],
     tol, atol [m/s^2], max_iter.
     In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64: the counters
     S_EVALS .. S_BRACKETED), flags [n] (int32; a flagged design is skipped), bracket
-    [n, 2] (vec3 scratch for stalled corrector steps). Output: series [n, K, N_SERIES]
-    (float32), history [n, n_records, N_HISTORY] (float64; written only when
+    [n, 2] (state-vector scratch for stalled corrector steps). Output: series [n, K,
+    model.n_series] (float32), history [n, n_records, model.n_history] (float64; written only when
     ``record``) every ``stride`` steps. Last, poly: eom's sincos_poly() (constants that
     the GPU reads from its constant memory). Launch with runner.launch_inputs, which
     takes these by name.
@@ -108,38 +115,42 @@ def integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, p
     if tuning.accept is None:
         raise ValueError("integrator_kernel needs a tuning resolved for its device: Tuning.for_device")
     predictor_weights(predictor)  # raises on an order out of range
-    return _integrator_kernel(real, with_absorber, record, tuning.kernel(), int(predictor))
+    return _integrator_kernel(real, as_model(model), bool(record), tuning.kernel(), int(predictor))
 
 
 @built_once
-def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, predictor: int):
-    E = eom.build(real)
-    M = metrics.build(real)
-    Carry = carry_struct(real)
+def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predictor: int):
+    E = eom.build(real, model)
+    M = metrics.build(real, model)
+    Carry = carry_struct(real, model)
     vec3 = E.vec3
+    Vec = E.state  # q, q_dot or q_dd: (e_t, e_b, then the absorbers')
+    dofs = model.dofs
+    Sines = E.absorber.vec
     order = predictor
-    C = corrector.build(real, order)
+    C = corrector.build(real, order, dofs)
     History = C.History
     extrapolate, shifted = C.extrapolate, C.shifted
-    absorber = 1 if with_absorber else 0
-    accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
+    accelerations = E.accelerations
+    HISTORY_COLUMNS = tuple(model.history_columns(j) for j in range(dofs))
+    H = model.H
 
     @wp.func
     def write_history(
         history: wp.array3d(dtype=f64),
         i: int,
         rec: int,
-        q: vec3,
-        v: vec3,
-        acc: vec3,
+        q: Vec,
+        v: Vec,
+        acc: Vec,
         W_t: real,
         W_b: real,
         iterations: int,
     ):
-        for j in range(3):
-            history[i, rec, wp.static(H["e_t"]) + j] = f64(q[j])
-            history[i, rec, wp.static(H["e_t_d"]) + j] = f64(v[j])
-            history[i, rec, wp.static(H["e_t_dd"]) + j] = f64(acc[j])
+        for j in range(wp.static(dofs)):
+            history[i, rec, wp.static(HISTORY_COLUMNS[j][0])] = f64(q[j])
+            history[i, rec, wp.static(HISTORY_COLUMNS[j][1])] = f64(v[j])
+            history[i, rec, wp.static(HISTORY_COLUMNS[j][2])] = f64(acc[j])
         zero = f64(0.0)
         history[i, rec, wp.static(H["W_tT"])] = wp.where(q[0] > real(0.0), f64(W_t), zero)
         history[i, rec, wp.static(H["W_tA"])] = wp.where(q[0] > real(0.0), zero, f64(W_t))
@@ -148,16 +159,24 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         history[i, rec, wp.static(H["iterations"])] = f64(iterations)
 
     @wp.func
-    def is_healthy(q: vec3, v: vec3, acc: vec3, clearance: real) -> bool:
+    def state_sum(q: Vec, v: Vec, acc: Vec) -> real:
+        """q[2] + ... + q[dofs - 1] + v[0] + ... + acc[dofs - 1]: finite only if every term is."""
+        total = q[2]
+        for j in range(3, wp.static(dofs)):
+            total = total + q[j]
+        for j in range(wp.static(dofs)):
+            total = total + v[j]
+        for j in range(wp.static(dofs)):
+            total = total + acc[j]
+        return total
+
+    @wp.func
+    def is_healthy(q: Vec, v: Vec, acc: Vec, clearance: real) -> bool:
         """Whether a state is finite with both skirt ends within DIVERGENCE_FACTOR
         clearances [m]: a NaN fails every comparison, and one non-finite term makes the
         sum so."""
         bound = real(DIVERGENCE_FACTOR) * clearance
-        return (
-            wp.abs(q[0]) < bound
-            and wp.abs(q[1]) < bound
-            and wp.isfinite(q[2] + v[0] + v[1] + v[2] + acc[0] + acc[1] + acc[2])
-        )
+        return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(state_sum(q, v, acc))
 
     @wp.func
     def fold(
@@ -165,20 +184,20 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         walls: M.Walls,
         params: wp.array2d(dtype=real),
         i: int,
-        q: vec3,
-        v: vec3,
-        acc: vec3,
+        q: Vec,
+        v: Vec,
+        acc: Vec,
         W_t: real,
         W_b: real,
-        sin_g: real,
+        sin_g: Sines,
         d: E.Design,
         dt: real,
     ):
-        """The state (q [m, m, rad], v, acc, skirt loads W_t, W_b [N]) of one step folded
-        into the cycle's metrics; returns (cycle, walls)."""
+        """The state (q [m, m, then rad], v, acc, skirt loads W_t, W_b [N], the absorbers'
+        sines) of one step folded into the cycle's metrics; returns (cycle, walls)."""
         return M.accumulate(
-            cycle, walls, params, i, q[0], q[1], q[2], v[0], v[1], acc[0], acc[1], W_t, W_b, sin_g,
-            d.clearance, d.inv_L, d.a, d.L_t, d.C_p, dt, absorber,
+            cycle, walls, params, i, q, v[0], v[1], acc[0], acc[1], W_t, W_b, sin_g,
+            d.clearance, d.inv_L, d.a, d.C_p, d.absorber, dt,
         )  # fmt: skip
 
     RUNNING, DONE, DIVERGED = 0, 1, 2
@@ -188,11 +207,11 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         """One design on its way through a cycle: its state, the corrector's iterate and
         counters, and the cycle's metrics so far."""
 
-        q: vec3  # at the last accepted step n [m, m, rad]
-        v: vec3  # [m/s, m/s, rad/s]
-        acc: vec3  # [m/s^2, m/s^2, rad/s^2]
+        q: Vec  # at the last accepted step n [m, m, then rad]
+        v: Vec  # [m/s, m/s, then rad/s]
+        acc: Vec  # [m/s^2, m/s^2, then rad/s^2]
         previous: History  # the accelerations at steps n - 1, ..., n - order
-        guess: vec3  # the corrector's iterate for step n + 1
+        guess: Vec  # the corrector's iterate for step n + 1
         n: int
         n_end: int
         iterations: int  # force evaluations of step n + 1 so far
@@ -230,8 +249,13 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         c = Carry()
         if k == 0 and part == 0:
             # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
-            c.q = vec3(initial[i, 0], initial[i, 1], initial[i, 2])
-            c.v = vec3(initial[i, 3], initial[i, 4], initial[i, 5])
+            q0 = Vec()
+            v0 = Vec()
+            for j in range(wp.static(dofs)):
+                q0[j] = initial[i, j]
+                v0[j] = initial[i, wp.static(dofs) + j]
+            c.q = q0
+            c.v = v0
             acc_0, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
             c.acc = acc_0
             for j in range(wp.static(order)):
@@ -276,11 +300,11 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         dt: real,
         converged: int,
         take: bool,
-        q1: vec3,
-        v1: vec3,
+        q1: Vec,
+        v1: Vec,
         W_t: real,
         W_b: real,
-        sin_g: real,
+        sin_g: Sines,
         history: wp.array3d(dtype=f64),
         stride: int,
     ) -> Lane:
@@ -328,7 +352,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         tol: real,
         atol: real,
         max_iter: int,
-        bracket: wp.array2d(dtype=vec3),
+        bracket: wp.array2d(dtype=Vec),
         history: wp.array3d(dtype=f64),
         stride: int,
         poly: E.SinCosPoly,
@@ -410,7 +434,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         carry: wp.array(dtype=Carry),
         stats: wp.array2d(dtype=f64),
         flags: wp.array(dtype=wp.int32),
-        bracket: wp.array2d(dtype=vec3),
+        bracket: wp.array2d(dtype=Vec),
         series: wp.array3d(dtype=f32),
         history: wp.array3d(dtype=f64),
         stride: int,
@@ -419,7 +443,7 @@ def _integrator_kernel(real, with_absorber: bool, record: bool, tuning: Tuning, 
         i = int(active[first + wp.tid()])
         if flags[i] != 0:
             return
-        d = E.load_design(params, i, absorber)
+        d = E.load_design(params, i)
         op = int(op_of[i])
         s = start(i, d, op, params, initial, drive, cycle_start, k, part, parts, dt, carry, history, poly)
         # One force evaluation per pass of this loop. A lane whose step has converged

@@ -26,7 +26,8 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from ..layout import METRIC_NAMES, SERIES, P
+from ..layout import PISTON_METRICS, Model
+from . import models
 from .cache import built_once
 
 f32 = wp.float32
@@ -34,8 +35,9 @@ f64 = wp.float64
 
 
 @built_once
-def build(real):
-    """Metric accumulation for states in floating-point type ``real``."""
+def structs(real, shape: Model):
+    """Cycle and Walls of the models sharing ``shape`` (kernels.models.shape)."""
+    own = models.absorber_type(shape).structs(real, shape.slots)
 
     @wp.struct
     class Cycle:
@@ -51,9 +53,7 @@ def build(real):
         energy: f64
         slap_ke: f64
         force_peak: f32
-        gamma_peak: f32
-        rel_angle_peak: f32
-        excursion: f32  # max |e_pin + C_p - L_t sin(gamma)|: the pendulum mass's distance from the axis [m]
+        absorber: own.Peaks  # the absorbers' metrics and their largest distance from the axis [m]
 
     @wp.struct
     class Walls:
@@ -62,6 +62,18 @@ def build(real):
         last_top: int  # the wall last touched, 0 before the first contact
         last_bottom: int
         power: f64  # sum of W delta_dot at the previous step [W]
+
+    return SimpleNamespace(Cycle=Cycle, Walls=Walls)
+
+
+@built_once
+def build(real, model: Model):
+    """Metric accumulation for ``model`` with states in floating-point type ``real``."""
+    S = structs(real, models.shape(model))
+    A = models.absorber_type(model).build(real, model)
+    Cycle, Walls = S.Cycle, S.Walls
+    state = wp.types.vector(model.dofs, real)
+    P = model.P
 
     @wp.func
     def new_cycle() -> Cycle:
@@ -75,9 +87,7 @@ def build(real):
         c.energy = f64(0.0)
         c.slap_ke = f64(0.0)
         c.force_peak = f32(0.0)
-        c.gamma_peak = f32(0.0)
-        c.rel_angle_peak = f32(0.0)
-        c.excursion = f32(0.0)
+        c.absorber = A.new_peaks()
         return c
 
     @wp.func
@@ -105,26 +115,26 @@ def build(real):
         w: Walls,
         params: wp.array2d(dtype=real),
         i: int,
-        e_t: real,
-        e_b: real,
-        gamma: real,
+        q: state,
         e_t_d: real,
         e_b_d: real,
         e_t_dd: real,
         e_b_dd: real,
         W_t: real,
         W_b: real,
-        sin_gamma: real,
+        sines: A.vec,
         clearance: real,
         inv_L: real,
         a: real,
-        L_t: real,
         C_p: real,
+        absorber: A.Constants,
         dt: real,
-        with_absorber: int,
     ):
         """Fold the state at one step into the cycle's values; returns (cycle, walls).
-        SI: eccentricities [m], rates [m/s], accelerations [m/s^2], loads [N], dt [s]."""
+        SI: state q (eccentricities [m], then the absorbers' coordinates), rates [m/s],
+        accelerations [m/s^2], loads [N], the absorbers' sines and constants, dt [s]."""
+        e_t = q[0]
+        e_b = q[1]
         r = c
         s = w
         r.severity_top = wp.max(r.severity_top, f32(wp.abs(e_t_dd)))
@@ -156,17 +166,12 @@ def build(real):
         r.energy = r.energy + f64(0.5) * f64(dt) * (s.power + power)
         s.power = power
 
-        if with_absorber != 0:
-            beta = (e_t - e_b) * inv_L
-            r.gamma_peak = wp.max(r.gamma_peak, f32(wp.abs(gamma)))
-            r.rel_angle_peak = wp.max(r.rel_angle_peak, f32(wp.abs(gamma - beta)))
-            e_pin = e_t + a * inv_L * (e_b - e_t)
-            r.excursion = wp.max(r.excursion, f32(wp.abs(e_pin + C_p - L_t * sin_gamma)))
+        r.absorber = A.record(r.absorber, e_t, e_b, q, sines, inv_L, a, C_p, absorber)
         return r, s
 
     @wp.func
     def record_cycle(series: wp.array3d(dtype=f32), i: int, k: int, c: Cycle):
-        """Cycle k's values into row i of ``series`` [n, K, N_SERIES] (layout.SERIES order)."""
+        """Cycle k's values into row i of ``series`` [n, K, model.n_series] (model.series order)."""
         series[i, k, 0] = c.severity_top
         series[i, k, 1] = c.severity_bottom
         series[i, k, 2] = f32(c.impacts_top)
@@ -176,11 +181,9 @@ def build(real):
         series[i, k, 6] = f32(c.energy)
         series[i, k, 7] = f32(c.slap_ke)
         series[i, k, 8] = c.force_peak
-        series[i, k, 9] = c.gamma_peak
-        series[i, k, 10] = c.rel_angle_peak
-        series[i, k, 11] = c.excursion
+        A.write(series, i, k, c.absorber)
 
-    assert SERIES == (*METRIC_NAMES, "excursion"), "record_cycle writes layout.SERIES in this order"
+    assert model.series[:9] == tuple(m for m, _ in PISTON_METRICS), "record_cycle writes the piston's in this order"
 
     return SimpleNamespace(
         Cycle=Cycle,

@@ -6,37 +6,43 @@ states, drive values and designs, with the same Warp functions the integrator us
 
 import warp as wp
 
+from ..layout import Model, as_model
 from . import eom
 from .cache import built_once
 
 
+def acceleration_kernel(real, model):
+    """Kernel for ``model`` (layout.Model, or the older with_absorber flag): params [n,
+    len(model.params)], state [n, 2 model.dofs] (q, q_dot), drive [n] of (ydd + g,
+    tan_phi, F_G) -> out [n, model.dofs + 2] of (q_dd [m/s^2, m/s^2, then the absorbers'
+    rad/s^2], W_top, W_bottom [N]); poly: trig's sincos_poly()."""
+    return _acceleration_kernel(real, as_model(model))
+
+
 @built_once
-def acceleration_kernel(real, with_absorber: bool):
-    """Kernel: params [n, P], state [n, 6] (q, q_dot), drive [n] of (ydd + g, tan_phi,
-    F_G) -> out [n, 5] of (e_t_dd, e_b_dd, gamma_dd [m/s^2, m/s^2, rad/s^2], W_top,
-    W_bottom [N]); poly: eom's sincos_poly()."""
-    E = eom.build(real)
-    vec3 = E.vec3
-    absorber = 1 if with_absorber else 0
-    accelerations = E.accelerations_3dof if with_absorber else E.accelerations_2dof
+def _acceleration_kernel(real, model: Model):
+    E = eom.build(real, model)
+    dofs = model.dofs
 
     @wp.kernel(module="unique", enable_backward=False)
     def probe(
         params: wp.array2d(dtype=real),
         state: wp.array2d(dtype=real),
-        drive: wp.array(dtype=vec3),
+        drive: wp.array(dtype=E.vec3),
         out: wp.array2d(dtype=real),
         poly: E.SinCosPoly,
     ):
         i = wp.tid()
-        d = E.load_design(params, i, absorber)
-        q = vec3(state[i, 0], state[i, 1], state[i, 2])
-        v = vec3(state[i, 3], state[i, 4], state[i, 5])
-        acc, W_t, W_b, sin_g = accelerations(q, v, drive[i], d, poly)
-        out[i, 0] = acc[0]
-        out[i, 1] = acc[1]
-        out[i, 2] = acc[2]
-        out[i, 3] = W_t
-        out[i, 4] = W_b
+        d = E.load_design(params, i)
+        q = E.state()
+        v = E.state()
+        for j in range(wp.static(dofs)):
+            q[j] = state[i, j]
+            v[j] = state[i, wp.static(dofs) + j]
+        acc, W_t, W_b, sines = E.accelerations(q, v, drive[i], d, poly)
+        for j in range(wp.static(dofs)):
+            out[i, j] = acc[j]
+        out[i, wp.static(dofs)] = W_t
+        out[i, wp.static(dofs + 1)] = W_b
 
     return probe

@@ -18,48 +18,66 @@ from __future__ import annotations
 import warp as wp
 
 from ..layout import (
+    EXCURSION,
     FLAG_DIVERGED,
-    N_METRICS,
-    N_SERIES,
+    ONE_PENDULUM,
     S_BORE_MIN,
     S_CYCLES,
     S_STATIONARY,
     S_WARMUP,
-    SERIES,
-    P,
+    Model,
 )
+from . import models
 from .cache import built_once
 
 f32 = wp.float32
 f64 = wp.float64
-EXCURSION = SERIES.index("excursion")
 
 RUNNING, SETTLED, UNSETTLED = 0, 1, 2  # settle's verdict on a design, in ``state``
 
 # The stationarity check (docs/convergence.md, "Warm-up until stationary"): the window,
 # the last eval_cycles cycles, is accepted when the eval_cycles before it (the check
-# window) agree with it: for each metric of DETECT the two means differ by less than
-# Z_CHECK combined standard errors, and the pendulum's peak angles (COLLAPSE) keep their
-# cycle-to-cycle spread (a spread that falls VARIANCE_RATIO-fold marks a pendulum locking
-# into a periodic orbit). Chosen from the study in benchmarks/stationarity.py.
-DETECT = tuple(SERIES.index(m) for m in ("severity_top", "severity_bottom", "energy", "gamma_peak", "rel_angle_peak"))
-COLLAPSE = tuple(SERIES.index(m) for m in ("gamma_peak", "rel_angle_peak"))
-COUNTS = tuple(SERIES.index(m) for m in ("impacts_top", "impacts_bottom", "contacts_top", "contacts_bottom"))
+# window) agree with it: for each metric of detected(model) the two means differ by less
+# than Z_CHECK combined standard errors, and each absorber's metrics (collapsing(model):
+# a pendulum's peak angles, every pendulum's alike) keep their cycle-to-cycle spread (a
+# spread that falls VARIANCE_RATIO-fold marks a pendulum locking into a periodic orbit).
+# Chosen from the study in benchmarks/stationarity.py.
+DETECT_PISTON = ("severity_top", "severity_bottom", "energy")
+COUNT_METRICS = ("impacts_top", "impacts_bottom", "contacts_top", "contacts_bottom")
 Z_CHECK = 2.0
 VARIANCE_RATIO = 10.0
 RELATIVE_FLOOR = 1.0e-6  # of a mean: float32 rounding, below which two means are equal
 RHO_MIN, RHO_MAX = -0.5, 0.9  # the lag-1 autocorrelation a standard error takes, clipped
 
 
-def _mask(indices):
+def collapsing(model: Model) -> tuple[int, ...]:
+    """Series columns of the absorbers' metrics (every absorber place: the baseline's
+    unused one too, as its layout has it), checked for a collapse of their spread."""
+    names = [model.column(m, j) for j in range(1, model.slots + 1) for m, _ in model.kind.metrics]
+    return tuple(model.series_column(m) for m in names)
+
+
+def detected(model: Model) -> tuple[int, ...]:
+    """Series columns whose window and check-window means must agree."""
+    return tuple(model.series_column(m) for m in DETECT_PISTON) + collapsing(model)
+
+
+def counts(model: Model) -> tuple[int, ...]:
+    return tuple(model.series_column(m) for m in COUNT_METRICS)
+
+
+# the one-pendulum model's, under the names they had
+DETECT, COLLAPSE, COUNTS = detected(ONE_PENDULUM), collapsing(ONE_PENDULUM), counts(ONE_PENDULUM)
+
+
+def _mask(indices, length: int):
     """1 at the series columns in ``indices``, else 0: what a kernel loop can index."""
-    return wp.constant(wp.types.vector(N_SERIES, wp.int32)(*(1 if j in indices else 0 for j in range(N_SERIES))))
+    return wp.constant(wp.types.vector(length, wp.int32)(*(1 if j in indices else 0 for j in range(length))))
 
 
-IS_DETECT, IS_COLLAPSE, IS_COUNT = _mask(DETECT), _mask(COLLAPSE), _mask(COUNTS)
-
-
-assert set(COLLAPSE) <= set(DETECT)
+def _columns(values):
+    """An int32 vector of ``values``, which a kernel loop can index."""
+    return wp.constant(wp.types.vector(len(values), wp.int32)(*values))
 
 
 def checks_stationarity(warmup_cycles: int, eval_cycles: int, max_cycles: int) -> bool:
@@ -69,9 +87,24 @@ def checks_stationarity(warmup_cycles: int, eval_cycles: int, max_cycles: int) -
     return eval_cycles >= 2 and max_cycles >= warmup_cycles + 2 * eval_cycles
 
 
+def build(real, model=ONE_PENDULUM):
+    """The series kernels (settle, window_stats) for ``model`` (layout.Model) and
+    parameters in floating-point type ``real``; the 2-DOF baseline's are the
+    one-pendulum model's (the same layout)."""
+    return _build(real, models.shape(model))
+
+
 @built_once
-def build(real):
-    """The series kernels for parameters in floating-point type ``real``."""
+def _build(real, model: Model):
+    N_SERIES, N_METRICS = model.n_series, model.n_metrics
+    IS_DETECT = _mask(detected(model), N_SERIES)
+    IS_COLLAPSE = _mask(collapsing(model), N_SERIES)
+    IS_COUNT = _mask(counts(model), N_SERIES)
+    # metric m of model.metric_names: its series column and its first stats column
+    SERIES_OF = _columns([model.series_column(name) for name in model.metric_names])
+    STATS_OF = _columns([model.stat_column(name, 0) for name in model.metric_names])
+    WIDEST = model.series_column(EXCURSION)
+    assert set(collapsing(model)) <= set(detected(model))
 
     @wp.func
     def segment(series: wp.array3d(dtype=f32), i: int, m: int, start: int, n: int):
@@ -197,19 +230,21 @@ def build(real):
         if checked and w >= n:
             start = w - n
             span = 2 * n
-        for m in range(N_METRICS):
+        for metric in range(wp.static(N_METRICS)):
+            m = SERIES_OF[metric]
+            column = STATS_OF[metric]
             mean, var = segment(series, i, m, w, n)
-            stats[i, 3 * m] = mean
+            stats[i, column] = mean
             if n > 1:
-                stats[i, 3 * m + 1] = wp.sqrt(var)
-                stats[i, 3 * m + 2] = standard_error(series, i, m, start, span, n)
+                stats[i, column + 1] = wp.sqrt(var)
+                stats[i, column + 2] = standard_error(series, i, m, start, span, n)
             else:
-                stats[i, 3 * m + 1] = f64(wp.nan)
-                stats[i, 3 * m + 2] = f64(wp.nan)
+                stats[i, column + 1] = f64(wp.nan)
+                stats[i, column + 2] = f64(wp.nan)
         widest = f32(0.0)
         for j in range(n):
-            widest = wp.max(widest, series[i, w + j, EXCURSION])
-        stats[i, S_BORE_MIN] = f64(real(0.5) * params[i, wp.static(P["bore"])]) - f64(widest)
+            widest = wp.max(widest, series[i, w + j, wp.static(WIDEST)])
+        stats[i, S_BORE_MIN] = f64(real(0.5) * params[i, wp.static(model.P["bore"])]) - f64(widest)
         stats[i, S_CYCLES] = f64(n)
 
     assert N_SERIES == N_METRICS + 1

@@ -1,33 +1,37 @@
 """Prepare the arrays of a batch of designs, launch the integrator once, read back.
 
-A :class:`Batch` is designs (rows of per-design parameters, layout.PARAMS, SI) and the
-drives of the operating points they run at. One Warp launch integrates them all, one
-thread per design; designs at different speeds may share a launch.
+A :class:`Batch` is designs (rows of per-design parameters, SI, in the layout of the
+model they are integrated with: layout.Model.params, layout.PARAMS for the one-pendulum
+model) and the drives of the operating points they run at. One Warp launch integrates
+them all, one thread per design; designs at different speeds may share a launch.
 """
 
 from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..config import Config, Solver
 from ..drive.tables import Drive
-from ..kernels import Tuning, carry_struct, eom, integrator_kernel, wp
+from ..kernels import Tuning, carry_struct, integrator_kernel, trig, wp
 from ..kernels.series import RUNNING, checks_stationarity
 from ..kernels.series import build as series_kernels
-from ..layout import N_HISTORY, N_SERIES, N_STATS, PARAMS, S_STATIONARY, SERIES_BYTES, P
+from ..layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
 
 
 @dataclass(frozen=True)
 class Batch:
-    """params [n, len(PARAMS)] float64 SI; op_index [n] int into ``drives``;
-    initial [n, 6] (e_t, e_b, gamma [m, m, rad], then their rates [m/s, m/s, rad/s])
-    at t = 0, or None for MODEL.md's start (centred, along the axis, at rest)."""
+    """params [n, len(model.params)] float64 SI, in the layout of the model the batch is
+    integrated with (layout.PARAMS for the one-pendulum model); op_index [n] int into
+    ``drives``; initial [n, 2 model.dofs] (q = (e_t, e_b, gamma_1 ..) [m, m, rad ..],
+    then its rates [m/s, m/s, rad/s ..]) at t = 0, or None for MODEL.md's start
+    (centred, along the axis, at rest)."""
 
     params: np.ndarray
     op_index: np.ndarray
@@ -35,8 +39,8 @@ class Batch:
     initial: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.params.ndim != 2 or self.params.shape[1] != len(PARAMS):
-            raise ValueError(f"params must be [n, {len(PARAMS)}], got {self.params.shape}")
+        if self.params.ndim != 2 or self.params.shape[1] < len(PARAMS):
+            raise ValueError(f"params must be [n, {len(PARAMS)} or more], got {self.params.shape}")
         if len(self.op_index) != len(self.params):
             raise ValueError("op_index must have one entry per design")
 
@@ -47,22 +51,45 @@ class Batch:
 
 @dataclass
 class BatchResult:
-    """stats [n, N_STATS] float64 (layout: window statistics, warm-up used, stationary,
-    counters); flags [n] int32; history [n, n_records, N_HISTORY] float64 or None; wall
-    times [s] of compilation (first use) and of the launches; series, when kept."""
+    """stats [n, model.n_stats] float64 (layout: window statistics, warm-up used,
+    stationary, counters, then the statistics of absorbers 2..n); flags [n] int32;
+    history [n, n_records, model.n_history] float64 or None; wall times [s] of
+    compilation (first use) and of the launches; series, when kept; the model."""
 
     stats: np.ndarray
     flags: np.ndarray
     history: np.ndarray | None
     compile_s: float
     run_s: float
-    series: np.ndarray | None = None  # [n, cycles run, N_SERIES] float32, when asked for
+    series: np.ndarray | None = None  # [n, cycles run, model.n_series] float32, when asked for
+    model: Model = ONE_PENDULUM
 
 
 def design_row(cfg: Config) -> np.ndarray:
     """The per-design parameter row of a config, in layout.PARAMS order, SI."""
     values = {**vars(cfg.piston), **vars(cfg.absorber), "bore": cfg.engine.bore}
     return np.array([float(values[name]) for name in PARAMS], dtype=np.float64)
+
+
+def model_row(model: Model, piston: Mapping[str, float], absorbers: Sequence[Mapping[str, float]], bore: float):
+    """The per-design parameter row of ``model`` (layout.Model.params order, SI) from the
+    piston's and contact law's parameters (``piston``: a mapping holding at least
+    model.piston_params, e.g. vars(cfg.piston)), one mapping per absorber (each holding
+    its type's parameters, e.g. mass_ratio, L_t, k_t, k_l, c_t) and the bore [m]. The
+    2-DOF baseline takes no absorber (its unused place is zero) or the absorbers of the
+    model it is the baseline of (it reads none of them)."""
+    if len(absorbers) != model.absorbers and not (model.absorbers == 0 and len(absorbers) <= 1):
+        raise ValueError(f"model {model.name} has {model.absorbers} absorbers: got parameters for {len(absorbers)}")
+    values = {name: float(piston[name]) for name in model.piston_params}
+    values["bore"] = float(bore)
+    names = model.kind.param_names
+    for j in range(1, model.slots + 1):
+        given = absorbers[j - 1] if j <= len(absorbers) else dict.fromkeys(names, 0.0)
+        missing = [p for p in names if p not in given]
+        if missing:
+            raise ValueError(f"absorber {j} of model {model.name}: missing {', '.join(missing)}")
+        values.update({model.column(p, j): float(given[p]) for p in names})
+    return np.array([values[name] for name in model.params], dtype=np.float64)
 
 
 def _drive_arrays(drives, np_real, device):
@@ -81,37 +108,47 @@ def _drive_arrays(drives, np_real, device):
 
 
 class Workspace:
-    """Per-design device arrays for up to ``capacity`` designs, reused launch after
-    launch: inputs (params, op index, initial state), the state between launches, the
-    per-cycle series and the outputs (stats, flags). Their size depends on the number of
-    designs and of cycles, never on the number of steps: the metrics are accumulated in
-    place and no time history is kept. Per design: the series take layout.SERIES_BYTES
-    a cycle (48 B; 2.6 kB for the default 13 to 53 cycles), the rest about 0.9 kB in
-    float64 (``bytes_per_design``)."""
+    """Per-design device arrays for up to ``capacity`` designs of a model's layout (the
+    one-pendulum model's by default, which its 2-DOF baseline shares: one workspace
+    serves both), reused launch after launch: inputs (params, op index, initial state),
+    the state between launches, the per-cycle series and the outputs (stats, flags).
+    Their size depends on the number of designs and of cycles, never on the number of
+    steps: the metrics are accumulated in place and no time history is kept. Per design:
+    the series take model.series_bytes a cycle (48 B for one pendulum; 2.6 kB for the
+    default 13 to 53 cycles), the rest about 0.9 kB in float64 (``bytes_per_design``)."""
 
-    def __init__(self, capacity: int, device: str, precision: str = "float64", cycles: int = 1):
+    def __init__(
+        self, capacity: int, device: str, precision: str = "float64", cycles: int = 1, model: Model = ONE_PENDULUM
+    ):
         wp_real, _ = REALS[precision]
         self.capacity, self.device, self.precision = int(capacity), device, precision
+        self.layout = _layout(as_model(model))
+        m = self.layout
         # devices are named in every call, never through Warp's process-wide default
         # device, so that threads may drive different devices (or the CPU) at once
-        self.params = wp.zeros((capacity, len(PARAMS)), dtype=wp_real, device=device)
+        self.params = wp.zeros((capacity, len(m.params)), dtype=wp_real, device=device)
         self.op_index = wp.zeros(capacity, dtype=wp.int32, device=device)
-        self.initial = wp.zeros((capacity, 6), dtype=wp_real, device=device)
-        self.stats = wp.zeros((capacity, N_STATS), dtype=wp.float64, device=device)
+        self.initial = wp.zeros((capacity, 2 * m.dofs), dtype=wp_real, device=device)
+        self.stats = wp.zeros((capacity, m.n_stats), dtype=wp.float64, device=device)
         self.flags = wp.zeros(capacity, dtype=wp.int32, device=device)
         # the state between one cycle's launch and the next, and the corrector's
         # scratch for stalled steps
-        self.carry = wp.zeros(capacity, dtype=carry_struct(wp_real), device=device)
-        self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(3, wp_real), device=device)
+        self.carry = wp.zeros(capacity, dtype=carry_struct(wp_real, m), device=device)
+        self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(m.dofs, wp_real), device=device)
         # which designs still run (their slots) and settle's verdict
         self.active = wp.zeros(capacity, dtype=wp.int32, device=device)
         self.state = wp.zeros(capacity, dtype=wp.int32, device=device)
-        self.series = wp.zeros((capacity, max(1, int(cycles)), N_SERIES), dtype=wp.float32, device=device)
+        self.series = wp.zeros((capacity, max(1, int(cycles)), m.n_series), dtype=wp.float32, device=device)
+
+    def serves(self, model: Model) -> bool:
+        """Whether this workspace's arrays fit ``model``'s designs."""
+        return _layout(model) == self.layout
 
     def ensure_cycles(self, cycles: int) -> None:
         """Room for ``cycles`` engine cycles of series a design."""
         if self.series.shape[1] < cycles:
-            self.series = wp.zeros((self.capacity, cycles, N_SERIES), dtype=wp.float32, device=self.device)
+            shape = (self.capacity, cycles, self.layout.n_series)
+            self.series = wp.zeros(shape, dtype=wp.float32, device=self.device)
 
     @property
     def nbytes(self) -> int:
@@ -120,12 +157,15 @@ class Workspace:
         return sum(a.capacity for a in arrays)
 
     @staticmethod
-    def bytes_per_design(precision: str, cycles: int) -> int:
-        """Device memory [B] one design takes in a workspace covering ``cycles`` cycles."""
+    def bytes_per_design(precision: str, cycles: int, model: Model = ONE_PENDULUM) -> int:
+        """Device memory [B] one design of ``model`` takes in a workspace covering ``cycles`` cycles."""
         wp_real, _ = REALS[precision]
+        m = _layout(as_model(model))
         real = 8 if wp_real == wp.float64 else 4
-        carry = wp.types.type_size_in_bytes(carry_struct(wp_real))
-        return (len(PARAMS) + 6 + 6) * real + 8 * N_STATS + 4 * 3 + carry + SERIES_BYTES * cycles
+        carry = wp.types.type_size_in_bytes(carry_struct(wp_real, m))
+        return (
+            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 3 + carry + m.series_bytes * cycles
+        )
 
     def load(self, batch: Batch, order: np.ndarray | None = None) -> None:
         """Copy a batch's per-design inputs in and reset the outputs; ``order``, the
@@ -134,11 +174,12 @@ class Workspace:
         if n > self.capacity:
             raise ValueError(f"batch of {n} designs exceeds the workspace's {self.capacity}")
         _, np_real = REALS[self.precision]
-        stats = np.zeros((n, N_STATS))
+        m = self.layout
+        stats = np.zeros((n, m.n_stats))
         stats[:, S_STATIONARY] = np.nan  # until settle's verdict
-        initial = np.zeros((n, 6)) if batch.initial is None else batch.initial
+        initial = np.zeros((n, 2 * m.dofs)) if batch.initial is None else batch.initial
         for dst, src in (
-            (self.params, batch.params.astype(np_real)),
+            (self.params, np.ascontiguousarray(batch.params[:, : len(m.params)], dtype=np_real)),
             (self.op_index, batch.op_index.astype(np.int32)),
             (self.initial, np.asarray(initial, dtype=np_real)),
             (self.stats, stats),
@@ -150,16 +191,27 @@ class Workspace:
         self.series.zero_()
 
 
-def thread_order(batch: Batch, tuning: Tuning) -> np.ndarray | None:
+def thread_order(batch: Batch, tuning: Tuning, model: Model = ONE_PENDULUM) -> np.ndarray | None:
     """The slots of a batch's designs in the order consecutive threads take them
     (Tuning.order): None for slot order, or sorted by operating point and absorber
-    parameters, so that the 32 lanes of a warp integrate alike designs. Rows, and what
-    is computed, stay those of slot order."""
+    parameters (absorber 1's first), so that the 32 lanes of a warp integrate alike
+    designs. Rows, and what is computed, stay those of slot order."""
     if tuning.order == "slots":
         return None
     p = batch.params
-    keys = [p[:, P[name]] for name in reversed(("mass_ratio", "L_t", "c_t", "k_t", "k_l"))]
+    layout = _layout(as_model(model))
+    first = ("mass_ratio", "L_t", "c_t", "k_t", "k_l")
+    own = [name for name in first if name in layout.kind.param_names]
+    own += [name for name in layout.kind.param_names if name not in own]
+    columns = [layout.absorber_params(j)[name] for j in range(1, layout.slots + 1) for name in own]
+    keys = [p[:, c] for c in reversed(columns)]
     return np.lexsort([*keys, batch.op_index]).astype(np.int32)
+
+
+def _layout(model: Model) -> Model:
+    """The model whose array layouts ``model`` uses: itself, or for the 2-DOF baseline
+    the one-absorber model (the same layout, its absorber place unused)."""
+    return Model(absorbers=model.slots, absorber=model.absorber, contact=model.contact)
 
 
 def launch_inputs(kernel, **values) -> list:
@@ -175,7 +227,7 @@ def launch_inputs(kernel, **values) -> list:
 def integrate(
     batch: Batch,
     solver: Solver,
-    with_absorber: bool,
+    model: Model | bool,
     device: str,
     record_stride: int | None = None,
     workspace: Workspace | None = None,
@@ -184,8 +236,13 @@ def integrate(
 ) -> BatchResult:
     """Integrate every design of ``batch`` on ``device`` (a resolved Warp alias).
 
-    with_absorber False integrates the 2-DOF piston (the absorber parameters are
-    ignored). The time step is the drives' (they are tabulated on it, for as many cycles
+    ``model`` (layout.Model) says what is integrated: the 2-DOF baseline
+    (layout.BASELINE: the absorber parameters are ignored, and the rows may be those of
+    any model of its absorber type, which share their first len(BASELINE.params)
+    columns), the one-pendulum model (layout.ONE_PENDULUM) or n pendulums
+    (layout.pendulums(n)); the older with_absorber flag is accepted, False for the
+    baseline, True for one pendulum. The batch's rows are in the model's layout
+    (model.params; model_row builds one). The time step is the drives' (they are tabulated on it, for as many cycles
     as a design may run: solver.max_cycles, or fewer); ``solver`` gives the tolerances,
     iteration limit, predictor and cycle counts. Every design runs in lockstep, engine
     cycle after engine cycle, while it still needs cycles: after each cycle the series
@@ -197,6 +254,8 @@ def integrate(
     only; None: Tuning()).
     """
     wp_real, np_real = REALS[solver.precision]
+    model = as_model(model)
+    _check_layout(batch, model)
     n_cycles = min(len(batch.drives[0].cycle_start) - 1, solver.max_cycles)
     if n_cycles < solver.warmup_cycles + solver.eval_cycles:
         raise ValueError(
@@ -204,13 +263,13 @@ def integrate(
             f"{solver.warmup_cycles + solver.eval_cycles}"
         )
     tuning = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
-    kernel = integrator_kernel(wp_real, bool(with_absorber), record_stride is not None, tuning, solver.predictor)
-    settle, window_stats = series_kernels(wp_real)
+    kernel = integrator_kernel(wp_real, model, record_stride is not None, tuning, solver.predictor)
+    settle, window_stats = series_kernels(wp_real, model)
     table, starts = _drive_arrays(batch.drives, np_real, device)
     n = batch.size
     if record_stride is not None:
         n_records = max(d.n_steps for d in batch.drives) // record_stride + 1
-        history_shape = (n, n_records, N_HISTORY)
+        history_shape = (n, n_records, model.n_history)
         stride = record_stride
     else:
         history_shape = (1, 1, 1)
@@ -221,11 +280,11 @@ def integrate(
         wp.load_module(module, device=device)
     compile_s = time.perf_counter() - t0
 
-    ws = workspace or Workspace(n, device, solver.precision, n_cycles)
-    if ws.device != device or ws.precision != solver.precision:
-        raise ValueError("the workspace belongs to another device or precision")
+    ws = workspace or Workspace(n, device, solver.precision, n_cycles, model)
+    if ws.device != device or ws.precision != solver.precision or not ws.serves(model):
+        raise ValueError(f"the workspace belongs to another device, precision or model than {model.name}")
     ws.ensure_cycles(n_cycles)
-    ws.load(batch, thread_order(batch, tuning))
+    ws.load(batch, thread_order(batch, tuning, model))
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
@@ -247,7 +306,7 @@ def integrate(
         series=ws.series,
         history=history_d,
         stride=int(stride),
-        poly=eom.build(wp_real).sincos_poly(),
+        poly=trig.build(wp_real).sincos_poly(),
     )
     # no design can be done before its warm-up, a check window (where the run holds
     # one) and its window have run
@@ -298,7 +357,19 @@ def integrate(
         compile_s=compile_s,
         run_s=run_s,
         series=ws.series.numpy()[:n, :n_cycles].copy() if keep_series else None,
+        model=model,
     )
+
+
+def _check_layout(batch: Batch, model: Model) -> None:
+    """The batch's rows and initial states fit the model's layout, or raise."""
+    need, width = len(model.params), batch.params.shape[1]
+    if width != need and not (model.absorbers == 0 and width > need):
+        raise ValueError(f"params for model {model.name} must be [n, {need}], got [n, {width}]")
+    if batch.initial is not None and np.shape(batch.initial) != (batch.size, 2 * model.dofs):
+        raise ValueError(
+            f"initial states for model {model.name} must be [n, {2 * model.dofs}], got {list(np.shape(batch.initial))}"
+        )
 
 
 def _still_running(ws: Workspace, n_active: int) -> int:
@@ -331,18 +402,25 @@ def evaluate_accelerations(
     params: np.ndarray,
     state: np.ndarray,
     drive: np.ndarray,
-    with_absorber: bool,
+    model: Model | bool,
     device: str = "cpu",
     precision: str = "float64",
 ) -> np.ndarray:
-    """q_dd and corner loads at given states: params [n, P], state [n, 6] (q, q_dot),
-    drive [n, 3] (ydd + g [m/s^2], tan_phi, F_G [N]) -> [n, 5] (e_t_dd, e_b_dd,
-    gamma_dd, W_top, W_bottom)."""
+    """q_dd and corner loads at given states of ``model`` (layout.Model, or the older
+    with_absorber flag): params [n, len(model.params)], state [n, 2 model.dofs] (q,
+    q_dot), drive [n, 3] (ydd + g [m/s^2], tan_phi, F_G [N]) -> [n, model.dofs + 2]
+    (e_t_dd, e_b_dd, the absorbers' gamma_dd .., W_top, W_bottom)."""
     from ..kernels.probe import acceleration_kernel
 
     wp_real, np_real = REALS[precision]
-    kernel = acceleration_kernel(wp_real, bool(with_absorber))
-    out = wp.zeros((len(params), 5), dtype=wp_real, device=device)
+    model = as_model(model)
+    if params.shape[1] != len(model.params) or state.shape[1] != 2 * model.dofs:
+        raise ValueError(
+            f"model {model.name} takes params [n, {len(model.params)}] and states [n, {2 * model.dofs}], "
+            f"got {list(params.shape)} and {list(state.shape)}"
+        )
+    kernel = acceleration_kernel(wp_real, model)
+    out = wp.zeros((len(params), model.dofs + 2), dtype=wp_real, device=device)
     wp.launch(
         kernel,
         dim=len(params),
@@ -351,7 +429,7 @@ def evaluate_accelerations(
             wp.array(state.astype(np_real), dtype=wp_real, device=device),
             wp.array(drive.astype(np_real), dtype=wp.types.vector(3, wp_real), device=device),
             out,
-            eom.build(wp_real).sincos_poly(),
+            trig.build(wp_real).sincos_poly(),
         ],
         device=device,
     )

@@ -10,7 +10,7 @@ import pandas as pd
 from ..config import Config
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import HISTORY, S_STEPS
+from ..layout import BASELINE, HISTORY, ONE_PENDULUM, S_STEPS
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_device
 from .runner import Batch, design_row, integrate
@@ -43,14 +43,14 @@ def run_single(cfg: Config, device: str | None = None, stride: int | None = None
     stride = stride or s.history_stride
     drive = build_drive(operating_point(cfg), s.dt, s.max_cycles)
     batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,))
-    models = [("2dof", False)] + ([("3dof", True)] if cfg.absorber.enabled else [])
+    models = [BASELINE] + ([ONE_PENDULUM] if cfg.absorber.enabled else [])
     histories, rows = {}, []
     run_s = compile_s = 0.0
-    for model, absorber in models:
-        res = integrate(batch, s, absorber, alias, record_stride=stride)
-        histories[model] = res.history[0][: int(res.stats[0, S_STEPS]) // stride + 1]
-        row = metric_columns(res.stats, res.flags, absorber)
-        row.insert(0, "model", model)
+    for model in models:
+        res = integrate(batch, s, model, alias, record_stride=stride)
+        histories[model.name] = res.history[0][: int(res.stats[0, S_STEPS]) // stride + 1]
+        row = metric_columns(res.stats, res.flags, model)
+        row.insert(0, "model", model.name)
         rows.append(row)
         run_s += res.run_s
         compile_s += res.compile_s
