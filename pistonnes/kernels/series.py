@@ -90,7 +90,9 @@ def checks_stationarity(warmup_cycles: int, eval_cycles: int, max_cycles: int) -
 def build(real, model=ONE_PENDULUM):
     """The series kernels (settle, window_stats) for ``model`` (layout.Model) and
     parameters in floating-point type ``real``; the 2-DOF baseline's are the
-    one-pendulum model's (the same layout)."""
+    one-pendulum model's (the same layout). Each kernel is a module of its own, so that
+    building another model's (another thread's sweep, say) never reloads a module that
+    a launch is using."""
     return _build(real, models.shape(model))
 
 
@@ -165,7 +167,7 @@ def _build(real, model: Model):
             var = wp.max(var, f64(1.0) / f64(n + 2))
         return wp.sqrt(var * (f64(1.0) + rho) / (f64(1.0) - rho) / f64(n_mean))
 
-    @wp.kernel(enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False)
     def settle(
         series: wp.array3d(dtype=f32),
         active: wp.array(dtype=wp.int32),
@@ -207,7 +209,7 @@ def _build(real, model: Model):
             stats[i, S_WARMUP] = f64(recorded - n)
             stats[i, S_STATIONARY] = f64(0.0)
 
-    @wp.kernel(enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False)
     def window_stats(
         series: wp.array3d(dtype=f32),
         params: wp.array2d(dtype=real),

@@ -276,7 +276,7 @@ def integrate(
         stride = 1
 
     t0 = time.perf_counter()
-    for module in (kernel.module, settle.module):
+    for module in (kernel.module, settle.module, window_stats.module):
         wp.load_module(module, device=device)
     compile_s = time.perf_counter() - t0
 
