@@ -9,7 +9,7 @@ import pytest
 
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
-from pistonnes.layout import PARAMS, H
+from pistonnes.layout import ONE_PENDULUM, PARAMS, H, Model, as_model
 from pistonnes.sweep.runner import Batch, design_row, integrate
 
 
@@ -30,8 +30,22 @@ def params_dict(cfg: Config | None = None, **changes) -> dict:
     return p
 
 
-def params_array(*designs: dict) -> np.ndarray:
-    return np.array([[float(d[name]) for name in PARAMS] for d in designs])
+def params_array(*designs: dict, model: Model = ONE_PENDULUM) -> np.ndarray:
+    """Rows of the model's layout (model.params) from design dicts keyed by its columns."""
+    names = PARAMS if model.slots == 1 else model.params
+    return np.array([[float(d[name]) for name in names] for d in designs])
+
+
+def pendulum_design(model: Model, base: dict, *pendulums: dict) -> dict:
+    """A design dict of ``model`` (keyed by model.params): the piston and bore of
+    ``base`` (a params_dict), one dict of (mass_ratio, L_t, k_t, k_l, c_t) per pendulum,
+    each defaulting to base's for the keys it leaves out."""
+    assert len(pendulums) == model.absorbers
+    design = {name: base[name] for name in (*model.piston_params, "bore")}
+    own = model.kind.param_names
+    for j, pendulum in enumerate(pendulums, start=1):
+        design.update({model.column(name, j): pendulum.get(name, base[name]) for name in own})
+    return design
 
 
 def solver(**changes) -> Solver:
@@ -73,7 +87,7 @@ def engine_drive(cfg: Config | None = None, n_cycles: int | None = None, dt: flo
 def run(
     designs,
     drive: Drive,
-    absorber: bool,
+    absorber: bool | Model,
     device: str = "cpu",
     initial=None,
     stride: int | None = None,
@@ -82,13 +96,14 @@ def run(
     **solver_changes,
 ):
     """Integrate a list of design dicts on one drive (all its cycles, the first
-    ``warmup`` unmeasured: a fixed warm-up, since the drive holds no more cycles);
-    returns the BatchResult."""
+    ``warmup`` unmeasured: a fixed warm-up, since the drive holds no more cycles) with a
+    model (layout.Model, or the with_absorber flag); returns the BatchResult."""
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
     n_cycles = len(drive.cycle_start) - 1
     s = solver(warmup_cycles=warmup, eval_cycles=n_cycles - warmup, **solver_changes)
+    model = as_model(absorber)
     batch = Batch(
-        params=params_array(*designs),
+        params=params_array(*designs, model=model),
         op_index=np.zeros(len(designs), dtype=np.int64),
         drives=(drive,),
         initial=None if initial is None else np.atleast_2d(np.asarray(initial, dtype=float)),
@@ -96,9 +111,9 @@ def run(
     return integrate(batch, s, absorber, device, record_stride=stride, keep_series=keep_series)
 
 
-def column(history: np.ndarray, name: str) -> np.ndarray:
-    """One field of a design's history [n_records, N_HISTORY]."""
-    return history[:, H[name]]
+def column(history: np.ndarray, name: str, model: Model = ONE_PENDULUM) -> np.ndarray:
+    """One field of a design's history [n_records, model.n_history]."""
+    return history[:, (H if model.slots == 1 else model.H)[name]]
 
 
 def cycle_mean_z_scores(a, b, names, cycles: int) -> np.ndarray:

@@ -1,12 +1,12 @@
 """MODEL.md §7 items 2 and 3: a single Hertz impact against its closed-form solution, and
-conservation of energy when nothing dissipates."""
+conservation of energy when nothing dissipates, with one pendulum and with two."""
 
 import numpy as np
 import pytest
 
-from pistonnes.layout import S_MAXITER_STEPS
+from pistonnes.layout import S_MAXITER_STEPS, pendulums
 
-from .helpers import column, constant_drive, params_dict, run
+from .helpers import column, constant_drive, params_dict, pendulum_design, run
 
 G = 9.81
 
@@ -92,5 +92,77 @@ def test_energy_is_conserved_without_dissipation():
         onsets = sum(np.sum(np.diff((np.abs(column(h, e)) > p["clearance"]).astype(int)) == 1) for e in ("e_t", "e_b"))
         assert onsets > 1000
         deviations.append(np.abs(energy - energy[0]).max() / scale)
+    assert deviations[1] < 1e-5
+    assert deviations[0] / deviations[1] > 8.0
+
+
+def mechanical_energy_pendulums(h: np.ndarray, p: dict, pendulums: list[dict], model) -> np.ndarray:
+    """As mechanical_energy, for n pendulums on the pin, each with its own mass, link,
+    spring and angle (history columns of ``model``)."""
+    e_t, e_b = column(h, "e_t", model), column(h, "e_b", model)
+    v_t, v_b = column(h, "e_t_d", model), column(h, "e_b_d", model)
+    L, a, b = p["L"], p["a"], p["b"]
+    v_cg = (1 - b / L) * v_t + (b / L) * v_b
+    v_pin = (1 - a / L) * v_t + (a / L) * v_b
+    beta, beta_d = (e_t - e_b) / L, (v_t - v_b) / L
+    energy = 0.5 * p["m_pis"] * v_cg**2 + 0.5 * p["I_pis"] * beta_d**2 + 0.5 * p["m_pin"] * v_pin**2
+
+    def hertz(e):
+        d = np.maximum(np.abs(e) - p["clearance"], 0.0)
+        return 0.4 * p["k_H"] * d**2.5
+
+    energy = energy + hertz(e_t) + hertz(e_b)
+    for j, pend in enumerate(pendulums, start=1):
+        g, v_g = column(h, model.column("gamma", j), model), column(h, model.column("gamma_d", j), model)
+        m_j, L_j = pend["mass_ratio"] * (p["m_pis"] + p["m_pin"]), pend["L_t"]
+        vx, vy = v_pin - L_j * np.cos(g) * v_g, L_j * np.sin(g) * v_g
+        rel = g - beta
+        energy = energy + 0.5 * m_j * (vx**2 + vy**2) - m_j * G * L_j * np.cos(g)
+        energy = energy + pend["k_t"] * rel**4 / 4 + pend["k_l"] * rel**2 / 2
+    return energy
+
+
+def test_energy_is_conserved_with_two_pendulums_without_dissipation():
+    """Two pendulums of different mass, length and springs on the pin, crank locked at
+    theta = 0, no gas, no contact or pendulum damping: the energy of piston, pin, both
+    pendulums, both springs, gravity and the contacts stays constant over 0.2 s and
+    hundreds of contact onsets to the integrator's O(h^2) accuracy (a step four times
+    smaller, the largest deviation about sixteen times smaller), while the pendulums
+    trade energy through the piston (neither one's own energy is constant)."""
+    model = pendulums(2)
+    base = params_dict(zeta_H=0.0)
+    pends = [
+        dict(mass_ratio=0.08, L_t=0.05, k_t=65.0, k_l=2.0, c_t=0.0),
+        dict(mass_ratio=0.05, L_t=0.035, k_t=20.0, k_l=6.0, c_t=0.0),
+    ]
+    design = pendulum_design(model, base, *pends)
+    m_eq = base["m_pis"] + base["m_pin"]
+    floor = sum(p["mass_ratio"] * m_eq * G * p["L_t"] for p in pends)  # the lowest potential
+    deviations = []
+    for dt in (2e-6, 5e-7):
+        n = int(0.2 / dt)
+        res = run(
+            design,
+            constant_drive(n, dt, A=G),
+            model,
+            initial=[0, 0, 0.3, -0.2, 0.25, -0.15, 0, 4.0],
+            stride=1,
+            tol=1e-12,
+            atol=0.0,
+            max_iter=50,
+        )
+        assert res.flags[0] == 0 and res.stats[0, S_MAXITER_STEPS] == 0
+        h = res.history[0]
+        energy = mechanical_energy_pendulums(h, base, pends, model)
+        scale = energy[0] + floor
+        onsets = sum(
+            np.sum(np.diff((np.abs(column(h, e, model)) > base["clearance"]).astype(int)) == 1) for e in ("e_t", "e_b")
+        )
+        assert onsets > 1000
+        deviations.append(np.abs(energy - energy[0]).max() / scale)
+        second = column(h, "gamma_2", model)
+        own = 0.5 * pends[1]["mass_ratio"] * m_eq * (pends[1]["L_t"] * column(h, "gamma_d_2", model)) ** 2
+        own = own - pends[1]["mass_ratio"] * m_eq * G * pends[1]["L_t"] * np.cos(second)
+        assert np.ptp(own) > 1e-2 * scale, "the pendulums exchange energy"
     assert deviations[1] < 1e-5
     assert deviations[0] / deviations[1] > 8.0

@@ -1,11 +1,13 @@
 """MODEL.md §7 item 1: the kernel's equations of motion against an independent
 Newton-Euler derivation (tests/reference/newton_euler.py, which imports no pistonnes
-code), at random states, drive values and designs, with contacts both open and closed."""
+code), at random states, drive values and designs, with contacts both open and closed:
+the 2-DOF piston, one pendulum, and two and three pendulums on the pin."""
 
 import numpy as np
 import pytest
 
-from pistonnes.sweep.runner import evaluate_accelerations
+from pistonnes.layout import pendulums
+from pistonnes.sweep.runner import evaluate_accelerations, model_row
 
 from .helpers import params_array
 from .reference import newton_euler
@@ -75,3 +77,74 @@ def test_kernel_equations_of_motion_match_newton_euler(absorber):
     np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-11)
     if not absorber:
         assert np.all(got[:, 2] == 0.0)
+
+
+def random_pendulum_cases(rng, n_cases, n_pendulums):
+    """Designs of n pendulums (each its own mass ratio, length, k_t, k_l, c_t), states
+    with angles up to 1.5 rad either way and drive values, as random_cases."""
+    pistons, states, drives = random_cases(rng, n_cases)
+    pendulums = [
+        [
+            dict(
+                mass_ratio=rng.uniform(0.02, 0.12),
+                L_t=rng.uniform(0.03, 0.06),
+                k_t=rng.uniform(10, 110),
+                k_l=rng.uniform(0, 5),
+                c_t=rng.uniform(0, 0.045),
+            )
+            for _ in range(n_pendulums)
+        ]
+        for _ in range(n_cases)
+    ]
+    angles = rng.uniform(-1.5, 1.5, (n_cases, n_pendulums))
+    rates = rng.normal(0, 20, (n_cases, n_pendulums))
+    full = np.column_stack([states[:, :2], angles, states[:, 3:5], rates])
+    return pistons, pendulums, full, drives
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+def test_n_pendulum_equations_of_motion_match_newton_euler(n):
+    """n pendulums on the pin, each with its own mass, length and spring, coupled to one
+    another only through the pin: the kernel's closed-form elimination of the pendulum
+    rows gives the accelerations and corner loads of free-body diagrams of piston, pin
+    and every pendulum solved for the internal forces (an independent (5 + 3n)-square
+    system), to rounding, at 300 random states."""
+    model = pendulums(n)
+    rng = np.random.default_rng(20261216 + n)
+    pistons, pends, states, drives = random_pendulum_cases(rng, 300, n)
+    params = np.array([model_row(model, p, pend, p["bore"]) for p, pend in zip(pistons, pends, strict=True)])
+    got = evaluate_accelerations(params, states, drives, model)
+    want = np.zeros_like(got)
+    for i in range(len(pistons)):
+        dofs = 2 + n
+        qdd, loads = newton_euler.accelerations_pendulums(
+            states[i, :dofs],
+            states[i, dofs:],
+            drives[i, 0] - 9.81,
+            drives[i, 1],
+            drives[i, 2],
+            9.81,
+            pistons[i],
+            pends[i],
+        )
+        want[i, :dofs] = qdd
+        want[i, dofs:] = loads
+    assert np.abs(states[:, 2 : 2 + n]).max() > 1.0, "angles beyond the sin/cos reduction's threshold"
+    scale = np.abs(want).max(axis=0) + 1e-300
+    np.testing.assert_allclose(got / scale, want / scale, rtol=0, atol=1e-11)
+
+
+def test_the_n_pendulum_reference_is_the_one_pendulum_reference_for_n_up_to_one():
+    """The n-pendulum free-body diagrams with no pendulum and with one are those of the
+    2-DOF and 3-DOF references (the same physics drawn twice), to rounding."""
+    rng = np.random.default_rng(7)
+    designs, states, drives = random_cases(rng, 50)
+    for i, p in enumerate(designs):
+        args = (drives[i, 0] - 9.81, drives[i, 1], drives[i, 2], 9.81)
+        old0, loads0 = newton_euler.accelerations(states[i, :3], states[i, 3:], *args, p, False)
+        new0, loads0n = newton_euler.accelerations_pendulums(states[i, [0, 1]], states[i, [3, 4]], *args, p, [])
+        old1, loads1 = newton_euler.accelerations(states[i, :3], states[i, 3:], *args, p, True)
+        new1, loads1n = newton_euler.accelerations_pendulums(states[i, :3], states[i, 3:], *args, p, [p])
+        np.testing.assert_allclose(new0, old0[:2], rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(new1, old1, rtol=1e-10, atol=1e-9)
+        assert loads0 == loads0n and loads1 == loads1n

@@ -1,13 +1,18 @@
 """MODEL.md §7 item 5: the absorber's limits. A vanishing absorber gives back the 2-DOF
-piston; a very stiff one behaves as a mass rigidly attached to the piston."""
+piston; a very stiff one behaves as a mass rigidly attached to the piston; a vanishing
+second pendulum gives back the one-pendulum model."""
 
 import itertools
 
 import numpy as np
 
-from pistonnes.layout import S_MAXITER_STEPS
+from pistonnes.config import Config
+from pistonnes.drive.tables import OperatingPoint, build_drive
+from pistonnes.layout import ONE_PENDULUM, S_MAXITER_STEPS, pendulums
+from pistonnes.statistics import metric_columns
+from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import column, engine_drive, function_drive, params_dict, run
+from .helpers import column, engine_drive, function_drive, params_array, params_dict, pendulum_design, run
 
 
 def test_vanishing_absorber_reproduces_the_2dof_piston():
@@ -70,3 +75,93 @@ def test_stiff_absorber_moves_as_a_rigidly_attached_mass():
         diffs.append(np.abs(column(res.history[0], "e_t") - e_rigid).max() / c)
     assert diffs[1] < 2e-2
     assert diffs[0] / diffs[1] > 5
+
+
+def _with_vanishing_second(p: dict, mu: float) -> dict:
+    """p's pendulum and a second one of mass ratio mu, geometrically similar to the first
+    with its k_t, k_l and c_t scaled by mu / mu_1 (the same natural frequency and damping
+    ratio: its own motion is as slow as the first's)."""
+    s = mu / p["mass_ratio"]
+    second = dict(mass_ratio=mu, L_t=p["L_t"], k_t=p["k_t"] * s, k_l=p["k_l"] * s, c_t=p["c_t"] * s)
+    return pendulum_design(pendulums(2), p, {}, second)
+
+
+def test_a_vanishing_second_pendulum_perturbs_the_one_pendulum_trajectory_by_its_mass():
+    """A second pendulum of mass ratio mu_2 beside the first, similar to it (stiffness
+    and damping scaled with mu_2), moves the piston and the first pendulum by O(mu_2):
+    over the first tenth of a cycle (several impacts) their difference from the
+    one-pendulum trajectory falls tenfold per decade of mu_2 and is below 1e-5
+    clearances (and 1e-5 of the first pendulum's swing) at mu_2 = 1e-6."""
+    drive = engine_drive(n_cycles=1)
+    m = int(0.1 * drive.n_steps)
+    p = params_dict(k_t=40.0, c_t=0.015)
+    c = p["clearance"]
+    one = run(p, drive, True, stride=1, tol=1e-10).history[0]
+    e_one, g_one = column(one, "e_t")[:m], column(one, "gamma")[:m]
+    assert np.sum(np.diff((np.abs(e_one) > c).astype(int)) == 1) >= 4
+    two = pendulums(2)
+    diffs = []
+    for mu in (1e-4, 1e-5, 1e-6):
+        res = run(_with_vanishing_second(p, mu), drive, two, stride=1, tol=1e-10)
+        assert res.flags[0] == 0
+        h = res.history[0]
+        diffs.append(
+            max(
+                np.abs(column(h, "e_t", two)[:m] - e_one).max() / c,
+                np.abs(column(h, "gamma_1", two)[:m] - g_one).max() / np.abs(g_one).max(),
+            )
+        )
+    assert diffs[-1] < 1e-5, diffs
+    for big, small in itertools.pairwise(diffs):
+        assert 5 < big / small < 20, diffs
+
+
+def test_a_vanishing_second_pendulum_leaves_the_one_pendulum_statistics_unchanged():
+    """Beside each of six one-pendulum designs (k_t 20-110 N m/rad^3, c_t 0.01 and 0.03
+    N m s/rad, 3500 rpm), a second pendulum of mass ratio 1e-6, similar to the first,
+    changes no cycle statistic of the piston or of the first pendulum beyond its
+    standard errors: the two runs part within a cycle (a non-periodic response redrawn
+    by any perturbation) and are then two samples of one statistic, so that z = (mean_2 -
+    mean_1) / sqrt(se_1^2 + se_2^2) over 9 metrics and 6 designs has an rms below 1.5
+    and no |z| above 4, with every design settled in both models."""
+    cfg = Config()
+    s = cfg.solver
+    drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
+    two = pendulums(2)
+    designs = [params_dict(k_t=k_t, c_t=c_t) for k_t in (20.0, 65.0, 110.0) for c_t in (0.01, 0.03)]
+    rows = np.zeros(len(designs), dtype=np.int64)
+    one = integrate(Batch(params_array(*designs), rows, (drive,)), s, ONE_PENDULUM, "cpu")
+    second = [_with_vanishing_second(p, 1e-6) for p in designs]
+    both = integrate(Batch(params_array(*second, model=two), rows, (drive,)), s, two, "cpu")
+    a, b = metric_columns(one.stats, one.flags, ONE_PENDULUM), metric_columns(both.stats, both.flags, two)
+    assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
+    pairs = [(m, m) for m in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")]
+    pairs += [("slap_ke", "slap_ke"), ("force_peak", "force_peak")]
+    pairs += [("gamma_peak", "gamma_peak_1"), ("rel_angle_peak", "rel_angle_peak_1")]
+    z = np.concatenate([(b[m2] - a[m1]) / np.sqrt(a[m1 + "_se"] ** 2 + b[m2 + "_se"] ** 2) for m1, m2 in pairs])
+    assert np.all(np.isfinite(z))
+    assert np.sqrt(np.mean(z**2)) < 1.5 and np.abs(z).max() < 4.0, np.round(z, 2)
+    assert not np.array_equal(a["severity_top"], b["severity_top"]), "two samples, not one trajectory twice"
+
+
+def test_two_half_pendulums_started_together_move_as_one():
+    """Two identical pendulums, each of half the first's mass ratio, cubic and linear
+    stiffness and damping, started at the same angle and rate, stay together (they obey
+    the same equation) and act on the piston exactly as the one pendulum they halve: over
+    the first tenth of a cycle (several impacts) their angle and the piston's trajectory
+    are the one-pendulum model's to rounding (1e-9 clearances and radians)."""
+    drive = engine_drive(n_cycles=1)
+    m = int(0.1 * drive.n_steps)
+    p = params_dict(k_t=40.0, k_l=3.0, c_t=0.015)
+    c = p["clearance"]
+    start = [0.5 * c, -0.3 * c, 0.2, 0.01, -0.02, 3.0]
+    one = run(p, drive, True, initial=start, stride=1, tol=1e-10).history[0]
+    assert np.sum(np.diff((np.abs(column(one, "e_t")[:m]) > c).astype(int)) == 1) >= 4
+    two = pendulums(2)
+    half = {k: 0.5 * p[k] for k in ("mass_ratio", "k_t", "k_l", "c_t")}
+    both = run(pendulum_design(two, p, half, half), drive, two, initial=np.array(start)[[0, 1, 2, 2, 3, 4, 5, 5]],
+               stride=1, tol=1e-10).history[0]  # fmt: skip
+    np.testing.assert_allclose(column(both, "gamma_1", two), column(both, "gamma_2", two), rtol=0, atol=1e-12)
+    for name, scale in (("e_t", c), ("e_b", c), ("gamma", 1.0)):
+        mine = column(both, name if name != "gamma" else "gamma_1", two)[:m]
+        np.testing.assert_allclose(mine, column(one, name)[:m], rtol=0, atol=1e-9 * scale, err_msg=name)

@@ -6,10 +6,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pistonnes.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES
+from pistonnes.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES, pendulums
 from pistonnes.statistics import improvement_columns, metric_columns
 
-from .helpers import column, engine_drive, params_dict, run
+from .helpers import column, engine_drive, params_dict, pendulum_design, run
 from .reference.metrics_numpy import per_cycle_metrics
 
 
@@ -130,3 +130,47 @@ def test_metric_memory_does_not_grow_with_the_number_of_steps():
         assert ws.nbytes == size and ws.stats.ptr == stats_ptr
     assert results[1].stats[0, S_STEPS] > 1.9 * results[0].stats[0, S_STEPS]  # twice the steps
     assert Workspace(len(designs), "cpu", cycles=13).nbytes - size == 10 * len(designs) * SERIES_BYTES
+
+
+def test_in_kernel_metrics_of_two_pendulums_match_numpy_on_the_recorded_history():
+    """With two pendulums of different lengths and springs, each pendulum's peak angle
+    and peak angle to the piston are its own, and the bore margin is the smallest over
+    both pendulum masses: the kernel's per-cycle series equal these definitions applied
+    to the recorded history of both angles, cycle by cycle (the float32 of the exact
+    maxima), as the piston's metrics do; and the pendulum swinging wider (the second,
+    released at 0.5 rad) sets the margin alone."""
+    model = pendulums(2)
+    drive = engine_drive(n_cycles=3)
+    p = params_dict()
+    pends = [dict(k_t=40.0, c_t=0.015, L_t=0.03), dict(mass_ratio=0.05, k_t=15.0, c_t=0.005, L_t=0.045)]
+    start = [0.0, 0.0, 0.05, 0.5, 0.0, 0.0, 0.0, 0.0]  # the second pendulum released at 0.5 rad
+    res = run(pendulum_design(model, p, *pends), drive, model, initial=start, stride=1, warmup=1, keep_series=True)
+    h = res.history[0]
+    keys = ("e_t", "e_b", "gamma_1", "gamma_2", "e_t_d", "e_b_d", "e_t_dd", "e_b_dd")
+    hist = {k: column(h, k, model) for k in keys}
+    hist["W_t"] = column(h, "W_tT", model) + column(h, "W_tA", model)
+    hist["W_b"] = column(h, "W_bT", model) + column(h, "W_bA", model)
+    geometry = dict(L=p["L"], a=p["a"], L_t=[q["L_t"] for q in pends], C_p=p["C_p"], bore=p["bore"])
+    per_cycle = per_cycle_metrics(hist, drive.cycle_start, p["clearance"], p["m_pis"] + p["m_pin"], drive.dt, geometry)
+    series = res.series[0]
+    assert series.shape == (3, model.n_series)
+    for name in model.metric_names:
+        got = series[:, model.series_column(name)]
+        want = np.asarray(per_cycle[name], dtype=np.float32)
+        if name in ("energy", "slap_ke"):
+            np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
+        else:
+            np.testing.assert_array_equal(got, want, err_msg=name)
+    assert not np.array_equal(
+        series[:, model.series_column("gamma_peak_1")], series[:, model.series_column("gamma_peak_2")]
+    )
+    margin = 0.5 * p["bore"] - series[:, model.series_column("excursion")].astype(float)
+    np.testing.assert_array_equal(margin, per_cycle["bore_margin"])
+    # the second pendulum's mass reaches farther from the axis: it alone sets the margin
+    alone = {**hist, "gamma": hist["gamma_2"]}
+    longer = per_cycle_metrics(alone, drive.cycle_start, p["clearance"], 1.0, drive.dt, {**geometry, "L_t": 0.045})
+    np.testing.assert_array_equal(margin, longer["bore_margin"])
+    table = metric_columns(res.stats, res.flags, model).iloc[0]
+    assert table["bore_margin"] == pytest.approx(margin[1:].min(), rel=1e-12)
+    for name in ("gamma_peak_1", "rel_angle_peak_1", "gamma_peak_2", "rel_angle_peak_2"):
+        assert table[name] == pytest.approx(series[1:, model.series_column(name)].astype(float).mean(), rel=1e-12)

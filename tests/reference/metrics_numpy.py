@@ -19,7 +19,9 @@ import numpy as np
 
 def per_cycle_metrics(h: dict, cycle_start, clearance, m_eq, dt, geometry=None) -> dict[str, np.ndarray]:
     """Each metric for each cycle [n_cycles]. geometry = dict(L, a, L_t, C_p, bore) adds
-    the pendulum metrics and the bore margin."""
+    the pendulum metrics and the bore margin (the smallest over the pendulums): L_t a
+    length for one pendulum (history key gamma), or a list of lengths for several
+    (gamma_1, gamma_2, ...; metrics gamma_peak_1, rel_angle_peak_1, ...)."""
     n_cycles = len(cycle_start) - 1
     steps = np.arange(cycle_start[-1])  # states that belong to a cycle
     cycle = np.searchsorted(cycle_start, steps, side="right") - 1
@@ -65,16 +67,22 @@ def per_cycle_metrics(h: dict, cycle_start, clearance, m_eq, dt, geometry=None) 
     np.add.at(out["energy"], cycle, increments)
     if geometry is not None:
         g = geometry
-        gamma = np.asarray(h["gamma"])[steps]
         e_t, e_b = np.asarray(h["e_t"])[steps], np.asarray(h["e_b"])[steps]
         beta = (e_t - e_b) / g["L"]
-        out["gamma_peak"] = np.zeros(n_cycles)
-        out["rel_angle_peak"] = np.zeros(n_cycles)
-        excursion = np.zeros(n_cycles)
-        np.maximum.at(out["gamma_peak"], cycle, np.abs(gamma))
-        np.maximum.at(out["rel_angle_peak"], cycle, np.abs(gamma - beta))
         e_pin = (1 - g["a"] / g["L"]) * e_t + g["a"] / g["L"] * e_b
-        np.maximum.at(excursion, cycle, np.abs(e_pin + g["C_p"] - g["L_t"] * np.sin(gamma)))
+        # one pendulum: h["gamma"], a float L_t; several: h["gamma_1"], ..., a list of L_t
+        several = not np.isscalar(g["L_t"])
+        lengths = list(g["L_t"]) if several else [g["L_t"]]
+        excursion = np.zeros(n_cycles)
+        for j, L_t in enumerate(lengths, start=1):
+            suffix = f"_{j}" if several else ""
+            gamma = np.asarray(h["gamma" + suffix])[steps]
+            for name, value in (("gamma_peak", np.abs(gamma)), ("rel_angle_peak", np.abs(gamma - beta))):
+                out[name + suffix] = np.zeros(n_cycles)
+                np.maximum.at(out[name + suffix], cycle, value)
+                out[name + suffix] = to_float32(out[name + suffix])
+            # the pendulum masses' largest distance from the axis, any pendulum
+            np.maximum.at(excursion, cycle, np.abs(e_pin + g["C_p"] - L_t * np.sin(gamma)))
         out["bore_margin"] = 0.5 * g["bore"] - to_float32(excursion)
     for k in MAXIMA:
         if k in out:
