@@ -173,6 +173,12 @@ class Model:
         return 2 + self.slots
 
     @property
+    def shape(self) -> Model:
+        """The model whose layouts (arrays, structs) this one uses: itself, or for the
+        2-DOF baseline the one-absorber model, whose absorber place it leaves unused."""
+        return Model(absorbers=self.slots, absorber=self.absorber, contact=self.contact)
+
+    @property
     def kind(self) -> Kind:
         return ABSORBERS[self.absorber]
 

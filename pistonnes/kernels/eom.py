@@ -30,7 +30,7 @@ SIN_COEFFS, COS_COEFFS = trig.SIN_COEFFS, trig.COS_COEFFS
 
 @built_once
 def design_struct(real, shape: Model):
-    """The per-design constants of the models sharing ``shape`` (kernels.models.shape)."""
+    """The per-design constants of the models sharing ``shape`` (layout.Model.shape)."""
     law = models.contact_law(shape).build(real, models.contact_columns(shape))
     own = models.absorber_type(shape).structs(real, shape.slots)
 
@@ -64,7 +64,7 @@ def build(real, model: Model):
     T = trig.build(real)
     C = models.contact_law(model).build(real, models.contact_columns(model))
     A = models.absorber_type(model).build(real, model)
-    Design = design_struct(real, models.shape(model))
+    Design = design_struct(real, model.shape)
     vec3 = wp.types.vector(3, real)  # a drive row: (ydd + g [m/s^2], tan_phi, F_G [N])
     state = wp.types.vector(model.dofs, real)
     P = model.P

@@ -23,6 +23,12 @@ corrector's test are in kernels/corrector.py.
 A design stops early, flagged diverged, when a state is non-finite or an eccentricity
 exceeds DIVERGENCE_FACTOR clearances.
 
+A kernel is built for one model (layout.Model: the 2-DOF baseline, one pendulum, or n
+pendulums on the pin): the state vector has model.dofs components and every loop over
+them or over the pendulums is unrolled at build time, so that the one-pendulum kernel
+is the seed model's, instruction for instruction in its arithmetic (kernels/eom.py,
+benchmarks/kernel_resources.py).
+
 What the GPU kernel's shape is for (measured in benchmarks/RESULTS.md): the FP64 pipe of
 an H100 or H200 is latency-bound at low occupancy, so registers decide the speed. The loop
 carries one Lane struct; the cycle's maxima are float32 and its counts int32; the
@@ -47,7 +53,7 @@ from ..layout import (
     Model,
     as_model,
 )
-from . import corrector, eom, metrics, models
+from . import corrector, eom, metrics
 from .cache import built_once
 from .corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
 from .tuning import Tuning
@@ -64,7 +70,7 @@ def carry_struct(real, model=True):
     predictor's order uses, up to MAX_PREDICTOR), the walls its skirt ends touch
     (metrics.Walls), and, when a cycle is integrated in several slices (Tuning.slices),
     the cycle's metrics so far (metrics.Cycle)."""
-    return _carry_struct(real, models.shape(as_model(model)))
+    return _carry_struct(real, as_model(model).shape)
 
 
 @built_once

@@ -3,7 +3,8 @@
 Per design, a :class:`Cycle` holds the current cycle's running values and a
 :class:`Walls` the contact history that spans cycles. At the end of every engine cycle,
 warm-up included, the cycle's values are written to the design's row of the per-cycle
-``series`` [n, K, N_SERIES] (float32: 48 bytes a cycle), from which kernels/series.py
+``series`` [n, K, model.n_series] (float32: 48 bytes a cycle for one pendulum, 8 more
+for each further one), from which kernels/series.py
 decides when the design is stationary and computes its statistics; memory is O(designs
 x cycles), whatever the number of steps. Sums (energy, slap energy) are float64 while a
 cycle runs, whatever the integration precision; a cycle's maxima are rounded once to
@@ -18,8 +19,10 @@ Definitions, per cycle and per skirt end (top t, bottom b):
   last touched;
 - energy: sum over corners of int W d(delta) = int W delta_dot dt [J], trapezoidal;
 - slap_ke: sum of 1/2 m_eq delta_dot^2 at onsets [J], delta_dot at the first step in contact;
-- force_peak: largest corner load W [N]; gamma_peak: max |gamma|; rel_angle_peak:
-  max |gamma - beta| [rad]; bore margin: B/2 - |e_pin + C_p - L_t sin(gamma)| [m], smallest.
+- force_peak: largest corner load W [N];
+- the absorbers' own (their module's ``record``; absorber_pendulum.py): per pendulum j,
+  gamma_peak: max |gamma_j|, rel_angle_peak: max |gamma_j - beta| [rad]; and the bore
+  margin B/2 - |e_pin + C_p - L_j sin(gamma_j)| [m], the smallest over all pendulums.
 """
 
 from types import SimpleNamespace
@@ -36,7 +39,7 @@ f64 = wp.float64
 
 @built_once
 def structs(real, shape: Model):
-    """Cycle and Walls of the models sharing ``shape`` (kernels.models.shape)."""
+    """Cycle and Walls of the models sharing ``shape`` (layout.Model.shape)."""
     own = models.absorber_type(shape).structs(real, shape.slots)
 
     @wp.struct
@@ -69,7 +72,7 @@ def structs(real, shape: Model):
 @built_once
 def build(real, model: Model):
     """Metric accumulation for ``model`` with states in floating-point type ``real``."""
-    S = structs(real, models.shape(model))
+    S = structs(real, model.shape)
     A = models.absorber_type(model).build(real, model)
     Cycle, Walls = S.Cycle, S.Walls
     state = wp.types.vector(model.dofs, real)

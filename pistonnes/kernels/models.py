@@ -6,7 +6,6 @@ when a kernel is built, so it costs nothing at run time."""
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 from types import ModuleType
 
@@ -26,9 +25,3 @@ def absorber_type(model: Model) -> ModuleType:
 def contact_columns(model: Model) -> tuple[int, ...]:
     """The columns of the contact law's parameters in the model's design row."""
     return tuple(model.P[name] for name in model.contact_kind.param_names)
-
-
-def shape(model: Model) -> Model:
-    """The model whose layouts (structs, arrays) a model shares: the same one, or for the
-    2-DOF baseline the one-absorber model, whose absorber place it leaves unused."""
-    return dataclasses.replace(model, absorbers=model.slots)

@@ -27,7 +27,6 @@ from ..layout import (
     S_WARMUP,
     Model,
 )
-from . import models
 from .cache import built_once
 
 f32 = wp.float32
@@ -93,7 +92,7 @@ def build(real, model=ONE_PENDULUM):
     one-pendulum model's (the same layout). Each kernel is a module of its own, so that
     building another model's (another thread's sweep, say) never reloads a module that
     a launch is using."""
-    return _build(real, models.shape(model))
+    return _build(real, model.shape)
 
 
 @built_once

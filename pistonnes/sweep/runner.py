@@ -122,8 +122,8 @@ class Workspace:
     ):
         wp_real, _ = REALS[precision]
         self.capacity, self.device, self.precision = int(capacity), device, precision
-        self.layout = _layout(as_model(model))
-        m = self.layout
+        self.model = as_model(model).shape
+        m = self.model
         # devices are named in every call, never through Warp's process-wide default
         # device, so that threads may drive different devices (or the CPU) at once
         self.params = wp.zeros((capacity, len(m.params)), dtype=wp_real, device=device)
@@ -142,12 +142,12 @@ class Workspace:
 
     def serves(self, model: Model) -> bool:
         """Whether this workspace's arrays fit ``model``'s designs."""
-        return _layout(model) == self.layout
+        return model.shape == self.model
 
     def ensure_cycles(self, cycles: int) -> None:
         """Room for ``cycles`` engine cycles of series a design."""
         if self.series.shape[1] < cycles:
-            shape = (self.capacity, cycles, self.layout.n_series)
+            shape = (self.capacity, cycles, self.model.n_series)
             self.series = wp.zeros(shape, dtype=wp.float32, device=self.device)
 
     @property
@@ -160,7 +160,7 @@ class Workspace:
     def bytes_per_design(precision: str, cycles: int, model: Model = ONE_PENDULUM) -> int:
         """Device memory [B] one design of ``model`` takes in a workspace covering ``cycles`` cycles."""
         wp_real, _ = REALS[precision]
-        m = _layout(as_model(model))
+        m = as_model(model).shape
         real = 8 if wp_real == wp.float64 else 4
         carry = wp.types.type_size_in_bytes(carry_struct(wp_real, m))
         return (
@@ -174,7 +174,7 @@ class Workspace:
         if n > self.capacity:
             raise ValueError(f"batch of {n} designs exceeds the workspace's {self.capacity}")
         _, np_real = REALS[self.precision]
-        m = self.layout
+        m = self.model
         stats = np.zeros((n, m.n_stats))
         stats[:, S_STATIONARY] = np.nan  # until settle's verdict
         initial = np.zeros((n, 2 * m.dofs)) if batch.initial is None else batch.initial
@@ -199,19 +199,13 @@ def thread_order(batch: Batch, tuning: Tuning, model: Model = ONE_PENDULUM) -> n
     if tuning.order == "slots":
         return None
     p = batch.params
-    layout = _layout(as_model(model))
+    layout = as_model(model).shape
     first = ("mass_ratio", "L_t", "c_t", "k_t", "k_l")
     own = [name for name in first if name in layout.kind.param_names]
     own += [name for name in layout.kind.param_names if name not in own]
     columns = [layout.absorber_params(j)[name] for j in range(1, layout.slots + 1) for name in own]
     keys = [p[:, c] for c in reversed(columns)]
     return np.lexsort([*keys, batch.op_index]).astype(np.int32)
-
-
-def _layout(model: Model) -> Model:
-    """The model whose array layouts ``model`` uses: itself, or for the 2-DOF baseline
-    the one-absorber model (the same layout, its absorber place unused)."""
-    return Model(absorbers=model.slots, absorber=model.absorber, contact=model.contact)
 
 
 def launch_inputs(kernel, **values) -> list:
