@@ -4,6 +4,12 @@ a copy of that package is given (it runs in a subprocess: two packages named pis
 cannot share one process).
 
     python benchmarks/gpu_variants.py --variants "predictor=1;predictor=2,block_dim=128" --precisions float64,float32 [--baseline DIR]
+    python benchmarks/gpu_variants.py --pendulums 1,2,3 --precisions float64 [--baseline DIR]
+
+``--pendulums`` times the models of n pendulums on the pin (benchmarks/integrator.py's
+random_designs: each pendulum 1/n of the mass ratio, stiffness and damping of the
+one-pendulum designs), each variant for each n; the rows name the model. The older
+kernel of --baseline is the one-pendulum model's.
 """
 
 from __future__ import annotations
@@ -51,7 +57,8 @@ def main(argv=None):
     ap.add_argument("--baseline-label", default="older kernel", help="what the --baseline package is")
     ap.add_argument("--baseline", help="folder holding an older pistonnes package")
     ap.add_argument("--identical", action="store_true", help="also time N copies of one design (no warp divergence)")
-    ap.add_argument("--best", help="write the fastest float64 variant's spec to this file")
+    ap.add_argument("--best", help="write the fastest float64 one-pendulum variant's spec to this file")
+    ap.add_argument("--pendulums", default="1", help="models timed: pendulums on the pin, comma-separated (default 1)")
     ap.add_argument(
         "--device", default="cuda:0", help="cuda:0, or cpu to check the variants on a machine without a GPU"
     )
@@ -60,7 +67,7 @@ def main(argv=None):
 
     from benchmarks.integrator import horizon_drive, random_designs, variant
     from pistonnes.config import Config
-    from pistonnes.layout import S_EVALS, S_STEPS
+    from pistonnes.layout import S_EVALS, S_STEPS, pendulums
     from pistonnes.sweep.runner import Batch, Workspace, integrate
 
     drive = horizon_drive(args.steps)
@@ -68,27 +75,30 @@ def main(argv=None):
     tol = Config().solver.tol if args.tol is None else args.tol
     device = args.device
     rows = []
-    for precision, n in ((p, n) for p in args.precisions.split(",") for n in sizes):
-        params = random_designs(n)
+    counts = [int(x) for x in args.pendulums.split(",")]
+    for count, precision, n in ((c, p, n) for c in counts for p in args.precisions.split(",") for n in sizes):
+        model = pendulums(count)
+        label = precision if count == 1 else f"{precision}, {model.name} ({count} pendulums)"
+        params = random_designs(n, pendulums_on_pin=count)
         s = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1, tol=tol)
         batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
-        ws = Workspace(n, device, precision)
+        ws = Workspace(n, device, precision, model=model)
         reference = None  # the first variant's stats: the others that compute the same must match
         for spec in args.variants.split(";"):
             tuning, predictor = variant(spec)
             sv = dataclasses.replace(s, predictor=predictor or s.predictor)
-            first = integrate(batch, sv, True, device, workspace=ws, tuning=tuning)
-            times = [integrate(batch, sv, True, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
+            first = integrate(batch, sv, model, device, workspace=ws, tuning=tuning)
+            times = [integrate(batch, sv, model, device, workspace=ws, tuning=tuning).run_s for _ in range(3)]
             steps = float(first.stats[:, S_STEPS].sum())
             if "predictor" not in spec:  # the predictor changes the corrector's start
                 if reference is None:
                     reference = first.stats
                 elif not np.array_equal(first.stats, reference, equal_nan=True):
                     worst = np.nanmax(np.abs(first.stats - reference) / np.maximum(np.abs(reference), 1e-300))
-                    print(f"  {precision} {spec}: stats differ from the first variant's (largest relative {worst:.2g})")
+                    print(f"  {label} {spec}: stats differ from the first variant's (largest relative {worst:.2g})")
             rows.append(
                 (
-                    precision,
+                    label,
                     n,
                     spec or "default",
                     steps / np.median(times),
@@ -96,7 +106,7 @@ def main(argv=None):
                     first.compile_s,
                 )
             )
-            print(f"  {precision} N={n} {spec or 'default'}: {rows[-1][3]:.3g} system-steps/s", flush=True)
+            print(f"  {label} N={n} {spec or 'default'}: {rows[-1][3]:.3g} system-steps/s", flush=True)
     n = sizes[0]
     params = random_designs(n)
     if args.identical:

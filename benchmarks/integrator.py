@@ -9,6 +9,11 @@ integrated alone, and each peer agrees with pistonnes on a short horizon
 
     python benchmarks/integrator.py --device cuda --sizes 65536,262144,1048576 --precisions float64,float32 --peers jax
     python benchmarks/integrator.py --device cpu --sizes 1,64,1024 --steps 20000 --peers numpy,numba,jax --cpu-pool
+    python benchmarks/integrator.py --device cuda --sizes 262144 --pendulums 1,2,3
+
+``--pendulums`` times the models of n pendulums on the pin (random_designs: the one-pendulum
+designs' ranges, each pendulum of 1/n the mass ratio, stiffness and damping); the peers,
+the CPU pool and the engine-cycle rows are one-pendulum only.
 """
 
 from __future__ import annotations
@@ -30,27 +35,41 @@ from pistonnes.drive.tables import Drive, OperatingPoint, build_drive  # noqa: E
 from pistonnes.layout import (  # noqa: E402
     FLAG_OK,
     MEAN,
+    ONE_PENDULUM,
     S_EVALS,
     S_MAXITER_STEPS,
     S_STATIONARY,
     S_STEPS,
     S_WARMUP,
     P,
+    pendulums,
     stat_column,
 )
 from pistonnes.sweep.devices import device_description, resolve_device  # noqa: E402
-from pistonnes.sweep.runner import Batch, Workspace, design_row, integrate  # noqa: E402
+from pistonnes.sweep.runner import Batch, Workspace, design_row, integrate, model_row  # noqa: E402
 
 
-def random_designs(n: int, seed: int = 0) -> np.ndarray:
+def random_designs(n: int, seed: int = 0, pendulums_on_pin: int = 1) -> np.ndarray:
     """Absorber designs around the defaults: k_t 20-110, c_t 0.005-0.03, mass ratio
-    0.08-0.15, L_t 0.045-0.055 (all converge; a few may leave the bore)."""
+    0.08-0.15, L_t 0.045-0.055 (all converge; a few may leave the bore). With several
+    pendulums each draws its own, with 1/n of the mass ratio, k_t and c_t (rows of
+    layout.pendulums(n)); one pendulum's rows are those of the earlier benchmarks."""
     rng = np.random.default_rng(seed)
-    params = np.repeat(design_row(Config())[None, :], n, axis=0)
-    params[:, P["k_t"]] = rng.uniform(20.0, 110.0, n)
-    params[:, P["c_t"]] = rng.uniform(0.005, 0.03, n)
-    params[:, P["mass_ratio"]] = rng.uniform(0.08, 0.15, n)
-    params[:, P["L_t"]] = rng.uniform(0.045, 0.055, n)
+    if pendulums_on_pin == 1:
+        params = np.repeat(design_row(Config())[None, :], n, axis=0)
+        columns = [P]
+    else:
+        cfg = Config()
+        model = pendulums(pendulums_on_pin)
+        row = model_row(model, vars(cfg.piston), [vars(cfg.absorber)] * pendulums_on_pin, cfg.engine.bore)
+        params = np.repeat(row[None, :], n, axis=0)
+        columns = [model.absorber_params(j) for j in range(1, pendulums_on_pin + 1)]
+    share = 1.0 / pendulums_on_pin
+    for c in columns:
+        params[:, c["k_t"]] = share * rng.uniform(20.0, 110.0, n)
+        params[:, c["c_t"]] = share * rng.uniform(0.005, 0.03, n)
+        params[:, c["mass_ratio"]] = share * rng.uniform(0.08, 0.15, n)
+        params[:, c["L_t"]] = rng.uniform(0.045, 0.055, n)
     return params
 
 
@@ -90,14 +109,23 @@ def horizon_drive(n_steps: int) -> Drive:
     )
 
 
-def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: int, tol: float | None = None) -> dict:
+def time_pistonnes(
+    device: str,
+    precision: str,
+    n: int,
+    drive: Drive,
+    repeats: int,
+    tol: float | None = None,
+    pendulums_on_pin: int = 1,
+) -> dict:
     solver = dataclasses.replace(Config().solver, precision=precision, warmup_cycles=0, eval_cycles=1)
     if tol is not None:
         solver = dataclasses.replace(solver, tol=tol)
-    params = random_designs(n)
+    model = pendulums(pendulums_on_pin)
+    params = random_designs(n, pendulums_on_pin=pendulums_on_pin)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
-    ws = Workspace(n, device, precision)
-    first = integrate(batch, solver, True, device, workspace=ws)  # compiles or loads the kernel
+    ws = Workspace(n, device, precision, model=model)
+    first = integrate(batch, solver, model, device, workspace=ws)  # compiles or loads the kernel
     compile_s = first.compile_s
     flagged = int(np.sum((first.flags != FLAG_OK) | (first.stats[:, S_MAXITER_STEPS] > 0)))
     ok = first.flags == FLAG_OK
@@ -107,16 +135,16 @@ def time_pistonnes(device: str, precision: str, n: int, drive: Drive, repeats: i
             f"check failed: {flagged} of {n} designs flagged, or non-finite statistics, on {device} {precision}"
         )
     k = min(n, 16)
-    alone = integrate(Batch(params[:k], np.zeros(k, dtype=np.int64), (drive,)), solver, True, device)
+    alone = integrate(Batch(params[:k], np.zeros(k, dtype=np.int64), (drive,)), solver, model, device)
     if not np.array_equal(alone.stats, first.stats[:k], equal_nan=True):
         raise SystemExit(f"check failed: designs integrated alone differ from the batch on {device} {precision}")
     times = []
     for _ in range(repeats):
-        times.append(integrate(batch, solver, True, device, workspace=ws).run_s)
+        times.append(integrate(batch, solver, model, device, workspace=ws).run_s)
     run_s = float(np.median(times))
     steps = float(first.stats[:, S_STEPS].sum())
     return dict(
-        tool="pistonnes",
+        tool="pistonnes" if model == ONE_PENDULUM else f"pistonnes, {pendulums_on_pin} pendulums",
         device=device,
         precision=precision,
         n=n,
@@ -252,16 +280,20 @@ def main(argv=None):
     ap.add_argument(
         "--engine-cycles", action="store_true", help="also time whole engine cycles with the default warm-up rule"
     )
+    ap.add_argument(
+        "--pendulums", default="1", help="models timed: pendulums on the pin, comma-separated (default 1, the seed's)"
+    )
     ap.add_argument("--json", help="write the rows here too")
     args = ap.parse_args(argv)
 
     device = resolve_device(args.device)
     drive = horizon_drive(args.steps)
     rows = []
-    for precision in args.precisions.split(","):
-        for n in (int(s) for s in args.sizes.split(",")):
-            rows.append(time_pistonnes(device, precision, n, drive, args.repeats, args.tol))
-            print_row(rows[-1])
+    for count in (int(x) for x in args.pendulums.split(",")):
+        for precision in args.precisions.split(","):
+            for n in (int(s) for s in args.sizes.split(",")):
+                rows.append(time_pistonnes(device, precision, n, drive, args.repeats, args.tol, count))
+                print_row(rows[-1])
     if args.engine_cycles:
         for n in (int(s) for s in args.sizes.split(",")):
             rows.append(time_engine_cycles(device, n, args.repeats))

@@ -8,6 +8,7 @@ one), with the same random designs, drives and states, and writes its results; t
 every array is compared with np.testing.assert_array_equal (NaN equal to NaN).
 
     python tests/compare_revision.py OTHER_CHECKOUT [--designs 32] [--out DIR]
+    python tests/compare_revision.py OTHER_CHECKOUT --time 8
 
 What is compared, float64 and float32, 2-DOF and one pendulum: the stats, the per-cycle
 series and the flags of random designs at two operating points sharing one batch, over
@@ -15,6 +16,11 @@ several engine cycles with the stationarity check active; every 40th step's hist
 eight of them over two cycles; and the accelerations and loads at random states.
 Only calls that both revisions offer are used (integrate(batch, solver, with_absorber,
 ...) and evaluate_accelerations(..., with_absorber)).
+
+``--time ROUNDS`` times instead the one-pendulum model on the CPU, both sides alternated
+ROUNDS times (benchmarks/integrator.py's 1,024 random designs and 20,000 steps, 5
+repeats each): system-steps per second of process CPU time, the best of all rounds, which
+other jobs on a shared machine disturb far less than wall time.
 """
 
 from __future__ import annotations
@@ -70,6 +76,42 @@ print("wrote", len(results), "arrays")
 """
 
 
+TIMING = r"""
+import dataclasses, sys, time
+sys.path.insert(0, sys.argv[1])
+import numpy as np
+from benchmarks.integrator import horizon_drive, random_designs
+from pistonnes.config import Config
+from pistonnes.layout import S_STEPS
+from pistonnes.sweep.runner import Batch, Workspace, integrate
+n, steps, repeats = 1024, 20000, 5
+s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
+batch = Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),))
+ws = Workspace(n, "cpu")
+total = float(integrate(batch, s, True, "cpu", workspace=ws).stats[:, S_STEPS].sum())
+best = 0.0
+for _ in range(repeats):
+    t0 = time.process_time()
+    integrate(batch, s, True, "cpu", workspace=ws)
+    best = max(best, total / (time.process_time() - t0))
+print(best)
+"""
+
+
+def time_sides(sides: list[Path], rounds: int) -> None:
+    best = {side: 0.0 for side in sides}
+    for k in range(rounds):
+        for side in sides:
+            done = subprocess.run([sys.executable, "-c", TIMING, str(side)], capture_output=True, text=True)
+            if done.returncode:
+                raise SystemExit(f"{side}: {done.stderr[-3000:]}")
+            rate = float(done.stdout.strip().splitlines()[-1])
+            best[side] = max(best[side], rate)
+            print(f"  round {k + 1}, {side}: {rate:.4g} system-steps per CPU second", flush=True)
+    for side in sides:
+        print(f"{side}: best {best[side]:.4g} system-steps per CPU second")
+
+
 def run_side(package: Path, n: int, out: Path) -> None:
     done = subprocess.run([sys.executable, "-c", CHILD, str(package), str(n), str(out)], capture_output=True, text=True)
     if done.returncode:
@@ -82,7 +124,11 @@ def main(argv=None):
     ap.add_argument("other", help="a checkout of another revision (the folder holding its pistonnes package)")
     ap.add_argument("--designs", type=int, default=32)
     ap.add_argument("--out", help="keep the two result files here")
+    ap.add_argument("--time", type=int, metavar="ROUNDS", help="time the CPU kernel instead, both sides alternated")
     args = ap.parse_args(argv)
+    if args.time:
+        time_sides([Path(args.other).resolve(), ROOT], args.time)
+        return
     work = Path(args.out or tempfile.mkdtemp(prefix="pistonnes-compare-"))
     work.mkdir(parents=True, exist_ok=True)
     mine, theirs = work / "this.npz", work / "other.npz"
