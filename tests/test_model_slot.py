@@ -211,26 +211,28 @@ def _synthetic_series(rng, model, n_designs, cycles, period=None):
     return (1.0 + np.tile(pattern, (1, cycles // period + 1, 1))[:, :cycles]).astype(np.float32)
 
 
-def test_the_stationarity_check_watches_every_pendulum_s_peak_angles():
-    """With two pendulums, a window is accepted only when both pendulums' peak angles
-    agree with the check window, as the first's do: a drifting gamma_peak_2, a
-    drifting rel_angle_peak_2, or a spread of gamma_peak_2 that collapses (a second
+@pytest.mark.parametrize("n", [2, 5])
+def test_the_stationarity_check_watches_every_pendulum_s_peak_angles(n):
+    """With two pendulums (and with five, whose 20 series columns the kernel loops over
+    without unrolling), a window is accepted only when every pendulum's peak angles
+    agree with the check window, as the first's do: a drifting gamma_peak of the last
+    pendulum, a drifting rel_angle_peak, or a spread of gamma_peak that collapses (that
     pendulum locking into a periodic orbit) each hold a design back, while a drift in
     a metric the check does not watch (slap_ke) does not; the verdicts are those of
-    the numpy reference (tests/reference/series_numpy.py) with the second pendulum's
+    the numpy reference (tests/reference/series_numpy.py) with every pendulum's
     columns watched like the first's."""
-    model = pendulums(2)
+    model = pendulums(n)
     warmup, n_eval = 2, 5
     cycles = warmup + 2 * n_eval
     rng = np.random.default_rng(5)
     series = _synthetic_series(rng, model, 5, cycles, period=n_eval)
     ramp = np.linspace(0.0, 2.0, cycles, dtype=np.float32)
-    series[1, :, model.series_column("gamma_peak_2")] += ramp
-    series[2, :, model.series_column("rel_angle_peak_2")] += ramp
-    series[3, -n_eval:, model.series_column("gamma_peak_2")] = 1.0 + 1e-3 * rng.standard_normal(n_eval)
+    series[1, :, model.series_column(f"gamma_peak_{n}")] += ramp
+    series[2, :, model.series_column(f"rel_angle_peak_{n}")] += ramp
+    series[3, -n_eval:, model.series_column(f"gamma_peak_{n}")] = 1.0 + 1e-3 * rng.standard_normal(n_eval)
     series[4, :, model.series_column("slap_ke")] += ramp
     watched = [model.series_column(m) for m in ("severity_top", "severity_bottom", "energy")]
-    angles = [model.series_column(f"{m}_{j}") for j in (1, 2) for m in ("gamma_peak", "rel_angle_peak")]
+    angles = [model.series_column(f"{m}_{j}") for j in range(1, n + 1) for m in ("gamma_peak", "rel_angle_peak")]
     want = [
         series_numpy.settle(series[i], warmup, n_eval, cycles, detect=watched + angles, collapse=angles)[1]
         for i in range(5)
@@ -257,13 +259,14 @@ def test_the_stationarity_check_watches_every_pendulum_s_peak_angles():
 
 
 def test_window_statistics_of_every_pendulum():
-    """The window statistics of two and three pendulums: each pendulum's peak angles get
+    """The window statistics of two, three and five pendulums (25 metrics: a loop the
+    kernel does not unroll): each pendulum's peak angles get
     their mean, standard deviation and standard error, in their own stats columns, by
     the same definitions as the first pendulum's (tests/reference/series_numpy.py), and
     the bore margin is half the bore minus the window's largest excursion (a cycle's
     excursion is the largest of any pendulum mass: tests/test_metrics.py)."""
     rng = np.random.default_rng(11)
-    for n in (2, 3):
+    for n in (2, 3, 5):
         model = pendulums(n)
         warmup, n_eval = 4, 4
         series = _synthetic_series(rng, model, 3, warmup + n_eval)

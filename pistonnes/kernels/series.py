@@ -129,7 +129,7 @@ def _build(real, model: Model):
         """Whether cycles start .. start + n - 1 (check window) and the n after them
         (window) of design i agree, by the two tests of DETECT and COLLAPSE (every
         metric of COLLAPSE is one of DETECT)."""
-        ok = True
+        ok = bool(True)  # noqa: UP018 (Warp: a variable, which a loop over more than max_unroll columns may change)
         for m in range(N_SERIES):
             if IS_DETECT[m] != 0:
                 mean_c, var_c = segment(series, i, m, start, n)
