@@ -326,3 +326,28 @@ def test_n_pendulums_take_a_step_by_selects_as_by_the_branch(n):
     h_select = integrate(short, one, model, "cpu", record_stride=1, tuning=Tuning(accept="select")).history[:, :400]
     scale = np.abs(h_branch).max(axis=1, keepdims=True) + 1e-300
     np.testing.assert_allclose(h_select / scale, h_branch / scale, rtol=0, atol=1e-13)
+
+
+def test_a_two_pendulum_design_s_result_does_not_depend_on_the_designs_beside_it():
+    """MODEL.md §7 item 9 for two pendulums: four designs that settle at different cycles
+    (the active list compacted after each) give, each, the statistics it gives alone, bit
+    for bit, under the default warm-up rule."""
+    from pistonnes.config import Config
+    from pistonnes.drive.tables import OperatingPoint, build_drive
+
+    model = pendulums(2)
+    cfg = Config()
+    s = cfg.solver
+    drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
+    base = params_dict()
+    pairs = [(20.0, 0.0025), (65.0, 0.045), (110.0, 0.01), (40.0, 0.0)]
+    designs = [
+        pendulum_design(model, base, dict(k_t=k, c_t=c), dict(mass_ratio=0.04, L_t=0.04, k_t=0.5 * k, c_t=c))
+        for k, c in pairs
+    ]
+    params = params_array(*designs, model=model)
+    together = integrate(Batch(params, np.zeros(4, np.int64), (drive,)), s, model, "cpu")
+    assert len(set(together.stats[:, S_WARMUP])) > 1, "the designs settle at different cycles"
+    for i in range(4):
+        alone = integrate(Batch(params[i : i + 1], np.zeros(1, np.int64), (drive,)), s, model, "cpu")
+        np.testing.assert_array_equal(alone.stats[0], together.stats[i])
