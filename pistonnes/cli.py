@@ -354,6 +354,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--n", type=int, default=3, help="designs listed per operating point (default: 3)")
     p.set_defaults(func=cmd_best)
+
+    from .service.cli import register
+
+    register(sub)  # serve, token, submit, jobs, fetch
     return parser
 
 

@@ -181,3 +181,14 @@ class SweepCancelled(PistonnesError):
 class QueryError(PistonnesError):
     """A question about finished results that they cannot answer: a map or slice outside
     the swept axes or values, a metric the dataset does not hold."""
+
+
+class ServiceError(PistonnesError):
+    """A sweep service refused or could not answer a request (pistonnes.service): the
+    server's one-line ``detail``, with the HTTP ``status`` (0 where none came back: the
+    server could not be reached)."""
+
+    def __init__(self, message: str, status: int = 0):
+        super().__init__(message)
+        self.status = status
+        self._init_args = (message, status)

@@ -73,7 +73,8 @@ def default_chunk_size(n_designs: int, devices: list[str], workers: int) -> int:
 class SweepResult:
     """What run_sweep did: the folder, the dataset's size and status counts, the chunks
     run now and those found done, and wall times [s] (the whole call, the kernels summed
-    over workers, compiling or loading them, drawing the maps)."""
+    over workers, compiling or loading them, writing the Parquet files and the manifest,
+    drawing the maps)."""
 
     out: Path
     n_designs: int
@@ -89,6 +90,7 @@ class SweepResult:
     files: list = field(default_factory=list)
     plots_s: float = 0.0  # drawing the maps [s], part of wall_s
     tuning: dict = field(default_factory=dict)  # pistonnes.tuning of this run's files
+    write_s: float = 0.0  # writing Parquet files and the manifest [s], part of wall_s
 
 
 class Drives:
@@ -337,6 +339,7 @@ class _SweepRun:
         )
         self.baselines_done = self.grid.n_ops if manifest.baselines_done else 0
         self.integrate_s = 0.0
+        self.write_s = 0.0
         self.chunks_run = 0
 
     def report(self, phase: str) -> None:
@@ -414,6 +417,7 @@ class _SweepRun:
             runner.description,
             plots_s=plots_s,
             tuning=plan.tuning_meta,
+            write_s=self.write_s,
         )
 
     def baselines(self, size: int) -> pd.DataFrame:
@@ -436,8 +440,10 @@ class _SweepRun:
             jobs = ((c, Job(build_batch(grid, c, self.plan.drives), solver, False)) for c in chunks)
             _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
+            t0 = time.perf_counter()
             self.folder.write_baselines(to_arrow(baselines, self.meta, self.units))
             self.manifest.record_baselines(len(baselines))
+            self.write_s += time.perf_counter() - t0
         return baselines.set_index("op_id", drop=False).sort_index()
 
     def designs(self, size: int, baselines: pd.DataFrame) -> None:
@@ -451,8 +457,10 @@ class _SweepRun:
             frame = (
                 design_frame(grid, chunk, res, baselines) if res is not None else _baseline_rows(grid, chunk, baselines)
             )
+            t0 = time.perf_counter()
             files = self.folder.write_chunk(k, to_arrow(frame, self.meta, self.units))
             manifest.record_chunk(k, files, len(frame), frame["status"].astype(str).value_counts().to_dict())
+            self.write_s += time.perf_counter() - t0
             self.chunks_run += 1
             if res is not None:
                 self.integrate_s += res.run_s

@@ -1,0 +1,155 @@
+"""The FastAPI app of ``pistonnes serve`` and the function that serves it under uvicorn.
+
+State lives under one folder ``root`` (default ``results/service``): ``service.db``
+(SQLite, WAL: jobs and tokens, pistonnes.service.store), ``jobs/<id>/`` (each job's
+results, the layout of ``pistonnes sweep``), ``cache/<id>/`` (the one-file Parquet
+export, made on first download) and ``server.lock`` (held while a server runs, so two
+servers never share a queue; the kernel drops it when the process dies).
+
+Importing this module loads neither Warp nor matplotlib: the job thread imports them
+when the first job runs, so the server starts in about a second.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import ipaddress
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from .. import __version__
+from ..errors import ConfigError, OutputError, PistonnesError, QueryError, ServiceError
+from .jobs import DEFAULT_MAX_DESIGNS, Worker
+from .routes import ROUTES, service_error_status
+from .store import Store
+
+DEFAULT_ROOT = Path("results") / "service"
+LOCK = "server.lock"
+
+
+@dataclass
+class Service:
+    """What the handlers share: the store, the job worker and the server's settings."""
+
+    store: Store
+    worker: Worker
+    root: Path
+    max_designs: int
+    traces: Path | None
+
+    @property
+    def cache(self) -> Path:
+        return self.root / "cache"
+
+
+def create_app(
+    root: str | Path = DEFAULT_ROOT,
+    *,
+    executor: str = "local",
+    executor_options: dict | None = None,
+    max_designs: int = DEFAULT_MAX_DESIGNS,
+    traces: str | Path | None = None,
+    run_sweep=None,
+) -> FastAPI:
+    """The app over the state in ``root``; its job worker starts and stops with it."""
+    root = Path(root)
+    store = Store(root)
+    traces = Path(traces).resolve() if traces else None
+    worker = Worker(store, root, executor, executor_options, traces=traces, run_sweep=run_sweep)
+    service = Service(store, worker, root, max_designs, traces)
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app):
+        worker.start()
+        try:
+            yield
+        finally:
+            worker.stop()
+
+    app = FastAPI(title="pistonnes", version=__version__, lifespan=lifespan, docs_url="/api/docs", redoc_url=None)
+    app.state.service = service
+    for route in ROUTES:
+        app.add_api_route(route.path, route.handler, methods=[route.method], summary=route.summary)
+
+    @app.exception_handler(ConfigError)
+    @app.exception_handler(QueryError)
+    async def unprocessable(request: Request, exc: PistonnesError):
+        return JSONResponse({"detail": str(exc)}, status_code=422)
+
+    @app.exception_handler(ServiceError)
+    async def refused(request: Request, exc: ServiceError):
+        return JSONResponse({"detail": str(exc)}, status_code=service_error_status(exc))
+
+    @app.exception_handler(OutputError)
+    async def unreadable(request: Request, exc: OutputError):
+        return JSONResponse({"detail": str(exc)}, status_code=409)
+
+    @app.exception_handler(RequestValidationError)
+    async def invalid(request: Request, exc: RequestValidationError):
+        first = exc.errors()[0] if exc.errors() else {}
+        where = ".".join(str(p) for p in first.get("loc", ()))
+        return JSONResponse({"detail": f"{where}: {first.get('msg', 'invalid request')}"}, status_code=422)
+
+    return app
+
+
+def is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
+@contextlib.contextmanager
+def server_lock(root: Path):
+    """Hold ``root/server.lock`` while a server runs (ServiceError if another holds it)."""
+    root.mkdir(parents=True, exist_ok=True)
+    fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
+        os.close(fd)
+        if exc.errno in (errno.EAGAIN, errno.EACCES):
+            raise ServiceError(
+                f"--root {str(root)!r} is in use by a running pistonnes serve ({holder}); expected a root no other server uses"
+            ) from None
+        raise
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+    try:
+        yield
+    finally:
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)
+
+
+def serve(root: Path, host: str, port: int, **options) -> None:
+    """Run the app under uvicorn until SIGINT or SIGTERM (the running job then stops
+    between chunks and waits in the queue for the next start)."""
+    import uvicorn
+
+    with server_lock(root):
+        app = create_app(root, **options)
+        where = f"http://{host}:{port}/"
+        print(f"pistonnes serve: {where} (state in {root}/)", flush=True)
+        if not is_loopback(host):
+            print(
+                f"pistonnes serve: listening on {host}, beyond loopback, without TLS; expected a reverse proxy in front (README)",
+                file=sys.stderr,
+                flush=True,
+            )
+        if not app.state.service.store.tokens():
+            print(f"pistonnes serve: no tokens yet; make one with: pistonnes token add NAME --root {root}", flush=True)
+        uvicorn.run(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=5)
+
+
+__all__ = ["DEFAULT_MAX_DESIGNS", "DEFAULT_ROOT", "Service", "create_app", "serve"]

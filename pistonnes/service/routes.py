@@ -1,0 +1,258 @@
+"""Every route of the service, in one table (:data:`ROUTES`), and their handlers.
+
+JSON under ``/api``; every route but ``/api/health``, ``/metrics`` (loopback only) and
+the web page needs ``Authorization: Bearer TOKEN``. A job is visible to its owner (the
+token's name) and to admins; to anyone else it does not exist (404). Errors are
+``{"detail": one line}`` with a 4xx status: 401 no or unknown token, 404 no such job (or
+file), 409 not in a state that allows it, 413 too large, 422 a bad config or query.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import ipaddress
+import json
+import shutil
+from dataclasses import dataclass
+from importlib import resources
+
+from fastapi import HTTPException, Request
+from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response, StreamingResponse
+from starlette.concurrency import run_in_threadpool
+
+from .. import __version__
+from ..errors import ServiceError
+from .jobs import check_submission, job_folder, new_job_id
+from .results import best_json, export_designs, plot_names, plot_path, status_json
+from .store import FINAL, STATES, JobRow
+from .tokens import authenticate
+
+EVENT_POLL_S = 0.25  # how often an event stream looks for progress [s]
+HEARTBEAT_S = 15.0  # a comment line this often keeps proxies from closing a quiet stream [s]
+
+
+@dataclass(frozen=True)
+class Route:
+    method: str
+    path: str
+    handler: object
+    summary: str
+
+
+def _service(request: Request):
+    return request.app.state.service
+
+
+def _caller(request: Request):
+    """The token row of the request's bearer token; 401 without a known one."""
+    header = request.headers.get("authorization")
+    who = authenticate(_service(request).store, header)
+    if who is None:
+        detail = (
+            "missing Authorization header; expected 'Authorization: Bearer TOKEN' (a token from pistonnes token add)"
+            if not header
+            else "unknown or revoked token; expected 'Authorization: Bearer TOKEN' with a token from pistonnes token add"
+        )
+        raise HTTPException(401, detail, headers={"WWW-Authenticate": "Bearer"})
+    return who
+
+
+def _job(request: Request, job_id: str) -> JobRow:
+    """The job ``job_id`` if the caller may see it (404 otherwise: others' jobs are not there)."""
+    who = _caller(request)
+    job = _service(request).store.job(job_id)
+    if job is None or not (who.admin or job.owner == who.name):
+        raise HTTPException(404, f"no job {job_id!r} among this token's jobs; expected an id from GET /api/sweeps")
+    return job
+
+
+def _finished(job: JobRow) -> None:
+    if job.state != "succeeded":
+        raise HTTPException(409, f"job {job.id!r} is {job.state}; expected a job that succeeded")
+
+
+# ------------------------------------------------------------------ handlers
+
+
+def health(request: Request):
+    return {"status": "ok", "version": __version__}
+
+
+def metrics(request: Request):
+    """Prometheus text: jobs by state, queue length, designs integrated, designs/s."""
+    host = request.client.host if request.client else ""
+    try:
+        loopback = ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        loopback = False
+    if not loopback:
+        raise HTTPException(403, f"/metrics from {host or 'an unknown address'}: expected a loopback client")
+    svc = _service(request)
+    counts = svc.store.counts()
+    lines = [
+        "# HELP pistonnes_jobs Jobs by state.",
+        "# TYPE pistonnes_jobs gauge",
+        *(f'pistonnes_jobs{{state="{s}"}} {counts[s]}' for s in STATES),
+        "# HELP pistonnes_queue_length Jobs waiting to run.",
+        "# TYPE pistonnes_queue_length gauge",
+        f"pistonnes_queue_length {counts['queued']}",
+        "# HELP pistonnes_designs_integrated_total Design rows in the datasets of every job.",
+        "# TYPE pistonnes_designs_integrated_total counter",
+        f"pistonnes_designs_integrated_total {svc.store.designs_integrated()}",
+        "# HELP pistonnes_designs_per_second Rate of the running job (0 when idle) [designs/s].",
+        "# TYPE pistonnes_designs_per_second gauge",
+        f"pistonnes_designs_per_second {svc.worker.designs_per_s:.6g}",
+    ]
+    return PlainTextResponse("\n".join(lines) + "\n", media_type="text/plain; version=0.0.4")
+
+
+async def submit(request: Request):
+    """POST /api/sweeps: the body is a TOML config; ``?name=`` the file it came from."""
+    who = await run_in_threadpool(_caller, request)
+    body = await request.body()
+    name = request.query_params.get("name") or "config.toml"
+    name = name.replace("\\", "/").rsplit("/", 1)[-1][:100] or "config.toml"
+    svc = _service(request)
+    sub = await run_in_threadpool(check_submission, body, name, svc.max_designs, svc.traces)
+    job = await run_in_threadpool(svc.store.add_job, new_job_id(), who.name, sub.name, sub.text, sub.designs_total)
+    svc.worker.wake()
+    return JSONResponse(status_json(job), status_code=201, headers={"Location": f"/api/sweeps/{job.id}"})
+
+
+def list_sweeps(request: Request):
+    who = _caller(request)
+    store = _service(request).store
+    return {"sweeps": [status_json(j) for j in store.jobs(None if who.admin else who.name)]}
+
+
+def get_sweep(request: Request, job_id: str):
+    return status_json(_job(request, job_id))
+
+
+async def events(request: Request, job_id: str):
+    """Server-sent events: ``progress`` (the status JSON) at each change, ``end`` once the
+    job is over. A client that goes away ends only its stream, never the job."""
+    await run_in_threadpool(_job, request, job_id)
+    store = _service(request).store
+
+    async def stream():
+        last, quiet = None, 0.0
+        while True:
+            job = await run_in_threadpool(store.job, job_id)
+            if job is None:
+                yield f"event: end\ndata: {json.dumps({'id': job_id, 'state': 'deleted'})}\n\n"
+                return
+            payload = json.dumps(status_json(job), sort_keys=True)
+            if job.state in FINAL:
+                yield f"event: end\ndata: {payload}\n\n"
+                return
+            if payload != last:
+                yield f"event: progress\ndata: {payload}\n\n"
+                last, quiet = payload, 0.0
+            elif quiet >= HEARTBEAT_S:
+                yield ": still running\n\n"
+                quiet = 0.0
+            await asyncio.sleep(EVENT_POLL_S)
+            quiet += EVENT_POLL_S
+
+    return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+
+def cancel(request: Request, job_id: str):
+    job = _job(request, job_id)
+    svc = _service(request)
+    if job.state in FINAL:
+        raise HTTPException(409, f"job {job_id!r} is {job.state}; expected a queued or running job")
+    if svc.store.request_cancel(job_id) == "running":
+        svc.worker.cancel(job_id)
+    return status_json(svc.store.job(job_id))
+
+
+def delete(request: Request, job_id: str):
+    job = _job(request, job_id)
+    svc = _service(request)
+    if job.state == "running" or not svc.store.delete_job(job_id):
+        raise HTTPException(409, f"job {job_id!r} is running; expected it cancelled (POST .../cancel) first")
+    shutil.rmtree(job_folder(svc.root, job_id), ignore_errors=True)
+    shutil.rmtree(svc.cache / job_id, ignore_errors=True)
+    return Response(status_code=204)
+
+
+def designs_parquet(request: Request, job_id: str):
+    job = _job(request, job_id)
+    _finished(job)
+    svc = _service(request)
+    path = export_designs(job_folder(svc.root, job_id), svc.cache / job_id)
+    return FileResponse(path, media_type="application/vnd.apache.parquet", filename=f"{job_id}-designs.parquet")
+
+
+def baselines_parquet(request: Request, job_id: str):
+    job = _job(request, job_id)
+    _finished(job)
+    path = job_folder(_service(request).root, job_id) / "baselines.parquet"
+    return FileResponse(path, media_type="application/vnd.apache.parquet", filename=f"{job_id}-baselines.parquet")
+
+
+def best(request: Request, job_id: str):
+    """?metric=severity_top (or dV_severity_top) & n=3: the best designs, best first."""
+    job = _job(request, job_id)
+    _finished(job)
+    metric = request.query_params.get("metric", "severity_top").removeprefix("dV_")
+    raw_n = request.query_params.get("n", "3")
+    try:
+        n = int(raw_n)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise HTTPException(422, f"n = {raw_n!r}: expected an integer >= 1 (designs listed per operating point)")
+    return best_json(job_folder(_service(request).root, job_id), metric, n)
+
+
+def plots(request: Request, job_id: str):
+    job = _job(request, job_id)
+    names = plot_names(job_folder(_service(request).root, job_id))
+    return {"plots": [{"name": n, "url": f"/api/sweeps/{job.id}/plots/{n}.png"} for n in names]}
+
+
+def plot(request: Request, job_id: str, name: str):
+    _job(request, job_id)
+    path = plot_path(job_folder(_service(request).root, job_id), name)
+    if path is None:
+        raise HTTPException(404, f"no map {name!r} for job {job_id!r}; expected a name from GET .../plots")
+    return FileResponse(path, media_type="image/png")
+
+
+WEB_FILES = {"app.js": "text/javascript", "style.css": "text/css"}
+
+
+def index(request: Request):
+    return Response(resources.files(__package__).joinpath("web/index.html").read_bytes(), media_type="text/html")
+
+
+def web_file(request: Request, name: str):
+    if name not in WEB_FILES:
+        raise HTTPException(404, f"no file {name!r}; expected one of {', '.join(WEB_FILES)}")
+    return Response(resources.files(__package__).joinpath(f"web/{name}").read_bytes(), media_type=WEB_FILES[name])
+
+
+ROUTES = [
+    Route("GET", "/api/health", health, "the server is up (no token)"),
+    Route("GET", "/metrics", metrics, "Prometheus metrics (no token, loopback only)"),
+    Route("POST", "/api/sweeps", submit, "submit a TOML config: 201 with the job"),
+    Route("GET", "/api/sweeps", list_sweeps, "the caller's jobs"),
+    Route("GET", "/api/sweeps/{job_id}", get_sweep, "a job's state, progress, counts, timings, error"),
+    Route("GET", "/api/sweeps/{job_id}/events", events, "server-sent events of progress until the job ends"),
+    Route("POST", "/api/sweeps/{job_id}/cancel", cancel, "cancel a queued or running job"),
+    Route("DELETE", "/api/sweeps/{job_id}", delete, "delete a job and its results (not while running)"),
+    Route("GET", "/api/sweeps/{job_id}/designs.parquet", designs_parquet, "the whole dataset as one Parquet file"),
+    Route("GET", "/api/sweeps/{job_id}/baselines.parquet", baselines_parquet, "the 2-DOF baselines"),
+    Route("GET", "/api/sweeps/{job_id}/best", best, "the best designs (?metric=, ?n=)"),
+    Route("GET", "/api/sweeps/{job_id}/plots", plots, "the job's contour maps"),
+    Route("GET", "/api/sweeps/{job_id}/plots/{name}.png", plot, "one map"),
+    Route("GET", "/", index, "the web page"),
+    Route("GET", "/web/{name}", web_file, "the web page's script and style"),
+]
+
+
+def service_error_status(exc: ServiceError) -> int:
+    return exc.status or 422

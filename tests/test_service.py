@@ -1,0 +1,368 @@
+"""The sweep service's API, in process (FastAPI's test client, no socket): a submitted
+sweep's status, events and results; bad configs refused with the command line's line;
+tokens and owners; no file outside a job's folder; cancel, delete, failures.
+The real server processes (restart, load, the command-line client) are in
+tests/test_service_server.py, the web page in tests/test_service_web.py."""
+
+from __future__ import annotations
+
+import errno
+import io
+import json
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+pytest.importorskip("fastapi", reason="the service extra is not installed (pip install -e '.[service]')")
+pytest.importorskip("httpx2", reason="the service extra is not installed (pip install -e '.[service]')")
+
+from fastapi.testclient import TestClient  # noqa: E402
+
+import pistonnes  # noqa: E402
+from pistonnes.service.app import create_app  # noqa: E402
+from pistonnes.service.tokens import add_token  # noqa: E402
+from tests.service_helpers import SMOKE_TEXT, smoke  # noqa: E402
+from tests.test_bad_inputs import run_case  # noqa: E402
+
+WAIT_S = 300.0
+
+
+def wait(client, headers, job_id, states=("succeeded", "failed", "cancelled"), at_least=0) -> dict:
+    deadline = time.monotonic() + WAIT_S
+    while True:
+        body = client.get(f"/api/sweeps/{job_id}", headers=headers).json()
+        if body["state"] in states and body["chunks_done"] >= at_least:
+            return body
+        assert time.monotonic() < deadline, body
+        time.sleep(0.05)
+
+
+class Service:
+    """An app over ``root`` in a test client, with tokens for alice, bob and an admin."""
+
+    def __init__(self, root: Path, **options):
+        self.app = create_app(root, **options)
+        store = self.app.state.service.store
+        self.headers = {
+            name: {"Authorization": f"Bearer {add_token(store, name, admin=name == 'admin')}"}
+            for name in ("alice", "bob", "admin")
+        }
+        self.client = TestClient(self.app, client=("127.0.0.1", 50000))
+
+    def __enter__(self):
+        self.client.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        self.client.__exit__(*exc)
+
+    def submit(self, text: str, who: str = "alice", name: str = "smoke.toml"):
+        return self.client.post(f"/api/sweeps?name={name}", content=text.encode(), headers=self.headers[who])
+
+    def get(self, path: str, who: str = "alice", **kw):
+        return self.client.get(path, headers=self.headers[who], **kw)
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory):
+    """One server with two smoke jobs run one after the other (the first draws its maps),
+    and what the Warp modules held after the first; yields (service, first, second, execs)."""
+    root = tmp_path_factory.mktemp("service")
+    with Service(root) as svc:
+        first = svc.submit(smoke(maps='[["k_t", "speed_rpm"]]'))
+        assert first.status_code == 201, first.text
+        events = []
+        with svc.client.stream("GET", f"/api/sweeps/{first.json()['id']}/events", headers=svc.headers["alice"]) as r:
+            assert r.headers["content-type"].startswith("text/event-stream")
+            kind = None
+            for line in r.iter_lines():
+                if line.startswith("event:"):
+                    kind = line[6:].strip()
+                elif line.startswith("data:"):
+                    events.append((kind, json.loads(line[5:])))
+        execs = loaded_kernel_modules()
+        second = svc.submit(smoke())
+        done = wait(svc.client, svc.headers["alice"], second.json()["id"])
+        yield svc, first.json(), events, done, execs
+
+
+def loaded_kernel_modules() -> dict:
+    """The Warp executables of the smoke sweep's kernels (2-DOF and 3-DOF) loaded in this
+    process, by (model, key): identity tells a module loaded once from one loaded again."""
+    from pistonnes.kernels import Tuning, integrator_kernel, wp
+    from pistonnes.sweep.runner import REALS
+
+    solver = pistonnes.load_config(SMOKE_TEXT).solver
+    resolved = Tuning().for_device(False)
+    out = {}
+    for absorber in (False, True):
+        module = integrator_kernel(REALS[solver.precision][0], absorber, False, resolved, solver.predictor).module
+        for key, exe in module.execs.items():
+            out[(absorber, key)] = exe
+    assert wp is not None
+    return out
+
+
+def test_a_submitted_sweep_reports_progress_and_ends_succeeded_with_its_timings(finished):
+    svc, first, events, second, _ = finished
+    assert first["state"] == "queued" and first["designs_total"] == 36 and len(first["id"]) == 16
+    kinds = [k for k, _ in events]
+    assert kinds[-1] == "end" and set(kinds[:-1]) == {"progress"}, kinds
+    done = [e["designs_done"] for _, e in events]
+    assert done == sorted(done), "progress never goes back"
+    assert any(e["state"] == "running" and 0 < e["fraction"] < 1 for _, e in events), "progress seen mid-job"
+    final = events[-1][1]
+    assert final["state"] == "succeeded" and final["designs_done"] == 36 and final["fraction"] == 1.0
+    assert final["status_counts"] == {"ok": 36}
+    status = svc.get(f"/api/sweeps/{first['id']}").json()
+    assert status["state"] == "succeeded" and status["eta_s"] == 0.0 and status["error"] is None
+    t = status["timings"]
+    for key in ("compile_s", "kernels_s", "writing_s", "maps_s", "wall_s", "queued_s"):
+        assert t[key] is not None and t[key] >= 0, key
+    assert t["wall_s"] >= t["compile_s"] + t["writing_s"] + t["maps_s"] - 1e-6
+    assert second["state"] == "succeeded" and second["attempts"] == 1
+
+
+def test_the_kernels_compile_once_per_server_process(finished):
+    """The second job found the first one's Warp modules loaded: the same executables,
+    none added, so its compile time is the look-up's (its timings show it)."""
+    svc, first, _, second, execs = finished
+    assert execs, "the first job loaded the kernels in this process"
+    after = loaded_kernel_modules()
+    assert set(after) == set(execs)
+    assert all(after[k] is execs[k] for k in execs), "no module was loaded again"
+    first_compile = svc.get(f"/api/sweeps/{first['id']}").json()["timings"]["compile_s"]
+    print(f"compile/load: first job {first_compile:.4f} s, second job {second['timings']['compile_s']:.6f} s")
+
+
+def test_the_dataset_downloads_as_one_parquet_file_equal_to_the_jobs_folder(finished):
+    svc, first, *_ = finished
+    folder = svc.app.state.service.root / "jobs" / first["id"]
+    r = svc.get(f"/api/sweeps/{first['id']}/designs.parquet")
+    assert r.status_code == 200
+    table = pq.read_table(io.BytesIO(r.content))
+    want = pistonnes.read_sweep(folder)
+    got = table.to_pandas()
+    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    part = next((folder / "designs").iterdir())
+    assert table.schema.metadata == pq.read_schema(part).metadata, "units, config, versions kept"
+    assert table.schema.field("k_t").metadata == pq.read_schema(part).field("k_t").metadata
+    r = svc.get(f"/api/sweeps/{first['id']}/baselines.parquet")
+    base = pq.read_table(io.BytesIO(r.content)).to_pandas()
+    pd.testing.assert_frame_equal(base, pd.read_parquet(folder / "baselines.parquet"), check_exact=True)
+
+
+def test_best_lists_ok_significant_designs_best_first(finished):
+    svc, first, *_ = finished
+    r = svc.get(f"/api/sweeps/{first['id']}/best?metric=dV_severity_top&n=10")
+    assert r.status_code == 200, r.text
+    best = r.json()
+    assert best["metric"] == "severity_top" and best["points"] == ["speed_rpm"]
+    rows = best["rows"]
+    df = pistonnes.read_sweep(svc.app.state.service.root / "jobs" / first["id"])
+    significant = df[(df.status == "ok") & df.dV_severity_top_significant.fillna(False) & (df.dV_severity_top > 0)]
+    assert len(rows) == len(significant) > 0, "every significant improvement, at most 10 per speed"
+    assert [r["dV"] for r in rows] == sorted((r["dV"] for r in rows), reverse=True)
+    for row in rows:
+        assert row["dV"] >= 2 * row["se"] > 0
+    bad = svc.get(f"/api/sweeps/{first['id']}/best?metric=loudness")
+    assert bad.status_code == 422 and bad.json()["detail"].startswith("metric 'loudness': expected one of")
+    assert svc.get(f"/api/sweeps/{first['id']}/best?n=0").json()["detail"].startswith("n = '0': expected an integer")
+
+
+def test_maps_are_listed_and_served_and_no_name_reaches_outside_the_job(finished):
+    svc, first, *_ = finished
+    plots = svc.get(f"/api/sweeps/{first['id']}/plots").json()["plots"]
+    assert len(plots) == 1 and plots[0]["name"].startswith("map_k_t-speed_rpm")
+    png = svc.get(plots[0]["url"])
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    for name in ("..%2Fmanifest", "..%2F..%2Fservice.db", "%2Fetc%2Fpasswd", "..", "manifest", "x%00"):
+        assert svc.get(f"/api/sweeps/{first['id']}/plots/{name}.png").status_code == 404, name
+    assert svc.get(f"/api/sweeps/{first['id']}/plots/../manifest.json").status_code == 404
+    assert svc.get("/web/..%2Fstore.py").status_code == 404
+
+
+def test_tokens_and_owners(finished):
+    svc, first, *_ = finished
+    job = f"/api/sweeps/{first['id']}"
+    assert svc.client.get(job).status_code == 401
+    r = svc.client.get(job, headers={"Authorization": "Bearer pst_not-a-token"})
+    assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+    assert svc.client.get("/api/health").status_code == 200, "health needs no token"
+    assert svc.get(job, who="bob").status_code == 404, "another owner's job is not there"
+    assert svc.get(job + "/designs.parquet", who="bob").status_code == 404
+    assert svc.get(job, who="admin").status_code == 200
+    assert [j["id"] for j in svc.get("/api/sweeps", who="bob").json()["sweeps"]] == []
+    assert len(svc.get("/api/sweeps", who="alice").json()["sweeps"]) == 2
+    assert len(svc.get("/api/sweeps", who="admin").json()["sweeps"]) == 2
+    from pistonnes.service.tokens import revoke_token
+
+    store = svc.app.state.service.store
+    token = add_token(store, "carol")
+    assert svc.client.get("/api/sweeps", headers={"Authorization": f"Bearer {token}"}).status_code == 200
+    revoke_token(store, "carol")
+    assert svc.client.get("/api/sweeps", headers={"Authorization": f"Bearer {token}"}).status_code == 401
+
+
+def test_metrics_count_jobs_by_state_for_loopback_clients_only(finished):
+    svc, *_ = finished
+    r = svc.client.get("/metrics")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
+    lines = dict(line.rsplit(" ", 1) for line in r.text.splitlines() if not line.startswith("#"))
+    assert lines['pistonnes_jobs{state="succeeded"}'] == "2"
+    assert lines["pistonnes_queue_length"] == "0"
+    assert lines["pistonnes_designs_integrated_total"] == "72"
+    assert float(lines["pistonnes_designs_per_second"]) == 0.0, "idle"
+    remote = TestClient(svc.app, client=("10.1.2.3", 40000))
+    assert remote.get("/metrics").status_code == 403
+
+
+BAD = [
+    ("unknown key", "[piston]\nmass = 0.3\n", 422),
+    ("malformed TOML", "[piston\nm_pis = 0.3\n", 422),
+    ("sweep axis of an unknown parameter", "[sweep]\nk_zz = [1.0]\n", 422),
+    (
+        "map of an axis that is not swept",
+        "[sweep]\nk_t = [20.0, 40.0]\nc_t = [0.0, 0.01]\n[plots]\nmaps = [['k_t', 'zz']]\n",
+        422,
+    ),
+    (
+        "grid over the design limit",
+        "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 5000}\nc_t = {start = 0.0, stop = 1.0, num = 5000}\n",
+        422,
+    ),
+]
+
+
+@pytest.mark.parametrize("case, text, code", BAD, ids=[b[0] for b in BAD])
+def test_an_invalid_config_is_422_with_the_command_lines_line_and_nothing_stored(tmp_path, case, text, code):
+    with Service(tmp_path / "svc") as svc:
+        r = svc.submit(text, name="bad.toml")
+        assert r.status_code == code
+        rc, err, _ = run_case(tmp_path, {"bad.toml": text}, ["sweep", "bad.toml"])
+        assert rc == 2
+        assert r.json()["detail"] == err.strip().removeprefix("pistonnes: error: ")
+        assert svc.get("/api/sweeps").json()["sweeps"] == []
+        assert not (tmp_path / "svc" / "jobs").exists()
+
+
+def test_a_sweep_over_the_servers_limit_is_413(tmp_path):
+    with Service(tmp_path / "svc", max_designs=30) as svc:
+        r = svc.submit(SMOKE_TEXT)
+        assert r.status_code == 413
+        assert r.json()["detail"] == (
+            "smoke.toml: the sweep has 36 designs; this server takes at most 30 a job (pistonnes serve --max-designs): expected a smaller sweep"
+        )
+        assert svc.get("/api/sweeps").json()["sweeps"] == []
+
+
+def test_a_trace_outside_the_servers_trace_folder_is_refused(tmp_path):
+    text = '[pressure]\nmodel = "trace"\ntrace = "../../etc/passwd"\n[sweep]\nk_t = [20.0]\n'
+    with Service(tmp_path / "a") as svc:
+        r = svc.submit(text, name="t.toml")
+        assert r.status_code == 422 and r.json()["detail"].startswith("t.toml:3: [pressure] trace = '../../etc/passwd'")
+        assert "this server reads no trace files" in r.json()["detail"]
+    (tmp_path / "traces").mkdir()
+    with Service(tmp_path / "b", traces=tmp_path / "traces") as svc:
+        r = svc.submit(text, name="t.toml")
+        assert r.status_code == 422 and "outside the server's trace folder" in r.json()["detail"]
+
+
+def test_cancel_a_running_job_a_queued_one_and_delete_them(tmp_path):
+    """A running job stops between chunks (SweepCancelled: state cancelled, folder
+    resumable); a queued one never starts; neither can be deleted while running."""
+    with Service(tmp_path / "svc") as svc:
+        slow = smoke(cycles=20).replace("[sweep]", "[sweep]\nlimit = 100\n")
+        running = svc.submit(slow).json()["id"]
+        queued = svc.submit(smoke()).json()["id"]
+        wait(svc.client, svc.headers["alice"], running, states=("running",), at_least=0)
+        assert svc.client.delete(f"/api/sweeps/{running}", headers=svc.headers["alice"]).status_code == 409
+        assert svc.client.post(f"/api/sweeps/{running}/cancel", headers=svc.headers["bob"]).status_code == 404
+        r = svc.client.post(f"/api/sweeps/{queued}/cancel", headers=svc.headers["alice"])
+        assert r.status_code == 200 and r.json()["state"] == "cancelled"
+        r = svc.client.post(f"/api/sweeps/{running}/cancel", headers=svc.headers["alice"])
+        assert r.status_code == 200 and r.json()["cancel_requested"]
+        end = wait(svc.client, svc.headers["alice"], running)
+        assert end["state"] == "cancelled" and end["designs_done"] < end["designs_total"]
+        manifest = json.loads((svc.app.state.service.root / "jobs" / running / "manifest.json").read_text())
+        assert not manifest["complete"], "left resumable, as a cancelled run_sweep leaves it"
+        assert svc.get(f"/api/sweeps/{queued}").json()["attempts"] == 0, "the queued job never started"
+        assert svc.get(f"/api/sweeps/{running}/designs.parquet").status_code == 409
+        for job in (running, queued):
+            assert svc.client.delete(f"/api/sweeps/{job}", headers=svc.headers["alice"]).status_code == 204
+            assert svc.get(f"/api/sweeps/{job}").status_code == 404
+        assert not (svc.app.state.service.root / "jobs" / running).exists()
+
+
+def test_a_job_whose_disk_fills_ends_failed_with_its_message_and_the_server_goes_on(tmp_path, monkeypatch):
+    from pistonnes.io.dataset import SweepFolder
+
+    real = SweepFolder.write_chunk
+
+    def full(self, index, table):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(SweepFolder, "write_chunk", full)
+    with Service(tmp_path / "full") as svc:
+        failed = svc.submit(smoke()).json()["id"]
+        end = wait(svc.client, svc.headers["alice"], failed)
+        assert end["state"] == "failed"
+        assert end["error"].startswith("writing into ") and "No space left on device" in end["error"]
+        assert "\n" not in end["error"]
+        monkeypatch.setattr(SweepFolder, "write_chunk", real)
+        after = svc.submit(smoke()).json()["id"]
+        assert wait(svc.client, svc.headers["alice"], after)["state"] == "succeeded", "the server keeps serving"
+
+
+def test_a_bad_trace_found_when_the_job_runs_fails_it_with_the_command_lines_line(tmp_path):
+    traces = tmp_path / "traces"
+    traces.mkdir()
+    (traces / "p.csv").write_text("speed_rpm,theta_deg,p\n")
+    text = smoke().replace("[solver]", '[pressure]\nmodel = "trace"\ntrace = "p.csv"\n\n[solver]')
+    with Service(tmp_path / "svc", traces=traces) as svc:
+        job = svc.submit(text, name="traced.toml")
+        assert job.status_code == 201, job.text
+        end = wait(svc.client, svc.headers["alice"], job.json()["id"])
+        assert end["state"] == "failed"
+        assert (
+            end["error"]
+            == "[pressure] trace = 'p.csv': the file has no rows; expected one 720 deg cycle per mean speed"
+        )
+        assert svc.client.get("/api/health").status_code == 200
+
+
+def test_the_executor_and_its_address_go_to_run_sweep(tmp_path):
+    """``--executor ray --address A`` reaches run_sweep as executor='ray',
+    executor_options={'address': A} (the Ray executor itself is the registry's)."""
+    seen = {}
+    ran = threading.Event()
+
+    def fake_run_sweep(cfg, out, **kw):
+        seen.update(kw)
+        ran.set()
+        raise pistonnes.ExecutorError("executor = 'ray': stand-in")
+
+    with Service(
+        tmp_path / "svc", executor="ray", executor_options={"address": "ray://h:10001"}, run_sweep=fake_run_sweep
+    ) as svc:
+        job = svc.submit(smoke()).json()["id"]
+        end = wait(svc.client, svc.headers["alice"], job)
+    assert ran.is_set() and seen["executor"] == "ray" and seen["executor_options"] == {"address": "ray://h:10001"}
+    assert seen["resume"] is True and seen["cancel"] is not None
+    assert end["state"] == "failed" and end["error"] == "executor = 'ray': stand-in"
+
+
+def test_importing_the_app_loads_neither_warp_nor_matplotlib():
+    code = (
+        "import sys; import pistonnes.service.app, pistonnes.cli; pistonnes.cli.build_parser();"
+        "print(sorted(m for m in ('warp', 'matplotlib') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
