@@ -84,19 +84,22 @@ class Server:
         self.log.close()
         assert processes.wait_gone(self.below, 10.0) == []
 
-    def stop(self) -> int:
-        """SIGTERM, then SIGKILL if it has not ended in STOP_S; its exit status."""
+    def stop(self) -> bool:
+        """SIGTERM, then SIGKILL if it has not ended in STOP_S; whether it ended by
+        itself (uvicorn ends on the signal it caught, once shut down: status -SIGTERM)."""
         self.below = processes.descendants(self.proc.pid)
+        clean = True
         if self.proc.poll() is None:
             os.kill(self.proc.pid, signal.SIGTERM)
             try:
                 self.proc.wait(timeout=STOP_S)
             except subprocess.TimeoutExpired:
+                clean = False
                 os.kill(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout=STOP_S)
         self.log.close()
         assert processes.wait_gone(self.below, 10.0) == []
-        return self.proc.returncode
+        return clean and self.proc.returncode in (0, -signal.SIGTERM)
 
 
 def request(url: str, token: str | None = None, method: str = "GET", body: bytes | None = None, timeout: float = 30):

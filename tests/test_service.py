@@ -366,3 +366,28 @@ def test_importing_the_app_loads_neither_warp_nor_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_a_body_over_a_megabyte_is_413(tmp_path):
+    with Service(tmp_path / "svc") as svc:
+        r = svc.submit("# " + "x" * (1 << 20) + "\n")
+        assert r.status_code == 413 and r.json()["detail"].startswith("the config is 1,048,579 bytes; expected at most")
+        assert svc.get("/api/sweeps").json()["sweeps"] == []
+
+
+def test_at_start_up_a_job_a_dead_server_left_running_goes_back_to_its_place_in_the_queue(tmp_path):
+    """Or ends cancelled, if its cancel had been asked for; queued and finished jobs stay."""
+    from pistonnes.service.store import Store
+
+    store = Store(tmp_path)
+    for job_id in ("a-running", "b-cancelling", "c-queued", "d-done"):
+        store.add_job(job_id, "alice", "x.toml", "", 36)
+    assert store.take_next().id == "a-running"
+    assert store.take_next().id == "b-cancelling"
+    assert store.request_cancel("b-cancelling") == "running"
+    store.finish("d-done", "succeeded")
+    assert sorted(store.recover()) == ["a-running", "b-cancelling"]
+    states = {j.id: j.state for j in store.jobs()}
+    assert states == {"a-running": "queued", "b-cancelling": "cancelled", "c-queued": "queued", "d-done": "succeeded"}
+    again = store.take_next()
+    assert again.id == "a-running" and again.attempts == 2, "first in first out: it was submitted first"

@@ -32,6 +32,7 @@ from ..errors import ConfigError, PistonnesError, ServiceError, SweepCancelled
 from .store import Store
 
 DEFAULT_MAX_DESIGNS = 20_000_000  # the library's default [sweep] limit
+JOB_NICE = 10  # the job threads' nice value above the server's (_lower_priority)
 MAX_CONFIG_BYTES = 1 << 20  # a TOML config is a few kB; this bounds what a request can send
 
 
@@ -186,6 +187,7 @@ class Worker:
 
     # ----------------------------------------------------------------- loop
     def _loop(self) -> None:
+        _lower_priority()
         while not self._stopping.is_set():
             job = self.store.take_next()
             if job is None:
@@ -255,6 +257,8 @@ class Worker:
         if run_sweep is None:
             from ..sweep.scan import run_sweep
 
+            _import_job_modules()
+
         folder = job_folder(self.root, job.id)
         cfg = load_job_config(job.config, job.name, self.traces or folder)
 
@@ -273,6 +277,28 @@ class Worker:
             cancel=cancel,
             draw_plots=_draw_maps,
         )
+
+
+def _lower_priority() -> None:
+    """Give the job thread, and the threads its sweeps start (Linux threads inherit
+    their creator's nice value), a lower CPU priority than the server's: requests are
+    answered first and sweeps take the CPU left (the status latency under load,
+    benchmarks/RESULTS.md). Best effort: where the OS does not allow it, nothing changes."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + JOB_NICE))
+    except (AttributeError, OSError):
+        pass
+
+
+def _import_job_modules() -> None:
+    """Import what a job needs (Warp, pandas, matplotlib) when the first one starts:
+    an import holds the interpreter for a second or two, which the first job's start
+    pays once rather than a request arriving while its maps begin."""
+    import matplotlib.figure  # noqa: F401
+
+    from ..io import plots_sweep  # noqa: F401
+    from ..sweep import scan  # noqa: F401
 
 
 def _draw_maps(folder: Path) -> None:

@@ -27,6 +27,9 @@ from .results import best_json, export_designs, plot_names, plot_path, status_js
 from .store import FINAL, STATES, JobRow
 from .tokens import authenticate
 
+# The status routes are coroutines: two indexed SQLite reads (WAL: never blocked by the
+# job thread's writes) are quicker on the event loop than a hop to the thread pool, and
+# most of the load is theirs. Routes that read files run in the thread pool.
 EVENT_POLL_S = 0.25  # how often an event stream looks for progress [s]
 HEARTBEAT_S = 15.0  # a comment line this often keeps proxies from closing a quiet stream [s]
 
@@ -119,13 +122,13 @@ async def submit(request: Request):
     return JSONResponse(status_json(job), status_code=201, headers={"Location": f"/api/sweeps/{job.id}"})
 
 
-def list_sweeps(request: Request):
+async def list_sweeps(request: Request):
     who = _caller(request)
     store = _service(request).store
     return {"sweeps": [status_json(j) for j in store.jobs(None if who.admin else who.name)]}
 
 
-def get_sweep(request: Request, job_id: str):
+async def get_sweep(request: Request, job_id: str):
     return status_json(_job(request, job_id))
 
 
