@@ -282,12 +282,59 @@ CASES = [
         ["run"],
         ["PISTONNES_TUNING = 'predictor=2'", "[solver] setting", "changes results"],
     ),
+    (
+        "serve with an unknown executor",
+        {},
+        ["serve", "--root", "out", "--executor", "cluster"],
+        ["executor = 'cluster'", "not a registered executor", "'local'"],
+    ),
+    ("serve on a port out of range", {}, ["serve", "--root", "out", "--port", "70000"], ["--port 70000", "1 to 65535"]),
+    (
+        "serve with no designs allowed",
+        {},
+        ["serve", "--root", "out", "--max-designs", "0"],
+        ["--max-designs 0", ">= 1"],
+    ),
+    (
+        "serve with a trace folder that is not there",
+        {},
+        ["serve", "--root", "out", "--traces", "nowhere"],
+        ["--traces 'nowhere'", "not a folder"],
+    ),
+    (
+        "token with a name that cannot be one",
+        {},
+        ["token", "add", "a b", "--root", "out"],
+        ["token name 'a b'", "letters, digits"],
+    ),
+    (
+        "token revoked where no server ran",
+        {},
+        ["token", "revoke", "alice", "--root", "out"],
+        ["--root 'out'", "no service.db", "pistonnes serve"],
+    ),
+    ("submit of a bad config", {"bad.toml": "[piston]\nmass = 0.3\n"}, ["submit", "bad.toml"], ["bad.toml:2", "mass"]),
+    (
+        "submit without a token",
+        {"ok.toml": "[sweep]\nk_t = [20.0]\n"},
+        ["submit", "ok.toml", "--server", "http://127.0.0.1:9"],
+        ["PISTONNES_TOKEN is not set", "pistonnes token add"],
+    ),
+    (
+        "submit to a server that is not there",
+        {"ok.toml": "[sweep]\nk_t = [20.0]\n"},
+        ["submit", "ok.toml", "--server", "http://127.0.0.1:9"],
+        ["--server 'http://127.0.0.1:9'", "cannot connect", "expected a running pistonnes serve"],
+    ),
+    ("fetch into a file", {"afile": "x"}, ["fetch", "0123abcd", "--out", "afile"], ["--out 'afile' is a file"]),
 ]
 IDS = [c[0] for c in CASES]
 # the environment of a case, where it sets one
 ENVIRONMENTS = {
     "bad kernel tuning in the environment": {"PISTONNES_TUNING": "accept=maybe"},
     "tuning knob that changes results": {"PISTONNES_TUNING": "predictor=2"},
+    "submit without a token": {"PISTONNES_TOKEN": ""},
+    "submit to a server that is not there": {"PISTONNES_TOKEN": "pst_x"},
 }
 
 
@@ -295,9 +342,9 @@ def run_case(tmp: Path, files: dict, argv: list[str], env: dict | None = None) -
     for name, text in files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp / name).write_text(text)
-    if "--out" not in argv and argv[0] not in ("plot", "best"):
+    if "--out" not in argv and argv[0] in ("run", "sweep"):
         argv = argv + ["--out", "out"]
-    if "--device" not in argv and argv[0] not in ("plot", "best"):
+    if "--device" not in argv and argv[0] in ("run", "sweep"):
         argv = argv + ["--device", "cpu"]
     err, out = io.StringIO(), io.StringIO()
     cwd = os.getcwd()

@@ -80,25 +80,32 @@ def cmd_serve(args) -> int:
 
 
 def cmd_token(args) -> int:
-    from .store import Store
+    from .store import DATABASE, Store
     from .tokens import add_token, check_name, revoke_token
 
-    store = Store(_root(args))
+    root = _root(args)
+    if args.action != "list":
+        check_name(args.name)
+    if args.action != "add" and not (root / DATABASE).exists():
+        raise ServiceError(
+            f"--root {str(root)!r} holds no service state (no {DATABASE}); expected the --root of a pistonnes serve"
+        )
+    store = Store(root)
     if args.action == "add":
         token = add_token(store, args.name, admin=args.admin)
         kind = "admin token" if args.admin else "token"
         print(token)
         print(f"pistonnes token: {kind} {args.name!r} made; it is shown this once (stored hashed)", file=sys.stderr)
     elif args.action == "revoke":
-        revoke_token(store, check_name(args.name))
+        revoke_token(store, args.name)
         print(f"pistonnes token: {args.name!r} revoked")
     else:
+        import datetime
+
         rows = store.tokens()
         if not rows:
             print(f"no tokens in {store.path}")
         for t in rows:
-            import datetime
-
             made = datetime.datetime.fromtimestamp(t.created_at, datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
             print(f"{t.name:24s} {'admin' if t.admin else 'user':6s} made {made}")
     return 0

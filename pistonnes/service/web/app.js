@@ -39,9 +39,12 @@ function renderJobs() {
     tr.dataset.id = job.id;
     tr.dataset.state = job.state;
     if (job.id === state.selected) tr.className = "selected";
-    tr.append(text("td", job.id), text("td", job.name));
+    const name = text("td", job.name);
+    if (job.state === "failed" && job.error) name.append(text("div", job.error, "error"));
+    tr.append(text("td", job.id), name);
     tr.append(text("td", job.state, "state state-" + job.state));
     const cell = document.createElement("td");
+    cell.className = "progress";
     const bar = document.createElement("div");
     bar.className = "bar";
     const fill = document.createElement("div");
