@@ -217,7 +217,7 @@ def test_metrics_count_jobs_by_state_for_loopback_clients_only(finished):
     lines = dict(line.rsplit(" ", 1) for line in r.text.splitlines() if not line.startswith("#"))
     assert lines['pistonnes_jobs{state="succeeded"}'] == "2"
     assert lines["pistonnes_queue_length"] == "0"
-    assert lines["pistonnes_designs_integrated_total"] == "72"
+    assert lines["pistonnes_designs_integrated"] == "72"
     assert float(lines["pistonnes_designs_per_second"]) == 0.0, "idle"
     remote = TestClient(svc.app, client=("10.1.2.3", 40000))
     assert remote.get("/metrics").status_code == 403
