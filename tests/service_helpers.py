@@ -34,6 +34,17 @@ def smoke(maps: str = "[]", cycles: int | None = None) -> str:
     return text
 
 
+def long_sweep(cycles: int = 30) -> str:
+    """144 designs (six stiffnesses, six dampings) of ``cycles`` evaluation cycles: on two
+    cores eight chunks (the most the default chunking makes there) of a few seconds each,
+    so that a stop or a cancel lands mid-job with chunks left beyond the four in flight."""
+    return (
+        smoke(cycles=cycles)
+        .replace("k_t = [20.0, 65.0, 110.0]", "k_t = [20.0, 42.0, 65.0, 87.0, 110.0, 130.0]")
+        .replace("c_t = [0.0, 0.01, 0.02]", "c_t = [0.0, 0.005, 0.01, 0.015, 0.02, 0.025]")
+    )
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

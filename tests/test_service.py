@@ -27,7 +27,7 @@ from fastapi.testclient import TestClient  # noqa: E402
 import pistonnes  # noqa: E402
 from pistonnes.service.app import create_app  # noqa: E402
 from pistonnes.service.tokens import add_token  # noqa: E402
-from tests.service_helpers import SMOKE_TEXT, smoke  # noqa: E402
+from tests.service_helpers import SMOKE_TEXT, long_sweep, smoke  # noqa: E402
 from tests.test_bad_inputs import run_case  # noqa: E402
 
 WAIT_S = 300.0
@@ -278,8 +278,7 @@ def test_cancel_a_running_job_a_queued_one_and_delete_them(tmp_path):
     """A running job stops between chunks (SweepCancelled: state cancelled, folder
     resumable); a queued one never starts; neither can be deleted while running."""
     with Service(tmp_path / "svc") as svc:
-        slow = smoke(cycles=20).replace("[sweep]", "[sweep]\nlimit = 100\n")
-        running = svc.submit(slow).json()["id"]
+        running = svc.submit(long_sweep(cycles=20)).json()["id"]
         queued = svc.submit(smoke()).json()["id"]
         wait(svc.client, svc.headers["alice"], running, states=("running",), at_least=0)
         assert svc.client.delete(f"/api/sweeps/{running}", headers=svc.headers["alice"]).status_code == 409

@@ -21,18 +21,7 @@ pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"), reason="re
 
 import pistonnes  # noqa: E402
 from benchmarks.service_load import load  # noqa: E402
-from tests.service_helpers import Server, make_token, request, smoke, wait_state  # noqa: E402
-
-
-def long_sweep() -> str:
-    """144 designs of 30 evaluation cycles: on two cores, eight chunks (the most the
-    default chunking makes there) of a few seconds each, so that a stop lands mid-job
-    with chunks left beyond the four in flight."""
-    return (
-        smoke(cycles=30)
-        .replace("k_t = [20.0, 65.0, 110.0]", "k_t = [20.0, 42.0, 65.0, 87.0, 110.0, 130.0]")
-        .replace("c_t = [0.0, 0.01, 0.02]", "c_t = [0.0, 0.005, 0.01, 0.015, 0.02, 0.025]")
-    )
+from tests.service_helpers import Server, long_sweep, make_token, request, smoke, wait_state  # noqa: E402
 
 
 def pistonnes_cli(*args: str, env: dict | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
