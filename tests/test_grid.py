@@ -86,7 +86,25 @@ def test_sampling_is_reproducible_whatever_the_chunking(mode):
         ),
         ("warmup_cycles = [1.0, 2.0]", ["warmup_cycles", "numeric"]),
         ("dt = [5e-6, 2.5e-6]", ["dt", "solver settings cannot be swept"]),
-        ("mode = 'sobol'\nk_t = [1.0]", ["sobol", "one of"]),
+        ("mode = 'halton'\nk_t = [1.0]", ["halton", "one of"]),
+        ("mode = 'sobol'\nn = 10\nk_t = {start = 10.0, stop = 110.0}", ["n = 10", "power of 2"]),
+        (
+            "k_t = [10.0]\n[sweep.scenarios]\nn = 4\nk_t = {distribution = 'uniform', start = 1.0, stop = 2.0}",
+            ["k_t", "design variable"],
+        ),
+        (
+            "[sweep.scenarios]\nn = 4\nm_pis = {distribution = 'lognormal', start = 0.2, stop = 0.3}",
+            ["lognormal", "uniform"],
+        ),
+        ("[sweep.scenarios]\nn = 4\nm_pis = [0.2, 0.3]", ["m_pis", "grid axes"]),
+        (
+            "[sweep.scenarios]\nn = 4\na = {distribution = 'uniform', start = 0.015, stop = 0.06}",
+            ["a = 0.06", "inside the skirt"],
+        ),
+        (
+            "[sweep.scenarios]\nn = 4\nI_pis = {distribution = 'normal', mean = 2e-4, start = 1e-4, stop = 3e-4}",
+            ["I_pis", "needs std"],
+        ),
     ],
 )
 def test_bad_sweeps_fail_in_one_line(body, words):

@@ -40,7 +40,7 @@ from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
 from .progress import ProgressClock, SweepProgress
 from .runner import Batch, design_row
-from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units
+from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units, scenario_metadata
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
@@ -129,12 +129,19 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives) -> Batch:
     """Per-design parameter rows of a chunk and the drives of its operating points."""
     params = np.repeat(design_row(grid.base)[None, :], len(chunk.ids), axis=0)
     for name, values in chunk.values.items():
+        if "." not in name:  # a scenario's initial state (gamma0): chunk.initial holds it
+            continue
         key = name.split(".")[1]
         column = "bore" if name == "engine.bore" else key
         if column in P and (name.split(".")[0] in ("piston", "absorber") or name == "engine.bore"):
             params[:, P[column]] = values
     unique, inverse = np.unique(chunk.drive_id, return_inverse=True)
-    return Batch(params=params, op_index=inverse.astype(np.int64), drives=tuple(drives.get(int(d)) for d in unique))
+    return Batch(
+        params=params,
+        op_index=inverse.astype(np.int64),
+        drives=tuple(drives.get(int(d)) for d in unique),
+        initial=chunk.initial,
+    )
 
 
 def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
@@ -150,6 +157,7 @@ def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
         "axes": _metadata_axes(grid),
         "mode": grid.mode,
         "tuning": tuning,
+        **({"scenarios": scenario_metadata(grid)} if grid.scenarios is not None else {}),
     }
 
 

@@ -4,9 +4,14 @@ Axes are config parameters keyed by name (``k_t``) or ``section.name`` where a n
 in two sections (``[sweep.piston] clearance = ...`` is read as ``piston.clearance``).
 Each is a list, ``{start, stop, num}`` or ``{start, stop, step}`` (stop included): grid
 axes, whose product is the grid. With ``mode = "random"`` or ``"lhs"``, axes written
-``{start, stop}`` are sampled ``n`` times with ``seed`` (pistonnes.sweep.grid). Sampled
-axes may only be absorber parameters: everything that changes the drive or the baseline
-must be a grid axis.
+``{start, stop}`` are sampled ``n`` times with ``seed`` (pistonnes.sweep.grid). Random
+and Latin-hypercube axes may only be absorber parameters: everything that changes the
+drive or the baseline must be a grid axis. With ``mode = "sobol"`` the ``{start, stop}``
+axes, of any kind, are sampled jointly by Saltelli's scheme on a scrambled Sobol sequence
+(SALib): ``n`` base samples (a power of 2), ``n (k + 2)`` points for k axes, the same at
+every grid point; where one of them changes the baseline, each point is its own operating
+point. ``[sweep.scenarios]`` holds uncertain parameters (pistonnes.sweep.scenarios): ``n``
+samples crossed with every design, each sample an operating point of its own.
 
 :meth:`SweepSpec.parse` checks the section on its own (names, forms, numbers);
 :func:`check_sweep` checks it against the rest of the config (every design admissible,
@@ -24,12 +29,14 @@ import numpy as np
 
 from ..config import Config, field_spec, resolve_name
 from ..errors import ConfigError
+from .scenarios import INITIAL_ANGLE, ScenarioSpec
 
 # piston keys that change the drive (reciprocating mass, rod angle) besides the baseline
 DRIVE_PISTON_KEYS = {"piston.m_pis", "piston.m_pin", "piston.C_p"}
-RESERVED = ("mode", "n", "seed", "limit")
+RESERVED = ("mode", "n", "seed", "limit", "scenarios")
 DEFAULT_LIMIT = 20_000_000
-MODES = ("grid", "random", "lhs")
+MODES = ("grid", "random", "lhs", "sobol")
+MAX_SOBOL_BASE = 1 << 20
 SECTION_TABLES = ("engine", "pressure", "speed", "piston", "absorber", "solver")
 MAX_AXIS_VALUES = 10_000_000
 
@@ -130,15 +137,25 @@ class SweepSpec:
     n: int | None = None
     seed: int = 0
     limit: int = DEFAULT_LIMIT
+    scenarios: ScenarioSpec | None = None
 
     @property
     def empty(self) -> bool:
-        return not self.axes and self.mode == "grid" and self.limit == DEFAULT_LIMIT
+        return not self.axes and self.mode == "grid" and self.limit == DEFAULT_LIMIT and self.scenarios is None
+
+    def samples_per_point(self) -> int:
+        """Designs sampled per grid point (and scenario): n, or n (k + 2) for Sobol."""
+        if self.mode == "grid":
+            return 1
+        if self.mode == "sobol":
+            return self.n * (sum(a.sampled for a in self.axes) + 2)
+        return self.n
 
     def size(self) -> int:
-        """Number of designs: the product of the grid axes' lengths, times n if sampled."""
+        """Number of designs: the product of the grid axes' lengths, times the samples per
+        point and the scenarios."""
         grid = math.prod(a.count() for a in self.axes if not a.sampled)
-        return grid * (self.n if self.mode != "grid" else 1)
+        return grid * self.samples_per_point() * (self.scenarios.n if self.scenarios else 1)
 
     def axis(self, column: str) -> AxisSpec:
         for a in self.axes:
@@ -153,6 +170,8 @@ class SweepSpec:
             out.update(mode=self.mode, n=self.n, seed=self.seed)
         if self.limit != DEFAULT_LIMIT:
             out["limit"] = self.limit
+        if self.scenarios is not None:
+            out["scenarios"] = self.scenarios.to_dict()
         return out
 
     def with_axes(self, **values) -> SweepSpec:
@@ -165,7 +184,7 @@ class SweepSpec:
             a.with_items(values[a.key if a.key in values else a.column]) if a.key in values or a.column in values else a
             for a in self.axes
         )
-        return SweepSpec(axes, self.mode, self.n, self.seed, self.limit)
+        return SweepSpec(axes, self.mode, self.n, self.seed, self.limit, self.scenarios)
 
     @classmethod
     def parse(cls, raw) -> SweepSpec:
@@ -173,6 +192,8 @@ class SweepSpec:
         if not isinstance(raw, dict):
             raise ConfigError(f"[sweep] = {raw!r}: expected a table of keys", key="sweep")
         raw = dict(raw)
+        scenarios = raw.pop("scenarios", None)
+        scenarios = None if scenarios is None else ScenarioSpec.parse(scenarios, "[sweep.scenarios]")
         mode = raw.pop("mode", "grid")
         if mode not in MODES:
             raise ConfigError(
@@ -221,7 +242,26 @@ class SweepSpec:
                 f"[sweep] mode = {mode!r}: expected at least one sampled axis written {{start, stop}}",
                 key="sweep.mode",
             )
-        return cls(axes=tuple(axes), mode=mode, n=int(n) if mode != "grid" else None, seed=int(seed), limit=int(limit))
+        if mode == "sobol" and (n & (n - 1) or n > MAX_SOBOL_BASE):
+            raise ConfigError(
+                f"[sweep] n = {n}: Saltelli's scheme on a Sobol sequence needs a power of 2; expected 1, 2, 4, ... up to {MAX_SOBOL_BASE:,}",
+                key="sweep.n",
+            )
+        if scenarios is not None:
+            for u in scenarios.uncertain:
+                if u.name in seen:
+                    raise ConfigError(
+                        f"[sweep.scenarios] {u.key}: {u.name} is also a [sweep] axis; expected it in one of the two",
+                        key=f"sweep.scenarios.{u.key}",
+                    )
+        return cls(
+            axes=tuple(axes),
+            mode=mode,
+            n=int(n) if mode != "grid" else None,
+            seed=int(seed),
+            limit=int(limit),
+            scenarios=scenarios,
+        )
 
 
 def _where(name):
@@ -287,9 +327,9 @@ def _axis_from_spec(key: str, spec, mode: str) -> AxisSpec:
             low, high = number(spec["start"], "start"), number(spec["stop"], "stop")
             if not high > low:
                 raise ConfigError(f"{_where(key)} = {spec!r}: expected stop > start", key=f"sweep.{key}")
-            if axis_kind(name) != "absorber":
+            if axis_kind(name) != "absorber" and mode != "sobol":
                 raise ConfigError(
-                    f"{_where(key)} = {spec!r}: only absorber parameters can be sampled; {name} changes the baseline, expected a list or {{start, stop, num}}",
+                    f"{_where(key)} = {spec!r}: only absorber parameters can be sampled at random; {name} changes the baseline, expected a list or {{start, stop, num}}, mode = 'sobol', or an uncertain parameter in [sweep.scenarios]",
                     key=f"sweep.{key}",
                 )
             return AxisSpec(key, name, "range", start=low, stop=high)
@@ -325,11 +365,25 @@ def check_sweep(cfg: Config) -> None:
                 raise ConfigError(
                     f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}"
                 ) from None
-    if 1 < len(spec.axes) <= 12:
-        for corner in itertools.product(*(a.extremes() for a in spec.axes)):
-            changes = {a.name: v for a, v in zip(spec.axes, corner, strict=True)}
+    ranges = [(a.name, a.column, a.extremes()) for a in spec.axes]
+    if spec.scenarios is not None:
+        for u in spec.scenarios.uncertain:
+            if u.name == INITIAL_ANGLE:
+                continue
+            ranges.append((u.name, u.column, (u.start, u.stop)))
+            for v in (u.start, u.stop):
+                try:
+                    cfg.replace(**{u.name: v})
+                except ConfigError as exc:
+                    raise ConfigError(
+                        f"[sweep.scenarios] {u.key}: bound {v!r} is not admissible: {exc}",
+                        key=f"sweep.scenarios.{u.key}",
+                    ) from None
+    if 1 < len(ranges) <= 12:
+        for corner in itertools.product(*(r[2] for r in ranges)):
+            changes = {name: v for (name, _, _), v in zip(ranges, corner, strict=True)}
             try:
                 cfg.replace(**changes)
             except ConfigError as exc:
-                combo = ", ".join(f"{a.column} = {v:g}" for a, v in zip(spec.axes, corner, strict=True))
+                combo = ", ".join(f"{column} = {v:g}" for (_, column, _), v in zip(ranges, corner, strict=True))
                 raise ConfigError(f"[sweep]: the combination {combo} is not admissible: {exc}", key="sweep") from None

@@ -13,6 +13,7 @@ the metrics from pistonnes.io.parquet.UNITS.
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from ..config import field_spec
@@ -22,12 +23,34 @@ from .grid import Chunk, Grid
 
 
 def parameter_units(grid: Grid) -> dict[str, str]:
-    """Unit of each swept parameter's column ('1' for a dimensionless one)."""
+    """Unit of each swept parameter's column ('1' for a dimensionless one), and of each
+    scenario parameter's."""
     units = {}
     for a in grid.axes:
         u = field_spec(a.name)["unit"]
         units[a.column] = "1" if u == "-" else u
+    if grid.scenarios is not None:
+        units["scenario"] = "1"
+        for x in grid.scenarios.uncertain:
+            units[x.column] = x.unit()
     return units
+
+
+def scenario_metadata(grid: Grid) -> dict:
+    """What the ``scenario`` column means: the spec (distributions, n, seed), what a
+    scenario changes, and its parameters' columns."""
+    s = grid.scenarios
+    return {"spec": s.to_dict(), "kind": s.kind, "columns": s.columns, "n": s.n, "replicate": grid.replicate}
+
+
+def _scenario_columns(grid: Grid, chunk: Chunk, kinds) -> dict[str, np.ndarray]:
+    if grid.scenarios is None:
+        return {}
+    out = {"scenario": chunk.scenario}
+    for x in grid.scenarios.uncertain:
+        if x.kind in kinds:
+            out[x.column] = chunk.values[x.name]
+    return out
 
 
 def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
@@ -35,7 +58,9 @@ def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
     df = metric_columns(res.stats, res.flags, False).drop(
         columns=[*(m + suffix for m in PENDULUM_ONLY for suffix in ("", "_std", "_se")), "bore_margin"]
     )
-    lead = pd.DataFrame({"op_id": chunk.ids, **{name.split(".")[1]: v for name, v in chunk.values.items()}})
+    scenario = _scenario_columns(grid, chunk, ("drive", "piston"))
+    values = {name.split(".")[1]: v for name, v in chunk.values.items() if name.split(".")[-1] not in scenario}
+    lead = pd.DataFrame({"op_id": chunk.ids, **values, **scenario})
     return pd.concat([lead, df], axis=1)
 
 
@@ -45,7 +70,12 @@ def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.D
     metrics = metric_columns(res.stats, res.flags, True)
     base = baselines.iloc[chunk.op_id].reset_index(drop=True)
     lead = pd.DataFrame(
-        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
+        {
+            "design_id": chunk.ids,
+            "op_id": chunk.op_id,
+            **{a.column: chunk.values[a.name] for a in grid.axes},
+            **_scenario_columns(grid, chunk, ("drive", "piston", "initial")),
+        }
     )
     improvements = improvement_columns(metrics, base)
     base_cols = {
@@ -61,7 +91,14 @@ def _baseline_rows(grid: Grid, chunk: Chunk, baselines: pd.DataFrame) -> pd.Data
     base = baselines.iloc[chunk.op_id].reset_index(drop=True).drop(columns=["op_id"])
     for a in grid.axes:
         base = base.drop(columns=[a.column])
+    for column in _scenario_columns(grid, chunk, ("drive", "piston")):
+        base = base.drop(columns=[column])
     lead = pd.DataFrame(
-        {"design_id": chunk.ids, "op_id": chunk.op_id, **{a.column: chunk.values[a.name] for a in grid.axes}}
+        {
+            "design_id": chunk.ids,
+            "op_id": chunk.op_id,
+            **{a.column: chunk.values[a.name] for a in grid.axes},
+            **_scenario_columns(grid, chunk, ("drive", "piston", "initial")),
+        }
     )
     return pd.concat([lead, base], axis=1)

@@ -1,0 +1,210 @@
+"""Robust objectives: one metric of a design reduced over its scenarios, with standard
+errors. Host-side numpy, no Warp, no files.
+
+An objective is written ``reduction:metric`` (``worst:dV_severity_top``,
+``cvar0.2:dV_energy``, ``mean:severity_top``, ``p_significant:dV_severity_top``):
+
+- ``mean``: the mean over the scenarios;
+- ``worst``: the worst scenario (the lowest improvement ``dV_*``, the highest raw metric);
+- ``cvar<level>``: conditional value at risk, the mean of the worst ``ceil(level S)`` of
+  the S scenarios (level in (0, 1]; ``cvar1`` is the mean);
+- ``p_significant`` (``dV_*`` only): the share of scenarios where the design is
+  significantly better (ΔV > 0 and ΔV ≥ 2 se).
+
+Improvements (``dV_*``, p_significant) are maximised, raw metrics (severity, impacts,
+energy: lower is better) minimised (``Objective.sense``).
+
+**Failed designs.** A design that is not ``ok`` (diverged, not converged, outside the bore,
+unsettled) in some scenario has no value there. ``mean``, ``worst`` and ``cvar`` of such a
+design are undefined: it is *infeasible* (no value; an optimiser ranks it below every
+feasible design), since a design that fails at one operating point is not robust, and a
+missing value is never an improvement. ``p_significant`` counts such a scenario as not
+significantly better and stays defined. A scenario whose 2-DOF *baseline* is not ok says
+nothing about any design: it is left out of every design's reduction (``valid``), and the
+caller reports how many were.
+
+**Standard errors.** Values come with their standard errors over the evaluation cycles
+(the ``_se`` columns, which account for the correlation between cycles). Scenarios are
+``L`` listed combinations (fixed: speeds, say) times ``N`` random samples of uncertain
+parameters (N = 1 without). Two standard errors are given:
+
+- ``se_noise``: the cycles' noise alone, the scenario set held fixed. It is the error of
+  the objective *of these scenarios* and what two evaluations of a design on the same
+  scenarios must agree within (the calibration test uses it). Mean: first-order
+  propagation, sqrt(Σ se²)/S; the others: a parametric bootstrap (each value redrawn as
+  value + se z, z standard normal, the reduction recomputed).
+- ``se``: where scenarios are random samples, the error of the objective as an estimate
+  over the population of scenarios: the noise and the sampling variance together. Mean:
+  the spread over the samples of the per-sample mean over the listed scenarios, s/√N,
+  not below se_noise (that spread holds the noise too); the others: the bootstrap with
+  the N samples also resampled with replacement. Without random samples, se = se_noise.
+  The bootstrap of a minimum over resampled scenarios is rough (extremes are
+  what a bootstrap estimates worst): for random scenarios prefer ``cvar``.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ConfigError
+from .statistics import IMPROVED
+
+REDUCTIONS = ("mean", "worst", "cvar", "p_significant")
+RAW_METRICS = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy", "contacts_top")
+METRICS = (*(f"dV_{m}" for m in IMPROVED), *RAW_METRICS, "contacts_bottom", "slap_ke", "force_peak")
+BOOTSTRAP_DRAWS = 400
+_CVAR = re.compile(r"^cvar(\d*\.?\d+)$")
+
+
+@dataclass(frozen=True)
+class Objective:
+    """``reduction`` of ``metric`` over a design's scenarios (``level`` for cvar)."""
+
+    reduction: str
+    metric: str
+    level: float | None = None
+
+    @property
+    def name(self) -> str:
+        head = f"cvar{self.level:g}" if self.reduction == "cvar" else self.reduction
+        return f"{head}:{self.metric}"
+
+    @property
+    def sense(self) -> str:
+        """'max' (improvements, p_significant) or 'min' (raw metrics)."""
+        return "max" if self.metric.startswith("dV_") or self.reduction == "p_significant" else "min"
+
+    @property
+    def unit(self) -> str:
+        if self.reduction == "p_significant":
+            return "1"
+        from .io.parquet import unit_of
+
+        return unit_of(self.metric)
+
+    @classmethod
+    def parse(cls, text, key: str = "optimize.objectives") -> Objective:
+        where = f"[{key.split('.')[0]}] {key.split('.', 1)[1]}" if "." in key else key
+        if not isinstance(text, str) or text.count(":") != 1:
+            raise ConfigError(f"{where} = {text!r}: expected 'reduction:metric', e.g. 'worst:dV_severity_top'", key=key)
+        head, metric = text.split(":")
+        level = None
+        if _CVAR.match(head):
+            level = float(_CVAR.match(head).group(1))
+            if not 0 < level <= 1:
+                raise ConfigError(f"{where} = {text!r}: cvar level {level:g}: expected a number in (0, 1]", key=key)
+            head = "cvar"
+        if head not in REDUCTIONS:
+            raise ConfigError(
+                f"{where} = {text!r}: reduction {head!r}: expected mean, worst, cvar<level> (e.g. cvar0.2) or p_significant",
+                key=key,
+            )
+        if metric not in METRICS:
+            raise ConfigError(f"{where} = {text!r}: metric {metric!r}: expected one of {', '.join(METRICS)}", key=key)
+        if head == "p_significant" and not metric.startswith("dV_"):
+            raise ConfigError(
+                f"{where} = {text!r}: p_significant needs an improvement; expected a dV_ metric (e.g. dV_severity_top)",
+                key=key,
+            )
+        return cls(head, metric, level)
+
+
+@dataclass(frozen=True)
+class Reduced:
+    """Per design: the objective's value, its standard errors (module doc), whether it is
+    feasible, and the share of its (valid) scenarios where it was not ok."""
+
+    value: np.ndarray
+    se: np.ndarray
+    se_noise: np.ndarray
+    feasible: np.ndarray
+    failed_share: np.ndarray
+
+
+def _reduce(obj: Objective, v: np.ndarray, se: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The reduction over the last two axes (L, N) of v [..., L, N]; ``valid`` [L, N]
+    (excluded scenarios are NaN-masked); se for p_significant's test."""
+    flat = np.where(valid, v, np.nan).reshape(*v.shape[:-2], -1)
+    if obj.reduction == "p_significant":
+        better = (v > 0) & (v >= 2.0 * se)  # NaN (failed) compares False: not better
+        better = better.reshape(flat.shape)
+        return better.sum(axis=-1) / max(int(valid.sum()), 1)
+    sign = 1.0 if obj.sense == "max" else -1.0
+    x = sign * flat
+    if obj.reduction == "mean":
+        out = np.nanmean(x, axis=-1)
+    elif obj.reduction == "worst":
+        out = np.nanmin(x, axis=-1)
+    else:
+        m = np.isfinite(x).sum(axis=-1)
+        k = np.maximum(np.ceil(obj.level * m - 1e-9).astype(int), 1)
+        ordered = np.sort(x, axis=-1)  # NaN last
+        csum = np.cumsum(np.nan_to_num(ordered, nan=0.0), axis=-1)
+        out = np.take_along_axis(csum, (k - 1)[..., None], axis=-1)[..., 0] / k
+    return sign * out
+
+
+def reduce_scenarios(
+    obj: Objective,
+    values: np.ndarray,
+    ses: np.ndarray,
+    ok: np.ndarray,
+    valid: np.ndarray | None = None,
+    random: bool = False,
+    draws: int = BOOTSTRAP_DRAWS,
+    seed: int = 0,
+) -> Reduced:
+    """``obj`` of each design: values, ses, ok [D, L, N] (designs, listed scenarios,
+    random samples); ``valid`` [L, N] the scenarios whose baseline is ok (default all);
+    ``random``: the N samples are random draws (the se then holds their sampling
+    variance). Bootstrap draws come from ``seed``, so the errors are reproducible."""
+    values = np.asarray(values, dtype=float)
+    ses = np.asarray(ses, dtype=float)
+    ok = np.asarray(ok, dtype=bool) & np.isfinite(values)
+    D, L, N = values.shape
+    valid = np.ones((L, N), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    n_valid = int(valid.sum())
+    failed = (~ok & valid).reshape(D, -1).sum(axis=1) / max(n_valid, 1)
+    if obj.reduction == "p_significant":
+        feasible = np.full(D, n_valid > 0)
+    else:
+        feasible = (failed == 0) & (n_valid > 0)
+    v = np.where(ok, values, np.nan)
+    s = np.where(ok, np.nan_to_num(ses, nan=0.0), 0.0)
+    value = np.full(D, np.nan)
+    se_noise = np.full(D, np.nan)
+    se_total = np.full(D, np.nan)
+    if not feasible.any():
+        return Reduced(value, se_total, se_noise, feasible, failed)
+    f = feasible
+    value[f] = _reduce(obj, v[f], s[f], valid)
+    rng = np.random.default_rng(seed)
+    random = random and N > 1
+    if obj.reduction == "mean":
+        sv = np.where(valid, s[f], 0.0)
+        per_l = valid.sum(axis=0)  # listed scenarios valid in each sample
+        se_noise[f] = np.sqrt((sv**2).sum(axis=(1, 2))) / n_valid
+        if random:
+            cols = per_l > 0
+            w = np.where(valid, v[f], 0.0).sum(axis=1)[:, cols] / per_l[cols]
+            spread = w.std(axis=1, ddof=1) / math.sqrt(cols.sum())
+            se_total[f] = np.maximum(spread, se_noise[f])
+        else:
+            se_total[f] = se_noise[f]
+    else:
+        z = rng.standard_normal((draws, *v[f].shape))
+        noisy = v[f][None] + s[f][None] * z
+        se_noise[f] = _reduce(obj, noisy, s[f][None], valid).std(axis=0, ddof=1)
+        if random:
+            reduced = []
+            for b in range(draws):
+                pick = rng.integers(0, N, size=N)
+                reduced.append(_reduce(obj, noisy[b][:, :, pick], s[f][:, :, pick], valid[:, pick]))
+            se_total[f] = np.std(reduced, axis=0, ddof=1)
+        else:
+            se_total[f] = se_noise[f]
+    return Reduced(value, se_total, se_noise, feasible, failed)
