@@ -78,7 +78,7 @@ def test_a_scenario_is_an_operating_point_with_its_own_baseline(tmp_path):
     assert df.attrs["units"]["m_pis"] == "kg" and df.attrs["units"]["gamma0"] == "rad"
     assert sorted(base["scenario"]) == [0, 0, 1, 1, 2, 2]
     # designs at one (speed, scenario) share its baseline; the scenario's values are the same at both speeds
-    for (speed, s), g in df.groupby(["speed_rpm", "scenario"]):
+    for _, g in df.groupby(["speed_rpm", "scenario"]):
         assert g["op_id"].nunique() == 1 and g["base_severity_top"].nunique() == 1
     assert df.groupby("scenario")["m_pis"].nunique().eq(1).all()
     # the same dataset from another chunking
