@@ -354,13 +354,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--n", type=int, default=3, help="designs listed per operating point (default: 3)")
     p.set_defaults(func=cmd_best)
+
+    from . import cli_robust
+
+    cli_robust.register(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    for flag in ("history_stride", "chunk_size", "workers", "n"):
+    for flag in ("history_stride", "chunk_size", "workers", "n", "resamples"):
         value = getattr(args, flag, None)
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} {value}: expected an integer >= 1")

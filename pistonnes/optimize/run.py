@@ -1,0 +1,368 @@
+"""``pistonnes optimize``: robust absorber design by CMA-ES or NSGA-II over scenarios.
+
+Each generation, the method asks for a population of designs; the evaluator integrates the
+whole population at every scenario as one chunk (pistonnes.sweep.evaluate), the robust
+objectives reduce each design's rows over its scenarios (pistonnes.robust), and the method
+is told them. Every evaluation is written as it lands, one Parquet file per generation
+(atomically), with the objectives of every design.
+
+A maximum over noisy estimates is biased upward: the design that looked best was, in part,
+lucky. So at the end the ``reevaluate`` best candidates (for several objectives, the
+noisy Pareto set, thinned to that many) are evaluated again on fresh cycles twice
+(replicates 1 and 2: independent realisations of the cycles, and of the baselines). The
+final pick is the best by replicate 1; its reported value is replicate 2's, which its
+choice did not see, so that number is unbiased; both are written with their standard
+errors, and their agreement is a check of those errors.
+
+Folder::
+
+    DIR/optimize.json                       the config, the spec, progress, wall times
+    DIR/evaluations/generation-NNNN.parquet every design x scenario row of a generation
+    DIR/evaluations/reevaluation-R.parquet  the candidates' rows, replicate R = 1, 2
+    DIR/designs.parquet                     every design's objectives, generation by generation
+    DIR/candidates.parquet                  the candidates: noisy, replicate 1, replicate 2
+    DIR/plots/convergence.png, pareto.png   figures
+    DIR/summary.txt                         what was printed
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import __version__
+from ..config import Config
+from ..errors import OutputError
+from ..io.atomic import replacing
+from ..io.parquet import write_frame
+from ..robust import reduce_scenarios
+from ..sweep.evaluate import ScenarioEvaluator, objective_arrays, scenario_base_ok
+from .engines import make_engine
+from .spec import OptimizeSpec
+
+MANIFEST = "optimize.json"
+
+
+@dataclass
+class OptimizeResult:
+    out: Path
+    spec: OptimizeSpec
+    designs: pd.DataFrame  # every design's objectives, all generations
+    candidates: pd.DataFrame  # the re-evaluated candidates
+    best: dict  # single objective: the final pick; several: {}
+    evaluations: int  # design x scenario integrations, re-evaluations included
+    search_evaluations: int  # those of the search alone
+    baseline_runs: int
+    wall_s: float
+    device: str
+    summary: str = ""
+    excluded_scenarios: int = 0
+    files: list = field(default_factory=list)
+
+
+def score(frame: pd.DataFrame, spec: OptimizeSpec, ev: ScenarioEvaluator, seed: int) -> pd.DataFrame:
+    """Per design: each objective's value, se, se_noise, feasible, failed share."""
+    shape = ev.shape
+    base_ok = scenario_base_ok(frame, shape)
+    random = ev.grid.scenarios is not None
+    out = {}
+    for j, obj in enumerate(spec.objectives):
+        valid = base_ok if obj.metric.startswith("dV_") else np.ones(shape, bool)
+        v, se, ok, valid = objective_arrays(frame, obj.metric, shape, valid)
+        r = reduce_scenarios(obj, v, se, ok, valid, random=random, seed=seed + 7919 * j)
+        out[obj.name] = r.value
+        out[obj.name + "_se"] = r.se
+        out[obj.name + "_se_noise"] = r.se_noise
+        out[obj.name + "_feasible"] = r.feasible
+        out[obj.name + "_failed_share"] = r.failed_share
+    df = pd.DataFrame(out)
+    df["feasible"] = np.logical_and.reduce([df[o.name + "_feasible"] for o in spec.objectives])
+    df.attrs["excluded_scenarios"] = int((~base_ok).sum())
+    return df
+
+
+def _metadata(cfg: Config, spec: OptimizeSpec, ev: ScenarioEvaluator) -> dict:
+    import warp
+
+    return {
+        "config": cfg.to_dict(),
+        "optimize": spec.to_dict(),
+        "config_hash": cfg.hash(ignore=("solver.device", "solver.history_stride")),
+        "pistonnes_version": __version__,
+        "warp_version": warp.config.version,
+        "versions": _versions(spec.method),
+        "device": ev.description,
+        "precision": cfg.solver.precision,
+        "tuning": ev.tuning_meta,
+    }
+
+
+def _versions(method: str) -> dict:
+    from importlib import metadata
+
+    out = {}
+    for name in ("cmaes", "optuna", "numpy"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = None
+    return out
+
+
+def _objective_units(spec: OptimizeSpec) -> dict:
+    units = {}
+    for o in spec.objectives:
+        for suffix in ("", "_se", "_se_noise"):
+            units[o.name + suffix] = o.unit
+        units[o.name + "_failed_share"] = "1"
+    return units
+
+
+def _dominated(values: np.ndarray) -> np.ndarray:
+    """values [n, m] to maximise: True where another row is at least as good everywhere
+    and better somewhere."""
+    n = len(values)
+    out = np.zeros(n, dtype=bool)
+    for i in range(n):
+        better = np.all(values >= values[i], axis=1) & np.any(values > values[i], axis=1)
+        out[i] = better.any()
+    return out
+
+
+def signed(df: pd.DataFrame, spec: OptimizeSpec, suffix: str = "") -> np.ndarray:
+    """Objective values as columns to maximise."""
+    return np.column_stack(
+        [(1 if o.sense == "max" else -1) * df[o.name + suffix].to_numpy(float) for o in spec.objectives]
+    )
+
+
+def pick_candidates(designs: pd.DataFrame, spec: OptimizeSpec) -> pd.DataFrame:
+    """The designs to re-evaluate: the best ``reevaluate`` by the noisy objective (one
+    objective), or the noisy Pareto set thinned evenly along the first objective."""
+    columns = [v.column for v in spec.variables]
+    feasible = designs[designs["feasible"]].drop_duplicates(subset=columns)
+    if feasible.empty:
+        return feasible
+    values = signed(feasible, spec)
+    if len(spec.objectives) == 1:
+        order = np.argsort(-values[:, 0], kind="stable")
+        return feasible.iloc[order[: spec.reevaluate]]
+    front = feasible[~_dominated(values)]
+    front = front.iloc[np.argsort(-signed(front, spec)[:, 0], kind="stable")]
+    if len(front) > spec.reevaluate:
+        keep = np.unique(np.round(np.linspace(0, len(front) - 1, spec.reevaluate)).astype(int))
+        front = front.iloc[keep]
+    return front
+
+
+def _write_manifest(out: Path, data: dict) -> None:
+    with replacing(out / MANIFEST) as tmp:
+        tmp.write_text(json.dumps(data, indent=1, sort_keys=True, default=str) + "\n")
+
+
+def run_optimize(
+    cfg: Config,
+    spec: OptimizeSpec,
+    out: str | Path,
+    *,
+    device: str | None = None,
+    tuning=None,
+    workers: int | None = None,
+    log=print,
+    draw_plots: bool = True,
+) -> OptimizeResult:
+    """Optimise ``spec`` (parse_optimize) for ``cfg`` into folder ``out`` (see the module doc)."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    scen_cfg = spec.scenario_config(cfg)
+    if (out / MANIFEST).exists() or (out / "evaluations").exists():
+        raise OutputError(
+            f"{str(out)!r} holds an optimisation already; expected an empty or new folder (results are never overwritten)",
+            str(out),
+        )
+    ev = ScenarioEvaluator(scen_cfg, [v.name for v in spec.variables], device=device, tuning=tuning, workers=workers)
+    try:
+        return _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0)
+    finally:
+        ev.close()
+
+
+def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0) -> OptimizeResult:
+    out.mkdir(parents=True, exist_ok=True)
+    meta = _metadata(scen_cfg, spec, ev)
+    units = {**ev.units(), **_objective_units(spec)}
+    engine = make_engine(spec)
+    columns = [v.column for v in spec.variables]
+    manifest = {
+        "config": meta["config"],
+        "optimize": spec.to_dict(),
+        "generations_done": 0,
+        "complete": False,
+        "device": ev.description,
+    }
+    _write_manifest(out, manifest)
+    log(
+        f"pistonnes optimize: {spec.method}, {spec.generations} generations of {spec.population} designs x "
+        f"{ev.n_scenarios} scenarios on {ev.description}"
+    )
+    all_designs = []
+    excluded = 0
+    for g in range(spec.generations):
+        x = engine.ask()
+        frame = ev.evaluate({v.name: x[:, j] for j, v in enumerate(spec.variables)}, replicate=0)
+        frame.insert(0, "generation", g)
+        scores = score(frame, spec, ev, seed=spec.seed * 1000 + g)
+        excluded = scores.attrs["excluded_scenarios"]
+        engine.tell(np.column_stack([scores[o.name] for o in spec.objectives]), scores["feasible"].to_numpy())
+        designs = pd.concat(
+            [
+                pd.DataFrame(
+                    {"generation": g, "design": np.arange(len(x)), **{c: x[:, j] for j, c in enumerate(columns)}}
+                ),
+                scores,
+            ],
+            axis=1,
+        )
+        all_designs.append(designs)
+        write_frame(frame, out / "evaluations" / f"generation-{g:04d}.parquet", meta, units)
+        write_frame(pd.concat(all_designs, ignore_index=True), out / "designs.parquet", meta, units)
+        manifest.update(generations_done=g + 1, evaluations=ev.evaluations, baseline_runs=ev.baseline_runs)
+        _write_manifest(out, manifest)
+        log(f"  generation {g + 1}/{spec.generations}: {_generation_line(scores, spec)}")
+    designs = pd.concat(all_designs, ignore_index=True)
+    search_evaluations = ev.evaluations
+    candidates = pick_candidates(designs, spec).reset_index(drop=True)
+    best: dict = {}
+    if len(candidates):
+        cand = candidates[["generation", "design", *columns]].copy()
+        values = {v.name: candidates[v.column].to_numpy(float) for v in spec.variables}
+        for r in (1, 2):
+            frame = ev.evaluate(values, replicate=r)
+            write_frame(frame, out / "evaluations" / f"reevaluation-{r}.parquet", meta, units)
+            s = score(frame, spec, ev, seed=spec.seed * 1000 + 500 + r)
+            for c in s.columns:
+                cand[f"r{r}_{c}"] = s[c].to_numpy()
+        for o in spec.objectives:
+            for suffix in ("", "_se", "_se_noise"):
+                cand["noisy_" + o.name + suffix] = candidates[o.name + suffix].to_numpy()
+        candidates = cand
+        if len(spec.objectives) == 1:
+            o = spec.objectives[0]
+            r1 = (1 if o.sense == "max" else -1) * candidates[f"r1_{o.name}"].to_numpy(float)
+            if np.isfinite(r1).any():
+                k = int(np.nanargmax(np.where(np.isfinite(r1), r1, -np.inf)))
+                row = candidates.iloc[k]
+                best = {
+                    "design": {c: float(row[c]) for c in columns},
+                    "objective": o.name,
+                    "noisy": float(row["noisy_" + o.name]),
+                    "noisy_se": float(row["noisy_" + o.name + "_se"]),
+                    "r1": float(row[f"r1_{o.name}"]),
+                    "r1_se": float(row[f"r1_{o.name}_se"]),
+                    "value": float(row[f"r2_{o.name}"]),
+                    "se": float(row[f"r2_{o.name}_se"]),
+                    "se_noise": float(row[f"r2_{o.name}_se_noise"]),
+                }
+        write_frame(candidates, out / "candidates.parquet", meta, {**units, **_candidate_units(spec)})
+    wall = time.perf_counter() - t0
+    result = OptimizeResult(
+        out=out,
+        spec=spec,
+        designs=designs,
+        candidates=candidates,
+        best=best,
+        evaluations=ev.evaluations,
+        search_evaluations=search_evaluations,
+        baseline_runs=ev.baseline_runs,
+        wall_s=wall,
+        device=ev.description,
+        excluded_scenarios=int(excluded),
+    )
+    if draw_plots:
+        from ..io.plots_optimize import draw_optimize_figures
+
+        result.files = draw_optimize_figures(result, out / "plots")
+    result.summary = summary_text(result)
+    with replacing(out / "summary.txt") as tmp:
+        tmp.write_text(result.summary + "\n")
+    manifest.update(
+        complete=True,
+        evaluations=ev.evaluations,
+        search_evaluations=search_evaluations,
+        baseline_runs=ev.baseline_runs,
+        wall_s=wall,
+        best=best,
+    )
+    _write_manifest(out, manifest)
+    return result
+
+
+def _candidate_units(spec: OptimizeSpec) -> dict:
+    units = {}
+    for o in spec.objectives:
+        for prefix in ("noisy_", "r1_", "r2_"):
+            for suffix in ("", "_se", "_se_noise"):
+                units[prefix + o.name + suffix] = o.unit
+    return units
+
+
+def _generation_line(scores: pd.DataFrame, spec: OptimizeSpec) -> str:
+    feasible = scores[scores["feasible"]]
+    parts = [f"{len(feasible)}/{len(scores)} feasible"]
+    for o in spec.objectives:
+        if len(feasible):
+            v = feasible[o.name].to_numpy(float)
+            best = v.max() if o.sense == "max" else v.min()
+            parts.append(f"best {o.name} {best:+.2f} (noisy)")
+    return ", ".join(parts)
+
+
+def _pm(v: float, se: float, unit: str) -> str:
+    if not np.isfinite(v):
+        return "no value"
+    u = " %" if unit == "%" else (f" {unit}" if unit not in ("1", "") else "")
+    return f"{v:+.2f} ± {se:.2f}{u}"
+
+
+def summary_text(r: OptimizeResult) -> str:
+    spec = r.spec
+    s_count = r.search_evaluations // max(1, spec.generations * spec.population)
+    lines = [
+        f"pistonnes optimize: {spec.method}, {spec.generations} generations x {spec.population} designs x "
+        f"{s_count} scenarios on {r.device} in {r.wall_s:.1f} s",
+        f"  evaluations (design x scenario integrations): {r.search_evaluations:,} searching + "
+        f"{r.evaluations - r.search_evaluations:,} re-evaluating; 2-DOF baselines: {r.baseline_runs:,}",
+    ]
+    if r.excluded_scenarios:
+        lines.append(f"  {r.excluded_scenarios} scenario(s) left out: their 2-DOF baseline is not ok")
+    if r.candidates.empty:
+        lines.append("  no feasible design was found (every one failed in some scenario)")
+        return "\n".join(lines)
+    if r.best:
+        b = r.best
+        o = spec.objectives[0]
+        design = ", ".join(f"{k} = {v:.4g}" for k, v in b["design"].items())
+        lines += [
+            f"  best design ({o.name}, ± 1 se): {design}",
+            f"    re-evaluated on fresh cycles: {_pm(b['value'], b['se'], o.unit)}"
+            + (f" (noise alone ± {b['se_noise']:.2f})" if abs(b["se"] - b["se_noise"]) > 1e-12 else ""),
+            f"    as the search saw it: {_pm(b['noisy'], b['noisy_se'], o.unit)} (a maximum over noisy estimates: biased upward)",
+        ]
+    lines.append(f"  candidates re-evaluated ({len(r.candidates)}): noisy | replicate 1 | replicate 2")
+    for _, row in r.candidates.iterrows():
+        design = ", ".join(f"{v.column} = {row[v.column]:.4g}" for v in spec.variables)
+        cells = []
+        for o in spec.objectives:
+            cells.append(
+                f"{o.name} {_pm(row['noisy_' + o.name], row['noisy_' + o.name + '_se'], o.unit)} | "
+                f"{_pm(row['r1_' + o.name], row['r1_' + o.name + '_se'], o.unit)} | "
+                f"{_pm(row['r2_' + o.name], row['r2_' + o.name + '_se'], o.unit)}"
+            )
+        lines.append(f"    {design}: " + "; ".join(cells))
+    lines.append(f"  files: {r.out}/ (evaluations/, designs.parquet, candidates.parquet, plots/)")
+    return "\n".join(lines)

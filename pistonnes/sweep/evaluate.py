@@ -1,0 +1,204 @@
+"""Evaluate given designs over a fixed set of scenarios: what an optimiser calls once per
+population (pistonnes.optimize).
+
+The scenario set is a config's ``[sweep]``: its grid axes (listed scenario values, such as
+speeds; drive and piston parameters only) crossed with its ``[sweep.scenarios]`` samples
+(pistonnes.sweep.scenarios). Scenario ``s`` is design id ``s`` of that sweep, so its
+operating point, drive and 2-DOF baseline are the sweep's (pistonnes.sweep.grid). A
+population of P designs (values of absorber parameters) is flattened with the S scenarios
+into one chunk of P x S designs, design-major, integrated as one launch on a GPU (on the
+CPU one launch per core), and its rows go through the sweep's tables
+(pistonnes.sweep.tables.design_frame). Baselines run once per scenario and replicate,
+shared by every design evaluated there.
+
+``replicate`` r gives fresh cycles: designs and baselines start r nm off centre, an
+independent realisation of the evaluation cycles (pistonnes.sweep.scenarios).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+import pandas as pd
+
+from ..config import Config, field_spec
+from ..errors import ConfigError
+from ..host import available_cores
+from ..io.traces import load_pressure_traces, load_speed_traces
+from .devices import resolve_devices
+from .executors import Job, create_executor, warm_kernels
+from .grid import Chunk, Grid, parse_sweep
+from .kernel_tuning import resolve_tuning, tuning_metadata
+from .scan import Drives, build_batch
+from .tables import baseline_frame, design_frame, parameter_units
+
+
+class ScenarioEvaluator:
+    """Designs over the scenarios of ``cfg.sweep`` on ``device``; ``variables``: the
+    dotted absorber parameters a design sets (``absorber.k_t``)."""
+
+    def __init__(self, cfg: Config, variables, device: str | None = None, tuning=None, workers: int | None = None):
+        for name in variables:
+            if name.split(".")[0] != "absorber":
+                raise ConfigError(f"design variable {name}: expected an absorber parameter", key=name)
+        if any(a.kind == "absorber" or a.sampled for a in cfg.sweep.axes):
+            raise ConfigError(
+                "scenarios: listed scenario values must be drive or piston parameters; expected absorber parameters as design variables",
+                key="optimize.scenarios",
+            )
+        self.cfg = cfg
+        self.variables = tuple(variables)
+        self.grid: Grid = parse_sweep(cfg)
+        self.tuning = resolve_tuning(tuning)
+        self.devices = resolve_devices(device or cfg.solver.device)
+        self.cuda = self.devices[0].startswith("cuda")
+        self.drives = Drives(self.grid, load_pressure_traces(cfg), load_speed_traces(cfg))
+        self.drives.check_all()
+        self.workers = len(self.devices) if self.cuda else (workers or available_cores())
+        self.compile_s = warm_kernels(cfg.solver, self.devices[0], True, self.tuning)
+        self.executor = create_executor(
+            "local",
+            devices=self.devices,
+            workers=self.workers,
+            capacity=1,
+            precision=cfg.solver.precision,
+            tuning=self.tuning,
+        )
+        self.tuning_meta = tuning_metadata(self.tuning, self.cuda)
+        self._baselines: dict[int, pd.DataFrame] = {}
+        self.evaluations = 0  # design x scenario integrations so far
+        self.baseline_runs = 0
+        self.integrate_s = 0.0
+
+    @property
+    def n_scenarios(self) -> int:
+        return self.grid.size
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(listed scenario combinations L, samples N): scenario s = l N + n."""
+        return self.grid.size // self.grid.n_scenarios, self.grid.n_scenarios
+
+    @property
+    def description(self) -> str:
+        return self.executor.description
+
+    def units(self) -> dict[str, str]:
+        units = parameter_units(self.grid)
+        for name in self.variables:
+            u = field_spec(name)["unit"]
+            units[name.split(".")[1]] = "1" if u == "-" else u
+        units.update(design="1", scenario_id="1", generation="1", replicate="1")
+        return units
+
+    def close(self) -> None:
+        self.executor.close()
+
+    def _run(self, chunk: Chunk, grid: Grid, with_absorber: bool):
+        """Integrate a chunk: one job on a GPU, one per worker on the CPU; results joined."""
+        parts = 1 if self.cuda else max(1, min(self.workers, len(chunk.ids)))
+        bounds = np.linspace(0, len(chunk.ids), parts + 1).astype(int)
+        futures = []
+        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+            sub = _slice(chunk, a, b)
+            futures.append(
+                self.executor.submit(Job(build_batch(grid, sub, self.drives), self.cfg.solver, with_absorber))
+            )
+        results = [f.result() for f in futures]
+        self.integrate_s += sum(r.run_s for r in results)
+        return _join(results)
+
+    def baselines(self, replicate: int = 0) -> pd.DataFrame:
+        """The 2-DOF baseline of every scenario's operating point, indexed by op_id."""
+        if replicate not in self._baselines:
+            grid = dataclasses.replace(self.grid, replicate=replicate)
+            ops = grid.op_chunk(0, grid.n_ops)
+            frame = baseline_frame(grid, ops, self._run(ops, grid, False))
+            self.baseline_runs += grid.n_ops
+            self._baselines[replicate] = frame.set_index("op_id", drop=False).sort_index()
+        return self._baselines[replicate]
+
+    def evaluate(self, designs: dict[str, np.ndarray], replicate: int = 0) -> pd.DataFrame:
+        """Rows of every design (values of ``variables``, arrays of P) at every scenario:
+        ``design`` (0..P-1), ``scenario_id`` (0..S-1), the scenario's values, the design's,
+        the sweep's metric and improvement columns, ``replicate``."""
+        t0 = time.perf_counter()
+        grid = dataclasses.replace(self.grid, replicate=replicate)
+        base = self.baselines(replicate)
+        values = {name: np.asarray(designs[name], dtype=float) for name in self.variables}
+        P = len(next(iter(values.values())))
+        S = self.n_scenarios
+        sc = grid.chunk(0, S)
+        chunk = Chunk(
+            ids=np.arange(P * S, dtype=np.int64),
+            values={
+                **{k: np.tile(v, P) for k, v in sc.values.items()},
+                **{k: np.repeat(v, S) for k, v in values.items()},
+            },
+            op_id=np.tile(sc.op_id, P),
+            drive_id=np.tile(sc.drive_id, P),
+            scenario=np.tile(sc.scenario, P),
+            initial=None if sc.initial is None else np.tile(sc.initial, (P, 1)),
+        )
+        for name, v in values.items():  # every design admissible (the evaluator may come from Python)
+            for x in (float(v.min()), float(v.max())):
+                self.cfg.replace(**{name: x})
+        frame = design_frame(grid, chunk, self._run(chunk, grid, True), base)
+        self.evaluations += P * S
+        lead = pd.DataFrame(
+            {
+                "design": np.repeat(np.arange(P), S),
+                "scenario_id": np.tile(np.arange(S), P),
+                "replicate": np.full(P * S, replicate),
+                **{name.split(".")[1]: chunk.values[name] for name in self.variables},
+            }
+        )
+        frame = pd.concat([lead, frame.drop(columns=["design_id"])], axis=1)
+        frame.attrs["wall_s"] = time.perf_counter() - t0
+        return frame
+
+
+def _slice(chunk: Chunk, a: int, b: int) -> Chunk:
+    return Chunk(
+        ids=chunk.ids[a:b],
+        values={k: v[a:b] for k, v in chunk.values.items()},
+        op_id=chunk.op_id[a:b],
+        drive_id=chunk.drive_id[a:b],
+        scenario=None if chunk.scenario is None else chunk.scenario[a:b],
+        initial=None if chunk.initial is None else chunk.initial[a:b],
+    )
+
+
+def _join(results):
+    if len(results) == 1:
+        return results[0]
+    from .runner import BatchResult
+
+    return BatchResult(
+        stats=np.concatenate([r.stats for r in results]),
+        flags=np.concatenate([r.flags for r in results]),
+        history=None,
+        compile_s=sum(r.compile_s for r in results),
+        run_s=sum(r.run_s for r in results),
+    )
+
+
+def objective_arrays(frame: pd.DataFrame, metric: str, shape: tuple[int, int], base_ok: np.ndarray):
+    """values, ses, ok [P, L, N] of ``metric`` from evaluate()'s rows, and valid [L, N]
+    (the scenarios whose baseline is ok), for pistonnes.robust.reduce_scenarios."""
+    L, N = shape
+    P = int(frame["design"].max()) + 1
+    order = frame.sort_values(["design", "scenario_id"])
+    v = order[metric].to_numpy(dtype=float).reshape(P, L, N)
+    se_col = metric + "_se"
+    se = order[se_col].to_numpy(dtype=float).reshape(P, L, N) if se_col in order else np.zeros((P, L, N))
+    ok = (order["status"].astype(str).to_numpy() == "ok").reshape(P, L, N) & np.isfinite(v)
+    return v, se, ok, np.asarray(base_ok, dtype=bool).reshape(L, N)
+
+
+def scenario_base_ok(frame: pd.DataFrame, shape: tuple[int, int]) -> np.ndarray:
+    """[L, N]: whether each scenario's 2-DOF baseline is ok (from evaluate()'s rows)."""
+    one = frame[frame["design"] == 0].sort_values("scenario_id")
+    return (one["base_status"].astype(str).to_numpy() == "ok").reshape(shape)
