@@ -148,6 +148,21 @@ def _reduce(obj: Objective, v: np.ndarray, se: np.ndarray, valid: np.ndarray) ->
     return sign * out
 
 
+def _shrunk(v: np.ndarray, s: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """The bootstrap's stand-in for each design's true scenario values [D, L, N]: the
+    estimates shrunk toward the design's mean over its scenarios by the share of their
+    spread that is not noise, 1 - mean(se²)/var (at least 0). Redrawing noise around the
+    raw estimates would count the noise twice in their spread and overstate the error of
+    a minimum over close scenarios (by about 20 % in tests/test_robust.py)."""
+    flat = np.where(valid, v, np.nan).reshape(len(v), -1)
+    m = np.nanmean(flat, axis=1)
+    var = np.nanvar(flat, axis=1, ddof=1) if flat.shape[1] > 1 else np.zeros(len(v))
+    noise = np.nanmean(np.where(valid, s, np.nan).reshape(len(v), -1) ** 2, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        c = np.clip(np.where(var > 0, 1.0 - noise / var, 0.0), 0.0, 1.0)
+    return m[:, None, None] + c[:, None, None] * (v - m[:, None, None])
+
+
 def reduce_scenarios(
     obj: Objective,
     values: np.ndarray,
@@ -197,7 +212,7 @@ def reduce_scenarios(
             se_total[f] = se_noise[f]
     else:
         z = rng.standard_normal((draws, *v[f].shape))
-        noisy = v[f][None] + s[f][None] * z
+        noisy = _shrunk(v[f], s[f], valid)[None] + s[f][None] * z
         se_noise[f] = _reduce(obj, noisy, s[f][None], valid).std(axis=0, ddof=1)
         if random:
             reduced = []

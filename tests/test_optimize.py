@@ -1,0 +1,217 @@
+"""pistonnes optimize: the evaluator (one population x scenarios a launch, through the
+sweep's tables), fresh cycles and the selection bias they remove, the CMA-ES and NSGA-II
+runs and their files, and bad [optimize] sections."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+
+import pistonnes
+from pistonnes.optimize.run import run_optimize, score
+from pistonnes.optimize.spec import load_optimize, parse_optimize
+from pistonnes.sweep.evaluate import ScenarioEvaluator
+
+SMALL = """
+[solver]
+warmup_cycles = 1
+max_warmup_cycles = 1
+eval_cycles = 3
+"""
+
+OPTIMIZE = """
+[optimize]
+method = "cmaes"
+objectives = ["worst:dV_severity_top"]
+generations = 2
+population = 4
+seed = 1
+reevaluate = 2
+[optimize.variables]
+k_t = { start = 10.0, stop = 110.0 }
+c_t = { start = 0.005, stop = 0.045 }
+[optimize.scenarios]
+speed_rpm = [3000.0, 4200.0]
+n = 2
+seed = 3
+m_pis = { distribution = "uniform", start = 0.19, stop = 0.34 }
+"""
+
+
+def test_a_population_at_every_scenario_matches_the_sweep_of_the_same_designs(tmp_path):
+    """The evaluator's rows are the sweep's: the same designs swept over the same
+    scenarios by run_sweep give the same numbers, and each scenario's baseline runs once."""
+    cfg = pistonnes.load_config(SMALL + "[sweep]\nspeed_rpm = [3000.0, 4200.0]\nk_t = [20.0, 80.0]\n" + SCENARIO_TEXT)
+    pistonnes.run_sweep(cfg, tmp_path / "s", device="cpu")
+    swept = pistonnes.read_sweep(tmp_path / "s")
+    scen = cfg.with_sweep(_without_k_t(cfg.sweep))
+    ev = ScenarioEvaluator(scen, ["absorber.k_t"], device="cpu")
+    try:
+        rows = ev.evaluate({"absorber.k_t": np.array([20.0, 80.0])})
+        assert ev.baseline_runs == 4 and ev.evaluations == 8  # 2 speeds x 2 samples; 2 designs x 4
+        ev.evaluate({"absorber.k_t": np.array([50.0])})
+        assert ev.baseline_runs == 4  # baselines are kept for later populations
+    finally:
+        ev.close()
+    for _, r in rows.iterrows():
+        s = swept[
+            (swept["speed_rpm"] == r["speed_rpm"]) & (swept["k_t"] == r["k_t"]) & (swept["scenario"] == r["scenario"])
+        ]
+        assert len(s) == 1
+        for c in ("severity_top", "base_severity_top", "dV_severity_top", "m_pis"):
+            assert s[c].iloc[0] == pytest.approx(r[c], rel=1e-9), c
+
+
+SCENARIO_TEXT = """
+[sweep.scenarios]
+n = 2
+seed = 3
+m_pis = { distribution = "uniform", start = 0.19, stop = 0.34 }
+"""
+
+
+def _without_k_t(spec):
+    from pistonnes.sweep.spec import SweepSpec
+
+    return SweepSpec(tuple(a for a in spec.axes if a.column != "k_t"), scenarios=spec.scenarios)
+
+
+def test_fresh_cycles_remove_the_selection_bias_and_their_errors_are_calibrated():
+    """Statistics: 40 random designs, 2 speeds, default warm-up rule. (1) Two independent
+    re-evaluations (replicates 1 and 2) of each design's mean improvement agree:
+    z = (r1 - r2) / sqrt(se1^2 + se2^2) has rms within 0.7-1.35 (40 z's: the rms of 40
+    standard normals is within +-0.33 of 1 at about 3 sigma). (2) The 6 designs that look
+    best in the search's evaluation (replicate 0) are worse when re-evaluated: the bias
+    (noisy - re-evaluated) is positive by more than 2 standard errors of its mean; (3)
+    and removed: replicate 1 against replicate 2 of the same 6 shows none (within 3)."""
+    cfg = pistonnes.load_config("[sweep]\nspeed_rpm = [3400.0, 4000.0]\n")
+    spec = parse_optimize(
+        {
+            "objectives": ["mean:dV_severity_top"],
+            "variables": {"k_t": {"start": 10.0, "stop": 110.0}, "c_t": {"start": 0.01, "stop": 0.045}},
+            "scenarios": {"speed_rpm": [3400.0, 4000.0]},
+        },
+        cfg,
+    )
+    ev = ScenarioEvaluator(spec.scenario_config(cfg), ["absorber.k_t", "absorber.c_t"], device="cpu")
+    rng = np.random.default_rng(4)
+    designs = {"absorber.k_t": rng.uniform(10, 110, 40), "absorber.c_t": rng.uniform(0.01, 0.045, 40)}
+    try:
+        s = [score(ev.evaluate(designs, replicate=r), spec, ev, seed=r) for r in (0, 1, 2)]
+    finally:
+        ev.close()
+    name = "mean:dV_severity_top"
+    both = s[0]["feasible"] & s[1]["feasible"] & s[2]["feasible"]
+    assert both.sum() >= 30, both.sum()  # the rest unsettled somewhere: infeasible
+    z = (s[1][name] - s[2][name]) / np.hypot(s[1][name + "_se"], s[2][name + "_se"])
+    rms = float(np.sqrt(np.mean(z[both] ** 2)))
+    assert 0.7 < rms < 1.35, rms
+    top = s[0][name].where(both).nlargest(6).index
+    bias = s[0][name][top] - s[1][name][top]
+    bias_se = np.sqrt(np.sum(s[0][name + "_se"][top] ** 2 + s[1][name + "_se"][top] ** 2)) / len(top)
+    assert bias.mean() > 2 * bias_se, (bias.mean(), bias_se)
+    check = s[1][name][top] - s[2][name][top]
+    check_se = np.sqrt(np.sum(s[1][name + "_se"][top] ** 2 + s[2][name + "_se"][top] ** 2)) / len(top)
+    assert abs(check.mean()) < 3 * check_se, (check.mean(), check_se)
+
+
+def test_cmaes_writes_every_evaluation_and_reports_the_re_evaluated_pick(tmp_path):
+    path = tmp_path / "opt.toml"
+    path.write_text(SMALL + OPTIMIZE)
+    cfg, spec = load_optimize(path)
+    r = run_optimize(cfg, spec, tmp_path / "out", device="cpu", log=lambda *a: None)
+    files = sorted(p.name for p in (tmp_path / "out" / "evaluations").iterdir())
+    assert files == [
+        "generation-0000.parquet",
+        "generation-0001.parquet",
+        "reevaluation-1.parquet",
+        "reevaluation-2.parquet",
+    ]
+    g0 = pd.read_parquet(tmp_path / "out" / "evaluations" / "generation-0000.parquet")
+    assert len(g0) == 4 * 4 and set(g0["scenario_id"]) == {0, 1, 2, 3}
+    assert {"generation", "design", "scenario_id", "k_t", "c_t", "speed_rpm", "m_pis", "dV_severity_top"} <= set(g0)
+    meta = pq.read_schema(tmp_path / "out" / "designs.parquet").metadata
+    for key in (
+        b"pistonnes.config",
+        b"pistonnes.optimize",
+        b"pistonnes.device",
+        b"pistonnes.tuning",
+        b"pistonnes.versions",
+    ):
+        assert key in meta
+    designs = pd.read_parquet(tmp_path / "out" / "designs.parquet")
+    assert len(designs) == 8 and designs["generation"].tolist() == [0] * 4 + [1] * 4
+    # the pick: best by replicate 1, its reported number is replicate 2's
+    cand = pd.read_parquet(tmp_path / "out" / "candidates.parquet")
+    assert len(cand) == 2
+    k = int(np.argmax(cand["r1_worst:dV_severity_top"]))
+    assert r.best["value"] == pytest.approx(cand["r2_worst:dV_severity_top"].iloc[k])
+    assert r.evaluations == r.search_evaluations + 2 * 2 * 4
+    assert (tmp_path / "out" / "plots" / "convergence.png").stat().st_size > 0
+    assert "re-evaluated on fresh cycles" in r.summary
+    # a second run into the same folder is refused, nothing overwritten
+    with pytest.raises(pistonnes.OutputError, match="holds an optimisation already"):
+        run_optimize(cfg, spec, tmp_path / "out", device="cpu", log=lambda *a: None)
+
+
+def test_nsga2_gives_a_pareto_set_of_two_objectives(tmp_path):
+    text = SMALL + OPTIMIZE.replace('method = "cmaes"', 'method = "nsga2"').replace(
+        'objectives = ["worst:dV_severity_top"]', 'objectives = ["mean:dV_severity_top", "mean:dV_impacts_top"]'
+    )
+    path = tmp_path / "opt.toml"
+    path.write_text(text.replace("reevaluate = 2", "reevaluate = 4"))
+    cfg, spec = load_optimize(path)
+    r = run_optimize(cfg, spec, tmp_path / "out", device="cpu", log=lambda *a: None)
+    cand = r.candidates
+    a, b = "noisy_mean:dV_severity_top", "noisy_mean:dV_impacts_top"
+    for i in range(len(cand)):  # no candidate dominates another (by the noisy values it was chosen on)
+        others = cand.drop(index=i)
+        assert not (
+            (others[a] >= cand[a][i])
+            & (others[b] >= cand[b][i])
+            & ((others[a] > cand[a][i]) | (others[b] > cand[b][i]))
+        ).any()
+    assert (tmp_path / "out" / "plots" / "pareto.png").exists()
+
+
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ('method = "bfgs"', ["method = 'bfgs'", "cmaes"]),
+        ('method = "cmaes"\nobjectives = ["worst:dV_energy", "mean:dV_energy"]', ["cmaes optimises one objective"]),
+        ('objectives = ["worst:dV_energy"]\npopulation = 1', ["population = 1", ">= 2"]),
+        (
+            'objectives = ["worst:dV_energy"]\n[optimize.variables]\nclearance = { start = 1e-5, stop = 2e-5 }',
+            ["clearance", "not an absorber parameter"],
+        ),
+        (
+            'objectives = ["worst:dV_energy"]\n[optimize.variables]\nk_t = { start = 10.0, stop = 5.0 }',
+            ["k_t stop = 5", "stop > start"],
+        ),
+        (
+            'objectives = ["worst:dV_energy"]\n[optimize.variables]\nk_t = { start = 10.0, stop = 50.0 }\n[optimize.scenarios]\nm_pis = { start = 0.2, stop = 0.3 }',
+            ["need n"],
+        ),
+    ],
+)
+def test_bad_optimize_sections_are_one_line_exit_2(tmp_path, body, words):
+    path = tmp_path / "bad.toml"
+    path.write_text("[optimize]\n" + body + "\n")
+    out = tmp_path / "out"
+    p = subprocess.run(
+        [sys.executable, "-m", "pistonnes", "optimize", str(path), "--out", str(out), "--device", "cpu"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2, p.stderr
+    assert len(lines) == 1 and lines[0].startswith("pistonnes: error: "), p.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert not out.exists()

@@ -1,0 +1,120 @@
+"""Robust objectives over scenarios (pistonnes.robust): values, the infeasible rule, and
+standard errors calibrated against independent repeats (z-scores)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pistonnes.errors import ConfigError
+from pistonnes.robust import Objective, reduce_scenarios
+
+
+def _obj(text):
+    return Objective.parse(text)
+
+
+def test_reductions_of_a_hand_made_design():
+    """Two designs, 2 listed x 2 sampled scenarios: mean, worst (the lowest improvement,
+    the highest raw metric), cvar (the mean of the worst ceil(level S)), p_significant."""
+    v = np.array([[[1.0, 4.0], [-2.0, 7.0]], [[3.0, 3.0], [3.0, 3.0]]])
+    se = np.full_like(v, 1.0)
+    ok = np.ones_like(v, dtype=bool)
+    assert reduce_scenarios(_obj("mean:dV_energy"), v, se, ok).value.tolist() == [2.5, 3.0]
+    assert reduce_scenarios(_obj("worst:dV_energy"), v, se, ok).value.tolist() == [-2.0, 3.0]
+    assert reduce_scenarios(_obj("worst:energy"), v, se, ok).value.tolist() == [7.0, 3.0]
+    assert reduce_scenarios(_obj("cvar0.5:dV_energy"), v, se, ok).value.tolist() == [-0.5, 3.0]
+    assert reduce_scenarios(_obj("cvar0.25:energy"), v, se, ok).value.tolist() == [7.0, 3.0]
+    # significant: dV > 0 and dV >= 2 se
+    assert reduce_scenarios(_obj("p_significant:dV_energy"), v, se, ok).value.tolist() == [0.5, 1.0]
+
+
+def test_a_design_that_fails_in_one_scenario_is_infeasible_and_a_bad_baseline_drops_the_scenario():
+    v = np.array([[[1.0, 4.0], [-2.0, 7.0]]])
+    se = np.ones_like(v)
+    ok = np.ones_like(v, dtype=bool)
+    ok[0, 1, 1] = False  # the design is not ok at one scenario
+    for text in ("mean:dV_energy", "worst:dV_energy", "cvar0.5:dV_energy"):
+        r = reduce_scenarios(_obj(text), v, se, ok)
+        assert not r.feasible[0] and np.isnan(r.value[0]) and r.failed_share[0] == 0.25
+    # p_significant stays defined: the failed scenario is not an improvement
+    assert reduce_scenarios(_obj("p_significant:dV_energy"), v, se, ok).value[0] == 0.25
+    # that scenario's baseline failed instead: it is left out, the design is feasible
+    valid = np.array([[True, True], [True, False]])
+    r = reduce_scenarios(_obj("worst:dV_energy"), v, se, ok, valid)
+    assert r.feasible[0] and r.value[0] == -2.0
+
+
+def test_mean_standard_error_propagates_the_per_scenario_errors():
+    v = np.zeros((1, 3, 1))
+    se = np.array([[[1.0], [2.0], [2.0]]])
+    r = reduce_scenarios(_obj("mean:dV_energy"), v, se, np.ones_like(v, dtype=bool))
+    assert r.se_noise[0] == pytest.approx(3.0 / 3)
+    assert r.se[0] == r.se_noise[0]  # no random samples: nothing to add
+
+
+@pytest.mark.parametrize("text", ["mean:dV_energy", "worst:dV_energy", "cvar0.3:dV_energy", "p_significant:dV_energy"])
+def test_noise_standard_errors_are_calibrated(text):
+    """Two independent noisy evaluations of the same designs on the same scenarios differ
+    by z = (a - b) / sqrt(se_a^2 + se_b^2) with rms within 0.85-1.15 (300 designs: the rms
+    of 300 standard normals is within +-0.1 of 1 at about 4 sigma); for the worst case
+    from 0.8: the bootstrap of a minimum over scenarios of similar values is conservative
+    by up to about 15 % (pistonnes.robust)."""
+    rng = np.random.default_rng(5)
+    D, L, N = 300, 4, 3
+    truth = rng.normal(2.0, 3.0, size=(D, L, N))
+    se = rng.uniform(1.0, 3.0, size=(D, L, N))
+    ok = np.ones((D, L, N), dtype=bool)
+    runs = [reduce_scenarios(_obj(text), truth + se * rng.standard_normal(truth.shape), se, ok, seed=s) for s in (1, 2)]
+    z = (runs[0].value - runs[1].value) / np.hypot(runs[0].se_noise, runs[1].se_noise)
+    z = z[np.isfinite(z)]
+    assert len(z) > 250
+    low = 0.8 if text.startswith("worst") else 0.85
+    assert low < np.sqrt(np.mean(z**2)) < 1.15, np.sqrt(np.mean(z**2))
+
+
+@pytest.mark.parametrize("text", ["mean:dV_energy", "cvar0.5:dV_energy"])
+def test_sampling_standard_errors_cover_a_new_set_of_random_scenarios(text):
+    """Random scenarios: the objective over one random set of pistons against another
+    independent set (and new cycles), z on the total se (noise and sampling): rms within
+    0.8-1.25 (the bootstrap of a tail mean over 12 samples is rougher than the noise's)."""
+    rng = np.random.default_rng(11)
+    D, L, N = 300, 2, 12
+    design_effect = rng.normal(0, 2, size=(D, 1, 1))
+
+    def draw():
+        # each design meets its own independent set of pistons: z over designs is then
+        # a sample of independent repeats
+        piston = rng.normal(0, 4, size=(D, L, N))
+        se = np.full((D, L, N), 1.5)
+        v = (
+            design_effect
+            + piston
+            + rng.normal(0, 1, size=(D, L, N)) * (1 + design_effect**2 / 8)
+            + se * rng.standard_normal((D, L, N))
+        )
+        return reduce_scenarios(_obj(text), v, se, np.ones((D, L, N), bool), random=True, seed=int(rng.integers(1e9)))
+
+    a, b = draw(), draw()
+    z = (a.value - b.value) / np.hypot(a.se, b.se)
+    assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25, np.sqrt(np.mean(z**2))
+    assert np.all(a.se >= a.se_noise - 1e-12)
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("worst", ["reduction:metric"]),
+        ("best:dV_energy", ["'best'", "mean, worst"]),
+        ("cvar1.5:dV_energy", ["cvar level 1.5", "(0, 1]"]),
+        ("mean:dV_velocity", ["dV_velocity", "expected one of"]),
+        ("p_significant:energy", ["p_significant", "dV_"]),
+    ],
+)
+def test_bad_objectives_are_one_line_errors(text, words):
+    with pytest.raises(ConfigError) as err:
+        Objective.parse(text)
+    msg = str(err.value)
+    assert "\n" not in msg
+    for w in words:
+        assert w in msg, (w, msg)
