@@ -126,8 +126,9 @@ def _fig12(r: StudyResults) -> pd.DataFrame:
     return _ok(r.designs["fig12_14"])
 
 
-def severity_near_001(r: StudyResults) -> Claim:
-    df = _fig12(r)
+def severity_rule(df: pd.DataFrame):
+    """Claim 4's rule on a k_t x c_t map at one speed (its ok designs): (verdict, the best
+    design near c_t = 0.01, mean and se at 0.01, mean and se above 0.02)."""
     near = df[(df["c_t"] >= 0.005 - 1e-12) & (df["c_t"] <= 0.015 + 1e-12)]
     best = near.loc[near["dV_severity_top"].idxmax()]
     at01 = df[np.isclose(df["c_t"], 0.01)]
@@ -137,6 +138,11 @@ def severity_near_001(r: StudyResults) -> Claim:
     up_to_20 = 10.0 <= best["dV_severity_top"] <= 30.0 and bool(best["dV_severity_top_significant"])
     worse = mab < m01 - 2 * np.hypot(s01, sab)
     verdict = "agrees" if up_to_20 and worse else ("partly" if up_to_20 or worse else "disagrees")
+    return verdict, best, m01, s01, mab, sab
+
+
+def severity_near_001(r: StudyResults) -> Claim:
+    verdict, best, m01, s01, mab, sab = severity_rule(_fig12(r))
     one = _ok(r.designs["noise_one_cycle"])
     one01 = one[np.isclose(one["c_t"], 0.01)]["dV_severity_top"]
     note = (
@@ -155,10 +161,12 @@ def severity_near_001(r: StudyResults) -> Claim:
     )
 
 
-def robust_over_speed(r: StudyResults) -> Claim:
+def speed_rule(fig10: pd.DataFrame, fig11: pd.DataFrame):
+    """Claim 5's rule on the k_t x speed and c_t x speed sweeps: (verdict, per sweep its
+    name, axis, best value and that value's shares and range over speed)."""
     rows = []
-    for name, axis in (("fig10", "k_t"), ("fig11", "c_t")):
-        df = _ok(r.designs[name])
+    for name, axis, frame in (("fig10", "k_t", fig10), ("fig11", "c_t", fig11)):
+        df = _ok(frame)
         per = df.groupby(axis).apply(
             lambda g: pd.Series(
                 {
@@ -174,30 +182,41 @@ def robust_over_speed(r: StudyResults) -> Claim:
         )
         best = per["significant"].idxmax()
         rows.append((name, axis, best, per.loc[best]))
+    robust = all(s["significant"] >= 6 / 7 - 1e-9 for *_, s in rows)
+    some = any(s["improved"] >= 6 / 7 - 1e-9 for *_, s in rows)
+    return ("agrees" if robust else ("partly" if some else "disagrees")), rows
+
+
+def robust_over_speed(r: StudyResults) -> Claim:
+    verdict, rows = speed_rule(r.designs["fig10"], r.designs["fig11"])
     text = "; ".join(
         f"{name} (best {axis} = {best:g}): significantly better at {100 * s['significant']:.0f} % of speeds, ΔV from {s['min']:+.1f} to {s['max']:+.1f} %"
         for name, axis, best, s in rows
     )
-    robust = all(s["significant"] >= 6 / 7 - 1e-9 for *_, s in rows)
-    some = any(s["improved"] >= 6 / 7 - 1e-9 for *_, s in rows)
     note = "Improvements of a few per cent with standard errors of 2-3 % change sign from speed to speed; question 3 compares the spread with speed against the conventional remedies'."
     return Claim(
         "Improvement robust over 3000-4200 rpm (figs. 10, 11)",
         "the absorber performance shows robustness with engine speed in both scenarios",
         text,
         "agrees if, in both sweeps, some design improves severity significantly at ≥ 6 of the 7 speeds; partly if some design improves (significantly or not) at ≥ 6 of 7",
-        "agrees" if robust else ("partly" if some else "disagrees"),
+        verdict,
         note,
     )
 
 
-def impacts_tradeoff(r: StudyResults) -> Claim:
-    df = _fig12(r)
+def impacts_rule(df: pd.DataFrame):
+    """Claim 6's rule on a k_t x c_t map at one speed (its ok designs): (verdict, mean and
+    se of the top's and the bottom's impact improvement over the band c_t 0.01-0.02)."""
     band = df[(df["c_t"] >= 0.01 - 1e-12) & (df["c_t"] <= 0.02 + 1e-12)]
     mt, st = _mean_se(band["dV_impacts_top"], band["dV_impacts_top_se"])
     mb, sb = _mean_se(band["dV_impacts_bottom"], band["dV_impacts_bottom_se"])
     signs = mt > 2 * st and mb < -2 * sb
     sizes = 12.5 <= mt <= 50 and -50 <= mb <= -12.5
+    return ("agrees" if signs and sizes else ("partly" if signs else "disagrees")), mt, st, mb, sb
+
+
+def impacts_tradeoff(r: StudyResults) -> Claim:
+    verdict, mt, st, mb, sb = impacts_rule(_fig12(r))
     one = _ok(r.designs["noise_one_cycle"])
     one_band = one[(one["c_t"] >= 0.01 - 1e-12) & (one["c_t"] <= 0.02 + 1e-12)]
     base = r.single.metrics.set_index("model").loc["2dof"]
@@ -218,7 +237,7 @@ def impacts_tradeoff(r: StudyResults) -> Claim:
         "number of impacts reduces up to 25 % at the top; at the bottom a 25 % exacerbation",
         f"mean over the band: top {mt:+.1f} ± {st:.1f} %, bottom {mb:+.1f} ± {sb:.1f} % (+ = fewer impacts)",
         "agrees if the top improves and the bottom worsens, each by more than 2 standard errors, by 12.5-50 %; partly if only the signs match",
-        "agrees" if signs and sizes else ("partly" if signs else "disagrees"),
+        verdict,
         note,
     )
 

@@ -1,0 +1,1 @@
+"""The robust-design study (docs/robust_design.md): pistonnes robust-study."""
