@@ -234,10 +234,10 @@ def _claims(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
     ]
     for claim, rule in rules.items():
         c = v[claim].value_counts()
-        share = lambda k: f"{c.get(k, 0)} ({100 * c.get(k, 0) / n:.0f} %)"  # noqa: E731
-        lines.append(
-            f"| {claim} | {rule} | {share('agrees')} | {share('partly')} | {share('disagrees')} | {share('no value')} |"
-        )
+        cells = [
+            f"{c.get(k, 0)} ({100 * c.get(k, 0) / n:.0f} %)" for k in ("agrees", "partly", "disagrees", "no value")
+        ]
+        lines.append(f"| {claim} | {rule} | " + " | ".join(cells) + " |")
     lines += [
         "",
         "What the pistons where a claim holds (agrees or partly) have in common, as the mean position in each range (0 = start, 1 = stop) ± 1 se, against the others; |z| > 2 marked:",
@@ -248,12 +248,9 @@ def _claims(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
         z = (row["mean_holds"] - row["mean_fails"]) / np.hypot(row["se_holds"], row["se_fails"])
         mark = " **" if np.isfinite(z) and abs(z) > 2 else ""
         zs = f"{z:+.1f}{mark}" if np.isfinite(z) else "-"
-        fmt = lambda m, s: (
-            f"{m:.2f} ± {s:.2f}" if np.isfinite(m) and np.isfinite(s) else (f"{m:.2f}" if np.isfinite(m) else "-")
-        )  # noqa: E731
         if row["n_holds"]:
             lines.append(
-                f"| {row['claim']} | {row['parameter']} | {fmt(row['mean_holds'], row['se_holds'])} | {fmt(row['mean_fails'], row['se_fails'])} | {zs} |"
+                f"| {row['claim']} | {row['parameter']} | {_fmt(row['mean_holds'], row['se_holds'])} | {_fmt(row['mean_fails'], row['se_fails'])} | {zs} |"
             )
     if not any(common["n_holds"] > 0):
         lines.append("| (none) | no claim holds for any sampled piston | | | |")
@@ -263,6 +260,12 @@ def _claims(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
     ]
     v.to_csv(work / "claims" / "verdicts.csv")
     return lines, files, wall
+
+
+def _fmt(m: float, s: float) -> str:
+    if np.isfinite(m) and np.isfinite(s):
+        return f"{m:.2f} ± {s:.2f}"
+    return f"{m:.2f}" if np.isfinite(m) else "-"
 
 
 def write_study(out: Path, work: Path, device: str | None = None, reduced: bool = False, log=print) -> Path:
@@ -315,7 +318,9 @@ HOW = """## How the numbers are made
 - **Fresh cycles**: re-evaluations start the piston 1 nm (replicate 1), 2 nm, ... off
   centre. The vibro-impact response is so sensitive that the evaluation cycles are then
   an independent realisation from the first cycle on (checked in `tests/test_optimize.py`:
-  two re-evaluations agree within their standard errors, z rms 1.28 on 35 designs, band 0.7-1.35).
+  two re-evaluations of 40 random designs at two speeds agree within their standard errors:
+  z rms 1.28 at commit time, the test's band 0.7-1.35; a little above 1, as where a pendulum
+  locks into its periodic orbit in one realisation and not the other).
 - **Selection bias**: the designs that looked best during a search are worse when
   re-evaluated (the same test: the top 6 of 40 lose 3.7 ± 1.4 % on re-evaluation, while
   two re-evaluations of them differ by 2.2 ± 1.4 %). So the optimiser re-evaluates its
