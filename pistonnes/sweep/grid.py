@@ -159,8 +159,9 @@ class Grid:
             rest = rest // len(a.values)
         return out
 
-    def _compose(self, digits, axes, extra=()) -> np.ndarray:
-        n = len(next(iter(digits.values()))) if digits else 0
+    def _compose(self, digits, axes, extra=(), n: int | None = None) -> np.ndarray:
+        if n is None:
+            n = len(next(iter(digits.values()))) if digits else 0
         idx = np.zeros(n, dtype=np.int64)
         for a in axes:
             idx = idx * len(a.values) + digits[a.name]
@@ -215,8 +216,8 @@ class Grid:
         return Chunk(
             ids=ids,
             values=values,
-            op_id=self._compose(d, self.base_axes, self._extra(("drive", "piston"))),
-            drive_id=self._compose(d, self.drive_axes, self._extra(("drive",))),
+            op_id=self._compose(d, self.base_axes, self._extra(("drive", "piston")), len(ids)),
+            drive_id=self._compose(d, self.drive_axes, self._extra(("drive",)), len(ids)),
             scenario=scenario,
             initial=self._initial(len(ids), values),
         )
@@ -233,7 +234,7 @@ class Grid:
             ids=ids,
             values=values,
             op_id=ids,
-            drive_id=self._compose(d, self.drive_axes, drive_extra),
+            drive_id=self._compose(d, self.drive_axes, drive_extra, len(ids)),
             scenario=d.get("scenario", np.zeros(len(ids), np.int64)),
             initial=initial_states(len(ids), None, self.replicate),
         )

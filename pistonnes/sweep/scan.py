@@ -112,17 +112,54 @@ class Drives:
             if speed is not None:
                 check_trace_speed(speed, rpm, "[speed] trace")
 
+    def _build(self, drive_id: int) -> Drive:
+        cfg = config_at(self.grid, self.grid.drive_values(drive_id))
+        return build_drive(OperatingPoint.from_config(cfg, *self.traces), self.dt, self.cycles)
+
     def get(self, drive_id: int) -> Drive:
         drive = self._cache.get(drive_id)
         if drive is None:
-            cfg = config_at(self.grid, self.grid.drive_values(drive_id))
-            drive = build_drive(OperatingPoint.from_config(cfg, *self.traces), self.dt, self.cycles)
-            self._cache[drive_id] = drive
+            drive = self._cache[drive_id] = self._build(drive_id)
             if len(self._cache) > DRIVE_CACHE:
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(drive_id)
         return drive
+
+    def get_many(self, drive_ids) -> list[Drive]:
+        """Drives of several ids, those not cached built in parallel threads (numpy
+        releases the GIL in the array work): where scenarios or Sobol points change the
+        drive, building them is most of a chunk's host time."""
+        missing = [d for d in dict.fromkeys(int(x) for x in drive_ids) if d not in self._cache]
+        built = {}
+        if len(missing) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=min(len(missing), available_cores())) as pool:
+                built = dict(zip(missing, pool.map(self._build, missing), strict=True))
+        out = []
+        for d in drive_ids:
+            d = int(d)
+            if d in built and d not in self._cache:
+                self._cache[d] = built[d]
+                if len(self._cache) > DRIVE_CACHE:
+                    self._cache.popitem(last=False)
+            out.append(built[d] if d in built else self.get(d))
+        return out
+
+
+MAX_DRIVES_PER_CHUNK = DRIVE_CACHE
+
+
+def drive_limited(grid: Grid, size: int) -> int:
+    """A default chunk size small enough that a chunk holds at most MAX_DRIVES_PER_CHUNK
+    engine drives (about 28 MB each on the host at the default horizon): where scenarios
+    or Sobol points change the drive, consecutive designs may each have their own."""
+    if grid.n_drives <= MAX_DRIVES_PER_CHUNK:
+        return size
+    while size > 1 and len(np.unique(grid.chunk(0, min(size, grid.size)).drive_id)) > MAX_DRIVES_PER_CHUNK:
+        size //= 2
+    return max(size, 1)
 
 
 def build_batch(grid: Grid, chunk: Chunk, drives: Drives) -> Batch:
@@ -139,7 +176,7 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives) -> Batch:
     return Batch(
         params=params,
         op_index=inverse.astype(np.int64),
-        drives=tuple(drives.get(int(d)) for d in unique),
+        drives=tuple(drives.get_many(unique)),
         initial=chunk.initial,
     )
 
@@ -253,7 +290,7 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
         raise ExecutorError(
             f"executor = {type(executor).__name__}: expected a registered executor's name or an Executor instance"
         )
-    size = chunk_size or default_chunk_size(grid.size, devices, n_workers)
+    size = chunk_size or drive_limited(grid, default_chunk_size(grid.size, devices, n_workers))
     return _Plan(
         cfg, grid, drives, devices, name, instance, options, workers, size, tuning, tuning_metadata(tuning, cuda)
     )
