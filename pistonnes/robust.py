@@ -126,25 +126,25 @@ class Reduced:
 
 
 def _reduce(obj: Objective, v: np.ndarray, se: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """The reduction over the last two axes (L, N) of v [..., L, N]; ``valid`` [L, N]
-    (excluded scenarios are NaN-masked); se for p_significant's test."""
-    flat = np.where(valid, v, np.nan).reshape(*v.shape[:-2], -1)
+    """The reduction over the last two axes (L, N) of v [..., L, N] of feasible designs,
+    over the scenarios ``valid`` [L, N] marks (masked explicitly: no value is ever
+    replaced by a number); se for p_significant's test."""
+    shape = (*v.shape[:-2], -1)
+    mask = np.broadcast_to(valid, v.shape).reshape(shape)
+    n = int(valid.sum())
     if obj.reduction == "p_significant":
         better = (v > 0) & (v >= 2.0 * se)  # NaN (failed) compares False: not better
-        better = better.reshape(flat.shape)
-        return better.sum(axis=-1) / max(int(valid.sum()), 1)
+        return (better.reshape(shape) & mask).sum(axis=-1) / max(n, 1)
     sign = 1.0 if obj.sense == "max" else -1.0
-    x = sign * flat
+    x = sign * v.reshape(shape)
     if obj.reduction == "mean":
-        out = np.nanmean(x, axis=-1)
+        out = np.where(mask, x, 0.0).sum(axis=-1) / n
     elif obj.reduction == "worst":
-        out = np.nanmin(x, axis=-1)
+        out = np.where(mask, x, np.inf).min(axis=-1)
     else:
-        m = np.isfinite(x).sum(axis=-1)
-        k = np.maximum(np.ceil(obj.level * m - 1e-9).astype(int), 1)
-        ordered = np.sort(x, axis=-1)  # NaN last
-        csum = np.cumsum(np.nan_to_num(ordered, nan=0.0), axis=-1)
-        out = np.take_along_axis(csum, (k - 1)[..., None], axis=-1)[..., 0] / k
+        k = max(int(np.ceil(obj.level * n - 1e-9)), 1)
+        ordered = np.sort(np.where(mask, x, np.inf), axis=-1)  # left-out scenarios last
+        out = ordered[..., :k].sum(axis=-1) / k
     return sign * out
 
 
@@ -154,10 +154,13 @@ def _shrunk(v: np.ndarray, s: np.ndarray, valid: np.ndarray) -> np.ndarray:
     spread that is not noise, 1 - mean(se²)/var (at least 0). Redrawing noise around the
     raw estimates would count the noise twice in their spread and overstate the error of
     a minimum over close scenarios (by about 20 % in tests/test_robust.py)."""
-    flat = np.where(valid, v, np.nan).reshape(len(v), -1)
-    m = np.nanmean(flat, axis=1)
-    var = np.nanvar(flat, axis=1, ddof=1) if flat.shape[1] > 1 else np.zeros(len(v))
-    noise = np.nanmean(np.where(valid, s, np.nan).reshape(len(v), -1) ** 2, axis=1)
+    mask = np.broadcast_to(valid, v.shape).reshape(len(v), -1)
+    n = int(valid.sum())
+    flat = v.reshape(len(v), -1)
+    m = np.where(mask, flat, 0.0).sum(axis=1) / n
+    dev = np.where(mask, flat - m[:, None], 0.0)
+    var = (dev**2).sum(axis=1) / (n - 1) if n > 1 else np.zeros(len(v))
+    noise = np.where(mask, s.reshape(len(v), -1) ** 2, 0.0).sum(axis=1) / n
     with np.errstate(invalid="ignore", divide="ignore"):
         c = np.clip(np.where(var > 0, 1.0 - noise / var, 0.0), 0.0, 1.0)
     return m[:, None, None] + c[:, None, None] * (v - m[:, None, None])
@@ -189,7 +192,7 @@ def reduce_scenarios(
     else:
         feasible = (failed == 0) & (n_valid > 0)
     v = np.where(ok, values, np.nan)
-    s = np.where(ok, np.nan_to_num(ses, nan=0.0), 0.0)
+    s = np.where(ok & np.isfinite(ses), ses, 0.0)  # a failed entry's error is never used
     value = np.full(D, np.nan)
     se_noise = np.full(D, np.nan)
     se_total = np.full(D, np.nan)

@@ -92,7 +92,12 @@ def sobol_from_folder(folder: Path, metric: str, resamples: int = 1000, seed: in
             t.insert(0, c, v)
         var = float(np.var(y_used, ddof=1))
         se_col = metric + "_se"
-        share = float(np.nanmean(g[se_col].to_numpy(float) ** 2) / var) if se_col in g and var > 0 else float("nan")
+        se_used = g[se_col].to_numpy(float).reshape(-1, block)[good].ravel() if se_col in g else np.array([])
+        share = (
+            float(np.mean(se_used**2) / var)
+            if len(se_used) and np.isfinite(se_used).all() and var > 0
+            else float("nan")
+        )
         t["blocks_used"], t["blocks"], t["noise_share"] = int(good.sum()), n_all, share
         rows.append(t)
         label = ", ".join(f"{c} = {v:g}" for c, v in point.items()) or "the sweep"

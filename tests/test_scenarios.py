@@ -81,6 +81,13 @@ def test_a_scenario_is_an_operating_point_with_its_own_baseline(tmp_path):
     for _, g in df.groupby(["speed_rpm", "scenario"]):
         assert g["op_id"].nunique() == 1 and g["base_severity_top"].nunique() == 1
     assert df.groupby("scenario")["m_pis"].nunique().eq(1).all()
+    # pistonnes best judges a design at every (speed, scenario); the maps, one value a cell, decline
+    from pistonnes.io.best import best_from_folder
+    from pistonnes.io.plots_sweep import draw_from_folder
+
+    assert best_from_folder(tmp_path / "a").n_points == 6
+    drawn = draw_from_folder(tmp_path / "a")
+    assert drawn.paths == [] and "per scenario" in drawn.reason
     # the same dataset from another chunking
     pistonnes.run_sweep(cfg, tmp_path / "b", device="cpu", chunk_size=12)
     pd.testing.assert_frame_equal(df, pistonnes.read_sweep(tmp_path / "b"))

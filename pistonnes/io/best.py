@@ -63,7 +63,7 @@ def read_sweep_designs(folder: Path) -> tuple[pd.DataFrame, dict]:
         )
     meta = read_metadata(parts[0])
     names = pq.read_schema(parts[0]).names
-    wanted = [a["column"] for a in meta["axes"]] + ["status", "base_cycles"]
+    wanted = [a["column"] for a in meta["axes"]] + ["status", "base_cycles", "scenario"]
     for m in CRITERIA:
         wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
     return pd.read_parquet(folder / "designs", columns=[c for c in wanted if c in names]), meta
@@ -94,6 +94,8 @@ def best_designs(
             f"the dataset holds no {dv}: the sweep ran without the absorber; expected a sweep with [absorber] enabled = true"
         )
     points = [a["column"] for a in axes if _point_axis(a)]
+    if "scenario" in designs:  # each scenario sample is an operating point ([sweep.scenarios])
+        points.append("scenario")
     design = [a["column"] for a in axes if not _point_axis(a)]
     sampled = frozenset(a["column"] for a in axes if a.get("sampled"))
     rows = designs.assign(

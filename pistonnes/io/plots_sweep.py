@@ -98,7 +98,7 @@ class _Task:
 
 def _designs_columns(names: list[str], axes: list[dict]) -> list[str]:
     """The columns of a designs table that the maps read, of those it has."""
-    wanted = [a["column"] for a in axes] + ["status", "base_status", "base_cycles"]
+    wanted = [a["column"] for a in axes] + ["status", "base_status", "base_cycles", "scenario"]
     for m in CRITERIA:
         wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
     return [c for c in wanted if c in names]
@@ -171,6 +171,11 @@ def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, met
         return [], "no maps: the dataset holds no designs"
     if not any(f"dV_{m}" in designs for m in CRITERIA):
         return [], "no maps: the sweep ran without the absorber, so there is no improvement to map"
+    if "scenario" in designs and designs["scenario"].nunique() > 1:
+        return [], (
+            "no maps: each design has a value per scenario ([sweep.scenarios]), and a cell holds one; "
+            "pistonnes best and pistonnes optimize's objectives reduce over them"
+        )
     if slices:
         _check_slices(designs, slices, units)
     digits = {c: decimals(shown(c, designs[c].unique(), units)) for c in columns}
