@@ -154,12 +154,14 @@ def _shrunk(v: np.ndarray, s: np.ndarray, valid: np.ndarray) -> np.ndarray:
     spread that is not noise, 1 - mean(se²)/var (at least 0). Redrawing noise around the
     raw estimates would count the noise twice in their spread and overstate the error of
     a minimum over close scenarios (by about 20 % in tests/test_robust.py)."""
-    mask = np.broadcast_to(valid, v.shape).reshape(len(v), -1)
-    n = int(valid.sum())
     flat = v.reshape(len(v), -1)
+    # the scenarios kept that have a value (p_significant's designs may miss some: those
+    # stay without one, never better)
+    mask = np.broadcast_to(valid, v.shape).reshape(len(v), -1) & np.isfinite(flat)
+    n = np.maximum(mask.sum(axis=1), 1)
     m = np.where(mask, flat, 0.0).sum(axis=1) / n
     dev = np.where(mask, flat - m[:, None], 0.0)
-    var = (dev**2).sum(axis=1) / (n - 1) if n > 1 else np.zeros(len(v))
+    var = np.where(n > 1, (dev**2).sum(axis=1) / np.maximum(n - 1, 1), 0.0)
     noise = np.where(mask, s.reshape(len(v), -1) ** 2, 0.0).sum(axis=1) / n
     with np.errstate(invalid="ignore", divide="ignore"):
         c = np.clip(np.where(var > 0, 1.0 - noise / var, 0.0), 0.0, 1.0)

@@ -45,6 +45,18 @@ def test_a_design_that_fails_in_one_scenario_is_infeasible_and_a_bad_baseline_dr
     assert r.feasible[0] and r.value[0] == -2.0
 
 
+def test_the_share_significantly_better_has_an_error_where_a_scenario_failed():
+    """A failed scenario is not better, and the others still scatter: the share's
+    bootstrap error is not zero (it was, when the failed value spoilt the shrinkage)."""
+    v = np.array([[[5.0, 1.5, 2.0, 8.0], [0.5, 3.0, 2.5, 7.0]]])
+    se = np.ones_like(v)
+    ok = np.ones_like(v, dtype=bool)
+    ok[0, 0, 0] = False
+    r = reduce_scenarios(_obj("p_significant:dV_energy"), v, se, ok, random=True)
+    assert r.value[0] == 5 / 8 and r.feasible[0]  # 2, 8, 3, 2.5 and 7 are >= 2 se; 5 failed
+    assert r.se[0] > 0.05 and r.se_noise[0] > 0.05
+
+
 def test_mean_standard_error_propagates_the_per_scenario_errors():
     v = np.zeros((1, 3, 1))
     se = np.array([[[1.0], [2.0], [2.0]]])

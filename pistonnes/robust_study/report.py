@@ -149,7 +149,10 @@ def _robust(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
             "",
         ]
     lines += ["On the same scenarios, fresh cycles (replicate 3), ± 1 se (noise and sampling of pistons):", ""]
-    lines += ["| design | CVaR 25 % | mean | worst scenario | share significantly better |", "|---|---|---|---|---|"]
+    lines += [
+        "| design | CVaR 25 % | mean | worst scenario | share significantly better | scenarios not ok |",
+        "|---|---|---|---|---|---|",
+    ]
     for i, name in enumerate(names):
         cells = [
             f"{scores[o.name][i]:+.1f} ± {scores[o.name + '_se'][i]:.1f} %" if scores["feasible"][i] else "infeasible"
@@ -159,6 +162,9 @@ def _robust(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
             cells.append(f"{x.value[i]:+.1f} ± {x.se[i]:.1f} %" if x.feasible[i] else "infeasible")
         x = extra["p_significant:dV_severity_top"]
         cells.append(f"{100 * x.value[i]:.0f} ± {100 * x.se[i]:.0f} %")
+        failed = rows[(rows["design"] == i) & (rows["status"].astype(str) != "ok")]
+        statuses = ", ".join(f"{k} {n}" for k, n in failed["status"].astype(str).value_counts().items())
+        cells.append(f"{len(failed)} of {ev.n_scenarios}" + (f" ({statuses})" if len(failed) else ""))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     lines += [
         "",
@@ -240,12 +246,14 @@ def _claims(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
         lines.append(f"| {claim} | {rule} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "What the pistons where a claim holds (agrees or partly) have in common, as the mean position in each range (0 = start, 1 = stop) ± 1 se, against the others; |z| > 2 marked:",
+        "What the pistons where a claim holds (agrees or partly) have in common, as the mean position in each range (0 = start, 1 = stop) ± 1 se, against the others; |z| > 2 marked, no z where either group has fewer than 3 pistons:",
         "",
     ]
     lines += ["| claim | parameter | holds | does not | z |", "|---|---|---|---|---|"]
     for _, row in common.iterrows():
         z = (row["mean_holds"] - row["mean_fails"]) / np.hypot(row["se_holds"], row["se_fails"])
+        if min(row["n_holds"], row["n_fails"]) < 3:  # a spread of one or two pistons is no error bar
+            z = np.nan
         mark = " **" if np.isfinite(z) and abs(z) > 2 else ""
         zs = f"{z:+.1f}{mark}" if np.isfinite(z) else "-"
         if row["n_holds"]:

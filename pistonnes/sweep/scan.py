@@ -148,16 +148,18 @@ class Drives:
         return out
 
 
-MAX_DRIVES_PER_CHUNK = DRIVE_CACHE
+MAX_DRIVES_PER_CHUNK = {"cpu": 8, "cuda": DRIVE_CACHE}
 
 
-def drive_limited(grid: Grid, size: int) -> int:
+def drive_limited(grid: Grid, size: int, kind: str = "cpu") -> int:
     """A default chunk size small enough that a chunk holds at most MAX_DRIVES_PER_CHUNK
-    engine drives (about 28 MB each on the host at the default horizon): where scenarios
-    or Sobol points change the drive, consecutive designs may each have their own."""
-    if grid.n_drives <= MAX_DRIVES_PER_CHUNK:
+    engine drives (about 28 MB each on the host at the default horizon, and its table on
+    the device; a CPU sweep has four chunks in flight): where scenarios or Sobol points
+    change the drive, consecutive designs may each have their own."""
+    limit = MAX_DRIVES_PER_CHUNK[kind]
+    if grid.n_drives <= limit:
         return size
-    while size > 1 and len(np.unique(grid.chunk(0, min(size, grid.size)).drive_id)) > MAX_DRIVES_PER_CHUNK:
+    while size > 1 and len(np.unique(grid.chunk(0, min(size, grid.size)).drive_id)) > limit:
         size //= 2
     return max(size, 1)
 
@@ -290,7 +292,9 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
         raise ExecutorError(
             f"executor = {type(executor).__name__}: expected a registered executor's name or an Executor instance"
         )
-    size = chunk_size or drive_limited(grid, default_chunk_size(grid.size, devices, n_workers))
+    size = chunk_size or drive_limited(
+        grid, default_chunk_size(grid.size, devices, n_workers), "cuda" if cuda else "cpu"
+    )
     return _Plan(
         cfg, grid, drives, devices, name, instance, options, workers, size, tuning, tuning_metadata(tuning, cuda)
     )
