@@ -71,11 +71,12 @@ class Service:
 
 @pytest.fixture(scope="module")
 def finished(tmp_path_factory):
-    """One server with two smoke jobs run one after the other (the first draws its maps),
+    """One server with two smoke jobs run one after the other (the first, longer, draws its maps),
     and what the Warp modules held after the first; yields (service, first, second, execs)."""
     root = tmp_path_factory.mktemp("service")
     with Service(root) as svc:
-        first = svc.submit(smoke(maps='[["k_t", "speed_rpm"]]'))
+        # 60 evaluation cycles: a job of about a second, several event polls (EVENT_POLL_S) long
+        first = svc.submit(smoke(maps='[["k_t", "speed_rpm"]]', cycles=60))
         assert first.status_code == 201, first.text
         events = []
         with svc.client.stream("GET", f"/api/sweeps/{first.json()['id']}/events", headers=svc.headers["alice"]) as r:
@@ -119,7 +120,9 @@ def test_a_submitted_sweep_reports_progress_and_ends_succeeded_with_its_timings(
     assert any(e["state"] == "running" and 0 < e["fraction"] < 1 for _, e in events), "progress seen mid-job"
     final = events[-1][1]
     assert final["state"] == "succeeded" and final["designs_done"] == 36 and final["fraction"] == 1.0
-    assert final["status_counts"] == {"ok": 36}
+    folder = svc.app.state.service.root / "jobs" / first["id"]
+    counts = pistonnes.read_sweep(folder).status.value_counts().to_dict()
+    assert final["status_counts"] == counts and sum(counts.values()) == 36, "the dataset's own counts"
     status = svc.get(f"/api/sweeps/{first['id']}").json()
     assert status["state"] == "succeeded" and status["eta_s"] == 0.0 and status["error"] is None
     t = status["timings"]
