@@ -33,14 +33,14 @@ from pistonnes.config import Config
 from pistonnes.sweep.runner import Batch, integrate
 from pistonnes.layout import S_STEPS
 from benchmarks.integrator import horizon_drive, random_designs
-n, steps, precision, tol = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5])
+n, steps, precision, tol, device = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5]), sys.argv[6]
 cfg = Config()
 d = horizon_drive(steps)
 params = random_designs(n)  # the same designs as the other rows
 s = dataclasses.replace(cfg.solver, precision=precision, warmup_cycles=0, eval_cycles=1, tol=tol)
 batch = Batch(params, np.zeros(n, dtype=np.int64), (d,))
-first = integrate(batch, s, True, "cuda:0")
-times = [integrate(batch, s, True, "cuda:0").run_s for _ in range(3)]
+first = integrate(batch, s, True, device)
+times = [integrate(batch, s, True, device).run_s for _ in range(3)]
 st = first.stats
 print(json.dumps(dict(steps_per_s=float(st[:, S_STEPS].sum()) / float(np.median(times)), compile_s=first.compile_s)))
 """
@@ -128,7 +128,7 @@ def main(argv=None):
     if args.baseline:
         for precision in ("float64",):
             out = subprocess.run(
-                [sys.executable, "-c", CHILD, args.baseline, str(n), str(args.steps), precision, str(tol)],
+                [sys.executable, "-c", CHILD, args.baseline, str(n), str(args.steps), precision, str(tol), device],
                 capture_output=True,
                 text=True,
                 env=dict(os.environ),

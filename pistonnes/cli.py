@@ -79,7 +79,7 @@ def _config(path: str | None):
 
 def cmd_run(args) -> int:
     from .io.parquet import write_frame
-    from .io.plots_run import draw_run_figures
+    from .io.plots_run import draw_run_figures, evaluation_windows
     from .sweep.single import drive_frame, history_frame, run_single
 
     cfg = _config(args.config)
@@ -92,7 +92,7 @@ def cmd_run(args) -> int:
         write_frame(drive, out / "drive.parquet", meta)
         write_frame(history, out / "history.parquet", meta)
         write_frame(run.metrics, out / "metrics.parquet", meta)
-        draw_run_figures(history, drive, cfg.to_dict(), out / "plots")
+        draw_run_figures(history, drive, cfg.to_dict(), out / "plots", evaluation_windows(run.metrics))
     except OSError as exc:
         raise OutputError(
             f"writing into --out {str(out)!r} failed: {exc.strerror or exc}; expected room and permission to write there"

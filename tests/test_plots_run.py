@@ -107,7 +107,7 @@ def test_eccentricities_say_that_beyond_the_clearance_is_hertzian_penetration():
     """The skirt runs past ±c under load (a compliant Hertzian contact): the figure
     shades that band and says so."""
     history, _ = synthetic()
-    fig = plots_run._eccentricities(models_of(history), CONFIG, 2)
+    fig = plots_run._eccentricities(models_of(history), CONFIG, {"2dof": (1, 1), "3dof": (1, 1)})
     assert "Hertzian penetration" in fig._supxlabel.get_text()
     for ax in fig.axes:
         (lo, hi) = ax.get_ylim()
@@ -119,7 +119,7 @@ def test_eccentricities_say_that_beyond_the_clearance_is_hertzian_penetration():
 
 def test_the_hysteresis_legend_defines_r():
     history, _ = synthetic()
-    fig = plots_run._hysteresis(models_of(history)["3dof"], CONFIG, 1, 2)
+    fig = plots_run._hysteresis(models_of(history)["3dof"], CONFIG, (1, 1))
     legend = fig.axes[0].get_legend()
     labels = [t.get_text() for t in legend.get_texts()]
     assert any("r" in label for label in labels)
@@ -129,7 +129,7 @@ def test_the_hysteresis_legend_defines_r():
 
 def test_spectra_show_no_empty_decade_and_give_the_frequency_in_hz():
     history, _ = synthetic()
-    fig = plots_run._spectra(models_of(history), CONFIG, 1, 2)
+    fig = plots_run._spectra(models_of(history), CONFIG, {"2dof": (1, 1), "3dof": (1, 1)})
     panels = [ax for ax in fig.axes if ax.get_yscale() == "log"]
     assert len(panels) == 3
     for ax in panels:
@@ -157,3 +157,26 @@ def test_a_log_axis_ends_at_the_data_not_decades_below_it():
     ax.lines[0].set_ydata([1e-16, 1.0, 0.3])
     plots_run._log_scale(ax)
     assert ax.get_ylim()[0] == pytest.approx(1e-5 / 1.5)
+
+
+def test_each_model_is_read_over_its_own_evaluation_window():
+    """A run's warm-up lasts until each model is stationary, so the 2-DOF and 3-DOF
+    evaluation windows start at different cycles: a start-up transient at order 1 that
+    the 2-DOF model still shows in its cycles 0-1 and no longer in 2-3 (order 2 only)
+    must be absent from its spectrum when its window is (2, 2)."""
+    history, _ = synthetic(cycles=4)
+    two = history["model"] == "2dof"
+    theta = np.radians(history.loc[two, "theta_deg"].to_numpy())
+    transient = np.where(theta < np.radians(-360.0 + 2 * 720.0), 50e-6 * np.sin(theta), 0.0)
+    history.loc[two, "e_t"] = 5e-6 * np.sin(2 * theta) + transient
+    history.loc[two, "e_b"] = 5e-6 * np.sin(2 * theta) + transient
+    metrics = pd.DataFrame({"model": ["2dof", "3dof"], "warmup_used": [2, 1], "cycles": [2, 3]})
+    windows = plots_run.evaluation_windows(metrics)
+    assert windows == {"2dof": (2, 2), "3dof": (1, 3)}
+    fig = plots_run._spectra(models_of(history), CONFIG, windows)
+    line = fig.axes[0].lines[0]  # translation, 2-DOF (drawn first)
+    order, amplitude = line.get_xdata(), line.get_ydata()
+    assert order[np.argmax(amplitude)] == pytest.approx(2.0)
+    assert amplitude[np.argmin(np.abs(order - 1.0))] < 1e-3 * amplitude.max(), "the transient's order 1 is left out"
+    failed = pd.DataFrame({"model": ["2dof"], "warmup_used": [np.nan], "cycles": [0]})
+    assert plots_run.evaluation_windows(failed) == {}, "a failed run has no window of its own"

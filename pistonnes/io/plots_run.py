@@ -3,7 +3,9 @@
 ``draw_run_figures`` reads the run's ``history`` and ``drive`` tables (SI units, crank
 angle ``theta_deg`` unwrapped from -360 deg, 720 deg per cycle) and writes six PNGs.
 Crank-angle axes show the last evaluation cycle as -360..360 deg (firing TDC at 0), or
-the last three cycles as 0..2160 deg. Spectra use every evaluation cycle.
+the last three cycles as 0..2160 deg. Spectra use every evaluation cycle. Each model has
+its own evaluation window: its warm-up lasts until it is stationary (``warmup_used`` in
+the run's metrics), so the 2-DOF and 3-DOF windows may start at different cycles.
 
 Figures are built with matplotlib's object API (``Figure``, rendered by Agg) rather than
 pyplot, so no global figure registry holds them: each is freed once saved, and the
@@ -31,30 +33,47 @@ STYLE = {
 }
 
 
-def draw_run_figures(history: pd.DataFrame, drive: pd.DataFrame, config: dict, out_dir: Path) -> list[Path]:
+def evaluation_windows(metrics: pd.DataFrame) -> dict[str, tuple[int, int]]:
+    """Per model, (first evaluation cycle, evaluation cycles) from a run's metrics table
+    (its ``model``, ``warmup_used`` and ``cycles`` columns); cycles count from 0. A model
+    without a finished window (a failed run) is left out: it gets the config's."""
+    rows = zip(metrics["model"], metrics["warmup_used"], metrics["cycles"], strict=True)
+    return {m: (int(w), int(n)) for m, w, n in rows if np.isfinite(w) and np.isfinite(n) and n > 0}
+
+
+def draw_run_figures(
+    history: pd.DataFrame,
+    drive: pd.DataFrame,
+    config: dict,
+    out_dir: Path,
+    windows: dict[str, tuple[int, int]] | None = None,
+) -> list[Path]:
     """Write the run's figures into ``out_dir`` (created) and return their paths.
 
     ``history``: the long per-model table of a run (``model`` "2dof"/"3dof", states in m,
     rad, m/s, m/s², corner loads in N); ``drive``: the operating point's drive table
     (``p`` Pa, ``omega`` rad/s, ``ydd`` m/s², ``F_G`` N); ``config``: the resolved config
-    as a dict (the ``config`` entry of the Parquet metadata). Without 3-DOF rows the
-    2-DOF run is drawn alone and ``hysteresis.png`` is not written.
+    as a dict (the ``config`` entry of the Parquet metadata); ``windows``: per model, its
+    evaluation window (``evaluation_windows`` of the run's metrics; default: the config's
+    ``warmup_cycles`` and ``eval_cycles`` for each). Without 3-DOF rows the 2-DOF run is
+    drawn alone and ``hysteresis.png`` is not written.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    warmup = int(config["solver"]["warmup_cycles"])
-    total = warmup + int(config["solver"]["eval_cycles"])
     models = {m: g.sort_values("t") for m, g in history.groupby("model", observed=True) if m in STYLE}
     models = {m: models[m] for m in STYLE if m in models}
+    default = (int(config["solver"]["warmup_cycles"]), int(config["solver"]["eval_cycles"]))
+    windows = {m: (windows or {}).get(m, default) for m in models}
+    last = max(first + n for first, n in windows.values())  # the drive is periodic: any run's last cycle
     figures = {
-        "eccentricities.png": _eccentricities(models, config, total),
-        "accelerations.png": _accelerations(models, total),
-        "motion.png": _motion(models, config, total),
-        "spectra.png": _spectra(models, config, warmup, total),
-        "drive.png": _drive(drive, config, total, "3dof" in models),
+        "eccentricities.png": _eccentricities(models, config, windows),
+        "accelerations.png": _accelerations(models, windows),
+        "motion.png": _motion(models, config, windows),
+        "spectra.png": _spectra(models, config, windows),
+        "drive.png": _drive(drive, config, last, "3dof" in models),
     }
     if "3dof" in models:
-        figures["hysteresis.png"] = _hysteresis(models["3dof"], config, warmup, total)
+        figures["hysteresis.png"] = _hysteresis(models["3dof"], config, windows["3dof"])
     paths = []
     for name, fig in figures.items():
         paths.append(save_figure(fig, out_dir / name))
@@ -138,13 +157,13 @@ def _no_absorber(ax) -> None:
 # --- the figures ----------------------------------------------------------------------
 
 
-def _eccentricities(models: dict, config: dict, total: int) -> Figure:
+def _eccentricities(models: dict, config: dict, windows: dict) -> Figure:
     """Skirt-top and skirt-bottom eccentricities [µm] over the last cycle (seed fig. 17)."""
     c = config["piston"]["clearance"] * UM
     fig, axes = _figure(2, "Skirt eccentricities, last evaluation cycle (+ toward thrust side)")
     for ax, col, name in zip(axes, ("e_t", "e_b"), ("skirt top $e_t$", "skirt bottom $e_b$"), strict=True):
         for model, df in models.items():
-            rows, x = _last_cycle(df, total)
+            rows, x = _last_cycle(df, sum(windows[model]))
             _plot(ax, x, rows[col].to_numpy() * UM, model)
         ax.axhline(c, color="k", ls="--", lw=0.9, label=f"clearance ±{c:g} µm")
         ax.axhline(-c, color="k", ls="--", lw=0.9)
@@ -169,16 +188,16 @@ def _eccentricities(models: dict, config: dict, total: int) -> Figure:
     return fig
 
 
-def _accelerations(models: dict, total: int) -> Figure:
+def _accelerations(models: dict, windows: dict) -> Figure:
     """Skirt-top and skirt-bottom lateral accelerations [m/s²], last three cycles (seed fig. 16)."""
-    n = min(3, total)
+    n = min(3, *(count for _, count in windows.values()))
     fig, axes = _figure(2, f"Skirt lateral accelerations, last {n} cycles")
     for ax, col, name in zip(
         axes, ("e_t_dd", "e_b_dd"), ("skirt top $\\ddot e_t$", "skirt bottom $\\ddot e_b$"), strict=True
     ):
         peaks = []
         for model, df in models.items():
-            rows, lo = _select(df, total - n, n)
+            rows, lo = _select(df, sum(windows[model]) - n, n)
             values = rows[col].to_numpy()
             _plot(ax, rows["theta_deg"].to_numpy() - lo, values, model, lw=0.6, alpha=0.7)
             peaks.append(f"{model[0]}-DOF: {np.max(np.abs(values)):.0f}")
@@ -198,12 +217,12 @@ def _accelerations(models: dict, total: int) -> Figure:
     return fig
 
 
-def _motion(models: dict, config: dict, total: int) -> Figure:
+def _motion(models: dict, config: dict, windows: dict) -> Figure:
     """Pin translation [µm], piston tilt [mrad], pendulum angle [deg], last cycle (seed fig. 18)."""
     piston = config["piston"]
     fig, axes = _figure(3, "Piston secondary motion and pendulum angle, last evaluation cycle")
     for model, df in models.items():
-        rows, x = _last_cycle(df, total)
+        rows, x = _last_cycle(df, sum(windows[model]))
         _plot(axes[0], x, _pin(rows, piston) * UM, model)
         _plot(axes[1], x, rows["beta"].to_numpy() * MRAD, model)
         if model == "3dof":
@@ -218,15 +237,15 @@ def _motion(models: dict, config: dict, total: int) -> Figure:
     return fig
 
 
-def _hysteresis(df: pd.DataFrame, config: dict, warmup: int, total: int) -> Figure:
+def _hysteresis(df: pd.DataFrame, config: dict, window: tuple[int, int]) -> Figure:
     """Absorber moment [N m] against the relative angle γ - β [rad], evaluation cycles (seed fig. 15)."""
     ab, L = config["absorber"], config["piston"]["L"]
-    rows, _ = _select(df, warmup, total - warmup)
+    rows, _ = _select(df, *window)
     r = rows["gamma"].to_numpy(dtype=float) - rows["beta"].to_numpy()
     r_d = rows["gamma_d"].to_numpy(dtype=float) - (rows["e_t_d"].to_numpy() - rows["e_b_d"].to_numpy()) / L
     stiffness = ab["k_t"] * r**3 + ab["k_l"] * r
     damping = ab["c_t"] * r_d
-    fig, (ax,) = _figure(1, f"Pendulum absorber hysteresis, {_cycles(total - warmup)} (3-DOF)")
+    fig, (ax,) = _figure(1, f"Pendulum absorber hysteresis, {_cycles(window[1])} (3-DOF)")
     ax.plot(r, stiffness + damping, color="tab:red", lw=0.7, alpha=0.6, label="total $M_t$")
     ax.plot(r, damping, color="tab:green", lw=0.5, alpha=0.6, label="damping $c_t\\,\\dot r$")
     order = np.argsort(r)
@@ -237,13 +256,16 @@ def _hysteresis(df: pd.DataFrame, config: dict, warmup: int, total: int) -> Figu
     return fig
 
 
-def _spectra(models: dict, config: dict, warmup: int, total: int) -> Figure:
+def _spectra(models: dict, config: dict, windows: dict) -> Figure:
     """Amplitude spectra of e_pin [µm], β [mrad], γ [deg] against engine order (seed figs. 5, 19)."""
     piston = config["piston"]
-    fig, axes = _figure(3, f"Amplitude spectra over {_cycles(total - warmup)}")
-    hi = START_DEG + CYCLE_DEG * total
+    counts = sorted({n for _, n in windows.values()})
+    fig, axes = _figure(
+        3, f"Amplitude spectra over {_cycles(counts[0]) if len(counts) == 1 else 'the evaluation cycles'}"
+    )
     for model, df in models.items():
-        rows, lo = _select(df, warmup, total - warmup)
+        rows, lo = _select(df, *windows[model])
+        hi = lo + CYCLE_DEG * windows[model][1]
         theta = rows["theta_deg"].to_numpy()
         signals = [_pin(rows, piston) * UM, rows["beta"].to_numpy() * MRAD]
         if model == "3dof":

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from ..io.plots_run import evaluation_windows
 from ..spectra import amplitude_spectrum
 from .studies import StudyResults
 
@@ -45,16 +46,24 @@ def _mean_se(values: pd.Series, ses: pd.Series) -> tuple[float, float]:
     return float(values.mean()), float(np.sqrt(np.sum(ses**2)) / len(values))
 
 
-def _evaluation(history: pd.DataFrame, cfg) -> pd.DataFrame:
-    start = -360.0 + CYCLE * cfg.solver.warmup_cycles
-    return history[history["theta_deg"] >= start]
+def _window(r: StudyResults, model: str) -> tuple[float, float]:
+    """The single run's evaluation window of ``model`` as crank angles [deg]: from the end
+    of its own warm-up (until stationary, ``warmup_used``) over its evaluation cycles."""
+    first, n = evaluation_windows(r.single.metrics)[model]
+    return -360.0 + CYCLE * first, -360.0 + CYCLE * (first + n)
+
+
+def _evaluation(r: StudyResults, model: str) -> pd.DataFrame:
+    """The single run's history rows of ``model`` in its evaluation window."""
+    lo, hi = _window(r, model)
+    h = r.history[r.history["model"] == model]
+    return h[(h["theta_deg"] >= lo) & (h["theta_deg"] < hi)]
 
 
 def six_translations(r: StudyResults) -> Claim:
     m = r.single.metrics.set_index("model").loc["2dof"]
-    n = m["cycles"]
     top, bottom = m["impacts_top"], m["impacts_bottom"]
-    se_t, se_b = m["impacts_top_std"] / np.sqrt(n), m["impacts_bottom_std"] / np.sqrt(n)
+    se_t, se_b = m["impacts_top_se"], m["impacts_bottom_se"]
     ok = 5.0 <= top <= 7.0 and 5.0 <= bottom <= 7.0
     return Claim(
         "Six side-to-side translations of the piston per cycle (2-DOF)",
@@ -67,7 +76,7 @@ def six_translations(r: StudyResults) -> Claim:
 
 def thrust_side(r: StudyResults) -> Claim:
     cfg = r.configs["fig15_19"]
-    h = _evaluation(r.history[r.history["model"] == "2dof"], cfg)
+    h = _evaluation(r, "2dof")
     p = cfg.piston
     deg = (h["theta_deg"].to_numpy() + 360.0) % CYCLE - 360.0
     e_pin = (1 - p.a / p.L) * h["e_t"].to_numpy() + p.a / p.L * h["e_b"].to_numpy()
@@ -85,10 +94,8 @@ def thrust_side(r: StudyResults) -> Claim:
     )
 
 
-def _spectrum(h: pd.DataFrame, cfg, values: np.ndarray):
-    lo = -360.0 + CYCLE * cfg.solver.warmup_cycles
-    hi = -360.0 + CYCLE * (cfg.solver.warmup_cycles + cfg.solver.eval_cycles)
-    return amplitude_spectrum(h["theta_deg"].to_numpy(), values, lo, hi)
+def _spectrum(r: StudyResults, model: str, h: pd.DataFrame, values: np.ndarray):
+    return amplitude_spectrum(h["theta_deg"].to_numpy(), values, *_window(r, model))
 
 
 def _order_amplitude(orders, amplitude, k: float) -> float:
@@ -100,8 +107,8 @@ def spectra(r: StudyResults) -> Claim:
     p = cfg.piston
     h = r.history[r.history["model"] == "2dof"]
     e_pin = (1 - p.a / p.L) * h["e_t"].to_numpy() + p.a / p.L * h["e_b"].to_numpy()
-    o, a_tr = _spectrum(h, cfg, e_pin)
-    _, a_rot = _spectrum(h, cfg, h["beta"].to_numpy())
+    o, a_tr = _spectrum(r, "2dof", h, e_pin)
+    _, a_rot = _spectrum(r, "2dof", h, h["beta"].to_numpy())
     half_orders = np.arange(0.5, 8.01, 0.5)
     tr = {k: _order_amplitude(o, a_tr, k) for k in half_orders}
     rot = {k: _order_amplitude(o, a_rot, k) for k in half_orders}
@@ -261,7 +268,7 @@ def energy_unchanged(r: StudyResults) -> Claim:
 
 def stiffness_vs_damping(r: StudyResults) -> Claim:
     cfg = r.configs["fig15_19"]
-    h = _evaluation(r.history[r.history["model"] == "3dof"], cfg)
+    h = _evaluation(r, "3dof")
     a = cfg.absorber
     rel = h["gamma"] - h["beta"]
     rel_d = h["gamma_d"] - (h["e_t_d"] - h["e_b_d"]) / cfg.piston.L
@@ -284,9 +291,8 @@ def stiffness_vs_damping(r: StudyResults) -> Claim:
 
 
 def pendulum(r: StudyResults) -> Claim:
-    cfg = r.configs["fig15_19"]
     h = r.history[r.history["model"] == "3dof"]
-    o, a = _spectrum(h, cfg, h["gamma"].to_numpy())
+    o, a = _spectrum(r, "3dof", h, h["gamma"].to_numpy())
     band = (o > 0.25) & (o <= 8)
     dominant = float(o[band][np.argmax(a[band])])
     m = r.single.metrics.set_index("model").loc["3dof"]

@@ -87,7 +87,9 @@ def cubic_vs_linear(r: StudyResults) -> Answer:
     losses = float(np.mean(diff < -2 * se)) if len(se) else float("nan")
     spread_c = float(merged.groupby("k_t")["dV_" + METRIC + "_cubic"].std().mean())
     spread_l = float(merged.groupby("k_t")["dV_" + METRIC + "_linear"].std().mean())
-    verdict = "better" if mean > 2 * mean_se else ("worse" if mean < -2 * mean_se else "not distinguishable from")
+    verdict = (
+        "better than" if mean > 2 * mean_se else ("worse than" if mean < -2 * mean_se else "not distinguishable from")
+    )
     text = (
         f"Each cubic design (k_t at c_t = {r.configs['cubic'].absorber.c_t:g}) is paired with a linear spring of the same mass and damping, "
         f"k_l = k_t r², r the cubic design's relative angle at peak moment averaged over speed, so both springs give the same moment at that angle. "

@@ -23,7 +23,7 @@ from .. import __version__
 from ..io.atomic import replacing
 from ..io.parquet import read_metadata
 from ..io.plots_report import cubic_linear_figure, noise_figure, remedies_figure, robust_figure
-from ..io.plots_run import draw_run_figures
+from ..io.plots_run import draw_run_figures, evaluation_windows
 from ..io.plots_sweep import draw_sweep_maps
 from .claims import claims
 from .questions import answers
@@ -177,7 +177,9 @@ def write_report(
         name: _sweep_maps(work_dir / "studies" / name, name, fig_dir, plot_workers)
         for name in ("fig10", "fig11", "fig12_14")
     }
-    single = draw_run_figures(r.history, r.drive, r.configs["fig15_19"].to_dict(), fig_dir / "fig15_19")
+    single = draw_run_figures(
+        r.history, r.drive, r.configs["fig15_19"].to_dict(), fig_dir / "fig15_19", evaluation_windows(r.single.metrics)
+    )
     cycles = r.configs["fig12_14"].solver.eval_cycles
     q_figs = [
         noise_figure(qs[0].tables["one"], qs[0].tables["many"], cycles, fig_dir / "q1_noise.png"),
