@@ -309,10 +309,16 @@ def integrate(
     n_active = n
     wp.synchronize_device(device)
     t1 = time.perf_counter()
+    plan = None  # (designs it covers, slices, parts): made again only when the active list shrinks
     for k in range(n_cycles):
         if n_active == 0:
             break
-        slices, parts = _launch_plan(tuning, device, n_active, starts)
+        if plan is None or plan[0] != n_active:
+            # one stream per part for as long as the list stands: a part's cycles run in
+            # order on its stream (new streams each cycle would let cycle k+1 start on a
+            # design whose cycle k is still running)
+            plan = (n_active, *_launch_plan(tuning, device, n_active, starts))
+        _, slices, parts = plan
         for part in range(slices):  # launches per engine cycle: see integrator_kernel and Tuning
             for (first, count), stream in parts:
                 inputs = launch_inputs(kernel, **constant, first=first, k=k, part=part, parts=slices)
@@ -333,6 +339,7 @@ def integrate(
             )
             wp.launch(settle, dim=n_active, inputs=settle_inputs, device=device)
             n_active = _still_running(ws, n_active)
+    wp.synchronize_device(device)  # the last cycle's launches ran on the plan's streams
     window_inputs = launch_inputs(
         window_stats,
         series=ws.series,
@@ -368,11 +375,14 @@ def _check_layout(batch: Batch, model: Model) -> None:
 
 def _still_running(ws: Workspace, n_active: int) -> int:
     """Compact the workspace's active list to the designs settle left RUNNING (in their
-    order there); returns their number."""
+    order there); returns their number. The copy runs on the device's current stream and
+    the next cycle's launches on the launch plan's streams, which do not wait for it: the
+    device is synchronized before they start (else they read a half-written list)."""
     active = ws.active.numpy()[:n_active]
     running = active[ws.state.numpy()[active] == RUNNING]
     if len(running):
         wp.copy(ws.active, wp.array(running, dtype=wp.int32, device=ws.device), count=len(running))
+        wp.synchronize_device(ws.device)
     return len(running)
 
 
