@@ -10,8 +10,9 @@ cd "$(dirname "$0")/.."
 PISTONNES="${PISTONNES:-.venv/bin/pistonnes}"
 WORK=results/regenerate
 rm -rf "$WORK"  # fresh studies: a complete folder of the same config would be reused, whatever the code
-"$PISTONNES" reproduce --out docs --work "$WORK/full" "$@"
+# the reduced run first: both state the commit, and the full run rewrites tracked files in docs/
 "$PISTONNES" reproduce --reduced --device cpu --out "$WORK/reduced" --work "$WORK/reduced" --quiet
+"$PISTONNES" reproduce --out docs --work "$WORK/full" "$@"
 cp "$WORK/reduced/reproduction.json" docs/reproduction-reduced.json
 rm docs/reproduction.json  # the full record stays out of docs/: the reduced one is the reference
 echo "regenerated docs/reproduction.md, docs/reproduction/ and docs/reproduction-reduced.json"

@@ -163,6 +163,7 @@ def write_report(
     """Run every study into work_dir, write out_dir/reproduction.md and its figures
     (plot_workers: as io.plots_sweep.draw_sweep_maps's workers; tuning: as for run_sweep)."""
     t0 = time.perf_counter()
+    commit = source_commit()  # before anything is written: the figures replaced in docs/ are tracked
     log(f"pistonnes reproduce: studies into {work_dir}/ ({'reduced size' if reduced else 'full size'})")
     r = run_studies(work_dir, device=device, reduced=reduced, log=log, tuning=tuning)
     fig_dir = out_dir / "reproduction"
@@ -172,7 +173,6 @@ def write_report(
 
     rows = claims(r)
     qs = answers(r)
-    commit = source_commit()
     maps = {
         name: _sweep_maps(work_dir / "studies" / name, name, fig_dir, plot_workers)
         for name in ("fig10", "fig11", "fig12_14")
