@@ -314,13 +314,15 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         history: wp.array3d(dtype=f64),
         stride: int,
     ) -> Lane:
-        """The lane once step n + 1 is taken at the corrector's iterate (lane.guess) and
-        the candidate state q1, v1 built from it: the state moves on, the counters count
-        the step, the cycle's metrics take the new state while the lane runs on (not
-        once it diverged or reached its slice's end) and the predictor starts the next
-        step. Both acceptances (Tuning.accept) use it: "branch" calls it where the step
-        is taken, "select" computes it at every pass and keeps it where ``take``; so both
-        compute the same values. ``take`` only guards the recorded history's store."""
+        """The lane after this pass, where ``take``: step n + 1 is taken at the
+        corrector's iterate (lane.guess) and the candidate state q1, v1 built from it:
+        the state moves on, the counters count the step, the cycle's metrics take the
+        new state while the lane runs on (not once it diverged or reached its slice's
+        end) and the predictor starts the next step; where not, the lane as it is. Both
+        acceptances (Tuning.accept) use it: "branch" calls it where the step is taken,
+        "select" at every pass, so both compute the same values. Each field is kept or
+        moved on by its own select: a select of the whole Lane struct costs the time
+        loop registers (2.84e10 -> 2.37e10 system-steps/s on an H100, spills 180 -> 288 B)."""
         s = lane
         n1 = s.n + 1
         acc = s.guess
@@ -328,22 +330,23 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
             if take and n1 % stride == 0:
                 write_history(history, i, n1 // stride, q1, v1, acc, W_t, W_b, s.iterations)
         healthy = is_healthy(q1, v1, acc, d.clearance)
-        live = healthy and n1 < s.n_end
+        live = take and healthy and n1 < s.n_end
         cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
         s.cycle = wp.where(live, cycle, s.cycle)
         s.walls = wp.where(live, walls, s.walls)
-        s.previous = shifted(s.acc, s.previous)
-        s.acc = acc
-        s.q = q1
-        s.v = v1
-        s.guess = wp.where(live, extrapolate(acc, s.previous), acc)
-        s.n = n1
-        s.evals = s.evals + s.iterations
-        s.maxiter_steps = s.maxiter_steps + wp.where(converged == 0, 1, 0)
-        s.bracketed = s.bracketed + wp.where(s.iterations > BRACKET_AFTER, 1, 0)
-        s.iterations = 0
+        previous = shifted(s.acc, s.previous)
+        s.guess = wp.where(live, extrapolate(acc, previous), acc)
+        s.previous = wp.where(take, previous, s.previous)
+        s.acc = wp.where(take, acc, s.acc)
+        s.q = wp.where(take, q1, s.q)
+        s.v = wp.where(take, v1, s.v)
+        s.n = wp.where(take, n1, s.n)
+        s.evals = s.evals + wp.where(take, s.iterations, 0)
+        s.maxiter_steps = s.maxiter_steps + wp.where(take and converged == 0, 1, 0)
+        s.bracketed = s.bracketed + wp.where(take and s.iterations > BRACKET_AFTER, 1, 0)
+        s.iterations = wp.where(take, 0, s.iterations)
         # the cycle's last state is the next cycle's first: DONE leaves it to the carry
-        s.state = wp.where(not healthy, DIVERGED, wp.where(n1 >= s.n_end, DONE, RUNNING))
+        s.state = wp.where(take and not healthy, DIVERGED, wp.where(take and n1 >= s.n_end, DONE, RUNNING))
         return s
 
     @wp.func(inline=True)
@@ -380,9 +383,7 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         if wp.static(tuning.accept == "select"):
             # one straight path for the warp: the taken step is computed at every pass
             # and kept by selects where it is taken (no divergent accept branch)
-            return wp.where(
-                take, accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride), s
-            )
+            return accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride)
         if not take:
             return s
         return accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride)
