@@ -47,6 +47,7 @@ _ERRORS = (
     "WriteFailed",
     "NotASweep",
     "SweepCancelled",
+    "WorkersLost",
 )
 _API.update({name: ("pistonnes.errors", name) for name in _ERRORS})
 

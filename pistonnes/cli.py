@@ -26,6 +26,7 @@ from .errors import (
     PistonnesError,
     TuningError,
     UnfinishedSweep,
+    WorkersLost,
     WriteFailed,
 )
 
@@ -153,6 +154,7 @@ def cmd_sweep(args) -> int:
     cfg = _config(args.config)
     tuning = tuning_from_environment()
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
+    options = {"address": args.address} if args.address else {}
     progress = Progress(enabled=False if args.quiet else None)
     drawn = []  # the maps' DrawnMaps, for the summary
     try:
@@ -160,6 +162,7 @@ def cmd_sweep(args) -> int:
             cfg,
             out,
             executor=args.executor,
+            executor_options=options,
             device=args.device,
             chunk_size=args.chunk_size,
             resume=args.resume,
@@ -265,6 +268,8 @@ def cmd_best(args) -> int:
 def cli_message(exc: PistonnesError, command: str) -> str:
     """An error's message in the command line's words: ``pistonnes sweep``'s folder
     errors name --out, --resume and --device; everything else is the library's message."""
+    if command == "sweep" and isinstance(exc, WorkersLost):
+        return f"executor {exc.executor!r}: {exc.reason}; the chunks completed are kept: expected live workers, then --resume to complete the sweep"
     if command != "sweep" or not isinstance(exc, OutputError) or exc.folder is None:
         return str(exc)
     out = f"--out {exc.folder!r}"
@@ -324,7 +329,11 @@ def build_parser() -> argparse.ArgumentParser:
         "--executor",
         default="local",
         choices=executor_names(),
-        help="where chunks run: local (threads: one per core or per GPU, the default) or processes (worker processes)",
+        help="where chunks run: local (threads: one per core or per GPU, the default), processes (worker processes) or ray (Ray actors on a cluster: pip install -e '.[ray]')",
+    )
+    p.add_argument(
+        "--address",
+        help="--executor ray: HOST:PORT of the Ray cluster's head (default: RAY_ADDRESS, else a local Ray instance)",
     )
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")

@@ -48,6 +48,19 @@ class ExecutorError(PistonnesError):
     """An executor that is not registered, or options it does not take."""
 
 
+class WorkersLost(ExecutorError):
+    """Every worker of an executor was lost mid-sweep (a cluster's actors dead, their
+    restarts used up), or a chunk lost its worker too often; the chunks completed are
+    kept and the sweep resumes (``reason`` says which)."""
+
+    def __init__(self, executor: str, reason: str):
+        super().__init__(
+            f"executor {executor!r}: {reason}; the chunks completed are kept: expected live workers, then resume=True to complete the sweep"
+        )
+        self.executor, self.reason = executor, reason
+        self._init_args = (executor, reason)
+
+
 class OutputError(PistonnesError):
     """A results folder that cannot be written, or holds another run's results.
 

@@ -271,6 +271,18 @@ CASES = [
         ["--executor", "cluster", "local", "processes"],
     ),
     (
+        "Ray cluster address where nothing answers",
+        {},
+        ["sweep", "--executor", "ray", "--address", "127.0.0.1:9"],
+        ["executor 'ray' address = '127.0.0.1:9'", "no Ray cluster answers there", "HOST:PORT"],
+    ),
+    (
+        "cluster address for an executor without one",
+        {},
+        ["sweep", "--address", "127.0.0.1:9"],
+        ["executor 'local' option 'address'", "expected none"],
+    ),
+    (
         "bad kernel tuning in the environment",
         {},
         ["sweep"],

@@ -1,5 +1,8 @@
 """Executors: every registered one gives the same dataset, value for value; the registry
-refuses unknown names and options in one line; jobs and results cross processes whole."""
+refuses unknown names and options in one line; jobs and results cross processes whole.
+
+The executors of this machine run here; ``ray`` needs a cluster, which
+tests/test_ray_executor.py starts on loopback, and is checked there the same way."""
 
 import pickle
 from pathlib import Path
@@ -10,10 +13,12 @@ import pytest
 
 import pistonnes
 from pistonnes.errors import ExecutorError
-from pistonnes.sweep.executors import EXECUTORS, Executor, Job, create_executor, executor_names
+from pistonnes.sweep.executors import EXECUTORS, Executor, Job, create_executor, executor_class, executor_names
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.toml"
+CLUSTER_EXECUTORS = {"ray"}  # tested on a cluster of their own (tests/test_ray_executor.py)
+HERE = [name for name in executor_names() if name not in CLUSTER_EXECUTORS]
 
 
 def dataset(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -29,7 +34,7 @@ def reference(tmp_path_factory):
     return dataset(out)
 
 
-@pytest.mark.parametrize("name", executor_names())
+@pytest.mark.parametrize("name", HERE)
 @pytest.mark.parametrize("workers", [1, 2])
 def test_every_registered_executor_gives_the_same_dataset(reference, tmp_path, name, workers):
     """Each design is integrated on its own, so neither where its chunk ran (a thread, a
@@ -47,7 +52,7 @@ def test_every_registered_executor_gives_the_same_dataset(reference, tmp_path, n
 
 
 @pytest.mark.cuda
-@pytest.mark.parametrize("name", executor_names())
+@pytest.mark.parametrize("name", HERE)
 def test_every_registered_executor_gives_the_same_dataset_on_cuda(tmp_path, name):
     """The same on the GPU (every CUDA device, a workspace reused chunk after chunk):
     each executor's dataset in chunks of 7 equals the local executor's in one chunk."""
@@ -62,7 +67,9 @@ def test_every_registered_executor_gives_the_same_dataset_on_cuda(tmp_path, name
 def test_an_unknown_executor_or_option_is_a_one_line_error(tmp_path):
     with pytest.raises(ExecutorError) as err:
         pistonnes.run_sweep(SMOKE, tmp_path / "out", device="cpu", executor="cluster")
-    assert str(err.value) == "executor = 'cluster': not a registered executor; expected one of 'local', 'processes'"
+    assert (
+        str(err.value) == "executor = 'cluster': not a registered executor; expected one of 'local', 'processes', 'ray'"
+    )
     assert not (tmp_path / "out").exists(), "refused before the folder is touched"
     with pytest.raises(ExecutorError) as err:
         pistonnes.run_sweep(
@@ -79,8 +86,12 @@ def test_the_registry_names_a_class_per_executor_that_meets_the_protocol():
     whose instances are Executors (submit, close, description, workers)."""
     from pistonnes.kernels import Tuning
 
-    assert set(EXECUTORS) == {"local", "processes"}
+    assert set(EXECUTORS) == {"local", "processes", "ray"}
     for name in EXECUTORS:
+        if name in CLUSTER_EXECUTORS:  # its instance joins a cluster (tests/test_ray_executor.py)
+            cls = executor_class(name)
+            assert callable(cls.submit) and callable(cls.close) and "address" in cls.OPTIONS
+            continue
         ex = create_executor(name, devices=["cpu"], workers=2, capacity=8, precision="float64", tuning=Tuning())
         try:
             assert isinstance(ex, Executor) and ex.workers == 2 and ex.description.startswith("cpu (2 ")

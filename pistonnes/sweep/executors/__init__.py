@@ -12,7 +12,9 @@ Registered executors (``--executor NAME``, ``run_sweep(..., executor=NAME)``):
 - ``local`` (the default): threads of this process, one per CPU core, or one per CUDA
   device (executors/local.py);
 - ``processes``: worker processes, one per CPU core or one per CUDA device
-  (executors/processes.py).
+  (executors/processes.py);
+- ``ray``: Ray actors on a cluster, one per GPU or per CPU (executors/ray.py, an optional
+  extra: ``pip install -e ".[ray]"``).
 
 A new executor is one module holding a class that takes the factory's keyword arguments
 (below) and one entry in :data:`EXECUTORS`; nothing in the sweep changes. Its factory
@@ -20,7 +22,9 @@ arguments: ``devices`` (resolved Warp aliases: ['cpu'] or ['cuda:0', ...]), ``wo
 (CPU workers wanted, None for one per core), ``capacity`` (designs per chunk, for
 workspaces sized once), ``precision`` ('float64' or 'float32'), ``tuning`` (a
 ``pistonnes.kernels.Tuning``, speed only) and the options named in the class's
-``OPTIONS`` (e.g. a cluster's ``address``).
+``OPTIONS`` (e.g. a cluster's ``address``). A class may also define a classmethod
+``check_options(options)`` that raises an ExecutorError before the sweep's folder is
+touched (its client missing, its cluster not answering).
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ if TYPE_CHECKING:
 EXECUTORS: dict[str, str] = {
     "local": "pistonnes.sweep.executors.local:LocalExecutor",
     "processes": "pistonnes.sweep.executors.processes:ProcessExecutor",
+    "ray": "pistonnes.sweep.executors.ray:RayExecutor",
 }
 DEFAULT_EXECUTOR = "local"
 
@@ -101,6 +106,9 @@ def check_executor(name: str, options: dict) -> type:
         raise ExecutorError(
             f"executor {name!r} option {unknown[0]!r}: not an option of this executor; expected {expected}"
         )
+    check = getattr(cls, "check_options", None)
+    if check is not None:  # the executor's own checks (a client installed, a cluster answering)
+        check(options)
     return cls
 
 
