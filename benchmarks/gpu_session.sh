@@ -13,6 +13,8 @@
 #   memory    host memory of a 10M-design scan
 #   tests     the test suite (CUDA tests included)
 #   reproduce pistonnes reproduce --device cuda
+#   ray       the Ray executor (one GPU actor) against the local one, 1,048,576 designs end to end
+#             (needs the ray extra and root for its network namespace; RAY_NETNS=0 runs without)
 # Logs go under $OUT; the Warp kernel cache is .kcache (benchmarks/precompile_cuda.py).
 set -u
 export WARP_CACHE_PATH=$PWD/.kcache PYTHONUNBUFFERED=1 PYTHONPATH=${PYTHONPATH:-}:$PWD
@@ -46,6 +48,8 @@ for what in "$@"; do
       timeout 200 python benchmarks/memory_scan.py --designs 1000000,10000000 --chunks 262144 --device cuda 2>&1 | quiet | tail -8 | tee "$OUT/memory.txt" ;;
     tests)
       timeout 400 python -m pytest -q -x -p no:cacheprovider --deselect tests/test_reliability.py::test_kill_and_resume_at_random_moments_reduced 2>&1 | tail -5 | tee "$OUT/tests.txt" ;;
+    ray)
+      timeout 580 python benchmarks/ray_executor.py --device cuda --repeats 3 $([ "${RAY_NETNS:-1}" = 0 ] && echo --no-netns) 2>&1 | quiet | tail -12 | tee "$OUT/ray_executor.txt" ;;
     reproduce)
       ( time timeout 400 python -m pistonnes reproduce --device cuda --out /tmp/rep --work /tmp/repwork ) 2>&1 | quiet | tail -25 | tee "$OUT/reproduce.txt"
       mkdir -p "$OUT/rep" && cp /tmp/rep/reproduction.md "$OUT/rep/" 2>/dev/null ;;

@@ -44,3 +44,58 @@ def _watch_parent(parent_pid: int) -> None:
     while os.getppid() == parent_pid:
         time.sleep(PARENT_POLL_S)
     os._exit(1)
+
+
+def _start_ticks(pid: int) -> int | None:
+    """When process ``pid`` started (clock ticks since boot, /proc), or None if it is gone."""
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(")") + 2 :].split()
+    return None if fields[0] == "Z" else int(fields[19])
+
+
+def descendants(pid: int) -> list[tuple[int, int]]:
+    """(pid, start ticks) of every living process below ``pid`` (Linux's /proc)."""
+    parents: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                stat = open(f"/proc/{entry}/stat").read()
+            except OSError:
+                continue
+            parents.setdefault(int(stat[stat.rindex(")") + 2 :].split()[1]), []).append(int(entry))
+    found, frontier = [], [pid]
+    while frontier:
+        frontier = [child for p in frontier for child in parents.get(p, [])]
+        found += [(p, t) for p in frontier if (t := _start_ticks(p)) is not None]
+    return found
+
+
+def end_with_this_process(procs: list[tuple[int, int]]):
+    """Start a watcher that SIGKILLs ``procs`` ((pid, start ticks), e.g. a local cluster's
+    daemons) once this process has ended, however it ends (SIGKILL included); it ends
+    then too. Terminate it once they have ended another way. None off Linux."""
+    import subprocess
+
+    if not sys.platform.startswith("linux") or not procs:
+        return None
+    code = "from pistonnes.host import _reap; _reap()"
+    targets = [f"{pid}:{start}" for pid, start in procs]
+    return subprocess.Popen([sys.executable, "-c", code, str(os.getpid()), *targets], stdin=subprocess.DEVNULL)
+
+
+def _reap() -> None:
+    """The watcher of end_with_this_process (argv: parent pid, then pid:start pairs)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    parent = int(sys.argv[1])
+    targets = [tuple(int(x) for x in arg.split(":")) for arg in sys.argv[2:]]
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL_S)
+    for pid, start in targets:
+        if _start_ticks(pid) == start:  # the very process, not another given its pid since
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass

@@ -66,11 +66,25 @@ def namespaces_available() -> str:
     return "" if probe.returncode == 0 else "unshare(CLONE_NEWNET) is not permitted here (root is needed)"
 
 
-class LoopbackCluster:
-    """``nodes`` Ray nodes of ``cpus`` CPUs each, in a network namespace of their own."""
+def run_isolated(
+    args: list[str], timeout_s: float, env: dict | None = None, cwd=None, netns: bool = True
+) -> subprocess.CompletedProcess:
+    """Run a command in a network namespace of its own, loopback only (a driver that
+    starts its own Ray instance), bounded in time; ``netns`` False: as it is (on a
+    machine that nothing can reach, where no namespace may be made)."""
+    preexec = _new_namespace if netns else None
+    return subprocess.run(args, cwd=cwd, env=env, preexec_fn=preexec, capture_output=True, text=True, timeout=timeout_s)
 
-    def __init__(self, nodes: int = 2, cpus: int = 1, object_store_bytes: int = 200_000_000):
-        self.n_nodes, self.cpus, self.store = nodes, cpus, object_store_bytes
+
+class LoopbackCluster:
+    """``nodes`` Ray nodes of ``cpus`` CPUs (and ``gpus`` GPUs) each, in a network
+    namespace of their own."""
+
+    def __init__(
+        self, nodes: int = 2, cpus: int = 1, object_store_bytes: int = 200_000_000, gpus: int = 0, netns: bool = True
+    ):
+        self.n_nodes, self.cpus, self.store, self.gpus = nodes, cpus, object_store_bytes, gpus
+        self.netns_wanted = netns  # False: no namespace (a machine nothing can reach; benchmarks only)
         self.tmp = Path(tempfile.mkdtemp(prefix="pn-ray-"))  # short: Ray's socket paths must fit 107 bytes
         self.token = self.tmp / "token"
         self.token.write_text(secrets.token_hex(32))
@@ -88,6 +102,8 @@ class LoopbackCluster:
         return env
 
     def _enter(self):
+        if not self.netns_wanted:
+            return None
         head = self.starters[0].pid
 
         def enter():  # preexec_fn: join the head's namespace
@@ -101,7 +117,12 @@ class LoopbackCluster:
     def _ray_start(self, args: list[str], preexec) -> None:
         log = open(self.tmp / f"node{len(self.starters)}.log", "w+")
         self._logs.append(log)
-        common = [f"--num-cpus={self.cpus}", "--num-gpus=0", f"--object-store-memory={self.store}", "--block"]
+        common = [
+            f"--num-cpus={self.cpus}",
+            f"--num-gpus={self.gpus}",
+            f"--object-store-memory={self.store}",
+            "--block",
+        ]
         proc = subprocess.Popen(
             [str(RAY), "start", *args, *common, "--disable-usage-stats"],
             stdout=log,
@@ -125,8 +146,9 @@ class LoopbackCluster:
             "--include-dashboard=false",
             f"--temp-dir={self.tmp / 'ray'}",
         ]
-        self._ray_start(head, _new_namespace)
-        self.netns = os.readlink(f"/proc/{self.starters[0].pid}/ns/net")
+        self._ray_start(head, _new_namespace if self.netns_wanted else None)
+        if self.netns_wanted:
+            self.netns = os.readlink(f"/proc/{self.starters[0].pid}/ns/net")
         for _ in range(self.n_nodes - 1):
             self._ray_start([f"--address={self.address}", "--node-ip-address=127.0.0.1"], self._enter())
         return self
@@ -141,6 +163,20 @@ class LoopbackCluster:
             capture_output=True,
             text=True,
             timeout=timeout_s,
+        )
+
+    def popen(self, args: list[str], env: dict | None = None, cwd=None) -> subprocess.Popen:
+        """Start a command in the cluster's namespace, in a session of its own (so that a
+        signal reaches it alone); the caller ends it."""
+        return subprocess.Popen(
+            args,
+            cwd=cwd,
+            env={**self.env, **(env or {})},
+            preexec_fn=self._enter(),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
         )
 
     def inside(self) -> list[processes.Proc]:

@@ -8,8 +8,11 @@ address that does not answer, is one line, exit status 2, nothing written."""
 from __future__ import annotations
 
 import json
+import os
+import signal
 import socket
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -18,6 +21,7 @@ import pytest
 import pistonnes
 from pistonnes import cli
 from pistonnes.errors import ExecutorError, SweepCancelled, WorkersLost
+from tests import processes
 from tests.ray_cluster import LoopbackCluster, namespaces_available
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -199,6 +203,34 @@ def test_without_an_address_the_executor_starts_a_local_ray_instance_and_ends_it
     report = drive(cluster, SMOKE, out, 5, "--by-name")
     assert report["device"].startswith("cpu (") and report["device"].endswith("Ray actors of 1 CPU on 1 node)")
     assert_same(out, smoke_reference)
+
+
+def test_a_killed_sweep_takes_its_own_ray_instance_with_it(cluster, faults, tmp_path):
+    """SIGKILL of `pistonnes sweep --executor ray` that started its own Ray instance: the
+    GCS, the raylet and the actors' worker processes (all below it) end with it."""
+    config, _ = faults
+    args = ["sweep", str(config), "--out", str(tmp_path / "out"), "--device", "cpu", "--executor", "ray", "--quiet"]
+    proc = cluster.popen([sys.executable, "-m", "pistonnes", *args], cwd=ROOT)
+    below: list = []
+    try:
+        deadline = time.monotonic() + DRIVER_S
+        while time.monotonic() < deadline and proc.poll() is None:
+            below = processes.descendants(proc.pid)
+            if sum("_ChunkWorker.run" in p.cmdline for p in below) >= 1:  # an actor integrates a chunk
+                break
+            time.sleep(0.05)
+        else:
+            raise AssertionError(f"no actor ran a chunk (rc {proc.poll()}): {proc.communicate()[1][-2000:]}")
+        assert any("raylet" in p.cmdline for p in below) and any("gcs_server" in p.cmdline for p in below)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=60)
+        assert processes.wait_gone(below, 30.0) == [], "Ray processes outlived the killed sweep"
+    finally:
+        proc.kill()
+        proc.communicate()
+        for p in below:
+            if processes.alive(p):
+                os.kill(p.pid, signal.SIGKILL)
 
 
 def test_the_command_line_words_a_lost_cluster_with_its_flag():

@@ -42,7 +42,7 @@ import time
 from dataclasses import dataclass, field
 
 from ...errors import ExecutorError, WorkersLost
-from ...host import available_cores
+from ...host import available_cores, descendants, end_with_this_process
 from . import Job
 
 NAME = "ray"
@@ -202,12 +202,18 @@ class RayExecutor:
         self._cond = threading.Condition()
         self._queue: collections.deque[_Item] = collections.deque()
         self._inflight: dict = {}  # ObjectRef -> (_Actor, _Item)
-        self._closing = self._stopped = False
+        self._closing = False
         self._lost_reason = ""
         self.address, source = _address(options)
         self._owns_connection = self._connect(ray, self.address, source, workers, actor_cpus)
+        self._reaper = None
         try:
             self.actors = self._start_actors(ray, workers, capacity, precision, tuning, actor_cpus, max_restarts)
+            if self._owns_connection and (self.address is None or self.address == "local"):
+                # Ray ends its GCS, raylet and workers with this process, not the raylet's
+                # agents (seen with Ray 2.61): a watcher ends every process of this Ray
+                # instance once this one has ended, however it ends
+                self._reaper = end_with_this_process(descendants(os.getpid()))
         except BaseException:
             self._disconnect()
             raise
@@ -225,7 +231,9 @@ class RayExecutor:
         quiet = dict(logging_level=logging.WARNING, log_to_driver=False)
         try:
             if address is None or address == "local":
-                cpus = (workers or available_cores()) * actor_cpus if self.kind == "cpu" else None
+                # this machine's cores, or more where --workers asks for more (as the
+                # local executor's threads may outnumber the cores)
+                cpus = max(available_cores(), (workers or 0) * actor_cpus) if self.kind == "cpu" else None
                 ray.init(address="local", num_cpus=cpus, include_dashboard=False, **quiet)
             else:
                 ray.init(address=address, **quiet)
@@ -239,6 +247,10 @@ class RayExecutor:
     def _disconnect(self) -> None:
         if self._owns_connection and self._ray.is_initialized():
             self._ray.shutdown()
+        if getattr(self, "_reaper", None) is not None:  # its processes ended with the shutdown
+            self._reaper.terminate()
+            self._reaper.wait()
+            self._reaper = None
 
     def _start_actors(self, ray, workers, capacity, precision, tuning, actor_cpus, max_restarts) -> list[_Actor]:
         nodes = [n for n in ray.nodes() if n.get("Alive")]
@@ -327,12 +339,18 @@ class RayExecutor:
         return [a for a in self.actors if a.handle is not None]
 
     def _dispatch(self) -> None:
+        try:
+            self._dispatch_loop()
+        except Exception as exc:  # the connection lost, say: no chunk may wait forever
+            with self._cond:
+                self._fail_all(f"its dispatcher stopped ({_first_line(exc)})")
+
+    def _dispatch_loop(self) -> None:
         ray = self._ray
         while True:
             with self._cond:
                 self._assign()
                 if self._closing and not self._queue and not self._inflight:
-                    self._stopped = True
                     return
                 if not self._inflight and not any(a.probe for a in self._live()):
                     self._cond.wait(WAIT_S)
@@ -401,6 +419,8 @@ class RayExecutor:
                 self._queue.appendleft(item)
             if actor.handle is not None and actor.probe is None:
                 actor.probe, actor.probe_since = actor.handle.where.remote(), time.monotonic()
+            if not self._live():  # the chunk's actor was the last, and was dropped already
+                self._fail_all(self._everyone_lost())
             self._cond.notify_all()
 
     def _probed(self, actor: _Actor, ref) -> None:
@@ -436,12 +456,15 @@ class RayExecutor:
                 self._ray.kill(actor.handle)
             except Exception:
                 pass
-            actor.handle, actor.probe, actor.running = None, None, 0
+            actor.handle, actor.probe = None, None
             self.counters.actors_lost += 1
             if not self._live():
-                n = len(self.actors)
-                self._fail_all(f"every Ray actor was lost ({n} of {n}, restarts used up)")
+                self._fail_all(self._everyone_lost())
             self._cond.notify_all()
+
+    def _everyone_lost(self) -> str:
+        n = len(self.actors)
+        return f"every Ray actor was lost ({n} of {n}, restarts used up)"
 
     def _fail_all(self, reason: str | None) -> None:
         """Fail (reason) or cancel (None) every queued and running chunk (lock held)."""
