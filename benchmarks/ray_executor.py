@@ -101,6 +101,9 @@ def main(argv=None) -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--modes", help="comma-separated subset of the device's modes")
     ap.add_argument(
+        "--no-warmup", action="store_true", help="skip the untimed first run that fills Warp's kernel cache"
+    )
+    ap.add_argument(
         "--no-netns",
         action="store_true",
         help="run Ray as it is, without a network namespace (a machine nothing can reach, where none may be made)",
@@ -122,6 +125,8 @@ def main(argv=None) -> None:
     cores = len(os.sched_getaffinity(0))
     rows: dict[str, list[dict]] = {m: [] for m in modes}
     try:
+        if not args.no_warmup:  # compile the kernels once, so that no timed run does
+            timed(functools.partial(run_isolated, netns=not args.no_netns), modes[0], args, work, env)
         for rep in range(args.repeats):
             for mode in [m for m in modes if not MODES[args.device][m][2]]:  # no cluster running
                 isolated = functools.partial(run_isolated, netns=not args.no_netns)

@@ -38,7 +38,9 @@ SIOCGIFFLAGS, SIOCSIFFLAGS, IFF_UP = 0x8913, 0x8914, 0x1  # linux/sockios.h, lin
 GCS_PORT = 6379  # inside the namespace: no other process can hold it
 START_S = 120.0  # for a node to report it started, on a busy 2-core machine
 STOP_S = 30.0  # for the nodes to end after SIGTERM
-RAY = Path(sys.executable).with_name("ray")
+RAY = Path(sys.executable).with_name("ray")  # the ray command beside this Python, else on PATH
+if not RAY.exists():
+    RAY = Path(shutil.which("ray") or "ray")
 
 
 def _libc():

@@ -5,8 +5,8 @@ itself, after Ray has set its ``CUDA_VISIBLE_DEVICES``, so a GPU actor (``num_gp
 sees and makes a context on its own GPU only (it is ``cuda:0`` there). It loads the
 kernels once, on its first chunk, and keeps its workspace from one chunk to the next. A
 CPU actor takes ``actor_cpus`` CPUs (default 1) and runs that many chunks at once, each
-in a thread of its own (Warp releases the GIL in a CPU launch); on 2 cores two one-CPU
-actors and one two-CPU actor ran equally fast (benchmarks/RESULTS.md), and one-CPU actors
+in a thread of its own (Warp releases the GIL in a CPU launch); on 2 cores one two-CPU
+actor ran no faster than two one-CPU actors (benchmarks/RESULTS.md), and one-CPU actors
 lose one chunk, not several, when a process dies.
 
 Chunk results travel back to the driver (the process that called run_sweep), which alone
