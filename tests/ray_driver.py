@@ -103,6 +103,8 @@ def main() -> None:
         c = executor.counters
         report.update(reruns=c.reruns, actors_lost=c.actors_lost, nodes_used=len(c.nodes))
         report["pids_after"] = [a.pid for a in executor.actors if a.handle is not None]
+        live = [a.handle for a in executor.actors if a.handle is not None]
+        report["actors_after"] = ray.get([h.where.remote() for h in live], timeout=60)
         report["description"] = executor.description
         executor.close()
         import ray

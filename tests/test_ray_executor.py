@@ -172,6 +172,9 @@ def test_a_chunk_whose_actor_is_killed_runs_again_and_the_dataset_is_unchanged(c
     assert report["chunks_run"] == FAULT_CHUNKS
     if kill == "ray.kill":
         assert report["actors_lost"] == 1 and len(report["pids_after"]) == 1
+        # the survivor kept one workspace for every chunk it ran (its own and the rerun)
+        (survivor,) = report["actors_after"]
+        assert survivor["chunks"] >= 3 and survivor["workspaces"] == 1, survivor
     else:  # restarted: a new process in the same actor
         assert report["actors_lost"] == 0 and len(report["pids_after"]) == 2
         assert report["killed"][0]["pid"] not in report["pids_after"]

@@ -107,6 +107,7 @@ class _ChunkWorker:
         self.device = "cuda:0" if device_kind == "cuda" else "cpu"
         self.tuning, self.capacity, self.precision = tuning, capacity, precision
         self._local = threading.local()
+        self.chunks = self.workspaces = 0  # chunks run and workspaces made by this process
 
     def where(self) -> dict:
         import ray
@@ -114,7 +115,8 @@ class _ChunkWorker:
         from ..devices import device_description
 
         name = device_description(self.device)
-        return {"node": ray.get_runtime_context().get_node_id(), "pid": os.getpid(), "device": name}
+        node = ray.get_runtime_context().get_node_id()
+        return {"node": node, "pid": os.getpid(), "device": name, "chunks": self.chunks, "workspaces": self.workspaces}
 
     def run(self, job: Job):
         from ..runner import Workspace
@@ -125,7 +127,10 @@ class _ChunkWorker:
             ws = self._local.workspace = Workspace(
                 max(self.capacity, job.batch.size), self.device, job.solver.precision
             )
-        return run_job(job, self.device, self.tuning, ws)
+            self.workspaces += 1
+        result = run_job(job, self.device, self.tuning, ws)
+        self.chunks += 1
+        return result
 
 
 @dataclass
