@@ -9,7 +9,7 @@ import pytest
 
 from pistonnes.kernels import Tuning
 from pistonnes.kernels.corrector import MAX_PREDICTOR, predictor_weights
-from pistonnes.layout import METRIC_NAMES, S_BRACKETED, S_EVALS, S_MAXITER_STEPS, S_STEPS, P
+from pistonnes.layout import MEAN, S_BRACKETED, S_EVALS, S_MAXITER_STEPS, S_STEPS, P, stat_column
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
 
@@ -41,7 +41,7 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=3),))
     branch = integrate(batch, s, True, "cpu", tuning=Tuning(accept="branch"))
     select = integrate(batch, s, True, "cpu", tuning=Tuning(accept="select"))
-    assert np.all(branch.flags == 0) and np.all(branch.stats[:, 2 * METRIC_NAMES.index("contacts_top")] > 0), (
+    assert np.all(branch.flags == 0) and np.all(branch.stats[:, stat_column("contacts_top", MEAN)] > 0), (
         "designs that finish and touch the walls"
     )
     np.testing.assert_array_equal(select.stats, branch.stats)

@@ -45,6 +45,7 @@ from .atomic import save_figure
 from .display import decimals, display, label, number, shown, value_se
 from .map_panels import (
     CMAP,
+    MAX_GRID_TICKED,
     NO_VALUE,
     VALUE,
     category,
@@ -98,7 +99,7 @@ class _Task:
 
 def _designs_columns(names: list[str], axes: list[dict]) -> list[str]:
     """The columns of a designs table that the maps read, of those it has."""
-    wanted = [a["column"] for a in axes] + ["status", "base_status", "base_cycles"]
+    wanted = [a["column"] for a in axes] + ["status", "base_status", "base_cycles", "scenario"]
     for m in CRITERIA:
         wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
     return [c for c in wanted if c in names]
@@ -171,6 +172,11 @@ def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, met
         return [], "no maps: the dataset holds no designs"
     if not any(f"dV_{m}" in designs for m in CRITERIA):
         return [], "no maps: the sweep ran without the absorber, so there is no improvement to map"
+    if "scenario" in designs and designs["scenario"].nunique() > 1:
+        return [], (
+            "no maps: each design has a value per scenario ([sweep.scenarios]), and a cell holds one; "
+            "pistonnes best and pistonnes optimize's objectives reduce over them"
+        )
     if slices:
         _check_slices(designs, slices, units)
     digits = {c: decimals(shown(c, designs[c].unique(), units)) for c in columns}
@@ -350,8 +356,8 @@ def _axis(ax, which: str, column: str, values: np.ndarray, task: _Task, ticks: b
     """Label an axis with its display name and unit; ticks at the grid values, rounded."""
     axis = ax.xaxis if which == "x" else ax.yaxis
     (ax.set_xlabel if which == "x" else ax.set_ylabel)(label(column, task.units), fontsize=9)
-    if ticks:
-        grid = np.unique(values)
+    grid = np.unique(values)
+    if ticks and len(grid) <= MAX_GRID_TICKED:
         grid_ticks(axis, grid, [number(v, task.digits[column]) for v in grid])
 
 
@@ -400,7 +406,8 @@ def figure(task: _Task) -> Figure:
     for ax in panels[n:]:
         ax.set_visible(False)
     fig.suptitle(_title(task), fontsize=11)
-    handles = legend_handles(task.kind, present)
+    n_cells = len(np.unique(x)) * len(np.unique(y)) if task.kind == "grid" else 0
+    handles = legend_handles(task.kind, present, n_cells)
     fig.legend(
         [h for h, _ in handles],
         [t for _, t in handles],

@@ -40,7 +40,7 @@ from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
 from .progress import ProgressClock, SweepProgress
 from .runner import Batch, design_row
-from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units
+from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units, scenario_metadata
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
@@ -73,7 +73,8 @@ def default_chunk_size(n_designs: int, devices: list[str], workers: int) -> int:
 class SweepResult:
     """What run_sweep did: the folder, the dataset's size and status counts, the chunks
     run now and those found done, and wall times [s] (the whole call, the kernels summed
-    over workers, compiling or loading them, drawing the maps)."""
+    over workers, compiling or loading them, writing the Parquet files and the manifest,
+    drawing the maps)."""
 
     out: Path
     n_designs: int
@@ -89,6 +90,7 @@ class SweepResult:
     files: list = field(default_factory=list)
     plots_s: float = 0.0  # drawing the maps [s], part of wall_s
     tuning: dict = field(default_factory=dict)  # pistonnes.tuning of this run's files
+    write_s: float = 0.0  # writing Parquet files and the manifest [s], part of wall_s
 
 
 class Drives:
@@ -112,29 +114,75 @@ class Drives:
             if speed is not None:
                 check_trace_speed(speed, rpm, "[speed] trace")
 
+    def _build(self, drive_id: int) -> Drive:
+        cfg = config_at(self.grid, self.grid.drive_values(drive_id))
+        return build_drive(OperatingPoint.from_config(cfg, *self.traces), self.dt, self.cycles)
+
     def get(self, drive_id: int) -> Drive:
         drive = self._cache.get(drive_id)
         if drive is None:
-            cfg = config_at(self.grid, self.grid.drive_values(drive_id))
-            drive = build_drive(OperatingPoint.from_config(cfg, *self.traces), self.dt, self.cycles)
-            self._cache[drive_id] = drive
+            drive = self._cache[drive_id] = self._build(drive_id)
             if len(self._cache) > DRIVE_CACHE:
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(drive_id)
         return drive
 
+    def get_many(self, drive_ids) -> list[Drive]:
+        """Drives of several ids, those not cached built in parallel threads (numpy
+        releases the GIL in the array work): where scenarios or Sobol points change the
+        drive, building them is most of a chunk's host time."""
+        missing = [d for d in dict.fromkeys(int(x) for x in drive_ids) if d not in self._cache]
+        built = {}
+        if len(missing) > 1:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=min(len(missing), available_cores())) as pool:
+                built = dict(zip(missing, pool.map(self._build, missing), strict=True))
+        out = []
+        for d in drive_ids:
+            d = int(d)
+            if d in built and d not in self._cache:
+                self._cache[d] = built[d]
+                if len(self._cache) > DRIVE_CACHE:
+                    self._cache.popitem(last=False)
+            out.append(built[d] if d in built else self.get(d))
+        return out
+
+
+MAX_DRIVES_PER_CHUNK = {"cpu": 8, "cuda": DRIVE_CACHE}
+
+
+def drive_limited(grid: Grid, size: int, kind: str = "cpu") -> int:
+    """A default chunk size small enough that a chunk holds at most MAX_DRIVES_PER_CHUNK
+    engine drives (about 28 MB each on the host at the default horizon, and its table on
+    the device; a CPU sweep has four chunks in flight): where scenarios or Sobol points
+    change the drive, consecutive designs may each have their own."""
+    limit = MAX_DRIVES_PER_CHUNK[kind]
+    if grid.n_drives <= limit:
+        return size
+    while size > 1 and len(np.unique(grid.chunk(0, min(size, grid.size)).drive_id)) > limit:
+        size //= 2
+    return max(size, 1)
+
 
 def build_batch(grid: Grid, chunk: Chunk, drives: Drives) -> Batch:
     """Per-design parameter rows of a chunk and the drives of its operating points."""
     params = np.repeat(design_row(grid.base)[None, :], len(chunk.ids), axis=0)
     for name, values in chunk.values.items():
+        if "." not in name:  # a scenario's initial state (gamma0): chunk.initial holds it
+            continue
         key = name.split(".")[1]
         column = "bore" if name == "engine.bore" else key
         if column in P and (name.split(".")[0] in ("piston", "absorber") or name == "engine.bore"):
             params[:, P[column]] = values
     unique, inverse = np.unique(chunk.drive_id, return_inverse=True)
-    return Batch(params=params, op_index=inverse.astype(np.int64), drives=tuple(drives.get(int(d)) for d in unique))
+    return Batch(
+        params=params,
+        op_index=inverse.astype(np.int64),
+        drives=tuple(drives.get_many(unique)),
+        initial=chunk.initial,
+    )
 
 
 def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
@@ -150,6 +198,7 @@ def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
         "axes": _metadata_axes(grid),
         "mode": grid.mode,
         "tuning": tuning,
+        **({"scenarios": scenario_metadata(grid)} if grid.scenarios is not None else {}),
     }
 
 
@@ -245,7 +294,9 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
         raise ExecutorError(
             f"executor = {type(executor).__name__}: expected a registered executor's name or an Executor instance"
         )
-    size = chunk_size or default_chunk_size(grid.size, devices, n_workers)
+    size = chunk_size or drive_limited(
+        grid, default_chunk_size(grid.size, devices, n_workers), "cuda" if cuda else "cpu"
+    )
     return _Plan(
         cfg, grid, drives, devices, name, instance, options, workers, size, tuning, tuning_metadata(tuning, cuda)
     )
@@ -337,6 +388,7 @@ class _SweepRun:
         )
         self.baselines_done = self.grid.n_ops if manifest.baselines_done else 0
         self.integrate_s = 0.0
+        self.write_s = 0.0
         self.chunks_run = 0
 
     def report(self, phase: str) -> None:
@@ -414,6 +466,7 @@ class _SweepRun:
             runner.description,
             plots_s=plots_s,
             tuning=plan.tuning_meta,
+            write_s=self.write_s,
         )
 
     def baselines(self, size: int) -> pd.DataFrame:
@@ -436,8 +489,10 @@ class _SweepRun:
             jobs = ((c, Job(build_batch(grid, c, self.plan.drives), solver, False)) for c in chunks)
             _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
+            t0 = time.perf_counter()
             self.folder.write_baselines(to_arrow(baselines, self.meta, self.units))
             self.manifest.record_baselines(len(baselines))
+            self.write_s += time.perf_counter() - t0
         return baselines.set_index("op_id", drop=False).sort_index()
 
     def designs(self, size: int, baselines: pd.DataFrame) -> None:
@@ -451,8 +506,10 @@ class _SweepRun:
             frame = (
                 design_frame(grid, chunk, res, baselines) if res is not None else _baseline_rows(grid, chunk, baselines)
             )
+            t0 = time.perf_counter()
             files = self.folder.write_chunk(k, to_arrow(frame, self.meta, self.units))
             manifest.record_chunk(k, files, len(frame), frame["status"].astype(str).value_counts().to_dict())
+            self.write_s += time.perf_counter() - t0
             self.chunks_run += 1
             if res is not None:
                 self.integrate_s += res.run_s
