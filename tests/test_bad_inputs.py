@@ -300,6 +300,12 @@ CASES = [
         ["serve", "--root", "out", "--executor", "cluster"],
         ["executor = 'cluster'", "not a registered executor", "'local'"],
     ),
+    (
+        "serve with a Ray cluster address where nothing answers",
+        {},
+        ["serve", "--root", "out", "--executor", "ray", "--address", "127.0.0.1:9"],
+        ["executor 'ray' address = '127.0.0.1:9'", "no Ray cluster answers there", "HOST:PORT"],
+    ),
     ("serve on a port out of range", {}, ["serve", "--root", "out", "--port", "70000"], ["--port 70000", "1 to 65535"]),
     (
         "serve with no designs allowed",

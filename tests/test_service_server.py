@@ -187,11 +187,10 @@ def test_a_second_server_on_the_same_root_is_refused_in_one_line(tmp_path):
         assert server.stop(), server.output()
 
 
-@pytest.mark.skipif("ray" in pistonnes.executor_names(), reason="the Ray executor is registered here")
 def test_serve_with_an_executor_not_registered_says_so_in_one_line(tmp_path):
-    out = pistonnes_cli("serve", "--root", str(tmp_path / "s"), "--executor", "ray", "--address", "x:1", timeout=60)
+    out = pistonnes_cli("serve", "--root", str(tmp_path / "s"), "--executor", "dask", "--address", "x:1", timeout=60)
     assert out.returncode == 2
     assert out.stderr.strip() == (
-        "pistonnes: error: executor = 'ray': not a registered executor; expected one of 'local', 'processes'"
+        "pistonnes: error: executor = 'dask': not a registered executor; expected one of 'local', 'processes', 'ray'"
     )
     assert not Path(tmp_path / "s").exists(), "nothing written"
