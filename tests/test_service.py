@@ -360,6 +360,25 @@ def test_the_executor_and_its_address_go_to_run_sweep(tmp_path):
     assert end["state"] == "failed" and end["error"] == "executor = 'ray': stand-in"
 
 
+def test_a_job_whose_cluster_is_lost_fails_with_what_its_client_can_do(tmp_path):
+    """Every Ray actor lost (WorkersLost): the job fails with the executor's reason and
+    what a client of the service can do (submit again), not the library's resume=True,
+    which a client cannot pass; the server takes the next job."""
+
+    def lost(cfg, out, **kw):
+        raise pistonnes.WorkersLost("ray", "every Ray actor was lost (2 of 2, restarts used up)")
+
+    with Service(tmp_path / "svc", executor="ray", run_sweep=lost) as svc:
+        first, second = (svc.submit(smoke()).json()["id"] for _ in range(2))
+        ends = [wait(svc.client, svc.headers["alice"], job) for job in (first, second)]
+    for end in ends:
+        assert end["state"] == "failed"
+        assert end["error"] == (
+            "executor 'ray': every Ray actor was lost (2 of 2, restarts used up); the job failed: "
+            "expected live workers, then the config submitted again (a new job, from the start)"
+        )
+
+
 def test_importing_the_app_loads_neither_warp_nor_matplotlib():
     code = (
         "import sys; import pistonnes.service.app, pistonnes.cli; pistonnes.cli.build_parser();"

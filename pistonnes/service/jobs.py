@@ -28,7 +28,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ConfigError, PistonnesError, ServiceError, SweepCancelled
+from ..errors import ConfigError, PistonnesError, ServiceError, SweepCancelled, WorkersLost
 from .store import Store
 
 DEFAULT_MAX_DESIGNS = 20_000_000  # the library's default [sweep] limit
@@ -217,9 +217,11 @@ class Worker:
             else:
                 self.store.finish(job.id, "cancelled", timings={"queued_s": queued_s, "wall_s": _since(t0)})
         except PistonnesError as exc:
-            error = _located(exc, job.config, job.name) if isinstance(exc, ConfigError) else exc
             self.store.finish(
-                job.id, "failed", error=self._shown(str(error)), timings={"queued_s": queued_s, "wall_s": _since(t0)}
+                job.id,
+                "failed",
+                error=self._shown(self._message(exc, job)),
+                timings={"queued_s": queued_s, "wall_s": _since(t0)},
             )
         except Exception as exc:  # a bug or an unexpected failure: the job fails, the server goes on
             traceback.print_exc(file=sys.stderr)
@@ -243,6 +245,17 @@ class Worker:
         finally:
             with self._lock:
                 self._current = None
+
+    @staticmethod
+    def _message(exc: PistonnesError, job) -> str:
+        """A failed job's error in the service's words: a config error at its line, and
+        a lost cluster with what a client can do (the service does not resume a failed
+        job: its folder's chunks stay there until it is deleted)."""
+        if isinstance(exc, ConfigError):
+            return str(_located(exc, job.config, job.name))
+        if isinstance(exc, WorkersLost):
+            return f"executor {exc.executor!r}: {exc.reason}; the job failed: expected live workers, then the config submitted again (a new job, from the start)"
+        return str(exc)
 
     def _shown(self, message: str) -> str:
         """A message as a client sees it: the server's own folders (traces, root) left
