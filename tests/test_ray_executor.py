@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -234,6 +236,60 @@ def test_a_killed_sweep_takes_its_own_ray_instance_with_it(cluster, faults, tmp_
         for p in below:
             if processes.alive(p):
                 os.kill(p.pid, signal.SIGKILL)
+
+
+def _chunk_workers(cluster: LoopbackCluster) -> list:
+    return [p for p in cluster.inside() if "_ChunkWorker" in p.cmdline]
+
+
+def test_the_sweep_service_runs_each_job_on_the_cluster(cluster, smoke_reference, tmp_path):
+    """``pistonnes serve --executor ray --address HEAD`` (in the cluster's namespace,
+    where its loopback port is its own): each job joins the cluster, runs on one actor
+    of each node, gives the local executor's dataset, and ends its actors; the second
+    job joins again. SIGTERM ends the server and everything below it."""
+    pytest.importorskip("fastapi", reason="the service extra is not installed (pip install -e '.[service]')")
+    pytest.importorskip("uvicorn", reason="the service extra is not installed (pip install -e '.[service]')")
+    from tests.service_helpers import START_S, STOP_S, make_token, smoke
+
+    root = tmp_path / "svc"
+    token = make_token(root, "alice")
+    config = tmp_path / "smoke.toml"
+    config.write_text(smoke())
+    url = "http://127.0.0.1:8765"
+    serve = ["serve", "--root", str(root), "--executor", "ray", "--address", cluster.address]
+    server = cluster.popen([sys.executable, "-m", "pistonnes", *serve], cwd=ROOT)
+    below: list = []
+    try:
+        health = f"import urllib.request as u; u.urlopen('{url}/api/health', timeout=2)"
+        deadline = time.monotonic() + START_S
+        while cluster.run([sys.executable, "-c", health], 30).returncode != 0:
+            assert server.poll() is None and time.monotonic() < deadline, "pistonnes serve did not answer"
+            time.sleep(0.2)
+        for _ in range(2):
+            proc = cluster.run(
+                [sys.executable, "-m", "pistonnes", "submit", str(config), "--server", url, "--wait"],
+                DRIVER_S,
+                env={"PISTONNES_TOKEN": token},
+                cwd=ROOT,
+            )
+            assert proc.returncode == 0, proc.stderr[-3000:]
+            job = re.search(r"job ([0-9a-f]{16}) succeeded: 36 designs \(36 ok\)", proc.stdout).group(1)
+            folder = root / "jobs" / job
+            assert_same(folder, smoke_reference)
+            manifest = json.loads((folder / "manifest.json").read_text())
+            assert_each_chunk_once(folder, len(manifest["chunks"]))  # and no chunk written twice
+            assert manifest["device"] == "cpu (2 Ray actors of 1 CPU on 2 nodes)"
+            assert processes.wait_gone(_chunk_workers(cluster), 30.0) == [], "a job's actors outlived it"
+    finally:
+        below = processes.descendants(server.pid)
+        server.send_signal(signal.SIGTERM)
+        try:
+            server.wait(timeout=STOP_S)
+        except subprocess.TimeoutExpired:
+            server.kill()
+        _, err = server.communicate()
+    assert server.returncode in (0, -signal.SIGTERM), err[-3000:]
+    assert processes.wait_gone(below, 10.0) == [], "processes outlived the server"
 
 
 def test_the_command_line_words_a_lost_cluster_with_its_flag():
