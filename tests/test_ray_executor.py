@@ -344,6 +344,13 @@ def test_ray_not_installed_is_one_line_exit_2_and_nothing_written(tmp_path, caps
     assert not out.exists()
 
 
+def test_the_default_executor_needs_no_ray(tmp_path, monkeypatch, smoke_reference):
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray raises ImportError
+    out = tmp_path / "out"
+    pistonnes.run_sweep(SMOKE, out, device="cpu", chunk_size=36, draw_plots=lambda folder: None)
+    assert_same(out, smoke_reference)
+
+
 @pytest.mark.parametrize("key, value", [("actor_cpus", 0), ("max_restarts", -1), ("actor_cpus", "2")])
 def test_a_bad_executor_option_is_one_line_before_the_folder_is_touched(tmp_path, key, value):
     with pytest.raises(ExecutorError) as err:
