@@ -24,6 +24,8 @@ REFERENCE = ROOT / "docs" / "reproduction-reduced.json"
 def reduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce")
     docs, work = out / "docs", out / "work"
+    docs.mkdir()
+    (docs / "reproduction_changes.md").write_text("Claim 4 moved, because of CHANGE-MARKER.\n")
     assert main(["reproduce", "--reduced", "--out", str(docs), "--work", str(work), "--device", "cpu", "--quiet"]) == 0
     return docs
 
@@ -31,6 +33,8 @@ def reduced(tmp_path_factory):
 def test_reduced_reproduction_writes_the_whole_report(reduced):
     out = reduced
     report = (out / "reproduction.md").read_text()
+    changes = report.index("## What changed since the previous report, and why")
+    assert report.index("CHANGE-MARKER") > changes > report.index("## The seed's claims against ours")
     rows = [ln for ln in report.splitlines() if re.match(r"^\| \d+ \|", ln)]
     assert len(rows) == len(ALL) == 9
     for row in rows:

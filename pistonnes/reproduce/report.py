@@ -151,6 +151,18 @@ def differences(current: dict, reference: dict) -> list[str]:
     return out
 
 
+CHANGES = "reproduction_changes.md"  # beside the report: what moved since the last committed one, and why
+
+
+def _changes(out_dir: Path) -> list[str]:
+    """The hand-written section on what changed since the previous committed report
+    (out_dir/CHANGES, kept with the report in docs/), or nothing where there is none."""
+    path = out_dir / CHANGES
+    if not path.is_file():
+        return []
+    return ["## What changed since the previous report, and why", "", path.read_text().strip(), ""]
+
+
 def write_report(
     out_dir: Path,
     work_dir: Path,
@@ -220,6 +232,7 @@ def write_report(
         *_notes(rows),
         "",
         DEFAULTS_NOTE,
+        *_changes(out_dir),
         "## The seed's figures, redrawn with error bars",
         "",
         "Figs. 10 and 11 (severity over stiffness × speed at c_t = 0.01, and damping × speed at k_t = 40); figs. 12-14 "
