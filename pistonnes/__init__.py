@@ -43,6 +43,7 @@ _ERRORS = (
     "ForeignResults",
     "ConfigMismatch",
     "DeviceKindMismatch",
+    "ChunkSizeMismatch",
     "UnfinishedSweep",
     "WriteFailed",
     "NotASweep",

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import (
+    ChunkSizeMismatch,
     ConfigMismatch,
     DeviceKindMismatch,
     FolderBusy,
@@ -278,6 +279,8 @@ def cli_message(exc: PistonnesError, command: str) -> str:
         return f"{out} {exc.what()}: expected {exc.same()}, or another --out"
     if isinstance(exc, UnfinishedSweep):
         return f"{out} holds an unfinished run of this config ({exc.chunks_done} of {exc.chunks_total} chunks); expected --resume to continue it"
+    if isinstance(exc, ChunkSizeMismatch):
+        return f"--chunk-size {exc.asked}: {out} was started with chunks of {exc.started} design{'s' if exc.started != 1 else ''}, and a resumed sweep keeps its chunking; expected --chunk-size {exc.started} or none"
     if isinstance(exc, DeviceKindMismatch):
         return f"{out} was started on {exc.started_on}; expected --device {exc.started_on} to resume it (results differ by device)"
     if isinstance(exc, WriteFailed):

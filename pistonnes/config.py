@@ -21,7 +21,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from .errors import ConfigError
+from .errors import ConfigError, shown
 
 if TYPE_CHECKING:
     from .io.plot_spec import PlotsSpec
@@ -342,7 +342,7 @@ def resolve_name(name: str) -> str:
         section, key = name.split(".", 1)
         if section in SECTIONS and key in index and section in index[key]:
             return name
-        raise ConfigError(f"unknown parameter {name!r}: expected section.key of a known parameter", key=name)
+        raise ConfigError(f"unknown parameter {shown(name)}: expected section.key of a known parameter", key=name)
     sections = index.get(name)
     if not sections:
         raise ConfigError(
@@ -369,7 +369,7 @@ def field_spec(dotted: str) -> dict:
 
 def _coerce(section: str, f: dataclasses.Field, value):
     """Type-check one value from TOML against its field; returns the typed value."""
-    name = f"[{section}] {f.name} = {value!r}"
+    name = f"[{section}] {f.name} = {shown(value)}"
     kind = f.metadata["kind"]
     unit = f.metadata["unit"]
     unit_note = f" ({unit})" if unit not in ("-", "") else ""
@@ -404,13 +404,13 @@ def _coerce(section: str, f: dataclasses.Field, value):
 def _build_section(section: str, raw) -> Any:
     cls = SECTIONS[section]
     if not isinstance(raw, dict):
-        raise ConfigError(f"[{section}] = {raw!r}: expected a table of keys", key=section)
+        raise ConfigError(f"[{section}] = {shown(raw)}: expected a table of keys", key=section)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     values = {}
     for key, value in raw.items():
         if key not in fields:
             raise ConfigError(
-                f"[{section}] {key} = {value!r}: unknown key; expected one of " + ", ".join(fields),
+                f"[{section}] {key} = {shown(value)}: unknown key; expected one of " + ", ".join(fields),
                 key=f"{section}.{key}",
             )
         values[key] = _coerce(section, fields[key], value)
@@ -421,6 +421,14 @@ def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config
     """Validate a plain mapping (as read from TOML) into a :class:`Config`."""
     allowed = list(SECTIONS) + ["sweep", "plots"]
     for key in raw:
+        if key not in allowed and not isinstance(raw[key], dict):  # written above every [section]
+            sections = parameter_names().get(key)
+            where = f"under [{sections[0]}]" if sections and len(sections) == 1 else "under its section"
+            raise ConfigError(
+                f"{key} = {shown(raw[key])}: a key outside any section; expected it {where}, one of "
+                + ", ".join(f"[{s}]" for s in allowed),
+                key=key,
+            )
         if key not in allowed:
             raise ConfigError(
                 f"[{key}]: unknown section; expected one of " + ", ".join(f"[{s}]" for s in allowed), key=key
@@ -430,7 +438,7 @@ def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config
     sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS}
     for s in ("sweep", "plots"):
         if s in raw and not isinstance(raw[s], dict):
-            raise ConfigError(f"[{s}] = {raw[s]!r}: expected a table of keys", key=s)
+            raise ConfigError(f"[{s}] = {shown(raw[s])}: expected a table of keys", key=s)
     cfg = Config(**sections, base_dir=base_dir, source=source)
     check_config(cfg)
     sweep = SweepSpec.parse(raw.get("sweep", {}))
@@ -484,30 +492,34 @@ def check_config(cfg: Config) -> None:
         )
     if p.a > p.L:
         raise ConfigError(
-            f"[piston] a = {p.a!r}: expected the pin inside the skirt, 0 <= a <= L = {p.L!r} (m)", key="piston.a"
+            f"[piston] a = {shown(p.a)}: expected the pin inside the skirt, 0 <= a <= L = {shown(p.L)} (m)",
+            key="piston.a",
         )
     if p.b > p.L:
         raise ConfigError(
-            f"[piston] b = {p.b!r}: expected the CG inside the skirt, 0 <= b <= L = {p.L!r} (m)", key="piston.b"
+            f"[piston] b = {shown(p.b)}: expected the CG inside the skirt, 0 <= b <= L = {shown(p.L)} (m)",
+            key="piston.b",
         )
     crank = 0.5 * e.stroke
     reach = crank + abs(e.crank_offset - p.C_p)
     if e.conrod <= reach:
         raise ConfigError(
-            f"[engine] conrod = {e.conrod!r}: expected a rod longer than crank radius + |crank_offset - C_p| = {reach:g} (m)",
+            f"[engine] conrod = {shown(e.conrod)}: expected a rod longer than crank radius + |crank_offset - C_p| = {reach:g} (m)",
             key="engine.conrod",
         )
     if p.clearance >= 0.5 * e.bore:
         raise ConfigError(
-            f"[piston] clearance = {p.clearance!r}: expected a radial clearance < bore/2 = {0.5 * e.bore:g} (m)",
+            f"[piston] clearance = {shown(p.clearance)}: expected a radial clearance < bore/2 = {0.5 * e.bore:g} (m)",
             key="piston.clearance",
         )
     if abs(p.C_p) >= 0.5 * e.bore:
-        raise ConfigError(f"[piston] C_p = {p.C_p!r}: expected |C_p| < bore/2 = {0.5 * e.bore:g} (m)", key="piston.C_p")
+        raise ConfigError(
+            f"[piston] C_p = {shown(p.C_p)}: expected |C_p| < bore/2 = {0.5 * e.bore:g} (m)", key="piston.C_p"
+        )
     if pr.model == "wiebe":
         if not pr.ivc_deg < pr.soc_deg < pr.evo_deg <= pr.blowdown_end_deg:
             raise ConfigError(
-                f"[pressure] soc_deg = {pr.soc_deg!r}: expected ivc_deg < soc_deg < evo_deg <= blowdown_end_deg "
+                f"[pressure] soc_deg = {shown(pr.soc_deg)}: expected ivc_deg < soc_deg < evo_deg <= blowdown_end_deg "
                 f"({pr.ivc_deg:g} < {pr.soc_deg:g} < {pr.evo_deg:g} <= {pr.blowdown_end_deg:g} deg)",
                 key="pressure.soc_deg",
             )
@@ -524,14 +536,14 @@ def check_config(cfg: Config) -> None:
         n = len(s.orders)
         if n == 0 or len(s.amplitudes) != n or len(s.phases_deg) != n:
             raise ConfigError(
-                f"[speed] orders = {list(s.orders)!r}: expected one or more orders with as many amplitudes and phases_deg "
+                f"[speed] orders = {shown(s.orders)}: expected one or more orders with as many amplitudes and phases_deg "
                 f"(got {len(s.amplitudes)} amplitudes, {len(s.phases_deg)} phases)",
                 key="speed.orders",
             )
         if any(o <= 0 for o in s.orders):
-            raise ConfigError(f"[speed] orders = {list(s.orders)!r}: expected engine orders > 0", key="speed.orders")
+            raise ConfigError(f"[speed] orders = {shown(s.orders)}: expected engine orders > 0", key="speed.orders")
         if sum(abs(x) for x in s.amplitudes) >= 1.0:
             raise ConfigError(
-                f"[speed] amplitudes = {list(s.amplitudes)!r}: expected a ripple that keeps the crank turning, sum of |amplitude| < 1",
+                f"[speed] amplitudes = {shown(s.amplitudes)}: expected a ripple that keeps the crank turning, sum of |amplitude| < 1",
                 key="speed.amplitudes",
             )

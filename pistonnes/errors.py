@@ -8,6 +8,31 @@ path, the value and what was expected.
 
 from __future__ import annotations
 
+import numbers
+
+
+def shown(value) -> str:
+    """A value as a TOML file would hold it, for a message: numbers plainly (numpy
+    scalars too, never ``np.float64(...)``), ``true``/``false``, strings quoted, lists
+    in brackets and tables as ``{key = value, ...}``; ``nothing`` for no value."""
+    if value is None:
+        return "nothing"
+    if isinstance(value, bool) or type(value).__name__ in ("bool", "bool_"):  # numpy's too
+        return "true" if value else "false"
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return repr(float(value))  # the shortest text that reads back the same number
+    if isinstance(value, str):
+        return repr(value)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {shown(v)}" for k, v in value.items()) + "}"
+    if hasattr(value, "tolist") and not isinstance(value, (list, tuple)):  # a numpy array
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(shown(v) for v in value) + "]"
+    return str(value)
+
 
 class PistonnesError(Exception):
     """Base of every error that is the user's to fix (bad config, missing file, ...).
@@ -127,6 +152,19 @@ class DeviceKindMismatch(OutputError):
         )
         self.started_on, self.asked = started_on, asked
         self._init_args = (folder, started_on, asked)
+
+
+class ChunkSizeMismatch(OutputError):
+    """A resume that asks for another chunk size than the sweep was started with: a
+    resumed sweep keeps its chunking (its files and manifest are per chunk)."""
+
+    def __init__(self, folder: str, started: int, asked: int):
+        super().__init__(
+            f"chunk_size = {asked}: {folder!r} was started with chunks of {started} design{'s' if started != 1 else ''}, and a resumed sweep keeps its chunking; expected chunk_size={started} or None",
+            folder,
+        )
+        self.started, self.asked = started, asked
+        self._init_args = (folder, started, asked)
 
 
 class UnfinishedSweep(OutputError):

@@ -281,6 +281,54 @@ def test_a_resume_on_another_kind_of_device_is_refused(tmp_path):
         pistonnes.run_sweep(TINY, out, device="cpu", resume=True)
 
 
+def test_a_resume_with_another_chunk_size_is_refused_and_the_same_or_none_is_honoured(tmp_path, capsys):
+    """A resumed sweep keeps its chunking (its files are per chunk): an explicit other
+    chunk size is refused, naming both, never silently ignored."""
+    from pistonnes.cli import main
+    from pistonnes.errors import ChunkSizeMismatch
+
+    out = started(tmp_path, chunk_size=4)
+    before = sorted(p.name for p in out.rglob("*"))
+    with pytest.raises(ChunkSizeMismatch) as err:
+        pistonnes.run_sweep(TINY, out, device="cpu", resume=True, chunk_size=5)
+    assert str(err.value) == (
+        f"chunk_size = 5: {str(out)!r} was started with chunks of 4 designs, and a resumed sweep keeps its chunking; expected chunk_size=4 or None"
+    )
+    assert sorted(p.name for p in out.rglob("*")) == before, "nothing touched"
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(
+        "[solver]\nwarmup_cycles = 1\neval_cycles = 2\n[sweep]\nspeed_rpm = [3000.0, 4000.0]\nk_t = [20.0, 65.0, 110.0]\nc_t = [0.0, 0.02]\n"
+    )
+    argv = ["sweep", str(cfg), "--out", str(out), "--device", "cpu", "--resume", "--quiet"]
+    assert main([*argv, "--chunk-size", "3"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"pistonnes: error: --chunk-size 3: --out {str(out)!r} was started with chunks of 4 designs, and a resumed sweep keeps its chunking; expected --chunk-size 4 or none"
+    )
+    assert main([*argv, "--chunk-size", "4"]) == 0
+    assert pistonnes.run_sweep(TINY, out, device="cpu").chunks_skipped == 3
+
+
+def test_values_from_python_are_named_as_toml_writes_them_never_as_numpy_reprs():
+    import numpy as np
+
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"absorber": {"c_t": np.float64(-0.05)}})
+    assert str(err.value) == "[absorber] c_t = -0.05: expected a number >= 0 (N m s/rad)"
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"sweep": {"c_t": np.array([-0.05, 0.01])}})
+    assert "[sweep] c_t: value -0.05 is not admissible" in str(err.value) and "np." not in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"sweep": {"mode": "random", "k_t": {"start": 1.0, "stop": np.float32(0.5)}}})
+    assert "n = the number of samples" in str(err.value) and "None" not in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"sweep": {"k_t": {"start": 2.0, "stop": np.float64(1.0), "step": 0.5}}})
+    assert str(err.value) == "[sweep] k_t = {start = 2.0, stop = 1.0, step = 0.5}: expected step > 0 and stop >= start"
+    cfg = pistonnes.load_config(
+        {"sweep": {"k_t": np.linspace(10.0, 20.0, 3), "c_t": {"start": 0.0, "stop": 0.02, "num": 3.0}}}
+    )
+    assert cfg.sweep.size() == 9 and cfg.sweep.axis("c_t").num == 3
+
+
 def test_typed_errors_keep_their_message_and_fields_through_pickle():
     """A worker process or a service may send an error on: it arrives whole."""
     for exc in (

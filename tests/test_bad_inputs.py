@@ -77,7 +77,7 @@ CASES = [
         "boolean for a number",
         {"bad.toml": "[piston]\nm_pis = true\n"},
         ["run", "bad.toml"],
-        ["m_pis", "True", "number"],
+        ["m_pis = true", "number"],
     ),
     ("NaN value", {"bad.toml": "[absorber]\nc_t = nan\n"}, ["run", "bad.toml"], ["c_t", "nan", "finite"]),
     ("infinite value", {"bad.toml": "[absorber]\nk_t = inf\n"}, ["run", "bad.toml"], ["k_t", "inf", "finite"]),
@@ -185,6 +185,66 @@ CASES = [
         },
         ["sweep", "bad.toml"],
         ["25,000,000", "limit of 20,000,000", "raise it explicitly"],
+    ),
+    (
+        "key above every section",
+        {"bad.toml": "k_t = 5.0\n[absorber]\nc_t = 0.01\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:1", "k_t = 5.0", "outside any section", "under [absorber]"],
+    ),
+    (
+        "axis num written as a huge float",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 1e17}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000", "raise it explicitly"],
+    ),
+    (
+        "axis num a huge integer",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 100000000000000000}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000"],
+    ),
+    (
+        "axis step too small",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, step = 1e-17}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000"],
+    ),
+    (
+        "sample count huge",
+        {"bad.toml": "[sweep]\nmode = 'lhs'\nn = 1e17\nk_t = {start = 1.0, stop = 2.0}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000"],
+    ),
+    (
+        "one axis too long under a raised limit",
+        {"bad.toml": "[sweep]\nlimit = 1e9\nk_t = {start = 1.0, stop = 2.0, num = 30000000}\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:3", "k_t: 30,000,000 values on one axis", "at most 10,000,000"],
+    ),
+    (
+        "design limit beyond 64-bit ids",
+        {"bad.toml": "[sweep]\nlimit = 1e19\nk_t = [1.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "limit = 1e+19", "from 1 to 9,007,199,254,740,992"],
+    ),
+    (
+        "sampling without a sample count",
+        {"bad.toml": "[sweep]\nmode = 'lhs'\nk_t = {start = 1.0, stop = 2.0}\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "mode = 'lhs' without n", "samples per grid point"],
+    ),
+    (
+        "axis step of zero",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, step = 0.0}\n"},
+        ["sweep", "bad.toml"],
+        ["k_t = {start = 1.0, stop = 2.0, step = 0.0}", "step > 0"],
+    ),
+    (
+        "axis value outside the key's range",
+        {"bad.toml": "[sweep]\nc_t = {start = -0.05, stop = 0.01, num = 4}\n"},
+        ["sweep", "bad.toml"],
+        ["c_t: value -0.05 is not admissible", ">= 0"],
     ),
     (
         "invalid combination on a grid",
@@ -335,6 +395,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, files,
     assert rc == 2, (case, err)
     assert len(lines) == 1 and lines[0].startswith("pistonnes: error: "), err
     assert "Traceback" not in err
+    assert not any(python in lines[0] for python in ("np.float64", "None", "True", "False", "{'")), lines[0]
     for w in words:
         assert w in lines[0], (w, lines[0])
     assert not (tmp_path / "out").exists(), "nothing written into the results folder"

@@ -20,7 +20,8 @@ DEFAULT_SWEEP = "default_sweep.toml"
 
 
 def _line_of(text: str, dotted: str | None) -> int | None:
-    """Line number (1-based) where ``section.key`` (or a section) is written, if found."""
+    """Line number (1-based) where ``section.key`` (or a section, or a key written above
+    every section) is written, if found."""
     if not dotted:
         return None
     section, _, key = dotted.partition(".")
@@ -34,6 +35,8 @@ def _line_of(text: str, dotted: str | None) -> int | None:
                 return number
             continue
         if key and current == section and re.match(rf"^\s*{re.escape(key)}\s*=", line):
+            return number
+        if not key and current is None and re.match(rf"^\s*{re.escape(section)}\s*=", line):
             return number
     return None
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import collections
 import json
 
-from ..errors import ConfigMismatch, DeviceKindMismatch, ForeignResults, UnfinishedSweep
+from ..errors import ChunkSizeMismatch, ConfigMismatch, DeviceKindMismatch, ForeignResults, UnfinishedSweep
 from .dataset import SweepFolder
 
 FORMAT = 2
@@ -103,13 +103,16 @@ def open_sweep(
     n_chunks: int,
     resume: bool,
     tuning: dict,
+    chunk_size_asked: int | None = None,
 ) -> Manifest:
     """Start a sweep in the locked ``folder``, or take up the one there.
 
     A complete sweep of the same config comes back as it is (``complete``); an unfinished
     one is resumed when ``resume`` (its staging cleared, files no chunk lists removed);
     an empty folder, or one of our own without a manifest's results, starts afresh.
-    Anything else is refused with a typed error, before a file is touched."""
+    Anything else is refused with a typed error, before a file is touched: a resume
+    keeps its chunking, so a ``chunk_size_asked`` (an explicit chunk size) other than
+    the folder's is refused too."""
     path = str(folder.path)
     data = folder.read_manifest()
     if data is None and folder.has_foreign_results():
@@ -129,6 +132,8 @@ def open_sweep(
             raise UnfinishedSweep(path, manifest.chunks_done, manifest.n_chunks)
         if data.get("device_kind") != device_kind:
             raise DeviceKindMismatch(path, str(data.get("device_kind")), device_kind)
+        if chunk_size_asked is not None and chunk_size_asked != manifest.chunk_size:
+            raise ChunkSizeMismatch(path, manifest.chunk_size, chunk_size_asked)
         folder.reset_staging()
         folder.remove_orphans(manifest.listed_files())
         data["tuning"] = tuning

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import NoReturn
 
-from ..errors import ConfigError
+from ..errors import ConfigError, shown
 
 CRITERIA = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
 PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
@@ -71,7 +71,7 @@ class PlotsSpec:
         """Validate a ``[plots]`` mapping against the sweep's ``axes`` (dicts with
         ``name`` "section.key", ``column``, ``sampled``). Raises ConfigError, one line."""
         if not isinstance(section, dict):
-            raise ConfigError(f"[plots] = {section!r}: expected a table of keys", key="plots")
+            raise ConfigError(f"[plots] = {shown(section)}: expected a table of keys", key="plots")
         for key, value in section.items():
             if key not in PLOT_KEYS:
                 _fail(key, value, "unknown key; expected maps, slice or metrics")
@@ -107,7 +107,7 @@ def plot_spec(config: dict, axes: list[dict]) -> list[MapSpec]:
 
 
 def _fail(key: str, value, expected: str) -> NoReturn:
-    raise ConfigError(f"[plots] {key} = {value!r}: {expected}", key=f"plots.{key}")
+    raise ConfigError(f"[plots] {key} = {shown(value)}: {expected}", key=f"plots.{key}")
 
 
 def _base_value(config: dict, name: str) -> float:
@@ -131,10 +131,10 @@ def _maps(value, columns: list[str], sampled: set[str]) -> list[tuple[str, str]]
         _fail("maps", value, f"expected a list of [x, y] pairs of {names}")
     for pair in value:
         if not isinstance(pair, (list, tuple)) or len(pair) != 2:
-            _fail("maps", value, f"{pair!r} is not an [x, y] pair; expected two of {names}")
+            _fail("maps", value, f"{shown(pair)} is not an [x, y] pair; expected two of {names}")
         for column in pair:
             if column not in columns:
-                _fail("maps", value, f"{column!r} is not a swept axis; expected two of {names}")
+                _fail("maps", value, f"{shown(column)} is not a swept axis; expected two of {names}")
         if pair[0] == pair[1]:
             _fail("maps", value, f"{list(pair)!r} names {pair[0]!r} twice; expected two different axes of {names}")
         if not _drawable(pair, sampled):
@@ -156,7 +156,11 @@ def _slice(value, columns: list[str], sampled: set[str]) -> dict[str, float]:
         if column in sampled:
             _fail("slice", value, f"{column!r} is sampled and cannot be held; expected keys among the grid axes {grid}")
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            _fail("slice", value, f"{column} = {v!r} is not a number; expected a finite number in the unit of {column}")
+            _fail(
+                "slice",
+                value,
+                f"{column} = {shown(v)} is not a number; expected a finite number in the unit of {column}",
+            )
     return dict(value)
 
 
@@ -166,5 +170,5 @@ def _metrics(value) -> tuple[str, ...]:
         _fail("metrics", value, f"expected a non-empty list of {names}")
     for metric in value:
         if metric not in CRITERIA:
-            _fail("metrics", value, f"{metric!r} is not a criterion; expected some of {names}")
+            _fail("metrics", value, f"{shown(metric)} is not a criterion; expected some of {names}")
     return tuple(value)

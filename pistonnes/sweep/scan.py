@@ -301,6 +301,7 @@ def run_sweep(
             n_chunks=len(_spans(grid.size, plan.chunk_size)),
             resume=resume,
             tuning=plan.tuning_meta,
+            chunk_size_asked=chunk_size,
         )
         run = _SweepRun(plan, folder, manifest, progress, cancel, t_start)
         if manifest.complete:

@@ -6,7 +6,9 @@ Each is a list, ``{start, stop, num}`` or ``{start, stop, step}`` (stop included
 axes, whose product is the grid. With ``mode = "random"`` or ``"lhs"``, axes written
 ``{start, stop}`` are sampled ``n`` times with ``seed`` (pistonnes.sweep.grid). Sampled
 axes may only be absorber parameters: everything that changes the drive or the baseline
-must be a grid axis.
+must be a grid axis. Counts (``num``, ``n``, ``seed``, ``limit``) are integers, which may
+be written as floats with no fraction (``num = 1e3``); a grid larger than ``limit`` (20
+million unless raised, at most 2**53) is refused before any value is expanded.
 
 :meth:`SweepSpec.parse` checks the section on its own (names, forms, numbers);
 :func:`check_sweep` checks it against the rest of the config (every design admissible,
@@ -18,12 +20,13 @@ from __future__ import annotations
 
 import itertools
 import math
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..config import Config, field_spec, resolve_name
-from ..errors import ConfigError
+from ..errors import ConfigError, shown
 
 # piston keys that change the drive (reciprocating mass, rod angle) besides the baseline
 DRIVE_PISTON_KEYS = {"piston.m_pis", "piston.m_pin", "piston.C_p"}
@@ -31,7 +34,8 @@ RESERVED = ("mode", "n", "seed", "limit")
 DEFAULT_LIMIT = 20_000_000
 MODES = ("grid", "random", "lhs")
 SECTION_TABLES = ("engine", "pressure", "speed", "piston", "absorber", "solver")
-MAX_AXIS_VALUES = 10_000_000
+MAX_AXIS_VALUES = 10_000_000  # an axis' values are held in memory (80 MB at this size)
+MAX_LIMIT = 2**53  # design ids are 64-bit integers, exact as float64 too
 
 
 def axis_kind(name: str) -> str:
@@ -95,10 +99,14 @@ class AxisSpec:
         return None
 
     def extremes(self) -> tuple[float, float]:
-        if self.sampled:
-            return (self.start, self.stop)
-        v = self.values()
-        return (float(v.min()), float(v.max()))
+        """The smallest and largest value (without expanding a range's values)."""
+        if self.form == "list":
+            return (min(self.items), max(self.items))
+        if self.form == "step":
+            return (self.start, min(self.start + self.step * (self.count() - 1), self.stop))
+        if self.form == "num" and self.num == 1:
+            return (self.start, self.start)
+        return (min(self.start, self.stop), max(self.start, self.stop))
 
     def raw(self):
         """The axis as TOML writes it (a list or a table)."""
@@ -116,7 +124,25 @@ class AxisSpec:
 
 
 def _step_count(start: float, stop: float, step: float) -> int:
-    return int(math.floor((stop - start) / step + 1e-9)) + 1
+    ratio = min((stop - start) / step, 1e300)  # a step too small to count: more values than any limit
+    return int(math.floor(ratio + 1e-9)) + 1
+
+
+def whole(value) -> int | None:
+    """An integer count as TOML may write it (``1000`` or ``1e3``), or None if it is not
+    one (a fraction, a boolean, text)."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real) and math.isfinite(value) and float(value).is_integer():
+        return int(value)
+    return None
+
+
+def count_text(n: int) -> str:
+    """A count for a message: digits with commas, or 1.2e+17 past a quadrillion."""
+    return f"{n:,}" if n < 10**15 else f"{float(n):.3g}"
 
 
 @dataclass(frozen=True)
@@ -171,33 +197,39 @@ class SweepSpec:
     def parse(cls, raw) -> SweepSpec:
         """Validate a ``[sweep]`` mapping (as read from TOML) on its own."""
         if not isinstance(raw, dict):
-            raise ConfigError(f"[sweep] = {raw!r}: expected a table of keys", key="sweep")
+            raise ConfigError(f"[sweep] = {shown(raw)}: expected a table of keys", key="sweep")
         raw = dict(raw)
         mode = raw.pop("mode", "grid")
         if mode not in MODES:
             raise ConfigError(
-                f"[sweep] mode = {mode!r}: expected one of " + ", ".join(repr(m) for m in MODES), key="sweep.mode"
+                f"[sweep] mode = {shown(mode)}: expected one of " + ", ".join(repr(m) for m in MODES), key="sweep.mode"
             )
         n = raw.pop("n", None)
         seed = raw.pop("seed", 0)
         limit = raw.pop("limit", DEFAULT_LIMIT)
         if mode == "grid" and n is not None:
             raise ConfigError(
-                f"[sweep] n = {n!r}: sample counts go with mode = 'random' or 'lhs'; expected no n in a grid sweep",
+                f"[sweep] n = {shown(n)}: sample counts go with mode = 'random' or 'lhs'; expected no n in a grid sweep",
                 key="sweep.n",
             )
-        if mode != "grid" and (isinstance(n, bool) or not isinstance(n, int) or n < 1):
+        if mode != "grid" and n is None:
             raise ConfigError(
-                f"[sweep] n = {n!r}: expected the number of samples, an integer >= 1, for mode = {mode!r}",
+                f"[sweep] mode = {mode!r} without n: expected n = the number of samples per grid point, an integer >= 1",
+                key="sweep.mode",
+            )
+        if mode != "grid" and (whole(n) is None or whole(n) < 1):
+            raise ConfigError(
+                f"[sweep] n = {shown(n)}: expected the number of samples per grid point, an integer >= 1, for mode = {mode!r}",
                 key="sweep.n",
             )
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ConfigError(f"[sweep] seed = {seed!r}: expected an integer >= 0", key="sweep.seed")
-        if isinstance(limit, bool) or not isinstance(limit, int) or limit < 1:
+        if whole(seed) is None or whole(seed) < 0:
+            raise ConfigError(f"[sweep] seed = {shown(seed)}: expected an integer >= 0", key="sweep.seed")
+        if whole(limit) is None or not 1 <= whole(limit) <= MAX_LIMIT:
             raise ConfigError(
-                f"[sweep] limit = {limit!r}: expected an integer >= 1 (the most designs this sweep may have)",
+                f"[sweep] limit = {shown(limit)}: expected an integer from 1 to {MAX_LIMIT:,} (the most designs this sweep may have)",
                 key="sweep.limit",
             )
+        n, seed, limit = whole(n), whole(seed), whole(limit)
         # nested tables ([sweep.piston] clearance = ...) are section.name axes
         flat = {}
         for key, spec in raw.items():
@@ -218,10 +250,10 @@ class SweepSpec:
             axes.append(axis)
         if mode != "grid" and not any(a.sampled for a in axes):
             raise ConfigError(
-                f"[sweep] mode = {mode!r}: expected at least one sampled axis written {{start, stop}}",
+                f"[sweep] mode = {shown(mode)}: expected at least one sampled axis written {{start, stop}}",
                 key="sweep.mode",
             )
-        return cls(axes=tuple(axes), mode=mode, n=int(n) if mode != "grid" else None, seed=int(seed), limit=int(limit))
+        return cls(axes=tuple(axes), mode=mode, n=n if mode != "grid" else None, seed=seed, limit=limit)
 
 
 def _where(name):
@@ -236,65 +268,67 @@ def _axis_from_spec(key: str, spec, mode: str) -> AxisSpec:
     f = field_spec(name)
     if f["kind"] is not float:
         raise ConfigError(
-            f"{_where(key)} = {spec!r}: {name} is not a numeric parameter; expected an axis of a float parameter",
+            f"{_where(key)} = {shown(spec)}: {name} is not a numeric parameter; expected an axis of a float parameter",
             key=f"sweep.{key}",
         )
     if name.split(".")[0] == "solver":
         raise ConfigError(
-            f"{_where(key)} = {spec!r}: solver settings cannot be swept; expected a parameter of [engine], [pressure], [speed], [piston] or [absorber]",
+            f"{_where(key)} = {shown(spec)}: solver settings cannot be swept; expected a parameter of [engine], [pressure], [speed], [piston] or [absorber]",
             key=f"sweep.{key}",
         )
 
     def number(v, what):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ConfigError(f"{_where(key)} {what} = {v!r}: expected a finite number", key=f"sweep.{key}")
+        if isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v):
+            raise ConfigError(f"{_where(key)} {what} = {shown(v)}: expected a finite number", key=f"sweep.{key}")
         return float(v)
 
+    if hasattr(spec, "tolist") and getattr(spec, "ndim", 0) == 1:  # a numpy array, from Python
+        spec = spec.tolist()
     if isinstance(spec, (list, tuple)):
         if not spec:
             raise ConfigError(f"{_where(key)} = []: expected at least one value", key=f"sweep.{key}")
         values = tuple(number(v, "value") for v in spec)
         if len(set(values)) != len(values):
-            raise ConfigError(f"{_where(key)} = {spec!r}: expected distinct values", key=f"sweep.{key}")
+            raise ConfigError(f"{_where(key)} = {shown(spec)}: expected distinct values", key=f"sweep.{key}")
         return AxisSpec(key, name, "list", values)
     if isinstance(spec, dict):
         keys = set(spec)
         if keys == {"start", "stop", "num"}:
             start, stop = number(spec["start"], "start"), number(spec["stop"], "stop")
-            num = spec["num"]
-            if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-                raise ConfigError(f"{_where(key)} num = {num!r}: expected an integer >= 1", key=f"sweep.{key}")
+            num = whole(spec["num"])
+            if num is None or num < 1:
+                raise ConfigError(
+                    f"{_where(key)} num = {shown(spec['num'])}: expected an integer >= 1", key=f"sweep.{key}"
+                )
             if num > 1 and stop == start:
-                raise ConfigError(f"{_where(key)} = {spec!r}: expected stop != start for num > 1", key=f"sweep.{key}")
-            return AxisSpec(key, name, "num", start=start, stop=stop, num=int(num))
+                raise ConfigError(
+                    f"{_where(key)} = {shown(spec)}: expected stop != start for num > 1", key=f"sweep.{key}"
+                )
+            return AxisSpec(key, name, "num", start=start, stop=stop, num=num)
         if keys == {"start", "stop", "step"}:
             start, stop, step = (number(spec[k], k) for k in ("start", "stop", "step"))
             if step <= 0 or stop < start:
-                raise ConfigError(f"{_where(key)} = {spec!r}: expected step > 0 and stop >= start", key=f"sweep.{key}")
-            count = _step_count(start, stop, step)
-            if count > MAX_AXIS_VALUES:
                 raise ConfigError(
-                    f"{_where(key)} = {spec!r}: {count} values on one axis; expected fewer than 10 million",
-                    key=f"sweep.{key}",
+                    f"{_where(key)} = {shown(spec)}: expected step > 0 and stop >= start", key=f"sweep.{key}"
                 )
             return AxisSpec(key, name, "step", start=start, stop=stop, step=step)
         if keys == {"start", "stop"}:
             if mode == "grid":
                 raise ConfigError(
-                    f"{_where(key)} = {spec!r}: a range without num or step is sampled; expected num or step, or mode = 'random' or 'lhs'",
+                    f"{_where(key)} = {shown(spec)}: a range without num or step is sampled; expected num or step, or mode = 'random' or 'lhs'",
                     key=f"sweep.{key}",
                 )
             low, high = number(spec["start"], "start"), number(spec["stop"], "stop")
             if not high > low:
-                raise ConfigError(f"{_where(key)} = {spec!r}: expected stop > start", key=f"sweep.{key}")
+                raise ConfigError(f"{_where(key)} = {shown(spec)}: expected stop > start", key=f"sweep.{key}")
             if axis_kind(name) != "absorber":
                 raise ConfigError(
-                    f"{_where(key)} = {spec!r}: only absorber parameters can be sampled; {name} changes the baseline, expected a list or {{start, stop, num}}",
+                    f"{_where(key)} = {shown(spec)}: only absorber parameters can be sampled; {name} changes the baseline, expected a list or {{start, stop, num}}",
                     key=f"sweep.{key}",
                 )
             return AxisSpec(key, name, "range", start=low, stop=high)
     raise ConfigError(
-        f"{_where(key)} = {spec!r}: expected a list, {{start, stop, num}}, {{start, stop, step}} or (random/lhs) {{start, stop}}",
+        f"{_where(key)} = {shown(spec)}: expected a list, {{start, stop, num}}, {{start, stop, step}} or (random/lhs) {{start, stop}}",
         key=f"sweep.{key}",
     )
 
@@ -313,17 +347,24 @@ def check_sweep(cfg: Config) -> None:
     size = spec.size()
     if size > spec.limit:
         raise ConfigError(
-            f"[sweep]: {size:,} designs exceed the limit of {spec.limit:,}; expected a smaller grid, or raise it explicitly with [sweep] limit = N",
+            f"[sweep]: {count_text(size)} designs exceed the limit of {spec.limit:,}; expected a smaller grid, or raise it explicitly with [sweep] limit = N",
             key="sweep.limit",
         )
     for a in spec.axes:
-        values = a.extremes() if a.sampled else a.values()
+        if a.count() > MAX_AXIS_VALUES:
+            raise ConfigError(
+                f"[sweep] {a.key}: {count_text(a.count())} values on one axis; expected at most {MAX_AXIS_VALUES:,}",
+                key=f"sweep.{a.key}",
+            )
+    for a in spec.axes:
+        # every per-key check admits an interval, so the extremes of a range bound it
+        values = a.items if a.form == "list" else a.extremes()
         for v in map(float, values):  # plain floats: no numpy repr in a message
             try:
                 cfg.replace(**{a.name: v})
             except ConfigError as exc:
                 raise ConfigError(
-                    f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}"
+                    f"[sweep] {a.column}: value {shown(v)} is not admissible: {exc}", key=f"sweep.{a.column}"
                 ) from None
     if 1 < len(spec.axes) <= 12:
         for corner in itertools.product(*(a.extremes() for a in spec.axes)):
