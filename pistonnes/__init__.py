@@ -47,6 +47,7 @@ _ERRORS = (
     "UnfinishedSweep",
     "WriteFailed",
     "NotASweep",
+    "SweepUnfinished",
     "SweepCancelled",
 )
 _API.update({name: ("pistonnes.errors", name) for name in _ERRORS})

@@ -11,6 +11,7 @@ every file written.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
@@ -237,28 +238,70 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    from .io.dataset import finished_metadata
     from .io.plots_sweep import draw_from_folder
 
     folder = Path(args.dir)
-    if not (folder / "designs").is_dir():
-        raise OutputError(
-            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
-        )
-    drawn = draw_from_folder(folder, workers=0)
+    maps, slices = plot_request(args, finished_metadata(folder)["axes"])
+    drawn = draw_from_folder(folder, workers=0, maps=maps, slices=slices, metrics=args.metric)
     if not args.quiet:
-        where = f"in {folder}/plots/" if drawn.paths else f"({drawn.reason})"
+        names = ", ".join(p.name for p in drawn.paths) if len(drawn.paths) <= 3 else ""
+        where = f"in {folder}/plots/" + (f": {names}" if names else "") if drawn.paths else f"({drawn.reason})"
         print(f"pistonnes plot: {len(drawn.paths)} figure(s) {where}")
     return 0
+
+
+def plot_request(args, axes: list[dict]) -> tuple[list | None, dict | None]:
+    """The map (--x, --y) and slice (--slice K=V ...) that ``pistonnes plot`` asks for,
+    checked against the dataset's axes; None for what is not asked (the [plots] of the
+    dataset's last run, the default maps)."""
+    from .errors import QueryError
+
+    columns = [a["column"] for a in axes]
+    grid = [a["column"] for a in axes if not a["sampled"]]
+    sampled = [a["column"] for a in axes if a["sampled"]]
+    names = ", ".join(columns)
+    if (args.x is None) != (args.y is None):
+        given, missing = ("--x", "--y") if args.x is not None else ("--y", "--x")
+        raise QueryError(f"{given} without {missing}: expected both (the map's axes), or neither")
+    maps = None
+    if args.x is not None:
+        for flag, column in (("--x", args.x), ("--y", args.y)):
+            if column not in columns:
+                raise QueryError(f"{flag} {column}: not a swept axis of this dataset; expected one of {names}")
+        if args.x == args.y:
+            raise QueryError(f"--x {args.x} --y {args.y}: expected two different axes of {names}")
+        held = [c for c in sampled if c not in (args.x, args.y)]
+        if held:
+            raise QueryError(
+                f"--x {args.x} --y {args.y} would hold the sampled axis {held[0]}, which has no grid; expected {held[0]} as --x or --y"
+            )
+        maps = [(args.x, args.y)]
+    slices = {}
+    for item in args.slice or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise QueryError(f"--slice {item}: expected AXIS=VALUE, AXIS one of {', '.join(grid)}")
+        if key not in columns:
+            raise QueryError(f"--slice {item}: {key} is not a swept axis of this dataset; expected one of {names}")
+        if key in sampled:
+            raise QueryError(
+                f"--slice {item}: {key} is sampled and cannot be held; expected one of the grid axes {', '.join(grid)}"
+            )
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not math.isfinite(value):
+            raise QueryError(f"--slice {item}: expected a finite number in the unit of {key}")
+        slices[key] = value
+    return maps, slices or None
 
 
 def cmd_best(args) -> int:
     from .io.best import best_from_folder, best_text
 
     folder = Path(args.dir)
-    if not (folder / "designs").is_dir():
-        raise OutputError(
-            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
-        )
     print(best_text(best_from_folder(folder, metric=args.metric, n=args.n), folder=folder))
     return 0
 
@@ -296,6 +339,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .io.plot_spec import CRITERIA
     from .sweep.executors import executor_names
 
     parser = _Parser(
@@ -343,8 +387,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("plot", help="redraw a sweep's contour maps from its dataset")
-    p.add_argument("dir", help="results folder of a sweep")
+    p = sub.add_parser("plot", help="redraw a finished sweep's maps from its dataset, or any map and slice of it")
+    p.add_argument("dir", help="results folder of a finished sweep")
+    p.add_argument("--x", metavar="AXIS", help="one map, of this axis across (with --y; default: the [plots] maps)")
+    p.add_argument("--y", metavar="AXIS", help="and this axis up")
+    p.add_argument(
+        "--slice",
+        action="append",
+        metavar="AXIS=VALUE",
+        help="hold AXIS at VALUE (in its unit; the nearest swept value is drawn); repeatable",
+    )
+    p.add_argument(
+        "--metric", action="append", choices=CRITERIA, help="criterion drawn (default: all five); repeatable"
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plot)
 

@@ -307,13 +307,22 @@ class Config:
 
     def hash(self, ignore: tuple[str, ...] = ()) -> str:
         """SHA-256 of the resolved config (canonical JSON), first 16 hex digits, leaving
-        out the ``section.key`` names in ``ignore``."""
-        d = self.to_dict()
-        for name in ignore:
-            section, key = name.split(".")
-            d.get(section, {}).pop(key, None)
-        text = json.dumps(d, sort_keys=True, default=list)
+        out what ``ignore`` names: ``section.key`` names, or whole sections (``plots``)."""
+        text = json.dumps(without(self.to_dict(), ignore), sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def without(config: dict, ignore: tuple[str, ...]) -> dict:
+    """A resolved config (a dict, Config.to_dict) less the ``section.key`` names and
+    whole sections in ``ignore``; the dict given is left as it is."""
+    out = {s: dict(keys) if isinstance(keys, dict) else keys for s, keys in config.items()}
+    for name in ignore:
+        section, _, key = name.partition(".")
+        if not key:
+            out.pop(section, None)
+        elif isinstance(out.get(section), dict):
+            out[section].pop(key, None)
+    return out
 
 
 def _section_dict(section) -> dict:

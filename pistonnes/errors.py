@@ -201,6 +201,19 @@ class NotASweep(OutputError):
         self._init_args = (folder, reason)
 
 
+class SweepUnfinished(OutputError):
+    """A question for a finished sweep (its maps, its best designs) asked of an unfinished
+    one: its designs are in designs.unfinished/ until a resume completes it."""
+
+    def __init__(self, folder: str, chunks_done: int, chunks_total: int):
+        super().__init__(
+            f"{folder!r} holds an unfinished sweep ({chunks_done} of {chunks_total} chunks): expected a finished one; resume the sweep to finish it",
+            folder,
+        )
+        self.chunks_done, self.chunks_total = chunks_done, chunks_total
+        self._init_args = (folder, chunks_done, chunks_total)
+
+
 class SweepCancelled(PistonnesError):
     """run_sweep stopped between chunks because its ``cancel`` event was set.
 

@@ -81,7 +81,9 @@ class Reader(threading.Thread):
 
         con = duckdb.connect()
         while not self.stop.is_set():
-            designs = self.folder / "designs"
+            # an unfinished sweep's chunks are in designs.unfinished/, renamed designs/ at the end
+            unfinished = self.folder / "designs.unfinished"
+            designs = self.folder / "designs" if (self.folder / "designs").exists() else unfinished
             files = sorted(designs.glob("*.parquet")) if designs.exists() else []
             for f in files + [self.folder / "baselines.parquet"]:
                 try:

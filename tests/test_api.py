@@ -194,7 +194,8 @@ def test_cancel_stops_between_chunks_leaves_a_resumable_folder_and_resume_comple
 
     manifest = json.loads((out / "manifest.json").read_text())
     assert not manifest["complete"] and len(manifest["chunks"]) == exc.chunks_done
-    assert {f.name for f in (out / "designs").iterdir()} == {f for c in manifest["chunks"].values() for f in c["files"]}
+    listed = {f for c in manifest["chunks"].values() for f in c["files"]}
+    assert {f.name for f in (out / "designs.unfinished").iterdir()} == listed and not (out / "designs").exists()
     with pytest.raises(UnfinishedSweep, match=r"expected resume=True to continue it"):
         pistonnes.run_sweep(TINY, out, device="cpu")
     resumed = pistonnes.run_sweep(TINY, out, device="cpu", resume=True)
@@ -240,12 +241,8 @@ def with_changes(config: dict, **sections) -> dict:
             {"sweep": {"c_t": [0.0, 0.01]}},
             "holds results computed with [sweep] c_t = [0.0, 0.02]; this config has [0.0, 0.01]: expected the same setting, or another folder",
         ),
-        (
-            {"plots": {"metrics": ["energy"]}},
-            'holds results computed with [plots] metrics = not set; this config has ["energy"]: expected the same setting, or another folder',
-        ),
     ],
-    ids=["predictor", "two settings", "an axis", "plots"],
+    ids=["predictor", "two settings", "an axis"],
 )
 def test_resuming_with_other_settings_is_refused_naming_them(tmp_path, changes, message):
     out = started(tmp_path)

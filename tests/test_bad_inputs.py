@@ -322,6 +322,32 @@ CASES = [
     ("chunk size of zero", {}, ["sweep", "--chunk-size", "0"], ["--chunk-size 0", ">= 1"]),
     ("unknown device on the command line", {}, ["sweep", "--device", "tpu"], ["--device 'tpu'", "'cuda:N'"]),
     ("plot of a folder without a dataset", {"empty/x": ""}, ["plot", "empty"], ["empty", "no sweep dataset"]),
+    ("plot of a missing folder", {}, ["plot", "nowhere"], ["'nowhere' does not exist"]),
+    (
+        "plot of an unfinished sweep",
+        {"run/manifest.json": '{"complete": false, "chunks": {}, "n_chunks": 3}'},
+        ["plot", "run"],
+        ["'run' holds an unfinished sweep (0 of 3 chunks)", "expected a finished one"],
+    ),
+    ("plot with --x and no --y", {"run": "dataset"}, ["plot", "run", "--x", "k_t"], ["--x without --y"]),
+    (
+        "plot of an axis not swept",
+        {"run": "dataset"},
+        ["plot", "run", "--x", "k_t", "--y", "L_t"],
+        ["--y L_t: not a swept axis", "speed_rpm, k_t, c_t"],
+    ),
+    (
+        "plot slice without a value",
+        {"run": "dataset"},
+        ["plot", "run", "--slice", "c_t"],
+        ["--slice c_t", "AXIS=VALUE"],
+    ),
+    (
+        "plot slice outside the swept values",
+        {"run": "dataset"},
+        ["plot", "run", "--slice", "c_t=5"],
+        ["slice c_t = 5", "outside the swept values"],
+    ),
     ("best of a folder without a dataset", {"empty/x": ""}, ["best", "empty"], ["empty", "no sweep dataset"]),
     ("best, listing no design", {"empty/x": ""}, ["best", "empty", "--n", "0"], ["--n 0", ">= 1"]),
     (
@@ -354,7 +380,12 @@ ENVIRONMENTS = {
 def run_case(tmp: Path, files: dict, argv: list[str], env: dict | None = None) -> tuple[int, str, str]:
     for name, text in files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp / name).write_text(text)
+        if text == "dataset":  # a finished sweep's dataset (synthetic, tests/test_plots_sweep.py)
+            from tests.test_plots_sweep import config, designs, write_dataset
+
+            write_dataset(tmp / name, designs(), config())
+        else:
+            (tmp / name).write_text(text)
     if "--out" not in argv and argv[0] not in ("plot", "best"):
         argv = argv + ["--out", "out"]
     if "--device" not in argv and argv[0] not in ("plot", "best"):
@@ -399,6 +430,7 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, files,
     for w in words:
         assert w in lines[0], (w, lines[0])
     assert not (tmp_path / "out").exists(), "nothing written into the results folder"
+    assert not any(p.name == "plots" for p in tmp_path.rglob("*")), "no figure drawn"
 
 
 def render_table() -> str:

@@ -134,7 +134,7 @@ def test_the_error_message_names_key_value_and_expectation():
         ({"maps": [["c_t", "speed_rpm"]]}, SAMPLED_AXES, "sampled"),
         ({"slice": {"zz": 1.0}}, AXES, "'zz'"),
         ({"slice": {"k_t": "fast"}}, AXES, "'fast'"),
-        ({"slice": {"k_t": True}}, AXES, "True"),
+        ({"slice": {"k_t": True}}, AXES, "k_t = true"),
         ({"slice": {"k_t": 40.0}}, SAMPLED_AXES, "sampled"),
         ({"slice": 3500}, AXES, "3500"),
         ({"metrics": ["loudness"]}, AXES, "'loudness'"),

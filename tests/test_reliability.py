@@ -55,7 +55,7 @@ def test_a_failed_write_ends_in_a_clear_error_and_a_resumable_state(tmp_path, mo
     manifest = json.loads((out / "manifest.json").read_text())
     assert sorted(manifest["chunks"]) == ["0", "1"] and not manifest["complete"]
     listed = {f for c in manifest["chunks"].values() for f in c["files"]}
-    assert {f.name for f in (out / "designs").iterdir()} == listed
+    assert {f.name for f in (out / "designs.unfinished").iterdir()} == listed and not (out / "designs").exists()
     monkeypatch.setattr(SweepFolder, "write_chunk", real_write)
     assert main(["sweep", str(SMOKE), "--out", str(out), "--device", "cpu", "--resume", "--quiet"]) == 0
     pd.testing.assert_frame_equal(designs(out), designs(full))

@@ -26,10 +26,10 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from ..errors import OutputError, QueryError
+from ..errors import QueryError
 from ..statistics import IMPROVED as CRITERIA
+from .dataset import finished_designs, finished_metadata
 from .display import decimals, display, number, shown, value_se
-from .parquet import read_metadata
 
 
 @dataclass(frozen=True)
@@ -54,19 +54,15 @@ class BestDesigns:
 
 
 def read_sweep_designs(folder: Path) -> tuple[pd.DataFrame, dict]:
-    """The designs table and metadata of the finished sweep in ``folder``."""
-    folder = Path(folder)
-    parts = sorted((folder / "designs").glob("*.parquet"))
-    if not parts:
-        raise OutputError(
-            f"{str(folder)!r} holds no sweep dataset (no Parquet files in designs/); expected a folder written by pistonnes sweep"
-        )
-    meta = read_metadata(parts[0])
-    names = pq.read_schema(parts[0]).names
+    """The designs table and metadata of the finished sweep in ``folder`` (an unfinished
+    one is refused: SweepUnfinished; a folder without a dataset: NotASweep)."""
+    designs_dir, _ = finished_designs(folder)
+    meta = finished_metadata(folder)
+    names = pq.read_schema(sorted(designs_dir.glob("*.parquet"))[0]).names
     wanted = [a["column"] for a in meta["axes"]] + ["status", "base_cycles"]
     for m in CRITERIA:
         wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
-    return pd.read_parquet(folder / "designs", columns=[c for c in wanted if c in names]), meta
+    return pd.read_parquet(designs_dir, columns=[c for c in wanted if c in names]), meta
 
 
 def best_from_folder(folder: Path, metric: str = "severity_top", n: int = 3) -> BestDesigns:

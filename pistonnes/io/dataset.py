@@ -1,14 +1,21 @@
 """A sweep's results folder: Parquet parts, baselines, manifest, lock.
 
-    DIR/designs/part-CCCCCC-N.parquet   one or more files per chunk (pyarrow.dataset)
+    DIR/designs/part-CCCCCC-N.parquet   one or more files per chunk (pyarrow.dataset),
+                                        once the sweep is complete
+    DIR/designs.unfinished/             the same files while the sweep is unfinished
     DIR/baselines.parquet               one row per operating point
     DIR/manifest.json                   config, chunking, completed chunks (io.manifest)
     DIR/.staging/                       files being written (same filesystem)
     DIR/.lock                           held (flock) while a sweep writes here
 
-Every file is written in the staging folder and moved into place with ``os.replace``;
-the manifest is rewritten the same way after a chunk's files are in place. A reader of
-``designs/`` sees whole files only; a killed run leaves a manifest that lists exactly
+An unfinished sweep has no ``designs/`` folder: its chunks land in
+``designs.unfinished/``, which is renamed ``designs/`` (one ``os.replace``) when the last
+chunk is in place, before the manifest says ``complete``. So a plain reader of
+``designs/`` (pandas, polars, DuckDB) gets the whole table or a "no such file" error,
+never a partial table that looks whole; ``read_sweep`` reads an unfinished one with a
+PartialSweepWarning. Every file is written in the staging folder and moved into place
+with ``os.replace``; the manifest is rewritten the same way after a chunk's files are in
+place. A reader sees whole files only; a killed run leaves a manifest that lists exactly
 the chunks whose files are complete. The lock is an advisory ``flock`` on ``.lock``: the
 kernel drops it when its process dies, so a dead run never blocks the next one.
 """
@@ -31,6 +38,7 @@ from ..errors import FolderBusy, OutputError
 from .parquet import write_atomic
 
 MANIFEST = "manifest.json"
+UNFINISHED = "designs.unfinished"  # the designs/ folder of a sweep that is not complete
 ROWS_PER_FILE = 131_072  # ~20-40 MB a file at ~70 columns
 
 
@@ -40,6 +48,7 @@ class SweepFolder:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.designs = self.path / "designs"
+        self.unfinished = self.path / UNFINISHED
         self.staging = self.path / ".staging"
         self._lock_fd: int | None = None
 
@@ -96,7 +105,7 @@ class SweepFolder:
     def has_foreign_results(self) -> bool:
         """Results without a manifest: not ours to overwrite."""
         return (self.path / MANIFEST).exists() is False and (
-            self.designs.exists() or (self.path / "baselines.parquet").exists()
+            self.designs.exists() or self.unfinished.exists() or (self.path / "baselines.parquet").exists()
         )
 
     # ----------------------------------------------------------------- files
@@ -107,20 +116,40 @@ class SweepFolder:
     def clear_results(self) -> None:
         """Remove designs, baselines and manifest (a fresh run into our own folder)."""
         shutil.rmtree(self.designs, ignore_errors=True)
+        shutil.rmtree(self.unfinished, ignore_errors=True)
         for name in ("baselines.parquet", MANIFEST):
             (self.path / name).unlink(missing_ok=True)
+
+    def reopen_unfinished(self) -> None:
+        """Before resuming: the chunks go back to designs.unfinished/ where a run left them
+        in designs/ (killed between the rename and the manifest's ``complete``, or written
+        by a pistonnes that kept an unfinished sweep's chunks there)."""
+        if not self.designs.exists():
+            return
+        if not self.unfinished.exists():
+            os.replace(self.designs, self.unfinished)
+            return
+        for f in self.designs.iterdir():
+            os.replace(f, self.unfinished / f.name)
+        self.designs.rmdir()
 
     def remove_orphans(self, listed: set[str]) -> None:
         """Delete design files no completed chunk lists (left by a run killed between
         moving a chunk's files and recording it)."""
-        if self.designs.exists():
-            for f in self.designs.iterdir():
+        if self.unfinished.exists():
+            for f in self.unfinished.iterdir():
                 if f.name not in listed:
                     f.unlink()
 
+    def publish_designs(self) -> None:
+        """Every chunk is in place: designs.unfinished/ becomes designs/ (the manifest is
+        marked complete after this)."""
+        self.unfinished.mkdir(parents=True, exist_ok=True)
+        os.replace(self.unfinished, self.designs)
+
     def write_chunk(self, chunk_index: int, table: pa.Table) -> list[str]:
         """Write one chunk's rows through pyarrow.dataset into staging, then move the
-        files into designs/; returns their names."""
+        files into designs.unfinished/; returns their names."""
         work = self.staging / f"chunk-{chunk_index:06d}"
         shutil.rmtree(work, ignore_errors=True)
         pads.write_dataset(
@@ -135,10 +164,10 @@ class SweepFolder:
             existing_data_behavior="overwrite_or_ignore",
             use_threads=False,
         )
-        self.designs.mkdir(parents=True, exist_ok=True)
+        self.unfinished.mkdir(parents=True, exist_ok=True)
         names = sorted(f.name for f in work.iterdir())
         for name in names:
-            os.replace(work / name, self.designs / name)
+            os.replace(work / name, self.unfinished / name)
         work.rmdir()
         return names
 
@@ -157,24 +186,29 @@ def read_sweep(folder: str | Path) -> pd.DataFrame:
     design_id order.
 
     ``df.attrs["units"]``: each column's unit; ``df.attrs["config"]``: the resolved
-    config (a dict that pistonnes.load_config reads back); ``df.attrs["metadata"]``: the
-    rest of the files' ``pistonnes.*`` metadata (config hash, versions, device,
-    precision, axes, tuning). A folder without a pistonnes manifest is refused
-    (NotASweep); an unfinished sweep's table is partial, and a warning
-    (PartialSweepWarning) says so."""
+    config (a dict that pistonnes.load_config reads back; its [plots] the last run's);
+    ``df.attrs["metadata"]``: the rest of the files' ``pistonnes.*`` metadata (config
+    hash, versions, device, precision, axes, tuning). A folder without a pistonnes
+    manifest is refused (NotASweep); an unfinished sweep's table (designs.unfinished/)
+    is partial, and a warning (PartialSweepWarning) says so."""
     import warnings
 
     from ..errors import NotASweep
-    from .parquet import read_metadata
 
     sweep = SweepFolder(folder)
     shown = str(sweep.path)
     if not sweep.path.is_dir():
         raise NotASweep(shown, "is not a folder")
-    manifest = sweep.read_manifest()
-    if manifest is None:
-        raise NotASweep(shown, f"holds no {MANIFEST}")
-    listed = sorted(f for c in manifest.get("chunks", {}).values() for f in c["files"])
+    for attempt in range(3):  # a sweep that finishes while we read moves its files once
+        manifest = sweep.read_manifest()
+        if manifest is None:
+            raise NotASweep(shown, f"holds no {MANIFEST}")
+        try:
+            df = _read_listed(sweep, manifest)
+            break
+        except FileNotFoundError:
+            if attempt == 2:
+                raise
     if not manifest.get("complete"):
         done, total = len(manifest.get("chunks", {})), manifest.get("n_chunks", "?")
         warnings.warn(
@@ -182,7 +216,15 @@ def read_sweep(folder: str | Path) -> pd.DataFrame:
             PartialSweepWarning,
             stacklevel=2,
         )
-    files = [sweep.designs / f for f in listed]
+    return df
+
+
+def _read_listed(sweep: SweepFolder, manifest: dict) -> pd.DataFrame:
+    from .parquet import read_metadata
+
+    listed = sorted(f for c in manifest.get("chunks", {}).values() for f in c["files"])
+    where = sweep.designs if manifest.get("complete") or not sweep.unfinished.exists() else sweep.unfinished
+    files = [where / f for f in listed]
     if files:
         table = pads.dataset([str(f) for f in files], format="parquet").to_table()
         meta = read_metadata(files[0])
@@ -191,10 +233,55 @@ def read_sweep(folder: str | Path) -> pd.DataFrame:
         meta = {"config": manifest.get("config", {}), "units": {}}
         df = pd.DataFrame()
     df.attrs["units"] = meta.pop("units", {})
-    df.attrs["config"] = meta.pop("config", manifest.get("config", {}))
+    df.attrs["config"] = with_plots(meta.pop("config", manifest.get("config", {})), manifest)
     df.attrs["metadata"] = meta
     return df
 
 
+def with_plots(config: dict, manifest: dict | None) -> dict:
+    """A dataset's config with the [plots] that its manifest records (the last run's),
+    where it records one: the maps of a finished dataset follow the last config given."""
+    if manifest is None or "plots" not in manifest:
+        return config
+    out = {k: v for k, v in config.items() if k != "plots"}
+    if manifest["plots"]:
+        out["plots"] = manifest["plots"]
+    return out
+
+
+def finished_designs(folder: str | Path) -> tuple[Path, dict | None]:
+    """The ``designs/`` folder of a finished sweep and its manifest (None for a dataset
+    written without one), for the questions a finished sweep answers (maps, best
+    designs). Refused: a folder that does not exist or holds no dataset (NotASweep), and
+    an unfinished sweep (SweepUnfinished)."""
+    from ..errors import NotASweep, SweepUnfinished
+
+    sweep = SweepFolder(folder)
+    shown = str(sweep.path)
+    if not sweep.path.exists():
+        raise NotASweep(shown, "does not exist")
+    if not sweep.path.is_dir():
+        raise NotASweep(shown, "is a file, not a folder")
+    manifest = sweep.read_manifest()
+    if manifest is not None and not manifest.get("complete"):
+        raise SweepUnfinished(shown, len(manifest.get("chunks", {})), int(manifest.get("n_chunks", 0)))
+    if not sweep.designs.is_dir():
+        raise NotASweep(shown, "holds no sweep dataset (no designs/ folder)")
+    if not any(sweep.designs.glob("*.parquet")):
+        raise NotASweep(shown, "holds no sweep dataset (no Parquet files in designs/)")
+    return sweep.designs, manifest
+
+
 class PartialSweepWarning(UserWarning):
     """read_sweep of a sweep that is not complete: some designs are missing."""
+
+
+def finished_metadata(folder: str | Path) -> dict:
+    """The ``pistonnes.*`` metadata of a finished sweep's dataset (finished_designs's
+    refusals), its [plots] the last run's."""
+    from .parquet import read_metadata
+
+    designs, manifest = finished_designs(folder)
+    meta = read_metadata(sorted(designs.glob("*.parquet"))[0])
+    meta["config"] = with_plots(meta.get("config", {}), manifest)
+    return meta

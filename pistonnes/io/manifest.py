@@ -3,8 +3,8 @@
 ``manifest.json`` (format 2) records what defines the folder's results and how far the
 sweep got:
 
-- ``config``: the resolved config that the results depend on (without the device choice
-  and the history stride) and ``config_hash``, its hash;
+- ``config``: the resolved config that the results depend on (without the device choice,
+  the history stride and [plots]) and ``config_hash``, its hash;
 - ``device_kind`` ('cpu' or 'cuda': the two round differently), ``n_designs``,
   ``n_ops``, ``chunk_size``, ``n_chunks`` (a resumed sweep keeps its chunking, hence
   its files);
@@ -12,7 +12,10 @@ sweep got:
   whose files are in place: its files, rows and status counts), ``complete``,
   ``status_counts`` and ``device`` once complete;
 - ``tuning``: the kernel tuning of the run that last wrote here (speed only: a resume may
-  use another; each Parquet file records the one that computed it).
+  use another; each Parquet file records the one that computed it);
+- ``plots``: the ``[plots]`` section of the run that last opened the folder, which the
+  maps draw (``{}``: the default maps). [plots] is not part of the results' config or
+  hash: a resume or a rerun with another one is accepted and redraws the maps.
 
 :func:`open_sweep` refuses a folder that holds foreign results, another config's results
 (naming each differing setting), an unfinished sweep without ``resume``, or a sweep
@@ -24,6 +27,7 @@ from __future__ import annotations
 import collections
 import json
 
+from ..config import without
 from ..errors import ChunkSizeMismatch, ConfigMismatch, DeviceKindMismatch, ForeignResults, UnfinishedSweep
 from .dataset import SweepFolder
 
@@ -80,11 +84,15 @@ class Manifest:
         self.write()
 
     def record_chunk(self, chunk: int, files: list[str], rows: int, status: dict[str, int]) -> None:
-        """Chunk ``chunk``'s files are in designs/: list them (after they moved in place)."""
+        """Chunk ``chunk``'s files are in designs.unfinished/: list them (after they moved
+        in place)."""
         self.data["chunks"][str(chunk)] = {"files": files, "rows": rows, "status": status}
         self.write()
 
     def finish(self, device: str) -> dict[str, int]:
+        """Every chunk is recorded: designs.unfinished/ becomes designs/, then the
+        manifest says complete (io.dataset)."""
+        self.folder.publish_designs()
         counts = self.status_counts()
         self.data.update(status_counts=counts, complete=True, device=device)
         self.write()
@@ -104,6 +112,8 @@ def open_sweep(
     resume: bool,
     tuning: dict,
     chunk_size_asked: int | None = None,
+    plots: dict | None = None,
+    ignored: tuple[str, ...] = (),
 ) -> Manifest:
     """Start a sweep in the locked ``folder``, or take up the one there.
 
@@ -112,7 +122,10 @@ def open_sweep(
     an empty folder, or one of our own without a manifest's results, starts afresh.
     Anything else is refused with a typed error, before a file is touched: a resume
     keeps its chunking, so a ``chunk_size_asked`` (an explicit chunk size) other than
-    the folder's is refused too."""
+    the folder's is refused too. ``config`` is compared without the settings that
+    ``ignored`` names (a manifest written before they were left out may hold them);
+    ``plots``, the [plots] section of this run, is recorded in the manifest of a folder
+    taken up, for the maps to draw (it does not change the results)."""
     path = str(folder.path)
     data = folder.read_manifest()
     if data is None and folder.has_foreign_results():
@@ -120,13 +133,16 @@ def open_sweep(
     if data is not None:
         hashes = (str(data.get("config_hash")), config_hash)
         if data.get("config") is not None:  # compare setting by setting, to name them
-            differences = config_differences(data["config"], config)
+            differences = config_differences(without(data["config"], ignored), without(config, ignored))
             if differences:
                 raise ConfigMismatch(path, differences, hashes)
         elif hashes[0] != hashes[1]:  # a format-1 manifest: its hash alone
             raise ConfigMismatch(path, [], hashes)
         manifest = Manifest(folder, data)
         if manifest.complete:
+            if data.get("plots") != plots:
+                data["plots"] = plots
+                manifest.write()
             return manifest
         if not resume:
             raise UnfinishedSweep(path, manifest.chunks_done, manifest.n_chunks)
@@ -135,8 +151,9 @@ def open_sweep(
         if chunk_size_asked is not None and chunk_size_asked != manifest.chunk_size:
             raise ChunkSizeMismatch(path, manifest.chunk_size, chunk_size_asked)
         folder.reset_staging()
+        folder.reopen_unfinished()
         folder.remove_orphans(manifest.listed_files())
-        data["tuning"] = tuning
+        data.update(tuning=tuning, plots=plots)
         manifest.write()
         return manifest
     folder.clear_results()
@@ -153,6 +170,7 @@ def open_sweep(
         baselines=None,
         complete=False,
         tuning=tuning,
+        plots=plots,
     )
     folder.reset_staging()
     manifest = Manifest(folder, data)

@@ -30,6 +30,7 @@ import math
 import multiprocessing
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,9 +40,10 @@ import pyarrow.parquet as pq
 from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
 
-from ..errors import OutputError, QueryError
+from ..errors import QueryError
 from ..host import available_cores, follow_parent
 from .atomic import save_figure
+from .dataset import finished_designs, finished_metadata
 from .display import decimals, display, label, number, shown, value_se
 from .map_panels import (
     CMAP,
@@ -58,7 +60,6 @@ from .map_panels import (
     norm,
     scatter_panel,
 )
-from .parquet import read_metadata
 from .plot_spec import CRITERIA, PLOT_KEYS, PREFERRED_MAPS, SPEED, MapSpec, plot_spec  # noqa: F401 (re-exported)
 
 NCOLS = 3  # panels per figure row
@@ -110,24 +111,31 @@ def draw_from_folder(
     maps: list[tuple[str, str]] | None = None,
     slices: dict[str, float] | None = None,
     metrics: list[str] | None = None,
+    on_figure: Callable[[int, int], None] | None = None,
 ) -> DrawnMaps:
     """Draw the maps of the finished sweep in ``folder`` (its ``designs/`` dataset and
-    metadata) into ``folder/plots``. ``maps``, ``slices`` and ``metrics`` replace the
-    config's ``[plots]`` maps, add to its slice and replace its metrics (see
-    draw_sweep_maps); ``workers`` as there."""
+    metadata, the [plots] its manifest records: the last run's) into ``folder/plots``.
+    ``maps``, ``slices`` and ``metrics`` replace the config's ``[plots]`` maps, add to
+    its slice and replace its metrics (see draw_sweep_maps); ``workers`` and
+    ``on_figure`` as there. An unfinished sweep is refused (SweepUnfinished), a folder
+    without a dataset too (NotASweep)."""
     folder = Path(folder)
-    if not folder.is_dir():
-        raise OutputError(f"{str(folder)!r} does not exist; expected the results folder of a pistonnes sweep")
-    parts = sorted((folder / "designs").glob("*.parquet"))
-    if not parts:
-        raise OutputError(
-            f"{str(folder / 'designs')!r} holds no Parquet files; expected the dataset of a pistonnes sweep"
-        )
-    meta = read_metadata(parts[0])
+    designs_dir, _ = finished_designs(folder)
+    meta = finished_metadata(folder)
+    parts = sorted(designs_dir.glob("*.parquet"))
     columns = _designs_columns(pq.read_schema(parts[0]).names, meta["axes"])
-    designs = pd.read_parquet(folder / "designs", columns=columns)
+    designs = pd.read_parquet(designs_dir, columns=columns)
     return draw_sweep_maps(
-        designs, meta["config"], meta["axes"], meta["units"], folder / "plots", workers, maps, slices, metrics
+        designs,
+        meta["config"],
+        meta["axes"],
+        meta["units"],
+        folder / "plots",
+        workers,
+        maps,
+        slices,
+        metrics,
+        on_figure,
     )
 
 
@@ -141,6 +149,7 @@ def draw_sweep_maps(
     maps: list[tuple[str, str]] | None = None,
     slices: dict[str, float] | None = None,
     metrics: list[str] | None = None,
+    on_figure: Callable[[int, int], None] | None = None,
 ) -> DrawnMaps:
     """Write one PNG per (map, slice) of ``plot_spec`` into ``out_dir``.
 
@@ -154,11 +163,12 @@ def draw_sweep_maps(
     ({axis: value}, the nearest swept value is drawn; a value outside the swept ones is
     refused) and ``metrics`` override the config's ``[plots]``. ``workers``: processes
     drawing at once, at most one per figure (1, the default: drawn in this process;
-    0: one per core); they end with this process, however it ends. Returns the paths,
-    or no path and the reason.
+    0: one per core); they end with this process, however it ends. ``on_figure(done,
+    total)`` is called before the first figure and after each (for a progress display).
+    Returns the paths, or no path and the reason.
     """
     tasks, reason = map_tasks(designs, config, axes, units, out_dir, maps, slices, metrics)
-    return DrawnMaps(_draw_all(tasks, workers), reason)
+    return DrawnMaps(_draw_all(tasks, workers, on_figure or (lambda done, total: None)), reason)
 
 
 def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, metrics=None) -> tuple[list, str]:
@@ -235,13 +245,14 @@ def _task(spec: MapSpec, held, rows, sampled, digits, units, designs, out_dir: P
     return _Task(kind, rows, spec.x, spec.y, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
 
 
-def _draw_all(tasks: list[_Task], workers: int) -> list[Path]:
+def _draw_all(tasks: list[_Task], workers: int, on_figure: Callable[[int, int], None]) -> list[Path]:
     """Draw every task, in this process or, where it saves time, in ``workers``
     processes (0: one per core): a spawned worker takes about as long to start as
     STARTUP_FIGURES figures take to draw, so a pool must save more than that."""
+    on_figure(0, len(tasks))
     workers = min(len(tasks), workers if workers > 0 else available_cores())
     if workers < 2 or len(tasks) - math.ceil(len(tasks) / workers) < STARTUP_FIGURES:
-        return [_draw(task) for task in tasks]
+        return [_counted(_draw(task), k, len(tasks), on_figure) for k, task in enumerate(tasks, 1)]
     # spawn, not fork: the parent may hold a CUDA context and Warp's threads
     pool = cf.ProcessPoolExecutor(
         max_workers=workers,
@@ -250,12 +261,17 @@ def _draw_all(tasks: list[_Task], workers: int) -> list[Path]:
         initargs=(os.getpid(),),
     )
     try:
-        return list(pool.map(_draw, tasks))
+        return [_counted(path, k, len(tasks), on_figure) for k, path in enumerate(pool.map(_draw, tasks), 1)]
     except BaseException:  # Ctrl-C, a failed figure: the workers end now, not after the queue
         _end_workers(pool)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _counted(path: Path, done: int, total: int, on_figure: Callable[[int, int], None]) -> Path:
+    on_figure(done, total)
+    return path
 
 
 def _end_workers(pool: cf.ProcessPoolExecutor) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from ..config import Config, check_plots
+from ..config import Config, check_plots, without
 from ..drive.angle_grid import check_trace_speed
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..errors import ExecutorError, SweepCancelled, WriteFailed
@@ -45,21 +45,19 @@ from .tables import _baseline_rows, baseline_frame, design_frame, parameter_unit
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
 DRIVE_CACHE = 32
-HASH_IGNORES = ("solver.device", "solver.history_stride")
+# what does not change a sweep's numbers: where it runs, pistonnes run's history stride,
+# and the maps ([plots]: a finished dataset is redrawn with another one)
+HASH_IGNORES = ("solver.device", "solver.history_stride", "plots")
 
 
 def sweep_settings(cfg: Config) -> dict:
-    """What defines a sweep's results: the resolved config without the device choice and
-    the history stride (stored in the manifest, compared setting by setting on resume)."""
-    d = cfg.to_dict()
-    for name in HASH_IGNORES:
-        section, key = name.split(".")
-        d[section].pop(key, None)
-    return d
+    """What defines a sweep's results: the resolved config without HASH_IGNORES (stored in
+    the manifest, compared setting by setting on resume)."""
+    return without(cfg.to_dict(), HASH_IGNORES)
 
 
 def sweep_hash(cfg: Config) -> str:
-    """Hash of what defines a sweep's results: the config without the device choice."""
+    """Hash of what defines a sweep's results: the config without HASH_IGNORES."""
     return cfg.hash(ignore=HASH_IGNORES)
 
 
@@ -195,8 +193,14 @@ def _run_chunks(executor: Executor, jobs, on_done, window: int, cancelled: Calla
             fut.cancel()
 
 
-def _spans(total: int, size: int):
-    return [(i, min(i + size, total)) for i in range(0, total, size)]
+def _spans(total: int, size: int) -> range:
+    """The starts of the chunks of ``size`` over [0, total), lazily (a huge sweep has
+    more chunks than a list could hold); chunk k is [k * size, min((k + 1) * size, total))."""
+    return range(0, total, size)
+
+
+def _span(start: int, total: int, size: int) -> tuple[int, int]:
+    return start, min(start + size, total)
 
 
 @dataclass
@@ -302,6 +306,8 @@ def run_sweep(
             resume=resume,
             tuning=plan.tuning_meta,
             chunk_size_asked=chunk_size,
+            plots=plan.cfg.plots.to_dict(),
+            ignored=HASH_IGNORES,
         )
         run = _SweepRun(plan, folder, manifest, progress, cancel, t_start)
         if manifest.complete:
@@ -433,7 +439,7 @@ class _SweepRun:
                 self.report("baselines")
 
             # each chunk is expanded once and travels with its job to the writer
-            chunks = (grid.op_chunk(*span) for span in _spans(grid.n_ops, size))
+            chunks = (grid.op_chunk(*_span(i, grid.n_ops, size)) for i in _spans(grid.n_ops, size))
             jobs = ((c, Job(build_batch(grid, c, self.plan.drives), solver, False)) for c in chunks)
             _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
@@ -445,7 +451,7 @@ class _SweepRun:
         """Phase 2: each design chunk not yet recorded, its rows written and recorded as
         it lands (in chunk order); without an absorber a design's rows are its baseline's."""
         grid, manifest = self.grid, self.manifest
-        spans = _spans(grid.size, size)
+        starts = _spans(grid.size, size)
 
         def design_done(key, res):
             k, chunk = key
@@ -459,7 +465,9 @@ class _SweepRun:
                 self.integrate_s += res.run_s
             self.report("designs")
 
-        chunks = ((k, grid.chunk(*spans[k])) for k in range(len(spans)) if not manifest.is_done(k))
+        chunks = (
+            (k, grid.chunk(*_span(starts[k], grid.size, size))) for k in range(len(starts)) if not manifest.is_done(k)
+        )
         if self.plan.cfg.absorber.enabled:
             solver = self.plan.cfg.solver
             jobs = (((k, c), Job(build_batch(grid, c, self.plan.drives), solver, True)) for k, c in chunks)
