@@ -1,7 +1,60 @@
-"""Which Warp device runs a batch: ``auto`` takes the first CUDA device, else the CPU."""
+"""Which Warp device runs a batch: ``auto`` takes the first CUDA device, else the CPU.
+
+Warp's C library prints "Warp CUDA warning: Could not find or load the NVIDIA CUDA
+driver..." on stderr when it initialises on a machine without one. Where no CUDA device
+was asked for ('cpu', or 'auto', which then takes the CPU) that line is noise, so
+:func:`init_warp` holds it back; every other line Warp prints then is passed on, and
+where CUDA was asked for ('cuda', 'cuda:N') nothing is held back.
+"""
+
+import os
+import sys
+import tempfile
+import threading
 
 from ..errors import DeviceError
 from ..kernels import wp
+
+DRIVER_WARNING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+
+
+def init_warp(requested: str, init=None) -> None:
+    """Initialise Warp for a run that asked for device ``requested``, once per process
+    (later calls return at once, so that no two threads redirect stderr); ``init``: the
+    initialiser to run instead of ``wp.init`` (always run)."""
+    global _initialised
+    with _init_lock:
+        if init is None and _initialised:
+            return
+        _init(requested, init or wp.init)
+        _initialised = init is None or _initialised
+
+
+_initialised = False
+_init_lock = threading.Lock()
+
+
+def _init(requested: str, init) -> None:
+    if requested.startswith("cuda"):
+        init()
+        return
+    sys.stderr.flush()
+    saved = os.dup(2)
+    try:
+        with tempfile.TemporaryFile() as captured:  # Warp's C library writes to fd 2 itself
+            os.dup2(captured.fileno(), 2)
+            try:
+                init()
+            finally:
+                os.dup2(saved, 2)
+            captured.seek(0)
+            text = captured.read().decode(errors="replace")
+    finally:
+        os.close(saved)
+    kept = "".join(line for line in text.splitlines(keepends=True) if not line.startswith(DRIVER_WARNING))
+    if kept:
+        sys.stderr.write(kept)
+        sys.stderr.flush()
 
 
 def cuda_count() -> int:
@@ -10,6 +63,7 @@ def cuda_count() -> int:
 
 def resolve_device(name: str) -> str:
     """'auto' | 'cpu' | 'cuda' | 'cuda:N' -> a Warp device alias that exists here."""
+    init_warp(name)
     n = cuda_count()
     if name == "auto":
         return "cuda:0" if n > 0 else "cpu"
@@ -36,6 +90,7 @@ def device_description(alias: str) -> str:
 def resolve_devices(name: str) -> list[str]:
     """The devices a sweep uses: 'auto' and 'cuda' take every CUDA device (else the CPU
     for 'auto'); 'cuda:N' one device; 'cpu' the CPU."""
+    init_warp(name)
     if name in ("auto", "cuda"):
         n = cuda_count()
         if n > 0:

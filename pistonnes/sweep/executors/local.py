@@ -17,8 +17,13 @@ from . import Job
 
 
 def run_job(job: Job, device: str, tuning, workspace=None):
-    """Integrate one job on ``device`` (in whichever thread or process calls it)."""
+    """Integrate one job on ``device`` (in whichever thread or process calls it; a CPU
+    worker process initialises Warp without its no-CUDA-driver warning: sweep.devices)."""
+    from ..devices import init_warp
     from ..runner import integrate
+
+    if device == "cpu":
+        init_warp("cpu")
 
     return integrate(job.batch, job.solver, job.with_absorber, device, workspace=workspace, tuning=tuning)
 
