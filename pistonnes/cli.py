@@ -11,8 +11,10 @@ every file written.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
+import shlex
 import sys
 import tempfile
 from pathlib import Path
@@ -147,37 +149,114 @@ def summary_text(run, out: Path) -> str:
 
 
 def cmd_sweep(args) -> int:
-    from .errors import ConfigError
-    from .io.config import locate_later_error
-    from .io.progress import Progress
-    from .sweep.scan import run_sweep
+    """``pistonnes sweep``. SIGINT and SIGTERM stop it between chunks (the chunks in
+    flight finish and are recorded), or at once where no chunk runs (starting, drawing
+    the maps); it ends with one line saying what was kept and the command that continues
+    it, exit status 130 (SIGINT) or 143 (SIGTERM). A second signal ends it at once, with
+    the same line (pistonnes.interrupts)."""
+    import signal
+    import threading
 
-    cfg = _config(args.config)
-    tuning = tuning_from_environment()
-    out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
-    progress = Progress(enabled=False if args.quiet else None)
+    from .errors import ConfigError, SweepCancelled
+    from .interrupts import StopOnSignal, exit_status
+    from .io.progress import Progress
+
+    progress = Progress(enabled=not args.quiet)
+    phase = ["starting"]  # the phase of the last progress report
+    cancel = threading.Event()
     drawn = []  # the maps' DrawnMaps, for the summary
-    try:
-        result = run_sweep(
-            cfg,
-            out,
-            executor=args.executor,
-            device=args.device,
-            chunk_size=args.chunk_size,
-            resume=args.resume,
-            workers=args.workers,
-            progress=progress,
-            tuning=tuning,
-            draw_plots=lambda folder: drawn.append(_draw_sweep_plots(folder)),
-        )
-    except ConfigError as exc:
-        raise locate_later_error(cfg, exc) from None
+    cfg = out = None
+
+    def report(p):
+        if cancel.is_set() and p.phase == "maps":  # stopped as the dataset was completed
+            raise KeyboardInterrupt
+        phase[0] = p.phase
+        progress(p)
+
+    def draw(folder):
+        drawn.append(_draw_sweep_plots(folder, progress.figures))
+
+    def at_once(signum):
+        progress.close()
+        print(f"pistonnes: interrupted again, stopped at once: {stopped_text(out, args)}", file=sys.stderr, flush=True)
+
+    def interrupted() -> int:
+        progress.close()
+        print(f"pistonnes: interrupted: {stopped_text(out, args)}", file=sys.stderr)
+        return exit_status(stop.signum or signal.SIGINT)
+
+    interruptible = lambda: phase[0] not in ("baselines", "designs")  # noqa: E731
+    stop = StopOnSignal(cancel, interruptible, lambda signum: progress.stopping(), at_once)
+    try:  # around the handlers too: a signal may come while they are being set
+        with stop:
+            from .io.config import locate_later_error
+            from .sweep.scan import run_sweep  # numpy, pandas, Warp: a second or two, interruptible
+
+            cfg = _config(args.config)
+            tuning = tuning_from_environment()
+            out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
+            result = run_sweep(
+                cfg,
+                out,
+                executor=args.executor,
+                device=args.device,
+                chunk_size=args.chunk_size,
+                resume=args.resume,
+                workers=args.workers,
+                progress=report,
+                cancel=cancel,
+                tuning=tuning,
+                draw_plots=None if args.no_plots else draw,
+            )
+    except (SweepCancelled, KeyboardInterrupt):
+        return interrupted()
+    except Exception as exc:
+        if stop.signum is not None:  # what the interrupt left behind (cut short inside an import, say)
+            return interrupted()
+        if isinstance(exc, ConfigError):
+            raise (locate_later_error(cfg, exc) if cfg is not None else exc) from None
+        raise
     finally:
         progress.close()
     if not args.quiet:
-        print(sweep_summary(result, drawn[-1] if drawn else None))
+        print(sweep_summary(result, drawn[-1] if drawn else None, args.no_plots))
         print(_best_lines(result.out))
     return 0
+
+
+def stopped_text(out: Path, args) -> str:
+    """What an interrupted sweep left in ``out`` and how to go on, from its manifest."""
+    if out is None:
+        return "the sweep had not begun; nothing written"
+    try:  # the JSON alone: a signal may have cut an import of numpy short (io.dataset's MANIFEST)
+        manifest = json.loads((out / "manifest.json").read_text())
+    except (OSError, ValueError):
+        manifest = None
+    if manifest is None:
+        return f"the sweep had not begun; nothing kept in {out}"
+    if manifest.get("complete"):
+        return f"the dataset in {out} is complete; draw its maps with: {shlex.join(['pistonnes', 'plot', str(out)])}"
+    done, total = len(manifest.get("chunks", {})), manifest.get("n_chunks", "?")
+    return f"{done} of {total} chunks kept in {out}; continue with: {continue_command(out, args)}"
+
+
+def continue_command(out: Path, args) -> str:
+    """The command that resumes this sweep: the same config path and every option given
+    (the sweep parser's, whatever they are), --out and --resume."""
+    words = ["pistonnes", "sweep"] + ([args.config] if args.config else []) + ["--out", str(out)]
+    for action in args.parser._actions:  # argparse keeps a parser's options there
+        if not action.option_strings or action.dest in ("help", "out", "resume"):
+            continue
+        value = getattr(args, action.dest, None)
+        if value is None or value == action.default:
+            continue
+        flag = max(action.option_strings, key=len)
+        if action.nargs == 0:
+            words.append(flag)
+        else:
+            for v in value if isinstance(value, list) else [value]:
+                words += [flag, str(v)]
+    return shlex.join([*words, "--resume"])
 
 
 def _best_lines(folder: Path) -> str:
@@ -191,30 +270,37 @@ def _best_lines(folder: Path) -> str:
         return f"  best: {exc}"
 
 
-def _draw_sweep_plots(folder: Path):
+def _draw_sweep_plots(folder: Path, on_figure=None):
     from .io.plots_sweep import draw_from_folder
 
-    return draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
+    return draw_from_folder(folder, workers=0, on_figure=on_figure)  # one process per core (io.plots_sweep)
 
 
-def _maps_line(out: Path, drawn) -> str:
+def _maps_line(out: Path, drawn, skipped: bool) -> str:
+    if skipped:
+        return f"  plots:   not drawn (--no-plots); draw them with: {shlex.join(['pistonnes', 'plot', str(out)])}"
     if drawn is not None and not drawn.paths:
         return f"  plots:   none ({drawn.reason})"
     return f"  plots:   {out}/plots/"
 
 
-def sweep_summary(r, drawn=None) -> str:
+def sweep_summary(r, drawn=None, no_plots: bool = False) -> str:
     counts = ", ".join(f"{v:,} {k}" for k, v in sorted(r.status_counts.items(), key=lambda kv: -kv[1]))
     if r.already_complete:
-        maps = f"plots redrawn in {r.out}/plots/" if drawn is None or drawn.paths else f"no plots ({drawn.reason})"
+        if no_plots:
+            maps = "plots not redrawn (--no-plots)"
+        else:
+            maps = f"plots redrawn in {r.out}/plots/" if drawn is None or drawn.paths else f"no plots ({drawn.reason})"
         return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); {maps}"
-    rate = r.n_designs / r.wall_s if r.wall_s > 0 else float("nan")
+    rate = r.designs_run / r.work_s if r.work_s > 0 else float("nan")
+    other = r.wall_s - r.work_s - r.plots_s - r.compile_s
     lines = [
-        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s, kernels {r.integrate_s:.1f} s summed over workers, maps {r.plots_s:.1f} s)",
-        f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
+        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s",
+        f"  speed:   {rate:,.0f} designs/s: {r.designs_run:,} designs integrated and written in {r.work_s:.1f} s (baselines included; kernels {r.integrate_s:.1f} s summed over workers); besides: start-up {max(other, 0.0):.1f} s, kernel compile/load {r.compile_s:.1f} s, maps {r.plots_s:.1f} s",
+        f"  status:  {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
         *([f"  kernel tuning: {r.tuning['spec']}"] if r.tuning.get("spec") else []),
         f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
-        _maps_line(r.out, drawn),
+        _maps_line(r.out, drawn, no_plots),
     ]
     return "\n".join(lines)
 
@@ -374,8 +460,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="where chunks run: local (threads: one per core or per GPU, the default) or processes (worker processes)",
     )
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-    p.set_defaults(func=cmd_sweep)
+    p.add_argument("--no-plots", action="store_true", help="skip the maps (pistonnes plot DIR draws them later)")
+    p.add_argument("--quiet", action="store_true", help="no progress display, no summary")
+    p.set_defaults(func=cmd_sweep, parser=p)
 
     p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write reproduction.md")
     p.add_argument(

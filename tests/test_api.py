@@ -92,25 +92,6 @@ def test_run_sweep_reports_progress_and_read_sweep_gives_units_and_config(tmp_pa
     pd.testing.assert_frame_equal(df, plain, check_exact=True)
 
 
-def test_the_command_line_display_shows_the_phase_counts_and_time_left():
-    import io
-
-    from pistonnes.io.progress import Progress
-    from pistonnes.sweep.progress import SweepProgress
-
-    stream = io.StringIO()
-    display = Progress(stream=stream, enabled=True)
-    common = dict(designs_total=12, chunks_total=3, baselines_total=2, status_counts={})
-    display(SweepProgress("baselines", 0, chunks_done=0, baselines_done=1, elapsed_s=2.0, eta_s=None, **common))
-    display(SweepProgress("designs", 8, chunks_done=2, baselines_done=2, elapsed_s=65.0, eta_s=30.4, **common))
-    display(SweepProgress("maps", 12, chunks_done=3, baselines_done=2, elapsed_s=90.0, eta_s=None, **common))
-    display.close()
-    lines = stream.getvalue().strip("\r\n").split("\r")
-    assert lines[0].startswith("[" + "#" * 2 + "-" * 26 + "] 1/2 baselines  0:00:02 elapsed  ETA ?")
-    assert "] 8/12 designs  0:01:05 elapsed  ETA 0:00:30" in lines[1] and "#" * 20 in lines[1]
-    assert lines[2].startswith("[" + "#" * 28 + "] drawing maps") and stream.getvalue().endswith("\n")
-
-
 def test_read_sweep_refuses_a_folder_that_is_not_a_sweep_and_warns_on_a_partial_one(tmp_path):
     (tmp_path / "plain").mkdir()
     with pytest.raises(NotASweep) as err:

@@ -1,12 +1,30 @@
-"""A one-line progress display for terminals, fed by run_sweep's progress callback."""
+"""The command line's progress display, fed by run_sweep's progress callback.
+
+It counts designs (the rows of the dataset), names the phase (baselines, designs, maps)
+and shows the time left from the start (an estimate from a nominal rate, marked ``~``,
+until this run has measured its own; pistonnes.sweep.progress). On a terminal it is one
+line redrawn in place (at most ten times a second, and every half second so that the
+clock runs between chunks); elsewhere (a CI log, a file) it prints a plain line at each
+change of phase and every few seconds in between (every 5 s, then every tenth of the
+time elapsed, so that an hour-long sweep writes a line every six minutes). A timer
+thread keeps both going between the sweep's reports; ``close`` stops it.
+"""
 
 from __future__ import annotations
 
+import shutil
 import sys
+import threading
 import time
 
+TERMINAL_REDRAW_S = 0.1  # at most this often on a terminal
+TERMINAL_TICK_S = 0.5  # the clock's redraw between reports
+PLAIN_LINE_S = 5.0  # off a terminal: at least this long between lines
+PLAIN_LINE_SHARE = 0.1  # ... and at least this share of the time elapsed
+BAR = 20  # characters of the bar
 
-def _clock(seconds: float) -> str:
+
+def clock(seconds: float) -> str:
     seconds = max(0, int(round(seconds)))
     h, rest = divmod(seconds, 3600)
     m, s = divmod(rest, 60)
@@ -14,44 +32,133 @@ def _clock(seconds: float) -> str:
 
 
 class Progress:
-    """Call with a SweepProgress (pistonnes.sweep.progress); redraws at most ten times a
-    second on a terminal, and at each change of phase, and prints nothing elsewhere (CI
-    logs get the final summary only)."""
+    """Call with a SweepProgress (pistonnes.sweep.progress); ``figures(done, total)``
+    with the maps drawn so far; ``stopping()`` once a stop was asked for; ``close()`` at
+    the end. ``enabled=False`` shows nothing (--quiet); ``tty`` (default: whether the
+    stream is a terminal) chooses the redrawn line or plain lines."""
 
-    def __init__(self, stream=None, enabled: bool | None = None):
+    def __init__(
+        self, stream=None, enabled: bool = True, tty: bool | None = None, now=time.monotonic, timer: bool = True
+    ):
         self.stream = stream or sys.stderr
-        self.enabled = self.stream.isatty() if enabled is None else enabled
-        self._last = 0.0
-        self._phase = None
+        self.enabled = enabled
+        self.tty = self.stream.isatty() if tty is None else tty
+        self._now = now
+        self._lock = threading.Lock()
+        self._state = None  # the last SweepProgress, and when it came
+        self._at = 0.0
+        self._figures: tuple[int, int] | None = None
+        self._stopping = False
+        self._shown_at = -1e9
+        self._shown_phase = None
         self._drawn = False
+        self._timer: threading.Thread | None = None
+        self._use_timer = timer  # False: the caller calls tick() (tests)
+        self._closed = threading.Event()
 
-    def line(self, p) -> str:
-        """The display of one SweepProgress: bar over all integrations, the phase's
-        count, time left."""
-        width = 28
-        filled = int(round(width * p.fraction))
-        bar = "#" * filled + "-" * (width - filled)
-        if p.phase == "baselines":
-            count = f"{p.baselines_done:,}/{p.baselines_total:,} baselines"
-        elif p.phase == "designs":
-            count = f"{p.designs_done:,}/{p.designs_total:,} designs"
-        else:
-            count = "drawing maps"
-        eta = f"ETA {_clock(p.eta_s)}" if p.eta_s is not None else "ETA ?"
-        return f"[{bar}] {count}  {_clock(p.elapsed_s)} elapsed  {eta}  "
-
+    # ------------------------------------------------------------------ feeding
     def __call__(self, p) -> None:
-        if not self.enabled:
-            return
-        now = time.perf_counter()
-        if p.phase == self._phase and p.fraction < 1.0 and now - self._last < 0.1:
-            return
-        self._last, self._phase = now, p.phase
-        self.stream.write("\r" + self.line(p))
-        self.stream.flush()
-        self._drawn = True
+        with self._lock:
+            changed = self._state is None or p.phase != self._state.phase
+            self._state, self._at = p, self._now()
+            if p.phase != "maps":
+                self._figures = None
+            self._show(force=changed or p.designs_done == p.designs_total and p.phase == "designs")
+        self._start_timer()
+
+    def figures(self, done: int, total: int) -> None:
+        """The maps phase: ``done`` of ``total`` figures drawn."""
+        with self._lock:
+            self._figures = (done, total)
+            self._show(force=done in (0, total) and not self.tty)
+
+    def stopping(self) -> None:
+        """A stop was asked for: the chunks in flight finish first (said at once on a
+        terminal; off one, in the next line due)."""
+        with self._lock:
+            self._stopping = True
+            self._show(force=self.tty)
+
+    def tick(self) -> None:
+        """Redraw the last state if due (the timer thread calls this between reports)."""
+        with self._lock:
+            self._show(force=self.tty)
 
     def close(self) -> None:
-        if self.enabled and self._drawn:
-            self.stream.write("\n")
-            self.stream.flush()
+        self._closed.set()
+        with self._lock:
+            if self.enabled and self.tty and self._drawn:
+                self.stream.write("\n")
+                self.stream.flush()
+            self._drawn = False
+            self.enabled = False
+
+    # ------------------------------------------------------------------ showing
+    def line(self, p, now: float | None = None) -> str:
+        """One SweepProgress as the display shows it, ``now`` seconds on the display's
+        clock (its elapsed time and time left move on from when the report came)."""
+        since = 0.0 if now is None else max(0.0, now - self._at)
+        done, total = p.designs_done, p.designs_total
+        share = done / total if total else 1.0
+        parts = [f"{done:,}/{total:,} designs" + ("" if self.tty else f" ({100 * share:.0f} %)")]
+        if p.phase == "baselines":
+            parts.append(f"baselines {p.baselines_done:,}/{p.baselines_total:,}")
+        if p.phase == "maps":
+            parts.append(f"maps {self._figures[0]}/{self._figures[1]}" if self._figures else "maps")
+        if p.rate_designs_s:
+            parts.append(f"{p.rate_designs_s:,.0f} designs/s")
+        parts.append(clock(p.elapsed_s + since) + ("" if self.tty else " elapsed"))
+        if self._stopping:
+            parts.append(
+                "stopping after the chunks in flight (again: at once)"
+                if self.tty
+                else "stopping: the chunks in flight finish first (a second signal stops at once)"
+            )
+        elif p.phase != "maps":
+            parts.append(_eta(p, since, self.tty))
+        if not self.tty:
+            return f"pistonnes sweep: {p.phase}: " + ", ".join(parts)
+        filled = int(round(BAR * share))
+        text = f"{p.phase:9s} [{'#' * filled}{'-' * (BAR - filled)}] " + "  ".join(parts)
+        return text[: max(20, shutil.get_terminal_size().columns - 1)]
+
+    def _show(self, force: bool = False) -> None:
+        """Draw the last state if it is due (called with the lock held)."""
+        if not self.enabled or self._state is None:
+            return
+        now = self._now()
+        since = now - self._shown_at
+        if self.tty:
+            due = force or since >= TERMINAL_REDRAW_S
+        else:
+            elapsed = self._state.elapsed_s + now - self._at
+            due = force or since >= max(PLAIN_LINE_S, PLAIN_LINE_SHARE * elapsed)
+        if not due:
+            return
+        text = self.line(self._state, now)
+        if self.tty:
+            self.stream.write("\r" + text + "\033[K")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+        self._shown_at, self._drawn = now, True
+
+    def _start_timer(self) -> None:
+        if self._timer is None and self.enabled and self._use_timer:
+            self._timer = threading.Thread(target=self._ticking, name="pistonnes-progress", daemon=True)
+            self._timer.start()
+
+    def _ticking(self) -> None:
+        step = TERMINAL_TICK_S if self.tty else 1.0
+        while not self._closed.wait(step):
+            self.tick()
+
+
+def _eta(p, since: float, short: bool) -> str:
+    """The time left, counting down from the report; ``~``: an estimate from the nominal rate."""
+    if p.eta_s is None:
+        return "ETA ?"
+    left = max(0.0, p.eta_s - since)
+    if p.eta_measured:
+        return f"ETA {clock(left)}"
+    return f"ETA ~{clock(left)}" + ("" if short else " (estimate)")

@@ -38,7 +38,7 @@ from .devices import resolve_devices
 from .executors import DEFAULT_EXECUTOR, Executor, Job, check_executor, create_executor, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
-from .progress import ProgressClock, SweepProgress
+from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work
 from .runner import Batch, design_row
 from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units
 
@@ -70,8 +70,11 @@ def default_chunk_size(n_designs: int, devices: list[str], workers: int) -> int:
 @dataclass
 class SweepResult:
     """What run_sweep did: the folder, the dataset's size and status counts, the chunks
-    run now and those found done, and wall times [s] (the whole call, the kernels summed
-    over workers, compiling or loading them, drawing the maps)."""
+    run now and those found done, the designs this run integrated, and times [s]: the
+    whole call (``wall_s``), integrating and writing the baselines and designs (``work_s``:
+    from the first chunk submitted to the dataset complete, so without start-up, kernel
+    compilation and maps), the kernels summed over workers (``integrate_s``), compiling
+    or loading them (``compile_s``), drawing the maps (``plots_s``)."""
 
     out: Path
     n_designs: int
@@ -87,6 +90,8 @@ class SweepResult:
     files: list = field(default_factory=list)
     plots_s: float = 0.0  # drawing the maps [s], part of wall_s
     tuning: dict = field(default_factory=dict)  # pistonnes.tuning of this run's files
+    work_s: float = 0.0  # integrating and writing, baselines and designs [s], part of wall_s
+    designs_run: int = 0  # designs integrated by this run (not those found done)
 
 
 class Drives:
@@ -155,6 +160,26 @@ def _metadata_axes(grid: Grid) -> list[dict]:
     return [dict(name=a.name, column=a.column, kind=a.kind, sampled=a.sampled) for a in grid.axes]
 
 
+SPEED = "speed.speed_rpm"
+
+
+def _mean_inverse_rpm(grid: Grid) -> float:
+    """The mean of 1 / speed_rpm over the designs (a design's steps per cycle go as
+    1 / speed; every speed of a grid axis has as many designs)."""
+    axis = next((a for a in grid.grid_axes if a.name == SPEED), None)
+    if axis is None:
+        return 1.0 / grid.base.speed.speed_rpm
+    return float(np.mean(1.0 / axis.values))
+
+
+def _inverse_rpm_sum(grid: Grid, chunk: Chunk) -> float:
+    """The sum of 1 / speed_rpm over a chunk's designs or operating points."""
+    speeds = chunk.values.get(SPEED)
+    if speeds is None:
+        return len(chunk.ids) / grid.base.speed.speed_rpm
+    return float(np.sum(1.0 / np.asarray(speeds, dtype=float)))
+
+
 class _Cancelled(Exception):
     """The cancel event was seen between chunks (run_sweep raises SweepCancelled)."""
 
@@ -218,6 +243,7 @@ class _Plan:
     chunk_size: int
     tuning: object
     tuning_meta: dict
+    n_workers: int  # jobs the executor runs at once
 
     @property
     def kind(self) -> str:
@@ -251,7 +277,18 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
         )
     size = chunk_size or default_chunk_size(grid.size, devices, n_workers)
     return _Plan(
-        cfg, grid, drives, devices, name, instance, options, workers, size, tuning, tuning_metadata(tuning, cuda)
+        cfg,
+        grid,
+        drives,
+        devices,
+        name,
+        instance,
+        options,
+        workers,
+        size,
+        tuning,
+        tuning_metadata(tuning, cuda),
+        n_workers,
     )
 
 
@@ -339,8 +376,11 @@ class _SweepRun:
         self.progress = progress
         self.cancelled = cancel.is_set if cancel is not None else (lambda: False)
         self.t_start = t_start
+        cfg = plan.cfg
+        work = Work.of(cfg.solver, cfg.absorber.enabled, self.grid.size, self.grid.n_ops, _mean_inverse_rpm(self.grid))
+        nominal = NOMINAL_STEPS_S[plan.kind] * plan.n_workers
         self.clock = ProgressClock(
-            self.grid.size, manifest.n_chunks, self.grid.n_ops, plan.cfg.absorber.enabled, t0=t_start
+            self.grid.size, manifest.n_chunks, self.grid.n_ops, work, nominal, plan.n_workers, t0=t_start
         )
         self.baselines_done = self.grid.n_ops if manifest.baselines_done else 0
         self.integrate_s = 0.0
@@ -388,13 +428,17 @@ class _SweepRun:
         self.units = parameter_units(self.grid)
         try:
             self.report("baselines")
-            self.clock.start_work(manifest.rows_done(), self.baselines_done)
+            t_work = time.perf_counter()
+            self.clock.start_work(manifest.rows_done(), manifest.baselines_done)
             baselines = self.baselines(size)
+            self.clock.start_designs()
             self.report("designs")
+            designs_before = manifest.rows_done()
             self.designs(size, baselines)
             if owned:
                 runner.close()
             counts = manifest.finish(runner.description)
+            work_s = time.perf_counter() - t_work
             plots_s = self.draw(draw_plots)
         except _Cancelled:
             if owned:
@@ -421,6 +465,8 @@ class _SweepRun:
             runner.description,
             plots_s=plots_s,
             tuning=plan.tuning_meta,
+            work_s=work_s,
+            designs_run=manifest.rows_done() - designs_before,
         )
 
     def baselines(self, size: int) -> pd.DataFrame:
@@ -436,6 +482,7 @@ class _SweepRun:
                 frames.append(baseline_frame(grid, chunk, res))
                 self.integrate_s += res.run_s
                 self.baselines_done += len(chunk.ids)
+                self.clock.chunk_done(self.clock.work.per_baseline * _inverse_rpm_sum(grid, chunk))
                 self.report("baselines")
 
             # each chunk is expanded once and travels with its job to the writer
@@ -463,6 +510,7 @@ class _SweepRun:
             self.chunks_run += 1
             if res is not None:
                 self.integrate_s += res.run_s
+            self.clock.chunk_done(self.clock.work.per_design * _inverse_rpm_sum(grid, chunk), len(frame))
             self.report("designs")
 
         chunks = (
