@@ -169,3 +169,24 @@ def test_a_sweep_reports_an_estimate_from_its_first_report_and_its_rate_leaves_t
     designs = [p for p in seen if p.phase == "designs"]
     assert designs[-1].rate_designs_s is not None
     assert seen[-1].rate_designs_s == designs[-1].rate_designs_s, "the rate stops at the last design chunk"
+
+
+def test_no_plots_skips_the_maps_phase_and_the_summary_says_how_to_draw_them(tmp_path, capsys):
+    from pistonnes.cli import main
+
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(
+        "[solver]\nwarmup_cycles = 1\nmax_warmup_cycles = 1\neval_cycles = 2\n"
+        "[sweep]\nspeed_rpm = [3000.0, 4000.0]\nk_t = [20.0, 65.0, 110.0]\nc_t = [0.0, 0.02]\n"
+    )
+    out = tmp_path / "out"
+    assert main(["sweep", str(cfg), "--out", str(out), "--device", "cpu", "--workers", "1", "--no-plots"]) == 0
+    printed = capsys.readouterr()
+    assert not (out / "plots").exists()
+    assert f"  plots:   not drawn (--no-plots); draw them with: pistonnes plot {out}" in printed.out
+    speed = next(ln for ln in printed.out.splitlines() if ln.startswith("  speed:"))
+    assert "12 designs integrated and written in" in speed and "maps 0.0 s" in speed
+    phases = [ln.split(":")[1].strip() for ln in printed.err.splitlines() if ln.startswith("pistonnes sweep: ")]
+    assert phases[0] == "baselines" and "designs" in phases and "maps" not in phases
+    assert main(["sweep", str(cfg), "--out", str(out), "--device", "cpu", "--no-plots"]) == 0
+    assert "plots not redrawn (--no-plots)" in capsys.readouterr().out and not (out / "plots").exists()
