@@ -63,7 +63,7 @@ def test_an_unfinished_sweep_has_no_designs_folder_so_plain_readers_notice(tmp_p
         pd.read_parquet(out / "designs")
     with pytest.raises(duckdb.IOException, match="No files found"):
         duckdb.sql(f"SELECT count(*) FROM read_parquet('{out}/designs/*.parquet')").fetchall()
-    with pytest.raises(Exception, match="designs"):
+    with pytest.raises(pl.exceptions.ComputeError, match="expanded paths were empty"):
         pl.scan_parquet(str(out / "designs" / "*.parquet")).collect()
     # read_sweep reads what is there, and says it is partial
     with pytest.warns(pistonnes.PartialSweepWarning, match=rf"\({stopped.chunks_done} of 6 chunks\)"):

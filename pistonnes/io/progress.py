@@ -85,13 +85,19 @@ class Progress:
             self._show(force=self.tty)
 
     def close(self) -> None:
+        """End the display (idempotent; safe from another thread: a process stopping at
+        once does not wait long for a line being written)."""
         self._closed.set()
-        with self._lock:
+        locked = self._lock.acquire(timeout=1.0)
+        try:
             if self.enabled and self.tty and self._drawn:
                 self.stream.write("\n")
                 self.stream.flush()
             self._drawn = False
             self.enabled = False
+        finally:
+            if locked:
+                self._lock.release()
 
     # ------------------------------------------------------------------ showing
     def line(self, p, now: float | None = None) -> str:

@@ -16,6 +16,8 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
+
 PHASES = ("baselines", "designs", "maps")
 # 3-DOF design-steps/s of one worker, float64 at the default tolerance: a CPU core (1.84e7
 # for random designs on an idle core in benchmarks/RESULTS.md; 5.4e6-5.6e6 for 128 paper
@@ -89,6 +91,26 @@ class Work:
         return cls(
             per_design, per_baseline, per_design * mean_inverse_rpm * n_designs, per_baseline * mean_inverse_rpm * n_ops
         )
+
+
+SPEED = "speed.speed_rpm"
+
+
+def mean_inverse_rpm(grid) -> float:
+    """The mean of 1 / speed_rpm over the designs (a design's steps per cycle go as
+    1 / speed; every speed of a grid axis has as many designs)."""
+    axis = next((a for a in grid.grid_axes if a.name == SPEED), None)
+    if axis is None:
+        return 1.0 / grid.base.speed.speed_rpm
+    return float(np.mean(1.0 / axis.values))
+
+
+def inverse_rpm_sum(grid, chunk) -> float:
+    """The sum of 1 / speed_rpm over a chunk's designs or operating points."""
+    speeds = chunk.values.get(SPEED)
+    if speeds is None:
+        return len(chunk.ids) / grid.base.speed.speed_rpm
+    return float(np.sum(1.0 / np.asarray(speeds, dtype=float)))
 
 
 class ProgressClock:

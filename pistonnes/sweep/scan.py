@@ -38,7 +38,7 @@ from .devices import resolve_devices
 from .executors import DEFAULT_EXECUTOR, Executor, Job, check_executor, create_executor, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
-from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work
+from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work, inverse_rpm_sum, mean_inverse_rpm
 from .runner import Batch, design_row
 from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units
 
@@ -158,26 +158,6 @@ def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
 
 def _metadata_axes(grid: Grid) -> list[dict]:
     return [dict(name=a.name, column=a.column, kind=a.kind, sampled=a.sampled) for a in grid.axes]
-
-
-SPEED = "speed.speed_rpm"
-
-
-def _mean_inverse_rpm(grid: Grid) -> float:
-    """The mean of 1 / speed_rpm over the designs (a design's steps per cycle go as
-    1 / speed; every speed of a grid axis has as many designs)."""
-    axis = next((a for a in grid.grid_axes if a.name == SPEED), None)
-    if axis is None:
-        return 1.0 / grid.base.speed.speed_rpm
-    return float(np.mean(1.0 / axis.values))
-
-
-def _inverse_rpm_sum(grid: Grid, chunk: Chunk) -> float:
-    """The sum of 1 / speed_rpm over a chunk's designs or operating points."""
-    speeds = chunk.values.get(SPEED)
-    if speeds is None:
-        return len(chunk.ids) / grid.base.speed.speed_rpm
-    return float(np.sum(1.0 / np.asarray(speeds, dtype=float)))
 
 
 class _Cancelled(Exception):
@@ -377,7 +357,7 @@ class _SweepRun:
         self.cancelled = cancel.is_set if cancel is not None else (lambda: False)
         self.t_start = t_start
         cfg = plan.cfg
-        work = Work.of(cfg.solver, cfg.absorber.enabled, self.grid.size, self.grid.n_ops, _mean_inverse_rpm(self.grid))
+        work = Work.of(cfg.solver, cfg.absorber.enabled, self.grid.size, self.grid.n_ops, mean_inverse_rpm(self.grid))
         nominal = NOMINAL_STEPS_S[plan.kind] * plan.n_workers
         self.clock = ProgressClock(
             self.grid.size, manifest.n_chunks, self.grid.n_ops, work, nominal, plan.n_workers, t0=t_start
@@ -482,7 +462,7 @@ class _SweepRun:
                 frames.append(baseline_frame(grid, chunk, res))
                 self.integrate_s += res.run_s
                 self.baselines_done += len(chunk.ids)
-                self.clock.chunk_done(self.clock.work.per_baseline * _inverse_rpm_sum(grid, chunk))
+                self.clock.chunk_done(self.clock.work.per_baseline * inverse_rpm_sum(grid, chunk))
                 self.report("baselines")
 
             # each chunk is expanded once and travels with its job to the writer
@@ -510,7 +490,7 @@ class _SweepRun:
             self.chunks_run += 1
             if res is not None:
                 self.integrate_s += res.run_s
-            self.clock.chunk_done(self.clock.work.per_design * _inverse_rpm_sum(grid, chunk), len(frame))
+            self.clock.chunk_done(self.clock.work.per_design * inverse_rpm_sum(grid, chunk), len(frame))
             self.report("designs")
 
         chunks = (
