@@ -150,10 +150,10 @@ def summary_text(run, out: Path) -> str:
 
 def cmd_sweep(args) -> int:
     """``pistonnes sweep``. SIGINT and SIGTERM stop it between chunks (the chunks in
-    flight finish and are recorded), or at once where no chunk runs (starting, drawing
-    the maps); it ends with one line saying what was kept and the command that continues
-    it, exit status 130 (SIGINT) or 143 (SIGTERM). A second signal ends it at once, with
-    the same line (pistonnes.interrupts)."""
+    flight finish and are recorded) or between figures of the maps, and at once before
+    its chunks begin (imports, kernel compilation); it ends with one line saying what was
+    kept and the command that continues it, exit status 130 (SIGINT) or 143 (SIGTERM). A
+    second signal ends it at once, with the same line (pistonnes.interrupts)."""
     import signal
     import threading
 
@@ -173,8 +173,13 @@ def cmd_sweep(args) -> int:
         phase[0] = p.phase
         progress(p)
 
+    def figure_done(done: int, total: int) -> None:
+        if cancel.is_set():  # between figures: never while a drawing worker is being started
+            raise KeyboardInterrupt
+        progress.figures(done, total)
+
     def draw(folder):
-        drawn.append(_draw_sweep_plots(folder, progress.figures))
+        drawn.append(_draw_sweep_plots(folder, figure_done))
 
     def at_once(signum):
         progress.close()
@@ -185,7 +190,7 @@ def cmd_sweep(args) -> int:
         print(f"pistonnes: interrupted: {stopped_text(out, args)}", file=sys.stderr)
         return exit_status(stop.signum or signal.SIGINT)
 
-    interruptible = lambda: phase[0] not in ("baselines", "designs")  # noqa: E731
+    interruptible = lambda: phase[0] == "starting"  # noqa: E731
     stop = StopOnSignal(cancel, interruptible, lambda signum: progress.stopping(), at_once)
     try:  # around the handlers too: a signal may come while they are being set
         with stop:

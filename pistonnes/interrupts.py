@@ -3,10 +3,9 @@
 The first SIGINT (Ctrl-C) or SIGTERM sets an event (``run_sweep``'s ``cancel``) at once,
 from a thread that reads the signal's wake-up byte, so it is seen even while the main
 thread is inside a long C call; the work then stops between chunks, and the command
-prints one line and exits 128 + the signal's number (130, 143). Where the work cannot
-stop between chunks (``interruptible`` phases: before the sweep's chunks begin, while
-the maps are drawn) the signal raises KeyboardInterrupt in the main thread instead, as
-Ctrl-C does by default. A second signal ends the process at once: ``at_once(signum)``
+prints one line and exits 128 + the signal's number (130, 143). Where there are no
+chunks to stop between (``interruptible``: before the sweep's chunks begin) the signal
+raises KeyboardInterrupt in the main thread instead, as Ctrl-C does by default. A second signal ends the process at once: ``at_once(signum)``
 (which prints its line) and ``os._exit(128 + signum)``; the worker processes end with it
 (pistonnes.host.follow_parent), and a sweep folder is left as a SIGKILL leaves it:
 resumable, its manifest listing exactly the complete chunks.

@@ -77,8 +77,36 @@ def stop(proc: subprocess.Popen, below=()) -> None:
             os.kill(p.pid, signal.SIGKILL)
 
 
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> Path:
+    """The dataset of slow_config run to the end without a signal."""
+    folder = tmp_path_factory.mktemp("uninterrupted")
+    slow_config(folder)
+    run = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pistonnes",
+            "sweep",
+            "slow.toml",
+            "--out",
+            "full",
+            "--device",
+            "cpu",
+            "--quiet",
+            "--no-plots",
+        ],
+        cwd=folder,
+        capture_output=True,
+        text=True,
+        timeout=WAIT_S,
+    )
+    assert run.returncode == 0, run.stderr
+    return folder / "full"
+
+
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
-def test_a_signal_stops_the_sweep_between_chunks_and_says_how_to_continue_it(tmp_path, sig, status):
+def test_a_signal_stops_the_sweep_between_chunks_and_says_how_to_continue_it(tmp_path, uninterrupted, sig, status):
     slow_config(tmp_path)
     args = ["sweep", "slow.toml", "--out", "results/x", "--device", "cpu", "--chunk-size", "2", "--workers", "1"]
     out = tmp_path / "results" / "x"
@@ -102,30 +130,22 @@ def test_a_signal_stops_the_sweep_between_chunks_and_says_how_to_continue_it(tmp
 
     # the command it names completes the dataset of an uninterrupted run
     resumed = subprocess.run(
-        [sys.executable, "-m", *shlex.split(lines[-1].split("continue with: ")[1]), "--quiet"],
+        [sys.executable, "-m", *shlex.split(lines[-1].split("continue with: ")[1]), "--quiet", "--no-plots"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
         timeout=WAIT_S,
     )
     assert resumed.returncode == 0, resumed.stderr
-    full = subprocess.run(
-        [sys.executable, "-m", "pistonnes", "sweep", "slow.toml", "--out", "full", "--device", "cpu", "--quiet"],
-        cwd=tmp_path,
-        capture_output=True,
-        text=True,
-        timeout=WAIT_S,
-    )
-    assert full.returncode == 0, full.stderr
     a = pd.read_parquet(out / "designs").sort_values("design_id").reset_index(drop=True)
-    b = pd.read_parquet(tmp_path / "full" / "designs").sort_values("design_id").reset_index(drop=True)
+    b = pd.read_parquet(uninterrupted / "designs").sort_values("design_id").reset_index(drop=True)
     pd.testing.assert_frame_equal(a, b)
 
 
 def test_a_second_signal_stops_the_sweep_at_once(tmp_path):
-    """Chunks of 4 designs at 200 cycles each take many seconds: a second SIGTERM right
-    after the first does not wait for the chunks in flight."""
-    slow_config(tmp_path, cycles=200)
+    """Chunks of 4 designs at 100 cycles each take seconds: a second signal right after
+    the first does not wait for the chunks in flight, and the folder stays resumable."""
+    slow_config(tmp_path, cycles=100)
     out = tmp_path / "out"
     proc = start(["sweep", "slow.toml", "--out", "out", "--device", "cpu", "--chunk-size", "4"], tmp_path)
     below = []

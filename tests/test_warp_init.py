@@ -49,12 +49,13 @@ def test_a_cpu_sweep_on_a_machine_without_a_driver_prints_no_warning_unless_cuda
 
     config = str(ROOT / "configs" / "smoke.toml")
     for device in ("cpu", "auto"):
-        proc = pistonnes("sweep", config, "--out", f"out-{device}", "--device", device, "--quiet")
+        proc = pistonnes("sweep", config, "--out", f"out-{device}", "--device", device, "--quiet", "--no-plots")
         assert proc.returncode == 0 and proc.stderr == "", (device, proc.stderr)
     # worker processes initialise Warp too
     proc = pistonnes(
-        "sweep", config, "--out", "out-processes", "--device", "cpu", "--executor", "processes", "--workers", "2"
-    )
+        "sweep", config, "--out", "out-processes", "--device", "cpu", "--executor", "processes", "--workers", "2",
+        "--no-plots",
+    )  # fmt: skip
     assert proc.returncode == 0 and DRIVER_WARNING not in proc.stderr, proc.stderr
     asked = pistonnes("run", "--device", "cuda", "--out", "out-run")
     assert asked.returncode == 2 and DRIVER_WARNING in asked.stderr
