@@ -35,7 +35,7 @@ class SweepProgress:
     """A sweep's state after a chunk (and at the start of each phase).
 
     phase: "baselines" (the 2-DOF runs, one per operating point), "designs" (the 3-DOF
-        runs, one per design) or "maps" (drawing the contour maps).
+        runs, one per design) or "maps" (drawing the maps).
     designs_done, designs_total: design rows in the dataset, and how many it will hold
         (those of chunks done before a resume included).
     chunks_done, chunks_total: design chunks whose files are in place (the manifest's).
