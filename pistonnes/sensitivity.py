@@ -51,12 +51,15 @@ def sobol_indices(y: np.ndarray, names: list[str], resamples: int = 1000, seed: 
 
 def sobol_from_folder(folder: Path, metric: str, resamples: int = 1000, seed: int = 0) -> SobolResult:
     """Indices of ``metric`` over a mode = 'sobol' sweep in ``folder``; writes
-    ``sobol-<metric>.parquet`` and ``plots/sobol-<metric>.png`` there."""
-    from .io.dataset import read_sweep
+    ``sobol-<metric>.parquet`` and ``plots/sobol-<metric>.png`` there. An unfinished
+    sweep is refused (SweepUnfinished): its Saltelli blocks would be dropped as if
+    they had failed."""
+    from .io.dataset import finished_designs, read_sweep
     from .io.parquet import write_frame
     from .io.plots_sensitivity import sobol_figure
 
     folder = Path(folder)
+    finished_designs(folder)
     df = read_sweep(folder)
     meta = df.attrs["metadata"]
     if meta.get("mode") != "sobol":

@@ -70,7 +70,7 @@ def test_an_unfinished_sweep_has_no_designs_folder_so_plain_readers_notice(tmp_p
         partial = pistonnes.read_sweep(out)
     assert len(partial) == 2 * stopped.chunks_done
     # the questions for a finished sweep are refused in one line
-    for command in (["plot", str(out)], ["best", str(out)]):
+    for command in (["plot", str(out)], ["best", str(out)], ["analyze", "sobol", str(out), "--metric", "energy"]):
         assert main(command) == 2
         line = one_error_line(capsys)
         assert f"holds an unfinished sweep ({stopped.chunks_done} of 6 chunks): expected a finished one" in line

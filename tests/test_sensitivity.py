@@ -82,7 +82,7 @@ def test_analyze_refuses_what_it_cannot_analyse(tmp_path):
     pistonnes.run_sweep(cfg, tmp_path / "g", device="cpu")
     for argv, words in (
         (["analyze", "sobol", str(tmp_path / "g")], ["mode = 'grid'", "mode = 'sobol'"]),
-        (["analyze", "sobol", str(tmp_path / "nothing")], ["nothing", "not a folder"]),
+        (["analyze", "sobol", str(tmp_path / "nothing")], ["nothing", "does not exist"]),
     ):
         p = subprocess.run([sys.executable, "-m", "pistonnes", *argv], capture_output=True, text=True, timeout=120)
         lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
