@@ -386,7 +386,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("sweep", help="scan designs over the [sweep] axes; write a Parquet dataset and contour maps")
+    p = sub.add_parser("sweep", help="scan designs over the [sweep] axes; write a Parquet dataset and its maps")
     p.add_argument("config", nargs="?", help="TOML config with a [sweep] section (default: the embedded default sweep)")
     p.add_argument("--out", help="results folder (default: results/<config name>)")
     p.add_argument(

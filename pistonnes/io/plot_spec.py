@@ -1,4 +1,4 @@
-"""The ``[plots]`` section: which contour maps a sweep draws, validated when the config
+"""The ``[plots]`` section: which maps a sweep draws, validated when the config
 loads (no matplotlib here: the sweep layer and the config loader import this module).
 
 Keys: ``maps`` (list of [x, y] axis columns; default the pairs of k_t, c_t, speed_rpm

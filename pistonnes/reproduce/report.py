@@ -71,7 +71,7 @@ def _notes(rows) -> list[str]:
 
 
 def _sweep_maps(study_dir: Path, name: str, fig_dir: Path, workers: int = 1) -> list[Path]:
-    """Draw a study's contour maps and copy them into the report's figure folder."""
+    """Draw a study's maps and copy them into the report's figure folder."""
     import pandas as pd
 
     part = sorted((study_dir / "designs").glob("*.parquet"))[0]

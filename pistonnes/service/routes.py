@@ -250,7 +250,7 @@ ROUTES = [
     Route("GET", "/api/sweeps/{job_id}/designs.parquet", designs_parquet, "the whole dataset as one Parquet file"),
     Route("GET", "/api/sweeps/{job_id}/baselines.parquet", baselines_parquet, "the 2-DOF baselines"),
     Route("GET", "/api/sweeps/{job_id}/best", best, "the best designs (?metric=, ?n=)"),
-    Route("GET", "/api/sweeps/{job_id}/plots", plots, "the job's contour maps"),
+    Route("GET", "/api/sweeps/{job_id}/plots", plots, "the job's maps"),
     Route("GET", "/api/sweeps/{job_id}/plots/{name}.png", plot, "one map"),
     Route("GET", "/", index, "the web page"),
     Route("GET", "/web/{name}", web_file, "the web page's script and style"),
