@@ -65,8 +65,14 @@ def test_off_a_terminal_the_display_prints_a_plain_line_per_phase_and_every_few_
         .splitlines()[-1]
         .endswith("stopping: the chunks in flight finish first (a second signal stops at once)")
     )
+    display(SweepProgress("maps", 12, chunks_done=3, baselines_done=2, elapsed_s=20.0, eta_s=None, **COMMON))
+    assert (
+        stream.getvalue()
+        .splitlines()[-1]
+        .endswith("stopping: the figures being drawn finish first (a second signal stops at once)")
+    ), "while the maps are drawn there are no chunks in flight"
     display.close()
-    assert len(stream.getvalue().splitlines()) == 4, "close adds nothing off a terminal"
+    assert len(stream.getvalue().splitlines()) == 5, "close adds nothing off a terminal"
 
 
 def test_the_plain_lines_thin_out_to_a_tenth_of_the_time_elapsed():

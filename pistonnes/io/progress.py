@@ -73,8 +73,9 @@ class Progress:
             self._show(force=done in (0, total) and not self.tty)
 
     def stopping(self) -> None:
-        """A stop was asked for: the chunks in flight finish first (said at once on a
-        terminal; off one, in the next line due)."""
+        """A stop was asked for: the chunks in flight (while the maps are drawn: the
+        figures being drawn) finish first (said at once on a terminal; off one, in the
+        next line due)."""
         with self._lock:
             self._stopping = True
             self._show(force=self.tty)
@@ -115,10 +116,11 @@ class Progress:
             parts.append(f"{p.rate_designs_s:,.0f} designs/s")
         parts.append(clock(p.elapsed_s + since) + ("" if self.tty else " elapsed"))
         if self._stopping:
+            what = "the figures being drawn" if p.phase == "maps" else "the chunks in flight"
             parts.append(
-                "stopping after the chunks in flight (again: at once)"
+                f"stopping after {what} (again: at once)"
                 if self.tty
-                else "stopping: the chunks in flight finish first (a second signal stops at once)"
+                else f"stopping: {what} finish first (a second signal stops at once)"
             )
         elif p.phase != "maps":
             parts.append(_eta(p, since, self.tty))
