@@ -63,7 +63,7 @@ def sweep_summary(r, drawn=None, no_plots: bool = False) -> str:
     rate = r.designs_run / r.work_s if r.work_s > 0 else float("nan")
     other = r.wall_s - r.work_s - r.plots_s - r.compile_s
     lines = [
-        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s",
+        f"pistonnes sweep: {r.n_designs:,} design{'s' * (r.n_designs != 1)} at {r.n_ops:,} operating point{'s' * (r.n_ops != 1)} on {r.device} in {r.wall_s:.1f} s",
         f"  speed:   {rate:,.0f} designs/s: {r.designs_run:,} designs integrated and written in {r.work_s:.1f} s (baselines included; kernels {r.integrate_s:.1f} s summed over workers); besides: start-up {max(other, 0.0):.1f} s, kernel compile/load {r.compile_s:.1f} s, maps {r.plots_s:.1f} s",
         f"  status:  {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
         *([f"  kernel tuning: {r.tuning['spec']}"] if r.tuning.get("spec") else []),
