@@ -43,9 +43,11 @@ _ERRORS = (
     "ForeignResults",
     "ConfigMismatch",
     "DeviceKindMismatch",
+    "ChunkSizeMismatch",
     "UnfinishedSweep",
     "WriteFailed",
     "NotASweep",
+    "SweepUnfinished",
     "SweepCancelled",
     "WorkersLost",
 )

@@ -5,19 +5,23 @@ Every error that is the user's to fix ends as one line on stderr, ``pistonnes: e
 typed errors (pistonnes.errors) worded for Python; this module words those that name a
 flag (``--out``, ``--resume``, ``--device``) for the command line (cli_message).
 ``PISTONNES_TUNING`` (a kernel tuning spec, speed only) is honoured here and recorded in
-every file written.
+every file written. The words of ``pistonnes sweep``'s summary and interrupt line are in
+pistonnes.cli_sweep.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import tempfile
 from pathlib import Path
 
 from . import __version__
+from .cli_sweep import stopped_text, sweep_summary
 from .errors import (
+    ChunkSizeMismatch,
     ConfigMismatch,
     DeviceKindMismatch,
     FolderBusy,
@@ -146,37 +150,83 @@ def summary_text(run, out: Path) -> str:
 
 
 def cmd_sweep(args) -> int:
-    from .errors import ConfigError
-    from .io.config import locate_later_error
-    from .io.progress import Progress
-    from .sweep.scan import run_sweep
+    """``pistonnes sweep``. SIGINT and SIGTERM stop it between chunks (the chunks in
+    flight finish and are recorded) or between figures of the maps, and at once before
+    its chunks begin (imports, kernel compilation); it ends with one line saying what was
+    kept and the command that continues it, exit status 130 (SIGINT) or 143 (SIGTERM). A
+    second signal ends it at once, with the same line (pistonnes.interrupts)."""
+    import signal
+    import threading
 
-    cfg = _config(args.config)
-    tuning = tuning_from_environment()
-    out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
-    options = {"address": args.address} if args.address else {}
-    progress = Progress(enabled=False if args.quiet else None)
+    from .errors import ConfigError, SweepCancelled
+    from .interrupts import StopOnSignal, exit_status
+    from .io.progress import Progress
+
+    progress = Progress(enabled=not args.quiet)
+    phase = ["starting"]  # the phase of the last progress report
+    cancel = threading.Event()
     drawn = []  # the maps' DrawnMaps, for the summary
-    try:
-        result = run_sweep(
-            cfg,
-            out,
-            executor=args.executor,
-            executor_options=options,
-            device=args.device,
-            chunk_size=args.chunk_size,
-            resume=args.resume,
-            workers=args.workers,
-            progress=progress,
-            tuning=tuning,
-            draw_plots=lambda folder: drawn.append(_draw_sweep_plots(folder)),
-        )
-    except ConfigError as exc:
-        raise locate_later_error(cfg, exc) from None
+    cfg = out = None
+
+    def report(p):
+        if cancel.is_set() and p.phase == "maps":  # stopped as the dataset was completed
+            raise KeyboardInterrupt
+        phase[0] = p.phase
+        progress(p)
+
+    def figure_done(done: int, total: int) -> None:
+        if cancel.is_set():  # between figures: never while a drawing worker is being started
+            raise KeyboardInterrupt
+        progress.figures(done, total)
+
+    def draw(folder):
+        drawn.append(_draw_sweep_plots(folder, figure_done))
+
+    def at_once(signum):
+        progress.close()
+        print(f"pistonnes: interrupted again, stopped at once: {stopped_text(out, args)}", file=sys.stderr, flush=True)
+
+    def interrupted() -> int:
+        progress.close()
+        print(f"pistonnes: interrupted: {stopped_text(out, args)}", file=sys.stderr)
+        return exit_status(stop.signum or signal.SIGINT)
+
+    interruptible = lambda: phase[0] == "starting"  # noqa: E731
+    stop = StopOnSignal(cancel, interruptible, lambda signum: progress.stopping(), at_once)
+    try:  # around the handlers too: a signal may come while they are being set
+        with stop:
+            from .io.config import locate_later_error
+            from .sweep.scan import run_sweep  # numpy, pandas, Warp: a second or two, interruptible
+
+            cfg = _config(args.config)
+            tuning = tuning_from_environment()
+            out = check_output_dir(Path(args.out) if args.out else _default_out(args.config))
+            result = run_sweep(
+                cfg,
+                out,
+                executor=args.executor,
+                executor_options={"address": args.address} if args.address else {},
+                device=args.device,
+                chunk_size=args.chunk_size,
+                resume=args.resume,
+                workers=args.workers,
+                progress=report,
+                cancel=cancel,
+                tuning=tuning,
+                draw_plots=None if args.no_plots else draw,
+            )
+    except (SweepCancelled, KeyboardInterrupt):
+        return interrupted()
+    except Exception as exc:
+        if stop.signum is not None:  # what the interrupt left behind (cut short inside an import, say)
+            return interrupted()
+        if isinstance(exc, ConfigError):
+            raise (locate_later_error(cfg, exc) if cfg is not None else exc) from None
+        raise
     finally:
         progress.close()
     if not args.quiet:
-        print(sweep_summary(result, drawn[-1] if drawn else None))
+        print(sweep_summary(result, drawn[-1] if drawn else None, args.no_plots))
         print(_best_lines(result.out))
     return 0
 
@@ -192,32 +242,10 @@ def _best_lines(folder: Path) -> str:
         return f"  best: {exc}"
 
 
-def _draw_sweep_plots(folder: Path):
+def _draw_sweep_plots(folder: Path, on_figure=None):
     from .io.plots_sweep import draw_from_folder
 
-    return draw_from_folder(folder, workers=0)  # one process per core (io.plots_sweep)
-
-
-def _maps_line(out: Path, drawn) -> str:
-    if drawn is not None and not drawn.paths:
-        return f"  plots:   none ({drawn.reason})"
-    return f"  plots:   {out}/plots/"
-
-
-def sweep_summary(r, drawn=None) -> str:
-    counts = ", ".join(f"{v:,} {k}" for k, v in sorted(r.status_counts.items(), key=lambda kv: -kv[1]))
-    if r.already_complete:
-        maps = f"plots redrawn in {r.out}/plots/" if drawn is None or drawn.paths else f"no plots ({drawn.reason})"
-        return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); {maps}"
-    rate = r.n_designs / r.wall_s if r.wall_s > 0 else float("nan")
-    lines = [
-        f"pistonnes sweep: {r.n_designs:,} designs at {r.n_ops:,} operating points on {r.device} in {r.wall_s:.1f} s ({rate:,.0f} designs/s; kernel compile/load {r.compile_s:.1f} s, kernels {r.integrate_s:.1f} s summed over workers, maps {r.plots_s:.1f} s)",
-        f"  status: {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
-        *([f"  kernel tuning: {r.tuning['spec']}"] if r.tuning.get("spec") else []),
-        f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
-        _maps_line(r.out, drawn),
-    ]
-    return "\n".join(lines)
+    return draw_from_folder(folder, workers=0, on_figure=on_figure)  # one process per core (io.plots_sweep)
 
 
 def cmd_reproduce(args) -> int:
@@ -239,28 +267,70 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_plot(args) -> int:
+    from .io.dataset import finished_metadata
     from .io.plots_sweep import draw_from_folder
 
     folder = Path(args.dir)
-    if not (folder / "designs").is_dir():
-        raise OutputError(
-            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
-        )
-    drawn = draw_from_folder(folder, workers=0)
+    maps, slices = plot_request(args, finished_metadata(folder)["axes"])
+    drawn = draw_from_folder(folder, workers=0, maps=maps, slices=slices, metrics=args.metric)
     if not args.quiet:
-        where = f"in {folder}/plots/" if drawn.paths else f"({drawn.reason})"
+        names = ", ".join(p.name for p in drawn.paths) if len(drawn.paths) <= 3 else ""
+        where = f"in {folder}/plots/" + (f": {names}" if names else "") if drawn.paths else f"({drawn.reason})"
         print(f"pistonnes plot: {len(drawn.paths)} figure(s) {where}")
     return 0
+
+
+def plot_request(args, axes: list[dict]) -> tuple[list | None, dict | None]:
+    """The map (--x, --y) and slice (--slice K=V ...) that ``pistonnes plot`` asks for,
+    checked against the dataset's axes; None for what is not asked (the [plots] of the
+    dataset's last run, the default maps)."""
+    from .errors import QueryError
+
+    columns = [a["column"] for a in axes]
+    grid = [a["column"] for a in axes if not a["sampled"]]
+    sampled = [a["column"] for a in axes if a["sampled"]]
+    names = ", ".join(columns)
+    if (args.x is None) != (args.y is None):
+        given, missing = ("--x", "--y") if args.x is not None else ("--y", "--x")
+        raise QueryError(f"{given} without {missing}: expected both (the map's axes), or neither")
+    maps = None
+    if args.x is not None:
+        for flag, column in (("--x", args.x), ("--y", args.y)):
+            if column not in columns:
+                raise QueryError(f"{flag} {column}: not a swept axis of this dataset; expected one of {names}")
+        if args.x == args.y:
+            raise QueryError(f"--x {args.x} --y {args.y}: expected two different axes of {names}")
+        held = [c for c in sampled if c not in (args.x, args.y)]
+        if held:
+            raise QueryError(
+                f"--x {args.x} --y {args.y} would hold the sampled axis {held[0]}, which has no grid; expected {held[0]} as --x or --y"
+            )
+        maps = [(args.x, args.y)]
+    slices = {}
+    for item in args.slice or []:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise QueryError(f"--slice {item}: expected AXIS=VALUE, AXIS one of {', '.join(grid)}")
+        if key not in columns:
+            raise QueryError(f"--slice {item}: {key} is not a swept axis of this dataset; expected one of {names}")
+        if key in sampled:
+            raise QueryError(
+                f"--slice {item}: {key} is sampled and cannot be held; expected one of the grid axes {', '.join(grid)}"
+            )
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not math.isfinite(value):
+            raise QueryError(f"--slice {item}: expected a finite number in the unit of {key}")
+        slices[key] = value
+    return maps, slices or None
 
 
 def cmd_best(args) -> int:
     from .io.best import best_from_folder, best_text
 
     folder = Path(args.dir)
-    if not (folder / "designs").is_dir():
-        raise OutputError(
-            f"{str(folder)!r} holds no sweep dataset (no designs/ folder); expected a folder written by pistonnes sweep"
-        )
     print(best_text(best_from_folder(folder, metric=args.metric, n=args.n), folder=folder))
     return 0
 
@@ -283,6 +353,8 @@ def cli_message(exc: PistonnesError, command: str) -> str:
         return f"{out} {exc.what()}: expected {exc.same()}, or another --out"
     if isinstance(exc, UnfinishedSweep):
         return f"{out} holds an unfinished run of this config ({exc.chunks_done} of {exc.chunks_total} chunks); expected --resume to continue it"
+    if isinstance(exc, ChunkSizeMismatch):
+        return f"--chunk-size {exc.asked}: {out} was started with chunks of {exc.started} design{'s' if exc.started != 1 else ''}, and a resumed sweep keeps its chunking; expected --chunk-size {exc.started} or none"
     if isinstance(exc, DeviceKindMismatch):
         return f"{out} was started on {exc.started_on}; expected --device {exc.started_on} to resume it (results differ by device)"
     if isinstance(exc, WriteFailed):
@@ -298,6 +370,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from .io.plot_spec import CRITERIA
     from .sweep.executors import executor_names
 
     parser = _Parser(
@@ -317,7 +390,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("sweep", help="scan designs over the [sweep] axes; write a Parquet dataset and contour maps")
+    p = sub.add_parser("sweep", help="scan designs over the [sweep] axes; write a Parquet dataset and its maps")
     p.add_argument("config", nargs="?", help="TOML config with a [sweep] section (default: the embedded default sweep)")
     p.add_argument("--out", help="results folder (default: results/<config name>)")
     p.add_argument(
@@ -336,8 +409,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="--executor ray: HOST:PORT of the Ray cluster's head (default: RAY_ADDRESS, else a local Ray instance)",
     )
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
-    p.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
-    p.set_defaults(func=cmd_sweep)
+    p.add_argument("--no-plots", action="store_true", help="skip the maps (pistonnes plot DIR draws them later)")
+    p.add_argument("--quiet", action="store_true", help="no progress display, no summary")
+    p.set_defaults(func=cmd_sweep, parser=p)
 
     p = sub.add_parser("reproduce", help="rerun the seed's study and the open questions; write reproduction.md")
     p.add_argument(
@@ -349,8 +423,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_reproduce)
 
-    p = sub.add_parser("plot", help="redraw a sweep's contour maps from its dataset")
-    p.add_argument("dir", help="results folder of a sweep")
+    p = sub.add_parser("plot", help="redraw a finished sweep's maps from its dataset, or any map and slice of it")
+    p.add_argument("dir", help="results folder of a finished sweep")
+    p.add_argument("--x", metavar="AXIS", help="one map, of this axis across (with --y; default: the [plots] maps)")
+    p.add_argument("--y", metavar="AXIS", help="and this axis up")
+    p.add_argument(
+        "--slice",
+        action="append",
+        metavar="AXIS=VALUE",
+        help="hold AXIS at VALUE (in its unit; the nearest swept value is drawn); repeatable",
+    )
+    p.add_argument(
+        "--metric", action="append", choices=CRITERIA, help="criterion drawn (default: all five); repeatable"
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plot)
 

@@ -92,25 +92,6 @@ def test_run_sweep_reports_progress_and_read_sweep_gives_units_and_config(tmp_pa
     pd.testing.assert_frame_equal(df, plain, check_exact=True)
 
 
-def test_the_command_line_display_shows_the_phase_counts_and_time_left():
-    import io
-
-    from pistonnes.io.progress import Progress
-    from pistonnes.sweep.progress import SweepProgress
-
-    stream = io.StringIO()
-    display = Progress(stream=stream, enabled=True)
-    common = dict(designs_total=12, chunks_total=3, baselines_total=2, status_counts={})
-    display(SweepProgress("baselines", 0, chunks_done=0, baselines_done=1, elapsed_s=2.0, eta_s=None, **common))
-    display(SweepProgress("designs", 8, chunks_done=2, baselines_done=2, elapsed_s=65.0, eta_s=30.4, **common))
-    display(SweepProgress("maps", 12, chunks_done=3, baselines_done=2, elapsed_s=90.0, eta_s=None, **common))
-    display.close()
-    lines = stream.getvalue().strip("\r\n").split("\r")
-    assert lines[0].startswith("[" + "#" * 2 + "-" * 26 + "] 1/2 baselines  0:00:02 elapsed  ETA ?")
-    assert "] 8/12 designs  0:01:05 elapsed  ETA 0:00:30" in lines[1] and "#" * 20 in lines[1]
-    assert lines[2].startswith("[" + "#" * 28 + "] drawing maps") and stream.getvalue().endswith("\n")
-
-
 def test_read_sweep_refuses_a_folder_that_is_not_a_sweep_and_warns_on_a_partial_one(tmp_path):
     (tmp_path / "plain").mkdir()
     with pytest.raises(NotASweep) as err:
@@ -194,7 +175,8 @@ def test_cancel_stops_between_chunks_leaves_a_resumable_folder_and_resume_comple
 
     manifest = json.loads((out / "manifest.json").read_text())
     assert not manifest["complete"] and len(manifest["chunks"]) == exc.chunks_done
-    assert {f.name for f in (out / "designs").iterdir()} == {f for c in manifest["chunks"].values() for f in c["files"]}
+    listed = {f for c in manifest["chunks"].values() for f in c["files"]}
+    assert {f.name for f in (out / "designs.unfinished").iterdir()} == listed and not (out / "designs").exists()
     with pytest.raises(UnfinishedSweep, match=r"expected resume=True to continue it"):
         pistonnes.run_sweep(TINY, out, device="cpu")
     resumed = pistonnes.run_sweep(TINY, out, device="cpu", resume=True)
@@ -240,12 +222,8 @@ def with_changes(config: dict, **sections) -> dict:
             {"sweep": {"c_t": [0.0, 0.01]}},
             "holds results computed with [sweep] c_t = [0.0, 0.02]; this config has [0.0, 0.01]: expected the same setting, or another folder",
         ),
-        (
-            {"plots": {"metrics": ["energy"]}},
-            'holds results computed with [plots] metrics = not set; this config has ["energy"]: expected the same setting, or another folder',
-        ),
     ],
-    ids=["predictor", "two settings", "an axis", "plots"],
+    ids=["predictor", "two settings", "an axis"],
 )
 def test_resuming_with_other_settings_is_refused_naming_them(tmp_path, changes, message):
     out = started(tmp_path)
@@ -279,6 +257,54 @@ def test_a_resume_on_another_kind_of_device_is_refused(tmp_path):
     (out / "manifest.json").write_text(json.dumps(manifest))
     with pytest.raises(DeviceKindMismatch, match=r"was started on cuda; this run is on cpu: expected device 'cuda'"):
         pistonnes.run_sweep(TINY, out, device="cpu", resume=True)
+
+
+def test_a_resume_with_another_chunk_size_is_refused_and_the_same_or_none_is_honoured(tmp_path, capsys):
+    """A resumed sweep keeps its chunking (its files are per chunk): an explicit other
+    chunk size is refused, naming both, never silently ignored."""
+    from pistonnes.cli import main
+    from pistonnes.errors import ChunkSizeMismatch
+
+    out = started(tmp_path, chunk_size=4)
+    before = sorted(p.name for p in out.rglob("*"))
+    with pytest.raises(ChunkSizeMismatch) as err:
+        pistonnes.run_sweep(TINY, out, device="cpu", resume=True, chunk_size=5)
+    assert str(err.value) == (
+        f"chunk_size = 5: {str(out)!r} was started with chunks of 4 designs, and a resumed sweep keeps its chunking; expected chunk_size=4 or None"
+    )
+    assert sorted(p.name for p in out.rglob("*")) == before, "nothing touched"
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(
+        "[solver]\nwarmup_cycles = 1\neval_cycles = 2\n[sweep]\nspeed_rpm = [3000.0, 4000.0]\nk_t = [20.0, 65.0, 110.0]\nc_t = [0.0, 0.02]\n"
+    )
+    argv = ["sweep", str(cfg), "--out", str(out), "--device", "cpu", "--resume", "--quiet"]
+    assert main([*argv, "--chunk-size", "3"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"pistonnes: error: --chunk-size 3: --out {str(out)!r} was started with chunks of 4 designs, and a resumed sweep keeps its chunking; expected --chunk-size 4 or none"
+    )
+    assert main([*argv, "--chunk-size", "4"]) == 0
+    assert pistonnes.run_sweep(TINY, out, device="cpu").chunks_skipped == 3
+
+
+def test_values_from_python_are_named_as_toml_writes_them_never_as_numpy_reprs():
+    import numpy as np
+
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"absorber": {"c_t": np.float64(-0.05)}})
+    assert str(err.value) == "[absorber] c_t = -0.05: expected a number >= 0 (N m s/rad)"
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"sweep": {"c_t": np.array([-0.05, 0.01])}})
+    assert "[sweep] c_t: value -0.05 is not admissible" in str(err.value) and "np." not in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"sweep": {"mode": "random", "k_t": {"start": 1.0, "stop": np.float32(0.5)}}})
+    assert "n = the number of samples" in str(err.value) and "None" not in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        pistonnes.load_config({"sweep": {"k_t": {"start": 2.0, "stop": np.float64(1.0), "step": 0.5}}})
+    assert str(err.value) == "[sweep] k_t = {start = 2.0, stop = 1.0, step = 0.5}: expected step > 0 and stop >= start"
+    cfg = pistonnes.load_config(
+        {"sweep": {"k_t": np.linspace(10.0, 20.0, 3), "c_t": {"start": 0.0, "stop": 0.02, "num": 3.0}}}
+    )
+    assert cfg.sweep.size() == 9 and cfg.sweep.axis("c_t").num == 3
 
 
 def test_typed_errors_keep_their_message_and_fields_through_pickle():

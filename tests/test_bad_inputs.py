@@ -77,7 +77,7 @@ CASES = [
         "boolean for a number",
         {"bad.toml": "[piston]\nm_pis = true\n"},
         ["run", "bad.toml"],
-        ["m_pis", "True", "number"],
+        ["m_pis = true", "number"],
     ),
     ("NaN value", {"bad.toml": "[absorber]\nc_t = nan\n"}, ["run", "bad.toml"], ["c_t", "nan", "finite"]),
     ("infinite value", {"bad.toml": "[absorber]\nk_t = inf\n"}, ["run", "bad.toml"], ["k_t", "inf", "finite"]),
@@ -187,6 +187,66 @@ CASES = [
         ["25,000,000", "limit of 20,000,000", "raise it explicitly"],
     ),
     (
+        "key above every section",
+        {"bad.toml": "k_t = 5.0\n[absorber]\nc_t = 0.01\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:1", "k_t = 5.0", "outside any section", "under [absorber]"],
+    ),
+    (
+        "axis num written as a huge float",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 1e17}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000", "raise it explicitly"],
+    ),
+    (
+        "axis num a huge integer",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, num = 100000000000000000}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000"],
+    ),
+    (
+        "axis step too small",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, step = 1e-17}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000"],
+    ),
+    (
+        "sample count huge",
+        {"bad.toml": "[sweep]\nmode = 'lhs'\nn = 1e17\nk_t = {start = 1.0, stop = 2.0}\n"},
+        ["sweep", "bad.toml"],
+        ["1e+17 designs exceed the limit of 20,000,000"],
+    ),
+    (
+        "one axis too long under a raised limit",
+        {"bad.toml": "[sweep]\nlimit = 1e9\nk_t = {start = 1.0, stop = 2.0, num = 30000000}\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:3", "k_t: 30,000,000 values on one axis", "at most 10,000,000"],
+    ),
+    (
+        "design limit beyond 64-bit ids",
+        {"bad.toml": "[sweep]\nlimit = 1e19\nk_t = [1.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "limit = 1e+19", "from 1 to 9,007,199,254,740,992"],
+    ),
+    (
+        "sampling without a sample count",
+        {"bad.toml": "[sweep]\nmode = 'lhs'\nk_t = {start = 1.0, stop = 2.0}\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "mode = 'lhs' without n", "samples per grid point"],
+    ),
+    (
+        "axis step of zero",
+        {"bad.toml": "[sweep]\nk_t = {start = 1.0, stop = 2.0, step = 0.0}\n"},
+        ["sweep", "bad.toml"],
+        ["k_t = {start = 1.0, stop = 2.0, step = 0.0}", "step > 0"],
+    ),
+    (
+        "axis value outside the key's range",
+        {"bad.toml": "[sweep]\nc_t = {start = -0.05, stop = 0.01, num = 4}\n"},
+        ["sweep", "bad.toml"],
+        ["c_t: value -0.05 is not admissible", ">= 0"],
+    ),
+    (
         "invalid combination on a grid",
         {"bad.toml": "[sweep]\na = [0.01, 0.03]\nL = [0.025, 0.04]\n"},
         ["sweep", "bad.toml"],
@@ -262,6 +322,32 @@ CASES = [
     ("chunk size of zero", {}, ["sweep", "--chunk-size", "0"], ["--chunk-size 0", ">= 1"]),
     ("unknown device on the command line", {}, ["sweep", "--device", "tpu"], ["--device 'tpu'", "'cuda:N'"]),
     ("plot of a folder without a dataset", {"empty/x": ""}, ["plot", "empty"], ["empty", "no sweep dataset"]),
+    ("plot of a missing folder", {}, ["plot", "nowhere"], ["'nowhere' does not exist"]),
+    (
+        "plot of an unfinished sweep",
+        {"run/manifest.json": '{"complete": false, "chunks": {}, "n_chunks": 3}'},
+        ["plot", "run"],
+        ["'run' holds an unfinished sweep (0 of 3 chunks)", "expected a finished one"],
+    ),
+    ("plot with --x and no --y", {"run": "dataset"}, ["plot", "run", "--x", "k_t"], ["--x without --y"]),
+    (
+        "plot of an axis not swept",
+        {"run": "dataset"},
+        ["plot", "run", "--x", "k_t", "--y", "L_t"],
+        ["--y L_t: not a swept axis", "speed_rpm, k_t, c_t"],
+    ),
+    (
+        "plot slice without a value",
+        {"run": "dataset"},
+        ["plot", "run", "--slice", "c_t"],
+        ["--slice c_t", "AXIS=VALUE"],
+    ),
+    (
+        "plot slice outside the swept values",
+        {"run": "dataset"},
+        ["plot", "run", "--slice", "c_t=5"],
+        ["slice c_t = 5", "outside the swept values"],
+    ),
     ("best of a folder without a dataset", {"empty/x": ""}, ["best", "empty"], ["empty", "no sweep dataset"]),
     ("best, listing no design", {"empty/x": ""}, ["best", "empty", "--n", "0"], ["--n 0", ">= 1"]),
     (
@@ -359,7 +445,12 @@ ENVIRONMENTS = {
 def run_case(tmp: Path, files: dict, argv: list[str], env: dict | None = None) -> tuple[int, str, str]:
     for name, text in files.items():
         (tmp / name).parent.mkdir(parents=True, exist_ok=True)
-        (tmp / name).write_text(text)
+        if text == "dataset":  # a finished sweep's dataset (synthetic, tests/test_plots_sweep.py)
+            from tests.test_plots_sweep import config, designs, write_dataset
+
+            write_dataset(tmp / name, designs(), config())
+        else:
+            (tmp / name).write_text(text)
     if "--out" not in argv and argv[0] in ("run", "sweep"):
         argv = argv + ["--out", "out"]
     if "--device" not in argv and argv[0] in ("run", "sweep"):
@@ -400,9 +491,11 @@ def test_bad_input_is_one_line_exit_2_and_nothing_written(tmp_path, case, files,
     assert rc == 2, (case, err)
     assert len(lines) == 1 and lines[0].startswith("pistonnes: error: "), err
     assert "Traceback" not in err
+    assert not any(python in lines[0] for python in ("np.float64", "None", "True", "False", "{'")), lines[0]
     for w in words:
         assert w in lines[0], (w, lines[0])
     assert not (tmp_path / "out").exists(), "nothing written into the results folder"
+    assert not any(p.name == "plots" for p in tmp_path.rglob("*")), "no figure drawn"
 
 
 def render_table() -> str:

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from ..config import Config, check_plots
+from ..config import Config, check_plots, without
 from ..drive.angle_grid import check_trace_speed
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..errors import ExecutorError, SweepCancelled, WriteFailed
@@ -38,28 +38,26 @@ from .devices import resolve_devices
 from .executors import DEFAULT_EXECUTOR, Executor, Job, check_executor, create_executor, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
-from .progress import ProgressClock, SweepProgress
+from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work, inverse_rpm_sum, mean_inverse_rpm
 from .runner import Batch, design_row
 from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units, scenario_metadata
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
 DRIVE_CACHE = 32
-HASH_IGNORES = ("solver.device", "solver.history_stride")
+# what does not change a sweep's numbers: where it runs, pistonnes run's history stride,
+# and the maps ([plots]: a finished dataset is redrawn with another one)
+HASH_IGNORES = ("solver.device", "solver.history_stride", "plots")
 
 
 def sweep_settings(cfg: Config) -> dict:
-    """What defines a sweep's results: the resolved config without the device choice and
-    the history stride (stored in the manifest, compared setting by setting on resume)."""
-    d = cfg.to_dict()
-    for name in HASH_IGNORES:
-        section, key = name.split(".")
-        d[section].pop(key, None)
-    return d
+    """What defines a sweep's results: the resolved config without HASH_IGNORES (stored in
+    the manifest, compared setting by setting on resume)."""
+    return without(cfg.to_dict(), HASH_IGNORES)
 
 
 def sweep_hash(cfg: Config) -> str:
-    """Hash of what defines a sweep's results: the config without the device choice."""
+    """Hash of what defines a sweep's results: the config without HASH_IGNORES."""
     return cfg.hash(ignore=HASH_IGNORES)
 
 
@@ -72,9 +70,12 @@ def default_chunk_size(n_designs: int, devices: list[str], workers: int) -> int:
 @dataclass
 class SweepResult:
     """What run_sweep did: the folder, the dataset's size and status counts, the chunks
-    run now and those found done, and wall times [s] (the whole call, the kernels summed
-    over workers, compiling or loading them, writing the Parquet files and the manifest,
-    drawing the maps)."""
+    run now and those found done, the designs this run integrated, and times [s]: the
+    whole call (``wall_s``), integrating and writing the baselines and designs (``work_s``:
+    from the first chunk submitted to the dataset complete, so without start-up, kernel
+    compilation and maps), the kernels summed over workers (``integrate_s``), compiling
+    or loading them (``compile_s``), writing the Parquet files and the manifest
+    (``write_s``, part of ``work_s``), drawing the maps (``plots_s``)."""
 
     out: Path
     n_designs: int
@@ -90,6 +91,8 @@ class SweepResult:
     files: list = field(default_factory=list)
     plots_s: float = 0.0  # drawing the maps [s], part of wall_s
     tuning: dict = field(default_factory=dict)  # pistonnes.tuning of this run's files
+    work_s: float = 0.0  # integrating and writing, baselines and designs [s], part of wall_s
+    designs_run: int = 0  # designs integrated by this run (not those found done)
     write_s: float = 0.0  # writing Parquet files and the manifest [s], part of wall_s
 
 
@@ -244,8 +247,14 @@ def _run_chunks(executor: Executor, jobs, on_done, window: int, cancelled: Calla
             fut.cancel()
 
 
-def _spans(total: int, size: int):
-    return [(i, min(i + size, total)) for i in range(0, total, size)]
+def _spans(total: int, size: int) -> range:
+    """The starts of the chunks of ``size`` over [0, total), lazily (a huge sweep has
+    more chunks than a list could hold); chunk k is [k * size, min((k + 1) * size, total))."""
+    return range(0, total, size)
+
+
+def _span(start: int, total: int, size: int) -> tuple[int, int]:
+    return start, min(start + size, total)
 
 
 @dataclass
@@ -263,6 +272,7 @@ class _Plan:
     chunk_size: int
     tuning: object
     tuning_meta: dict
+    n_workers: int  # jobs the executor runs at once
 
     @property
     def kind(self) -> str:
@@ -298,7 +308,18 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
         grid, default_chunk_size(grid.size, devices, n_workers), "cuda" if cuda else "cpu"
     )
     return _Plan(
-        cfg, grid, drives, devices, name, instance, options, workers, size, tuning, tuning_metadata(tuning, cuda)
+        cfg,
+        grid,
+        drives,
+        devices,
+        name,
+        instance,
+        options,
+        workers,
+        size,
+        tuning,
+        tuning_metadata(tuning, cuda),
+        n_workers,
     )
 
 
@@ -352,6 +373,9 @@ def run_sweep(
             n_chunks=len(_spans(grid.size, plan.chunk_size)),
             resume=resume,
             tuning=plan.tuning_meta,
+            chunk_size_asked=chunk_size,
+            plots=plan.cfg.plots.to_dict(),
+            ignored=HASH_IGNORES,
         )
         run = _SweepRun(plan, folder, manifest, progress, cancel, t_start)
         if manifest.complete:
@@ -383,8 +407,11 @@ class _SweepRun:
         self.progress = progress
         self.cancelled = cancel.is_set if cancel is not None else (lambda: False)
         self.t_start = t_start
+        cfg = plan.cfg
+        work = Work.of(cfg.solver, cfg.absorber.enabled, self.grid.size, self.grid.n_ops, mean_inverse_rpm(self.grid))
+        nominal = NOMINAL_STEPS_S[plan.kind] * plan.n_workers
         self.clock = ProgressClock(
-            self.grid.size, manifest.n_chunks, self.grid.n_ops, plan.cfg.absorber.enabled, t0=t_start
+            self.grid.size, manifest.n_chunks, self.grid.n_ops, work, nominal, plan.n_workers, t0=t_start
         )
         self.baselines_done = self.grid.n_ops if manifest.baselines_done else 0
         self.integrate_s = 0.0
@@ -433,13 +460,17 @@ class _SweepRun:
         self.units = parameter_units(self.grid)
         try:
             self.report("baselines")
-            self.clock.start_work(manifest.rows_done(), self.baselines_done)
+            t_work = time.perf_counter()
+            self.clock.start_work(manifest.rows_done(), manifest.baselines_done)
             baselines = self.baselines(size)
+            self.clock.start_designs()
             self.report("designs")
+            designs_before = manifest.rows_done()
             self.designs(size, baselines)
             if owned:
                 runner.close()
             counts = manifest.finish(runner.description)
+            work_s = time.perf_counter() - t_work
             plots_s = self.draw(draw_plots)
         except _Cancelled:
             if owned:
@@ -466,6 +497,8 @@ class _SweepRun:
             runner.description,
             plots_s=plots_s,
             tuning=plan.tuning_meta,
+            work_s=work_s,
+            designs_run=manifest.rows_done() - designs_before,
             write_s=self.write_s,
         )
 
@@ -482,10 +515,11 @@ class _SweepRun:
                 frames.append(baseline_frame(grid, chunk, res))
                 self.integrate_s += res.run_s
                 self.baselines_done += len(chunk.ids)
+                self.clock.chunk_done(self.clock.work.per_baseline * inverse_rpm_sum(grid, chunk))
                 self.report("baselines")
 
             # each chunk is expanded once and travels with its job to the writer
-            chunks = (grid.op_chunk(*span) for span in _spans(grid.n_ops, size))
+            chunks = (grid.op_chunk(*_span(i, grid.n_ops, size)) for i in _spans(grid.n_ops, size))
             jobs = ((c, Job(build_batch(grid, c, self.plan.drives), solver, False)) for c in chunks)
             _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
@@ -499,7 +533,7 @@ class _SweepRun:
         """Phase 2: each design chunk not yet recorded, its rows written and recorded as
         it lands (in chunk order); without an absorber a design's rows are its baseline's."""
         grid, manifest = self.grid, self.manifest
-        spans = _spans(grid.size, size)
+        starts = _spans(grid.size, size)
 
         def design_done(key, res):
             k, chunk = key
@@ -513,9 +547,12 @@ class _SweepRun:
             self.chunks_run += 1
             if res is not None:
                 self.integrate_s += res.run_s
+            self.clock.chunk_done(self.clock.work.per_design * inverse_rpm_sum(grid, chunk), len(frame))
             self.report("designs")
 
-        chunks = ((k, grid.chunk(*spans[k])) for k in range(len(spans)) if not manifest.is_done(k))
+        chunks = (
+            (k, grid.chunk(*_span(starts[k], grid.size, size))) for k in range(len(starts)) if not manifest.is_done(k)
+        )
         if self.plan.cfg.absorber.enabled:
             solver = self.plan.cfg.solver
             jobs = (((k, c), Job(build_batch(grid, c, self.plan.drives), solver, True)) for k, c in chunks)
