@@ -43,7 +43,7 @@ case ${1:-} in
     netns=$("$PY" -c "from tests.ray_cluster import namespaces_available as n; print(n())")
     flags=(); [ -n "$netns" ] && { echo "no network namespace ($netns): Ray runs as it is"; flags=(--no-netns); }
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
-    timeout 540 "$PY" benchmarks/ray_executor.py --device cuda --repeats 3 "${flags[@]}" 2>&1 \
+    timeout 540 "$PY" benchmarks/ray_executor.py --device cuda --repeats ${REPEATS:-3} "${flags[@]}" 2>&1 \
       | grep -v "^Warp\|^ *CUDA Toolkit\|^ *Devices\|^ *\"\|^ *Kernel cache\|^   */" | tee "$OUT/ray_executor.txt" ;;
   *)
     echo "usage: bash benchmarks/ray_on_device.sh stage|run (see its header)" >&2
