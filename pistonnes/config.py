@@ -6,7 +6,15 @@ units all come from one place. Defaults are those of MODEL.md §2; SI units unle
 key's name says otherwise (``speed_rpm``, ``*_deg``, ``*_bar``).
 
 Nothing here reads files: ``pistonnes.io.config`` turns TOML into the plain dict that
-:func:`config_from_dict` validates. The ``[sweep]`` and ``[plots]`` sections are parsed
+:func:`config_from_dict` validates.
+
+**Several absorbers** (docs/config.md): ``[absorber]`` is one pendulum; ``[[absorber]]``
+tables (an array of tables) are one pendulum each, numbered 1, 2, ... in file order, each
+with the keys and defaults of ``[absorber]``. An array of one table is the same config
+as the single table (same resolved config, same hash, same results). Parameters are
+named ``section.key`` (``absorber.k_t``) and, in a config of two or more absorbers,
+``absorber.J.key`` (``absorber.2.k_t``); their dataset columns are ``key`` and
+``key_J`` (``k_t_2``): :func:`column_of`. The ``[sweep]`` and ``[plots]`` sections are parsed
 there too, into frozen specs (``pistonnes.sweep.spec.SweepSpec``,
 ``pistonnes.io.plot_spec.PlotsSpec``), so that a bad axis or map fails at load.
 """
@@ -22,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from .errors import ConfigError
+from .layout import BASELINE, MAX_ABSORBERS, Model, pendulums
 
 if TYPE_CHECKING:
     from .io.plot_spec import PlotsSpec
@@ -264,33 +273,83 @@ class Config:
     pressure: Pressure = field(default_factory=Pressure)
     speed: Speed = field(default_factory=Speed)
     piston: Piston = field(default_factory=Piston)
-    absorber: Absorber = field(default_factory=Absorber)
+    absorber: Absorber = field(default_factory=Absorber)  # the first (or only) absorber
+    more_absorbers: tuple[Absorber, ...] = ()  # absorbers 2..n: the [[absorber]] tables after the first
     solver: Solver = field(default_factory=Solver)
     sweep: SweepSpec = field(default_factory=_no_sweep)
     plots: PlotsSpec = field(default_factory=_no_plots)
     base_dir: str = field(default=".", compare=False)
     source: str = field(default="", compare=False)  # the file it was read from, for error locations
 
+    @property
+    def absorbers(self) -> tuple[Absorber, ...]:
+        """Every absorber, 1..n: ``absorber`` then ``more_absorbers``."""
+        return (self.absorber, *self.more_absorbers)
+
+    @property
+    def n_absorbers(self) -> int:
+        return 1 + len(self.more_absorbers)
+
+    @property
+    def model(self) -> Model:
+        """What a design is integrated with: n pendulums (layout.pendulums), or the 2-DOF
+        baseline where ``[absorber] enabled = false``."""
+        return pendulums(self.n_absorbers) if self.absorber.enabled else BASELINE
+
+    @property
+    def row_model(self) -> Model:
+        """The layout of this config's design rows: n pendulums, enabled or not (the
+        baseline reads the piston's part of any of them)."""
+        return pendulums(self.n_absorbers)
+
+    def _absorber(self, j: int | None, name: str) -> Absorber:
+        if j is None:
+            return self.absorber
+        if not 1 <= j <= self.n_absorbers:
+            raise ConfigError(
+                f"parameter {name}: the config has {_absorbers_phrase(self.n_absorbers)}; expected an index from 1 to {self.n_absorbers}",
+                key=name,
+            )
+        return self.absorbers[j - 1]
+
     def get(self, name: str):
-        """Value of a dotted parameter name, ``section.key``."""
-        section, key = name.split(".")
+        """Value of a dotted parameter name, ``section.key`` or ``absorber.J.key``
+        (``absorber.key`` is the first absorber's)."""
+        section, j, key = split_name(name)
+        if section == "absorber":
+            return getattr(self._absorber(j, name), key)
         return getattr(getattr(self, section), key)
 
     def replace(self, **dotted) -> Config:
-        """A copy with some ``section.key`` values changed, re-validated."""
+        """A copy with some ``section.key`` (or ``absorber.J.key``) values changed,
+        re-validated; ``absorber.key`` is the first absorber's, and ``enabled`` is the
+        first's for all."""
         changes: dict[str, dict] = {}
+        absorbers = list(self.absorbers)
         for name, value in dotted.items():
-            section, key = name.split(".")
-            changes.setdefault(section, {})[key] = value
+            section, j, key = split_name(name)
+            if section == "absorber":
+                self._absorber(j, name)
+                k = (j or 1) - 1
+                absorbers[k] = dataclasses.replace(absorbers[k], **{key: value})
+            else:
+                changes.setdefault(section, {})[key] = value
+        enabled = absorbers[0].enabled
+        absorbers = [a if a.enabled == enabled else dataclasses.replace(a, enabled=enabled) for a in absorbers]
         new = dataclasses.replace(
             self,
+            absorber=absorbers[0],
+            more_absorbers=tuple(absorbers[1:]),
             **{s: dataclasses.replace(getattr(self, s), **kv) for s, kv in changes.items()},
         )
         check_config(new)
         return new
 
     def with_sweep(self, sweep: SweepSpec, plots: PlotsSpec | None = None) -> Config:
-        """A copy with another design space (and maps), validated against this config."""
+        """A copy with another design space (and maps), validated against this config
+        (its absorber axes named as this config's number of absorbers asks:
+        canonical_name)."""
+        sweep = sweep.for_absorbers(self.n_absorbers)
         new = dataclasses.replace(self, sweep=sweep, plots=self.plots if plots is None else plots)
         check_specs(new)
         return new
@@ -299,6 +358,8 @@ class Config:
         """The resolved config as plain data (what TOML would hold): config_from_dict
         reads it back equal."""
         out = {s: _section_dict(getattr(self, s)) for s in SECTIONS}
+        if self.more_absorbers:  # [[absorber]] tables; one absorber stays a table
+            out["absorber"] = [_section_dict(a) for a in self.absorbers]
         if not self.sweep.empty:
             out["sweep"] = self.sweep.to_dict()
         if not self.plots.empty:
@@ -311,7 +372,8 @@ class Config:
         d = self.to_dict()
         for name in ignore:
             section, key = name.split(".")
-            d.get(section, {}).pop(key, None)
+            if isinstance(d.get(section), dict):
+                d[section].pop(key, None)
         text = json.dumps(d, sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
@@ -335,9 +397,105 @@ def parameter_names() -> dict[str, list[str]]:
     return index
 
 
+def split_name(name: str) -> tuple[str, int | None, str]:
+    """``section.key`` -> (section, None, key); ``absorber.J.key`` -> ('absorber', J, key).
+    The name is one resolve_name returned (nothing is checked here)."""
+    parts = name.split(".")
+    if len(parts) == 3:
+        return parts[0], int(parts[1]), parts[2]
+    section, key = parts
+    return section, None, key
+
+
+def column_of(name: str) -> str:
+    """The dataset column of a dotted parameter: the bare key (``k_t``, ``speed_rpm``),
+    or ``key_J`` for absorber J of a config of several (``absorber.2.k_t`` -> ``k_t_2``):
+    the names layout.Model gives the columns of its design rows."""
+    _, j, key = split_name(name)
+    return key if j is None else f"{key}_{j}"
+
+
+def _absorbers_phrase(n: int) -> str:
+    return "1 absorber" if n == 1 else f"{n} absorbers"
+
+
+def absorber_names(key: str, n: int) -> str:
+    """How absorber parameter ``key`` is named in a config of ``n`` absorbers, for
+    messages: ``k_t`` for one, ``absorber.1.k_t to absorber.3.k_t`` for several."""
+    if n == 1:
+        return f"{key} (or absorber.{key}, absorber.1.{key})"
+    listed = " or ".join(f"absorber.{j}.{key}" for j in range(1, n + 1)) if n <= 3 else None
+    return listed or f"absorber.1.{key} to absorber.{n}.{key}"
+
+
+def canonical_name(name: str, n: int, where: str, value) -> str:
+    """A resolved name (resolve_name) against a config of ``n`` absorbers: with one,
+    absorber 1 is ``absorber.key`` (``absorber.1.key`` accepted); with several, every
+    absorber parameter needs its index, 1 to n. ``where`` (``[sweep] absorber.3.k_t``)
+    and ``value`` (as written) start the message of a ConfigError."""
+    section, j, key = split_name(name)
+    if section != "absorber":
+        return name
+    shown = _shown(value)
+    if j is not None and j > n:
+        raise ConfigError(
+            f"{where} = {shown}: absorber {j} does not exist, the config has {_absorbers_phrase(n)}; "
+            f"expected {absorber_names(key, n)}",
+            key=name,
+        )
+    if n == 1:
+        return f"absorber.{key}"
+    if j is None:
+        raise ConfigError(
+            f"{where} = {shown}: the config has {n} absorbers ([[absorber]] tables), so {key} does not say which; "
+            f"expected {absorber_names(key, n)}",
+            key=name,
+        )
+    return name
+
+
+def _shown(value) -> str:
+    """A value as written in TOML, for messages (no Python reprs)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {_shown(v)}" for k, v in value.items()) + " }"
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_shown(v) for v in value) + "]"
+    return repr(value)
+
+
+ABSORBER_INDEX = "absorbers are numbered 1, 2, ... in the order of their [[absorber]] tables"
+
+
 def resolve_name(name: str) -> str:
-    """``k_t`` -> ``absorber.k_t``; ``section.name`` passes through once checked."""
+    """``k_t`` -> ``absorber.k_t``; ``section.name`` passes through once checked;
+    ``absorber.J.name`` (J = 1, 2, ...: the J-th [[absorber]] table) likewise, with J
+    written canonically. Whether absorber J exists is for canonical_name to say."""
     index = parameter_names()
+    if name.count(".") == 2:
+        section, number, key = name.split(".")
+        if section != "absorber":
+            raise ConfigError(
+                f"unknown parameter {name!r}: only absorbers are numbered; expected section.key, or absorber.J.key",
+                key=name,
+            )
+        if not number.isdigit() or int(number) < 1:
+            raise ConfigError(
+                f"unknown parameter {name!r}: absorber index {number!r}: {ABSORBER_INDEX}; "
+                f"expected absorber.1.{key}, absorber.2.{key}, ...",
+                key=name,
+            )
+        keys = [f.name for f in dataclasses.fields(Absorber)]
+        if key not in keys:
+            raise ConfigError(
+                f"unknown parameter {name!r}: an absorber has no key {key!r}; expected absorber.{int(number)}.KEY with KEY one of "
+                + ", ".join(keys),
+                key=name,
+            )
+        return f"absorber.{int(number)}.{key}"
     if "." in name:
         section, key = name.split(".", 1)
         if section in SECTIONS and key in index and section in index[key]:
@@ -357,11 +515,22 @@ def resolve_name(name: str) -> str:
 
 
 def field_spec(dotted: str) -> dict:
-    section, key = dotted.split(".")
+    section, _, key = split_name(dotted)
     for f in dataclasses.fields(SECTIONS[section]):
         if f.name == key:
             return dict(f.metadata, default=f.default)
     raise KeyError(dotted)
+
+
+def value_in_dict(config: dict, name: str):
+    """The value of dotted parameter ``name`` in a resolved config as plain data
+    (Config.to_dict, a dataset's metadata): ``absorber`` is a table or, with several
+    absorbers, a list of tables."""
+    section, j, key = split_name(name)
+    table = config[section]
+    if isinstance(table, list):
+        table = table[(j or 1) - 1]
+    return table[key]
 
 
 # ---------------------------------------------------------------------- validation
@@ -401,20 +570,64 @@ def _coerce(section: str, f: dataclasses.Field, value):
     return value
 
 
-def _build_section(section: str, raw) -> Any:
+def _build_section(section: str, raw, label: str | None = None) -> Any:
+    """A section's dataclass from its table; ``label`` names it in messages and error
+    keys (``absorber.2`` for the second [[absorber]] table; default the section)."""
     cls = SECTIONS[section]
+    label = label or section
     if not isinstance(raw, dict):
-        raise ConfigError(f"[{section}] = {raw!r}: expected a table of keys", key=section)
+        raise ConfigError(f"[{label}] = {raw!r}: expected a table of keys", key=label)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     values = {}
     for key, value in raw.items():
         if key not in fields:
             raise ConfigError(
-                f"[{section}] {key} = {value!r}: unknown key; expected one of " + ", ".join(fields),
-                key=f"{section}.{key}",
+                f"[{label}] {key} = {_shown(value)}: unknown key; expected one of " + ", ".join(fields),
+                key=f"{label}.{key}",
             )
-        values[key] = _coerce(section, fields[key], value)
+        values[key] = _coerce(label, fields[key], value)
     return cls(**values)
+
+
+def absorber_label(j: int, n: int) -> str:
+    """How absorber j of n is named in messages and error keys: ``absorber`` for one,
+    ``absorber.J`` for several."""
+    return "absorber" if n == 1 else f"absorber.{j}"
+
+
+def _build_absorbers(raw) -> tuple[Absorber, tuple[Absorber, ...]]:
+    """The first absorber and the others from ``[absorber]`` (a table) or ``[[absorber]]``
+    (a list of tables, as TOML reads an array of tables)."""
+    if isinstance(raw, dict):
+        return _build_section("absorber", raw), ()
+    if not isinstance(raw, list):
+        raise ConfigError(
+            f"absorber = {_shown(raw)}: expected an [absorber] table or [[absorber]] tables", key="absorber"
+        )
+    n = len(raw)
+    if not 1 <= n <= MAX_ABSORBERS:
+        raise ConfigError(
+            f"[[absorber]]: {n} tables; expected 1 to {MAX_ABSORBERS} absorbers, one [[absorber]] table each",
+            key="absorber",
+        )
+    for j, table in enumerate(raw, start=1):
+        if not isinstance(table, dict):
+            raise ConfigError(
+                f"[[absorber]] {j} = {_shown(table)}: expected a table of keys ({ABSORBER_INDEX})",
+                key=f"absorber.{j}",
+            )
+    first = _build_section("absorber", raw[0], absorber_label(1, n))
+    rest = []
+    for j, table in enumerate(raw[1:], start=2):
+        label = absorber_label(j, n)
+        if "enabled" in table and table["enabled"] != first.enabled:
+            raise ConfigError(
+                f"[{label}] enabled = {_shown(table['enabled'])}: the absorbers are switched on and off together, "
+                f"by the first [[absorber]] table (enabled = {_shown(first.enabled)}); expected enabled in the first table only",
+                key=f"{label}.enabled",
+            )
+        rest.append(_build_section("absorber", {**table, "enabled": first.enabled}, label))
+    return first, tuple(rest)
 
 
 def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config:
@@ -427,13 +640,14 @@ def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config
             )
     from .sweep.spec import SweepSpec
 
-    sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS}
+    sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS if s != "absorber"}
+    first, more = _build_absorbers(raw.get("absorber", {}))
     for s in ("sweep", "plots"):
         if s in raw and not isinstance(raw[s], dict):
             raise ConfigError(f"[{s}] = {raw[s]!r}: expected a table of keys", key=s)
-    cfg = Config(**sections, base_dir=base_dir, source=source)
+    cfg = Config(**sections, absorber=first, more_absorbers=more, base_dir=base_dir, source=source)
     check_config(cfg)
-    sweep = SweepSpec.parse(raw.get("sweep", {}))
+    sweep = SweepSpec.parse(raw.get("sweep", {})).for_absorbers(cfg.n_absorbers)
     return cfg.with_sweep(sweep, _parse_plots(raw.get("plots", {}), sweep))
 
 
@@ -466,10 +680,12 @@ def check_plots(cfg: Config) -> None:
 
 def check_section_values(cfg: Config) -> None:
     """Re-run the per-key checks (used after ``replace``, where values skip ``_coerce``)."""
-    for s in SECTIONS:
-        sec = getattr(cfg, s)
+    n = cfg.n_absorbers
+    labelled = [(s, getattr(cfg, s)) for s in SECTIONS if s != "absorber"]
+    labelled += [(absorber_label(j, n), a) for j, a in enumerate(cfg.absorbers, start=1)]
+    for label, sec in labelled:
         for f in dataclasses.fields(sec):
-            _coerce(s, f, getattr(sec, f.name))
+            _coerce(label, f, getattr(sec, f.name))
 
 
 def check_config(cfg: Config) -> None:

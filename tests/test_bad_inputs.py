@@ -48,6 +48,8 @@ def speed_csv(scale=1.0) -> str:
     return "\n".join(lines) + "\n"
 
 
+TWO_ABSORBERS = "[[absorber]]\nmass_ratio = 0.0625\n[[absorber]]\nmass_ratio = 0.0625\n"
+OPTIMIZE_HEAD = '[optimize]\nobjectives = ["mean:dV_severity_top"]\n[optimize.variables]\n'
 PRESSURE_TRACE = '[pressure]\nmodel = "trace"\ntrace = "p.csv"\n'
 SPEED_TRACE = '[speed]\nmodel = "trace"\ntrace = "w.csv"\n'
 
@@ -197,6 +199,84 @@ CASES = [
         {"bad.toml": "[sweep]\nk_t = [20.0, 40.0]\nc_t = [0.0, 0.01]\n[plots]\nmaps = [['k_t', 'zz']]\n"},
         ["sweep", "bad.toml"],
         ["maps", "'zz' is not a swept axis"],
+    ),
+    (
+        "[absorber] and [[absorber]] in one config",
+        {"bad.toml": "[absorber]\nk_t = 65.0\n[[absorber]]\nk_t = 30.0\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:3", "[absorber] (line 1)", "[[absorber]] (line 3)", "not both"],
+    ),
+    (
+        "[[absorber]] entries that are not tables",
+        {"bad.toml": "absorber = [1.0, 2.0]\n"},
+        ["sweep", "bad.toml"],
+        ["[[absorber]] 1 = 1.0", "expected a table of keys"],
+    ),
+    (
+        "more absorbers than the kernels unroll",
+        {"bad.toml": "[[absorber]]\n" * 9},
+        ["sweep", "bad.toml"],
+        ["[[absorber]]: 9 tables", "1 to 8 absorbers"],
+    ),
+    (
+        "bad value in the second absorber",
+        {"bad.toml": "[[absorber]]\nk_t = 65.0\n[[absorber]]\nc_t = -0.01\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:4", "[absorber.2] c_t = -0.01", "expected a number >= 0"],
+    ),
+    (
+        "absorbers switched on and off apart",
+        {"bad.toml": "[[absorber]]\nenabled = false\n[[absorber]]\nenabled = true\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:4", "[absorber.2] enabled = true", "enabled in the first table only"],
+    ),
+    (
+        "sweep axis naming an absorber that is not there",
+        {"bad.toml": TWO_ABSORBERS + "[sweep]\nabsorber.3.k_t = [20.0, 40.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:6", "absorber.3.k_t = [20.0, 40.0]", "has 2 absorbers", "absorber.1.k_t or absorber.2.k_t"],
+    ),
+    (
+        "sweep axis naming absorber 0",
+        {"bad.toml": TWO_ABSORBERS + "[sweep]\nabsorber.0.k_t = [20.0, 40.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:6", "absorber.0.k_t", "index '0'", "numbered 1, 2", "absorber.1.k_t"],
+    ),
+    (
+        "sweep axis with an absorber index that is not a number",
+        {"bad.toml": TWO_ABSORBERS + "[sweep]\nabsorber.second.k_t = [20.0, 40.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:6", "absorber.second.k_t", "index 'second'", "numbered 1, 2", "absorber.1.k_t"],
+    ),
+    (
+        "sweep axis naming a key an absorber does not have",
+        {"bad.toml": TWO_ABSORBERS + "[sweep]\nabsorber.2.stiffness = [20.0, 40.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:6", "absorber.2.stiffness", "no key 'stiffness'", "k_t"],
+    ),
+    (
+        "unnumbered absorber axis with two absorbers",
+        {"bad.toml": TWO_ABSORBERS + "[sweep]\nk_t = [20.0, 40.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:6", "k_t = [20.0, 40.0]", "does not say which", "absorber.1.k_t or absorber.2.k_t"],
+    ),
+    (
+        "second absorber swept with one absorber",
+        {"bad.toml": "[sweep]\nabsorber.2.k_t = [20.0, 40.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "absorber 2 does not exist", "has 1 absorber"],
+    ),
+    (
+        "design variable naming an absorber that is not there",
+        {"bad.toml": TWO_ABSORBERS + OPTIMIZE_HEAD + "absorber.3.c_t = { start = 0.0, stop = 0.04 }\n"},
+        ["optimize", "bad.toml"],
+        ["bad.toml:8", "[optimize.variables] absorber.3.c_t", "has 2 absorbers", "absorber.1.c_t or absorber.2.c_t"],
+    ),
+    (
+        "pistonnes run with two absorbers",
+        {"bad.toml": TWO_ABSORBERS},
+        ["run", "bad.toml"],
+        ["bad.toml:1", "2 absorbers", "pistonnes sweep"],
     ),
     ("pressure trace missing", {"bad.toml": PRESSURE_TRACE}, ["run", "bad.toml"], ["p.csv", "file not found"]),
     (

@@ -19,29 +19,81 @@ from ..errors import ConfigError
 DEFAULT_SWEEP = "default_sweep.toml"
 
 
+_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.]+)\s*\]\]?")
+
+
 def _line_of(text: str, dotted: str | None) -> int | None:
-    """Line number (1-based) where ``section.key`` (or a section) is written, if found."""
+    """Line number (1-based) where ``section.key`` (or a section) is written, if found.
+    The section may be a nested table (``optimize.variables``, ``sweep.absorber.2``);
+    ``absorber.J`` is the J-th ``[[absorber]]`` table (``absorber`` alone: the
+    ``[absorber]`` table or the first ``[[absorber]]``); a key may be quoted."""
     if not dotted:
         return None
-    section, _, key = dotted.partition(".")
+    parts = dotted.split(".")
+    if parts[0] == "absorber" and parts[1:2] and parts[1].isdigit():
+        return _find(text, "absorber", ".".join(parts[2:]), int(parts[1]))
+    for i in range(1, len(parts) + 1):  # the longest section first is no better: tables nest
+        found = _find(text, ".".join(parts[:i]), ".".join(parts[i:]), 1)
+        if found:
+            return found
+    return None
+
+
+def _find(text: str, section: str, key: str, table: int) -> int | None:
+    """The line of ``key`` in table ``section`` (its ``table``-th [[section]] where it
+    is an array of tables), or of the section's header where ``key`` is empty."""
     current = None
-    header = re.compile(r"^\s*\[\s*([A-Za-z0-9_.]+)\s*\]")
+    seen = 0  # [[section]] tables met so far
     for number, line in enumerate(text.splitlines(), start=1):
-        m = header.match(line)
+        m = _HEADER.match(line)
         if m:
-            current = m.group(1)
+            current = m.group(2)
+            if m.group(1) == "[[" and current == section:
+                seen += 1
+                current = section if seen == table else None
             if not key and current == section:
                 return number
             continue
-        if key and current == section and re.match(rf"^\s*{re.escape(key)}\s*=", line):
+        if key and current == section and re.match(rf"^\s*[\"']?{re.escape(key)}[\"']?\s*=", line):
             return number
     return None
+
+
+_ONE_TABLE = re.compile(r"^\s*\[\s*absorber\s*\]")
+_DOTTED_TOP = re.compile(r"^\s*absorber\s*\.\s*\w+\s*=")  # absorber.k_t = ... before any table
+_ARRAY_TABLE = re.compile(r"^\s*\[\[\s*absorber\s*\]\]")
+
+
+def _mixed_absorbers(text: str, where: str) -> ConfigError | None:
+    """The error for a file with both an [absorber] table and [[absorber]] tables (which
+    TOML refuses, in words that do not say so), or None."""
+    lines = text.splitlines()
+    first_header = next((i for i, line in enumerate(lines, 1) if _HEADER.match(line)), len(lines) + 1)
+    one = next(
+        (
+            i
+            for i, line in enumerate(lines, 1)
+            if _ONE_TABLE.match(line) or (i < first_header and _DOTTED_TOP.match(line))
+        ),
+        None,
+    )
+    array = next((i for i, line in enumerate(lines, 1) if _ARRAY_TABLE.match(line)), None)
+    if one is None or array is None:
+        return None
+    return ConfigError(
+        f"{where}:{max(one, array)}: [absorber] (line {one}) and [[absorber]] (line {array}) in one config: "
+        "expected either one [absorber] table (one pendulum) or [[absorber]] tables (one per pendulum), not both",
+        key="absorber",
+    )
 
 
 def parse_toml(text: str, where: str) -> dict:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
+        mixed = _mixed_absorbers(text, where)
+        if mixed is not None:
+            raise mixed from None
         msg = str(exc).splitlines()[0]
         line = getattr(exc, "lineno", None)  # Python 3.14+; older ones say it in the text
         found = re.search(r"at line (\d+)", msg)

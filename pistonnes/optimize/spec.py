@@ -29,10 +29,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..config import Config, resolve_name
+from ..config import Config, canonical_name, column_of, resolve_name
 from ..errors import ConfigError
 from ..robust import Objective
-from ..sweep.spec import SweepSpec
+from ..sweep.spec import SweepSpec, flatten_axes
 
 METHODS = ("cmaes", "nsga2")
 KEYS = (
@@ -51,7 +51,8 @@ MAX_EVALUATIONS = 10_000_000
 
 @dataclass(frozen=True)
 class Variable:
-    """A design variable: dotted absorber parameter and its bounds [its unit]."""
+    """A design variable: dotted absorber parameter (``absorber.k_t``; ``absorber.2.k_t``
+    with several absorbers) and its bounds [its unit]."""
 
     name: str
     start: float
@@ -59,7 +60,8 @@ class Variable:
 
     @property
     def column(self) -> str:
-        return self.name.split(".")[1]
+        """Its column in the results: ``k_t``, ``k_t_2`` (config.column_of)."""
+        return column_of(self.name)
 
 
 @dataclass(frozen=True)
@@ -157,16 +159,27 @@ def _variables(raw, cfg: Config) -> tuple[Variable, ...]:
             key="optimize.variables",
         )
     out = []
-    for key, spec in raw.items():
+    seen = set()
+    for key, spec in flatten_axes(raw).items():  # absorber.2.k_t = {...}: nested tables
         try:
             name = resolve_name(key)
         except ConfigError as exc:
             raise ConfigError(f"[optimize.variables] {exc}", key=f"optimize.variables.{key}") from None
-        if name.split(".")[0] != "absorber" or name == "absorber.enabled":
+        if name.split(".")[0] != "absorber" or name.endswith(".enabled"):
             raise ConfigError(
                 f"[optimize.variables] {key}: {name} is not an absorber parameter; expected one of mass_ratio, L_t, k_t, k_l, c_t",
                 key=f"optimize.variables.{key}",
             )
+        try:
+            name = canonical_name(name, cfg.n_absorbers, f"[optimize.variables] {key}", spec)
+        except ConfigError as exc:
+            raise ConfigError(str(exc), key=f"optimize.variables.{key}") from None
+        if name in seen:
+            raise ConfigError(
+                f"[optimize.variables] {key}: {name} is given twice; expected one bound per parameter",
+                key=f"optimize.variables.{key}",
+            )
+        seen.add(name)
         if not isinstance(spec, dict) or set(spec) != {"start", "stop"}:
             raise ConfigError(
                 f"[optimize.variables] {key} = {spec!r}: expected {{ start = ..., stop = ... }}",

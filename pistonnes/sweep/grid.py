@@ -23,7 +23,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ..config import Config
+from ..config import Config, column_of
 from ..errors import ConfigError
 from .scenarios import INITIAL_ANGLE, ScenarioSpec, initial_states
 from .spec import axis_kind, check_sweep
@@ -31,7 +31,7 @@ from .spec import axis_kind, check_sweep
 
 @dataclass(frozen=True)
 class Axis:
-    name: str  # dotted, e.g. absorber.k_t
+    name: str  # dotted, e.g. absorber.k_t, absorber.2.k_t
     values: np.ndarray | None  # grid values [SI or as the key's unit], or None if sampled
     low: float = math.nan  # sampled range
     high: float = math.nan
@@ -42,8 +42,9 @@ class Axis:
 
     @property
     def column(self) -> str:
-        """Column name in the dataset: the bare key (``k_t``, ``speed_rpm``)."""
-        return self.name.split(".")[1]
+        """Column name in the dataset: the bare key (``k_t``, ``speed_rpm``), ``k_t_2``
+        for ``absorber.2.k_t`` (config.column_of)."""
+        return column_of(self.name)
 
     @property
     def sampled(self) -> bool:
@@ -319,7 +320,7 @@ def parse_sweep(cfg: Config) -> Grid:
     """The :class:`Grid` of a config's ``[sweep]`` section (an empty one: one design),
     checked against the rest of the config (pistonnes.sweep.spec.check_sweep)."""
     check_sweep(cfg)
-    spec = cfg.sweep
+    spec = cfg.sweep.for_absorbers(cfg.n_absorbers)
     axes = tuple(Axis(a.name, a.values(), *(a.extremes() if a.sampled else (math.nan, math.nan))) for a in spec.axes)
     grid = Grid(
         base=cfg, axes=axes, mode=spec.mode, n_samples=int(spec.n or 1), seed=int(spec.seed), scenarios=spec.scenarios

@@ -9,6 +9,7 @@ import pandas as pd
 
 from ..config import Config
 from ..drive.tables import Drive, OperatingPoint, build_drive
+from ..errors import ConfigError
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import BASELINE, HISTORY, ONE_PENDULUM, S_STEPS
 from ..statistics import improvement_columns, metric_columns
@@ -48,6 +49,18 @@ def run_single(cfg, device: str | None = None, stride: int | None = None, tuning
     from .kernel_tuning import resolve_tuning
 
     cfg = load_config(cfg)
+    if cfg.n_absorbers > 1:
+        from ..io.config import locate_later_error
+
+        raise locate_later_error(
+            cfg,
+            ConfigError(
+                f"[[absorber]]: {cfg.n_absorbers} absorbers; pistonnes run integrates one design of at most one pendulum "
+                "(its histories and figures are the one-pendulum model's); expected one [absorber] table, or pistonnes sweep "
+                "for several absorbers",
+                key="absorber",
+            ),
+        )
     tuning = resolve_tuning(tuning)
     alias = resolve_device(device or cfg.solver.device)
     s = cfg.solver

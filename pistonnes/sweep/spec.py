@@ -21,13 +21,14 @@ one-line :class:`ConfigError` that names the key, the value and what was expecte
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config, field_spec, resolve_name
+from ..config import Config, canonical_name, column_of, field_spec, resolve_name
 from ..errors import ConfigError
 from .scenarios import INITIAL_ANGLE, ScenarioSpec
 
@@ -68,8 +69,9 @@ class AxisSpec:
 
     @property
     def column(self) -> str:
-        """Column name in the dataset: the bare key (``k_t``, ``speed_rpm``)."""
-        return self.name.split(".")[1]
+        """Column name in the dataset: the bare key (``k_t``, ``speed_rpm``), ``k_t_2``
+        for ``absorber.2.k_t`` (config.column_of)."""
+        return column_of(self.name)
 
     @property
     def kind(self) -> str:
@@ -78,6 +80,10 @@ class AxisSpec:
     @property
     def sampled(self) -> bool:
         return self.form == "range"
+
+    def named(self, name: str) -> AxisSpec:
+        """The same axis under another (canonical) parameter name."""
+        return dataclasses.replace(self, name=name)
 
     def count(self) -> int:
         """Number of grid values (0 for a sampled axis)."""
@@ -186,6 +192,27 @@ class SweepSpec:
         )
         return SweepSpec(axes, self.mode, self.n, self.seed, self.limit, self.scenarios)
 
+    def for_absorbers(self, n: int) -> SweepSpec:
+        """The spec with its absorber axes named for a config of ``n`` absorbers
+        (config.canonical_name: ``absorber.k_t`` with one, ``absorber.J.k_t`` with
+        several); a missing index, or one past n, is a ConfigError."""
+        axes = []
+        for a in self.axes:
+            try:
+                name = canonical_name(a.name, n, f"[sweep] {a.key}", a.raw())
+            except ConfigError as exc:
+                raise ConfigError(str(exc), key=f"sweep.{a.key}") from None
+            axes.append(a if name == a.name else a.named(name))
+        names = [a.name for a in axes]
+        for a in axes:
+            if names.count(a.name) > 1:
+                raise ConfigError(
+                    f"[sweep] {a.key}: {a.name} is swept twice; expected one axis per parameter", key=f"sweep.{a.key}"
+                )
+        if names == [a.name for a in self.axes]:
+            return self
+        return dataclasses.replace(self, axes=tuple(axes))
+
     @classmethod
     def parse(cls, raw) -> SweepSpec:
         """Validate a ``[sweep]`` mapping (as read from TOML) on its own."""
@@ -219,14 +246,7 @@ class SweepSpec:
                 f"[sweep] limit = {limit!r}: expected an integer >= 1 (the most designs this sweep may have)",
                 key="sweep.limit",
             )
-        # nested tables ([sweep.piston] clearance = ...) are section.name axes
-        flat = {}
-        for key, spec in raw.items():
-            if isinstance(spec, dict) and key in SECTION_TABLES and not ({"start", "stop"} & set(spec)):
-                for sub, subspec in spec.items():
-                    flat[f"{key}.{sub}"] = subspec
-            else:
-                flat[key] = spec
+        flat = flatten_axes(raw)
         axes = []
         seen = set()
         for key, spec in flat.items():
@@ -262,6 +282,29 @@ class SweepSpec:
             limit=int(limit),
             scenarios=scenarios,
         )
+
+
+def _is_range(spec) -> bool:
+    return isinstance(spec, dict) and bool({"start", "stop"} & set(spec))
+
+
+def flatten_axes(raw: dict) -> dict:
+    """Nested tables as dotted keys: ``[sweep.piston] clearance = ...`` is the axis
+    ``piston.clearance``, ``[sweep.absorber.2] k_t = ...`` (or ``absorber.2.k_t = ...``,
+    which TOML reads as the same tables) the axis ``absorber.2.k_t``. A table with
+    ``start`` or ``stop`` is an axis, not a nesting."""
+    flat = {}
+    for key, spec in raw.items():
+        if isinstance(spec, dict) and key in SECTION_TABLES and not _is_range(spec):
+            for sub, subspec in spec.items():
+                if key == "absorber" and isinstance(subspec, dict) and not _is_range(subspec):
+                    for leaf, leafspec in subspec.items():  # absorber.J.key
+                        flat[f"{key}.{sub}.{leaf}"] = leafspec
+                else:
+                    flat[f"{key}.{sub}"] = subspec
+        else:
+            flat[key] = spec
+    return flat
 
 
 def _where(name):
@@ -344,7 +387,7 @@ def check_sweep(cfg: Config) -> None:
     enabled where its parameters are swept, the design limit, and every design a valid
     config (each axis value alone, then the corners of the box for the checks that
     involve several keys: all are monotone in each parameter, so the corners bound them)."""
-    spec = cfg.sweep
+    spec = cfg.sweep.for_absorbers(cfg.n_absorbers)
     if any(a.kind == "absorber" for a in spec.axes) and not cfg.absorber.enabled:
         raise ConfigError(
             "[sweep] sweeps absorber parameters but [absorber] enabled = false; expected enabled = true",
@@ -362,8 +405,9 @@ def check_sweep(cfg: Config) -> None:
             try:
                 cfg.replace(**{a.name: v})
             except ConfigError as exc:
+                label = a.key if a.name.count(".") == 2 else a.column
                 raise ConfigError(
-                    f"[sweep] {a.column}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.column}"
+                    f"[sweep] {label}: value {v!r} is not admissible: {exc}", key=f"sweep.{a.key}"
                 ) from None
     ranges = [(a.name, a.column, a.extremes()) for a in spec.axes]
     if spec.scenarios is not None:
