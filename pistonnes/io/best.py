@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
+from ..config import value_in_dict
 from ..errors import OutputError, QueryError
 from ..statistics import IMPROVED as CRITERIA
 from .display import decimals, display, number, shown, value_se
@@ -131,8 +132,7 @@ def best_designs(
 
 
 def _config_value(config: dict, name: str) -> float:
-    section, key = name.split(".")
-    return float(config[section][key])
+    return float(value_in_dict(config, name))
 
 
 def _ordered(df: pd.DataFrame, design: list[str]) -> pd.DataFrame:

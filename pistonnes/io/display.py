@@ -87,11 +87,19 @@ def pretty_unit(unit: str) -> str:
     return unit.replace("^2", "²").replace("^3", "³")
 
 
+PER_PENDULUM = ("k_t", "k_l", "c_t", "mass_ratio", "L_t", "gamma_peak", "rel_angle_peak")
+
+
 def display(column: str, units: dict | None = None) -> Display:
     """The display entry of ``column``; ``units``: the dataset's column -> unit, used
-    for a column the table lacks."""
+    for a column the table lacks. Pendulum j's columns of a model of several
+    (``k_t_2``, ``gamma_peak_2``) are shown as the plain ones, with the pendulum named."""
     if column in DISPLAY:
         return DISPLAY[column]
+    base, _, j = column.rpartition("_")
+    if base in PER_PENDULUM and j.isdigit():
+        d = DISPLAY[base]
+        return Display(f"{d.name}, pendulum {j}", f"{d.symbol},{j}" if d.symbol else "", d.unit, d.scale)
     if column.startswith("dV_"):
         inner = display(column[3:], units)
         return Display(f"improvement in {inner.name}", f"ΔV {inner.symbol}".rstrip(), "%")

@@ -178,9 +178,16 @@ _MISSING = object()
 def _flat(config: dict) -> dict:
     out = {}
     for section, keys in config.items():
+        if section == "absorber":  # one table, or [[absorber]] tables: their number first
+            out["number of absorbers"] = len(keys) if isinstance(keys, list) else 1
         if isinstance(keys, dict):
             for key, value in keys.items():
                 out[f"[{section}] {key}"] = value
+        elif isinstance(keys, list) and keys and all(isinstance(t, dict) for t in keys):
+            # [[absorber]] tables: [absorber.2] k_t, as the config's own messages name them
+            for j, table in enumerate(keys, start=1):
+                for key, value in table.items():
+                    out[f"[{section}.{j}] {key}"] = value
         else:
             out[f"[{section}]"] = keys
     return out

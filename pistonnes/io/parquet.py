@@ -23,7 +23,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..layout import HISTORY, METRICS
+from ..layout import HISTORY, MAX_ABSORBERS, METRICS, pendulums
 from .atomic import replacing
 
 UNITS: dict[str, str] = {
@@ -43,9 +43,13 @@ UNITS: dict[str, str] = {
     "bore_margin": "m",
     **{name: unit for name, unit in HISTORY},
 }
-for _name, _unit in METRICS:
+# n pendulums' numbered columns (gamma_peak_2 ..., gamma_2 ... in histories; layout.Model)
+_MOST = pendulums(MAX_ABSORBERS)
+for _name, _unit in (*METRICS, *_MOST.metrics):
     UNITS[_name] = _unit
     UNITS[_name + "_std"] = _unit
+    UNITS[_name + "_se"] = _unit
+UNITS.update({_name: _unit for _name, _unit in _MOST.history})
 for _name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
     UNITS["dV_" + _name] = "%"
     UNITS["dV_" + _name + "_se"] = "%"

@@ -111,9 +111,11 @@ def _fail(key: str, value, expected: str) -> NoReturn:
 
 
 def _base_value(config: dict, name: str) -> float:
-    """The config's (non-swept) value of parameter ``name`` ("section.key")."""
-    section, key = name.split(".")
-    return config[section][key]
+    """The config's (non-swept) value of parameter ``name`` ("section.key", or
+    "absorber.J.key")."""
+    from ..config import value_in_dict
+
+    return value_in_dict(config, name)
 
 
 def _drawable(pair, sampled: set[str]) -> bool:

@@ -23,10 +23,11 @@ import time
 import numpy as np
 import pandas as pd
 
-from ..config import Config, field_spec
+from ..config import Config, canonical_name, column_of, field_spec
 from ..errors import ConfigError
 from ..host import available_cores
 from ..io.traces import load_pressure_traces, load_speed_traces
+from ..layout import BASELINE, Model
 from .devices import resolve_devices
 from .executors import Job, create_executor, warm_kernels
 from .grid import Chunk, Grid, parse_sweep
@@ -36,13 +37,20 @@ from .tables import baseline_frame, design_frame, parameter_units
 
 
 class ScenarioEvaluator:
-    """Designs over the scenarios of ``cfg.sweep`` on ``device``; ``variables``: the
-    dotted absorber parameters a design sets (``absorber.k_t``)."""
+    """Designs over the scenarios of ``cfg.sweep`` on ``device``, integrated as the
+    config's model (cfg.model: its absorbers); ``variables``: the dotted absorber
+    parameters a design sets (``absorber.k_t``; ``absorber.2.k_t`` with several
+    absorbers: config.canonical_name)."""
 
     def __init__(self, cfg: Config, variables, device: str | None = None, tuning=None, workers: int | None = None):
         for name in variables:
             if name.split(".")[0] != "absorber":
                 raise ConfigError(f"design variable {name}: expected an absorber parameter", key=name)
+            canonical_name(name, cfg.n_absorbers, f"design variable {name}", name)
+        if not cfg.absorber.enabled:
+            raise ConfigError(
+                "[absorber] enabled = false: designs are absorbers; expected enabled = true", key="absorber.enabled"
+            )
         if any(a.kind == "absorber" or a.sampled for a in cfg.sweep.axes):
             raise ConfigError(
                 "scenarios: listed scenario values must be drive or piston parameters; expected absorber parameters as design variables",
@@ -57,7 +65,8 @@ class ScenarioEvaluator:
         self.drives = Drives(self.grid, load_pressure_traces(cfg), load_speed_traces(cfg))
         self.drives.check_all()
         self.workers = len(self.devices) if self.cuda else (workers or available_cores())
-        self.compile_s = warm_kernels(cfg.solver, self.devices[0], True, self.tuning)
+        self.model = cfg.model
+        self.compile_s = warm_kernels(cfg.solver, self.devices[0], self.model, self.tuning)
         self.executor = create_executor(
             "local",
             devices=self.devices,
@@ -89,33 +98,34 @@ class ScenarioEvaluator:
         units = parameter_units(self.grid)
         for name in self.variables:
             u = field_spec(name)["unit"]
-            units[name.split(".")[1]] = "1" if u == "-" else u
+            units[column_of(name)] = "1" if u == "-" else u
         units.update(design="1", scenario_id="1", generation="1", replicate="1")
         return units
 
     def close(self) -> None:
         self.executor.close()
 
-    def _run(self, chunk: Chunk, grid: Grid, with_absorber: bool):
-        """Integrate a chunk: one job on a GPU, one per worker on the CPU; results joined."""
+    def _run(self, chunk: Chunk, grid: Grid, model: Model):
+        """Integrate a chunk as ``model``: one job on a GPU, one per worker on the CPU;
+        results joined."""
         parts = 1 if self.cuda else max(1, min(self.workers, len(chunk.ids)))
         bounds = np.linspace(0, len(chunk.ids), parts + 1).astype(int)
         futures = []
         for a, b in zip(bounds[:-1], bounds[1:], strict=True):
             sub = _slice(chunk, a, b)
             futures.append(
-                self.executor.submit(Job(build_batch(grid, sub, self.drives), self.cfg.solver, with_absorber))
+                self.executor.submit(Job(build_batch(grid, sub, self.drives, model), self.cfg.solver, model))
             )
         results = [f.result() for f in futures]
         self.integrate_s += sum(r.run_s for r in results)
-        return _join(results)
+        return _join(results, model)
 
     def baselines(self, replicate: int = 0) -> pd.DataFrame:
         """The 2-DOF baseline of every scenario's operating point, indexed by op_id."""
         if replicate not in self._baselines:
             grid = dataclasses.replace(self.grid, replicate=replicate)
             ops = grid.op_chunk(0, grid.n_ops)
-            frame = baseline_frame(grid, ops, self._run(ops, grid, False))
+            frame = baseline_frame(grid, ops, self._run(ops, grid, BASELINE))
             self.baseline_runs += grid.n_ops
             self._baselines[replicate] = frame.set_index("op_id", drop=False).sort_index()
         return self._baselines[replicate]
@@ -145,14 +155,14 @@ class ScenarioEvaluator:
         for name, v in values.items():  # every design admissible (the evaluator may come from Python)
             for x in (float(v.min()), float(v.max())):
                 self.cfg.replace(**{name: x})
-        frame = design_frame(grid, chunk, self._run(chunk, grid, True), base)
+        frame = design_frame(grid, chunk, self._run(chunk, grid, self.model), base)
         self.evaluations += P * S
         lead = pd.DataFrame(
             {
                 "design": np.repeat(np.arange(P), S),
                 "scenario_id": np.tile(np.arange(S), P),
                 "replicate": np.full(P * S, replicate),
-                **{name.split(".")[1]: chunk.values[name] for name in self.variables},
+                **{column_of(name): chunk.values[name] for name in self.variables},
             }
         )
         frame = pd.concat([lead, frame.drop(columns=["design_id"])], axis=1)
@@ -171,7 +181,7 @@ def _slice(chunk: Chunk, a: int, b: int) -> Chunk:
     )
 
 
-def _join(results):
+def _join(results, model: Model):
     if len(results) == 1:
         return results[0]
     from .runner import BatchResult
@@ -182,6 +192,7 @@ def _join(results):
         history=None,
         compile_s=sum(r.compile_s for r in results),
         run_s=sum(r.run_s for r in results),
+        model=model,
     )
 
 

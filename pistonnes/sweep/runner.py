@@ -66,9 +66,10 @@ class BatchResult:
 
 
 def design_row(cfg: Config) -> np.ndarray:
-    """The per-design parameter row of a config, in layout.PARAMS order, SI."""
-    values = {**vars(cfg.piston), **vars(cfg.absorber), "bore": cfg.engine.bore}
-    return np.array([float(values[name]) for name in PARAMS], dtype=np.float64)
+    """The per-design parameter row of a config, SI, in the layout of its absorbers
+    (cfg.row_model: layout.PARAMS for one pendulum, enabled or not)."""
+    absorbers = [vars(a) for a in cfg.absorbers]
+    return model_row(cfg.row_model, vars(cfg.piston), absorbers, cfg.engine.bore)
 
 
 def model_row(model: Model, piston: Mapping[str, float], absorbers: Sequence[Mapping[str, float]], bore: float):

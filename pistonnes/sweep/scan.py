@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from .. import __version__
-from ..config import Config, check_plots
+from ..config import Config, check_plots, column_of
 from ..drive.angle_grid import check_trace_speed
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..errors import ExecutorError, SweepCancelled, WriteFailed
@@ -33,13 +33,14 @@ from ..io.dataset import SweepFolder
 from ..io.manifest import Manifest, open_sweep
 from ..io.parquet import to_arrow
 from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import P
+from ..layout import BASELINE, Model
 from .devices import resolve_devices
 from .executors import DEFAULT_EXECUTOR, Executor, Job, check_executor, create_executor, warm_kernels
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
 from .progress import ProgressClock, SweepProgress
 from .runner import Batch, design_row
+from .scenarios import initial_for
 from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units, scenario_metadata
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
@@ -166,22 +167,25 @@ def drive_limited(grid: Grid, size: int, kind: str = "cpu") -> int:
     return max(size, 1)
 
 
-def build_batch(grid: Grid, chunk: Chunk, drives: Drives) -> Batch:
-    """Per-design parameter rows of a chunk and the drives of its operating points."""
+def build_batch(grid: Grid, chunk: Chunk, drives: Drives, model: Model | None = None) -> Batch:
+    """Per-design parameter rows of a chunk (in the layout of the config's absorbers,
+    Config.row_model, which the 2-DOF baseline reads too) and the drives of its
+    operating points; initial states, where the chunk has them, for ``model`` (default:
+    the config's, Config.model), every pendulum started as the first."""
+    layout = grid.base.row_model
     params = np.repeat(design_row(grid.base)[None, :], len(chunk.ids), axis=0)
     for name, values in chunk.values.items():
         if "." not in name:  # a scenario's initial state (gamma0): chunk.initial holds it
             continue
-        key = name.split(".")[1]
-        column = "bore" if name == "engine.bore" else key
-        if column in P and (name.split(".")[0] in ("piston", "absorber") or name == "engine.bore"):
-            params[:, P[column]] = values
+        column = "bore" if name == "engine.bore" else column_of(name)
+        if column in layout.P and (name.split(".")[0] in ("piston", "absorber") or name == "engine.bore"):
+            params[:, layout.P[column]] = values
     unique, inverse = np.unique(chunk.drive_id, return_inverse=True)
     return Batch(
         params=params,
         op_index=inverse.astype(np.int64),
         drives=tuple(drives.get_many(unique)),
-        initial=chunk.initial,
+        initial=initial_for(model or grid.base.model, chunk.initial),
     )
 
 
@@ -195,6 +199,8 @@ def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
         "warp_version": warp.config.version,
         "device": device,
         "precision": cfg.solver.precision,
+        "model": cfg.model.name,  # '3dof' one pendulum, '4dof' two, ..., '2dof' the baseline alone
+        "absorbers": cfg.n_absorbers if cfg.absorber.enabled else 0,
         "axes": _metadata_axes(grid),
         "mode": grid.mode,
         "tuning": tuning,
@@ -414,7 +420,7 @@ class _SweepRun:
         skipped = manifest.chunks_done
         size = manifest.chunk_size  # a resumed run keeps its chunking, hence its files
         solver = plan.cfg.solver
-        compile_s = warm_kernels(solver, plan.devices[0], plan.cfg.absorber.enabled, plan.tuning)
+        compile_s = warm_kernels(solver, plan.devices[0], plan.cfg.model, plan.tuning)
         owned = plan.executor_name is not None
         if owned:
             runner = create_executor(
@@ -486,7 +492,7 @@ class _SweepRun:
 
             # each chunk is expanded once and travels with its job to the writer
             chunks = (grid.op_chunk(*span) for span in _spans(grid.n_ops, size))
-            jobs = ((c, Job(build_batch(grid, c, self.plan.drives), solver, False)) for c in chunks)
+            jobs = ((c, Job(build_batch(grid, c, self.plan.drives, BASELINE), solver, BASELINE)) for c in chunks)
             _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
             t0 = time.perf_counter()
@@ -518,7 +524,8 @@ class _SweepRun:
         chunks = ((k, grid.chunk(*spans[k])) for k in range(len(spans)) if not manifest.is_done(k))
         if self.plan.cfg.absorber.enabled:
             solver = self.plan.cfg.solver
-            jobs = (((k, c), Job(build_batch(grid, c, self.plan.drives), solver, True)) for k, c in chunks)
+            model = self.plan.cfg.model
+            jobs = (((k, c), Job(build_batch(grid, c, self.plan.drives, model), solver, model)) for k, c in chunks)
             _run_chunks(self.runner, jobs, design_done, self.window, self.cancelled)
         else:
             for k, c in chunks:

@@ -268,3 +268,16 @@ def initial_states(n: int, gamma0: np.ndarray | None, replicate: int) -> np.ndar
         initial[:, 2] = gamma0
     initial[:, 0] = REPLICATE_OFFSET * replicate
     return initial
+
+
+def initial_for(model, initial: np.ndarray | None) -> np.ndarray | None:
+    """initial_states' rows [n, 6] (e_t, e_b, gamma, and their rates) for ``model``
+    (a layout.Model): as they are for the baseline and one pendulum, else with every
+    pendulum started at the first's angle and rate (gamma0 and the replicate's offset
+    are the same for all)."""
+    if initial is None or model.dofs == 3:
+        return initial
+    n = model.slots
+    q = np.column_stack([initial[:, 0], initial[:, 1], *([initial[:, 2]] * n)])
+    v = np.column_stack([initial[:, 3], initial[:, 4], *([initial[:, 5]] * n)])
+    return np.hstack([q, v])

@@ -3,9 +3,11 @@ Warp, no files).
 
 - ``baselines.parquet``: one row per operating point (op_id), the swept parameters that
   define it, and the 2-DOF metrics (baseline_frame);
-- ``designs/``: one row per design (design_id, op_id), its swept parameters, the 3-DOF
-  metrics, the improvements over its baseline and the baseline's metrics as ``base_*``
-  (design_frame); without an absorber a design's row is its baseline's (_baseline_rows).
+- ``designs/``: one row per design (design_id, op_id), its swept parameters, the
+  metrics of its model (3-DOF with one pendulum; with n, each pendulum's metrics under
+  numbered names, ``gamma_peak_1`` .. ``gamma_peak_n``), the improvements over its
+  baseline and the baseline's metrics as ``base_*`` (design_frame); without an absorber
+  a design's row is its baseline's (_baseline_rows).
 
 Units of the swept parameters come from the config schema (parameter_units); those of
 the metrics from pistonnes.io.parquet.UNITS.
@@ -16,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..config import field_spec
+from ..config import column_of, field_spec
 from ..layout import METRIC_NAMES
 from ..statistics import PENDULUM_ONLY, improvement_columns, metric_columns
 from .grid import Chunk, Grid
@@ -59,15 +61,16 @@ def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
         columns=[*(m + suffix for m in PENDULUM_ONLY for suffix in ("", "_std", "_se")), "bore_margin"]
     )
     scenario = _scenario_columns(grid, chunk, ("drive", "piston"))
-    values = {name.split(".")[1]: v for name, v in chunk.values.items() if name.split(".")[-1] not in scenario}
+    values = {column_of(name): v for name, v in chunk.values.items() if name.split(".")[-1] not in scenario}
     lead = pd.DataFrame({"op_id": chunk.ids, **values, **scenario})
     return pd.concat([lead, df], axis=1)
 
 
 def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.DataFrame:
-    """Rows of a chunk of designs from its 3-DOF BatchResult and the baselines table
-    (indexed by op_id)."""
-    metrics = metric_columns(res.stats, res.flags, True)
+    """Rows of a chunk of designs from its BatchResult (of the model it ran: one
+    pendulum's columns plain, n pendulums' numbered, ``gamma_peak_2``) and the baselines
+    table (indexed by op_id)."""
+    metrics = metric_columns(res.stats, res.flags, res.model)
     base = baselines.iloc[chunk.op_id].reset_index(drop=True)
     lead = pd.DataFrame(
         {

@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from ...config import Solver
 from ...errors import ExecutorError
+from ...layout import BASELINE, Model, as_model
 
 if TYPE_CHECKING:
     from ...kernels import Tuning
@@ -49,12 +50,20 @@ DEFAULT_EXECUTOR = "local"
 
 @dataclass(frozen=True)
 class Job:
-    """One chunk's work: integrate ``batch`` with ``solver``'s settings, with the
-    absorber (3-DOF) or without (the 2-DOF baseline)."""
+    """One chunk's work: integrate ``batch`` with ``solver``'s settings as ``model``
+    (a layout.Model: the 2-DOF baseline, one pendulum, n pendulums; the older
+    with_absorber flag is read as the baseline or one pendulum)."""
 
     batch: Batch
     solver: Solver
-    with_absorber: bool
+    model: Model
+
+    def __post_init__(self):
+        object.__setattr__(self, "model", as_model(self.model))
+
+    @property
+    def with_absorber(self) -> bool:
+        return self.model.absorbers > 0
 
 
 @runtime_checkable
@@ -127,18 +136,19 @@ def create_executor(
     return cls(devices=devices, workers=workers, capacity=capacity, precision=precision, tuning=tuning, **options)
 
 
-def warm_kernels(solver: Solver, device: str, with_absorber: bool, tuning: Tuning | None = None) -> float:
+def warm_kernels(solver: Solver, device: str, model: Model | bool, tuning: Tuning | None = None) -> float:
     """Compile (or load from Warp's kernel cache) the sweep's kernels for ``device`` once,
-    before its chunks start; returns the seconds it took. Worker processes then load them
-    from the cache."""
+    before its chunks start: the 2-DOF baseline's and ``model``'s (a layout.Model, or the
+    older with_absorber flag); returns the seconds it took. Worker processes then load
+    them from the cache."""
     from ...kernels import Tuning, integrator_kernel, wp
     from ..runner import REALS
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
     resolved = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
-    for absorber in {False, bool(with_absorber)}:
-        wp.load_module(integrator_kernel(real, absorber, False, resolved, solver.predictor).module, device=device)
+    for m in dict.fromkeys((BASELINE, as_model(model))):
+        wp.load_module(integrator_kernel(real, m, False, resolved, solver.predictor).module, device=device)
     return time.perf_counter() - t0
 
 

@@ -20,7 +20,7 @@ def run_job(job: Job, device: str, tuning, workspace=None):
     """Integrate one job on ``device`` (in whichever thread or process calls it)."""
     from ..runner import integrate
 
-    return integrate(job.batch, job.solver, job.with_absorber, device, workspace=workspace, tuning=tuning)
+    return integrate(job.batch, job.solver, job.model, device, workspace=workspace, tuning=tuning)
 
 
 class LocalExecutor:
@@ -43,9 +43,11 @@ class LocalExecutor:
     def _run_on_device(self, device: str, job: Job):
         from ..runner import Workspace
 
-        ws = self._workspaces.get(device)
+        key = (device, job.model.shape)  # the baseline shares the one-pendulum layout
+        ws = self._workspaces.get(key)
         if ws is None or ws.capacity < job.batch.size:
-            ws = self._workspaces[device] = Workspace(max(self._capacity, job.batch.size), device, self._precision)
+            size = max(self._capacity, job.batch.size)
+            ws = self._workspaces[key] = Workspace(size, device, self._precision, model=job.model)
         return run_job(job, device, self._tuning, ws)
 
     def submit(self, job: Job) -> cf.Future:

@@ -27,9 +27,10 @@ def _run_in_worker(job: Job, device: str, tuning, capacity: int, precision: str)
         return run_job(job, device, tuning)
     from ..runner import Workspace
 
-    ws = _WORKSPACE.get(device)
+    key = (device, job.model.shape)  # the baseline shares the one-pendulum layout
+    ws = _WORKSPACE.get(key)
     if ws is None or ws.capacity < job.batch.size or ws.precision != precision:
-        ws = _WORKSPACE[device] = Workspace(max(capacity, job.batch.size), device, precision)
+        ws = _WORKSPACE[key] = Workspace(max(capacity, job.batch.size), device, precision, model=job.model)
     return run_job(job, device, tuning, ws)
 
 
