@@ -24,7 +24,7 @@ SECTION_NOTES = {
     "pressure": "Cylinder pressure: 'wiebe' (single-zone closed cycle) or 'trace' (measured).",
     "speed": "Mean engine speed and the crank-speed model.",
     "piston": "The piston in its clearance, Hertzian contacts at the four skirt corners.",
-    "absorber": "Pendulum absorber on the piston pin, cubic torsional spring (3-DOF).",
+    "absorber": "Pendulum absorber on the piston pin, cubic torsional spring (3-DOF).\nSeveral pendulums: [[absorber]] tables instead, one per pendulum, each with these keys (docs/config.md).",
     "solver": "Newmark average acceleration, fixed-point corrector; cycle statistics.",
 }
 
@@ -52,7 +52,7 @@ def render_default_toml() -> str:
     lines = [HEADER]
     for section, cls in SECTIONS.items():
         lines.append(f"[{section}]")
-        lines.append(f"# {SECTION_NOTES[section]}")
+        lines.extend(f"# {note}" for note in SECTION_NOTES[section].split("\n"))
         for f in dataclasses.fields(cls):
             unit = f.metadata["unit"]
             unit_text = "" if unit in ("-", "") else f" [{unit}]"
