@@ -228,3 +228,82 @@ def reduce_scenarios(
         else:
             se_total[f] = se_noise[f]
     return Reduced(value, se_total, se_noise, feasible, failed)
+
+
+@dataclass(frozen=True)
+class Difference:
+    """The objective of design 0 minus that of design 1, on the same scenarios, with its
+    standard errors (as Reduced's, of the difference); NaN where either is infeasible."""
+
+    value: float
+    se: float
+    se_noise: float
+    feasible: bool
+
+
+def reduce_difference(
+    obj: Objective,
+    values: np.ndarray,
+    ses: np.ndarray,
+    ok: np.ndarray,
+    valid: np.ndarray | None = None,
+    random: bool = False,
+    draws: int = BOOTSTRAP_DRAWS,
+    seed: int = 0,
+) -> Difference:
+    """``obj`` of design 0 minus ``obj`` of design 1 (values, ses, ok [2, L, N]: two
+    designs evaluated on the same scenarios, their cycles' noise independent).
+
+    The scenarios are shared, so their sampling variance is that of the *paired*
+    difference. ``se_noise``: the cycles' noise alone, by first-order propagation
+    (mean) or the parametric bootstrap of reduce_scenarios with both designs' noise
+    redrawn independently. ``se``, with random samples: for the mean, the spread over
+    the samples of the difference of the per-sample means, s/√N; for the others, the
+    jackknife over the samples (each left out in turn, both designs' objectives
+    recomputed): resampling pistons with replacement overstated the error of a paired
+    CVaR difference by about a third (tests/test_robust.py), the jackknife did not; not
+    below se_noise either way. For ``worst`` the jackknife of a minimum is rough. Where
+    the two designs' improvements share one baseline run their noise is positively
+    correlated through it, which this leaves out: the error is then a little too
+    large, not too small."""
+    values = np.asarray(values, dtype=float)
+    ses = np.asarray(ses, dtype=float)
+    if values.shape[0] != 2:
+        raise ValueError(f"reduce_difference takes two designs, got {values.shape[0]}")
+    both = reduce_scenarios(obj, values, ses, ok, valid, random, draws, seed)
+    if not both.feasible.all():
+        return Difference(math.nan, math.nan, math.nan, False)
+    ok = np.asarray(ok, dtype=bool) & np.isfinite(values)
+    _, L, N = values.shape
+    valid = np.ones((L, N), dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    v = np.where(ok, values, np.nan)
+    s = np.where(ok & np.isfinite(ses), ses, 0.0)
+    value = float(both.value[0] - both.value[1])
+    random = random and N > 1
+    rng = np.random.default_rng(seed)
+    if obj.reduction == "mean":
+        se_noise = float(np.hypot(*both.se_noise))
+        se = se_noise
+        if random:
+            per_l = valid.sum(axis=0)
+            cols = per_l > 0
+            w = np.where(valid, v, 0.0).sum(axis=1)[:, cols] / per_l[cols]
+            se = max(float((w[0] - w[1]).std(ddof=1) / math.sqrt(cols.sum())), se_noise)
+        return Difference(value, se, se_noise, True)
+    z = rng.standard_normal((draws, *v.shape))
+    noisy = _shrunk(v, s, valid)[None] + s[None] * z
+    reduced = _reduce(obj, noisy, s[None], valid)  # [draws, 2]
+    se_noise = float((reduced[:, 0] - reduced[:, 1]).std(ddof=1))
+    se = se_noise
+    if random:
+        left_out = []
+        for i in range(N):
+            keep = np.arange(N) != i
+            if not valid[:, keep].any():
+                continue
+            r = _reduce(obj, v[:, :, keep], s[:, :, keep], valid[:, keep])
+            left_out.append(r[0] - r[1])
+        d = np.asarray(left_out)
+        jackknife = math.sqrt((len(d) - 1) / len(d) * float(((d - d.mean()) ** 2).sum()))
+        se = max(jackknife, se_noise)
+    return Difference(value, se, se_noise, True)

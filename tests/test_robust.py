@@ -130,3 +130,60 @@ def test_bad_objectives_are_one_line_errors(text, words):
     assert "\n" not in msg
     for w in words:
         assert w in msg, (w, msg)
+
+
+@pytest.mark.parametrize("text", ["mean:dV_energy", "cvar0.5:dV_energy", "cvar0.25:dV_energy"])
+def test_the_paired_difference_of_two_designs_has_calibrated_errors(text):
+    """Two designs on one random set of pistons that both feel (a piston effect common
+    to both, larger than the designs' own scatter): the difference of their objectives
+    over one set against another independent set (and new cycles) gives z on the
+    difference's total se with rms within 0.8-1.25, and over the same set with new cycles
+    z on se_noise within 0.8-1.25; pairing matters here: the difference's se is below
+    half of what the two designs' own errors would give, combined as if independent."""
+    from pistonnes.robust import reduce_difference
+
+    rng = np.random.default_rng(23)
+    pairs, L, N = 120, 2, 12
+    obj = _obj(text)
+    effects = rng.normal(0, 2, size=(pairs, 2, 1, 1))
+    se = np.full((2, L, N), 1.0)
+    ok = np.ones((2, L, N), bool)
+
+    def truth():
+        piston = rng.normal(0, 5, size=(pairs, 1, L, N))  # shared by the two designs
+        return effects + piston + rng.normal(0, 1, size=(pairs, 2, L, N))
+
+    def evaluate(t):
+        noisy = t + se * rng.standard_normal(t.shape)
+        seeds = rng.integers(1 << 30, size=pairs)
+        return [
+            reduce_difference(obj, noisy[i], se, ok, random=True, draws=200, seed=int(seeds[i])) for i in range(pairs)
+        ]
+
+    first_set = truth()
+    a, b, same = evaluate(first_set), evaluate(truth()), evaluate(first_set)
+    z = np.array([(x.value - y.value) / np.hypot(x.se, y.se) for x, y in zip(a, b, strict=True)])
+    z_noise = np.array([(x.value - y.value) / np.hypot(x.se_noise, y.se_noise) for x, y in zip(a, same, strict=True)])
+    assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25, np.sqrt(np.mean(z**2))
+    assert 0.8 < np.sqrt(np.mean(z_noise**2)) < 1.25, np.sqrt(np.mean(z_noise**2))
+    alone = [reduce_scenarios(obj, first_set[i] + se * rng.standard_normal((2, L, N)), se, ok, random=True, seed=i)
+             for i in range(pairs)]  # fmt: skip
+    unpaired = np.array([np.hypot(*r.se) for r in alone])
+    assert np.median([x.se for x in a] / unpaired) < 0.5
+    assert all(x.se >= x.se_noise - 1e-12 for x in a)
+
+
+def test_a_difference_with_an_infeasible_design_has_no_value():
+    from pistonnes.robust import reduce_difference
+
+    v = np.array([[[1.0, 4.0]], [[3.0, 3.0]]])
+    ok = np.ones_like(v, dtype=bool)
+    d = reduce_difference(_obj("mean:dV_energy"), v, np.ones_like(v), ok)
+    assert (
+        d.feasible
+        and d.value == pytest.approx(2.5 - 3.0)
+        and d.se == pytest.approx(np.hypot(np.sqrt(2) / 2, np.sqrt(2) / 2))
+    )
+    ok[1, 0, 1] = False
+    d = reduce_difference(_obj("mean:dV_energy"), v, np.ones_like(v), ok)
+    assert not d.feasible and np.isnan(d.value) and np.isnan(d.se)
