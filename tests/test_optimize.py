@@ -4,6 +4,7 @@ runs and their files, and bad [optimize] sections."""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -197,6 +198,18 @@ def test_nsga2_gives_a_pareto_set_of_two_objectives(tmp_path):
             'objectives = ["worst:dV_energy"]\n[optimize.variables]\nk_t = { start = 10.0, stop = 50.0 }\n[optimize.scenarios]\nm_pis = { start = 0.2, stop = 0.3 }',
             ["need n"],
         ),
+        (
+            'objectives = ["worst:dV_energy"]\n[optimize.variables]\nk_t = { start = 10.0, stop = 50.0 }\n[optimize.reference]\nname = "one"',
+            ["[optimize.reference]: no absorber", "[optimize.reference.absorber]"],
+        ),
+        (
+            'objectives = ["worst:dV_energy"]\n[optimize.variables]\nk_t = { start = 10.0, stop = 50.0 }\n[[optimize.reference.absorber]]\nk_t = -3.0',
+            ["[optimize.reference] [absorber] k_t = -3.0", "expected a number >= 0"],
+        ),
+        (
+            'objectives = ["worst:dV_energy"]\n[optimize.variables]\nk_t = { start = 10.0, stop = 50.0 }\n[optimize.reference]\ndesign = 1',
+            ["[optimize.reference] design = 1", "unknown key"],
+        ),
     ],
 )
 def test_bad_optimize_sections_are_one_line_exit_2(tmp_path, body, words):
@@ -215,3 +228,76 @@ def test_bad_optimize_sections_are_one_line_exit_2(tmp_path, body, words):
     for w in words:
         assert w in lines[0], (w, lines[0])
     assert not out.exists()
+
+
+REFERENCED = (
+    SMALL
+    + """
+[[absorber]]
+mass_ratio = 0.0625
+[[absorber]]
+mass_ratio = 0.0625
+k_l = 3.0
+
+[optimize]
+objectives = ["cvar0.5:dV_severity_top"]
+generations = 1
+population = 3
+seed = 2
+reevaluate = 2
+[optimize.variables]
+absorber.1.k_t = { start = 10.0, stop = 110.0 }
+absorber.2.c_t = { start = 0.005, stop = 0.045 }
+[optimize.scenarios]
+speed_rpm = [3000.0, 4200.0]
+n = 2
+seed = 3
+m_pis = { distribution = "uniform", start = 0.19, stop = 0.34 }
+[optimize.reference]
+name = "one pendulum of the same total mass"
+[optimize.reference.absorber]
+mass_ratio = 0.125
+k_t = 70.0
+c_t = 0.02
+"""
+)
+
+
+def test_the_pick_is_set_against_a_reference_of_another_number_of_absorbers(tmp_path):
+    """[optimize.reference] (here one pendulum against a search over two): the reference
+    runs on the same scenarios and the same fresh cycles as the pick's reported number
+    (replicate 2): its rows are an evaluator's of the reference config, value for value,
+    the 2-DOF baselines are the pick's, and each reduction's paired difference is the
+    pick's value minus the reference's, with an error of its own."""
+    path = tmp_path / "ref.toml"
+    path.write_text(REFERENCED)
+    cfg, spec = load_optimize(path)
+    assert spec.reference.config.n_absorbers == 1 and spec.reference.config.absorber.k_t == 70.0
+    assert cfg.n_absorbers == 2 and spec.reference.config.solver == cfg.solver
+    r = run_optimize(cfg, spec, tmp_path / "out", device="cpu", log=lambda *a: None, draw_plots=False)
+    ref = r.reference
+    assert ref["name"] == "one pendulum of the same total mass" and ref["replicate"] == 2
+    assert ref["baselines_shared"] and ref["absorbers"]["mass_ratio"] == 0.125
+    rows = pd.read_parquet(tmp_path / "out" / "reference.parquet")
+    assert len(rows) == 4 and "gamma_peak" in rows and "gamma_peak_2" not in rows
+    ev = ScenarioEvaluator(spec.scenario_config(spec.reference.config), [], device="cpu")
+    try:
+        again = ev.evaluate({}, replicate=2)
+    finally:
+        ev.close()
+    np.testing.assert_array_equal(rows["severity_top"], again["severity_top"])
+    second = pd.read_parquet(tmp_path / "out" / "evaluations" / "reevaluation-2.parquet")
+    picked = second[np.isclose(second["k_t_1"], r.best["design"]["k_t_1"])]
+    np.testing.assert_array_equal(picked["base_severity_top"], rows["base_severity_top"])
+    cvar = ref["reductions"]["cvar0.5:dV_severity_top"]
+    assert cvar["pick"] == pytest.approx(r.best["value"], abs=1e-9)
+    assert cvar["difference"] == pytest.approx(cvar["pick"] - cvar["reference"], abs=1e-9)
+    assert set(ref["reductions"]) == {
+        "cvar0.5:dV_severity_top",
+        "mean:dV_severity_top",
+        "worst:dV_severity_top",
+        "p_significant:dV_severity_top",
+    }
+    for x in ref["reductions"].values():
+        assert np.isfinite(x["difference_se"]) and x["difference_se"] >= x["difference_se_noise"] > 0
+    assert "pick - reference" in r.summary and json.loads((tmp_path / "out" / "optimize.json").read_text())["reference"]

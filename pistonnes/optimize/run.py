@@ -6,6 +6,13 @@ objectives reduce each design's rows over its scenarios (pistonnes.robust), and 
 is told them. Every evaluation is written as it lands, one Parquet file per generation
 (atomically), with the objectives of every design.
 
+With ``[optimize.reference]`` (a design of any number of absorbers: the best single
+pendulum against two, say), the reference is evaluated on the same scenarios and the
+same fresh cycles as the pick's reported number (replicate 2), and the pick minus the
+reference is given with the standard error of that paired difference
+(pistonnes.robust.reduce_difference), for the objective and the mean, worst case and
+share significantly better of its metric.
+
 A maximum over noisy estimates is biased upward: the design that looked best was, in part,
 lucky. So at the end the ``reevaluate`` best candidates (for several objectives, the
 noisy Pareto set, thinned to that many) are evaluated again on fresh cycles twice
@@ -21,6 +28,7 @@ Folder::
     DIR/evaluations/reevaluation-R.parquet  the candidates' rows, replicate R = 1, 2
     DIR/designs.parquet                     every design's objectives, generation by generation
     DIR/candidates.parquet                  the candidates: noisy, replicate 1, replicate 2
+    DIR/reference.parquet                   [optimize.reference]'s rows, replicate 2
     DIR/plots/convergence.png, pareto.png   figures
     DIR/summary.txt                         what was printed
 """
@@ -63,6 +71,7 @@ class OptimizeResult:
     summary: str = ""
     excluded_scenarios: int = 0
     files: list = field(default_factory=list)
+    reference: dict = field(default_factory=dict)  # [optimize.reference] against the pick: reference_rows()
 
 
 def score(frame: pd.DataFrame, spec: OptimizeSpec, ev: ScenarioEvaluator, seed: int) -> pd.DataFrame:
@@ -187,12 +196,68 @@ def run_optimize(
         )
     ev = ScenarioEvaluator(scen_cfg, [v.name for v in spec.variables], device=device, tuning=tuning, workers=workers)
     try:
-        return _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0)
+        return _optimize(
+            cfg, scen_cfg, spec, ev, out, log, draw_plots, t0, dict(device=device, tuning=tuning, workers=workers)
+        )
     finally:
         ev.close()
 
 
-def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0) -> OptimizeResult:
+REFERENCE_REPLICATE = 2  # the fresh cycles of the pick's reported number
+REFERENCE_SEED = 4049
+
+
+def reference_rows(spec: OptimizeSpec, ev: ScenarioEvaluator, pick_rows: pd.DataFrame, options: dict):
+    """[optimize.reference] evaluated on the evaluator's scenarios at replicate 2, and
+    set against the pick's rows of that replicate: (its rows, a dict per reduction of
+    the pick's and the reference's value ± se and the paired difference ± se)."""
+    from ..robust import Objective, reduce_difference
+
+    ref = spec.reference
+    rev = ScenarioEvaluator(spec.scenario_config(ref.config), [], **options)
+    try:
+        rows = rev.evaluate({}, replicate=REFERENCE_REPLICATE)
+        ev.evaluations += rev.evaluations
+        ev.baseline_runs += rev.baseline_runs
+    finally:
+        rev.close()
+    pick = pick_rows.assign(design=0).sort_values("scenario_id").reset_index(drop=True)
+    mine = rows.assign(design=1).sort_values("scenario_id").reset_index(drop=True)
+    shared = bool(np.array_equal(pick["base_severity_top"], mine["base_severity_top"], equal_nan=True))
+    both = pd.concat([pick, mine], ignore_index=True)
+    o = spec.objectives[0]
+    texts = [o.name] + [f"{r}:{o.metric}" for r in ("mean", "worst") if f"{r}:{o.metric}" != o.name]
+    if o.metric.startswith("dV_"):
+        texts.append(f"p_significant:{o.metric}")
+    base_ok = scenario_base_ok(both, ev.shape)
+    random = ev.grid.scenarios is not None
+    out = {"name": ref.name, "absorbers": ref.config.to_dict()["absorber"], "replicate": REFERENCE_REPLICATE}
+    out["baselines_shared"] = shared
+    out["reductions"] = {}
+    out["not_ok"] = {
+        "pick": int((pick["status"].astype(str) != "ok").sum()),
+        "reference": int((mine["status"].astype(str) != "ok").sum()),
+    }
+    for j, text in enumerate(texts):
+        obj = Objective.parse(text)
+        valid = base_ok if obj.metric.startswith("dV_") else np.ones(ev.shape, bool)
+        v, se, ok, valid = objective_arrays(both, obj.metric, ev.shape, valid)
+        r = reduce_scenarios(obj, v, se, ok, valid, random=random, seed=REFERENCE_SEED + j)
+        d = reduce_difference(obj, v, se, ok, valid, random=random, seed=REFERENCE_SEED + j)
+        out["reductions"][text] = {
+            "pick": float(r.value[0]),
+            "pick_se": float(r.se[0]),
+            "reference": float(r.value[1]),
+            "reference_se": float(r.se[1]),
+            "difference": d.value,
+            "difference_se": d.se,
+            "difference_se_noise": d.se_noise,
+            "unit": obj.unit,
+        }
+    return rows, out
+
+
+def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0, options) -> OptimizeResult:
     out.mkdir(parents=True, exist_ok=True)
     meta = _metadata(scen_cfg, spec, ev)
     units = {**ev.units(), **_objective_units(spec)}
@@ -236,13 +301,15 @@ def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0) -> OptimizeResu
         log(f"  generation {g + 1}/{spec.generations}: {_generation_line(scores, spec)}")
     designs = pd.concat(all_designs, ignore_index=True)
     search_evaluations = ev.evaluations
+    reference: dict = {}
     candidates = pick_candidates(designs, spec).reset_index(drop=True)
     best: dict = {}
     if len(candidates):
         cand = candidates[["generation", "design", *columns]].copy()
         values = {v.name: candidates[v.column].to_numpy(float) for v in spec.variables}
+        reevaluated = {}
         for r in (1, 2):
-            frame = ev.evaluate(values, replicate=r)
+            frame = reevaluated[r] = ev.evaluate(values, replicate=r)
             write_frame(frame, out / "evaluations" / f"reevaluation-{r}.parquet", meta, units)
             s = score(frame, spec, ev, seed=spec.seed * 1000 + 500 + r)
             for c in s.columns:
@@ -268,6 +335,10 @@ def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0) -> OptimizeResu
                     "se": float(row[f"r2_{o.name}_se"]),
                     "se_noise": float(row[f"r2_{o.name}_se_noise"]),
                 }
+                if spec.reference is not None:
+                    second = reevaluated[REFERENCE_REPLICATE]
+                    ref_frame, reference = reference_rows(spec, ev, second[second["design"] == k], options)
+                    write_frame(ref_frame, out / "reference.parquet", meta, units)
         write_frame(candidates, out / "candidates.parquet", meta, {**units, **_candidate_units(spec)})
     wall = time.perf_counter() - t0
     result = OptimizeResult(
@@ -282,6 +353,7 @@ def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0) -> OptimizeResu
         wall_s=wall,
         device=ev.description,
         excluded_scenarios=int(excluded),
+        reference=reference,
     )
     if draw_plots:
         from ..io.plots_optimize import draw_optimize_figures
@@ -297,9 +369,31 @@ def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0) -> OptimizeResu
         baseline_runs=ev.baseline_runs,
         wall_s=wall,
         best=best,
+        reference=reference,
     )
     _write_manifest(out, manifest)
     return result
+
+
+def _reference_lines(r: OptimizeResult) -> list[str]:
+    ref = r.reference
+    lines = [
+        f"  the pick against {ref['name']} on the same scenarios and fresh cycles (replicate {ref['replicate']}), ± 1 se:"
+    ]
+    for text, x in ref["reductions"].items():
+        unit = x["unit"]
+        if text.startswith("p_significant"):
+            cells = [_pm(100 * x[k], 100 * x[k + "_se"], "%") for k in ("pick", "reference", "difference")]
+        else:
+            cells = [_pm(x[k], x[k + "_se"], unit) for k in ("pick", "reference", "difference")]
+        lines.append(f"    {text}: pick {cells[0]}, reference {cells[1]}, pick - reference {cells[2]} (paired)")
+    counts = ref["not_ok"]
+    lines.append(
+        f"    scenarios not ok: pick {counts['pick']}, reference {counts['reference']} of {r.search_evaluations // max(1, r.spec.generations * r.spec.population)}"
+    )
+    if not ref["baselines_shared"]:
+        lines.append("    (the two evaluations' baselines differ: the difference's error then holds their noise twice)")
+    return lines
 
 
 def _candidate_units(spec: OptimizeSpec) -> dict:
@@ -364,5 +458,8 @@ def summary_text(r: OptimizeResult) -> str:
                 f"{_pm(row['r2_' + o.name], row['r2_' + o.name + '_se'], o.unit)}"
             )
         lines.append(f"    {design}: " + "; ".join(cells))
-    lines.append(f"  files: {r.out}/ (evaluations/, designs.parquet, candidates.parquet, plots/)")
+    if r.reference:
+        lines += _reference_lines(r)
+    extra = ", reference.parquet" if r.reference else ""
+    lines.append(f"  files: {r.out}/ (evaluations/, designs.parquet, candidates.parquet{extra}, plots/)")
     return "\n".join(lines)

@@ -45,6 +45,7 @@ KEYS = (
     "reevaluate",
     "variables",
     "scenarios",
+    "reference",
 )
 MAX_EVALUATIONS = 10_000_000
 
@@ -65,6 +66,18 @@ class Variable:
 
 
 @dataclass(frozen=True)
+class Reference:
+    """``[optimize.reference]``: a design of any number of absorbers (its own
+    ``absorber`` table or ``[[optimize.reference.absorber]]`` tables, read as the
+    config's [absorber] / [[absorber]]) that the final pick is set against on the same
+    scenarios and the same fresh cycles; ``config``: the study's config with those
+    absorbers instead of its own."""
+
+    name: str
+    config: Config
+
+
+@dataclass(frozen=True)
 class OptimizeSpec:
     method: str
     objectives: tuple[Objective, ...]
@@ -76,6 +89,7 @@ class OptimizeSpec:
     variables: tuple[Variable, ...]
     scenarios: SweepSpec  # the evaluator's [sweep]: listed axes and uncertain samples
     raw: dict
+    reference: Reference | None = None  # a design the pick is compared with at the end
 
     def to_dict(self) -> dict:
         return self.raw
@@ -147,9 +161,50 @@ def parse_optimize(raw, cfg: Config) -> OptimizeSpec:
             f"[optimize]: {total:,} evaluations (generations x population x scenarios); expected at most {MAX_EVALUATIONS:,}",
             key="optimize.generations",
         )
+    reference = _reference(raw["reference"], cfg, len(objs)) if "reference" in raw else None
     return OptimizeSpec(
-        method, objs, generations, population, seed, float(sigma0), reevaluate, variables, scenarios, raw
+        method, objs, generations, population, seed, float(sigma0), reevaluate, variables, scenarios, raw, reference
     )
+
+
+def _reference(raw, cfg: Config, n_objectives: int) -> Reference:
+    """[optimize.reference]: name (text) and absorber (a table or tables), validated as
+    a config's absorbers are."""
+    from ..config import config_from_dict
+
+    where = "[optimize.reference]"
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{where} = {raw!r}: expected a table with name and absorber", key="optimize.reference")
+    unknown = sorted(set(raw) - {"name", "absorber"})
+    if unknown:
+        raise ConfigError(
+            f"{where} {unknown[0]} = {raw[unknown[0]]!r}: unknown key; expected name, absorber",
+            key=f"optimize.reference.{unknown[0]}",
+        )
+    if "absorber" not in raw:
+        raise ConfigError(
+            f"{where}: no absorber; expected the reference design as [optimize.reference.absorber] or [[optimize.reference.absorber]] tables",
+            key="optimize.reference",
+        )
+    name = raw.get("name", "reference")
+    if not isinstance(name, str) or not name.strip():
+        raise ConfigError(f"{where} name = {name!r}: expected a text naming the design", key="optimize.reference.name")
+    if n_objectives != 1:
+        raise ConfigError(
+            f"{where}: a reference is set against the one pick of a single objective; expected one objective",
+            key="optimize.reference",
+        )
+    d = {k: v for k, v in cfg.to_dict().items() if k not in ("sweep", "plots")}
+    d["absorber"] = raw["absorber"]
+    try:
+        ref = config_from_dict(d, base_dir=cfg.base_dir, source=cfg.source)
+    except ConfigError as exc:
+        raise ConfigError(f"{where} {exc}", key="optimize.reference") from None
+    if not ref.absorber.enabled:
+        raise ConfigError(
+            f"{where} absorber enabled = false: expected a design with its absorbers", key="optimize.reference"
+        )
+    return Reference(name.strip(), ref)
 
 
 def _variables(raw, cfg: Config) -> tuple[Variable, ...]:

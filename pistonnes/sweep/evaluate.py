@@ -133,12 +133,13 @@ class ScenarioEvaluator:
     def evaluate(self, designs: dict[str, np.ndarray], replicate: int = 0) -> pd.DataFrame:
         """Rows of every design (values of ``variables``, arrays of P) at every scenario:
         ``design`` (0..P-1), ``scenario_id`` (0..S-1), the scenario's values, the design's,
-        the sweep's metric and improvement columns, ``replicate``."""
+        the sweep's metric and improvement columns, ``replicate``. An evaluator without
+        variables evaluates its config's own design (P = 1; ``designs`` empty)."""
         t0 = time.perf_counter()
         grid = dataclasses.replace(self.grid, replicate=replicate)
         base = self.baselines(replicate)
         values = {name: np.asarray(designs[name], dtype=float) for name in self.variables}
-        P = len(next(iter(values.values())))
+        P = len(next(iter(values.values()))) if values else 1
         S = self.n_scenarios
         sc = grid.chunk(0, S)
         chunk = Chunk(
