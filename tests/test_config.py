@@ -60,8 +60,15 @@ def test_bad_values_give_one_line_naming_key_value_and_expectation(text, words):
 @pytest.mark.parametrize("path", sorted((ROOT / "configs").rglob("*.toml")), ids=lambda p: p.stem)
 def test_every_shipped_config_round_trips_through_its_dict_and_keeps_its_hash(path):
     """Config.to_dict, [sweep] and [plots] included, is what the manifest and every
-    file's metadata store: it reads back to the same config, with the same hash."""
-    cfg = load_config(path)
+    file's metadata store: it reads back to the same config, with the same hash. A
+    pistonnes optimize config (an [optimize] section) is read as that command reads it."""
+    if "\n[optimize]" in "\n" + path.read_text():
+        from pistonnes.optimize.spec import load_optimize
+
+        cfg, spec = load_optimize(path)
+        assert spec.variables and config_from_dict(spec.scenario_config(cfg).to_dict()) == spec.scenario_config(cfg)
+    else:
+        cfg = load_config(path)
     again = config_from_dict(cfg.to_dict())
     assert again == cfg and again.hash() == cfg.hash()
     assert again.sweep.size() == cfg.sweep.size() and again.plots == cfg.plots
