@@ -3,6 +3,8 @@ the report holds their numbers and figures (the reduced size checks the machiner
 
 from __future__ import annotations
 
+import pytest
+
 from pistonnes.robust_study.report import write_study
 
 
@@ -30,3 +32,60 @@ def test_the_reduced_study_writes_its_report(tmp_path):
     ]
     for name in figures:
         assert f"(robust_design/{name})" in text
+
+
+def test_a_regenerated_report_keeps_the_sections_other_commands_made():
+    """robust-study rewrites (a)-(c) and the closing section; section (d), made by
+    pistonnes optimize and pistonnes.robust_study.two_pendulums, is carried over as it
+    was, and nothing it makes is carried twice."""
+    from pistonnes.robust_study.report import HOW, carried_sections
+
+    made = ["## (a) A", "## (b) B"]
+    old = "\n".join(["# title", "", "## (a) A", "old a", "", "## (d) Two", "kept", "| x |", "", HOW, "old how"])
+    assert carried_sections(old, made) == ["## (d) Two", "kept", "| x |", ""]
+    assert carried_sections("# title\n## (a) A\nx\n", made) == []
+
+
+def test_the_spring_alone_order_of_a_pendulum():
+    """k_l = m_t L_t^2 (2 pi n f_crank)^2 puts a pendulum's linear natural frequency at
+    engine order n: order 2 at 3600 rpm for m_t = 0.0625 x 0.36 kg, L_t = 42.8 mm; the
+    frequency goes as the square root of k_l."""
+    from math import pi
+
+    from pistonnes.robust_study.two_pendulums import spring_order
+
+    m_t, L_t = 0.0625 * 0.36, 0.0428
+    k_l = m_t * L_t**2 * (2 * pi * 2 * 3600.0 / 60.0) ** 2
+    assert spring_order(k_l, 0.0625, L_t, 0.36) == pytest.approx(2.0, rel=1e-12)
+    assert spring_order(k_l / 4, 0.0625, L_t, 0.36) == pytest.approx(1.0, rel=1e-12)
+    assert spring_order(0.0, 0.0625, L_t, 0.36) == 0.0
+
+
+def test_section_d_renders_the_pick_against_the_reference_from_an_optimize_folder(tmp_path, capsys):
+    """The two-pendulum section is made from a finished optimize folder: its table holds
+    the pick's, the reference's and the paired difference's numbers of optimize.json;
+    a folder without a reference is refused in one line."""
+    import json
+
+    from pistonnes.optimize.run import run_optimize
+    from pistonnes.optimize.spec import load_optimize
+    from pistonnes.robust_study import two_pendulums
+
+    from .test_optimize import REFERENCED
+
+    path = tmp_path / "two.toml"
+    path.write_text(REFERENCED.replace("cvar0.5", "cvar0.25"))
+    cfg, spec = load_optimize(path)
+    run_optimize(cfg, spec, tmp_path / "out", device="cpu", log=lambda *a: None, draw_plots=False)
+    assert two_pendulums.main([str(tmp_path / "out"), "pistonnes optimize two.toml"]) == 0
+    text = capsys.readouterr().out
+    ref = json.loads((tmp_path / "out" / "optimize.json").read_text())["reference"]
+    x = ref["reductions"]["cvar0.25:dV_severity_top"]
+    row = next(line for line in text.splitlines() if line.startswith("| CVaR 25 % |"))
+    for key in ("pick", "reference", "difference"):
+        assert f"{x[key]:+.1f} ± {x[key + '_se']:.1f} %" in row, key
+    assert text.startswith(two_pendulums.HEADING) and "pendulum 2: μ = 0.0625" in text and "k_l = 3.00" in text
+    assert "pistonnes optimize two.toml" in text and "**The answer at this size**" in text
+    (tmp_path / "none").mkdir()
+    assert two_pendulums.main([str(tmp_path / "none")]) == 2
+    assert "holds no finished optimisation" in capsys.readouterr().err

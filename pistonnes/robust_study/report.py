@@ -311,12 +311,31 @@ def write_study(out: Path, work: Path, device: str | None = None, reduced: bool 
     lines += [f"![{Path(p).stem}]({rel(p)})" for p in b_files] + [""]
     lines += ["## (c) Does any piston inside Table 1 show the seed's claims 4-6?", "", *c_lines, ""]
     lines += [f"![{Path(p).stem}]({rel(p)})" for p in c_files] + [""]
-    lines += [HOW, ""]
     path = out / "robust_design.md"
+    if path.exists():  # sections made by other commands, e.g. (d) by pistonnes optimize
+        lines += carried_sections(path.read_text(), [line for line in lines if line.startswith("## ")])
+    lines += [HOW, ""]
     with replacing(path) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
     log(f"  report: {path} ({total:.0f} s)")
     return path
+
+
+def carried_sections(text: str, made: list[str]) -> list[str]:
+    """The ``## `` sections of a report's old text that this study does not make (their
+    headings are not in ``made``, nor the closing How section), in their order: the
+    report keeps them when it is regenerated, such as section (d), which ``pistonnes
+    optimize`` and pistonnes.robust_study.two_pendulums make."""
+    keep, out = False, []
+    skip = {*made, HOW.splitlines()[0]}
+    for line in text.splitlines():
+        if line.startswith("## "):
+            keep = line not in skip
+        if keep:
+            out.append(line)
+    while out and not out[-1].strip():
+        out.pop()
+    return [*out, ""] if out else []
 
 
 HOW = """## How the numbers are made
@@ -342,4 +361,9 @@ HOW = """## How the numbers are made
   scenarios are close (tests/test_robust.py).
 - **Failures**: a design not ok at one scenario is infeasible for mean, worst and CVaR;
   the optimiser ranks it below every feasible design.
+- **Paired differences** (section (d)): two designs evaluated on the same scenarios share
+  the pistons' sampling variance, so their difference is given with the error of the
+  paired difference: the spread of the per-sample differences (mean), the jackknife over
+  the samples (CVaR, worst, share), not below the cycles' noise
+  (pistonnes.robust.reduce_difference; calibrated by z-scores in tests/test_robust.py).
 """
