@@ -123,9 +123,10 @@ class _ChunkWorker:
         from .local import run_job
 
         ws = getattr(self._local, "workspace", None)
-        if ws is None or ws.capacity < job.batch.size or ws.precision != job.solver.precision:
+        fits = ws is not None and ws.capacity >= job.batch.size and ws.serves(job.model)
+        if not fits or ws.precision != job.solver.precision:
             ws = self._local.workspace = Workspace(
-                max(self.capacity, job.batch.size), self.device, job.solver.precision
+                max(self.capacity, job.batch.size), self.device, job.solver.precision, model=job.model
             )
             self.workspaces += 1
         result = run_job(job, self.device, self.tuning, ws)
