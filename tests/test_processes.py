@@ -30,9 +30,10 @@ pytestmark = [
 
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory):
-    """A synthetic sweep folder of six speeds: eight figures, drawn by a pool."""
+    """A synthetic sweep folder of twelve speeds: fourteen figures, drawn by a pool for
+    several seconds, so that a signal sent as its workers appear finds it drawing."""
     folder = tmp_path_factory.mktemp("dataset")
-    write_dataset(folder, designs(speeds=[3000.0, 3200.0, 3400.0, 3600.0, 3800.0, 4000.0]), config())
+    write_dataset(folder, designs(speeds=[3000.0 + 100.0 * k for k in range(12)]), config())
     return folder
 
 
@@ -72,8 +73,9 @@ def test_map_workers_end_with_pistonnes_plot_however_it_ends(dataset, sig):
     try:
         below = workers_of(proc, 2)
         os.kill(proc.pid, sig)
-        rc = proc.wait(timeout=60)
-        assert rc == {signal.SIGTERM: -signal.SIGTERM, signal.SIGKILL: -signal.SIGKILL, signal.SIGINT: 130}[sig]
+        out, err = proc.communicate(timeout=60)
+        expected = {signal.SIGTERM: -signal.SIGTERM, signal.SIGKILL: -signal.SIGKILL, signal.SIGINT: 130}[sig]
+        assert proc.returncode == expected, f"rc {proc.returncode}; stdout {out[-500:]!r}; stderr {err[-1500:]!r}"
         left = processes.wait_gone(below, GONE_S)
         assert left == [], f"still running after the parent ended: {left}"
     finally:
@@ -144,9 +146,8 @@ def test_figures_drawn_by_worker_processes_are_those_drawn_in_process(dataset, t
     proc = start(["plot", str(copy)])
     out, err = proc.communicate(timeout=600)
     assert proc.returncode == 0, err
-    assert "8 figure(s)" in out
     here = draw_from_folder(dataset, workers=1).paths
-    assert len(here) == 8
+    assert len(here) == 14 and f"{len(here)} figure(s)" in out
     for path in here:
         assert (copy / "plots" / path.name).read_bytes() == path.read_bytes(), path.name
 
