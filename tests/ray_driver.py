@@ -104,7 +104,7 @@ def main() -> None:
         report.update(reruns=c.reruns, actors_lost=c.actors_lost, nodes_used=len(c.nodes))
         report["pids_after"] = [a.pid for a in executor.actors if a.handle is not None]
         live = [a.handle for a in executor.actors if a.handle is not None]
-        report["actors_after"] = ray.get([h.where.remote() for h in live], timeout=60)
+        report["actors_after"] = where_all(ray, live, timeout_s=60.0)
         report["description"] = executor.description
         executor.close()
         import ray
@@ -114,6 +114,19 @@ def main() -> None:
     report["left_behind"] = [p.cmdline[:120] for p in processes.left_behind(before, timeout_s=20.0)]
     print(json.dumps(report))
     sys.stdout.flush()
+
+
+def where_all(ray, handles, timeout_s: float) -> list:
+    """Each actor's ``where()``, waiting out an actor that Ray is still restarting (a
+    SIGKILLed actor restarts, up to max_restarts, while the sweep goes on without it)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            return ray.get([h.where.remote() for h in handles], timeout=max(1.0, deadline - time.monotonic()))
+        except ray.exceptions.ActorUnavailableError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.5)
 
 
 if __name__ == "__main__":

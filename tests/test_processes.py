@@ -19,6 +19,14 @@ from tests.test_plots_sweep import config, designs, write_dataset
 
 ROOT = Path(__file__).resolve().parents[1]
 SPAWNED = "multiprocessing.spawn"  # in the command line of a spawned worker
+# `python -m pistonnes ARGS` as a terminal starts it: Ctrl-C's default disposition, even
+# where this suite runs as a background job of a non-interactive shell (which starts it
+# with SIGINT ignored, a disposition its children inherit)
+AS_FROM_A_SHELL = (
+    "import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+    "signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT}); "
+    "sys.argv[0] = 'pistonnes'; runpy.run_module('pistonnes', run_name='__main__', alter_sys=True)"
+)
 WAIT_S = 120.0  # for a command to reach its drawing phase (imports, a sweep) on a busy machine
 GONE_S = 10.0  # for the workers to end once their parent has
 
@@ -40,7 +48,7 @@ def dataset(tmp_path_factory):
 def start(args: list[str]) -> subprocess.Popen:
     """A pistonnes command in a session of its own, so that a signal reaches it alone."""
     return subprocess.Popen(
-        [sys.executable, "-m", "pistonnes", *args],
+        [sys.executable, "-c", AS_FROM_A_SHELL, *args],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
