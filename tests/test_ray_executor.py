@@ -177,9 +177,12 @@ def test_a_chunk_whose_actor_is_killed_runs_again_and_the_dataset_is_unchanged(c
         # the survivor kept one workspace for every chunk it ran (its own and the rerun)
         (survivor,) = report["actors_after"]
         assert survivor["chunks"] >= 3 and survivor["workspaces"] == 1, survivor
-    else:  # restarted: a new process in the same actor
+    else:  # restarted: a new process in the same actor (asked of the actors themselves: the
+        # executor learns a restarted actor's pid from a probe that may still be out when
+        # the other actor has finished the sweep)
         assert report["actors_lost"] == 0 and len(report["pids_after"]) == 2
-        assert report["killed"][0]["pid"] not in report["pids_after"]
+        running = [a["pid"] for a in report["actors_after"]]
+        assert len(running) == 2 and report["killed"][0]["pid"] not in running, report
     assert_same(out, reference)
     assert_each_chunk_once(out, FAULT_CHUNKS)
 
