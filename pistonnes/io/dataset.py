@@ -22,8 +22,6 @@ kernel drops it when its process dies, so a dead run never blocks the next one.
 
 from __future__ import annotations
 
-import errno
-import fcntl
 import json
 import os
 import shutil
@@ -35,6 +33,7 @@ import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
 from ..errors import FolderBusy, OutputError
+from . import pid_lock
 from .parquet import write_atomic
 
 MANIFEST = "manifest.json"
@@ -54,24 +53,14 @@ class SweepFolder:
 
     # ------------------------------------------------------------------ lock
     def lock(self) -> None:
-        self.path.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
-            os.close(fd)
-            if exc.errno in (errno.EAGAIN, errno.EACCES):
-                raise FolderBusy(str(self.path), holder) from None
-            raise
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
-        self._lock_fd = fd
+            self._lock_fd = pid_lock.acquire(self.path / ".lock")
+        except pid_lock.LockHeld as held:
+            raise FolderBusy(str(self.path), held.holder) from None
 
     def unlock(self) -> None:
         if self._lock_fd is not None:
-            fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
-            os.close(self._lock_fd)
+            pid_lock.release(self._lock_fd)
             self._lock_fd = None
 
     def __enter__(self):

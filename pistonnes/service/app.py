@@ -13,10 +13,7 @@ when the first job runs, so the server starts in about a second.
 from __future__ import annotations
 
 import contextlib
-import errno
-import fcntl
 import ipaddress
-import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,6 +24,7 @@ from fastapi.responses import JSONResponse
 
 from .. import __version__
 from ..errors import ConfigError, OutputError, PistonnesError, QueryError, ServiceError
+from ..io import pid_lock
 from .jobs import DEFAULT_MAX_DESIGNS, Worker
 from .routes import ROUTES, service_error_status
 from .store import Store
@@ -111,25 +109,16 @@ def is_loopback(host: str) -> bool:
 @contextlib.contextmanager
 def server_lock(root: Path):
     """Hold ``root/server.lock`` while a server runs (ServiceError if another holds it)."""
-    root.mkdir(parents=True, exist_ok=True)
-    fd = os.open(root / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError as exc:
-        holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "another process"
-        os.close(fd)
-        if exc.errno in (errno.EAGAIN, errno.EACCES):
-            raise ServiceError(
-                f"--root {str(root)!r} is in use by a running pistonnes serve ({holder}); expected a root no other server uses"
-            ) from None
-        raise
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"pid {os.getpid()}".encode(), 0)
+        fd = pid_lock.acquire(root / LOCK)
+    except pid_lock.LockHeld as held:
+        raise ServiceError(
+            f"--root {str(root)!r} is in use by a running pistonnes serve ({held.holder}); expected a root no other server uses"
+        ) from None
     try:
         yield
     finally:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        os.close(fd)
+        pid_lock.release(fd)
 
 
 def serve(root: Path, host: str, port: int, **options) -> None:
