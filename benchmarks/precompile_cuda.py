@@ -24,6 +24,11 @@ def main(argv=None):
         "--variants", default="", help="';'-separated kernel tunings (Tuning.from_spec) besides the default"
     )
     ap.add_argument(
+        "--variant-precisions",
+        default="float64,float32",
+        help="precisions the variants are compiled in (pytest -m cuda's tuning knobs: float64)",
+    )
+    ap.add_argument(
         "--pendulums",
         default="",
         help="models of n pendulums to compile too, comma-separated (2,3: what gpu_variants.py and integrator.py --pendulums time)",
@@ -36,6 +41,7 @@ def main(argv=None):
     from benchmarks.integrator import variant
     from pistonnes.config import Config
     from pistonnes.kernels import Tuning, integrator_kernel
+    from pistonnes.kernels.active_list import KERNELS as ACTIVE_LIST_KERNELS
     from pistonnes.kernels.probe import acceleration_kernel
     from pistonnes.kernels.series import build as series_kernels
     from pistonnes.layout import pendulums
@@ -43,22 +49,26 @@ def main(argv=None):
     order = Config().solver.predictor
     tuning = Tuning().for_device(True)
 
-    kernels = []
+    kernels = list(ACTIVE_LIST_KERNELS)
     for real in (wp.float64, wp.float32):
         for absorber in (False, True):
             kernels.append(integrator_kernel(real, absorber, True, tuning, order))  # histories (tests, pistonnes run)
             kernels.append(acceleration_kernel(real, absorber))
             kernels.append(integrator_kernel(real, absorber, False, tuning, order))
         kernels.extend(series_kernels(real))  # the 2-DOF baseline's and one pendulum's
-        for spec in filter(None, args.variants.split(";")):  # gpu_variants.py times the 3-DOF kernel
-            variant_tuning, predictor = variant(spec)
-            kernels.append(integrator_kernel(real, True, False, variant_tuning.for_device(True), predictor or order))
+        variants = [variant(spec) for spec in filter(None, args.variants.split(";"))]
+        if wp.types.type_repr(real) not in args.variant_precisions.split(","):
+            variants = []
+        for variant_tuning, predictor in variants:  # gpu_variants.py times the 3-DOF kernel, a sweep
+            for absorber in (False, True):  # (pytest -m cuda's tuning knobs) its 2-DOF baseline too
+                kernels.append(
+                    integrator_kernel(real, absorber, False, variant_tuning.for_device(True), predictor or order)
+                )
         for count in (int(x) for x in filter(None, args.pendulums.split(","))):
             model = pendulums(count)
             kernels.append(integrator_kernel(real, model, False, tuning, order))
             kernels.extend(series_kernels(real, model))
-            for spec in filter(None, args.variants.split(";")):
-                variant_tuning, predictor = variant(spec)
+            for variant_tuning, predictor in variants:
                 kernels.append(
                     integrator_kernel(real, model, False, variant_tuning.for_device(True), predictor or order)
                 )

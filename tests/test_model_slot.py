@@ -245,6 +245,9 @@ def test_the_stationarity_check_watches_every_pendulum_s_peak_angles(n):
     arrays = dict(
         series=wp.array(series, dtype=wp.float32, device="cpu"),
         active=wp.array(np.arange(5, dtype=np.int32), dtype=wp.int32, device="cpu"),
+        first=0,
+        running=wp.array([5], dtype=wp.int32, device="cpu"),
+        queue=0,
         flags=wp.zeros(5, dtype=wp.int32, device="cpu"),
         stats=wp.array(stats, dtype=wp.float64, device="cpu"),
         state=wp.zeros(5, dtype=wp.int32, device="cpu"),

@@ -15,8 +15,8 @@ bracketed and bisected, and accepted once its bracket is narrower than the toler
 (docs/model.md, "Stalled steps").
 
 One launch integrates one engine cycle, or a slice of one (Tuning.slices), of the
-designs still running (an active list of their slots, compacted by the host after each
-cycle: kernels/series.py decides which are done); the state, and the cycle's metrics so
+designs still running (an active list of their slots, compacted on the device after
+each cycle: kernels/series.py decides which are done, kernels/active_list.py compacts); the state, and the cycle's metrics so
 far, cross between launches in a small per-design carry. The predictor and the
 corrector's test are in kernels/corrector.py.
 
@@ -99,7 +99,8 @@ def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int)
 
     One launch integrates slice ``part`` of ``parts`` of engine cycle k (the steps
     from cycle_start[op, k] + part L // parts on, L the cycle's length) of the designs
-    whose slots are active[first] to active[first + dim - 1], and, at the cycle's last
+    whose slots are active[first] to active[first + running[queue] - 1] (a thread beyond
+    returns: the launch's dim may exceed the count), and, at the cycle's last
     slice, writes that cycle's metrics to ``series`` at cycle k. The state and the cycle
     so far cross from one launch to the next in ``carry``; slice 0 of k = 0 starts from
     ``initial``. Keeping the cycle's close out of the time loop keeps its stores (and
@@ -108,7 +109,8 @@ def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int)
     Inputs: params [n, len(model.params)] (real), op_of [n] (int32: row of the drive
     tables), initial [n, 2 model.dofs] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
     [n_ops, n_steps_max + 1] of (ydd + g [m/s^2], tan_phi, F_G [N]), cycle_start
-    [n_ops, K + 1] (int32), active [n] (int32 slots), first, k, part, parts, dt [s],
+    [n_ops, K + 1] (int32), active [n] (int32 slots), first, running [queues] (int32), queue,
+    k, part, parts, dt [s],
     tol, atol [m/s^2], max_iter.
     In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64: the counters
     S_EVALS .. S_BRACKETED), flags [n] (int32; a flagged design is skipped), bracket
@@ -431,6 +433,8 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         cycle_start: wp.array2d(dtype=wp.int32),
         active: wp.array(dtype=wp.int32),
         first: int,
+        running: wp.array(dtype=wp.int32),
+        queue: int,
         k: int,
         part: int,
         parts: int,
@@ -447,7 +451,10 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         stride: int,
         poly: E.SinCosPoly,
     ):
-        i = int(active[first + wp.tid()])
+        t = wp.tid()
+        if t >= running[queue]:  # beyond the queue's designs still running (kernels/active_list.py)
+            return
+        i = int(active[first + t])
         if flags[i] != 0:
             return
         d = E.load_design(params, i)

@@ -170,6 +170,9 @@ def _build(real, model: Model):
     def settle(
         series: wp.array3d(dtype=f32),
         active: wp.array(dtype=wp.int32),
+        first: int,
+        running: wp.array(dtype=wp.int32),
+        queue: int,
         flags: wp.array(dtype=wp.int32),
         k: int,
         warmup_cycles: int,
@@ -178,14 +181,18 @@ def _build(real, model: Model):
         stats: wp.array2d(dtype=f64),
         state: wp.array(dtype=wp.int32),
     ):
-        """After cycle k (k + 1 cycles recorded) of the designs in ``active``: SETTLED
+        """After cycle k (k + 1 cycles recorded) of the designs active[first] ..
+        active[first + running[queue] - 1] (a thread beyond returns): SETTLED
         once its last eval_cycles cycles (the window) follow at least warmup_cycles and
         agree with the eval_cycles before them; UNSETTLED when the run's last cycle
         (max_cycles - 1) is done without that, with the last cycles as its window. Where
         the run cannot hold a check (checks_stationarity), the window follows
         warmup_cycles and stationarity stays unknown (NaN). Writes S_WARMUP (the window's
         first cycle) and S_STATIONARY of stats."""
-        i = int(active[wp.tid()])
+        t = wp.tid()
+        if t >= running[queue]:
+            return
+        i = int(active[first + t])
         if flags[i] == wp.static(FLAG_DIVERGED):
             state[i] = UNSETTLED
             return

@@ -8,7 +8,6 @@ them all, one thread per design; designs at different speeds may share a launch.
 
 from __future__ import annotations
 
-import itertools
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -18,9 +17,10 @@ import numpy as np
 from ..config import Config, Solver
 from ..drive.tables import Drive
 from ..kernels import Tuning, carry_struct, integrator_kernel, trig, wp
-from ..kernels.series import RUNNING, checks_stationarity
 from ..kernels.series import build as series_kernels
+from ..kernels.series import checks_stationarity
 from ..layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
+from .launch_plan import MIN_STREAM_DESIGNS, LaunchPlan  # noqa: F401 (MIN_STREAM_DESIGNS re-exported)
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
 
@@ -138,6 +138,7 @@ class Workspace:
         self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(m.dofs, wp_real), device=device)
         # which designs still run (their slots) and settle's verdict
         self.active = wp.zeros(capacity, dtype=wp.int32, device=device)
+        self.spare = wp.zeros(capacity, dtype=wp.int32, device=device)  # the list compaction writes
         self.state = wp.zeros(capacity, dtype=wp.int32, device=device)
         self.series = wp.zeros((capacity, max(1, int(cycles)), m.n_series), dtype=wp.float32, device=device)
 
@@ -154,7 +155,7 @@ class Workspace:
     @property
     def nbytes(self) -> int:
         arrays = (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket)
-        arrays += (self.active, self.state, self.series)
+        arrays += (self.active, self.spare, self.state, self.series)
         return sum(a.capacity for a in arrays)
 
     @staticmethod
@@ -165,7 +166,7 @@ class Workspace:
         real = 8 if wp_real == wp.float64 else 4
         carry = wp.types.type_size_in_bytes(carry_struct(wp_real, m))
         return (
-            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 3 + carry + m.series_bytes * cycles
+            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 5 + carry + m.series_bytes * cycles
         )
 
     def load(self, batch: Batch, order: np.ndarray | None = None) -> None:
@@ -289,7 +290,6 @@ def integrate(
         initial=ws.initial,
         drive=drive_d,
         cycle_start=starts_d,
-        active=ws.active,
         dt=np_real(batch.drives[0].dt),
         tol=np_real(solver.tol),
         atol=np_real(solver.atol),
@@ -307,40 +307,38 @@ def integrate(
     # one) and its window have run
     checked = checks_stationarity(solver.warmup_cycles, solver.eval_cycles, n_cycles)
     first_check = solver.warmup_cycles + (2 if checked else 1) * solver.eval_cycles - 1
-    n_active = n
-    wp.synchronize_device(device)
+    plan = LaunchPlan(tuning, device, n, starts, (ws.active, ws.spare), ws.state)
+    wp.synchronize_device(device)  # the inputs above were copied on the device's own stream
     t1 = time.perf_counter()
-    plan = None  # (designs it covers, slices, parts): made again only when the active list shrinks
     for k in range(n_cycles):
-        if n_active == 0:
+        if plan.finished:
             break
-        if plan is None or plan[0] != n_active:
-            # one stream per part for as long as the list stands: a part's cycles run in
-            # order on its stream (new streams each cycle would let cycle k+1 start on a
-            # design whose cycle k is still running)
-            plan = (n_active, *_launch_plan(tuning, device, n_active, starts))
-        _, slices, parts = plan
-        for part in range(slices):  # launches per engine cycle: see integrator_kernel and Tuning
-            for (first, count), stream in parts:
-                inputs = launch_inputs(kernel, **constant, first=first, k=k, part=part, parts=slices)
-                wp.launch(kernel, dim=count, inputs=inputs, device=device, stream=stream, block_dim=tuning.block_dim)
-        if k >= first_check:
-            wp.synchronize_device(device)
-            settle_inputs = launch_inputs(
-                settle,
-                series=ws.series,
-                active=ws.active,
-                flags=ws.flags,
-                k=k,
-                warmup_cycles=int(solver.warmup_cycles),
-                eval_cycles=int(solver.eval_cycles),
-                max_cycles=int(n_cycles),
-                stats=ws.stats,
-                state=ws.state,
-            )
-            wp.launch(settle, dim=n_active, inputs=settle_inputs, device=device)
-            n_active = _still_running(ws, n_active)
-    wp.synchronize_device(device)  # the last cycle's launches ran on the plan's streams
+        checks = k >= first_check
+        for q in plan.live(k):
+            lists = dict(active=plan.active, first=q.first, running=plan.running, queue=q.index)
+            for part in range(plan.slices):  # launches per engine cycle: see integrator_kernel and Tuning
+                inputs = launch_inputs(kernel, **constant, **lists, k=k, part=part, parts=plan.slices)
+                wp.launch(
+                    kernel, dim=q.known, inputs=inputs, device=device, stream=q.stream, block_dim=tuning.block_dim
+                )
+            if checks:
+                settle_inputs = launch_inputs(
+                    settle,
+                    series=ws.series,
+                    **lists,
+                    flags=ws.flags,
+                    k=k,
+                    warmup_cycles=int(solver.warmup_cycles),
+                    eval_cycles=int(solver.eval_cycles),
+                    max_cycles=int(n_cycles),
+                    stats=ws.stats,
+                    state=ws.state,
+                )
+                wp.launch(settle, dim=q.known, inputs=settle_inputs, device=device, stream=q.stream)
+                plan.compact(q, k)
+        if checks:
+            plan.swap()
+    wp.synchronize_device(device)  # the last cycle's launches ran on the queues' streams
     window_inputs = launch_inputs(
         window_stats,
         series=ws.series,
@@ -372,35 +370,6 @@ def _check_layout(batch: Batch, model: Model) -> None:
         raise ValueError(
             f"initial states for model {model.name} must be [n, {2 * model.dofs}], got {list(np.shape(batch.initial))}"
         )
-
-
-def _still_running(ws: Workspace, n_active: int) -> int:
-    """Compact the workspace's active list to the designs settle left RUNNING (in their
-    order there); returns their number. The copy runs on the device's current stream and
-    the next cycle's launches on the launch plan's streams, which do not wait for it: the
-    device is synchronized before they start (else they read a half-written list)."""
-    active = ws.active.numpy()[:n_active]
-    running = active[ws.state.numpy()[active] == RUNNING]
-    if len(running):
-        wp.copy(ws.active, wp.array(running, dtype=wp.int32, device=ws.device), count=len(running))
-        wp.synchronize_device(ws.device)
-    return len(running)
-
-
-MIN_STREAM_DESIGNS = 16384  # fewer designs than this a stream: one stream (no tail to fill)
-
-
-def _launch_plan(tuning: Tuning, device: str, n: int, starts: np.ndarray):
-    """(slices per cycle, [((first design, count), stream)]) for a batch: the plan of a
-    tuning resolved for the device, with no slice shorter than a step and no stream of
-    fewer than MIN_STREAM_DESIGNS."""
-    slices = max(1, min(tuning.slices, int(np.diff(starts, axis=1).min())))
-    streams = max(1, min(tuning.streams, n // MIN_STREAM_DESIGNS))
-    bounds = np.linspace(0, n, streams + 1).astype(int)
-    ranges = [(int(a), int(b - a)) for a, b in itertools.pairwise(bounds)]
-    if streams == 1:
-        return slices, [(ranges[0], None)]
-    return slices, [(r, wp.Stream(device)) for r in ranges]
 
 
 def evaluate_accelerations(
