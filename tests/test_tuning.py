@@ -225,13 +225,15 @@ def test_each_tuning_knob_gives_a_bit_identical_dataset(tmp_path, default_tuning
     assert (designs["status"] == "ok").mean() > 0.9
     value = (KNOBS if device == "cpu" else CUDA_KNOBS)[knob]
     tuning = Tuning(**{knob: value})
+    import pandas as pd
+
     if device == "cuda":  # every knob is live there (on the CPU streams resolve to 1 whatever is asked)
         assert tuning.for_device(True) != Tuning().for_device(True)
     got_designs, got_base = sweep_dataset(tmp_path / knob, config, device, tuning)
     for got, want in ((got_base, base), (got_designs, designs)):
         assert list(got.columns) == list(want.columns)
-        for column in want.columns:  # NaN where the reference has NaN, else equal bits
-            np.testing.assert_array_equal(got[column].to_numpy(), want[column].to_numpy(), err_msg=column)
+        for column in want.columns:  # null and NaN where the reference has them, else equal values
+            pd.testing.assert_series_equal(got[column], want[column], check_exact=True, obj=column)
     recorded = got_designs.attrs["metadata"]["tuning"]
     assert recorded["spec"] == tuning.spec() and recorded["requested"][knob] == value
 
