@@ -15,7 +15,8 @@ only), imports [s], peak RSS [MB] of the process (and of its drawing workers).
 ``make`` writes a folder with the schema, metadata and manifest of a real finished sweep
 (``--source``, e.g. ``pistonnes sweep configs/paper.toml --out /tmp/paper --device cpu``),
 over the designs of ``--config``'s grid: each row is a random row of the source with its
-ΔV, se and baseline columns perturbed by a few percent, in chunks of 262,144 rows (the GPU
+ΔV and se columns perturbed by a few percent (each operating point takes one of the
+source's, whose baseline columns its rows share), in chunks of 262,144 rows (the GPU
 chunk), so that the read and the maps do the work a real dataset of that size takes.
 """
 
@@ -37,6 +38,10 @@ if phase == "maps":
 elif phase == "best":
     from pistonnes.cli import _best_lines
 import numpy, pandas, pyarrow  # noqa: the imports a sweep has made by then
+def cpu():
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
+c1 = cpu()
 t1 = time.perf_counter()
 if phase == "maps":
     drawn = draw_from_folder(folder, workers=workers)
@@ -46,9 +51,10 @@ elif phase == "best":
     text = _best_lines(folder)
     rows = 0
 t2 = time.perf_counter()
+c2 = cpu()
 self_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
 child_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-print(json.dumps(dict(imports=t1 - t0, work=t2 - t1, self_mb=self_kb / 1024, child_mb=child_kb / 1024, figures=rows, text=text)))
+print(json.dumps(dict(imports=t1 - t0, work=t2 - t1, cpu=c2 - c1, self_mb=self_kb / 1024, child_mb=child_kb / 1024, figures=rows, text=text)))
 """
 
 
@@ -68,9 +74,12 @@ def _run_child(phase: str, folder: Path, workers: int) -> dict:
 
 
 def _table(rows: list[tuple]) -> None:
-    print(f"{'phase':<28s} {'rows':>11s} {'seconds':>8s} {'imports':>8s} {'peak RSS MB':>12s} {'workers MB':>11s}")
-    for phase, n, seconds, imports, rss, child in rows:
-        print(f"{phase:<28s} {n:>11,d} {seconds:>8.2f} {imports:>8.2f} {rss:>12.0f} {child:>11.0f}")
+    print(
+        f"{'phase':<34s} {'rows':>11s} {'seconds':>8s} {'cpu s':>7s} {'imports':>8s} {'peak RSS MB':>12s} {'workers MB':>11s}"
+    )
+    for phase, n, seconds, cpu, imports, rss, child in rows:
+        cpu = f"{cpu:7.2f}" if cpu == cpu else "      -"
+        print(f"{phase:<34s} {n:>11,d} {seconds:>8.2f} {cpu} {imports:>8.2f} {rss:>12.0f} {child:>11.0f}")
 
 
 def cmd_time(args) -> None:
@@ -81,7 +90,7 @@ def cmd_time(args) -> None:
         for _ in range(args.repeat):
             r = _run_child(phase, folder, args.workers)
             name = f"maps ({r['figures']} figures, workers={args.workers})" if phase == "maps" else "best lines"
-            rows.append((name, n, r["work"], r["imports"], r["self_mb"], r["child_mb"]))
+            rows.append((name, n, r["work"], r["cpu"], r["imports"], r["self_mb"], r["child_mb"]))
             if args.show and r["text"]:
                 print(r["text"])
     _table(rows)
@@ -112,21 +121,26 @@ def cmd_make(args) -> None:
     meta[b"pistonnes.device"] = json.dumps("synthetic (benchmarks/host_path.py make)").encode()
     schema = real.schema.with_metadata(meta)
     perturbed = [
-        c
-        for c in real.column_names
-        if c.startswith(("dV_", "base_")) and pa.types.is_floating(real.schema.field(c).type)
+        c for c in real.column_names if c.startswith("dV_") and pa.types.is_floating(real.schema.field(c).type)
     ]
     out = Path(args.out)
     folder = SweepFolder(out)
     out.mkdir(parents=True, exist_ok=True)
     folder.reset_staging()
     rng = np.random.default_rng(1)
+    source_ops = real["op_id"].to_numpy()
+    _, counts = np.unique(source_ops, return_counts=True)  # rows of each source operating point
+    rows_by_op = np.argsort(source_ops, kind="stable")
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
     size = args.chunk or GPU_CHUNK
     chunks = {}
     t0 = time.perf_counter()
     for k, start in enumerate(range(0, grid.size, size)):
         chunk = grid.chunk(start, min(start + size, grid.size))
-        pick = rng.integers(0, real.num_rows, len(chunk.ids))
+        # each operating point takes one of the source's, and each design a random row of
+        # it: the baseline columns are one operating point's, as in a real sweep
+        source_op = (np.arange(grid.n_ops) % len(counts))[chunk.op_id]
+        pick = rows_by_op[starts[source_op] + rng.integers(0, counts[source_op])]
         table = real.take(pick)
         columns = {}
         for name in real.column_names:
@@ -143,8 +157,12 @@ def cmd_make(args) -> None:
             columns[a.column] = pa.array(chunk.values[a.name])
         status = np.asarray(columns["status"].to_numpy(zero_copy_only=False), dtype=object)
         files = folder.write_chunk(k, pa.Table.from_arrays([columns[c] for c in schema.names], schema=schema))
-        values, counts = np.unique(status, return_counts=True)
-        chunks[str(k)] = {"files": files, "rows": len(chunk.ids), "status": dict(zip(values.tolist(), counts.tolist()))}
+        values, n_status = np.unique(status, return_counts=True)
+        chunks[str(k)] = {
+            "files": files,
+            "rows": len(chunk.ids),
+            "status": dict(zip(values.tolist(), n_status.tolist(), strict=True)),
+        }
         print(f"  chunk {k}: {len(chunk.ids):,} rows, {time.perf_counter() - t0:.0f} s", flush=True)
     folder.publish_designs()
     (out / "baselines.parquet").write_bytes((source / "baselines.parquet").read_bytes())
@@ -213,7 +231,7 @@ def cmd_chunk(args) -> None:
                 ("write", "chunk: write_chunk"),
                 ("counts", "chunk: status counts"),
             ):
-                rows.append((name, r["n"], r[key], r["imports"], r["mb"], 0.0))
+                rows.append((name, r["n"], r[key], float("nan"), r["imports"], r["mb"], 0.0))
     _table(rows)
 
 

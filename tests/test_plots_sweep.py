@@ -412,13 +412,14 @@ def test_draw_from_folder_refuses_a_missing_folder_in_one_line(tmp_path):
 
 
 def test_a_large_grid_is_an_image_of_its_cells_with_faded_not_significant_ones():
-    """Beyond MAX_HATCHED_CELLS cells (here 60 x 60) a grid is drawn as an image, one
-    pixel of data a design, still nothing interpolated: each design's own ΔV, a
-    not-significant design under a white veil instead of a hatch a cell (which took
-    minutes on large grids), no marker a cell, and the legend says so."""
-    from matplotlib.image import AxesImage
+    """Beyond MAX_HATCHED_CELLS cells (here 60 x 60) a grid is drawn as one image, one
+    pixel of data a design, still nothing interpolated: each cell in the colour of its
+    own design's ΔV on the figure's scale, a failed design's cell in its category's
+    fill, a not-significant design under a white veil instead of a hatch a cell (which
+    took minutes on large grids), no marker a cell, and the legend says so."""
+    from matplotlib.colors import to_rgba
 
-    from pistonnes.io.map_panels import MAX_HATCHED_CELLS, NOT_SIGNIFICANT_FADED
+    from pistonnes.io.map_panels import CMAP, FADE, FILL, MAX_HATCHED_CELLS, NOT_SIGNIFICANT_FADED, norm
 
     k_t, c_t = np.linspace(10.0, 110.0, 60), np.linspace(0.0, 0.045, 60)
     assert len(k_t) * len(c_t) > MAX_HATCHED_CELLS
@@ -427,14 +428,27 @@ def test_a_large_grid_is_an_image_of_its_cells_with_faded_not_significant_ones()
         df[f"dV_{m}_significant"] = pd.array(df[f"dV_{m}"].abs() > 3.0 * df[f"dV_{m}_se"], dtype="boolean")
     fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3500.png"))
     ax = fig.axes[0]
-    values, fills, veil = [c for c in ax.images if isinstance(c, AxesImage)]
-    assert fills.get_array().count() == int((df["status"] != "ok").sum())  # the failed designs' own cells
-    want = df.pivot(index="c_t", columns="k_t", values="dV_severity_top").sort_index().sort_index(axis=1)
-    z = values.get_array()
-    np.testing.assert_array_equal(np.ma.getmaskarray(z), want.isna().to_numpy())
-    np.testing.assert_allclose(z.compressed(), want.to_numpy()[want.notna().to_numpy()])
-    faded = df.pivot(index="c_t", columns="k_t", values="dV_severity_top_significant").sort_index().sort_index(axis=1)
-    shown = ~np.ma.getmaskarray(veil.get_array())
-    np.testing.assert_array_equal(shown, want.notna().to_numpy() & ~faded.fillna(True).to_numpy(dtype=bool))
+    (image,) = ax.images
+    rgba = np.asarray(image.get_array())
+    assert rgba.shape == (len(c_t), len(k_t), 4) and image.origin == "lower"
+    np.testing.assert_allclose(
+        image.get_extent(), [k_t[0] - 50 / 59, k_t[-1] + 50 / 59, -0.045 / 118, 0.045 * 119 / 118]
+    )
+    (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    scale = norm(bar.get_yticks())  # the figure's scale: its band edges are the bar's ticks
+    pivot = lambda column: df.pivot(index="c_t", columns="k_t", values=column).sort_index().sort_index(axis=1)  # noqa: E731
+    dv = pivot("dV_severity_top").to_numpy(dtype=float)
+    significant = pivot("dV_severity_top_significant").fillna(True).to_numpy(dtype=bool)
+    failed = pivot("status").to_numpy() != "ok"
+    assert failed.sum() == int((df["status"] != "ok").sum()) > 0
+    has = np.isfinite(dv)
+    want = np.zeros((*dv.shape, 4))
+    want[has] = CMAP(scale(dv[has]))
+    want[failed] = to_rgba(FILL[FAILED])
+    veil = has & ~significant
+    assert veil.any() and (has & significant).any()
+    want[veil, :3] = want[veil, :3] * (1 - FADE[3]) + np.asarray(FADE[:3]) * FADE[3]
+    np.testing.assert_array_equal(has | failed, rgba[..., 3] == 255)  # a design a cell, no cell without one
+    np.testing.assert_allclose(rgba / 255.0, want, atol=1.5 / 255)  # colours as bytes: a byte's rounding
     assert not [c for c in ax.collections if isinstance(c, PatchCollection)] and not ax.lines
     assert NOT_SIGNIFICANT_FADED in [t.get_text() for t in fig.legends[0].get_texts()]

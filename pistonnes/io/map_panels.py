@@ -29,7 +29,7 @@ import math
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.collections import PatchCollection
-from matplotlib.colors import BoundaryNorm, ListedColormap
+from matplotlib.colors import BoundaryNorm, ListedColormap, to_rgba
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import NullLocator
@@ -55,12 +55,21 @@ POINT = 30  # marker area of a sampled design [pt²]
 MAX_MARKED_POINTS = 2500  # above this many cells, the cells themselves show the grid
 MAX_LABELLED_TICKS = 10  # at most this many grid values are written on an axis
 MAX_GRID_TICKED = 40  # an axis of more grid values than this takes matplotlib's round ticks
+CATEGORIES = (VALUE, *NO_VALUE)  # a category's code is its index here (one byte a design)
+
+
+def is_(cat: np.ndarray, c: str) -> np.ndarray:
+    """Where ``cat`` (category names, or their codes in CATEGORIES) is category ``c``."""
+    cat = np.asarray(cat)
+    return cat == (CATEGORIES.index(c) if cat.dtype.kind in "iu" else c)
 
 
 def category(status: np.ndarray, base_status: np.ndarray, has_value: np.ndarray) -> np.ndarray:
     """Per design: VALUE where it has a value, else why not (FAILED, UNSETTLED,
-    UNDEFINED), from its own status and its baseline's (strings; None if unknown)."""
-    out = np.full(len(has_value), UNDEFINED, dtype=object)
+    UNDEFINED), from its own status and its baseline's (strings; None if unknown); a
+    fixed-width string array, so that comparing it with a category is one vectorised
+    operation."""
+    out = np.full(len(has_value), UNDEFINED, dtype=f"<U{max(map(len, (VALUE, *NO_VALUE)))}")
     for s in (base_status, status):
         s = np.asarray(s, dtype=object)
         out[s == "unsettled"] = UNSETTLED
@@ -127,22 +136,38 @@ def grid_ticks(axis, values: np.ndarray, texts: list[str]) -> None:
 
 def _markers(ax, x, y, cat, points: bool) -> None:
     if points:
-        ax.plot(x[cat == VALUE], y[cat == VALUE], ".", color=MARK, ms=2.5, zorder=3)
+        ax.plot(x[is_(cat, VALUE)], y[is_(cat, VALUE)], ".", color=MARK, ms=2.5, zorder=3)
     for c in NO_VALUE:
-        where = cat == c
+        where = is_(cat, c)
         if where.any():
             ax.plot(x[where], y[where], MARKER[c], color=MARK, mfc="none", ms=6, mew=1.0, zorder=3, clip_on=False)
 
 
-def _cells(ax, xe: np.ndarray, ye: np.ndarray, log: bool, large: bool):
-    """A function drawing one value a cell on the edges xe, ye: on a ``large`` grid whose
-    cells are evenly spaced on linear axes, an image (as exact, and far faster than a
-    mesh: 1,024 x 1,024 cells), else pcolormesh."""
-    even = large and not log and np.allclose(np.diff(xe), xe[1] - xe[0]) and np.allclose(np.diff(ye), ye[1] - ye[0])
-    if even:
-        extent = (xe[0], xe[-1], ye[0], ye[-1])
-        return lambda z, **kw: ax.imshow(z, extent=extent, origin="lower", aspect="auto", interpolation="nearest", **kw)
-    return lambda z, **kw: ax.pcolormesh(xe, ye, z, **kw)
+def _as_image(xe: np.ndarray, ye: np.ndarray, log: bool, large: bool) -> bool:
+    """Whether the cells on the edges xe, ye are drawn as one image: a ``large`` grid
+    whose cells are evenly spaced on linear axes (as exact as a mesh, and far faster:
+    1,024 x 1,024 cells); else a mesh (pcolormesh) a layer."""
+    return bool(
+        large and not log and np.allclose(np.diff(xe), xe[1] - xe[0]) and np.allclose(np.diff(ye), ye[1] - ye[0])
+    )
+
+
+def cell_colours(z: np.ndarray, code: np.ndarray, veil: np.ndarray, scale: BoundaryNorm) -> np.ndarray:
+    """The cells of a grid as one RGBA image [ny, nx, 4] of bytes, as the layers of a
+    small grid are painted: the ΔV colour (``z``, NaN where none) on its ``scale``, the
+    fill of a design without a value (``code``: its index in NO_VALUE, -1 where it has
+    a value), the white veil FADE over a not-significant cell (``veil`` True);
+    transparent where there is no design. One image instead of three: matplotlib
+    resamples and composes each image of a million cells in a tenth of a second."""
+    rgba = np.zeros((*z.shape, 4), dtype=np.uint8)
+    has = np.isfinite(z)
+    rgba[has] = CMAP(scale(z[has]), bytes=True)
+    for k, c in enumerate(NO_VALUE):
+        rgba[code == k] = np.round(np.asarray(to_rgba(FILL[c])) * 255)
+    alpha = FADE[3]
+    faded = rgba[veil, :3].astype(np.float32) * (1 - alpha) + 255 * np.asarray(FADE[:3], np.float32) * alpha
+    rgba[veil, :3] = np.round(faded).astype(np.uint8)
+    return rgba
 
 
 def fades(n_cells: int) -> bool:
@@ -150,31 +175,40 @@ def fades(n_cells: int) -> bool:
     return n_cells > MAX_HATCHED_CELLS
 
 
-def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool) -> None:
+def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool, index=None) -> None:
     """One cell per grid point (x[i], y[i]) of the grid xs × ys (sorted distinct display
     values): coloured by dv[i] where cat[i] is VALUE, filled by its category otherwise,
     hatched (faded, on a large grid: ``fades``) where not significant. A grid point
-    without a design stays white."""
-    ix, iy = np.searchsorted(xs, x), np.searchsorted(ys, y)
+    without a design stays white. ``index``: each design's cell (ix, iy) in xs, ys,
+    where the caller has them (a figure's panels share them)."""
+    ix, iy = index if index is not None else (np.searchsorted(xs, x), np.searchsorted(ys, y))
     shape = (len(ys), len(xs))
     z = np.full(shape, np.nan)
     code = np.full(shape, -1)
-    z[iy, ix] = np.where(cat == VALUE, dv, np.nan)
+    value = is_(cat, VALUE)
+    z[iy, ix] = np.where(value, dv, np.nan)
     for k, c in enumerate(NO_VALUE):
-        code[iy[cat == c], ix[cat == c]] = k
+        where = is_(cat, c)
+        code[iy[where], ix[where]] = k
     xe, ye = cell_edges(xs, logx), cell_edges(ys, logy)
     ax.set_facecolor("white")
-    cells = _cells(ax, xe, ye, logx or logy, large=fades(len(xs) * len(ys)))
-    cells(np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
-    if (code >= 0).any():
-        fills = ListedColormap([FILL[c] for c in NO_VALUE])
-        cells(np.ma.masked_less(code, 0), cmap=fills, vmin=-0.5, vmax=len(NO_VALUE) - 0.5)
-    hatched = (cat == VALUE) & ~sig
-    if hatched.any() and fades(len(xs) * len(ys)):
-        veil = np.zeros(shape)
-        veil[iy[hatched], ix[hatched]] = 1.0
-        cells(np.ma.masked_equal(veil, 0.0), cmap=ListedColormap([FADE]), vmin=0.5, vmax=1.5)
-    elif hatched.any():
+    hatched = value & ~sig
+    if _as_image(xe, ye, logx or logy, large=fades(len(xs) * len(ys))):
+        veil = np.zeros(shape, dtype=bool)
+        veil[iy[hatched], ix[hatched]] = True
+        extent = (xe[0], xe[-1], ye[0], ye[-1])
+        image = cell_colours(z, code, veil, scale)
+        ax.imshow(image, extent=extent, origin="lower", aspect="auto", interpolation="nearest")
+    else:
+        ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
+        if (code >= 0).any():
+            fills = ListedColormap([FILL[c] for c in NO_VALUE])
+            ax.pcolormesh(xe, ye, np.ma.masked_less(code, 0), cmap=fills, vmin=-0.5, vmax=len(NO_VALUE) - 0.5)
+        if hatched.any() and fades(len(xs) * len(ys)):
+            veil = np.zeros(shape)
+            veil[iy[hatched], ix[hatched]] = 1.0
+            ax.pcolormesh(xe, ye, np.ma.masked_equal(veil, 0.0), cmap=ListedColormap([FADE]), vmin=0.5, vmax=1.5)
+    if hatched.any() and not fades(len(xs) * len(ys)):
         cells = [
             Rectangle((xe[i], ye[j]), xe[i + 1] - xe[i], ye[j + 1] - ye[j])
             for i, j in zip(ix[hatched], iy[hatched], strict=True)
@@ -196,7 +230,7 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
 def scatter_panel(ax, x, y, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool) -> None:
     """One point per sampled design, in its ΔV colour, hatched where not significant;
     its category's marker where it has no value."""
-    ok = cat == VALUE
+    ok = is_(cat, VALUE)
     for where, hatch in ((ok & sig, None), (ok & ~sig, HATCH * 2)):
         points = ax.scatter(
             x[where],
@@ -224,7 +258,7 @@ def line_panel(ax, t, dv, se, cat, sig, joined: bool) -> None:
     """ΔV ± 2 se against ``t`` (sorted): filled markers significant, open not; the line
     (``joined``, for grid values) breaks where a design has no value, whose marker sits
     at the panel's foot, never at a number."""
-    value = cat == VALUE
+    value = is_(cat, VALUE)
     ax.axhline(0.0, color="0.5", lw=0.8)
     if joined:
         ax.plot(t, np.where(value, dv, np.nan), "-", color="tab:blue", lw=1.0)
@@ -233,7 +267,7 @@ def line_panel(ax, t, dv, se, cat, sig, joined: bool) -> None:
     ax.plot(t[value & ~sig], dv[value & ~sig], "o", color="tab:blue", mfc="white", ms=5)
     foot = ax.get_xaxis_transform()  # x in data, y in axes fraction
     for c in NO_VALUE:
-        where = cat == c
+        where = is_(cat, c)
         if where.any():
             ax.plot(
                 t[where], np.full(where.sum(), 0.04), MARKER[c], color=MARK, mfc="none", transform=foot, clip_on=False

@@ -46,6 +46,7 @@ from .atomic import save_figure
 from .dataset import finished_designs, finished_metadata
 from .display import decimals, display, label, number, shown, value_se
 from .map_panels import (
+    CATEGORIES,
     CMAP,
     MAX_GRID_TICKED,
     NO_VALUE,
@@ -54,6 +55,7 @@ from .map_panels import (
     cell_edges,
     grid_panel,
     grid_ticks,
+    is_,
     legend_handles,
     levels,
     line_panel,
@@ -98,12 +100,30 @@ class _Task:
     sampled: frozenset = frozenset()
 
 
-def _designs_columns(names: list[str], axes: list[dict]) -> list[str]:
-    """The columns of a designs table that the maps read, of those it has."""
-    wanted = [a["column"] for a in axes] + ["status", "base_status", "base_cycles", "scenario"]
-    for m in CRITERIA:
-        wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
-    return [c for c in wanted if c in names]
+STATUSES = ("status", "base_status")
+
+
+def _designs_columns(names: list[str], axes: list[dict], metrics=CRITERIA, base_metrics=CRITERIA) -> list[str]:
+    """The columns of a designs table that the maps of ``metrics`` read (the baseline's
+    level of ``base_metrics`` only: each figure's first criterion), of those it has."""
+    wanted = [a["column"] for a in axes] + [*STATUSES, "base_cycles", "scenario"]
+    for m in metrics:
+        wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant"]
+    for m in base_metrics:
+        wanted += [f"base_{m}", f"base_{m}_std"]
+    return [c for c in dict.fromkeys(wanted) if c in names]
+
+
+def _read_designs(designs_dir: Path, meta: dict, maps, metrics) -> pd.DataFrame:
+    """The columns the maps asked for (every map shows the same criteria; the baseline
+    panel the first one's level), read once through pyarrow, the statuses as categories
+    (a code a design, not a Python string a design)."""
+    names = pq.read_schema(sorted(designs_dir.glob("*.parquet"))[0]).names
+    plots = _requested(meta["config"], maps, None, metrics).get("plots") or {}
+    chosen = [str(m) for m in plots.get("metrics") or CRITERIA]  # map_tasks checks them
+    columns = _designs_columns(names, meta["axes"], chosen, chosen[:1])
+    table = pq.read_table(designs_dir, columns=columns, read_dictionary=[c for c in STATUSES if c in columns])
+    return table.to_pandas()
 
 
 def draw_from_folder(
@@ -123,9 +143,7 @@ def draw_from_folder(
     folder = Path(folder)
     designs_dir, _ = finished_designs(folder)
     meta = finished_metadata(folder)
-    parts = sorted(designs_dir.glob("*.parquet"))
-    columns = _designs_columns(pq.read_schema(parts[0]).names, meta["axes"])
-    designs = pd.read_parquet(designs_dir, columns=columns)
+    designs = _read_designs(designs_dir, meta, maps, metrics)
     return draw_sweep_maps(
         designs,
         meta["config"],
@@ -287,7 +305,18 @@ def _end_workers(pool: cf.ProcessPoolExecutor) -> None:
 
 
 def _draw(task: _Task) -> Path:
-    return save_figure(figure(task), task.path)
+    return save_figure(laid_out(figure(task)), task.path)
+
+
+def laid_out(fig: Figure) -> Figure:
+    """``fig`` with its constrained layout done once and then fixed: savefig would
+    otherwise lay it out and draw it twice (once to lay out, once to render), measuring
+    every text and resampling every image twice."""
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine(None)
+    return fig
 
 
 def _nearest(values: pd.Series, target: float) -> float:
@@ -352,19 +381,55 @@ DRAWN = {
 }
 
 
-def _status(rows: pd.DataFrame, column: str) -> np.ndarray:
+def _codes(rows: pd.DataFrame, column: str) -> tuple[np.ndarray, np.ndarray]:
+    """A status column as (code a design, -1 where unknown; the labels)."""
     if column not in rows:
-        return np.full(len(rows), None, dtype=object)
-    values = rows[column].astype(object)
-    return values.where(values.notna(), None).to_numpy(dtype=object)
+        return np.full(len(rows), -1), np.array([], dtype=object)
+    values = rows[column]
+    if isinstance(values.dtype, pd.CategoricalDtype):
+        return values.cat.codes.to_numpy(), values.cat.categories.to_numpy(dtype=object)
+    codes, labels = pd.factorize(values)
+    return codes, np.asarray(labels, dtype=object)
 
 
-def _metric_arrays(rows: pd.DataFrame, metric: str):
-    """dV [%], its se [%], significant (unknown counts as not) and category per design."""
+def _no_value_category(rows: pd.DataFrame) -> np.ndarray:
+    """Per design, the category it is drawn in where it has no value (failed, unsettled
+    or undefined): decided once for each of the few distinct (status, baseline status)
+    pairs, then looked up by design."""
+    (s, s_labels), (b, b_labels) = _codes(rows, "status"), _codes(rows, "base_status")
+    own = np.concatenate([[None], s_labels]).astype(object)  # code + 1: code -1 is None
+    base = np.concatenate([[None], b_labels]).astype(object)
+    pairs = np.arange(len(own) * len(base))  # every (own, baseline) pair of labels
+    each = category(own[pairs // len(base)], base[pairs % len(base)], np.zeros(len(pairs), bool))
+    codes = np.array([CATEGORIES.index(c) for c in each], dtype=np.int8)  # a few pairs
+    return codes[(s + 1) * len(base) + (b + 1)]
+
+
+def _extremes(values) -> np.ndarray:
+    """The smallest and largest finite ΔV of the panels (``values``: one array a
+    criterion, NaN where no value), all a colour scale needs (io.map_panels.levels),
+    without a copy of every value."""
+    out = []
+    for v in values:
+        if v.size:
+            low, high = np.fmin.reduce(v), np.fmax.reduce(v)  # NaN ignored
+            if not (np.isfinite(low) and np.isfinite(high)):  # an infinity (or all NaN): the slow way
+                v = v[np.isfinite(v)]
+                low, high = (v.min(), v.max()) if v.size else (np.nan, np.nan)
+            out += [low, high]
+    return np.asarray(out, dtype=float)
+
+
+def _metric_arrays(rows: pd.DataFrame, metric: str, why: np.ndarray | None = None):
+    """dV [%], its se [%], significant (unknown counts as not) and category per design
+    (its code in io.map_panels.CATEGORIES); ``why``: the category of each design without
+    a value (_no_value_category)."""
     dv = rows[f"dV_{metric}"].to_numpy(dtype=float)
-    se = rows[f"dV_{metric}_se"].to_numpy(dtype=float)
+    se = rows[f"dV_{metric}_se"].to_numpy(dtype=float) if f"dV_{metric}_se" in rows else np.full(len(dv), np.nan)
     sig = rows[f"dV_{metric}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False)
-    cat = category(_status(rows, "status"), _status(rows, "base_status"), np.isfinite(dv))
+    why = _no_value_category(rows) if why is None else why
+    cat = why.copy()
+    cat[np.isfinite(dv)] = CATEGORIES.index(VALUE)
     return dv, se, sig, cat
 
 
@@ -389,27 +454,31 @@ def figure(task: _Task) -> Figure:
     panels = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
     x = shown(task.x, rows[task.x], task.units)
     y = shown(task.y, rows[task.y], task.units) if task.y else None
-    arrays = {m: _metric_arrays(rows, m) for m in task.metrics}
-    edges = levels(np.concatenate([a[0][a[3] == VALUE] for a in arrays.values()]))
+    xs, ys = np.unique(x), np.unique(y) if task.y else None  # the grid values, once a figure
+    index = (np.searchsorted(xs, x), np.searchsorted(ys, y)) if task.kind == "grid" else None
+    why = _no_value_category(rows)
+    arrays = {m: _metric_arrays(rows, m, why) for m in task.metrics}
+    edges = levels(_extremes(a[0] for a in arrays.values()))  # dV is NaN where there is no value
     scale = norm(edges)
     present: set[str] = set()
     for ax, metric in zip(panels, task.metrics, strict=False):
         dv, se, sig, cat = arrays[metric]
-        present |= set(cat)
-        counts = [f"{int((cat == c).sum())} {c}" for c in NO_VALUE if (cat == c).any()]
+        n_of = {c: int(np.count_nonzero(is_(cat, c))) for c in NO_VALUE}
+        present |= {c for c, k in n_of.items() if k} | ({VALUE} if is_(cat, VALUE).any() else set())
+        counts = [f"{k} {c}" for c, k in n_of.items() if k]
         ax.set_title(display(metric).name + (f"  ({', '.join(counts)})" if counts else ""), fontsize=10)
         if task.kind == "line":
             line_panel(ax, x, dv, se, cat, sig, joined=not _sampled(task, task.x))
-            _axis(ax, "x", task.x, x, task, not _sampled(task, task.x))
+            _axis(ax, "x", task.x, xs, task, not _sampled(task, task.x))
             ax.set_ylabel("ΔV [%]  (+ better)", fontsize=9)
             continue
-        logx, logy = log_axis(x), log_axis(y)
+        logx, logy = log_axis(xs), log_axis(ys)
         if task.kind == "grid":
-            grid_panel(ax, x, y, np.unique(x), np.unique(y), dv, cat, sig, scale, logx, logy)
+            grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale, logx, logy, index=index)
         else:
             scatter_panel(ax, x, y, dv, cat, sig, scale, logx, logy)
-        _axis(ax, "x", task.x, x, task, not _sampled(task, task.x))
-        _axis(ax, "y", task.y, y, task, not _sampled(task, task.y))
+        _axis(ax, "x", task.x, xs, task, not _sampled(task, task.x))
+        _axis(ax, "y", task.y, ys, task, not _sampled(task, task.y))
     metric_axes = panels[: len(task.metrics)]
     if task.kind != "line":
         bar = fig.colorbar(ScalarMappable(norm=scale, cmap=CMAP), ax=metric_axes, ticks=edges, shrink=0.9, aspect=30)
@@ -422,7 +491,7 @@ def figure(task: _Task) -> Figure:
     for ax in panels[n:]:
         ax.set_visible(False)
     fig.suptitle(_title(task), fontsize=11)
-    n_cells = len(np.unique(x)) * len(np.unique(y)) if task.kind == "grid" else 0
+    n_cells = len(xs) * len(ys) if task.kind == "grid" else 0
     handles = legend_handles(task.kind, present, n_cells)
     fig.legend(
         [h for h, _ in handles],
