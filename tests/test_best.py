@@ -181,3 +181,75 @@ def test_the_command_prints_the_answer_and_the_sweep_prints_its_top_lines(smoke)
         timeout=300,
     )
     assert bad.returncode == 2 and bad.stderr.strip().splitlines()[-1].startswith("pistonnes: error: metric 'loudness'")
+
+
+def random_table(seed: int) -> pd.DataFrame:
+    """Three speeds x a 6 x 5 design grid with values on a coarse lattice (so that ties
+    happen), a few failed or missing designs, nulls where there is no value."""
+    rng = np.random.default_rng(seed)
+    s, k, c = (
+        a.ravel() for a in np.meshgrid([3000.0, 3500.0, 4000.0], np.arange(6) * 10.0, np.arange(5) / 100, indexing="ij")
+    )
+    df = pd.DataFrame({"speed_rpm": s, "k_t": k, "c_t": c})
+    df["dV_severity_top"] = rng.integers(-4, 8, len(df)) * 1.0
+    df["dV_severity_top_se"] = rng.choice([0.5, 1.0, 4.0], len(df))
+    df["status"] = rng.choice(["ok"] * 8 + ["diverged", "unsettled"], len(df))
+    df.loc[df.status != "ok", ["dV_severity_top", "dV_severity_top_se"]] = np.nan
+    sig = np.abs(df.dV_severity_top) >= 2 * df.dV_severity_top_se
+    df["dV_severity_top_significant"] = pd.array(np.where(df.status == "ok", sig, pd.NA), dtype="boolean")
+    df["base_severity_top"] = df.speed_rpm / 3.0
+    df["base_severity_top_std"] = 30.0
+    df["base_cycles"] = 9
+    return df.drop(index=rng.choice(len(df), 4, replace=False)).reset_index(drop=True)  # designs not run
+
+
+def reference(df: pd.DataFrame, n: int):
+    """The answer computed the plain pandas way over the whole table (as pistonnes did
+    before the answer was vectorised): the best n, the robust design, the default's rows."""
+    ok = df[(df.status == "ok") & df.dV_severity_top.notna()]
+    better = ok[ok.dV_severity_top_significant.fillna(False) & (ok.dV_severity_top > 0)]
+    ordered = better.sort_values(["dV_severity_top", "k_t", "c_t"], ascending=[False, True, True], kind="stable")
+    top = (
+        ordered.groupby("speed_rpm")
+        .head(n)
+        .sort_values(["speed_rpm", "dV_severity_top"], ascending=[True, False], kind="stable")
+    )
+    n_points = df.speed_rpm.nunique()
+    complete = ok.groupby(["k_t", "c_t"]).filter(lambda g: len(g) == n_points)
+    per = complete.groupby(["k_t", "c_t"])["dV_severity_top"].agg(["min", "mean"]).reset_index()
+    pick = per.sort_values(["min", "mean", "k_t", "c_t"], ascending=[False, False, True, True]).iloc[0]
+    span_k, span_c = np.ptp(df.k_t), np.ptp(df.c_t)
+    distance = ((df.k_t - 65.0) / span_k) ** 2 + ((df.c_t - 0.01) / span_c) ** 2
+    default = df.loc[distance.groupby(df.speed_rpm).idxmin().sort_index()]
+    return top, (pick.k_t, pick.c_t, len(per)), default
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_vectorised_answer_is_the_plain_one_on_tables_with_ties_failures_and_gaps(seed, tmp_path):
+    """The same answer from the table in memory and from a dataset of three files read
+    column by column, and both as the plain pandas computation gives it: the top 3 in
+    order (ties by design), the robust design and its count, the default's rows."""
+    from pistonnes.io.parquet import write_frame
+
+    df = random_table(seed)
+    for part, rows in enumerate(np.array_split(np.arange(len(df)), 3)):
+        write_frame(
+            df.iloc[rows],
+            tmp_path / "designs" / f"part-{part:06d}-0.parquet",
+            metadata={"config": CONFIG, "axes": AXES},
+            units=UNITS,
+        )
+    top, (k, c, n_complete), default = reference(df, 3)
+    for b in (best_designs(df, AXES, CONFIG, UNITS, n=3), best_from_folder(tmp_path, n=3)):
+        np.testing.assert_array_equal(
+            b.best[["speed_rpm", "k_t", "c_t", "dV"]].to_numpy(),
+            top[["speed_rpm", "k_t", "c_t", "dV_severity_top"]].to_numpy(),
+        )
+        assert b.n_complete == n_complete
+        if n_complete:
+            assert set(zip(b.robust.k_t, b.robust.c_t, strict=True)) == {(k, c)} and len(b.robust) == 3
+        np.testing.assert_array_equal(
+            b.default[["speed_rpm", "k_t", "c_t"]].to_numpy(), default[["speed_rpm", "k_t", "c_t"]].to_numpy()
+        )
+        assert list(b.default.status) == list(default.status)
+        np.testing.assert_allclose(b.baseline["value"], [1000.0, 3500.0 / 3, 4000.0 / 3])

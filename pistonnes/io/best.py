@@ -67,8 +67,100 @@ def read_sweep_designs(folder: Path) -> tuple[pd.DataFrame, dict]:
 
 
 def best_from_folder(folder: Path, metric: str = "severity_top", n: int = 3) -> BestDesigns:
-    designs, meta = read_sweep_designs(folder)
-    return best_designs(designs, meta["axes"], meta["config"], meta.get("units", {}), metric, n)
+    """best_designs of the finished sweep in ``folder``, read column by column (only
+    those the answer needs; the rows it shows are taken from the dataset at the end), so
+    that a sweep of ten million designs is answered in seconds in a few hundred MB."""
+    designs_dir, _ = finished_designs(folder)
+    meta = finished_metadata(folder)
+    rows = DatasetRows(designs_dir)
+    return best_designs(rows, meta["axes"], meta["config"], meta.get("units", {}), metric, n)
+
+
+class FrameRows:
+    """The rows of a designs table as best_designs reads them: a column at a time, as
+    numpy, and the few rows it shows (``take``)."""
+
+    def __init__(self, frame: pd.DataFrame):
+        self.frame = frame
+        self.names = list(frame.columns)
+        self.n = len(frame)
+
+    def column(self, name: str) -> np.ndarray:
+        """A numeric column as floats, a boolean one as bools (null: False)."""
+        values = self.frame[name]
+        if pd.api.types.is_bool_dtype(values.dtype) or name.endswith("_significant"):
+            return values.astype("boolean").to_numpy(dtype=bool, na_value=False)
+        return values.to_numpy(dtype=float)
+
+    def ok(self) -> np.ndarray:
+        """Where the design's status is ok (every row where the table has no status)."""
+        if "status" not in self.names:
+            return np.ones(self.n, dtype=bool)
+        return self.frame["status"].astype(str).to_numpy() == "ok"
+
+    def load(self, columns: list[str]) -> None:
+        """Read these columns (those the table has) at once, where reading is a cost."""
+
+    def take(self, index: np.ndarray, columns: list[str]) -> pd.DataFrame:
+        return self.frame.iloc[index][columns].reset_index(drop=True)
+
+
+class DatasetRows(FrameRows):
+    """The rows of a finished sweep's ``designs/`` dataset, read a column at a time
+    (pyarrow.dataset), the statuses as dictionary codes."""
+
+    def __init__(self, designs_dir: Path):
+        import pyarrow.dataset as pads
+
+        options = pads.ParquetFileFormat(read_options=pads.ParquetReadOptions(dictionary_columns=["status"]))
+        self.dataset = pads.dataset(str(designs_dir), format=options)
+        self.names = self.dataset.schema.names
+        self.n = self.dataset.count_rows()
+        self.table = None
+
+    def load(self, columns: list[str]) -> None:
+        """One scan of the dataset for these columns, kept in memory (Arrow)."""
+        self.table = self.dataset.to_table(columns=[c for c in dict.fromkeys(columns) if c in self.names])
+
+    def _read(self, name: str):
+        if self.table is not None and name in self.table.column_names:
+            return self.table[name]
+        return self.dataset.to_table(columns=[name])[name]
+
+    def column(self, name: str) -> np.ndarray:
+        import pyarrow as pa
+        import pyarrow.compute as pc
+
+        values = self._read(name)
+        if pa.types.is_boolean(values.type):
+            return pc.fill_null(values, False).to_numpy(zero_copy_only=False)
+        return values.to_numpy(zero_copy_only=False).astype(float, copy=False)
+
+    def ok(self) -> np.ndarray:
+        if "status" not in self.names:
+            return np.ones(self.n, dtype=bool)
+        import pyarrow.compute as pc
+
+        status = self._read("status")
+        return np.concatenate([_is_ok(c, pc) for c in status.chunks] or [np.zeros(0, dtype=bool)])
+
+    def take(self, index: np.ndarray, columns: list[str]) -> pd.DataFrame:
+        import pyarrow as pa
+
+        index = pa.array(np.asarray(index, dtype=np.int64))
+        if self.table is not None and set(columns) <= set(self.table.column_names):
+            return self.table.select(columns).take(index).to_pandas()
+        return self.dataset.take(index, columns=columns).to_pandas()
+
+
+def _is_ok(chunk, pc) -> np.ndarray:
+    """Where a chunk of dictionary-coded statuses is "ok": its codes against the code of
+    "ok" in the chunk's dictionary (a null status is not ok)."""
+    labels = chunk.dictionary.to_pylist()
+    if "ok" not in labels:
+        return np.zeros(len(chunk), dtype=bool)
+    codes = pc.fill_null(chunk.indices, -1).to_numpy(zero_copy_only=False)
+    return codes == labels.index("ok")
 
 
 def _point_axis(axis: dict) -> bool:
@@ -76,39 +168,73 @@ def _point_axis(axis: dict) -> bool:
     return axis.get("kind", "drive" if axis["column"] == "speed_rpm" else "absorber") != "absorber"
 
 
+@dataclass(frozen=True)
+class _Groups:
+    """Each row's group over some columns: ``code`` (0.. in order of first appearance,
+    as pandas' factorize), and per column each row's value code and the distinct values."""
+
+    code: np.ndarray
+    column_codes: list[np.ndarray]
+    uniques: list[np.ndarray]
+
+    def values(self, rows: np.ndarray) -> list[np.ndarray]:
+        """The columns' values at ``rows``."""
+        return [u[k[rows]] for k, u in zip(self.column_codes, self.uniques, strict=True)]
+
+
+def _codes(rows: FrameRows, columns: list[str]) -> _Groups:
+    code = np.zeros(rows.n, dtype=np.int64)
+    column_codes, uniques = [], []
+    for column in columns:
+        k, u = pd.factorize(rows.column(column))
+        code = pd.factorize(code * len(u) + k)[0] if uniques else k.astype(np.int64)
+        column_codes.append(k.astype(np.int32) if len(u) < 2**31 else k)
+        uniques.append(np.asarray(u, dtype=float))
+    return _Groups(code, column_codes, uniques)
+
+
+def _first_rows(codes: np.ndarray) -> np.ndarray:
+    """The first row of each code, codes numbered in order of first appearance."""
+    if not len(codes):
+        return np.array([], dtype=np.int64)
+    reached = np.maximum.accumulate(codes)
+    return np.concatenate([[0], np.flatnonzero(np.diff(reached)) + 1])
+
+
 def best_designs(
-    designs: pd.DataFrame, axes: list[dict], config: dict, units: dict, metric: str = "severity_top", n: int = 3
+    designs, axes: list[dict], config: dict, units: dict, metric: str = "severity_top", n: int = 3
 ) -> BestDesigns:
     """The best designs per operating point, the robust design and the default design
-    for criterion ``metric`` of a sweep's ``designs`` table (see the module doc)."""
+    for criterion ``metric`` of a sweep's ``designs`` table (a DataFrame, or the
+    FrameRows/DatasetRows of one; see the module doc). Vectorised over the rows: a
+    group code a row, then only the few rows the answer shows become a table."""
     if metric not in CRITERIA:
         raise QueryError(f"metric {metric!r}: expected one of {', '.join(CRITERIA)}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise QueryError(f"n = {n}: expected an integer >= 1 (designs listed per operating point)")
+    rows = designs if isinstance(designs, FrameRows) else FrameRows(designs)
     dv = f"dV_{metric}"
-    if dv not in designs:
+    if dv not in rows.names:
         raise QueryError(
             f"the dataset holds no {dv}: the sweep ran without the absorber; expected a sweep with [absorber] enabled = true"
         )
     points = [a["column"] for a in axes if _point_axis(a)]
-    if "scenario" in designs:  # each scenario sample is an operating point ([sweep.scenarios])
+    if "scenario" in rows.names:  # each scenario sample is an operating point ([sweep.scenarios])
         points.append("scenario")
     design = [a["column"] for a in axes if not _point_axis(a)]
     sampled = frozenset(a["column"] for a in axes if a.get("sampled"))
-    rows = designs.assign(
-        dV=designs[dv].to_numpy(dtype=float),
-        se=designs[f"{dv}_se"].to_numpy(dtype=float),
-        significant=designs[f"{dv}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False),
-        status=designs["status"].astype(str) if "status" in designs else "ok",
-    )
-    valid = rows[(rows["status"] == "ok") & np.isfinite(rows["dV"])]
-    keys = points or None
-    n_points = int(rows.groupby(points).ngroups) if points else 1
-    better = valid[valid["significant"] & (valid["dV"] > 0)]
-    best = _top(better, points, design, n)
-    robust, reason, n_complete = _robust(valid, points, design, n_points, bool(sampled & set(design)))
+    rows.load([*points, *design, "status", dv, f"{dv}_se", f"{dv}_significant"])
+    values = rows.column(dv)
+    valid = rows.ok() & np.isfinite(values)
+    better = valid & rows.column(f"{dv}_significant") & (values > 0)
+    point = _codes(rows, points).code
+    n_points = int(point.max()) + 1 if points and rows.n else 1
+    designs_of = _codes(rows, design)
+    table = _Table(rows, points, design, metric)
+    best = _top(table.of(_top_candidates(point, values, better, n, n_points)), points, design, n)
+    robust, reason, n_complete = _robust(table, values, valid, designs_of, n_points, bool(sampled & set(design)))
     default_design = {a["column"]: _config_value(config, a["name"]) for a in axes if not _point_axis(a)}
-    default, exact = _default(rows, points, design, default_design)
+    default, exact = _default(table, point, designs_of, default_design)
     return BestDesigns(
         metric=metric,
         points=points,
@@ -120,11 +246,37 @@ def best_designs(
         default=default,
         default_design=default_design,
         default_exact=exact,
-        baseline=_baseline(rows, metric, keys),
+        baseline=_baseline(rows, metric, points, point),
         units=units,
         sampled=sampled,
         n_points=n_points,
     )
+
+
+@dataclass(frozen=True)
+class _Table:
+    """Rows of the designs table as the answer's tables hold them: the point and design
+    columns, ``dV``, ``se``, ``significant`` and ``status`` of the criterion."""
+
+    rows: FrameRows
+    points: list[str]
+    design: list[str]
+    metric: str
+
+    def of(self, index: np.ndarray) -> pd.DataFrame:
+        dv = f"dV_{self.metric}"
+        names = [
+            c
+            for c in (*self.points, *self.design, dv, f"{dv}_se", f"{dv}_significant", "status")
+            if c in self.rows.names
+        ]
+        picked = self.rows.take(np.asarray(index, dtype=np.int64), list(dict.fromkeys(names)))
+        out = picked[[*self.points, *self.design]].copy()
+        out["dV"] = picked[dv].to_numpy(dtype=float)
+        out["se"] = picked[f"{dv}_se"].to_numpy(dtype=float)
+        out["significant"] = picked[f"{dv}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False)
+        out["status"] = picked["status"].astype(str).to_numpy() if "status" in picked else "ok"
+        return out
 
 
 def _config_value(config: dict, name: str) -> float:
@@ -134,6 +286,23 @@ def _config_value(config: dict, name: str) -> float:
 def _ordered(df: pd.DataFrame, design: list[str]) -> pd.DataFrame:
     """Best first; ties in the order of the design values, so the answer is unique."""
     return df.sort_values(["dV", *design], ascending=[False] + [True] * len(design), kind="stable")
+
+
+def _top_candidates(point: np.ndarray, values: np.ndarray, better: np.ndarray, n: int, n_points: int) -> np.ndarray:
+    """The rows among ``better`` whose value is at least the n-th largest of their
+    operating point (ties at the n-th kept): every row the top n can hold, in row order."""
+    index = np.flatnonzero(better)
+    if not len(index):
+        return index
+    at, v = point[index], values[index]
+    order = np.lexsort((-v, at))  # by point, best first
+    at_sorted = at[order]
+    starts = np.flatnonzero(np.concatenate([[True], at_sorted[1:] != at_sorted[:-1]]))
+    ends = np.concatenate([starts[1:], [len(order)]])
+    nth = v[order][np.minimum(starts + n - 1, ends - 1)]  # each point's n-th best (or its last)
+    threshold = np.full(n_points, np.inf)
+    threshold[at_sorted[starts]] = nth
+    return index[v >= threshold[at]]
 
 
 def _top(better: pd.DataFrame, points: list[str], design: list[str], n: int) -> pd.DataFrame:
@@ -147,52 +316,81 @@ def _top(better: pd.DataFrame, points: list[str], design: list[str], n: int) -> 
     return top.assign(rank=ranks)[columns].reset_index(drop=True)
 
 
-def _robust(valid: pd.DataFrame, points: list[str], design: list[str], n_points: int, sampled: bool):
-    """(the robust design at each point, why there is none, designs ok at every point)."""
+def _robust(table: _Table, values, valid, designs_of: _Groups, n_points: int, sampled: bool):
+    """(the robust design at each point, why there is none, designs ok at every point):
+    per design its count of ok points, worst and mean value, from the group codes."""
+    points, design = table.points, table.design
     columns = [*points, *design, "dV", "se", "significant"]
     if not design:  # no absorber axis: the only design is the config's, ok everywhere or not
-        complete = valid if len(valid) == n_points else valid.iloc[0:0]
+        index = np.flatnonzero(valid)
+        complete = table.of(index) if len(index) == n_points else table.of(index[:0])
         reason = "" if len(complete) else "the design is not ok at every operating point"
         return complete[columns].reset_index(drop=True), reason, 1 if len(complete) else 0
-    counts = valid.groupby(design, sort=True)["dV"].transform("size")
-    complete = valid[counts == n_points]
-    if complete.empty:
+    pick = designs_of.code
+    n_designs = int(pick.max()) + 1 if len(pick) else 0
+    count = np.bincount(pick[valid], minlength=n_designs)
+    complete = count == n_points
+    if not complete.any():
         why = "no design was run and ok at every operating point"
         if sampled:
             why += " (sampled designs differ from one grid point to the next)"
         return pd.DataFrame(columns=columns), why, 0
-    per = complete.groupby(design, sort=True)["dV"].agg(["min", "mean"]).reset_index()
-    pick = per.sort_values(["min", "mean", *design], ascending=[False, False] + [True] * len(design)).iloc[0]
-    chosen = np.logical_and.reduce([complete[c] == pick[c] for c in design])
-    robust = complete[chosen].sort_values(points) if points else complete[chosen]
-    return robust[columns].reset_index(drop=True), "", len(per)
+    worst = np.full(n_designs, np.inf)
+    np.minimum.at(worst, pick[valid], values[valid])
+    mean = np.bincount(pick[valid], weights=values[valid], minlength=n_designs) / np.maximum(count, 1)
+    best_worst = worst[complete].max()
+    tied = complete & (worst == best_worst)
+    tied &= mean == mean[tied].max()
+    # ties in the order of the design values, as best first
+    first = _first_rows(pick)[np.flatnonzero(tied)]
+    candidates = pd.DataFrame(dict(zip(design, designs_of.values(first), strict=True))).assign(
+        _code=np.flatnonzero(tied)
+    )
+    chosen = int(candidates.sort_values(design, kind="stable")["_code"].iloc[0])
+    robust = table.of(np.flatnonzero(valid & (pick == chosen)))
+    robust = robust.sort_values(points, kind="stable") if points else robust
+    return robust[columns].reset_index(drop=True), "", int(complete.sum())
 
 
-def _default(rows: pd.DataFrame, points: list[str], design: list[str], want: dict):
+def _default(table: _Table, point, designs_of: _Groups, want: dict):
     """The default design's row at each point (nearest swept design where it was not
     run) and whether every one is the config's own."""
+    points, design = table.points, table.design
     columns = [*points, *design, "dV", "se", "significant", "status"]
     if not design:
-        return rows[columns].reset_index(drop=True), True
-    span = {c: float(np.ptp(rows[c].to_numpy(dtype=float))) or 1.0 for c in design}
-    distance = sum(((rows[c].to_numpy(dtype=float) - want[c]) / span[c]) ** 2 for c in design)
-    scored = rows.assign(_distance=distance)
-    groups = scored.groupby(points, sort=True) if points else [((), scored)]
-    picked = [g.iloc[[int(np.argmin(g["_distance"].to_numpy()))]] for _, g in groups]
-    default = pd.concat(picked)
-    exact = bool(np.all(np.isclose(default["_distance"].to_numpy(), 0.0, atol=1e-24)))
+        return table.of(np.arange(table.rows.n))[columns].reset_index(drop=True), True
+    # a design's distance, in units of each axis' span, from its code's values
+    pick = designs_of.code
+    first = _first_rows(pick)
+    distance = np.zeros(len(first))
+    for c, u, v in zip(design, designs_of.uniques, designs_of.values(first), strict=True):
+        span = float(np.ptp(u)) or 1.0
+        distance += ((v - want[c]) / span) ** 2
+    row_distance = distance[pick]
+    n_points = int(point.max()) + 1 if len(point) else 1
+    nearest = np.full(n_points, np.inf)
+    np.minimum.at(nearest, point, row_distance)
+    at_nearest = np.flatnonzero(row_distance == nearest[point])
+    _, first_at = np.unique(point[at_nearest], return_index=True)  # the first such row of each point
+    default = table.of(at_nearest[first_at])
+    default = default.sort_values(points, kind="stable") if points else default
+    exact = bool(np.all(np.isclose(nearest, 0.0, atol=1e-24)))
     return default[columns].reset_index(drop=True), exact
 
 
-def _baseline(rows: pd.DataFrame, metric: str, keys) -> pd.DataFrame:
-    """The 2-DOF baseline's value of ``metric`` and its se at each point (NaN if absent)."""
-    base = rows[f"base_{metric}"] if f"base_{metric}" in rows else pd.Series(np.nan, index=rows.index)
-    if f"base_{metric}_std" in rows and "base_cycles" in rows:
-        se = rows[f"base_{metric}_std"] / np.sqrt(rows["base_cycles"].astype(float))
+def _baseline(rows: FrameRows, metric: str, points: list[str], point: np.ndarray) -> pd.DataFrame:
+    """The 2-DOF baseline's value of ``metric`` and its se at each point (NaN if absent):
+    the first row of each point's."""
+    first = _first_rows(point) if points else np.array([0][: min(rows.n, 1)])
+    names = [c for c in (f"base_{metric}", f"base_{metric}_std", "base_cycles") if c in rows.names]
+    frame = rows.take(first, list(dict.fromkeys([*points, *names])))
+    base = frame[f"base_{metric}"].to_numpy(dtype=float) if f"base_{metric}" in frame else np.full(len(frame), np.nan)
+    if f"base_{metric}_std" in frame and "base_cycles" in frame:
+        se = frame[f"base_{metric}_std"].to_numpy(dtype=float) / np.sqrt(frame["base_cycles"].to_numpy(dtype=float))
     else:
-        se = pd.Series(np.nan, index=rows.index)
-    frame = rows[keys or []].assign(value=base.to_numpy(dtype=float), se=se.to_numpy(dtype=float))
-    return frame.groupby(keys, sort=True).first().reset_index() if keys else frame.iloc[:1].reset_index(drop=True)
+        se = np.full(len(frame), np.nan)
+    out = frame[points].assign(value=base, se=se)
+    return out.sort_values(points, kind="stable").reset_index(drop=True) if points else out.reset_index(drop=True)
 
 
 # --- text -----------------------------------------------------------------------------
