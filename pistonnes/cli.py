@@ -166,6 +166,7 @@ def cmd_sweep(args) -> int:
     phase = ["starting"]  # the phase of the last progress report
     cancel = threading.Event()
     drawn = []  # the maps' DrawnMaps, for the summary
+    drawing = []  # the drawing workers started as the integration begins (io.drawing_pool)
     cfg = out = None
 
     def report(p):
@@ -180,7 +181,13 @@ def cmd_sweep(args) -> int:
         progress.figures(done, total)
 
     def draw(folder):
-        drawn.append(_draw_sweep_plots(folder, figure_done))
+        drawn.append(_draw_sweep_plots(folder, figure_done, drawing[0] if drawing else None))
+
+    def draw_ahead(n_figures: int) -> None:
+        from .io.drawing_pool import DrawingPool, drawing_workers
+
+        if workers := drawing_workers(n_figures):
+            drawing.append(DrawingPool(workers))
 
     def at_once(signum):
         progress.close()
@@ -214,6 +221,7 @@ def cmd_sweep(args) -> int:
                 cancel=cancel,
                 tuning=tuning,
                 draw_plots=None if args.no_plots else draw,
+                plots_ahead=draw_ahead,
             )
     except (SweepCancelled, KeyboardInterrupt):
         return interrupted()
@@ -225,6 +233,8 @@ def cmd_sweep(args) -> int:
         raise
     finally:
         progress.close()
+        for pool in drawing:  # idle once the maps are drawn; ended at once otherwise
+            pool.close(kill=not drawn)
     if not args.quiet:
         print(sweep_summary(result, drawn[-1] if drawn else None, args.no_plots))
         print(_best_lines(result.out))
@@ -242,10 +252,11 @@ def _best_lines(folder: Path) -> str:
         return f"  best: {exc}"
 
 
-def _draw_sweep_plots(folder: Path, on_figure=None):
+def _draw_sweep_plots(folder: Path, on_figure=None, pool=None):
     from .io.plots_sweep import draw_from_folder
 
-    return draw_from_folder(folder, workers=0, on_figure=on_figure)  # one process per core (io.plots_sweep)
+    # one process per core (io.plots_sweep), or the workers started ahead
+    return draw_from_folder(folder, workers=0, on_figure=on_figure, pool=pool)
 
 
 def cmd_reproduce(args) -> int:

@@ -114,6 +114,35 @@ def test_map_workers_end_when_a_sweep_is_killed_while_drawing(tmp_path):
         stop_all(below)
 
 
+@pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
+def test_drawing_workers_started_ahead_end_with_a_sweep_stopped_before_its_maps(tmp_path, sig, status):
+    """The drawing workers start as the integration begins (io.drawing_pool), so that
+    they are ready when the dataset is complete; a sweep stopped while its kernels run
+    ends them with itself, with its usual exit status and no traceback."""
+    cfg = tmp_path / "slow.toml"
+    cfg.write_text(
+        (ROOT / "configs" / "smoke.toml")
+        .read_text()
+        .replace("eval_cycles = 2", "eval_cycles = 40")
+        .replace("speed_rpm = [3000.0, 4000.0]", "speed_rpm = [3000.0, 3300.0, 3600.0, 4000.0]")
+    )
+    proc = start(["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu"])
+    below = []
+    try:
+        below = workers_of(proc, 2)
+        assert not (tmp_path / "out" / "designs").exists(), "the workers appeared only once the dataset was complete"
+        os.kill(proc.pid, sig)
+        out, err = proc.communicate(timeout=120)
+        assert proc.returncode == status, f"rc {proc.returncode}; stderr {err[-1500:]!r}"
+        assert "Traceback" not in err and "continue with: pistonnes sweep" in err
+        left = processes.wait_gone(below, GONE_S)
+        assert left == [], f"still running after the sweep stopped: {left}"
+    finally:
+        proc.kill()
+        proc.wait()
+        stop_all(below)
+
+
 def test_cpu_worker_processes_end_when_a_sweep_is_killed(tmp_path):
     """`--executor processes` integrates in spawned workers: they end with a killed sweep too."""
     cfg = tmp_path / "slow.toml"

@@ -174,3 +174,17 @@ def _metrics(value) -> tuple[str, ...]:
         if metric not in CRITERIA:
             _fail("metrics", value, f"{shown(metric)} is not a criterion; expected some of {names}")
     return tuple(value)
+
+
+def figure_count(config: dict, axes: list[dict], n_values: dict[str, int]) -> int:
+    """How many figures the maps of a sweep draw (before it has run: to start as many
+    drawing workers ahead): one a map and slice, a map drawn per swept value of its
+    ``per`` axis (``n_values``: column -> number of swept values), one for a sweep of
+    one axis, none where no map can be drawn."""
+    if len(axes) == 1:
+        return 1
+    try:
+        specs = plot_spec(config, axes)
+    except ConfigError:
+        return 0
+    return sum(n_values.get(s.per, 1) if s.per else 1 for s in specs)

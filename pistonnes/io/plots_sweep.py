@@ -133,12 +133,13 @@ def draw_from_folder(
     slices: dict[str, float] | None = None,
     metrics: list[str] | None = None,
     on_figure: Callable[[int, int], None] | None = None,
+    pool=None,
 ) -> DrawnMaps:
     """Draw the maps of the finished sweep in ``folder`` (its ``designs/`` dataset and
     metadata, the [plots] its manifest records: the last run's) into ``folder/plots``.
     ``maps``, ``slices`` and ``metrics`` replace the config's ``[plots]`` maps, add to
-    its slice and replace its metrics (see draw_sweep_maps); ``workers`` and
-    ``on_figure`` as there. An unfinished sweep is refused (SweepUnfinished), a folder
+    its slice and replace its metrics (see draw_sweep_maps); ``workers``, ``on_figure``
+    and ``pool`` as there. An unfinished sweep is refused (SweepUnfinished), a folder
     without a dataset too (NotASweep)."""
     folder = Path(folder)
     designs_dir, _ = finished_designs(folder)
@@ -155,6 +156,7 @@ def draw_from_folder(
         slices,
         metrics,
         on_figure,
+        pool,
     )
 
 
@@ -169,6 +171,7 @@ def draw_sweep_maps(
     slices: dict[str, float] | None = None,
     metrics: list[str] | None = None,
     on_figure: Callable[[int, int], None] | None = None,
+    pool=None,
 ) -> DrawnMaps:
     """Write one PNG per (map, slice) of ``plot_spec`` into ``out_dir``.
 
@@ -184,10 +187,11 @@ def draw_sweep_maps(
     drawing at once, at most one per figure (1, the default: drawn in this process;
     0: one per core); they end with this process, however it ends. ``on_figure(done,
     total)`` is called before the first figure and after each (for a progress display).
+    ``pool``: drawing workers started ahead (io.drawing_pool), used instead of new ones.
     Returns the paths, or no path and the reason.
     """
     tasks, reason = map_tasks(designs, config, axes, units, out_dir, maps, slices, metrics)
-    return DrawnMaps(_draw_all(tasks, workers, on_figure or (lambda done, total: None)), reason)
+    return DrawnMaps(_draw_all(tasks, workers, on_figure or (lambda done, total: None), pool), reason)
 
 
 def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, metrics=None) -> tuple[list, str]:
@@ -269,11 +273,18 @@ def _task(spec: MapSpec, held, rows, sampled, digits, units, designs, out_dir: P
     return _Task(kind, rows, spec.x, spec.y, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
 
 
-def _draw_all(tasks: list[_Task], workers: int, on_figure: Callable[[int, int], None]) -> list[Path]:
+def _draw_all(tasks: list[_Task], workers: int, on_figure: Callable[[int, int], None], pool=None) -> list[Path]:
     """Draw every task, in this process or, where it saves time, in ``workers``
     processes (0: one per core): a spawned worker takes about as long to start as
-    STARTUP_FIGURES figures take to draw, so a pool must save more than that."""
+    STARTUP_FIGURES figures take to draw, so a pool must save more than that. A pool
+    started ahead (io.drawing_pool.DrawingPool, ``pool``) draws any two figures or more."""
     on_figure(0, len(tasks))
+    if pool is not None and len(tasks) >= 2:
+        try:
+            return [_counted(path, k, len(tasks), on_figure) for k, path in enumerate(pool.map(_draw, tasks), 1)]
+        except BaseException:  # Ctrl-C, a failed figure: the workers end now, not after the queue
+            pool.close(kill=True)
+            raise
     workers = min(len(tasks), workers if workers > 0 else available_cores())
     if workers < 2 or len(tasks) - math.ceil(len(tasks) / workers) < STARTUP_FIGURES:
         return [_counted(_draw(task), k, len(tasks), on_figure) for k, task in enumerate(tasks, 1)]

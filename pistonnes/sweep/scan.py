@@ -32,6 +32,7 @@ from ..host import available_cores
 from ..io.dataset import SweepFolder
 from ..io.manifest import Manifest, open_sweep
 from ..io.parquet import to_arrow
+from ..io.plot_spec import figure_count
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import BASELINE, Model
 from .devices import resolve_devices
@@ -343,6 +344,7 @@ def run_sweep(
     workers: int | None = None,
     executor_options: dict | None = None,
     draw_plots: Callable[[Path], None] | None = None,
+    plots_ahead: Callable[[int], None] | None = None,
 ) -> SweepResult:
     """Run (or resume) the sweep of ``config`` into folder ``out``; returns a SweepResult.
 
@@ -359,6 +361,9 @@ def run_sweep(
     chunk_size: designs per job (default: per device); workers: CPU workers (default:
         one per core); executor_options: the named executor's own options.
     draw_plots: called with the folder once the dataset is complete (the maps phase).
+    plots_ahead: called once, as the integration begins, with the number of figures the
+        maps will draw (io.plot_spec.figure_count): to start drawing workers while the
+        kernels run (io.drawing_pool). Not called for a dataset already complete.
 
     Everything that can be checked is checked before the folder is touched; the errors
     are typed (pistonnes.errors): ConfigError, DeviceError, ExecutorError, TuningError,
@@ -401,7 +406,7 @@ def run_sweep(
                 plots_s=plots_s,
                 tuning=manifest.data.get("tuning", {}),
             )
-        return run.run(draw_plots)
+        return run.run(draw_plots, plots_ahead)
 
 
 class _SweepRun:
@@ -442,7 +447,16 @@ class _SweepRun:
         self.report("maps")
         return time.perf_counter() - t0
 
-    def run(self, draw_plots) -> SweepResult:
+    def figures(self) -> int:
+        """The figures the maps phase will draw: none without an absorber (no
+        improvement to map) or with scenarios (a value a scenario, not a cell)."""
+        cfg, grid = self.plan.cfg, self.grid
+        if not cfg.absorber.enabled or (grid.scenarios is not None and grid.scenarios.n > 1):
+            return 0
+        n_values = {a.column: len(a.values) for a in grid.axes if a.values is not None}
+        return figure_count(cfg.to_dict(), _metadata_axes(grid), n_values)
+
+    def run(self, draw_plots, plots_ahead=None) -> SweepResult:
         plan, manifest = self.plan, self.manifest
         skipped = manifest.chunks_done
         size = manifest.chunk_size  # a resumed run keeps its chunking, hence its files
@@ -466,6 +480,8 @@ class _SweepRun:
         self.units = parameter_units(self.grid)
         try:
             self.report("baselines")
+            if draw_plots and plots_ahead:  # after the first report: a signal now stops between chunks
+                plots_ahead(self.figures())
             t_work = time.perf_counter()
             self.clock.start_work(manifest.rows_done(), manifest.baselines_done)
             baselines = self.baselines(size)
