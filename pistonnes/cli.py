@@ -190,6 +190,8 @@ def cmd_sweep(args) -> int:
             drawing.append(DrawingPool(workers))
 
     def at_once(signum):
+        for pool in drawing:
+            pool.end_now()
         progress.close()
         print(f"pistonnes: interrupted again, stopped at once: {stopped_text(out, args)}", file=sys.stderr, flush=True)
 

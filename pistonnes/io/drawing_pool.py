@@ -51,6 +51,18 @@ class DrawingPool:
                 process.kill()
         self.executor.shutdown(wait=True, cancel_futures=True)
 
+    def end_now(self) -> None:
+        """End the workers before this process ends at once (os._exit, a second signal):
+        kill them, then release the pool's named semaphores as a normal exit would, so
+        that multiprocessing's resource tracker has no leak to report after the
+        command's last line."""
+        from multiprocessing import util
+
+        self.executor.shutdown(wait=False, cancel_futures=True)
+        for process in list((getattr(self.executor, "_processes", None) or {}).values()):
+            process.kill()
+        util._run_finalizers(0)  # what interpreter exit runs: SemLock cleanup (unlink, unregister)
+
 
 def _ready() -> None:
     """A call that only makes the pool start a worker."""
