@@ -13,8 +13,11 @@ For one criterion M (``dV_M``, the improvement over the 2-DOF baseline [%], + be
   which the text says.
 
 Every selection is a maximum over noisy estimates, so the values picked are biased
-upward by up to a few standard errors; the text says so. Pure pandas: ``best_designs``
-returns tables, ``best_text`` renders them with io.display's names and units.
+upward by up to a few standard errors; the text says so. ``best_designs`` reads a
+table (a DataFrame, or a finished sweep's dataset through ``DatasetRows``: only the
+columns it needs, in one scan) column by column as numpy, codes each row's operating
+point and design, computes the picks over the codes, and returns only the rows it shows
+as tables; ``best_text`` renders them with io.display's names and units.
 """
 
 from __future__ import annotations
@@ -24,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pyarrow.parquet as pq
 
 from ..config import value_in_dict
 from ..errors import QueryError
 from ..statistics import IMPROVED as CRITERIA
 from .dataset import finished_designs, finished_metadata
 from .display import decimals, display, number, shown, value_se
+from .table_rows import DatasetRows, FrameRows
 
 
 @dataclass(frozen=True)
@@ -54,18 +57,6 @@ class BestDesigns:
     n_points: int = 1
 
 
-def read_sweep_designs(folder: Path) -> tuple[pd.DataFrame, dict]:
-    """The designs table and metadata of the finished sweep in ``folder`` (an unfinished
-    one is refused: SweepUnfinished; a folder without a dataset: NotASweep)."""
-    designs_dir, _ = finished_designs(folder)
-    meta = finished_metadata(folder)
-    names = pq.read_schema(sorted(designs_dir.glob("*.parquet"))[0]).names
-    wanted = [a["column"] for a in meta["axes"]] + ["status", "base_cycles", "scenario"]
-    for m in CRITERIA:
-        wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant", f"base_{m}", f"base_{m}_std"]
-    return pd.read_parquet(designs_dir, columns=[c for c in wanted if c in names]), meta
-
-
 def best_from_folder(folder: Path, metric: str = "severity_top", n: int = 3) -> BestDesigns:
     """best_designs of the finished sweep in ``folder``, read column by column (only
     those the answer needs; the rows it shows are taken from the dataset at the end), so
@@ -74,93 +65,6 @@ def best_from_folder(folder: Path, metric: str = "severity_top", n: int = 3) -> 
     meta = finished_metadata(folder)
     rows = DatasetRows(designs_dir)
     return best_designs(rows, meta["axes"], meta["config"], meta.get("units", {}), metric, n)
-
-
-class FrameRows:
-    """The rows of a designs table as best_designs reads them: a column at a time, as
-    numpy, and the few rows it shows (``take``)."""
-
-    def __init__(self, frame: pd.DataFrame):
-        self.frame = frame
-        self.names = list(frame.columns)
-        self.n = len(frame)
-
-    def column(self, name: str) -> np.ndarray:
-        """A numeric column as floats, a boolean one as bools (null: False)."""
-        values = self.frame[name]
-        if pd.api.types.is_bool_dtype(values.dtype) or name.endswith("_significant"):
-            return values.astype("boolean").to_numpy(dtype=bool, na_value=False)
-        return values.to_numpy(dtype=float)
-
-    def ok(self) -> np.ndarray:
-        """Where the design's status is ok (every row where the table has no status)."""
-        if "status" not in self.names:
-            return np.ones(self.n, dtype=bool)
-        return self.frame["status"].astype(str).to_numpy() == "ok"
-
-    def load(self, columns: list[str]) -> None:
-        """Read these columns (those the table has) at once, where reading is a cost."""
-
-    def take(self, index: np.ndarray, columns: list[str]) -> pd.DataFrame:
-        return self.frame.iloc[index][columns].reset_index(drop=True)
-
-
-class DatasetRows(FrameRows):
-    """The rows of a finished sweep's ``designs/`` dataset, read a column at a time
-    (pyarrow.dataset), the statuses as dictionary codes."""
-
-    def __init__(self, designs_dir: Path):
-        import pyarrow.dataset as pads
-
-        options = pads.ParquetFileFormat(read_options=pads.ParquetReadOptions(dictionary_columns=["status"]))
-        self.dataset = pads.dataset(str(designs_dir), format=options)
-        self.names = self.dataset.schema.names
-        self.n = self.dataset.count_rows()
-        self.table = None
-
-    def load(self, columns: list[str]) -> None:
-        """One scan of the dataset for these columns, kept in memory (Arrow)."""
-        self.table = self.dataset.to_table(columns=[c for c in dict.fromkeys(columns) if c in self.names])
-
-    def _read(self, name: str):
-        if self.table is not None and name in self.table.column_names:
-            return self.table[name]
-        return self.dataset.to_table(columns=[name])[name]
-
-    def column(self, name: str) -> np.ndarray:
-        import pyarrow as pa
-        import pyarrow.compute as pc
-
-        values = self._read(name)
-        if pa.types.is_boolean(values.type):
-            return pc.fill_null(values, False).to_numpy(zero_copy_only=False)
-        return values.to_numpy(zero_copy_only=False).astype(float, copy=False)
-
-    def ok(self) -> np.ndarray:
-        if "status" not in self.names:
-            return np.ones(self.n, dtype=bool)
-        import pyarrow.compute as pc
-
-        status = self._read("status")
-        return np.concatenate([_is_ok(c, pc) for c in status.chunks] or [np.zeros(0, dtype=bool)])
-
-    def take(self, index: np.ndarray, columns: list[str]) -> pd.DataFrame:
-        import pyarrow as pa
-
-        index = pa.array(np.asarray(index, dtype=np.int64))
-        if self.table is not None and set(columns) <= set(self.table.column_names):
-            return self.table.select(columns).take(index).to_pandas()
-        return self.dataset.take(index, columns=columns).to_pandas()
-
-
-def _is_ok(chunk, pc) -> np.ndarray:
-    """Where a chunk of dictionary-coded statuses is "ok": its codes against the code of
-    "ok" in the chunk's dictionary (a null status is not ok)."""
-    labels = chunk.dictionary.to_pylist()
-    if "ok" not in labels:
-        return np.zeros(len(chunk), dtype=bool)
-    codes = pc.fill_null(chunk.indices, -1).to_numpy(zero_copy_only=False)
-    return codes == labels.index("ok")
 
 
 def _point_axis(axis: dict) -> bool:

@@ -18,9 +18,12 @@ built with matplotlib's object API (``Figure``), as in ``plots_run``. The comman
 draws a sweep's figures in worker processes, one per core (``workers=0``), since
 drawing (text layout and rasterising, a fraction of a second to a second a figure) would
 otherwise take longer than a GPU's sweep; each worker ends with its parent, however the
-parent ends (host.follow_parent). Called from Python the default is to draw in-process,
-since spawned workers re-import a calling script that has no ``if __name__ ==
-"__main__"`` guard.
+parent ends (host.follow_parent); ``pistonnes sweep`` starts them as its integration
+begins (io.drawing_pool, ``pool``). Called from Python the default is to draw
+in-process, since spawned workers re-import a calling script that has no ``if __name__
+== "__main__"`` guard. ``draw_from_folder`` reads the dataset once, only the columns the
+maps show, statuses as categories; a design's category is a one-byte code
+(io.map_panels.CATEGORIES).
 """
 
 from __future__ import annotations
