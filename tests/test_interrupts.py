@@ -185,10 +185,15 @@ def test_a_signal_while_the_maps_are_drawn_ends_the_drawing_workers_and_says_the
     proc = start(["sweep", "four_speeds.toml", "--out", "out", "--device", "cpu"], tmp_path)
     below = []
     try:
+        # the drawing workers start with the integration (io.drawing_pool): the maps
+        # phase is when they are there and the dataset is complete (designs/ published)
         wait_for(
             proc,
-            lambda: sum("multiprocessing.spawn" in p.cmdline for p in processes.descendants(proc.pid)) >= 2,
-            "two drawing workers",
+            lambda: (
+                (tmp_path / "out" / "designs").is_dir()
+                and sum("multiprocessing.spawn" in p.cmdline for p in processes.descendants(proc.pid)) >= 2
+            ),
+            "two drawing workers and the dataset complete",
         )
         below = processes.descendants(proc.pid)
         os.kill(proc.pid, signal.SIGTERM)

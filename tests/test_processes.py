@@ -103,6 +103,9 @@ def test_map_workers_end_when_a_sweep_is_killed_while_drawing(tmp_path):
     proc = start(["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu"])
     below = []
     try:
+        deadline = time.monotonic() + WAIT_S  # drawing: the workers (started ahead) and the dataset complete
+        while not (tmp_path / "out" / "designs").is_dir() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
         below = workers_of(proc, 2)
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=60)
