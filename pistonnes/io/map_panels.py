@@ -161,7 +161,12 @@ def cell_colours(z: np.ndarray, code: np.ndarray, veil: np.ndarray, scale: Bound
     resamples and composes each image of a million cells in a tenth of a second."""
     rgba = np.zeros((*z.shape, 4), dtype=np.uint8)
     has = np.isfinite(z)
-    rgba[has] = CMAP(scale(z[has]), bytes=True)
+    # a colour a band: the scale's colour of a value inside each band (below the first
+    # edge, each band, at or above the last), then each cell takes its band's colour
+    edges = scale.boundaries
+    inside = np.concatenate([[edges[0] - 1.0], 0.5 * (edges[:-1] + edges[1:]), [edges[-1]]])
+    lut = CMAP(scale(inside), bytes=True)
+    rgba[has] = lut[np.searchsorted(edges, z[has], side="right")]
     for k, c in enumerate(NO_VALUE):
         rgba[code == k] = np.round(np.asarray(to_rgba(FILL[c])) * 255)
     alpha = FADE[3]

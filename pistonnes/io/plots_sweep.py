@@ -106,25 +106,29 @@ class _Task:
 STATUSES = ("status", "base_status")
 
 
-def _designs_columns(names: list[str], axes: list[dict], metrics=CRITERIA, base_metrics=CRITERIA) -> list[str]:
+def _designs_columns(
+    names: list[str], axes: list[dict], metrics=CRITERIA, base_metrics=CRITERIA, errors: bool = True
+) -> list[str]:
     """The columns of a designs table that the maps of ``metrics`` read (the baseline's
-    level of ``base_metrics`` only: each figure's first criterion), of those it has."""
+    level of ``base_metrics`` only: each figure's first criterion; ΔV's se only where
+    ``errors``: the line of a one-axis map draws it, a map's cells do not), of those
+    it has."""
     wanted = [a["column"] for a in axes] + [*STATUSES, "base_cycles", "scenario"]
     for m in metrics:
-        wanted += [f"dV_{m}", f"dV_{m}_se", f"dV_{m}_significant"]
+        wanted += [f"dV_{m}", f"dV_{m}_significant"] + ([f"dV_{m}_se"] if errors else [])
     for m in base_metrics:
         wanted += [f"base_{m}", f"base_{m}_std"]
     return [c for c in dict.fromkeys(wanted) if c in names]
 
 
-def _read_designs(designs_dir: Path, meta: dict, maps, metrics) -> pd.DataFrame:
+def _read_designs(designs_dir: Path, meta: dict, maps, metrics, errors: bool = True) -> pd.DataFrame:
     """The columns the maps asked for (every map shows the same criteria; the baseline
     panel the first one's level), read once through pyarrow, the statuses as categories
     (a code a design, not a Python string a design)."""
     names = pq.read_schema(sorted(designs_dir.glob("*.parquet"))[0]).names
     plots = _requested(meta["config"], maps, None, metrics).get("plots") or {}
     chosen = [str(m) for m in plots.get("metrics") or CRITERIA]  # map_tasks checks them
-    columns = _designs_columns(names, meta["axes"], chosen, chosen[:1])
+    columns = _designs_columns(names, meta["axes"], chosen, chosen[:1], errors)
     table = pq.read_table(designs_dir, columns=columns, read_dictionary=[c for c in STATUSES if c in columns])
     return table.to_pandas()
 
@@ -147,20 +151,11 @@ def draw_from_folder(
     folder = Path(folder)
     designs_dir, _ = finished_designs(folder)
     meta = finished_metadata(folder)
-    designs = _read_designs(designs_dir, meta, maps, metrics)
-    return draw_sweep_maps(
-        designs,
-        meta["config"],
-        meta["axes"],
-        meta["units"],
-        folder / "plots",
-        workers,
-        maps,
-        slices,
-        metrics,
-        on_figure,
-        pool,
-    )
+    request = (meta["config"], meta["axes"], meta["units"], folder / "plots", maps, slices, metrics)
+    tasks, reason = map_tasks(_read_designs(designs_dir, meta, maps, metrics, errors=False), *request)
+    if any(task.kind == "line" for task in tasks):  # ΔV ± 2 se along a line: its se too
+        tasks, reason = map_tasks(_read_designs(designs_dir, meta, maps, metrics), *request)
+    return DrawnMaps(_draw_all(tasks, workers, on_figure or (lambda done, total: None), pool), reason)
 
 
 def draw_sweep_maps(
