@@ -119,8 +119,8 @@ def test_map_workers_end_when_a_sweep_is_killed_while_drawing(tmp_path):
 
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
 def test_drawing_workers_started_ahead_end_with_a_sweep_stopped_before_its_maps(tmp_path, sig, status):
-    """The drawing workers start as the integration begins (io.drawing_pool), so that
-    they are ready when the dataset is complete; a sweep stopped while its kernels run
+    """Where the kernels leave a core free, the drawing workers start as the integration
+    begins (io.drawing_pool), so that they are ready when the dataset is complete; a sweep stopped while its kernels run
     ends them with itself, with its usual exit status and no traceback."""
     cfg = tmp_path / "slow.toml"
     cfg.write_text(
@@ -129,7 +129,8 @@ def test_drawing_workers_started_ahead_end_with_a_sweep_stopped_before_its_maps(
         .replace("eval_cycles = 2", "eval_cycles = 40")
         .replace("speed_rpm = [3000.0, 4000.0]", "speed_rpm = [3000.0, 3300.0, 3600.0, 4000.0]")
     )
-    proc = start(["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu"])
+    # one CPU worker leaves a core free: the drawing workers start ahead, as on a GPU
+    proc = start(["sweep", str(cfg), "--out", str(tmp_path / "out"), "--device", "cpu", "--workers", "1"])
     below = []
     try:
         below = workers_of(proc, 2)

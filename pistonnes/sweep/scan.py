@@ -363,7 +363,8 @@ def run_sweep(
     draw_plots: called with the folder once the dataset is complete (the maps phase).
     plots_ahead: called once, as the integration begins, with the number of figures the
         maps will draw (io.plot_spec.figure_count): to start drawing workers while the
-        kernels run (io.drawing_pool). Not called for a dataset already complete.
+        kernels run (io.drawing_pool). Called only where the kernels leave host cores
+        free (CUDA, or fewer CPU workers than cores), not for a dataset already complete.
 
     Everything that can be checked is checked before the folder is touched; the errors
     are typed (pistonnes.errors): ConfigError, DeviceError, ExecutorError, TuningError,
@@ -480,7 +481,11 @@ class _SweepRun:
         self.units = parameter_units(self.grid)
         try:
             self.report("baselines")
-            if draw_plots and plots_ahead:  # after the first report: a signal now stops between chunks
+            # after the first report (a signal now stops between chunks), and only where
+            # the kernels leave host cores free: on a CPU sweep of every core the workers'
+            # start would only slow the kernels (benchmarks/RESULTS.md, host path)
+            free = plan.kind == "cuda" or self.plan.n_workers < available_cores()
+            if draw_plots and plots_ahead and free:
                 plots_ahead(self.figures())
             t_work = time.perf_counter()
             self.clock.start_work(manifest.rows_done(), manifest.baselines_done)
