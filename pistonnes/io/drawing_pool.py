@@ -46,9 +46,7 @@ class DrawingPool:
     def close(self, kill: bool = False) -> None:
         """End the workers: at once (``kill``, after an error or Ctrl-C), else once idle."""
         if kill:
-            self.executor.shutdown(wait=False, cancel_futures=True)
-            for process in list((getattr(self.executor, "_processes", None) or {}).values()):
-                process.kill()
+            kill_workers(self.executor)
         self.executor.shutdown(wait=True, cancel_futures=True)
 
     def end_now(self) -> None:
@@ -58,10 +56,15 @@ class DrawingPool:
         command's last line."""
         from multiprocessing import util
 
-        self.executor.shutdown(wait=False, cancel_futures=True)
-        for process in list((getattr(self.executor, "_processes", None) or {}).values()):
-            process.kill()
+        kill_workers(self.executor)
         util._run_finalizers(0)  # what interpreter exit runs: SemLock cleanup (unlink, unregister)
+
+
+def kill_workers(executor: cf.ProcessPoolExecutor) -> None:
+    """Cancel what a process pool has queued and kill its workers now, not after the queue."""
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in list((getattr(executor, "_processes", None) or {}).values()):
+        process.kill()
 
 
 def _ready() -> None:

@@ -48,6 +48,7 @@ from ..host import available_cores, follow_parent
 from .atomic import save_figure
 from .dataset import finished_designs, finished_metadata
 from .display import decimals, display, label, number, shown, value_se
+from .drawing_pool import kill_workers
 from .map_panels import (
     CATEGORIES,
     CMAP,
@@ -296,7 +297,7 @@ def _draw_all(tasks: list[_Task], workers: int, on_figure: Callable[[int, int], 
     try:
         return [_counted(path, k, len(tasks), on_figure) for k, path in enumerate(pool.map(_draw, tasks), 1)]
     except BaseException:  # Ctrl-C, a failed figure: the workers end now, not after the queue
-        _end_workers(pool)
+        kill_workers(pool)
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
@@ -305,12 +306,6 @@ def _draw_all(tasks: list[_Task], workers: int, on_figure: Callable[[int, int], 
 def _counted(path: Path, done: int, total: int, on_figure: Callable[[int, int], None]) -> Path:
     on_figure(done, total)
     return path
-
-
-def _end_workers(pool: cf.ProcessPoolExecutor) -> None:
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in list((getattr(pool, "_processes", None) or {}).values()):
-        process.kill()
 
 
 def _draw(task: _Task) -> Path:
