@@ -10,14 +10,16 @@ CPU (the issue's 20,000 designs on 2 cores; ``benchmarks/configs/scan_20k_cpu.to
 modes: ``local`` (2 threads), ``ray-2x1`` (two one-CPU actors on a running one-node Ray
 cluster of 2 CPUs, joined with its address), ``ray-1x2`` (one actor using both cores,
 actor_cpus = 2), ``ray-own`` (two one-CPU actors of a Ray instance that the command
-starts and stops itself).
+starts and stops itself), ``ray-warm`` (two one-CPU actors kept warm between sweeps,
+``keep_s``, started by an untimed sweep on the same cluster just before).
 
 GPU (one GPU, 1,048,576 designs; ``benchmarks/configs/scan_1m.toml``):
 
     python benchmarks/ray_executor.py --device cuda --repeats 3
 
 modes: ``local`` (one thread for the GPU), ``ray-gpu`` (one actor of one GPU on a
-running one-node cluster), ``ray-own`` (the same, the command's own Ray instance).
+running one-node cluster), ``ray-own`` (the same, the command's own Ray instance),
+``ray-warm`` (the actor of an untimed sweep just before, kept warm: ``keep_s``).
 
 Every Ray process runs in a network namespace of its own where loopback is the only
 device (tests/ray_cluster.py; root is needed), so nothing Ray starts listens on, or
@@ -42,6 +44,7 @@ sys.path.insert(0, str(ROOT))
 
 from tests.ray_cluster import LoopbackCluster, run_isolated  # noqa: E402
 
+KEEP_S = 300.0  # ray-warm: actors kept between sweeps (an untimed sweep on each new cluster starts them)
 CONFIGS = {"cpu": ROOT / "benchmarks/configs/scan_20k_cpu.toml", "cuda": ROOT / "benchmarks/configs/scan_1m.toml"}
 MODES = {
     "cpu": {
@@ -49,11 +52,13 @@ MODES = {
         "ray-2x1": ("ray", {"actor_cpus": 1}, True),
         "ray-1x2": ("ray", {"actor_cpus": 2}, True),
         "ray-own": ("ray", {"actor_cpus": 1}, False),
+        "ray-warm": ("ray", {"actor_cpus": 1, "keep_s": KEEP_S}, True),
     },
     "cuda": {
         "local": ("local", {}, False),
         "ray-gpu": ("ray", {}, True),
         "ray-own": ("ray", {}, False),
+        "ray-warm": ("ray", {"keep_s": KEEP_S}, True),
     },
 }
 RUN_S = 1200.0
@@ -76,7 +81,8 @@ def child(args) -> None:
         device=args.device,
         draw_plots=lambda folder: draw_from_folder(folder, workers=0),
     )
-    print(json.dumps(dict(sweep_s=r.wall_s, kernels_s=r.integrate_s, plots_s=r.plots_s, device=r.device)))
+    row = dict(sweep_s=r.wall_s, kernels_s=r.integrate_s, compile_s=r.compile_s, plots_s=r.plots_s, device=r.device)
+    print(json.dumps(row))
 
 
 def timed(runner, mode: str, args, work: Path, env: dict) -> dict:
@@ -142,6 +148,8 @@ def main(argv=None) -> None:
                 try:
                     for mode in on_cluster:
                         cenv = {**env, **cluster.env, "BENCH_RAY_ADDRESS": cluster.address}
+                        if "keep_s" in MODES[args.device][mode][1]:  # its actors, started untimed
+                            timed(cluster.run, mode, args, work, cenv)
                         rows[mode].append(timed(cluster.run, mode, args, work, cenv))
                         print(f"repeat {rep + 1} {mode}: {rows[mode][-1]['wall_s']:.1f} s", file=sys.stderr)
                 finally:
@@ -153,16 +161,17 @@ def main(argv=None) -> None:
     base = statistics.median(r["wall_s"] for r in rows["local"]) if rows.get("local") else None
     print(f"{args.config.name} on {args.device}, {args.repeats} repeats, medians (min):")
     print(
-        "| mode | device (as recorded) | end to end [s] | run_sweep [s] | kernels [s] | maps [s] | throughput / local |"
+        "| mode | device (as recorded) | end to end [s] | run_sweep [s] | kernels [s] | kernel load [s] | maps [s] | throughput / local |"
     )
-    print("|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|")
     for mode, rs in rows.items():
-        med = {k: statistics.median(r[k] for r in rs) for k in ("wall_s", "sweep_s", "kernels_s", "plots_s")}
+        keys = ("wall_s", "sweep_s", "kernels_s", "compile_s", "plots_s")
+        med = {k: statistics.median(r[k] for r in rs) for k in keys}
         low = min(r["wall_s"] for r in rs)
         ratio = f"{base / med['wall_s']:.1%}" if base else "n/a"
         print(
             f"| {mode} | {rs[0]['device']} | {med['wall_s']:.1f} ({low:.1f}) | {med['sweep_s']:.1f} | "
-            f"{med['kernels_s']:.1f} | {med['plots_s']:.1f} | {ratio} |"
+            f"{med['kernels_s']:.1f} | {med['compile_s']:.2f} | {med['plots_s']:.1f} | {ratio} |"
         )
     print("runs [s]: " + "; ".join(f"{m} " + ", ".join(f"{r['wall_s']:.1f}" for r in rs) for m, rs in rows.items()))
 

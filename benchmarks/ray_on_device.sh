@@ -12,6 +12,7 @@
 #
 #   call 1, carry ["build/ray-wheels/a"]:  bash benchmarks/ray_on_device.sh stage
 #   call 2, carry ["build/ray-wheels/b"]:  bash benchmarks/ray_on_device.sh run
+#   (REPEATS=N and MODES=local,ray-gpu,... choose the repeats and the modes)
 #
 # (made here with `pip download ray==2.61.0 -c requirements.lock --only-binary=:all:
 # --python-version 3.12 --platform manylinux2014_x86_64 ...` and `split -b 50M -d -a 1`).
@@ -43,7 +44,7 @@ case ${1:-} in
     netns=$("$PY" -c "from tests.ray_cluster import namespaces_available as n; print(n())")
     flags=(); [ -n "$netns" ] && { echo "no network namespace ($netns): Ray runs as it is"; flags=(--no-netns); }
     nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$OUT/gpu.txt"
-    timeout 540 "$PY" benchmarks/ray_executor.py --device cuda --repeats ${REPEATS:-3} "${flags[@]}" 2>&1 \
+    timeout 540 "$PY" benchmarks/ray_executor.py --device cuda --repeats ${REPEATS:-3} ${MODES:+--modes $MODES} "${flags[@]}" 2>&1 \
       | grep -v "^Warp\|^ *CUDA Toolkit\|^ *Devices\|^ *\"\|^ *Kernel cache\|^   */" | tee "$OUT/ray_executor.txt" ;;
   *)
     echo "usage: bash benchmarks/ray_on_device.sh stage|run (see its header)" >&2

@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 
 from . import __version__
-from .cli_sweep import stopped_text, sweep_summary
+from .cli_sweep import executor_options, stopped_text, sweep_summary
 from .errors import (
     ChunkSizeMismatch,
     ConfigMismatch,
@@ -214,7 +214,7 @@ def cmd_sweep(args) -> int:
                 cfg,
                 out,
                 executor=args.executor,
-                executor_options={"address": args.address} if args.address else {},
+                executor_options=executor_options(args),
                 device=args.device,
                 chunk_size=args.chunk_size,
                 resume=args.resume,
@@ -420,6 +420,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--address",
         help="--executor ray: HOST:PORT of the Ray cluster's head (default: RAY_ADDRESS, else a local Ray instance)",
+    )
+    p.add_argument(
+        "--keep-actors",
+        type=float,
+        metavar="SECONDS",
+        help="--executor ray: leave the actors running, warm, for the next sweep until idle this long (default: 0, ended with the sweep)",
     )
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     p.add_argument("--no-plots", action="store_true", help="skip the maps (pistonnes plot DIR draws them later)")

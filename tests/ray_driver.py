@@ -2,7 +2,7 @@
 namespace (tests/ray_cluster.py) by tests/test_ray_executor.py; prints one JSON line.
 
 ``python -m tests.ray_driver SCENARIO CONFIG OUT CHUNK [--kill ray.kill|sigkill|all]
-[--cancel-after N] [--resume] [--by-name]``:
+[--cancel-after N] [--resume] [--by-name] [--keep SECONDS]``:
 
 - by name (``--by-name``): ``run_sweep(..., executor="ray")``, the address from the
   environment (RAY_ADDRESS) or none (a local Ray instance);
@@ -50,6 +50,7 @@ def main() -> None:
     ap.add_argument("--by-name", action="store_true")
     ap.add_argument("--nodes", type=int, default=2)
     ap.add_argument("--device", default="cpu")
+    ap.add_argument("--keep", type=float, default=0.0, help="the executor's keep_s: actors kept warm")
     args = ap.parse_args()
 
     report: dict = {}
@@ -62,7 +63,13 @@ def main() -> None:
         ray.init(address=os.environ["RAY_TEST_ADDRESS"], log_to_driver=False, logging_level="WARNING")
         wait_for_nodes(args.nodes)
         executor = create_executor(
-            "ray", devices=[args.device], workers=None, capacity=args.chunk, precision="float64", tuning=Tuning()
+            "ray",
+            devices=[args.device],
+            workers=None,
+            capacity=args.chunk,
+            precision="float64",
+            tuning=Tuning(),
+            keep_s=args.keep,
         )
         report["pids_before"] = [a.pid for a in executor.actors]
 

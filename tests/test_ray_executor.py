@@ -22,7 +22,7 @@ import pytest
 
 import pistonnes
 from pistonnes import cli
-from pistonnes.errors import ExecutorError, SweepCancelled, WorkersLost
+from pistonnes.errors import DeviceError, ExecutorError, SweepCancelled, WorkersLost
 from tests import processes
 from tests.ray_cluster import LoopbackCluster, namespaces_available
 
@@ -204,6 +204,38 @@ def test_with_every_actor_lost_the_sweep_ends_in_one_line_and_resume_completes_i
     assert_each_chunk_once(out, FAULT_CHUNKS)
 
 
+KEEP_S = 5.0  # the kept actors' idle time before they end themselves
+
+
+def test_kept_actors_serve_the_next_sweep_warm_and_end_themselves_once_idle(cluster, smoke_reference, tmp_path):
+    """keep_s (--keep-actors): the second sweep takes over the first one's actors, the
+    same processes with their kernels and workspaces (no new process, no new workspace);
+    both datasets equal the local executor's; and the actors end themselves, for good,
+    once idle for keep_s, so the cluster's CPUs are free again (the module's other tests
+    need them)."""
+    first = drive(cluster, SMOKE, tmp_path / "a", 5, "--keep", str(KEEP_S))
+    second = drive(cluster, SMOKE, tmp_path / "b", 5, "--keep", str(KEEP_S))
+    pids = sorted(first["pids_after"])
+    assert len(pids) == 2 and sorted(second["pids_before"]) == sorted(second["pids_after"]) == pids
+    done = {a["pid"]: a for a in first["actors_after"]}
+    for actor in second["actors_after"]:
+        assert actor["workspaces"] == done[actor["pid"]]["workspaces"] == 1, (actor, done)  # made once
+    ran = sum(a["chunks"] for a in second["actors_after"]) - sum(a["chunks"] for a in first["actors_after"])
+    n_ops = len(pd.read_parquet(tmp_path / "b" / "baselines.parquet"))
+    assert ran == second["chunks_run"] + -(-n_ops // 5), (first, second)  # its designs' and baselines' chunks
+    assert_same(tmp_path / "a", smoke_reference)
+    assert_same(tmp_path / "b", smoke_reference)
+    deadline = time.monotonic() + KEEP_S + 30.0
+    while any(_running(p) for p in pids) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert not any(_running(p) for p in pids), "a kept actor outlived keep_s idle"
+
+
+def _running(pid: int) -> bool:
+    p = processes.read(pid)
+    return p is not None and processes.alive(p)
+
+
 def test_without_an_address_the_executor_starts_a_local_ray_instance_and_ends_it(cluster, smoke_reference, tmp_path):
     """No address and no RAY_ADDRESS: a Ray instance of this machine's cores, started
     for the sweep and gone when it returns (the driver checks by pid)."""
@@ -361,6 +393,39 @@ def test_a_bad_executor_option_is_one_line_before_the_folder_is_touched(tmp_path
     minimum = 1 if key == "actor_cpus" else 0
     assert str(err.value) == f"executor 'ray' option {key} = {value!r}: expected an integer >= {minimum}"
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("value", [-1.0, "5", float("inf")])
+def test_a_bad_keep_time_is_one_line_before_the_folder_is_touched(tmp_path, value):
+    with pytest.raises(ExecutorError) as err:
+        pistonnes.run_sweep(SMOKE, tmp_path / "out", device="cpu", executor="ray", executor_options={"keep_s": value})
+    assert str(err.value) == f"executor 'ray' option keep_s = {value!r}: expected a number of seconds >= 0"
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_ray_sweep_takes_one_gpu_per_actor_from_the_cluster_not_a_numbered_one_here(tmp_path):
+    """The driver does not look for GPUs on its own machine (it may have none): 'cuda'
+    means an actor per GPU of the cluster, and a numbered GPU is refused, in one line,
+    before anything is written, since Ray gives each actor its own."""
+    with pytest.raises(DeviceError) as err:
+        pistonnes.run_sweep(SMOKE, tmp_path / "out", device="cuda:1", executor="ray")
+    assert str(err.value) == (
+        "device = 'cuda:1': with executor 'ray' each worker is given a GPU of its own by the cluster; "
+        "expected 'cuda', 'cpu' or 'auto'"
+    )
+    assert not (tmp_path / "out").exists()
+
+
+def test_gpu_actors_are_asked_of_the_cluster_even_from_a_driver_without_a_gpu(cluster, tmp_path):
+    """--device cuda on a CPU-only driver: the sweep is not refused for this machine's
+    lack of a GPU; the cluster is asked for GPU actors, and says it has none."""
+    report = drive(
+        cluster, SMOKE, tmp_path / "out", 5, "--by-name", "--device", "cuda", env={"RAY_ADDRESS": cluster.address}
+    )
+    assert report["error_type"] == "ExecutorError", report
+    assert report["error"].startswith(
+        "executor 'ray': 1 actor(s) of GPU each do not fit the cluster (2 node(s), 0 GPUs in all)"
+    )
 
 
 @pytest.mark.cuda

@@ -13,6 +13,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..cli_sweep import executor_options
 from ..errors import ServiceError
 from .jobs import DEFAULT_MAX_DESIGNS
 
@@ -62,7 +63,7 @@ def cmd_serve(args) -> int:
         raise ServiceError(f"--max-designs {args.max_designs}: expected an integer >= 1")
     if args.traces and not Path(args.traces).is_dir():
         raise ServiceError(f"--traces {args.traces!r}: not a folder; expected the folder of the trace files")
-    options = {"address": args.address} if args.address else {}
+    options = executor_options(args)
     check_executor(args.executor, options)  # an unknown executor or option: its one line, before serving
     serve(
         _root(args),
@@ -210,6 +211,12 @@ def register(subparsers) -> None:
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
     p.add_argument("--executor", default="local", help="where chunks run: local (the default) or ray")
     p.add_argument("--address", help="the executor's address (a Ray cluster's, with --executor ray)")
+    p.add_argument(
+        "--keep-actors",
+        type=float,
+        metavar="SECONDS",
+        help="--executor ray: keep the actors warm between jobs until idle this long (default: 0, ended with each job)",
+    )
     p.add_argument(
         "--max-designs",
         type=int,

@@ -96,3 +96,19 @@ def resolve_devices(name: str) -> list[str]:
         if n > 0:
             return [f"cuda:{i}" for i in range(n)]
     return [resolve_device(name)]
+
+
+def remote_devices(name: str, executor: str) -> list[str]:
+    """The device kind of a sweep whose workers run elsewhere (``executor``'s, e.g. Ray
+    actors on a cluster's nodes), as asked: ['cuda'] (one worker per GPU of the cluster,
+    each given its own) or ['cpu'], without looking for, or initialising, a GPU on this
+    machine; 'auto' takes this machine's kind."""
+    if name in ("cpu", "cuda"):
+        return [name]
+    if name.startswith("cuda:"):
+        raise DeviceError(
+            f"device = {name!r}: with executor {executor!r} each worker is given a GPU of its own by the cluster; expected 'cuda', 'cpu' or 'auto'"
+        )
+    if name == "auto":
+        return ["cuda" if resolve_devices("auto")[0].startswith("cuda") else "cpu"]
+    raise DeviceError(f"device = {name!r}: expected 'auto', 'cpu', 'cuda' or 'cuda:N'")

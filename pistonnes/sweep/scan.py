@@ -35,8 +35,16 @@ from ..io.parquet import to_arrow
 from ..io.plot_spec import figure_count
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import BASELINE, Model
-from .devices import resolve_devices
-from .executors import DEFAULT_EXECUTOR, Executor, Job, check_executor, create_executor, warm_kernels
+from .devices import remote_devices, resolve_devices
+from .executors import (
+    DEFAULT_EXECUTOR,
+    Executor,
+    Job,
+    check_executor,
+    create_executor,
+    runs_elsewhere,
+    warm_kernels,
+)
 from .grid import Chunk, Grid, config_at, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
 from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work, inverse_rpm_sum, mean_inverse_rpm
@@ -280,6 +288,7 @@ class _Plan:
     tuning: object
     tuning_meta: dict
     n_workers: int  # jobs the executor runs at once
+    remote: bool  # its workers run elsewhere and load the kernels there (executors.runs_elsewhere)
 
     @property
     def kind(self) -> str:
@@ -298,19 +307,20 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
     drives = Drives(grid, load_pressure_traces(cfg), load_speed_traces(cfg))
     drives.check_all()  # a speed the traces cannot serve fails now, not mid-run
     drives.get(0)
-    devices = resolve_devices(device or cfg.solver.device)
-    cuda = devices[0].startswith("cuda")
     options = dict(executor_options or {})
     if executor is None or isinstance(executor, str):
         name, instance = executor or DEFAULT_EXECUTOR, None
-        check_executor(name, options)  # an unknown name or option fails now
-        n_workers = len(devices) if cuda else (workers or available_cores())
+        remote = runs_elsewhere(check_executor(name, options))  # an unknown name or option fails now
     elif isinstance(executor, Executor):
-        name, instance, n_workers = None, executor, executor.workers
+        name, instance, remote = None, executor, runs_elsewhere(executor)
     else:
         raise ExecutorError(
             f"executor = {type(executor).__name__}: expected a registered executor's name or an Executor instance"
         )
+    requested = device or cfg.solver.device
+    devices = remote_devices(requested, name or type(executor).__name__) if remote else resolve_devices(requested)
+    cuda = devices[0].startswith("cuda")
+    n_workers = executor.workers if instance is not None else len(devices) if cuda else (workers or available_cores())
     size = chunk_size or drive_limited(
         grid, default_chunk_size(grid.size, devices, n_workers), "cuda" if cuda else "cpu"
     )
@@ -327,6 +337,7 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
         tuning,
         tuning_metadata(tuning, cuda),
         n_workers,
+        remote,
     )
 
 
@@ -462,7 +473,9 @@ class _SweepRun:
         skipped = manifest.chunks_done
         size = manifest.chunk_size  # a resumed run keeps its chunking, hence its files
         solver = plan.cfg.solver
-        compile_s = warm_kernels(solver, plan.devices[0], plan.cfg.model, plan.tuning)
+        # the kernels load where the chunks run: here, before the workers start (they
+        # find them in Warp's cache), or in a remote executor's own workers
+        compile_s = 0.0 if plan.remote else warm_kernels(solver, plan.devices[0], plan.cfg.model, plan.tuning)
         owned = plan.executor_name is not None
         if owned:
             runner = create_executor(
@@ -476,6 +489,13 @@ class _SweepRun:
             )
         else:
             runner = plan.executor
+        if plan.remote:
+            try:
+                compile_s = runner.warm_kernels(solver, plan.cfg.model)
+            except BaseException:
+                if owned:
+                    runner.close(cancel=True)
+                raise
         self.runner, self.window = runner, 2 * runner.workers
         self.meta = _metadata(plan.cfg, self.grid, runner.description, plan.tuning_meta)
         self.units = parameter_units(self.grid)

@@ -25,6 +25,13 @@ workspaces sized once), ``precision`` ('float64' or 'float32'), ``tuning`` (a
 ``OPTIONS`` (e.g. a cluster's ``address``). A class may also define a classmethod
 ``check_options(options)`` that raises an ExecutorError before the sweep's folder is
 touched (its client missing, its cluster not answering).
+
+An executor whose workers run in processes of their own on other machines (Ray's actors)
+sets ``REMOTE = True`` and defines ``warm_kernels(solver, model) -> seconds``: the sweep
+then takes the device kind as asked ('cuda': a GPU per worker, given by the cluster)
+instead of looking for it on this machine, and has the workers load the kernels where
+they run, instead of loading them here (no CUDA context on the driver, which may have no
+GPU).
 """
 
 from __future__ import annotations
@@ -90,6 +97,12 @@ class Executor(Protocol):
         """Release the workers: after every submitted job has run, or, with ``cancel``,
         dropping the jobs not yet started."""
         ...
+
+
+def runs_elsewhere(executor) -> bool:
+    """Whether an executor (a class or an instance) runs its jobs in processes of their
+    own, possibly on other machines, that load the kernels themselves (``REMOTE``)."""
+    return bool(getattr(executor, "REMOTE", False))
 
 
 def executor_names() -> list[str]:
@@ -169,5 +182,6 @@ __all__ = [
     "create_executor",
     "executor_class",
     "executor_names",
+    "runs_elsewhere",
     "warm_kernels",
 ]

@@ -24,6 +24,15 @@ twice. Ray restarts a dead actor up to ``max_restarts`` times (default 2); one k
 for good, or out of restarts, is dropped. When no actor is left, every chunk not yet done
 fails with ``WorkersLost`` and the sweep ends, its folder resumable.
 
+Kept warm (``keep_s`` > 0, ``--keep-actors SECONDS``): the actors are named, detached
+from the driver (``lifetime="detached"``) and left running when the sweep ends; the next
+sweep that asks for the same kind of actor (same pistonnes code, device kind, CPUs and
+tuning) takes them over with their CUDA context, kernels and workspaces, instead of
+starting processes anew (about 2 s a sweep on a GPU node, benchmarks/RESULTS.md). An actor
+ends itself once it has had no chunk for ``keep_s`` seconds, so a cluster's GPUs are not
+held for ever, even where its driver died. Default 0: the actors end with the sweep. With
+a local Ray instance (no address) they end with it all the same.
+
 Connection: ``address`` (HOST:PORT of the head's GCS, or ray://HOST:PORT for Ray Client),
 else ``RAY_ADDRESS``, else a local Ray instance, started here and stopped on close.
 Ray connected already in this process (a service that called ``ray.init``) is used as it
@@ -34,9 +43,13 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures as cf
+import contextlib
+import functools
+import hashlib
 import logging
 import os
 import socket
+import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -51,6 +64,7 @@ ACTOR_START_S = 180.0  # for every actor to start (import Warp, place on a node)
 ACTOR_RESTART_S = 180.0  # for a restarting actor to answer again before it is dropped
 JOB_ATTEMPTS = 3  # a chunk whose actor died this many times fails (it may be the cause)
 WAIT_S = 0.2  # the dispatcher's poll of running chunks
+POOL_NAMESPACE = "pistonnes"  # Ray namespace of the actors kept warm between sweeps
 
 
 def _import_ray():
@@ -89,6 +103,38 @@ def _positive_int(options: dict, key: str, default: int, minimum: int) -> int:
     return value
 
 
+def _seconds(options: dict, key: str, default: float) -> float:
+    value = options.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value < float("inf"):
+        raise ExecutorError(f"executor 'ray' option {key} = {value!r}: expected a number of seconds >= 0")
+    return float(value)
+
+
+@functools.cache
+def _code_digest() -> str:
+    """SHA-256 of this pistonnes' Python sources and version: actors kept warm by one
+    version of the code are never taken over by another."""
+    from ... import __version__
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    digest = hashlib.sha256(f"{__version__} {sys.version}".encode())
+    for folder, dirs, files in sorted(os.walk(root)):
+        dirs.sort()
+        for name in sorted(f for f in files if f.endswith(".py")):
+            path = os.path.join(folder, name)
+            digest.update(os.path.relpath(path, root).encode())
+            with open(path, "rb") as f:
+                digest.update(f.read())
+    return digest.hexdigest()
+
+
+def pool_name(kind: str, actor_cpus: int, tuning, index: int) -> str:
+    """The name of the ``index``-th actor kept warm for sweeps of this device kind, CPUs
+    per actor and tuning, by this code."""
+    key = hashlib.sha256(f"{_code_digest()} {kind} {actor_cpus} {tuning!r}".encode()).hexdigest()[:16]
+    return f"pistonnes-{kind}-{key}-{index}"
+
+
 def _first_line(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     lines = [line.strip() for line in text.splitlines() if line.strip()]
@@ -99,7 +145,7 @@ class _ChunkWorker:
     """The body of one Ray actor: integrates jobs on its device, with its own Warp
     context, kernels loaded once and a workspace per thread kept across chunks."""
 
-    def __init__(self, device_kind: str, tuning, capacity: int, precision: str):
+    def __init__(self, device_kind: str, tuning, capacity: int, precision: str, keep_s: float = 0.0):
         import warp as wp
 
         wp.config.quiet = True
@@ -108,30 +154,77 @@ class _ChunkWorker:
         self.tuning, self.capacity, self.precision = tuning, capacity, precision
         self._local = threading.local()
         self.chunks = self.workspaces = 0  # chunks run and workspaces made by this process
+        self._idle = threading.Condition()
+        self._busy, self._last, self.keep_s = 0, time.monotonic(), float(keep_s)
+        if self.keep_s > 0:
+            threading.Thread(target=self._end_when_idle, name="pistonnes-keep", daemon=True).start()
 
     def where(self) -> dict:
         import ray
 
         from ..devices import device_description
 
+        self._touch()
         name = device_description(self.device)
         node = ray.get_runtime_context().get_node_id()
         return {"node": node, "pid": os.getpid(), "device": name, "chunks": self.chunks, "workspaces": self.workspaces}
+
+    def warm(self, solver, model, keep_s: float = 0.0) -> float:
+        """Load the sweep's kernels on this actor's device (compiled once into this
+        node's Warp cache); the seconds it took, about none once loaded. A kept actor
+        takes the latest sweep's ``keep_s`` [s]."""
+        from . import warm_kernels
+
+        if keep_s > 0 and self.keep_s > 0:
+            self.keep_s = float(keep_s)
+        with self._using():
+            return warm_kernels(solver, self.device, model, self.tuning)
 
     def run(self, job: Job):
         from ..runner import Workspace
         from .local import run_job
 
-        ws = getattr(self._local, "workspace", None)
-        fits = ws is not None and ws.capacity >= job.batch.size and ws.serves(job.model)
-        if not fits or ws.precision != job.solver.precision:
-            ws = self._local.workspace = Workspace(
-                max(self.capacity, job.batch.size), self.device, job.solver.precision, model=job.model
-            )
-            self.workspaces += 1
-        result = run_job(job, self.device, self.tuning, ws)
-        self.chunks += 1
-        return result
+        with self._using():
+            ws = getattr(self._local, "workspace", None)
+            fits = ws is not None and ws.capacity >= job.batch.size and ws.serves(job.model)
+            if not fits or ws.precision != job.solver.precision:
+                ws = self._local.workspace = Workspace(
+                    max(self.capacity, job.batch.size), self.device, job.solver.precision, model=job.model
+                )
+                self.workspaces += 1
+            result = run_job(job, self.device, self.tuning, ws)
+            self.chunks += 1
+            return result
+
+    # ------------------------------------------------- kept warm between sweeps (keep_s)
+
+    def _touch(self) -> None:
+        with self._idle:
+            self._last = time.monotonic()
+
+    @contextlib.contextmanager
+    def _using(self):
+        with self._idle:
+            self._busy += 1
+        try:
+            yield
+        finally:
+            with self._idle:
+                self._busy -= 1
+                self._last = time.monotonic()
+
+    def _end_when_idle(self) -> None:
+        """A kept actor's watch: once it has run nothing for keep_s seconds, it ends
+        itself for good (no restart), freeing its GPU or CPUs."""
+        import ray
+
+        while True:
+            time.sleep(min(1.0, self.keep_s / 4))
+            with self._idle:
+                if self._busy or time.monotonic() - self._last < self.keep_s:
+                    continue
+            ray.kill(ray.get_runtime_context().current_actor, no_restart=True)
+            return
 
 
 @dataclass
@@ -167,7 +260,8 @@ class RayExecutor:
     """Ray actors: one per GPU of the cluster (``num_gpus=1``), or, on the CPU, one per
     ``actor_cpus`` CPUs (``workers`` actors if given), with retries of lost chunks."""
 
-    OPTIONS: tuple[str, ...] = ("address", "actor_cpus", "max_restarts")
+    OPTIONS: tuple[str, ...] = ("address", "actor_cpus", "max_restarts", "keep_s")
+    REMOTE = True  # actors load the kernels on their own nodes (executors.runs_elsewhere)
 
     @classmethod
     def check_options(cls, options: dict) -> None:
@@ -176,6 +270,7 @@ class RayExecutor:
         _import_ray()
         _positive_int(options, "actor_cpus", 1, 1)
         _positive_int(options, "max_restarts", 2, 0)
+        _seconds(options, "keep_s", 0.0)
         address, source = _address(options)
         if address is None or address in ("local", "auto"):
             return
@@ -199,8 +294,9 @@ class RayExecutor:
         address: str | None = None,
         actor_cpus: int = 1,
         max_restarts: int = 2,
+        keep_s: float = 0.0,
     ):
-        options = {"address": address, "actor_cpus": actor_cpus, "max_restarts": max_restarts}
+        options = {"address": address, "actor_cpus": actor_cpus, "max_restarts": max_restarts, "keep_s": keep_s}
         self.check_options({k: v for k, v in options.items() if v is not None})
         ray = self._ray = _import_ray()
         self.kind = "cuda" if devices[0].startswith("cuda") else "cpu"
@@ -210,6 +306,7 @@ class RayExecutor:
         self._inflight: dict = {}  # ObjectRef -> (_Actor, _Item)
         self._closing = False
         self._lost_reason = ""
+        self.keep_s = float(keep_s)
         self.address, source = _address(options)
         self._owns_connection = self._connect(ray, self.address, source, workers, actor_cpus)
         self._reaper = None
@@ -272,12 +369,28 @@ class RayExecutor:
             )
         resources = dict(num_gpus=1, num_cpus=1) if self.kind == "cuda" else dict(num_cpus=actor_cpus)
         slots = 1 if self.kind == "cuda" else actor_cpus
-        cls = ray.remote(_ChunkWorker).options(
-            **resources, max_restarts=max_restarts, max_task_retries=0, max_concurrency=slots
-        )
-        actors = [_Actor(cls.remote(self.kind, tuning, capacity, precision), slots) for _ in range(wanted)]
+        cls = ray.remote(_ChunkWorker)
+        options = dict(**resources, max_restarts=max_restarts, max_task_retries=0, max_concurrency=slots)
+
+        def start(i: int):
+            if self.keep_s <= 0:
+                return cls.options(**options).remote(self.kind, tuning, capacity, precision)
+            name = pool_name(self.kind, actor_cpus, tuning, i)
+            kept = dict(name=name, namespace=POOL_NAMESPACE, lifetime="detached", get_if_exists=True)
+            return cls.options(**options, **kept).remote(self.kind, tuning, capacity, precision, self.keep_s)
+
+        actors = [_Actor(start(i), slots) for i in range(wanted)]
         try:
-            places = ray.get([a.handle.where.remote() for a in actors], timeout=ACTOR_START_S)
+            try:
+                places = ray.get([a.handle.where.remote() for a in actors], timeout=ACTOR_START_S)
+            except ray.exceptions.RayActorError:
+                if self.keep_s <= 0:
+                    raise
+                # a kept actor that ended itself (its keep_s over) as this sweep took it
+                # over: its name is free again, so the same call starts a new one
+                time.sleep(1.0)
+                actors = [_Actor(start(i), slots) for i in range(wanted)]
+                places = ray.get([a.handle.where.remote() for a in actors], timeout=ACTOR_START_S)
         except Exception as exc:
             for a in actors:
                 ray.kill(a.handle)
@@ -315,12 +428,26 @@ class RayExecutor:
                 self._fail_all(None)
             self._cond.notify_all()
         self._thread.join()
-        for a in self.actors:
+        for a in self.actors if self.keep_s <= 0 else ():  # kept ones end when idle for keep_s
             try:
                 self._ray.kill(a.handle)
             except Exception:  # already gone with its node
                 pass
         self._disconnect()
+
+    def warm_kernels(self, solver, model) -> float:
+        """Every actor loads the sweep's kernels (the 2-DOF baseline's and ``model``'s)
+        on its device, at once; the longest of their times [s]."""
+        ray = self._ray
+        try:
+            times = ray.get(
+                [a.handle.warm.remote(solver, model, self.keep_s) for a in self._live()], timeout=ACTOR_START_S
+            )
+        except Exception as exc:
+            raise ExecutorError(
+                f"executor 'ray': an actor could not load the kernels: {_first_line(exc)}; expected pistonnes and its dependencies installed on every node (docs/cluster.md)"
+            ) from None
+        return max(times, default=0.0)
 
     @property
     def description(self) -> str:
