@@ -28,11 +28,11 @@ from ..errors import ConfigError
 from ..host import available_cores
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import BASELINE, Model
+from .batches import Drives, build_batch
 from .devices import resolve_devices
 from .executors import Job, create_executor, warm_kernels
 from .grid import Chunk, Grid, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
-from .scan import Drives, build_batch
 from .tables import baseline_frame, design_frame, parameter_units
 
 
