@@ -13,8 +13,8 @@ the percentages are of.
 
 The optional ``[plots]`` section of the config chooses the maps (``pistonnes.io.plot_spec``,
 validated when the config loads, without matplotlib);
-``draw_from_folder`` draws any other pair or slice of a finished dataset. Figures are
-built with matplotlib's object API (``Figure``), as in ``plots_run``. The command line
+``draw_from_folder`` draws any other pair or slice of a finished dataset. This module
+makes one task per figure and draws them; each figure is io.map_figure's. The command line
 draws a sweep's figures in worker processes, one per core (``workers=0``), since
 drawing (text layout and rasterising, a fraction of a second to a second a figure) would
 otherwise take longer than a GPU's sweep; each worker ends with its parent, however the
@@ -40,36 +40,16 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
-from matplotlib.cm import ScalarMappable
-from matplotlib.figure import Figure
 
 from ..errors import QueryError
 from ..host import available_cores, follow_parent
 from .atomic import save_figure
 from .dataset import finished_designs, finished_metadata
-from .display import decimals, display, label, number, shown, value_se
+from .display import decimals, number, shown
 from .drawing_pool import kill_workers
-from .map_panels import (
-    CATEGORIES,
-    CMAP,
-    MAX_GRID_TICKED,
-    NO_VALUE,
-    VALUE,
-    category,
-    cell_edges,
-    grid_panel,
-    grid_ticks,
-    is_,
-    legend_handles,
-    levels,
-    line_panel,
-    log_axis,
-    norm,
-    scatter_panel,
-)
+from .map_figure import MapTask, figure, laid_out
 from .plot_spec import CRITERIA, PLOT_KEYS, PREFERRED_MAPS, SPEED, MapSpec, plot_spec  # noqa: F401 (re-exported)
 
-NCOLS = 3  # panels per figure row
 STARTUP_FIGURES = 2  # a spawned drawing worker starts in about the time two figures take (~1.5 s)
 
 
@@ -83,25 +63,6 @@ class DrawnMaps:
 
     paths: list[Path]
     reason: str = ""
-
-
-@dataclass(frozen=True)
-class _Task:
-    """One figure: ``kind`` "grid" (cells), "scatter" (sampled designs) or "line" (ΔV
-    along ``x``; ``y`` None); ``held``: axis -> swept value drawn, ``targets``: axis ->
-    value asked for; ``digits``: axis -> decimals of its display values."""
-
-    kind: str
-    rows: pd.DataFrame
-    x: str
-    y: str | None
-    metrics: tuple[str, ...]
-    held: dict[str, float]
-    targets: dict[str, float]
-    digits: dict[str, int]
-    units: dict
-    path: Path
-    sampled: frozenset = frozenset()
 
 
 STATUSES = ("status", "base_status")
@@ -194,7 +155,7 @@ def draw_sweep_maps(
 
 
 def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, metrics=None) -> tuple[list, str]:
-    """The figures draw_sweep_maps would draw (``_Task``s, picklable, drawn by
+    """The figures draw_sweep_maps would draw (``MapTask``s, picklable, drawn by
     ``figure``), or none and the reason."""
     columns = [a["column"] for a in axes]
     config = _requested(config, maps, slices, metrics)
@@ -217,7 +178,7 @@ def map_tasks(designs, config, axes, units, out_dir, maps=None, slices=None, met
         chosen = tuple(config.get("plots", {}).get("metrics", CRITERIA))
         rows = designs.sort_values(columns[0])
         name = out_dir / f"line_{columns[0]}.png"
-        return [_Task("line", rows, columns[0], None, chosen, {}, {}, digits, units, name, sampled)], ""
+        return [MapTask("line", rows, columns[0], None, chosen, {}, {}, digits, units, name, sampled)], ""
     if not specs:
         return [], (
             f"no maps: a map shows two axes and holds the others at one value, and the sampled axes ({', '.join(sorted(sampled))}) "
@@ -258,7 +219,7 @@ def _check_slices(designs: pd.DataFrame, slices: dict[str, float], units: dict) 
             )
 
 
-def _task(spec: MapSpec, held, rows, sampled, digits, units, designs, out_dir: Path) -> _Task:
+def _task(spec: MapSpec, held, rows, sampled, digits, units, designs, out_dir: Path) -> MapTask:
     """The figure of one slice: a line where x or y holds one value there."""
     name = _file_name(spec, held, designs)
     single = [c for c in (spec.x, spec.y) if rows[c].nunique() < 2]
@@ -267,12 +228,12 @@ def _task(spec: MapSpec, held, rows, sampled, digits, units, designs, out_dir: P
         along = spec.y if single == [spec.x] else spec.x
         held = held | {c: float(rows[c].iloc[0]) for c in (spec.x, spec.y) if c != along}
         rows = rows.sort_values(along)
-        return _Task("line", rows, along, None, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
+        return MapTask("line", rows, along, None, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
     kind = "scatter" if sampled & {spec.x, spec.y} else "grid"
-    return _Task(kind, rows, spec.x, spec.y, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
+    return MapTask(kind, rows, spec.x, spec.y, spec.metrics, held, targets, digits, units, out_dir / name, sampled)
 
 
-def _draw_all(tasks: list[_Task], workers: int, on_figure: Callable[[int, int], None], pool=None) -> list[Path]:
+def _draw_all(tasks: list[MapTask], workers: int, on_figure: Callable[[int, int], None], pool=None) -> list[Path]:
     """Draw every task, in this process or, where it saves time, in ``workers``
     processes (0: one per core): a spawned worker takes about as long to start as
     STARTUP_FIGURES figures take to draw, so a pool must save more than that. A pool
@@ -308,19 +269,8 @@ def _counted(path: Path, done: int, total: int, on_figure: Callable[[int, int], 
     return path
 
 
-def _draw(task: _Task) -> Path:
+def _draw(task: MapTask) -> Path:
     return save_figure(laid_out(figure(task)), task.path)
-
-
-def laid_out(fig: Figure) -> Figure:
-    """``fig`` with its constrained layout done once and then fixed: savefig would
-    otherwise lay it out and draw it twice (once to lay out, once to render), measuring
-    every text and resampling every image twice."""
-    engine = fig.get_layout_engine()
-    if engine is not None:
-        engine.execute(fig)
-        fig.set_layout_engine(None)
-    return fig
 
 
 def _nearest(values: pd.Series, target: float) -> float:
@@ -349,236 +299,3 @@ def _file_name(spec: MapSpec, held: dict[str, float], designs: pd.DataFrame) -> 
     if held:
         name += "_at_" + "_".join(f"{c}-{number(v, decimals(designs[c].unique()))}" for c, v in held.items())
     return re.sub(r"[^A-Za-z0-9._-]", "", name) + ".png"
-
-
-def _named(column: str, units: dict) -> str:
-    d = display(column, units)
-    return f"{d.name} {d.symbol}".rstrip()
-
-
-def _held_text(task: _Task) -> str:
-    parts = []
-    for column, value in task.held.items():
-        d = display(column, task.units)
-        text = f"{_named(column, task.units)} = {number(value * d.scale, task.digits[column])} {d.unit}".rstrip()
-        target = task.targets.get(column)
-        if target is not None and not np.isclose(value, target):
-            text += f" (nearest to {number(target * d.scale, decimals([target * d.scale], 3))})"
-        parts.append(text)
-    return ", ".join(parts)
-
-
-def _title(task: _Task) -> str:
-    what = _named(task.x, task.units) + (f" × {_named(task.y, task.units)}" if task.y else "")
-    where = _held_text(task)
-    return f"Improvement of the absorber over the 2-DOF piston: {what}" + (f"\nat {where}" if where else "")
-
-
-CAPTION = (
-    "ΔV = 100 (V_2-DOF − V_3-DOF) / V_2-DOF [%] per criterion V, against the 2-DOF piston at the same operating "
-    "point; + = better. "
-)
-DRAWN = {
-    "grid": "One cell per design, coloured by its own value: nothing is interpolated.",
-    "scatter": "One point per sampled design: nothing is interpolated.",
-    "line": "One marker per design; lines join neighbouring grid values.",
-}
-
-
-def _codes(rows: pd.DataFrame, column: str) -> tuple[np.ndarray, np.ndarray]:
-    """A status column as (code a design, -1 where unknown; the labels)."""
-    if column not in rows:
-        return np.full(len(rows), -1), np.array([], dtype=object)
-    values = rows[column]
-    if isinstance(values.dtype, pd.CategoricalDtype):
-        return values.cat.codes.to_numpy(), values.cat.categories.to_numpy(dtype=object)
-    codes, labels = pd.factorize(values)
-    return codes, np.asarray(labels, dtype=object)
-
-
-def _no_value_category(rows: pd.DataFrame) -> np.ndarray:
-    """Per design, the category it is drawn in where it has no value (failed, unsettled
-    or undefined): decided once for each of the few distinct (status, baseline status)
-    pairs, then looked up by design."""
-    (s, s_labels), (b, b_labels) = _codes(rows, "status"), _codes(rows, "base_status")
-    own = np.concatenate([[None], s_labels]).astype(object)  # code + 1: code -1 is None
-    base = np.concatenate([[None], b_labels]).astype(object)
-    pairs = np.arange(len(own) * len(base))  # every (own, baseline) pair of labels
-    each = category(own[pairs // len(base)], base[pairs % len(base)], np.zeros(len(pairs), bool))
-    codes = np.array([CATEGORIES.index(c) for c in each], dtype=np.int8)  # a few pairs
-    return codes[(s + 1) * len(base) + (b + 1)]
-
-
-def _extremes(values) -> np.ndarray:
-    """The smallest and largest finite ΔV of the panels (``values``: one array a
-    criterion, NaN where no value), all a colour scale needs (io.map_panels.levels),
-    without a copy of every value."""
-    out = []
-    for v in values:
-        if v.size:
-            low, high = np.fmin.reduce(v), np.fmax.reduce(v)  # NaN ignored
-            if not (np.isfinite(low) and np.isfinite(high)):  # an infinity (or all NaN): the slow way
-                v = v[np.isfinite(v)]
-                low, high = (v.min(), v.max()) if v.size else (np.nan, np.nan)
-            out += [low, high]
-    return np.asarray(out, dtype=float)
-
-
-def _metric_arrays(rows: pd.DataFrame, metric: str, why: np.ndarray | None = None):
-    """dV [%], its se [%], significant (unknown counts as not) and category per design
-    (its code in io.map_panels.CATEGORIES); ``why``: the category of each design without
-    a value (_no_value_category)."""
-    dv = rows[f"dV_{metric}"].to_numpy(dtype=float)
-    se = rows[f"dV_{metric}_se"].to_numpy(dtype=float) if f"dV_{metric}_se" in rows else np.full(len(dv), np.nan)
-    sig = rows[f"dV_{metric}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False)
-    why = _no_value_category(rows) if why is None else why
-    cat = why.copy()
-    cat[np.isfinite(dv)] = CATEGORIES.index(VALUE)
-    return dv, se, sig, cat
-
-
-def _axis(ax, which: str, column: str, values: np.ndarray, task: _Task, ticks: bool) -> None:
-    """Label an axis with its display name and unit; ticks at the grid values, rounded."""
-    axis = ax.xaxis if which == "x" else ax.yaxis
-    (ax.set_xlabel if which == "x" else ax.set_ylabel)(label(column, task.units), fontsize=9)
-    grid = np.unique(values)
-    if ticks and len(grid) <= MAX_GRID_TICKED:
-        grid_ticks(axis, grid, [number(v, task.digits[column]) for v in grid])
-
-
-def figure(task: _Task) -> Figure:
-    """A panel per criterion, one ΔV colour scale, the baseline's level of the first
-    criterion in the panel after them, a legend of the marks."""
-    rows = task.rows
-    base_metric = task.metrics[0] if f"base_{task.metrics[0]}" in rows else None
-    n = len(task.metrics) + (base_metric is not None)
-    ncols = min(n, NCOLS)
-    nrows = math.ceil(n / ncols)
-    fig = Figure(figsize=(4.3 * ncols + 1.3, 3.5 * nrows + 1.9), dpi=110, layout="constrained")
-    panels = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
-    x = shown(task.x, rows[task.x], task.units)
-    y = shown(task.y, rows[task.y], task.units) if task.y else None
-    xs, ys = np.unique(x), np.unique(y) if task.y else None  # the grid values, once a figure
-    index = (np.searchsorted(xs, x), np.searchsorted(ys, y)) if task.kind == "grid" else None
-    why = _no_value_category(rows)
-    arrays = {m: _metric_arrays(rows, m, why) for m in task.metrics}
-    edges = levels(_extremes(a[0] for a in arrays.values()))  # dV is NaN where there is no value
-    scale = norm(edges)
-    present: set[str] = set()
-    for ax, metric in zip(panels, task.metrics, strict=False):
-        dv, se, sig, cat = arrays[metric]
-        n_of = {c: int(np.count_nonzero(is_(cat, c))) for c in NO_VALUE}
-        present |= {c for c, k in n_of.items() if k} | ({VALUE} if is_(cat, VALUE).any() else set())
-        counts = [f"{k} {c}" for c, k in n_of.items() if k]
-        ax.set_title(display(metric).name + (f"  ({', '.join(counts)})" if counts else ""), fontsize=10)
-        if task.kind == "line":
-            line_panel(ax, x, dv, se, cat, sig, joined=not _sampled(task, task.x))
-            _axis(ax, "x", task.x, xs, task, not _sampled(task, task.x))
-            ax.set_ylabel("ΔV [%]  (+ better)", fontsize=9)
-            continue
-        logx, logy = log_axis(xs), log_axis(ys)
-        if task.kind == "grid":
-            grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale, logx, logy, index=index)
-        else:
-            scatter_panel(ax, x, y, dv, cat, sig, scale, logx, logy)
-        _axis(ax, "x", task.x, xs, task, not _sampled(task, task.x))
-        _axis(ax, "y", task.y, ys, task, not _sampled(task, task.y))
-    metric_axes = panels[: len(task.metrics)]
-    if task.kind != "line":
-        bar = fig.colorbar(ScalarMappable(norm=scale, cmap=CMAP), ax=metric_axes, ticks=edges, shrink=0.9, aspect=30)
-        bar.set_label("ΔV [%]  (+ better: blue)", fontsize=9)
-        bar.ax.tick_params(labelsize=8)
-    else:
-        _share_y(metric_axes)
-    if base_metric is not None:
-        _baseline_panel(panels[len(task.metrics)], task, base_metric, x, y)
-    for ax in panels[n:]:
-        ax.set_visible(False)
-    fig.suptitle(_title(task), fontsize=11)
-    n_cells = len(xs) * len(ys) if task.kind == "grid" else 0
-    handles = legend_handles(task.kind, present, n_cells)
-    fig.legend(
-        [h for h, _ in handles],
-        [t for _, t in handles],
-        loc="outside lower center",
-        ncol=2,
-        fontsize=8,
-        frameon=False,
-        title=CAPTION + DRAWN[task.kind],
-        title_fontsize=8,
-    )
-    return fig
-
-
-def _sampled(task: _Task, column: str) -> bool:
-    """A sampled axis: its values are scattered, not a grid to tick at."""
-    return column in task.sampled
-
-
-def _share_y(axes) -> None:
-    """One y range over the line panels, so their ΔV compare at a glance."""
-    lows, highs = zip(*(ax.get_ylim() for ax in axes), strict=True)
-    for ax in axes:
-        ax.set_ylim(min(lows), max(highs))
-
-
-def _varies(rows: pd.DataFrame, column: str, along: str, other: str | None) -> bool:
-    """Whether ``column`` changes along axis ``along`` with ``other`` held."""
-    groups = rows.groupby(other, sort=False)[column] if other else [(None, rows[column])]
-    return any(g.nunique(dropna=False) > 1 for _, g in groups)
-
-
-def _baseline_panel(ax, task: _Task, metric: str, x: np.ndarray, y: np.ndarray | None) -> None:
-    """The 2-DOF baseline's level of ``metric`` over the slice, ± 1 se: what the
-    percentages are of. Text where it is one value, a line along the axis it changes
-    with, cells where it changes with both."""
-    rows = task.rows
-    d = display(metric)
-    base = rows[f"base_{metric}"].to_numpy(dtype=float) * d.scale
-    if f"base_{metric}_std" in rows and "base_cycles" in rows:
-        se = rows[f"base_{metric}_std"].to_numpy(dtype=float) / np.sqrt(rows["base_cycles"].to_numpy(dtype=float))
-        se = se * d.scale
-    else:
-        se = np.full(len(rows), np.nan)
-    along = [c for c, other in ((task.x, task.y), (task.y, task.x)) if c and _varies(rows, f"base_{metric}", c, other)]
-    ax.set_title(f"2-DOF baseline: {d.name}\n(what ΔV is a percentage of)", fontsize=10)
-    if not along:
-        ax.set_axis_off()
-        value = "no value (the baseline failed)" if not np.isfinite(base[0]) else value_se(base[0], se[0])
-        if np.isfinite(base[0]) and not np.isfinite(se[0]):
-            value += " (one cycle: no se)"
-        ax.text(
-            0.5,
-            0.5,
-            f"{d.symbol or d.name} = {value} {d.unit}\n(mean ± se over the evaluation cycles)",
-            ha="center",
-            va="center",
-            fontsize=10,
-            transform=ax.transAxes,
-            wrap=True,
-        )
-        return
-    if len(along) == 1:
-        column = along[0]
-        t = x if column == task.x else y
-        order = np.argsort(t, kind="stable")
-        t, b, s = t[order], base[order], se[order]
-        _, first = np.unique(t, return_index=True)
-        ax.errorbar(t[first], b[first], yerr=s[first], fmt="-o", color="0.2", ms=4, capsize=3)
-        _axis(ax, "x", column, t, task, not _sampled(task, column))
-        ax.set_ylabel(f"{d.symbol or d.name} [{d.unit}]" if d.unit else d.symbol or d.name, fontsize=9)
-        ax.grid(alpha=0.3)
-        return
-    xs, ys = np.unique(x), np.unique(y)
-    z = np.full((len(ys), len(xs)), np.nan)
-    z[np.searchsorted(ys, y), np.searchsorted(xs, x)] = base
-    logx, logy = log_axis(xs), log_axis(ys)
-    mesh = ax.pcolormesh(cell_edges(xs, logx), cell_edges(ys, logy), np.ma.masked_invalid(z), cmap="viridis")
-    if logx:
-        ax.set_xscale("log")
-    if logy:
-        ax.set_yscale("log")
-    _axis(ax, "x", task.x, x, task, True)
-    _axis(ax, "y", task.y, y, task, True)
-    bar = ax.figure.colorbar(mesh, ax=ax, shrink=0.9)
-    bar.set_label(f"{d.symbol or d.name} [{d.unit}]" if d.unit else d.symbol or d.name, fontsize=9)
