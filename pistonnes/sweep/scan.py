@@ -13,6 +13,7 @@ resumes at the first unrecorded chunk and gives the same dataset.
 from __future__ import annotations
 
 import collections
+import concurrent.futures as cf
 import math
 import threading
 import time
@@ -122,6 +123,33 @@ def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
 
 def _metadata_axes(grid: Grid) -> list[dict]:
     return [dict(name=a.name, column=a.column, kind=a.kind, sampled=a.sampled) for a in grid.axes]
+
+
+def _close_behind(runner: Executor) -> cf.Future:
+    """``runner.close()`` in a thread of its own; the future of its end."""
+    future: cf.Future = cf.Future()
+
+    def close() -> None:
+        try:
+            runner.close()
+        except BaseException as exc:
+            future.set_exception(exc)
+        else:
+            future.set_result(None)
+
+    threading.Thread(target=close, name="pistonnes-close").start()
+    return future
+
+
+def _end(runner: Executor, owned: bool, closing: cf.Future | None, cancel: bool) -> None:
+    """On the way out of a sweep that stopped: close the executor it owns, or wait for
+    the close already under way (its own errors give way to the sweep's)."""
+    if not owned:
+        return
+    if closing is None:
+        runner.close(cancel=cancel)
+    else:
+        cf.wait([closing])
 
 
 class _Cancelled(Exception):
@@ -399,6 +427,7 @@ class _SweepRun:
         self.runner, self.window = runner, 2 * runner.workers
         self.meta = _metadata(plan.cfg, self.grid, runner.description, plan.tuning_meta)
         self.units = parameter_units(self.grid)
+        closing = None
         try:
             self.report("baselines")
             # after the first report (a signal now stops between chunks), and only where
@@ -414,22 +443,22 @@ class _SweepRun:
             self.report("designs")
             designs_before = manifest.rows_done()
             self.designs(size, baselines)
-            if owned:
-                runner.close()
+            # every chunk is in: the executor ends while the maps are drawn (a cluster's
+            # disconnect takes a few tenths of a second, a Ray instance's end seconds)
+            closing = _close_behind(runner) if owned else None
             counts = manifest.finish(runner.description)
             work_s = time.perf_counter() - t_work
             plots_s = self.draw(draw_plots)
+            if closing is not None:
+                closing.result()
         except _Cancelled:
-            if owned:
-                runner.close()
+            _end(runner, owned, closing, cancel=False)
             raise SweepCancelled(str(self.folder.path), manifest.chunks_done, manifest.n_chunks) from None
         except OSError as exc:
-            if owned:
-                runner.close(cancel=True)
+            _end(runner, owned, closing, cancel=True)
             raise WriteFailed(str(self.folder.path), exc.strerror or str(exc), manifest.chunks_done) from None
         except BaseException:
-            if owned:
-                runner.close(cancel=True)
+            _end(runner, owned, closing, cancel=True)
             raise
         return SweepResult(
             self.folder.path,
