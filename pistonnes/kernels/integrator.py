@@ -321,10 +321,13 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         the state moves on, the counters count the step, the cycle's metrics take the
         new state while the lane runs on (not once it diverged or reached its slice's
         end) and the predictor starts the next step; where not, the lane as it is. Both
-        acceptances (Tuning.accept) use it: "branch" calls it where the step is taken,
-        "select" at every pass, so both compute the same values. Each field is kept or
-        moved on by its own select: a select of the whole Lane struct costs the time
-        loop registers (2.84e10 -> 2.37e10 system-steps/s on an H100, spills 180 -> 288 B)."""
+        acceptances (Tuning.accept) use it: "branch" calls it where the step is taken
+        (take True) and folds the metrics in under an if, "select" at every pass and
+        keeps them by selects, so both compute the same values (bit for bit on the CPU
+        because its float64 build does no SLP vectorization: tuning.CPU_FLAGS). Each
+        field is kept or moved on by its own select: a select of the whole Lane struct
+        costs the time loop registers (2.84e10 -> 2.37e10 system-steps/s on an H100,
+        spills 180 -> 288 B)."""
         s = lane
         n1 = s.n + 1
         acc = s.guess
@@ -333,9 +336,18 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
                 write_history(history, i, n1 // stride, q1, v1, acc, W_t, W_b, s.iterations)
         healthy = is_healthy(q1, v1, acc, d.clearance)
         live = take and healthy and n1 < s.n_end
-        cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
-        s.cycle = wp.where(live, cycle, s.cycle)
-        s.walls = wp.where(live, walls, s.walls)
+        if wp.static(tuning.accept == "select"):
+            cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
+            s.cycle = wp.where(live, cycle, s.cycle)
+            s.walls = wp.where(live, walls, s.walls)
+        else:
+            # "branch" comes here where the step is taken (take is True): the metrics
+            # under an if spare the CPU's time loop the selects of the two structs and
+            # the registers holding both their versions (benchmarks/RESULTS.md)
+            if live:
+                cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
+                s.cycle = cycle
+                s.walls = walls
         previous = shifted(s.acc, s.previous)
         s.guess = wp.where(live, extrapolate(acc, previous), acc)
         s.previous = wp.where(take, previous, s.previous)
@@ -388,7 +400,7 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
             return accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride)
         if not take:
             return s
-        return accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride)
+        return accepted(s, i, d, params, dt, converged, True, q1, v1, W_t, W_b, sin_g, history, stride)
 
     @wp.func
     def finish(

@@ -33,10 +33,15 @@ DEVICE_DEFAULTS = {
 # multiply-add, as nvcc does on the GPU by default (fewer instructions, shorter chains).
 # float32 keeps Warp's flags: with contraction its test designs (tests/test_precision.py)
 # took other rounding paths and 3 of 12 met stalled contact onsets that ran out of
-# iterations. The flags decide rounding, so they are fixed per precision, not a tuning.
+# iterations. float64 leaves out SLP vectorization (-fno-slp-vectorize): which of a
+# block's a * b + c it packs into vector operations, and so leaves unfused, follows the
+# shape of the code around them, so that with it the "branch" acceptance's metrics
+# taken by an if rounded otherwise than by selects; without it each multiply-add fuses
+# as its own expression has it, and the CPU kernel ran as fast (benchmarks/RESULTS.md,
+# ninth session). The flags decide rounding, so they are fixed per precision, not a tuning.
 CPU_FLAGS = {
     "float64": "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
-    " -mllvm=-slp-recursion-max-depth=4 -ffp-contract=fast",
+    " -mllvm=-slp-recursion-max-depth=4 -ffp-contract=fast -fno-slp-vectorize",
     "float32": "",
 }
 
