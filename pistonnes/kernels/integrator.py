@@ -184,7 +184,12 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         clearances [m]: a NaN fails every comparison, and one non-finite term makes the
         sum so."""
         bound = real(DIVERGENCE_FACTOR) * clearance
-        return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(state_sum(q, v, acc))
+        if wp.static(tuning.accept == "select"):
+            return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(state_sum(q, v, acc))
+        # the same test: |x| < inf is false for +-inf and NaN alike. On the CPU Warp's
+        # isfinite is a call into its runtime (native/crt.h), around which the time loop
+        # saved every live floating-point register at each step
+        return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.abs(state_sum(q, v, acc)) < real(wp.inf)
 
     @wp.func
     def fold(
