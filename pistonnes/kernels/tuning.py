@@ -37,8 +37,9 @@ DEVICE_DEFAULTS = {
 # block's a * b + c it packs into vector operations, and so leaves unfused, follows the
 # shape of the code around them, so that with it the "branch" acceptance's metrics
 # taken by an if rounded otherwise than by selects; without it each multiply-add fuses
-# as its own expression has it, and the CPU kernel ran as fast (benchmarks/RESULTS.md,
-# ninth session). The flags decide rounding, so they are fixed per precision, not a tuning.
+# as its own expression has it, and the CPU kernel's speed moved by less than the
+# noise (benchmarks/RESULTS.md, ninth session). The flags decide rounding, so they are
+# fixed per precision, not a tuning.
 CPU_FLAGS = {
     "float64": "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
     " -mllvm=-slp-recursion-max-depth=4 -ffp-contract=fast -fno-slp-vectorize",
