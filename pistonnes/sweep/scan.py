@@ -12,8 +12,6 @@ resumes at the first unrecorded chunk and gives the same dataset.
 
 from __future__ import annotations
 
-import collections
-import concurrent.futures as cf
 import math
 import threading
 import time
@@ -34,6 +32,7 @@ from ..io.plot_spec import figure_count
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import BASELINE
 from .batches import Drives, build_batch, drive_limited
+from .chunk_runs import Cancelled, close_behind, end_executor, run_chunks, span, spans
 from .devices import remote_devices, resolve_devices
 from .executors import (
     DEFAULT_EXECUTOR,
@@ -123,81 +122,6 @@ def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
 
 def _metadata_axes(grid: Grid) -> list[dict]:
     return [dict(name=a.name, column=a.column, kind=a.kind, sampled=a.sampled) for a in grid.axes]
-
-
-def _close_behind(runner: Executor) -> cf.Future:
-    """``runner.close()`` in a thread of its own; the future of its end."""
-    future: cf.Future = cf.Future()
-
-    def close() -> None:
-        try:
-            runner.close()
-        except BaseException as exc:
-            future.set_exception(exc)
-        else:
-            future.set_result(None)
-
-    threading.Thread(target=close, name="pistonnes-close").start()
-    return future
-
-
-def _end(runner: Executor, owned: bool, closing: cf.Future | None, cancel: bool) -> None:
-    """On the way out of a sweep that stopped: close the executor it owns, or wait for
-    the close already under way (its own errors give way to the sweep's)."""
-    if not owned:
-        return
-    if closing is None:
-        runner.close(cancel=cancel)
-    else:
-        cf.wait([closing])
-
-
-class _Cancelled(Exception):
-    """The cancel event was seen between chunks (run_sweep raises SweepCancelled)."""
-
-
-def _run_chunks(executor: Executor, jobs, on_done, window: int, cancelled: Callable[[], bool]) -> None:
-    """Submit jobs (an iterator of (key, Job)) keeping ``window`` in flight; call
-    on_done(key, result) in submission order. Once ``cancelled()``, no job is submitted;
-    those not started are dropped, those running finish and are recorded, and _Cancelled
-    is raised."""
-    pending: collections.deque = collections.deque()
-    jobs = iter(jobs)
-    exhausted = False
-    try:
-        while True:
-            while not exhausted and len(pending) < window and not cancelled():
-                try:
-                    key, job = next(jobs)
-                except StopIteration:
-                    exhausted = True
-                    break
-                pending.append((key, executor.submit(job)))
-            if cancelled():
-                for _, fut in pending:
-                    fut.cancel()
-                while pending:
-                    key, fut = pending.popleft()
-                    if not fut.cancelled():
-                        on_done(key, fut.result())
-                raise _Cancelled
-            if not pending:
-                return
-            key, fut = pending.popleft()
-            on_done(key, fut.result())
-    finally:
-        for _, fut in pending:  # an error (or an interrupt) on the way: drop the rest
-            fut.cancel()
-
-
-def _spans(total: int, size: int) -> range:
-    """The starts of the chunks of ``size`` over [0, total), lazily (a huge sweep has
-    more chunks than a list could hold); chunk k is [k * size, min((k + 1) * size, total))."""
-    return range(0, total, size)
-
-
-def _span(start: int, total: int, size: int) -> tuple[int, int]:
-    return start, min(start + size, total)
 
 
 @dataclass
@@ -321,7 +245,7 @@ def run_sweep(
             n_designs=grid.size,
             n_ops=grid.n_ops,
             chunk_size=plan.chunk_size,
-            n_chunks=len(_spans(grid.size, plan.chunk_size)),
+            n_chunks=len(spans(grid.size, plan.chunk_size)),
             resume=resume,
             tuning=plan.tuning_meta,
             chunk_size_asked=chunk_size,
@@ -445,20 +369,20 @@ class _SweepRun:
             self.designs(size, baselines)
             # every chunk is in: the executor ends while the maps are drawn (a cluster's
             # disconnect takes a few tenths of a second, a Ray instance's end seconds)
-            closing = _close_behind(runner) if owned else None
+            closing = close_behind(runner) if owned else None
             counts = manifest.finish(runner.description)
             work_s = time.perf_counter() - t_work
             plots_s = self.draw(draw_plots)
             if closing is not None:
                 closing.result()
-        except _Cancelled:
-            _end(runner, owned, closing, cancel=False)
+        except Cancelled:
+            end_executor(runner, owned, closing, cancel=False)
             raise SweepCancelled(str(self.folder.path), manifest.chunks_done, manifest.n_chunks) from None
         except OSError as exc:
-            _end(runner, owned, closing, cancel=True)
+            end_executor(runner, owned, closing, cancel=True)
             raise WriteFailed(str(self.folder.path), exc.strerror or str(exc), manifest.chunks_done) from None
         except BaseException:
-            _end(runner, owned, closing, cancel=True)
+            end_executor(runner, owned, closing, cancel=True)
             raise
         return SweepResult(
             self.folder.path,
@@ -495,9 +419,9 @@ class _SweepRun:
                 self.report("baselines")
 
             # each chunk is expanded once and travels with its job to the writer
-            chunks = (grid.op_chunk(*_span(i, grid.n_ops, size)) for i in _spans(grid.n_ops, size))
+            chunks = (grid.op_chunk(*span(i, grid.n_ops, size)) for i in spans(grid.n_ops, size))
             jobs = ((c, Job(build_batch(grid, c, self.plan.drives, BASELINE), solver, BASELINE)) for c in chunks)
-            _run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
+            run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
             t0 = time.perf_counter()
             self.folder.write_baselines(to_arrow(baselines, self.meta, self.units))
@@ -509,7 +433,7 @@ class _SweepRun:
         """Phase 2: each design chunk not yet recorded, its rows written and recorded as
         it lands (in chunk order); without an absorber a design's rows are its baseline's."""
         grid, manifest = self.grid, self.manifest
-        starts = _spans(grid.size, size)
+        starts = spans(grid.size, size)
 
         def design_done(key, res):
             k, chunk = key
@@ -527,15 +451,15 @@ class _SweepRun:
             self.report("designs")
 
         chunks = (
-            (k, grid.chunk(*_span(starts[k], grid.size, size))) for k in range(len(starts)) if not manifest.is_done(k)
+            (k, grid.chunk(*span(starts[k], grid.size, size))) for k in range(len(starts)) if not manifest.is_done(k)
         )
         if self.plan.cfg.absorber.enabled:
             solver = self.plan.cfg.solver
             model = self.plan.cfg.model
             jobs = (((k, c), Job(build_batch(grid, c, self.plan.drives, model), solver, model)) for k, c in chunks)
-            _run_chunks(self.runner, jobs, design_done, self.window, self.cancelled)
+            run_chunks(self.runner, jobs, design_done, self.window, self.cancelled)
         else:
             for k, c in chunks:
                 if self.cancelled():
-                    raise _Cancelled
+                    raise Cancelled
                 design_done((k, c), None)
