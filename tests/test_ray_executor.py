@@ -416,6 +416,24 @@ def test_a_ray_sweep_takes_one_gpu_per_actor_from_the_cluster_not_a_numbered_one
     assert not (tmp_path / "out").exists()
 
 
+def test_a_remote_executors_device_kind_is_taken_as_asked_or_from_this_machine_for_auto():
+    """'cpu' and 'cuda' stand as asked (no GPU is looked for here), 'auto' is this
+    machine's kind (the CPU: CI has no GPU), anything else one line naming it."""
+    from pistonnes.sweep.devices import remote_devices
+
+    assert remote_devices("cpu", "ray") == ["cpu"] and remote_devices("cuda", "ray") == ["cuda"]
+    assert remote_devices("auto", "ray") == (["cuda"] if wp_cuda_count() else ["cpu"])
+    with pytest.raises(DeviceError) as err:
+        remote_devices("gpu", "ray")
+    assert str(err.value) == "device = 'gpu': expected 'auto', 'cpu', 'cuda' or 'cuda:N'"
+
+
+def wp_cuda_count() -> int:
+    import warp as wp
+
+    return wp.get_cuda_device_count()
+
+
 def test_gpu_actors_are_asked_of_the_cluster_even_from_a_driver_without_a_gpu(cluster, tmp_path):
     """--device cuda on a CPU-only driver: the sweep is not refused for this machine's
     lack of a GPU; the cluster is asked for GPU actors, and says it has none."""
