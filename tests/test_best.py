@@ -229,16 +229,10 @@ def test_the_vectorised_answer_is_the_plain_one_on_tables_with_ties_failures_and
     """The same answer from the table in memory and from a dataset of three files read
     column by column, and both as the plain pandas computation gives it: the top 3 in
     order (ties by design), the robust design and its count, the default's rows."""
-    from pistonnes.io.parquet import write_frame
+    from tests.test_plots_sweep import write_dataset
 
     df = random_table(seed)
-    for part, rows in enumerate(np.array_split(np.arange(len(df)), 3)):
-        write_frame(
-            df.iloc[rows],
-            tmp_path / "designs" / f"part-{part:06d}-0.parquet",
-            metadata={"config": CONFIG, "axes": AXES},
-            units=UNITS,
-        )
+    write_dataset(tmp_path, df, CONFIG, parts=3, axes=AXES, units=UNITS)
     top, (k, c, n_complete), default = reference(df, 3)
     for b in (best_designs(df, AXES, CONFIG, UNITS, n=3), best_from_folder(tmp_path, n=3)):
         np.testing.assert_array_equal(

@@ -365,13 +365,15 @@ def test_a_sweep_that_draws_nothing_says_why(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
-def write_dataset(folder, df, cfg):
-    for part, rows in enumerate(np.array_split(np.arange(len(df)), 2)):
+def write_dataset(folder, df, cfg, parts: int = 2, axes=AXES, units=UNITS):
+    """``df`` as a finished sweep's designs/ dataset in ``parts`` Parquet files, with the
+    config and axes in its metadata (tests/test_best.py too)."""
+    for part, rows in enumerate(np.array_split(np.arange(len(df)), parts)):
         write_frame(
             df.iloc[rows],
             folder / "designs" / f"part-{part:06d}-0.parquet",
-            metadata={"config": cfg, "axes": AXES},
-            units=UNITS,
+            metadata={"config": cfg, "axes": axes},
+            units=units,
         )
 
 
