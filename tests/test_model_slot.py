@@ -300,16 +300,16 @@ def test_window_statistics_of_every_pendulum():
             assert got[i, S_BORE_MIN] == 0.5 * bore - float(widest)
 
 
+@pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("n", [2, 3])
-def test_n_pendulums_take_a_step_by_selects_as_by_the_branch(n):
+def test_n_pendulums_take_a_step_by_selects_as_by_the_branch(n, precision):
     """Two and three pendulums under either acceptance of a converged step (Tuning.accept:
-    the GPU's selects, the CPU's branch): in float32 the state, counters and cycle
-    metrics are the same bit for bit over three engine cycles of 8 random designs
+    the GPU's selects, the CPU's branch) compute the same numbers: the state, counters
+    and cycle metrics bit for bit over three engine cycles of 8 random designs
     (benchmarks/integrator.py's), contact onsets and the carry between launches
-    included; in float64, whose CPU build contracts a * b + c into fused multiply-adds
-    where the code's shape lets it, each step agrees to rounding (over the first 400
-    steps, 1e-13 of each quantity's scale), which for one pendulum is bit for bit
-    (tests/test_tuning.py) and for more pendulums is not."""
+    included, and every recorded step of a whole engine cycle bit for bit. In float64
+    this rests on the CPU build fusing each a * b + c as its own expression has it
+    (tuning.CPU_FLAGS), not as the code around it happens to be shaped."""
     from benchmarks.integrator import random_designs
 
     from .helpers import engine_drive
@@ -317,18 +317,18 @@ def test_n_pendulums_take_a_step_by_selects_as_by_the_branch(n):
     model = pendulums(n)
     params = random_designs(8, seed=3, pendulums_on_pin=n)
     batch = Batch(params, np.zeros(8, dtype=np.int64), (engine_drive(n_cycles=3),))
-    s = solver(warmup_cycles=1, eval_cycles=2, precision="float32")
+    s = solver(warmup_cycles=1, eval_cycles=2, precision=precision)
     branch = integrate(batch, s, model, "cpu", tuning=Tuning(accept="branch"))
     select = integrate(batch, s, model, "cpu", tuning=Tuning(accept="select"))
     assert np.all(branch.flags == 0) and np.all(branch.stats[:, model.stat_column("contacts_top", MEAN)] > 0)
     assert np.all(branch.stats[:, model.stat_column(f"gamma_peak_{n}", MEAN)] > 0)
     np.testing.assert_array_equal(select.stats, branch.stats)
     short = Batch(params[:4], np.zeros(4, dtype=np.int64), (engine_drive(n_cycles=1),))
-    one = solver(warmup_cycles=0, eval_cycles=1)
-    h_branch = integrate(short, one, model, "cpu", record_stride=1, tuning=Tuning(accept="branch")).history[:, :400]
-    h_select = integrate(short, one, model, "cpu", record_stride=1, tuning=Tuning(accept="select")).history[:, :400]
-    scale = np.abs(h_branch).max(axis=1, keepdims=True) + 1e-300
-    np.testing.assert_allclose(h_select / scale, h_branch / scale, rtol=0, atol=1e-13)
+    one = solver(warmup_cycles=0, eval_cycles=1, precision=precision)
+    h_branch = integrate(short, one, model, "cpu", record_stride=1, tuning=Tuning(accept="branch")).history
+    h_select = integrate(short, one, model, "cpu", record_stride=1, tuning=Tuning(accept="select")).history
+    assert np.all(np.isfinite(h_branch)) and h_branch.shape[1] > 6000, "a whole engine cycle recorded"
+    np.testing.assert_array_equal(h_select, h_branch)
 
 
 def test_a_two_pendulum_design_s_result_does_not_depend_on_the_designs_beside_it():

@@ -1,14 +1,11 @@
 """How the integrator kernel is built and launched: speed, never results.
 
 Every field of :class:`Tuning` changes how fast a batch runs and nothing it computes:
-a dataset is bit-identical whatever the tuning (tests/test_tuning.py). One exception:
-with two or more pendulums on the pin, in float64 on the CPU, the two ways of taking a
-step (``accept``) agree to rounding, not bit for bit: that build contracts a * b + c into
-fused multiply-adds wherever the code's shape allows, and the two shapes allow different
-ones (tests/test_model_slot.py; the 2-DOF baseline and one pendulum are bit for bit, and
-float32 is). What changes
-computed numbers (the predictor's order, the tolerances) is a ``[solver]`` key of the
-config instead, hashed with it and recorded in every dataset.
+a dataset is bit-identical whatever the tuning (tests/test_tuning.py), for one pendulum
+or several (tests/test_model_slot.py). On the CPU that holds because the float64 build
+fuses each a * b + c as its own expression has it, whatever the code around it
+(CPU_FLAGS). What changes computed numbers (the predictor's order, the tolerances) is a
+``[solver]`` key of the config instead, hashed with it and recorded in every dataset.
 
 Nothing here reads the environment: benchmarks build a Tuning from a spec string
 (``Tuning.from_spec``), and the command line passes the one that ``PISTONNES_TUNING``
@@ -64,8 +61,8 @@ class Tuning:
         the state update and the metrics (a warp whose lanes accept at different passes
         runs both paths, with their register shuffles); "select", every lane computes
         the candidate update and keeps it or not by selects (one straight path). Both
-        compute the same values, bit for bit (tests/test_tuning.py), but for two or
-        more pendulums in float64 on the CPU (to rounding: module docstring). On an H100 "select"
+        compute the same values, bit for bit, for any number of pendulums
+        (tests/test_tuning.py, tests/test_model_slot.py). On an H100 "select"
         is 8 % faster with the quartic predictor; on a CPU core 15 % slower
         (DEVICE_DEFAULTS). None: the device's default.
     slices, streams: the launch plan, not the kernel. A GPU runs as many designs at once
