@@ -454,3 +454,23 @@ def test_a_large_grid_is_an_image_of_its_cells_with_faded_not_significant_ones()
     np.testing.assert_allclose(rgba / 255.0, want, atol=1.5 / 255)  # colours as bytes: a byte's rounding
     assert not [c for c in ax.collections if isinstance(c, PatchCollection)] and not ax.lines
     assert NOT_SIGNIFICANT_FADED in [t.get_text() for t in fig.legends[0].get_texts()]
+
+
+def test_whether_the_baseline_varies_along_an_axis_is_decided_as_group_by_group():
+    """The baseline panel's choice (text, line or cells) rests on whether the baseline
+    takes two values or more (NaN, a failed baseline, one of them) at some value of the
+    other axis: the vectorised test agrees with asking each group, on random slices."""
+    from pistonnes.io.map_figure import _varies
+
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        n = int(rng.integers(1, 40))
+        rows = pd.DataFrame(
+            {
+                "held": rng.choice([3000.0, 3500.0, 4000.0][: int(rng.integers(1, 4))], n),
+                "base": rng.choice([1.0, 2.0, np.nan][: int(rng.integers(1, 4))], n),
+            }
+        )
+        want = any(g.nunique(dropna=False) > 1 for _, g in rows.groupby("held")["base"])
+        assert _varies(rows, "base", "k_t", "held") == want, (trial, rows)
+        assert _varies(rows, "base", "k_t", None) == (rows["base"].nunique(dropna=False) > 1), (trial, rows)

@@ -241,9 +241,15 @@ def _share_y(axes) -> None:
 
 
 def _varies(rows: pd.DataFrame, column: str, along: str, other: str | None) -> bool:
-    """Whether ``column`` changes along axis ``along`` with ``other`` held."""
-    groups = rows.groupby(other, sort=False)[column] if other else [(None, rows[column])]
-    return any(g.nunique(dropna=False) > 1 for _, g in groups)
+    """Whether ``column`` changes along axis ``along`` with ``other`` held: whether some
+    value of ``other`` comes with two values of ``column`` or more (NaN one of them),
+    counted as distinct (other, column) pairs against distinct values of ``other``."""
+    values, _ = pd.factorize(rows[column], use_na_sentinel=False)
+    if not other:
+        return bool(len(values) and values.max() > 0)
+    held, _ = pd.factorize(rows[other], use_na_sentinel=False)
+    pairs = held.astype(np.int64) * (int(values.max(initial=0)) + 1) + values
+    return len(np.unique(pairs)) > int(held.max(initial=-1)) + 1
 
 
 def _baseline_panel(ax, task: MapTask, metric: str, x: np.ndarray, y: np.ndarray | None) -> None:

@@ -152,27 +152,36 @@ def _as_image(xe: np.ndarray, ye: np.ndarray, log: bool, large: bool) -> bool:
     )
 
 
-def cell_colours(z: np.ndarray, code: np.ndarray, veil: np.ndarray, scale: BoundaryNorm) -> np.ndarray:
-    """The cells of a grid as one RGBA image [ny, nx, 4] of bytes, as the layers of a
-    small grid are painted: the ΔV colour (``z``, NaN where none) on its ``scale``, the
-    fill of a design without a value (``code``: its index in NO_VALUE, -1 where it has
-    a value), the white veil FADE over a not-significant cell (``veil`` True);
+def cell_colours(shape: tuple[int, int], cells: np.ndarray, dv, cat, sig, scale: BoundaryNorm) -> np.ndarray:
+    """The cells of a grid of ``shape`` (ny, nx) as one RGBA image [ny, nx, 4] of bytes,
+    as the layers of a small grid are painted, from each design's cell (``cells``: its
+    flat index iy * nx + ix), ΔV ``dv`` [%], category ``cat`` and significance ``sig``:
+    the ΔV colour on its ``scale`` where the design has a value, the fill of its
+    category where it has none, the white veil FADE over a not-significant value;
     transparent where there is no design. One image instead of three: matplotlib
     resamples and composes each image of a million cells in a tenth of a second."""
-    rgba = np.zeros((*z.shape, 4), dtype=np.uint8)
-    has = np.isfinite(z)
     # a colour a band: the scale's colour of a value inside each band (below the first
-    # edge, each band, at or above the last), then each cell takes its band's colour
+    # edge, each band, at or above the last), then the fills of NO_VALUE, then
+    # transparent; each design is one index into that table, veiled or not
     edges = scale.boundaries
     inside = np.concatenate([[edges[0] - 1.0], 0.5 * (edges[:-1] + edges[1:]), [edges[-1]]])
-    lut = CMAP(scale(inside), bytes=True)
-    rgba[has] = lut[np.searchsorted(edges, z[has], side="right")]
-    for k, c in enumerate(NO_VALUE):
-        rgba[code == k] = np.round(np.asarray(to_rgba(FILL[c])) * 255)
+    fills = np.round(np.array([to_rgba(FILL[c]) for c in NO_VALUE]) * 255).astype(np.uint8)
+    table = np.concatenate([CMAP(scale(inside), bytes=True), fills, np.zeros((1, 4), np.uint8)])
     alpha = FADE[3]
-    faded = rgba[veil, :3].astype(np.float32) * (1 - alpha) + 255 * np.asarray(FADE[:3], np.float32) * alpha
-    rgba[veil, :3] = np.round(faded).astype(np.uint8)
-    return rgba
+    veiled = table.copy()
+    faded = table[:, :3].astype(np.float32) * (1 - alpha) + 255 * np.asarray(FADE[:3], np.float32) * alpha
+    veiled[:, :3] = np.round(faded).astype(np.uint8)
+    colours = np.concatenate([table, veiled]).view(np.uint32).ravel()  # a cell's 4 bytes as one word
+    dv = np.asarray(dv, dtype=float)
+    value = is_(cat, VALUE)
+    index = np.searchsorted(edges, dv, side="right")  # NaN sorts last: replaced below
+    index[~(value & np.isfinite(dv))] = len(table) - 1
+    for k, c in enumerate(NO_VALUE):
+        index[is_(cat, c)] = len(inside) + k
+    index[value & ~np.asarray(sig, dtype=bool)] += len(table)
+    image = np.zeros(shape[0] * shape[1], dtype=np.uint32)
+    image[cells] = colours[index]
+    return image.view(np.uint8).reshape(*shape, 4)
 
 
 def fades(n_cells: int) -> bool:
@@ -188,23 +197,21 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
     where the caller has them (a figure's panels share them)."""
     ix, iy = index if index is not None else (np.searchsorted(xs, x), np.searchsorted(ys, y))
     shape = (len(ys), len(xs))
-    z = np.full(shape, np.nan)
-    code = np.full(shape, -1)
     value = is_(cat, VALUE)
-    z[iy, ix] = np.where(value, dv, np.nan)
-    for k, c in enumerate(NO_VALUE):
-        where = is_(cat, c)
-        code[iy[where], ix[where]] = k
     xe, ye = cell_edges(xs, logx), cell_edges(ys, logy)
     ax.set_facecolor("white")
     hatched = value & ~sig
     if _as_image(xe, ye, logx or logy, large=fades(len(xs) * len(ys))):
-        veil = np.zeros(shape, dtype=bool)
-        veil[iy[hatched], ix[hatched]] = True
+        image = cell_colours(shape, iy * len(xs) + ix, dv, cat, sig, scale)
         extent = (xe[0], xe[-1], ye[0], ye[-1])
-        image = cell_colours(z, code, veil, scale)
         ax.imshow(image, extent=extent, origin="lower", aspect="auto", interpolation="nearest")
     else:
+        z = np.full(shape, np.nan)
+        z[iy, ix] = np.where(value, dv, np.nan)
+        code = np.full(shape, -1)
+        for k, c in enumerate(NO_VALUE):
+            where = is_(cat, c)
+            code[iy[where], ix[where]] = k
         ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
         if (code >= 0).any():
             fills = ListedColormap([FILL[c] for c in NO_VALUE])
