@@ -62,10 +62,11 @@ def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model | bool) ->
     diverged = np.asarray(flags) == FLAG_DIVERGED
     baseline = model.absorbers == 0
     piston = {m for m, _ in PISTON_METRICS}
+    by_column = np.ascontiguousarray(stats.T)  # one pass over the rows; each column then contiguous
     cols: dict[str, np.ndarray] = {}
     for name in model.metric_names:
         for suffix, which in (("", MEAN), ("_std", STD), ("_se", SE)):
-            values = stats[:, model.stat_column(name, which)].copy()
+            values = by_column[model.stat_column(name, which)]  # a row of our own copy
             values[(n < (1 if which == MEAN else 2)) | diverged] = np.nan
             if baseline and name not in piston:
                 values[:] = np.nan
@@ -84,14 +85,13 @@ def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model | bool) ->
         cols["iterations_per_step"] = np.where(steps > 0, stats[:, S_EVALS] / steps, np.nan)
     cols["maxiter_steps"] = stats[:, S_MAXITER_STEPS].astype(np.int64)
     cols["bracketed_steps"] = stats[:, S_BRACKETED].astype(np.int64)
-    status = np.full(len(stats), "ok", dtype=object)
-    status[verdict == 0.0] = "unsettled"
-    status[bore < 0] = "outside_bore"
-    status[stats[:, S_MAXITER_STEPS] > 0] = "not_converged"
-    status[diverged] = "diverged"
-    df = pd.DataFrame(cols)
-    df["status"] = pd.Categorical(status, categories=STATUSES)
-    return df
+    status = np.zeros(len(stats), dtype=np.int8)  # a code into STATUSES, the later rule winning
+    status[verdict == 0.0] = STATUSES.index("unsettled")
+    status[bore < 0] = STATUSES.index("outside_bore")
+    status[stats[:, S_MAXITER_STEPS] > 0] = STATUSES.index("not_converged")
+    status[diverged] = STATUSES.index("diverged")
+    cols["status"] = pd.Categorical.from_codes(status, categories=STATUSES)
+    return pd.DataFrame(cols, copy=False)  # arrays of our own: no copy, no stacking into blocks
 
 
 def improvement_columns(design: pd.DataFrame, base: pd.DataFrame) -> pd.DataFrame:
@@ -99,7 +99,7 @@ def improvement_columns(design: pd.DataFrame, base: pd.DataFrame) -> pd.DataFram
 
     ``base`` holds each design's baseline row, aligned with ``design``.
     """
-    ok = (design["status"].astype(str).to_numpy() == "ok") & (base["status"].astype(str).to_numpy() == "ok")
+    ok = (design["status"] == "ok").to_numpy(dtype=bool) & (base["status"] == "ok").to_numpy(dtype=bool)
     out = {}
     for name in IMPROVED:
         v3 = design[name].to_numpy(dtype=np.float64)
@@ -119,4 +119,4 @@ def improvement_columns(design: pd.DataFrame, base: pd.DataFrame) -> pd.DataFram
         out["dV_" + name] = dv
         out["dV_" + name + "_se"] = se
         out["dV_" + name + "_significant"] = significant
-    return pd.DataFrame(out, index=design.index)
+    return pd.DataFrame(out, index=design.index, copy=False)  # fresh arrays
