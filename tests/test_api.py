@@ -339,3 +339,17 @@ def test_the_readme_from_python_section_runs(tmp_path, monkeypatch):
     df, result = namespace["df"], namespace["result"]
     assert len(df) == result.n_designs == 36 and df.attrs["units"]["speed_rpm"] == "rpm"
     assert (tmp_path / "results" / "smoke" / "manifest.json").exists()
+
+
+@pytest.mark.parametrize("device", ["cuda:x", "cuda:", "cuda:-1", "cuda:1x", "CUDA", "gpu"])
+def test_run_sweep_refuses_a_bad_device_name_in_one_line_before_a_file_is_written(tmp_path, device):
+    """The library takes the device as the command line does: a name that is none of
+    'auto', 'cpu', 'cuda' and 'cuda:N' is a DeviceError naming it and what is expected
+    (not Python's int() parsing error), and no folder is made."""
+    from pistonnes.errors import DeviceError
+
+    out = tmp_path / "sweep"
+    with pytest.raises(DeviceError) as err:
+        pistonnes.run_sweep(SMOKE, out, device=device)
+    assert str(err.value) == f"device = {device!r}: expected 'auto', 'cpu', 'cuda' or 'cuda:N'"
+    assert "\n" not in str(err.value) and not out.exists()

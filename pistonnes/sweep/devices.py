@@ -8,6 +8,7 @@ where CUDA was asked for ('cuda', 'cuda:N') nothing is held back.
 """
 
 import os
+import re
 import sys
 import tempfile
 import threading
@@ -61,12 +62,18 @@ def cuda_count() -> int:
     return wp.get_cuda_device_count()
 
 
+def check_device_name(name) -> None:
+    """Refuse, in one line and before Warp is touched, a device name that is none of
+    'auto', 'cpu', 'cuda' and 'cuda:N' (N = 0, 1, ...)."""
+    if not (isinstance(name, str) and (name in ("auto", "cpu", "cuda") or re.fullmatch(r"cuda:[0-9]+", name))):
+        raise DeviceError(f"device = {name!r}: expected 'auto', 'cpu', 'cuda' or 'cuda:N'")
+
+
 def resolve_device(name: str) -> str:
     """'auto' | 'cpu' | 'cuda' | 'cuda:N' -> a Warp device alias that exists here."""
+    check_device_name(name)
     init_warp(name)
     n = cuda_count()
-    if name == "auto":
-        return "cuda:0" if n > 0 else "cpu"
     if name == "cpu":
         return "cpu"
     if name == "cuda" or name.startswith("cuda:"):
@@ -78,7 +85,7 @@ def resolve_device(name: str) -> str:
         if index >= n:
             raise DeviceError(f"device = {name!r}: this machine has {n} CUDA device(s), cuda:0 to cuda:{n - 1}")
         return f"cuda:{index}"
-    raise DeviceError(f"device = {name!r}: expected 'auto', 'cpu', 'cuda' or 'cuda:N'")
+    return "cuda:0" if n > 0 else "cpu"  # 'auto'
 
 
 def device_description(alias: str) -> str:
@@ -90,6 +97,7 @@ def device_description(alias: str) -> str:
 def resolve_devices(name: str) -> list[str]:
     """The devices a sweep uses: 'auto' and 'cuda' take every CUDA device (else the CPU
     for 'auto'); 'cuda:N' one device; 'cpu' the CPU."""
+    check_device_name(name)
     init_warp(name)
     if name in ("auto", "cuda"):
         n = cuda_count()
@@ -103,12 +111,11 @@ def remote_devices(name: str, executor: str) -> list[str]:
     actors on a cluster's nodes), as asked: ['cuda'] (one worker per GPU of the cluster,
     each given its own) or ['cpu'], without looking for, or initialising, a GPU on this
     machine; 'auto' takes this machine's kind."""
+    check_device_name(name)
     if name in ("cpu", "cuda"):
         return [name]
     if name.startswith("cuda:"):
         raise DeviceError(
             f"device = {name!r}: with executor {executor!r} each worker is given a GPU of its own by the cluster; expected 'cuda', 'cpu' or 'auto'"
         )
-    if name == "auto":
-        return ["cuda" if resolve_devices("auto")[0].startswith("cuda") else "cpu"]
-    raise DeviceError(f"device = {name!r}: expected 'auto', 'cpu', 'cuda' or 'cuda:N'")
+    return ["cuda" if resolve_devices("auto")[0].startswith("cuda") else "cpu"]  # 'auto'
