@@ -99,7 +99,11 @@ def improvement_columns(design: pd.DataFrame, base: pd.DataFrame) -> pd.DataFram
 
     ``base`` holds each design's baseline row, aligned with ``design``.
     """
-    ok = (design["status"] == "ok").to_numpy(dtype=bool) & (base["status"] == "ok").to_numpy(dtype=bool)
+
+    def is_ok(status: pd.Series) -> np.ndarray:  # a status unknown is not ok
+        return (status == "ok").to_numpy(dtype=bool, na_value=False)
+
+    ok = is_ok(design["status"]) & is_ok(base["status"])
     out = {}
     for name in IMPROVED:
         v3 = design[name].to_numpy(dtype=np.float64)
