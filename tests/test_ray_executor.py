@@ -225,15 +225,8 @@ def test_kept_actors_serve_the_next_sweep_warm_and_end_themselves_once_idle(clus
     assert ran == second["chunks_run"] + -(-n_ops // 5), (first, second)  # its designs' and baselines' chunks
     assert_same(tmp_path / "a", smoke_reference)
     assert_same(tmp_path / "b", smoke_reference)
-    deadline = time.monotonic() + KEEP_S + 30.0
-    while any(_running(p) for p in pids) and time.monotonic() < deadline:
-        time.sleep(0.5)
-    assert not any(_running(p) for p in pids), "a kept actor outlived keep_s idle"
-
-
-def _running(pid: int) -> bool:
-    p = processes.read(pid)
-    return p is not None and processes.alive(p)
+    kept = [p for p in map(processes.read, pids) if p is not None]
+    assert processes.wait_gone(kept, KEEP_S + 30.0) == [], "a kept actor outlived keep_s idle"
 
 
 def test_without_an_address_the_executor_starts_a_local_ray_instance_and_ends_it(cluster, smoke_reference, tmp_path):
@@ -419,19 +412,13 @@ def test_a_ray_sweep_takes_one_gpu_per_actor_from_the_cluster_not_a_numbered_one
 def test_a_remote_executors_device_kind_is_taken_as_asked_or_from_this_machine_for_auto():
     """'cpu' and 'cuda' stand as asked (no GPU is looked for here), 'auto' is this
     machine's kind (the CPU: CI has no GPU), anything else one line naming it."""
-    from pistonnes.sweep.devices import remote_devices
+    from pistonnes.sweep.devices import cuda_count, remote_devices
 
     assert remote_devices("cpu", "ray") == ["cpu"] and remote_devices("cuda", "ray") == ["cuda"]
-    assert remote_devices("auto", "ray") == (["cuda"] if wp_cuda_count() else ["cpu"])
+    assert remote_devices("auto", "ray") == (["cuda"] if cuda_count() else ["cpu"])
     with pytest.raises(DeviceError) as err:
         remote_devices("gpu", "ray")
     assert str(err.value) == "device = 'gpu': expected 'auto', 'cpu', 'cuda' or 'cuda:N'"
-
-
-def wp_cuda_count() -> int:
-    import warp as wp
-
-    return wp.get_cuda_device_count()
 
 
 def test_gpu_actors_are_asked_of_the_cluster_even_from_a_driver_without_a_gpu(cluster, tmp_path):

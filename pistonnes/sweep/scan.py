@@ -345,8 +345,7 @@ class _SweepRun:
             try:
                 compile_s = runner.warm_kernels(solver, plan.cfg.model)
             except BaseException:
-                if owned:
-                    runner.close(cancel=True)
+                end_executor(runner, owned, None, cancel=True)
                 raise
         self.runner, self.window = runner, 2 * runner.workers
         self.meta = _metadata(plan.cfg, self.grid, runner.description, plan.tuning_meta)
