@@ -472,5 +472,5 @@ def test_whether_the_baseline_varies_along_an_axis_is_decided_as_group_by_group(
             }
         )
         want = any(g.nunique(dropna=False) > 1 for _, g in rows.groupby("held")["base"])
-        assert _varies(rows, "base", "k_t", "held") == want, (trial, rows)
-        assert _varies(rows, "base", "k_t", None) == (rows["base"].nunique(dropna=False) > 1), (trial, rows)
+        assert _varies(rows, "base", "held") == want, (trial, rows)
+        assert _varies(rows, "base", None) == (rows["base"].nunique(dropna=False) > 1), (trial, rows)

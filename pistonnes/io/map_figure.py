@@ -240,10 +240,11 @@ def _share_y(axes) -> None:
         ax.set_ylim(min(lows), max(highs))
 
 
-def _varies(rows: pd.DataFrame, column: str, along: str, other: str | None) -> bool:
-    """Whether ``column`` changes along axis ``along`` with ``other`` held: whether some
-    value of ``other`` comes with two values of ``column`` or more (NaN one of them),
-    counted as distinct (other, column) pairs against distinct values of ``other``."""
+def _varies(rows: pd.DataFrame, column: str, other: str | None) -> bool:
+    """Whether ``column`` changes along a slice's other axis with axis ``other`` held:
+    whether some value of ``other`` comes with two values of ``column`` or more (NaN one
+    of them), counted as distinct (other, column) pairs against distinct values of
+    ``other``."""
     values, _ = pd.factorize(rows[column], use_na_sentinel=False)
     if not other:
         return bool(len(values) and values.max() > 0)
@@ -264,7 +265,7 @@ def _baseline_panel(ax, task: MapTask, metric: str, x: np.ndarray, y: np.ndarray
         se = se * d.scale
     else:
         se = np.full(len(rows), np.nan)
-    along = [c for c, other in ((task.x, task.y), (task.y, task.x)) if c and _varies(rows, f"base_{metric}", c, other)]
+    along = [c for c, other in ((task.x, task.y), (task.y, task.x)) if c and _varies(rows, f"base_{metric}", other)]
     ax.set_title(f"2-DOF baseline: {d.name}\n(what ΔV is a percentage of)", fontsize=10)
     if not along:
         ax.set_axis_off()
