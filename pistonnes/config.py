@@ -229,6 +229,24 @@ class Solver:
         "most warm-up cycles a design may take to become stationary before it is flagged unsettled (docs/convergence.md)",
         at_least(0),
     )
+    replicates: int = param(
+        1,
+        "-",
+        "independent starts of every design and baseline (docs/convergence.md, 'Replicates'): 1 is MODEL.md's start alone; k >= 2 draws k starts from start_seed",
+        integer_from(1, 64),
+    )
+    start_seed: int = param(
+        1,
+        "-",
+        "seed of the replicates' drawn starts (the same k starts for every design and its baseline)",
+        at_least(0),
+    )
+    start_angle: float = param(
+        0.2,
+        "rad",
+        "replicates' initial pendulum angles are drawn uniformly in [-start_angle, start_angle]",
+        between(0.0, 1.5),
+    )
     precision: str = param(
         "float64", "-", "floating point of the integration: 'float64' or 'float32'", one_of("float64", "float32")
     )

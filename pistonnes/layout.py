@@ -112,7 +112,9 @@ S_EVALS = S_STATIONARY + 1  # force evaluations (corrector iterations) in all st
 S_MAXITER_STEPS = S_EVALS + 1  # steps that ended at max_iter without converging
 S_STEPS = S_MAXITER_STEPS + 1  # steps integrated (warm-up, window and any cycle after it)
 S_BRACKETED = S_STEPS + 1  # steps whose corrector stalled and was bracketed (converged or not)
-_COUNTERS_END = S_BRACKETED + 1  # the extra absorbers' metrics follow, 3 columns each
+S_LOCKED = S_BRACKETED + 1  # window cycles in which every pendulum's peak angle repeated the cycle before's
+S_LOCKED_END = S_LOCKED + 1  # 1 when the window's last LOCK_RUN cycles were all locked, else 0
+_COUNTERS_END = S_LOCKED_END + 1  # the extra absorbers' metrics follow, 3 columns each
 
 # flags[i]
 FLAG_OK = 0

@@ -13,6 +13,9 @@ Host-side numpy/pandas, no Warp, no files. Units: see layout.METRICS.
   window (docs/convergence.md, "Warm-up until stationary"); null where the run could
   not check it (a single evaluation cycle, or max_warmup_cycles below warmup_cycles +
   eval_cycles: a fixed warm-up) and for a diverged design.
+- ``locked_share``: the share of the window's cycles in which every pendulum was locked
+  into a periodic orbit (NES capture, kernels/lock.py), and ``locked_end`` whether the
+  window's last cycle was; null for a 2-DOF piston and a diverged design.
 - ``status``: ``diverged`` (the kernel stopped the design), else ``not_converged`` (a
   step hit max_iter), else ``outside_bore`` (the pendulum left the bore), else
   ``unsettled`` (not stationary within max_warmup_cycles), else ``ok``. A diverged
@@ -37,6 +40,8 @@ from .layout import (
     S_BRACKETED,
     S_CYCLES,
     S_EVALS,
+    S_LOCKED,
+    S_LOCKED_END,
     S_MAXITER_STEPS,
     S_STATIONARY,
     S_STEPS,
@@ -83,6 +88,13 @@ def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model | bool) ->
     cols["cycles"] = n.astype(np.int64)
     with np.errstate(invalid="ignore", divide="ignore"):
         cols["iterations_per_step"] = np.where(steps > 0, stats[:, S_EVALS] / steps, np.nan)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        share = stats[:, S_LOCKED] / n
+    share[(n < 1) | diverged | baseline] = np.nan
+    cols["locked_share"] = share
+    locked_end = pd.array(stats[:, S_LOCKED_END] == 1.0, dtype="boolean")
+    locked_end[(n < 1) | diverged | baseline] = pd.NA
+    cols["locked_end"] = locked_end
     cols["maxiter_steps"] = stats[:, S_MAXITER_STEPS].astype(np.int64)
     cols["bracketed_steps"] = stats[:, S_BRACKETED].astype(np.int64)
     status = np.zeros(len(stats), dtype=np.int8)  # a code into STATUSES, the later rule winning
@@ -116,11 +128,127 @@ def improvement_columns(design: pd.DataFrame, base: pd.DataFrame) -> pd.DataFram
         valid = ok & np.isfinite(dv) & (v2 != 0)
         dv = np.where(valid, dv, np.nan)
         se = np.where(valid, se, np.nan)
-        significant = pd.array(
-            np.where(valid & np.isfinite(se), (np.abs(dv) >= 2.0 * se) & (dv != 0), False), dtype="boolean"
-        )
-        significant[~(valid & np.isfinite(se))] = pd.NA
         out["dV_" + name] = dv
         out["dV_" + name + "_se"] = se
-        out["dV_" + name + "_significant"] = significant
+        out["dV_" + name + "_significant"] = _significant(dv, se, valid)
     return pd.DataFrame(out, index=design.index, copy=False)  # fresh arrays
+
+
+# a design's status over its replicates: the first of these that any replicate has
+STATUS_PRIORITY = ("diverged", "not_converged", "outside_bore", "unsettled", "ok")
+
+
+def _groups(values, k: int) -> np.ndarray:
+    """[n k] row values -> [n, k] float64, replicate r of row i at [i, r]."""
+    return np.asarray(values, dtype=np.float64).reshape(-1, k)
+
+
+def _starts_se(means: np.ndarray, within: np.ndarray) -> np.ndarray:
+    """Standard error of the mean over k replicates [n] from their means [n, k] and their
+    within-window standard errors [n, k]: sqrt(max(s_b^2, mean(se_r^2)) / k), s_b the
+    spread between the replicate means (ddof 1). Both estimate the variance of one
+    replicate's mean, s_b with what the starts add (a locking and a non-locking start),
+    mean(se_r^2) without it but with many cycles' worth of degrees of freedom: the
+    method-of-moments random-effects estimate (docs/convergence.md, 'Replicates')."""
+    k = means.shape[1]
+    with np.errstate(invalid="ignore"):
+        between = np.var(means, axis=1, ddof=1)
+        pooled = np.mean(within**2, axis=1)
+    return np.sqrt(np.fmax(between, pooled) / k)
+
+
+def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """A design's columns from its k replicates' metric_columns rows (replicate r of
+    design i at row i k + r; k >= 2): (per design, the same columns as metric_columns plus
+    ``<metric>_sd_starts``, ``capture_probability`` and ``replicates``; per replicate,
+    the rows as they came with ``replicate``).
+
+    - ``<metric>``: the mean over the replicates' window means; ``<metric>_se`` as
+      _starts_se; ``<metric>_sd_starts`` the spread between the replicates' means (ddof 1);
+      ``<metric>_std`` the cycle-to-cycle spread pooled over the replicates;
+    - ``locked_share``: the share of all replicates' evaluation cycles that were locked;
+      ``capture_probability``: the share of replicates locked at the window's end;
+    - ``status``: the first of STATUS_PRIORITY that any replicate has (a design with one
+      diverged or unsettled start is flagged, never averaged as if it were ok);
+      ``stationary`` only where every replicate was; ``bore_margin`` the smallest;
+      ``warmup_used`` the most; ``cycles``, ``maxiter_steps``, ``bracketed_steps`` summed.
+    """
+    model = as_model(model)
+    n = len(rows) // k
+    out: dict[str, object] = {}
+    for name in model.metric_names:
+        means = _groups(rows[name], k)
+        with np.errstate(invalid="ignore"):
+            out[name] = means.mean(axis=1)
+            out[name + "_std"] = np.sqrt(np.mean(_groups(rows[name + "_std"], k) ** 2, axis=1))
+            out[name + "_se"] = _starts_se(means, _groups(rows[name + "_se"], k))
+            out[name + "_sd_starts"] = np.std(means, axis=1, ddof=1)
+    out["bore_margin"] = _groups(rows["bore_margin"], k).min(axis=1)
+    stationary = rows["stationary"].to_numpy(dtype=np.float64, na_value=np.nan).reshape(n, k)
+    verdict = pd.array(np.all(stationary == 1.0, axis=1), dtype="boolean")
+    verdict[np.isnan(stationary).any(axis=1)] = pd.NA
+    out["stationary"] = verdict
+    out["warmup_used"] = rows["warmup_used"].to_numpy().reshape(n, k).max(axis=1)
+    out["cycles"] = rows["cycles"].to_numpy().reshape(n, k).sum(axis=1)
+    out["iterations_per_step"] = _groups(rows["iterations_per_step"], k).mean(axis=1)
+    share = _groups(rows["locked_share"], k)
+    out["locked_share"] = share.mean(axis=1)
+    end = rows["locked_end"].to_numpy(dtype=np.float64, na_value=np.nan).reshape(n, k)
+    out["locked_end"] = pd.array(np.all(end == 1.0, axis=1), dtype="boolean")
+    out["locked_end"][np.isnan(end).any(axis=1)] = pd.NA
+    out["capture_probability"] = end.mean(axis=1)
+    out["maxiter_steps"] = rows["maxiter_steps"].to_numpy().reshape(n, k).sum(axis=1)
+    out["bracketed_steps"] = rows["bracketed_steps"].to_numpy().reshape(n, k).sum(axis=1)
+    codes = rows["status"].cat.codes.to_numpy().reshape(n, k)
+    rank = np.array([STATUS_PRIORITY.index(s) for s in rows["status"].cat.categories])
+    worst = np.take(rank, codes).min(axis=1)
+    status = np.array([STATUSES.index(STATUS_PRIORITY[r]) for r in range(len(STATUS_PRIORITY))])[worst]
+    out["status"] = pd.Categorical.from_codes(status.astype(np.int8), categories=STATUSES)
+    out["replicates"] = np.full(n, k, dtype=np.int64)
+    per_design = pd.DataFrame(out, copy=False)
+    per_replicate = rows.copy()
+    per_replicate.insert(0, "replicate", np.tile(np.arange(k, dtype=np.int64), n))
+    return per_design, per_replicate
+
+
+def replicate_improvements(
+    design: pd.DataFrame, base: pd.DataFrame, design_rows: pd.DataFrame, base_rows: pd.DataFrame, k: int
+) -> pd.DataFrame:
+    """improvement_columns for designs of k >= 2 replicates, paired by replicate.
+
+    ``design``/``base``: replicate_summary's rows of the designs and of each design's
+    baseline (aligned); ``design_rows``/``base_rows``: their replicates (row i k + r,
+    replicate r of design i and of its baseline, which share start r). With the means
+    V_3 and V_2 over the replicates, dV = 100 (V_2 - V_3) / V_2 and, to first order,
+    se = 100 / |V_2| sqrt(max(s_d^2, mean(se_3r^2) + R^2 mean(se_2r^2)) / k) with
+    R = V_3 / V_2 and s_d the spread (ddof 1) of the paired d_r = V_3r - R V_2r: the
+    random-effects estimate of _starts_se applied to the paired difference. Null where
+    either status is not ok, as improvement_columns."""
+    ok = (design["status"] == "ok").to_numpy(dtype=bool, na_value=False) & (base["status"] == "ok").to_numpy(
+        dtype=bool, na_value=False
+    )
+    out = {}
+    for name in IMPROVED:
+        v3r, v2r = _groups(design_rows[name], k), _groups(base_rows[name], k)
+        se3r, se2r = _groups(design_rows[name + "_se"], k), _groups(base_rows[name + "_se"], k)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            v3, v2 = v3r.mean(axis=1), v2r.mean(axis=1)
+            ratio = v3 / v2
+            d = v3r - ratio[:, None] * v2r
+            between = np.var(d, axis=1, ddof=1)
+            within = np.mean(se3r**2, axis=1) + ratio**2 * np.mean(se2r**2, axis=1)
+            dv = 100.0 * (v2 - v3) / v2
+            se = 100.0 * np.sqrt(np.fmax(between, within) / k) / np.abs(v2)
+        valid = ok & np.isfinite(dv) & (v2 != 0)
+        out["dV_" + name] = np.where(valid, dv, np.nan)
+        out["dV_" + name + "_se"] = np.where(valid, se, np.nan)
+        out["dV_" + name + "_significant"] = _significant(out["dV_" + name], out["dV_" + name + "_se"], valid)
+    return pd.DataFrame(out, index=design.index, copy=False)
+
+
+def _significant(dv: np.ndarray, se: np.ndarray, valid: np.ndarray):
+    """|dV| >= 2 se and dV != 0, null where dV or its se is not known."""
+    known = valid & np.isfinite(se)
+    significant = pd.array(np.where(known, (np.abs(dv) >= 2.0 * se) & (dv != 0), False), dtype="boolean")
+    significant[~known] = pd.NA
+    return significant

@@ -20,7 +20,7 @@ from pistonnes.layout import (
     ONE_PENDULUM,
     PARAMS,
     S_BORE_MIN,
-    S_BRACKETED,
+    S_LOCKED_END,
     S_STATIONARY,
     S_WARMUP,
     SE,
@@ -77,7 +77,7 @@ def test_n_pendulums_append_one_block_per_pendulum_to_every_layout(n):
     assert m.stat_column("gamma_peak_2", MEAN) == N_STATS
     assert m.stat_column(f"rel_angle_peak_{n}", SE) == m.n_stats - 1
     columns = sorted(m.stat_column(name, w) for name in m.metric_names for w in (MEAN, STD, SE))
-    assert columns == [c for c in range(m.n_stats) if not S_BRACKETED - 7 <= c <= S_BRACKETED]
+    assert columns == [c for c in range(m.n_stats) if not S_BORE_MIN <= c <= S_LOCKED_END]
     assert m.history_columns(2) == (m.H["gamma_1"], m.H["gamma_d_1"], m.H["gamma_dd_1"]) == (2, 5, 8)
     assert m.history_columns(3) == tuple(m.H[f"{f}_2"] for f in ("gamma", "gamma_d", "gamma_dd"))
     assert m.history[: len(HISTORY)][9:] == HISTORY[9:]

@@ -9,7 +9,8 @@ import pytest
 from benchmarks.stationarity import METRICS, calibration, rms, summary
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.layout import MEAN, S_STATIONARY, S_WARMUP, SE, SERIES, STD, P, stat_column
+from pistonnes.kernels.lock import locked_cycles
+from pistonnes.layout import MEAN, S_LOCKED, S_LOCKED_END, S_STATIONARY, S_WARMUP, SE, SERIES, STD, P, stat_column
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, design_row, integrate
 
@@ -80,10 +81,11 @@ def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
     """settle and window_stats on the device follow their definitions (tests/reference/
     series_numpy.py) design by design: the window's first cycle, the verdict (stationary,
     unsettled within a budget too small, or unchecked with a fixed warm-up) and each
-    metric's mean, std and standard error of the window."""
+    metric's mean, std and standard error of the window; and how many of the window's
+    cycles were locked into a periodic orbit (kernels/lock.py's rule in numpy)."""
     base = Config().replace(**{"speed.speed_rpm": 4200.0})
     pairs = [(k_t, c_t) for k_t in (10.0, 60.0, 110.0) for c_t in (0.0, 0.0025, 0.01, 0.045)]
-    verdicts = set()
+    verdicts, locks = set(), set()
     for solver in (
         base.solver,
         dataclasses.replace(base.solver, max_warmup_cycles=14),
@@ -106,7 +108,12 @@ def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
                 for which, value in zip((MEAN, STD, SE), want[m], strict=True):
                     got = res.stats[i, stat_column(name, which)]
                     assert got == pytest.approx(value, rel=1e-12, abs=1e-300), (name, which)
+            w, n = int(warmup), solver.eval_cycles
+            locked = locked_cycles(res.series[i, : w + n, GAMMA])[w:]
+            assert res.stats[i, S_LOCKED] == locked.sum() and res.stats[i, S_LOCKED_END] == locked[-1], pairs[i]
+            locks.add(bool(locked[-1]))
     assert verdicts == {1.0, 0.0, "unchecked"}, "every verdict is exercised"
+    assert locks == {True, False}, "locked and unlocked windows are exercised"
 
 
 def test_a_design_s_result_does_not_depend_on_the_designs_that_finish_beside_it():
@@ -138,3 +145,20 @@ def test_the_piston_without_absorber_is_stationary_after_its_first_windows():
         row = metric_columns(res.stats, res.flags, False).iloc[0]
         assert row["status"] == "ok" and bool(row["stationary"]), rpm
         assert row["warmup_used"] <= s.warmup_cycles + s.eval_cycles + 5, (rpm, row["warmup_used"])
+
+
+def test_a_captured_pendulum_is_seen_locked_and_an_undamped_or_stiffly_damped_one_is_not():
+    """NES capture (kernels/lock.py): at 3000 rpm a pendulum with c_t = 0.01 N m s/rad
+    locks into a periodic orbit within its warm-up, so every cycle of its window is
+    locked and it is locked at the end; an undamped one (c_t = 0) keeps swinging
+    irregularly with the slap, and a heavily damped one (c_t = 0.045) is a small forced
+    response (peak angle about 2 mrad, below the lock floor): neither is ever locked."""
+    cfg = Config().replace(**{"speed.speed_rpm": 3000.0})
+    s = cfg.solver
+    drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
+    params = _designs(cfg, [(50.0, 0.01), (50.0, 0.0), (50.0, 0.045)])
+    res = integrate(Batch(params, np.zeros(3, np.int64), (drive,)), s, True, "cpu")
+    rows = metric_columns(res.stats, res.flags, True)
+    assert rows["locked_share"].tolist() == [1.0, 0.0, 0.0]
+    assert rows["locked_end"].tolist() == [True, False, False]
+    assert rows["gamma_peak"].iloc[2] < 0.01 < rows["gamma_peak"].iloc[1]

@@ -3,7 +3,11 @@
     DIR/designs/part-CCCCCC-N.parquet   one or more files per chunk (pyarrow.dataset),
                                         once the sweep is complete
     DIR/designs.unfinished/             the same files while the sweep is unfinished
+    DIR/replicates/rep-CCCCCC-N.parquet with [solver] replicates k >= 2, one row per
+                                        design and replicate (its start, its own
+                                        metrics); replicates.unfinished/ likewise
     DIR/baselines.parquet               one row per operating point
+    DIR/baseline_replicates.parquet     with k >= 2, one row per operating point and replicate
     DIR/manifest.json                   config, chunking, completed chunks (io.manifest)
     DIR/.staging/                       files being written (same filesystem)
     DIR/.lock                           held (flock) while a sweep writes here
@@ -38,6 +42,9 @@ from .parquet import write_atomic
 
 MANIFEST = "manifest.json"
 UNFINISHED = "designs.unfinished"  # the designs/ folder of a sweep that is not complete
+BASELINE_REPLICATES = "baseline_replicates.parquet"
+# each table of a chunk: its folder and the prefix of its files (the names never clash)
+TABLES = {"designs": "part", "replicates": "rep"}
 ROWS_PER_FILE = 131_072  # ~20-40 MB a file at ~70 columns
 
 
@@ -48,6 +55,7 @@ class SweepFolder:
         self.path = Path(path)
         self.designs = self.path / "designs"
         self.unfinished = self.path / UNFINISHED
+        self.replicates = self.path / "replicates"
         self.staging = self.path / ".staging"
         self._lock_fd: int | None = None
 
@@ -97,66 +105,83 @@ class SweepFolder:
             self.designs.exists() or self.unfinished.exists() or (self.path / "baselines.parquet").exists()
         )
 
+    def _folders(self, table: str) -> tuple[Path, Path]:
+        """A chunk table's folder once the sweep is complete, and while it is not."""
+        done = self.path / table
+        return done, self.path / (table + ".unfinished")
+
     # ----------------------------------------------------------------- files
     def reset_staging(self) -> None:
         shutil.rmtree(self.staging, ignore_errors=True)
         self.staging.mkdir(parents=True, exist_ok=True)
 
     def clear_results(self) -> None:
-        """Remove designs, baselines and manifest (a fresh run into our own folder)."""
-        shutil.rmtree(self.designs, ignore_errors=True)
-        shutil.rmtree(self.unfinished, ignore_errors=True)
-        for name in ("baselines.parquet", MANIFEST):
+        """Remove designs, replicates, baselines and manifest (a fresh run into our own folder)."""
+        for table in TABLES:
+            for folder in self._folders(table):
+                shutil.rmtree(folder, ignore_errors=True)
+        for name in ("baselines.parquet", BASELINE_REPLICATES, MANIFEST):
             (self.path / name).unlink(missing_ok=True)
 
     def reopen_unfinished(self) -> None:
-        """Before resuming: the chunks go back to designs.unfinished/ where a run left them
-        in designs/ (killed between the rename and the manifest's ``complete``, or written
-        by a pistonnes that kept an unfinished sweep's chunks there)."""
-        if not self.designs.exists():
-            return
-        if not self.unfinished.exists():
-            os.replace(self.designs, self.unfinished)
-            return
-        for f in self.designs.iterdir():
-            os.replace(f, self.unfinished / f.name)
-        self.designs.rmdir()
+        """Before resuming: the chunks go back to designs.unfinished/ (replicates.unfinished/)
+        where a run left them in designs/ (killed between the rename and the manifest's
+        ``complete``, or written by a pistonnes that kept an unfinished sweep's chunks there)."""
+        for table in TABLES:
+            done, unfinished = self._folders(table)
+            if not done.exists():
+                continue
+            if not unfinished.exists():
+                os.replace(done, unfinished)
+                continue
+            for f in done.iterdir():
+                os.replace(f, unfinished / f.name)
+            done.rmdir()
 
     def remove_orphans(self, listed: set[str]) -> None:
-        """Delete design files no completed chunk lists (left by a run killed between
+        """Delete chunk files no completed chunk lists (left by a run killed between
         moving a chunk's files and recording it)."""
-        if self.unfinished.exists():
-            for f in self.unfinished.iterdir():
-                if f.name not in listed:
-                    f.unlink()
+        for table in TABLES:
+            unfinished = self._folders(table)[1]
+            if unfinished.exists():
+                for f in unfinished.iterdir():
+                    if f.name not in listed:
+                        f.unlink()
 
     def publish_designs(self) -> None:
-        """Every chunk is in place: designs.unfinished/ becomes designs/ (the manifest is
-        marked complete after this)."""
+        """Every chunk is in place: designs.unfinished/ becomes designs/, and
+        replicates.unfinished/ replicates/ where there is one (the manifest is marked
+        complete after this)."""
         self.unfinished.mkdir(parents=True, exist_ok=True)
+        done, unfinished = self._folders("replicates")
+        if unfinished.exists():
+            os.replace(unfinished, done)
         os.replace(self.unfinished, self.designs)
 
-    def write_chunk(self, chunk_index: int, table: pa.Table) -> list[str]:
-        """Write one chunk's rows through pyarrow.dataset into staging, then move the
-        files into designs.unfinished/; returns their names."""
-        work = self.staging / f"chunk-{chunk_index:06d}"
+    def write_chunk(self, chunk_index: int, table: pa.Table, kind: str = "designs") -> list[str]:
+        """Write one chunk's rows of table ``kind`` (TABLES) through pyarrow.dataset into
+        staging, then move the files into designs.unfinished/ (replicates.unfinished/);
+        returns their names."""
+        prefix = TABLES[kind]
+        target = self._folders(kind)[1]
+        work = self.staging / f"{kind}-{chunk_index:06d}"
         shutil.rmtree(work, ignore_errors=True)
         pads.write_dataset(
             table,
             work,
             format="parquet",
             schema=table.schema,
-            basename_template=f"part-{chunk_index:06d}-{{i}}.parquet",
+            basename_template=f"{prefix}-{chunk_index:06d}-{{i}}.parquet",
             max_rows_per_file=ROWS_PER_FILE,
             max_rows_per_group=min(ROWS_PER_FILE, 65_536),
             file_options=pads.ParquetFileFormat().make_write_options(compression="zstd"),
             existing_data_behavior="overwrite_or_ignore",
             use_threads=False,
         )
-        self.unfinished.mkdir(parents=True, exist_ok=True)
+        target.mkdir(parents=True, exist_ok=True)
         names = sorted(f.name for f in work.iterdir())
         for name in names:
-            os.replace(work / name, self.unfinished / name)
+            os.replace(work / name, target / name)
         work.rmdir()
         return names
 
@@ -165,6 +190,12 @@ class SweepFolder:
 
     def read_baselines(self) -> pa.Table:
         return pq.read_table(self.path / "baselines.parquet")
+
+    def write_baseline_replicates(self, table: pa.Table) -> None:
+        write_atomic(table, self.path / BASELINE_REPLICATES)
+
+    def read_baseline_replicates(self) -> pa.Table:
+        return pq.read_table(self.path / BASELINE_REPLICATES)
 
 
 # ------------------------------------------------------------------- reading

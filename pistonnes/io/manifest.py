@@ -74,7 +74,7 @@ class Manifest:
         return dict(counts)
 
     def listed_files(self) -> set[str]:
-        return {f for c in self.data["chunks"].values() for f in c["files"]}
+        return {f for c in self.data["chunks"].values() for f in (*c["files"], *c.get("replicate_files", ()))}
 
     def write(self) -> None:
         self.folder.write_manifest(self.data)
@@ -83,10 +83,15 @@ class Manifest:
         self.data["baselines"] = {"rows": rows}
         self.write()
 
-    def record_chunk(self, chunk: int, files: list[str], rows: int, status: dict[str, int]) -> None:
-        """Chunk ``chunk``'s files are in designs.unfinished/: list them (after they moved
-        in place)."""
-        self.data["chunks"][str(chunk)] = {"files": files, "rows": rows, "status": status}
+    def record_chunk(
+        self, chunk: int, files: list[str], rows: int, status: dict[str, int], replicate_files: list[str] = ()
+    ) -> None:
+        """Chunk ``chunk``'s files are in designs.unfinished/ (and its replicates' in
+        replicates.unfinished/): list them (after they moved in place)."""
+        record = {"files": files, "rows": rows, "status": status}
+        if replicate_files:
+            record["replicate_files"] = list(replicate_files)
+        self.data["chunks"][str(chunk)] = record
         self.write()
 
     def finish(self, device: str) -> dict[str, int]:

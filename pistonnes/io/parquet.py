@@ -41,6 +41,14 @@ UNITS: dict[str, str] = {
     "maxiter_steps": "1",
     "bracketed_steps": "1",
     "bore_margin": "m",
+    "locked_share": "1",  # share of evaluation cycles with every pendulum locked (kernels/lock.py)
+    "locked_end": "1",
+    "capture_probability": "1",  # share of replicates locked at the window's end
+    "replicates": "1",
+    "replicate": "1",
+    "start_e_t": "m",  # a replicate's start (pistonnes.sweep.starts)
+    "start_e_b": "m",
+    "start_gamma": "rad",
     **{name: unit for name, unit in HISTORY},
 }
 # n pendulums' numbered columns (gamma_peak_2 ..., gamma_2 ... in histories; layout.Model)
@@ -49,6 +57,7 @@ for _name, _unit in (*METRICS, *_MOST.metrics):
     UNITS[_name] = _unit
     UNITS[_name + "_std"] = _unit
     UNITS[_name + "_se"] = _unit
+    UNITS[_name + "_sd_starts"] = _unit
 UNITS.update({_name: _unit for _name, _unit in _MOST.history})
 for _name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
     UNITS["dV_" + _name] = "%"

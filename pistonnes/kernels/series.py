@@ -8,7 +8,8 @@ The integrator writes each engine cycle's metrics of each design into ``series``
   the window's first cycle (the warm-up used) and whether the design is done, stationary
   or not (docs/convergence.md, "Warm-up until stationary").
 - ``window_stats``, once per batch: each metric's mean, standard deviation and standard
-  error over the design's window, and its smallest bore margin, into ``stats``.
+  error over the design's window, its smallest bore margin and how many of its cycles
+  were locked (kernels/lock.py), into ``stats``.
 
 Nothing here knows about files or the host; the rules are MODEL.md §6's.
 """
@@ -23,11 +24,14 @@ from ..layout import (
     ONE_PENDULUM,
     S_BORE_MIN,
     S_CYCLES,
+    S_LOCKED,
+    S_LOCKED_END,
     S_STATIONARY,
     S_WARMUP,
     Model,
 )
 from .cache import built_once
+from .lock import LOCK_FLOOR, LOCK_RUN, LOCK_TOLERANCE
 
 f32 = wp.float32
 f64 = wp.float64
@@ -59,6 +63,13 @@ def collapsing(model: Model) -> tuple[int, ...]:
 def detected(model: Model) -> tuple[int, ...]:
     """Series columns whose window and check-window means must agree."""
     return tuple(model.series_column(m) for m in DETECT_PISTON) + collapsing(model)
+
+
+def peak_angles(model: Model) -> tuple[int, ...]:
+    """Series columns of every absorber place's peak angle (its type's first metric,
+    ``gamma_peak``), which the lock test (kernels/lock.py) reads."""
+    name = model.kind.metrics[0][0]
+    return tuple(model.series_column(model.column(name, j)) for j in range(1, model.slots + 1))
 
 
 def counts(model: Model) -> tuple[int, ...]:
@@ -105,6 +116,7 @@ def _build(real, model: Model):
     SERIES_OF = _columns([model.series_column(name) for name in model.metric_names])
     STATS_OF = _columns([model.stat_column(name, 0) for name in model.metric_names])
     WIDEST = model.series_column(EXCURSION)
+    IS_PEAK = _mask(peak_angles(model), N_SERIES)
     assert set(collapsing(model)) <= set(detected(model))
 
     @wp.func
@@ -165,6 +177,32 @@ def _build(real, model: Model):
         if IS_COUNT[m] != 0:
             var = wp.max(var, f64(1.0) / f64(n + 2))
         return wp.sqrt(var * (f64(1.0) + rho) / (f64(1.0) - rho) / f64(n_mean))
+
+    @wp.func
+    def repeats(series: wp.array3d(dtype=f32), i: int, j: int) -> bool:
+        """Whether every pendulum's peak angle of cycle j repeats cycle j - 1's
+        (kernels/lock.py: within LOCK_TOLERANCE of itself, both above LOCK_FLOOR)."""
+        ok = bool(True)  # noqa: UP018 (Warp: a variable that the loop may change)
+        for m in range(N_SERIES):
+            if IS_PEAK[m] != 0:
+                a = f64(series[i, j - 1, m])
+                b = f64(series[i, j, m])
+                if not (a > f64(LOCK_FLOOR) and b > f64(LOCK_FLOOR)):
+                    ok = False
+                elif wp.abs(b - a) > f64(LOCK_TOLERANCE) * wp.max(a, b):
+                    ok = False
+        return ok
+
+    @wp.func
+    def locked(series: wp.array3d(dtype=f32), i: int, j: int) -> bool:
+        """Whether cycle j of design i is locked: its peaks and the LOCK_RUN - 1 cycles'
+        before it repeat from each cycle to the next (False before cycle LOCK_RUN - 1)."""
+        ok = j >= LOCK_RUN - 1
+        if ok:
+            for back in range(LOCK_RUN - 1):
+                if not repeats(series, i, j - back):
+                    ok = False
+        return ok
 
     @wp.kernel(module="unique", enable_backward=False)
     def settle(
@@ -254,6 +292,12 @@ def _build(real, model: Model):
             widest = wp.max(widest, series[i, w + j, wp.static(WIDEST)])
         stats[i, S_BORE_MIN] = f64(real(0.5) * params[i, wp.static(model.P["bore"])]) - f64(widest)
         stats[i, S_CYCLES] = f64(n)
+        n_locked = 0
+        for j in range(n):
+            if locked(series, i, w + j):
+                n_locked = n_locked + 1
+        stats[i, S_LOCKED] = f64(n_locked)
+        stats[i, S_LOCKED_END] = wp.where(locked(series, i, w + n - 1), f64(1.0), f64(0.0))
 
     assert N_SERIES == N_METRICS + 1
     return settle, window_stats

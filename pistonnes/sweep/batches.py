@@ -16,6 +16,7 @@ from ..layout import Model
 from .grid import Chunk, Grid, config_at
 from .runner import Batch, design_row
 from .scenarios import initial_for
+from .starts import chunk_initial
 
 DRIVE_CACHE = 32  # drives kept by a sweep (about 28 MB each on the host at the default horizon)
 
@@ -97,7 +98,8 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives, model: Model | None = 
     """Per-design parameter rows of a chunk (in the layout of the config's absorbers,
     Config.row_model, which the 2-DOF baseline reads too) and the drives of its
     operating points; initial states, where the chunk has them, for ``model`` (default:
-    the config's, Config.model), every pendulum started as the first."""
+    the config's, Config.model), every pendulum started as the first. With ``[solver]
+    replicates`` k >= 2 each row is k rows, from the k starts (pistonnes.sweep.starts)."""
     layout = grid.base.row_model
     params = np.repeat(design_row(grid.base)[None, :], len(chunk.ids), axis=0)
     for name, values in chunk.values.items():
@@ -107,9 +109,15 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives, model: Model | None = 
         if column in layout.P and (name.split(".")[0] in ("piston", "absorber") or name == "engine.bore"):
             params[:, layout.P[column]] = values
     unique, inverse = np.unique(chunk.drive_id, return_inverse=True)
+    initial = chunk.initial
+    k = grid.base.solver.replicates
+    if k > 1:  # replicate r of row i is row i k + r, from start r (pistonnes.sweep.starts)
+        params = np.repeat(params, k, axis=0)
+        inverse = np.repeat(inverse, k)
+        initial = chunk_initial(grid, chunk)
     return Batch(
         params=params,
         op_index=inverse.astype(np.int64),
         drives=tuple(drives.get_many(unique)),
-        initial=initial_for(model or grid.base.model, chunk.initial),
+        initial=initial_for(model or grid.base.model, initial),
     )

@@ -84,8 +84,9 @@ class Work:
     def of(cls, solver, absorber: bool, n_designs: int, n_ops: int, mean_inverse_rpm: float) -> Work:
         """``mean_inverse_rpm``: the mean of 1 / speed_rpm over the designs (and over the
         operating points: both spread evenly over the speeds). Without the absorber a
-        design costs nothing: its rows are its baseline's."""
-        steps = (solver.warmup_cycles + solver.eval_cycles) * 120.0 / solver.dt
+        design costs nothing: its rows are its baseline's. Each of ``[solver] replicates``
+        is a run of its own."""
+        steps = solver.replicates * (solver.warmup_cycles + solver.eval_cycles) * 120.0 / solver.dt
         per_design = steps if absorber else 0.0
         per_baseline = steps * BASELINE_STEP_COST
         return cls(

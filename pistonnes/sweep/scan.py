@@ -46,7 +46,7 @@ from .executors import (
 from .grid import Grid, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
 from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work, inverse_rpm_sum, mean_inverse_rpm
-from .tables import _baseline_rows, baseline_frame, design_frame, parameter_units, scenario_metadata
+from .tables import _baseline_rows, baseline_tables, design_tables, parameter_units, scenario_metadata
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
@@ -292,6 +292,7 @@ class _SweepRun:
         self.integrate_s = 0.0
         self.write_s = 0.0
         self.chunks_run = 0
+        self.base_replicates: pd.DataFrame | None = None  # op-major, with [solver] replicates k >= 2
 
     def report(self, phase: str) -> None:
         if self.progress:
@@ -405,13 +406,18 @@ class _SweepRun:
         """Phase 1: the 2-DOF run of every operating point, written once all are done
         (or read back when a resumed run finds them), indexed by op_id."""
         grid, solver = self.grid, self.plan.cfg.solver
+        replicated = solver.replicates > 1
         if self.manifest.baselines_done:
             baselines = self.folder.read_baselines().to_pandas()
+            if replicated:
+                self.base_replicates = self.folder.read_baseline_replicates().to_pandas()
         else:
-            frames = []
+            frames, replicate_frames = [], []
 
             def baseline_done(chunk, res):
-                frames.append(baseline_frame(grid, chunk, res))
+                frame, replicates = baseline_tables(grid, chunk, res)
+                frames.append(frame)
+                replicate_frames.append(replicates)
                 self.integrate_s += res.run_s
                 self.baselines_done += len(chunk.ids)
                 self.clock.chunk_done(self.clock.work.per_baseline * inverse_rpm_sum(grid, chunk))
@@ -423,6 +429,10 @@ class _SweepRun:
             run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
             t0 = time.perf_counter()
+            if replicated:  # before the baselines: a run that finds those done finds these
+                reps = pd.concat(replicate_frames, ignore_index=True)
+                self.base_replicates = reps.sort_values(["op_id", "replicate"], kind="stable", ignore_index=True)
+                self.folder.write_baseline_replicates(to_arrow(self.base_replicates, self.meta, self.units))
             self.folder.write_baselines(to_arrow(baselines, self.meta, self.units))
             self.manifest.record_baselines(len(baselines))
             self.write_s += time.perf_counter() - t0
@@ -436,12 +446,18 @@ class _SweepRun:
 
         def design_done(key, res):
             k, chunk = key
-            frame = (
-                design_frame(grid, chunk, res, baselines) if res is not None else _baseline_rows(grid, chunk, baselines)
-            )
+            replicates = None
+            if res is not None:
+                frame, replicates = design_tables(grid, chunk, res, baselines, self.base_replicates)
+            else:
+                frame = _baseline_rows(grid, chunk, baselines)
             t0 = time.perf_counter()
+            rep_files = []
+            if replicates is not None:  # before the designs: a chunk's files are recorded together
+                rep_files = self.folder.write_chunk(k, to_arrow(replicates, self.meta, self.units), "replicates")
             files = self.folder.write_chunk(k, to_arrow(frame, self.meta, self.units))
-            manifest.record_chunk(k, files, len(frame), frame["status"].astype(str).value_counts().to_dict())
+            status = frame["status"].astype(str).value_counts().to_dict()
+            manifest.record_chunk(k, files, len(frame), status, rep_files)
             self.write_s += time.perf_counter() - t0
             self.chunks_run += 1
             if res is not None:

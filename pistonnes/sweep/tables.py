@@ -19,9 +19,18 @@ import numpy as np
 import pandas as pd
 
 from ..config import column_of, field_spec
-from ..layout import METRIC_NAMES
-from ..statistics import PENDULUM_ONLY, improvement_columns, metric_columns
+from ..layout import METRIC_NAMES, as_model
+from ..statistics import (
+    PENDULUM_ONLY,
+    improvement_columns,
+    metric_columns,
+    replicate_improvements,
+    replicate_summary,
+)
 from .grid import Chunk, Grid
+from .starts import START_COLUMNS, chunk_initial
+
+BASE_COLUMNS = ("status", "cycles", "stationary", "warmup_used", "replicates")  # a design's base_* besides the metrics
 
 
 def parameter_units(grid: Grid) -> dict[str, str]:
@@ -55,22 +64,66 @@ def _scenario_columns(grid: Grid, chunk: Chunk, kinds) -> dict[str, np.ndarray]:
     return out
 
 
-def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
-    """Rows of a chunk of operating points from its 2-DOF BatchResult."""
-    df = metric_columns(res.stats, res.flags, False).drop(
-        columns=[*(m + suffix for m in PENDULUM_ONLY for suffix in ("", "_std", "_se")), "bore_margin"]
-    )
+def _metrics(grid: Grid, chunk: Chunk, res, model) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+    """A chunk's metric columns per row of the chunk, and per replicate where ``[solver]
+    replicates`` k >= 2 (replicate_summary; with the replicates' starts); with k = 1 the
+    one run's, with ``capture_probability`` from its end, ``<metric>_sd_starts`` null."""
+    rows = metric_columns(res.stats, res.flags, model)
+    k = grid.base.solver.replicates
+    if k == 1:
+        one = as_model(model)
+        extra = {name + "_sd_starts": np.full(len(rows), np.nan) for name in one.metric_names}
+        end = rows["locked_end"].to_numpy(dtype=np.float64, na_value=np.nan)
+        extra.update(capture_probability=end, replicates=np.ones(len(rows), dtype=np.int64))
+        return pd.concat([rows, pd.DataFrame(extra, copy=False)], axis=1), None
+    per_design, per_replicate = replicate_summary(rows, k, model)
+    starts = chunk_initial(grid, chunk)
+    for j, name in enumerate(START_COLUMNS):
+        per_replicate.insert(1 + j, name, starts[:, j])
+    return per_design, per_replicate
+
+
+def baseline_tables(grid: Grid, chunk: Chunk, res) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+    """Rows of a chunk of operating points from its 2-DOF BatchResult, and with k >= 2
+    replicates their replicates' rows (op_id, replicate, the start's eccentricities,
+    metrics; op-major)."""
+    metrics, replicates = _metrics(grid, chunk, res, False)
+    pendulum = [m + suffix for m in PENDULUM_ONLY for suffix in ("", "_std", "_se", "_sd_starts")]
+    lock = ["bore_margin", "locked_share", "locked_end", "capture_probability"]
+    df = metrics.drop(columns=[*pendulum, *lock])
     scenario = _scenario_columns(grid, chunk, ("drive", "piston"))
     values = {column_of(name): v for name, v in chunk.values.items() if name.split(".")[-1] not in scenario}
     lead = pd.DataFrame({"op_id": chunk.ids, **values, **scenario})
-    return pd.concat([lead, df], axis=1)
+    if replicates is not None:
+        k = grid.base.solver.replicates
+        keep = [c for c in replicates.columns if c not in (*pendulum, *lock, "start_gamma")]
+        replicates = pd.concat(
+            [pd.DataFrame({"op_id": np.repeat(chunk.ids, k)}), replicates[keep].reset_index(drop=True)], axis=1
+        )
+    return pd.concat([lead, df], axis=1), replicates
 
 
-def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.DataFrame:
+def baseline_frame(grid: Grid, chunk: Chunk, res) -> pd.DataFrame:
+    """Rows of a chunk of operating points from its 2-DOF BatchResult."""
+    return baseline_tables(grid, chunk, res)[0]
+
+
+def _base_replicate_rows(base_replicates: pd.DataFrame, op_id: np.ndarray, k: int) -> pd.DataFrame:
+    """The baseline replicates of each design's operating point, aligned with its own
+    (replicate r of design i at row i k + r); ``base_replicates`` op-major, every op_id."""
+    at = np.repeat(np.asarray(op_id, dtype=np.int64) * k, k) + np.tile(np.arange(k), len(op_id))
+    return base_replicates.iloc[at].reset_index(drop=True)
+
+
+def design_tables(
+    grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame, base_replicates: pd.DataFrame | None = None
+) -> tuple[pd.DataFrame, pd.DataFrame | None]:
     """Rows of a chunk of designs from its BatchResult (of the model it ran: one
     pendulum's columns plain, n pendulums' numbered, ``gamma_peak_2``) and the baselines
-    table (indexed by op_id)."""
-    metrics = metric_columns(res.stats, res.flags, res.model)
+    table (indexed by op_id); with k >= 2 replicates, also its replicates' rows (design_id,
+    op_id, replicate, the start, each replicate's metrics and improvement over the
+    baseline's same replicate), from the baselines' replicates (op-major, every op_id)."""
+    metrics, replicates = _metrics(grid, chunk, res, res.model)
     base = baselines.iloc[chunk.op_id].reset_index(drop=True)
     lead = pd.DataFrame(
         {
@@ -80,13 +133,26 @@ def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame) -> pd.D
             **_scenario_columns(grid, chunk, ("drive", "piston", "initial")),
         }
     )
-    improvements = improvement_columns(metrics, base)
+    if replicates is None:
+        improvements = improvement_columns(metrics, base)
+    else:
+        k = grid.base.solver.replicates
+        base_rows = _base_replicate_rows(base_replicates, chunk.op_id, k)
+        improvements = replicate_improvements(metrics, base, replicates, base_rows, k)
+        own = improvement_columns(replicates, base_rows)
+        ids = pd.DataFrame({"design_id": np.repeat(chunk.ids, k), "op_id": np.repeat(chunk.op_id, k)})
+        replicates = pd.concat([ids, replicates.reset_index(drop=True), own], axis=1)
     base_cols = {
         "base_" + c: base[c]
         for c in base.columns
-        if c in METRIC_NAMES or c.endswith(("_std", "_se")) or c in ("status", "cycles", "stationary", "warmup_used")
+        if c in METRIC_NAMES or c.endswith(("_std", "_se", "_sd_starts")) or c in BASE_COLUMNS
     }
-    return pd.concat([lead, metrics, improvements, pd.DataFrame(base_cols)], axis=1)
+    return pd.concat([lead, metrics, improvements, pd.DataFrame(base_cols)], axis=1), replicates
+
+
+def design_frame(grid: Grid, chunk: Chunk, res, baselines: pd.DataFrame, base_replicates=None) -> pd.DataFrame:
+    """design_tables' rows of the designs alone."""
+    return design_tables(grid, chunk, res, baselines, base_replicates)[0]
 
 
 def _baseline_rows(grid: Grid, chunk: Chunk, baselines: pd.DataFrame) -> pd.DataFrame:
