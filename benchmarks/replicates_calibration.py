@@ -1,0 +1,181 @@
+"""Are a design's reported value and standard error honest over its starts? The
+calibration study behind [solver] replicates (docs/convergence.md, "Replicates").
+
+A lightly damped pendulum may lock into a periodic orbit (NES capture) or not, and which
+one, and when, depends on its start; one trajectory's time average, and its error bar,
+then says little about the design. For each design of a grid spanning c_t 0-0.045
+(0 and 0.0015 included), k_t 10-110, two engine speeds, two pendulum lengths and two mass
+ratios:
+
+- A, the default: ``replicates`` starts of fresh set 0 (pistonnes.sweep.starts), each
+  with the default solver (warm-up until stationary, eval_cycles evaluation cycles); its
+  mean and standard error as the sweep reports them (statistics.replicate_summary);
+- B, an independent long estimate: LONG_STARTS other starts (fresh set 1), each after
+  LONG_WARMUP warm-up cycles, over LONG_CYCLES evaluation cycles, estimated the same way.
+
+If A's standard error is honest, z = (A - B) / sqrt(se_A^2 + se_B^2) has rms about 1
+for every c_t (severity top and bottom, energy) and |z| > 3 is rare. Designs that A
+flags (not ok: unsettled, outside the bore) are counted and left out of z.
+
+    python benchmarks/replicates_calibration.py [--reduced] [--replicates K] [--eval-cycles N] [--out FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as cf
+import dataclasses
+import itertools
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from pistonnes.config import Config  # noqa: E402
+from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
+from pistonnes.host import available_cores  # noqa: E402
+from pistonnes.layout import P  # noqa: E402
+from pistonnes.statistics import metric_columns, replicate_summary  # noqa: E402
+from pistonnes.sweep.runner import Batch, design_row, integrate  # noqa: E402
+from pistonnes.sweep.starts import replicate_initial  # noqa: E402
+
+METRICS = ("severity_top", "severity_bottom", "energy")
+C_T = (0.0, 0.0015, 0.0025, 0.005, 0.01, 0.02, 0.045)
+SPEEDS = (3000.0, 4200.0)
+L_T = (0.04, 0.06)
+MASS_RATIO = (0.1, 0.15)
+LONG_STARTS, LONG_WARMUP, LONG_CYCLES = 8, 100, 40
+
+
+def design_set(reduced: bool) -> list[dict]:
+    """The designs: every c_t x k_t x speed x L_t x mass ratio (168 reduced, 336 full)."""
+    k_t = (10.0, 60.0, 110.0) if reduced else (10.0, 30.0, 50.0, 70.0, 90.0, 110.0)
+    return [
+        dict(c_t=c, k_t=k, speed_rpm=v, L_t=lt, mass_ratio=mu)
+        for c, k, v, lt, mu in itertools.product(C_T, k_t, SPEEDS, L_T, MASS_RATIO)
+    ]
+
+
+def _integrate(cfg: Config, rows: list[dict], solver, k: int, fresh: int) -> pd.DataFrame:
+    """Every design of ``rows`` (one speed) from k starts of fresh set ``fresh``, on the CPU
+    over the cores: replicate_summary's rows, one per design."""
+    drive = build_drive(OperatingPoint.from_config(cfg), solver.dt, solver.max_cycles)
+    params = np.repeat(design_row(cfg)[None, :], len(rows), axis=0)
+    for row, d in zip(params, rows, strict=True):
+        for name in ("k_t", "c_t", "L_t", "mass_ratio"):
+            row[P[name]] = d[name]
+    initial = replicate_initial(params[:, P["clearance"]], None, k, solver.start_seed, fresh, solver.start_angle, False)
+    params = np.repeat(params, k, axis=0)
+    parts = np.array_split(np.arange(len(params)), min(available_cores(), len(params)))
+    with cf.ThreadPoolExecutor(len(parts)) as pool:
+        futures = [
+            pool.submit(
+                integrate,
+                Batch(params[p], np.zeros(len(p), np.int64), (drive,), initial[p]),
+                solver,
+                True,
+                "cpu",
+            )
+            for p in parts
+        ]
+        results = [f.result() for f in futures]
+    stats = np.concatenate([r.stats for r in results])
+    flags = np.concatenate([r.flags for r in results])
+    return replicate_summary(metric_columns(stats, flags, True), k, True)[0]
+
+
+def calibration(reduced: bool, replicates: int = 4, eval_cycles: int | None = None) -> pd.DataFrame:
+    """One row per design and metric: A's and B's means and standard errors, z, A's status."""
+    base = Config()
+    default = base.solver if eval_cycles is None else dataclasses.replace(base.solver, eval_cycles=eval_cycles)
+    long = dataclasses.replace(
+        base.solver, warmup_cycles=LONG_WARMUP, max_warmup_cycles=LONG_WARMUP, eval_cycles=LONG_CYCLES
+    )
+    designs = design_set(reduced)
+    out = []
+    for speed in SPEEDS:
+        rows = [d for d in designs if d["speed_rpm"] == speed]
+        cfg = base.replace(**{"speed.speed_rpm": speed})
+        a = _integrate(cfg, rows, default, replicates, fresh=0)
+        b = _integrate(cfg, rows, long, LONG_STARTS, fresh=1)
+        for i, d in enumerate(rows):
+            for m in METRICS:
+                se = np.hypot(a[m + "_se"].iloc[i], b[m + "_se"].iloc[i])
+                out.append(
+                    dict(
+                        **d,
+                        metric=m,
+                        a=a[m].iloc[i],
+                        se_a=a[m + "_se"].iloc[i],
+                        b=b[m].iloc[i],
+                        se_b=b[m + "_se"].iloc[i],
+                        z=(a[m].iloc[i] - b[m].iloc[i]) / se,
+                        status=str(a["status"].iloc[i]),
+                        capture_a=a["capture_probability"].iloc[i],
+                        capture_b=b["capture_probability"].iloc[i],
+                    )
+                )
+    return pd.DataFrame(out)
+
+
+def rms(z) -> float:
+    z = np.asarray(z, dtype=float)
+    return float(np.sqrt(np.mean(z**2))) if len(z) else float("nan")
+
+
+def summary(study: pd.DataFrame) -> pd.DataFrame:
+    """Per c_t: designs, flagged, rms z of each metric and of all, share |z| > 3."""
+    rows = []
+    for c_t, g in study.groupby("c_t"):
+        ok = g[g["status"] == "ok"]
+        designs = g.drop_duplicates(["k_t", "speed_rpm", "L_t", "mass_ratio"])
+        row = dict(
+            c_t=c_t,
+            designs=len(designs),
+            flagged=int((designs["status"] != "ok").sum()),
+            capture_a=float(designs["capture_a"].mean()),
+            capture_b=float(designs["capture_b"].mean()),
+        )
+        for m in METRICS:
+            row["rms_" + m] = rms(ok.loc[ok["metric"] == m, "z"])
+        row["rms_all"] = rms(ok["z"])
+        row["share_over_3"] = float(np.mean(np.abs(ok["z"]) > 3)) if len(ok) else float("nan")
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reduced", action="store_true", help="3 stiffnesses instead of 6 (168 designs; CI's size)")
+    ap.add_argument(
+        "--replicates", type=int, default=None, help="starts of the default estimate (default: the config's)"
+    )
+    ap.add_argument("--eval-cycles", type=int, default=None)
+    ap.add_argument("--out", type=Path, default=None, help="write the table as Markdown here")
+    args = ap.parse_args(argv)
+    k = args.replicates or Config().solver.replicates
+    t0 = time.perf_counter()
+    study = calibration(args.reduced, k, args.eval_cycles)
+    table = summary(study)
+    ok = study[study["status"] == "ok"]
+    text = table.to_markdown(index=False, floatfmt=".3g") if hasattr(table, "to_markdown") else table.to_string()
+    lines = [
+        text,
+        "",
+        f"replicates {k}, eval_cycles {args.eval_cycles or Config().solver.eval_cycles}: all ok designs rms z "
+        f"{rms(ok['z']):.2f}, |z| > 3 in {100 * np.mean(np.abs(ok['z']) > 3):.1f} % of {len(ok)} comparisons; "
+        f"{time.perf_counter() - t0:.0f} s",
+    ]
+    print("\n".join(lines))
+    if args.out:
+        args.out.write_text("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
