@@ -149,6 +149,18 @@ def summary(study: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def markdown(table: pd.DataFrame) -> str:
+    """A Markdown table, numbers to 3 significant digits."""
+
+    def cell(v) -> str:
+        return f"{v:.3g}" if isinstance(v, float) else str(v)
+
+    head = "| " + " | ".join(table.columns) + " |"
+    rule = "|" + "---|" * len(table.columns)
+    rows = ["| " + " | ".join(cell(v) for v in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join([head, rule, *rows])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reduced", action="store_true", help="3 stiffnesses instead of 6 (168 designs; CI's size)")
@@ -163,7 +175,7 @@ def main(argv=None) -> int:
     study = calibration(args.reduced, k, args.eval_cycles)
     table = summary(study)
     ok = study[study["status"] == "ok"]
-    text = table.to_markdown(index=False, floatfmt=".3g") if hasattr(table, "to_markdown") else table.to_string()
+    text = markdown(table)
     lines = [
         text,
         "",
