@@ -89,12 +89,14 @@ def _integrate(cfg: Config, rows: list[dict], solver, k: int, fresh: int) -> pd.
     return replicate_summary(metric_columns(stats, flags, True), k, True)[0]
 
 
-def calibration(reduced: bool, replicates: int = 4, eval_cycles: int | None = None) -> pd.DataFrame:
-    """One row per design and metric: A's and B's means and standard errors, z, A's status."""
+def calibration(reduced: bool, replicates: int | None = None, long_warmup: int = LONG_WARMUP, **solver) -> pd.DataFrame:
+    """One row per design and metric: A's and B's means and standard errors, z, A's
+    status; ``solver``: [solver] keys of A that differ from the defaults."""
     base = Config()
-    default = base.solver if eval_cycles is None else dataclasses.replace(base.solver, eval_cycles=eval_cycles)
+    default = dataclasses.replace(base.solver, **solver)
+    replicates = replicates or default.replicates
     long = dataclasses.replace(
-        base.solver, warmup_cycles=LONG_WARMUP, max_warmup_cycles=LONG_WARMUP, eval_cycles=LONG_CYCLES
+        base.solver, warmup_cycles=long_warmup, max_warmup_cycles=long_warmup, eval_cycles=LONG_CYCLES
     )
     designs = design_set(reduced)
     out = []
@@ -118,6 +120,7 @@ def calibration(reduced: bool, replicates: int = 4, eval_cycles: int | None = No
                         status=str(a["status"].iloc[i]),
                         capture_a=a["capture_probability"].iloc[i],
                         capture_b=b["capture_probability"].iloc[i],
+                        warmup_a=a["warmup_used"].iloc[i],
                     )
                 )
     return pd.DataFrame(out)
@@ -168,18 +171,26 @@ def main(argv=None) -> int:
         "--replicates", type=int, default=None, help="starts of the default estimate (default: the config's)"
     )
     ap.add_argument("--eval-cycles", type=int, default=None)
+    ap.add_argument("--decay-times", type=float, default=None, help="A's warmup_decay_times (default: the config's)")
+    ap.add_argument("--max-warmup", type=int, default=None, help="A's max_warmup_cycles (default: the config's)")
+    ap.add_argument("--long-warmup", type=int, default=LONG_WARMUP, help="B's warm-up cycles")
+    ap.add_argument("--save", type=Path, default=None, help="write every comparison here (Parquet)")
     ap.add_argument("--out", type=Path, default=None, help="write the table as Markdown here")
     args = ap.parse_args(argv)
     k = args.replicates or Config().solver.replicates
+    asked = dict(eval_cycles=args.eval_cycles, warmup_decay_times=args.decay_times, max_warmup_cycles=args.max_warmup)
+    solver = {key: v for key, v in asked.items() if v is not None}
     t0 = time.perf_counter()
-    study = calibration(args.reduced, k, args.eval_cycles)
+    study = calibration(args.reduced, k, args.long_warmup, **solver)
+    if args.save:
+        study.to_parquet(args.save)
     table = summary(study)
     ok = study[study["status"] == "ok"]
     text = markdown(table)
     lines = [
         text,
         "",
-        f"replicates {k}, eval_cycles {args.eval_cycles or Config().solver.eval_cycles}: all ok designs rms z "
+        f"replicates {k}, {solver or 'default solver'}, B after {args.long_warmup} cycles: all ok designs rms z "
         f"{rms(ok['z']):.2f}, |z| > 3 in {100 * np.mean(np.abs(ok['z']) > 3):.1f} % of {len(ok)} comparisons; "
         f"{time.perf_counter() - t0:.0f} s",
     ]

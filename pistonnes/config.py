@@ -223,6 +223,12 @@ class Solver:
         at_least(0),
     )
     eval_cycles: int = param(10, "-", "engine cycles measured for the cycle statistics", at_least(1))
+    warmup_decay_times: float = param(
+        0.0,
+        "-",
+        "least warm-up of a damped pendulum, in its decay times 2 m_t L_t^2 / c_t, before its window is checked (docs/convergence.md, 'Replicates')",
+        nonnegative,
+    )
     max_warmup_cycles: int = param(
         40,
         "-",

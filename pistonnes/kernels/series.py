@@ -213,7 +213,7 @@ def _build(real, model: Model):
         queue: int,
         flags: wp.array(dtype=wp.int32),
         k: int,
-        warmup_cycles: int,
+        warmup: wp.array(dtype=wp.int32),
         eval_cycles: int,
         max_cycles: int,
         stats: wp.array2d(dtype=f64),
@@ -221,7 +221,8 @@ def _build(real, model: Model):
     ):
         """After cycle k (k + 1 cycles recorded) of the designs active[first] ..
         active[first + running[queue] - 1] (a thread beyond returns): SETTLED
-        once its last eval_cycles cycles (the window) follow at least warmup_cycles and
+        once its last eval_cycles cycles (the window) follow at least warmup[i] cycles
+        (its least warm-up: pistonnes.sweep.warmup) and
         agree with the eval_cycles before them; UNSETTLED when the run's last cycle
         (max_cycles - 1) is done without that, with the last cycles as its window. Where
         the run cannot hold a check (checks_stationarity), the window follows
@@ -236,6 +237,7 @@ def _build(real, model: Model):
             return
         recorded = k + 1
         n = eval_cycles
+        warmup_cycles = warmup[i]
         if not (n >= 2 and max_cycles >= warmup_cycles + 2 * n):
             if recorded >= warmup_cycles + n:
                 state[i] = SETTLED

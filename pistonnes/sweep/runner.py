@@ -21,6 +21,7 @@ from ..kernels.series import build as series_kernels
 from ..kernels.series import checks_stationarity
 from ..layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
 from .launch_plan import MIN_STREAM_DESIGNS, LaunchPlan  # noqa: F401 (MIN_STREAM_DESIGNS re-exported)
+from .warmup import cycle_seconds, least_warmup
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
 
@@ -140,6 +141,7 @@ class Workspace:
         self.active = wp.zeros(capacity, dtype=wp.int32, device=device)
         self.spare = wp.zeros(capacity, dtype=wp.int32, device=device)  # the list compaction writes
         self.state = wp.zeros(capacity, dtype=wp.int32, device=device)
+        self.warmup = wp.zeros(capacity, dtype=wp.int32, device=device)  # each design's least warm-up [cycles]
         self.series = wp.zeros((capacity, max(1, int(cycles)), m.n_series), dtype=wp.float32, device=device)
 
     def serves(self, model: Model) -> bool:
@@ -155,7 +157,7 @@ class Workspace:
     @property
     def nbytes(self) -> int:
         arrays = (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket)
-        arrays += (self.active, self.spare, self.state, self.series)
+        arrays += (self.active, self.spare, self.state, self.warmup, self.series)
         return sum(a.capacity for a in arrays)
 
     @staticmethod
@@ -166,12 +168,13 @@ class Workspace:
         real = 8 if wp_real == wp.float64 else 4
         carry = wp.types.type_size_in_bytes(carry_struct(wp_real, m))
         return (
-            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 5 + carry + m.series_bytes * cycles
+            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 6 + carry + m.series_bytes * cycles
         )
 
-    def load(self, batch: Batch, order: np.ndarray | None = None) -> None:
+    def load(self, batch: Batch, order: np.ndarray | None = None, warmup: np.ndarray | None = None) -> None:
         """Copy a batch's per-design inputs in and reset the outputs; ``order``, the
-        designs' slots in the order threads take them (default: slot order)."""
+        designs' slots in the order threads take them (default: slot order); ``warmup``
+        each design's least warm-up [cycles] (pistonnes.sweep.warmup; default 0)."""
         n = batch.size
         if n > self.capacity:
             raise ValueError(f"batch of {n} designs exceeds the workspace's {self.capacity}")
@@ -188,6 +191,7 @@ class Workspace:
             (self.flags, np.zeros(n, dtype=np.int32)),
             (self.active, np.arange(n, dtype=np.int32) if order is None else np.asarray(order, dtype=np.int32)),
             (self.state, np.zeros(n, dtype=np.int32)),
+            (self.warmup, np.zeros(n, dtype=np.int32) if warmup is None else np.asarray(warmup, dtype=np.int32)),
         ):
             wp.copy(dst, wp.array(src, dtype=dst.dtype, device=self.device), count=src.size)
         self.series.zero_()
@@ -280,7 +284,8 @@ def integrate(
     if ws.device != device or ws.precision != solver.precision or not ws.serves(model):
         raise ValueError(f"the workspace belongs to another device, precision or model than {model.name}")
     ws.ensure_cycles(n_cycles)
-    ws.load(batch, thread_order(batch, tuning, model))
+    least = least_warmup(batch.params, cycle_seconds(batch.drives, batch.op_index), model, solver)
+    ws.load(batch, thread_order(batch, tuning, model), least)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
@@ -328,7 +333,7 @@ def integrate(
                     **lists,
                     flags=ws.flags,
                     k=k,
-                    warmup_cycles=int(solver.warmup_cycles),
+                    warmup=ws.warmup,
                     eval_cycles=int(solver.eval_cycles),
                     max_cycles=int(n_cycles),
                     stats=ws.stats,
