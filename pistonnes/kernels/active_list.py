@@ -25,9 +25,14 @@ from __future__ import annotations
 
 import warp as wp
 
+from .cpu_target import baseline
 from .series import RUNNING
+from .tuning import WARP_CPU_FLAGS
 
 TILE = 256  # list entries a thread of count_running and scatter_running covers
+# integers only, so any instruction set gives the same bits: the architecture's named
+# baseline, known at import without asking Warp about the CPU (kernels/cpu_target.py)
+CPU_OPTIONS = {"cpu_compiler_flags": f"-target-cpu {baseline()} {WARP_CPU_FLAGS}"}
 
 
 def tiles(count: int) -> int:
@@ -35,7 +40,7 @@ def tiles(count: int) -> int:
     return max(1, -(-int(count) // TILE))
 
 
-@wp.kernel(module="unique", enable_backward=False)
+@wp.kernel(module="unique", enable_backward=False, module_options=CPU_OPTIONS)
 def count_running(
     active: wp.array(dtype=wp.int32),
     first: int,
@@ -56,7 +61,7 @@ def count_running(
     tile_counts[j] = c
 
 
-@wp.kernel(module="unique", enable_backward=False)
+@wp.kernel(module="unique", enable_backward=False, module_options=CPU_OPTIONS)
 def tile_offsets(
     tile_counts: wp.array(dtype=wp.int32),
     running: wp.array(dtype=wp.int32),
@@ -75,7 +80,7 @@ def tile_offsets(
     running[queue] = total
 
 
-@wp.kernel(module="unique", enable_backward=False)
+@wp.kernel(module="unique", enable_backward=False, module_options=CPU_OPTIONS)
 def scatter_running(
     active: wp.array(dtype=wp.int32),
     first: int,

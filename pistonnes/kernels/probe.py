@@ -9,6 +9,7 @@ import warp as wp
 from ..layout import Model, as_model
 from . import eom
 from .cache import built_once
+from .tuning import cpu_compiler_flags
 
 
 def acceleration_kernel(real, model):
@@ -23,8 +24,9 @@ def acceleration_kernel(real, model):
 def _acceleration_kernel(real, model: Model):
     E = eom.build(real, model)
     dofs = model.dofs
+    cpu_options = {"cpu_compiler_flags": cpu_compiler_flags()}  # the named target, as the integrator's
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options=cpu_options)
     def probe(
         params: wp.array2d(dtype=real),
         state: wp.array2d(dtype=real),

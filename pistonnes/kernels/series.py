@@ -28,6 +28,7 @@ from ..layout import (
     Model,
 )
 from .cache import built_once
+from .tuning import cpu_compiler_flags
 
 f32 = wp.float32
 f64 = wp.float64
@@ -106,6 +107,7 @@ def _build(real, model: Model):
     STATS_OF = _columns([model.stat_column(name, 0) for name in model.metric_names])
     WIDEST = model.series_column(EXCURSION)
     assert set(collapsing(model)) <= set(detected(model))
+    cpu_options = {"cpu_compiler_flags": cpu_compiler_flags()}  # the named target, as the integrator's
 
     @wp.func
     def segment(series: wp.array3d(dtype=f32), i: int, m: int, start: int, n: int):
@@ -166,7 +168,7 @@ def _build(real, model: Model):
             var = wp.max(var, f64(1.0) / f64(n + 2))
         return wp.sqrt(var * (f64(1.0) + rho) / (f64(1.0) - rho) / f64(n_mean))
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options=cpu_options)
     def settle(
         series: wp.array3d(dtype=f32),
         active: wp.array(dtype=wp.int32),
@@ -215,7 +217,7 @@ def _build(real, model: Model):
             stats[i, S_WARMUP] = f64(recorded - n)
             stats[i, S_STATIONARY] = f64(0.0)
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options=cpu_options)
     def window_stats(
         series: wp.array3d(dtype=f32),
         params: wp.array2d(dtype=real),

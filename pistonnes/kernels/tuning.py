@@ -4,7 +4,9 @@ Every field of :class:`Tuning` changes how fast a batch runs and nothing it comp
 a dataset is bit-identical whatever the tuning (tests/test_tuning.py), for one pendulum
 or several (tests/test_model_slot.py). On the CPU that holds because the float64 build
 fuses each a * b + c as its own expression has it, whatever the code around it
-(CPU_FLAGS). What changes computed numbers (the predictor's order, the tolerances) is a
+(CPU_FLAGS). The CPU build's instruction set is not a tuning either: it is a named one,
+x86-64-v3, on every host that has it (kernels/cpu_target.py), so that the bits do not
+depend on the host's CPU, and every dataset records it. What changes computed numbers (the predictor's order, the tolerances) is a
 ``[solver]`` key of the config instead, hashed with it and recorded in every dataset.
 
 Nothing here reads the environment: benchmarks build a Tuning from a spec string
@@ -17,6 +19,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, replace
 
+from .cpu_target import cpu_target
+
 ACCEPTS = ("branch", "select")
 ORDERS = ("slots", "params")
 # what a Tuning left None is on each kind of device (Tuning.for_device). The CUDA values
@@ -26,22 +30,37 @@ DEVICE_DEFAULTS = {
     "cpu": dict(accept="branch", slices=1, streams=1),
     "cuda": dict(accept="select", slices=8, streams=3),
 }
-# Warp's own CPU flags, plus floating-point contraction: a * b + c becomes one fused
-# multiply-add, as nvcc does on the GPU by default (fewer instructions, shorter chains).
-# float32 keeps Warp's flags: with contraction its test designs (tests/test_precision.py)
-# took other rounding paths and 3 of 12 met stalled contact onsets that ran out of
-# iterations. float64 leaves out SLP vectorization (-fno-slp-vectorize): which of a
-# block's a * b + c it packs into vector operations, and so leaves unfused, follows the
-# shape of the code around them, so that with it the "branch" acceptance's metrics
-# taken by an if rounded otherwise than by selects; without it each multiply-add fuses
-# as its own expression has it, and the CPU kernel's speed moved by less than the
-# noise (benchmarks/RESULTS.md, ninth session). The flags decide rounding, so they are
-# fixed per precision, not a tuning.
+# The CPU kernels' compiler flags, besides the instruction set (kernels/cpu_target.py:
+# x86-64-v3, named, never the host's -march=native, so that every host that runs it
+# computes the same bits). WARP_CPU_FLAGS are Warp 1.19's default flags
+# (warp.config.cpu_compiler_flags) without their -march=native, spelled out so that a
+# Warp release with other defaults does not move a rounding here. float64 adds
+# floating-point contraction: a * b + c becomes one fused multiply-add, as nvcc does on
+# the GPU by default (fewer instructions, shorter chains). float32 has none: with
+# contraction its test designs (tests/test_precision.py) took other rounding paths and
+# 3 of 12 met stalled contact onsets that ran out of iterations. float64 leaves out SLP
+# vectorization (-fno-slp-vectorize): which of a block's a * b + c it packs into vector
+# operations, and so leaves unfused, follows the shape of the code around them, so that
+# with it the "branch" acceptance's metrics taken by an if rounded otherwise than by
+# selects; without it each multiply-add fuses as its own expression has it, and the CPU
+# kernel's speed moved by less than the noise (benchmarks/RESULTS.md, ninth session).
+# The flags decide rounding, so they are fixed per precision, not a tuning.
+WARP_CPU_FLAGS = (
+    "-mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000 -mllvm=-slp-recursion-max-depth=4"
+)
 CPU_FLAGS = {
-    "float64": "-march=native -mllvm=-inline-threshold=9000 -mllvm=-inline-cold-callsite-threshold=3000"
-    " -mllvm=-slp-recursion-max-depth=4 -ffp-contract=fast -fno-slp-vectorize",
-    "float32": "",
+    "float64": WARP_CPU_FLAGS + " -ffp-contract=fast -fno-slp-vectorize",
+    "float32": WARP_CPU_FLAGS,
 }
+
+
+def cpu_compiler_flags(precision: str | None = None) -> str:
+    """Warp's ``cpu_compiler_flags`` of a kernel: the target of this process
+    (cpu_target.cpu_target()) and CPU_FLAGS of ``precision`` ('float64', 'float32');
+    None: WARP_CPU_FLAGS, for the kernels of neither precision's time loop (the probe
+    of accelerations, the per-cycle statistics)."""
+    flags = WARP_CPU_FLAGS if precision is None else CPU_FLAGS[precision]
+    return f"{cpu_target().flag} {flags}"
 
 
 @dataclass(frozen=True)
@@ -150,9 +169,7 @@ class Tuning:
 
     def kernel_options(self, precision: str) -> dict:
         """Options of ``wp.kernel`` for this tuning and a precision ('float64', 'float32')."""
-        module_options = {"block_dim": self.block_dim}
-        if CPU_FLAGS[precision]:
-            module_options["cpu_compiler_flags"] = CPU_FLAGS[precision]
+        module_options = {"block_dim": self.block_dim, "cpu_compiler_flags": cpu_compiler_flags(precision)}
         options = dict(module_options=module_options, grid_stride=False)
         if self.max_registers is not None:
             options["cuda_max_registers"] = self.max_registers  # Warp allows no launch bounds with it
