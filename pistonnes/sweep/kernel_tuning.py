@@ -28,13 +28,21 @@ def resolve_tuning(tuning):
 
 def tuning_metadata(tuning, device_is_cuda: bool) -> dict:
     """``pistonnes.tuning`` of a dataset: the tuning asked for (its spec and fields) and
-    the fields it resolves to on the run's kind of device (Tuning.for_device)."""
-    return {
+    the fields it resolves to on the run's kind of device (Tuning.for_device); for a CPU
+    run also ``cpu_target``, the instruction set its kernels were compiled for
+    (kernels/cpu_target.py: its name, x86-64-v3 or a fallback, and why a fallback), which
+    decides its bits."""
+    meta = {
         "spec": tuning.spec(),
         "requested": tuning.to_dict(),
         "device_kind": "cuda" if device_is_cuda else "cpu",
         "resolved": tuning.for_device(device_is_cuda).to_dict(),
     }
+    if not device_is_cuda:
+        from ..kernels.cpu_target import cpu_target
+
+        meta["cpu_target"] = cpu_target().metadata()
+    return meta
 
 
 def _refuse_solver_keys(spec: str) -> None:
