@@ -32,6 +32,7 @@ from ..layout import (
 )
 from .cache import built_once
 from .lock import LOCK_FLOOR, LOCK_RUN, LOCK_TOLERANCE
+from .tuning import cpu_compiler_flags
 
 f32 = wp.float32
 f64 = wp.float64
@@ -118,6 +119,7 @@ def _build(real, model: Model):
     WIDEST = model.series_column(EXCURSION)
     IS_PEAK = _mask(peak_angles(model), N_SERIES)
     assert set(collapsing(model)) <= set(detected(model))
+    cpu_options = {"cpu_compiler_flags": cpu_compiler_flags()}  # the named target, as the integrator's
 
     @wp.func
     def segment(series: wp.array3d(dtype=f32), i: int, m: int, start: int, n: int):
@@ -204,7 +206,7 @@ def _build(real, model: Model):
                     ok = False
         return ok
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options=cpu_options)
     def settle(
         series: wp.array3d(dtype=f32),
         active: wp.array(dtype=wp.int32),
@@ -255,7 +257,7 @@ def _build(real, model: Model):
             stats[i, S_WARMUP] = f64(recorded - n)
             stats[i, S_STATIONARY] = f64(0.0)
 
-    @wp.kernel(module="unique", enable_backward=False)
+    @wp.kernel(module="unique", enable_backward=False, module_options=cpu_options)
     def window_stats(
         series: wp.array3d(dtype=f32),
         params: wp.array2d(dtype=real),
