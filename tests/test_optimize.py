@@ -44,10 +44,13 @@ m_pis = { distribution = "uniform", start = 0.19, stop = 0.34 }
 """
 
 
-def test_a_population_at_every_scenario_matches_the_sweep_of_the_same_designs(tmp_path):
+@pytest.mark.parametrize("replicates", [1, 3])
+def test_a_population_at_every_scenario_matches_the_sweep_of_the_same_designs(tmp_path, replicates):
     """The evaluator's rows are the sweep's: the same designs swept over the same
-    scenarios by run_sweep give the same numbers, and each scenario's baseline runs once."""
-    cfg = pistonnes.load_config(SMALL + "[sweep]\nspeed_rpm = [3000.0, 4200.0]\nk_t = [20.0, 80.0]\n" + SCENARIO_TEXT)
+    scenarios by run_sweep give the same numbers, and each scenario's baseline runs once;
+    with k = 3 replicates too (each improvement paired with its baseline's replicates)."""
+    solver = SMALL + f"replicates = {replicates}\nstart_seed = 7\n"
+    cfg = pistonnes.load_config(solver + "[sweep]\nspeed_rpm = [3000.0, 4200.0]\nk_t = [20.0, 80.0]\n" + SCENARIO_TEXT)
     pistonnes.run_sweep(cfg, tmp_path / "s", device="cpu")
     swept = pistonnes.read_sweep(tmp_path / "s")
     scen = cfg.with_sweep(_without_k_t(cfg.sweep))
@@ -64,8 +67,9 @@ def test_a_population_at_every_scenario_matches_the_sweep_of_the_same_designs(tm
             (swept["speed_rpm"] == r["speed_rpm"]) & (swept["k_t"] == r["k_t"]) & (swept["scenario"] == r["scenario"])
         ]
         assert len(s) == 1
-        for c in ("severity_top", "base_severity_top", "dV_severity_top", "m_pis"):
+        for c in ("severity_top", "base_severity_top", "dV_severity_top", "dV_severity_top_se", "m_pis"):
             assert s[c].iloc[0] == pytest.approx(r[c], rel=1e-9), c
+        assert s["replicates"].iloc[0] == r["replicates"] == replicates
 
 
 SCENARIO_TEXT = """

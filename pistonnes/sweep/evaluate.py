@@ -11,8 +11,11 @@ CPU one launch per core), and its rows go through the sweep's tables
 (pistonnes.sweep.tables.design_frame). Baselines run once per scenario and replicate,
 shared by every design evaluated there.
 
-``replicate`` r gives fresh cycles: designs and baselines start r nm off centre, an
-independent realisation of the evaluation cycles (pistonnes.sweep.scenarios).
+``replicate`` r gives fresh cycles: an independent realisation of the evaluation cycles,
+designs and baselines alike (Grid.replicate: with ``[solver] replicates`` k = 1 they
+start r nm off centre, pistonnes.sweep.scenarios; with k >= 2 their k starts are drawn
+from the stream (start_seed, r), pistonnes.sweep.starts, and each improvement is paired
+with the baseline's replicates, as in a sweep).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from .devices import resolve_devices
 from .executors import Job, create_executor, warm_kernels
 from .grid import Chunk, Grid, parse_sweep
 from .kernel_tuning import resolve_tuning, tuning_metadata
-from .tables import baseline_frame, design_frame, parameter_units
+from .tables import baseline_tables, design_frame, parameter_units
 
 
 class ScenarioEvaluator:
@@ -76,7 +79,7 @@ class ScenarioEvaluator:
             tuning=self.tuning,
         )
         self.tuning_meta = tuning_metadata(self.tuning, self.cuda)
-        self._baselines: dict[int, pd.DataFrame] = {}
+        self._baselines: dict[int, tuple[pd.DataFrame, pd.DataFrame | None]] = {}
         self.evaluations = 0  # design x scenario integrations so far
         self.baseline_runs = 0
         self.integrate_s = 0.0
@@ -122,12 +125,17 @@ class ScenarioEvaluator:
 
     def baselines(self, replicate: int = 0) -> pd.DataFrame:
         """The 2-DOF baseline of every scenario's operating point, indexed by op_id."""
+        return self._baseline_tables(replicate)[0]
+
+    def _baseline_tables(self, replicate: int) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+        """baselines(replicate), and with ``[solver] replicates`` k >= 2 their replicates'
+        rows (op-major, every op_id), which a design's improvement is paired with."""
         if replicate not in self._baselines:
             grid = dataclasses.replace(self.grid, replicate=replicate)
             ops = grid.op_chunk(0, grid.n_ops)
-            frame = baseline_frame(grid, ops, self._run(ops, grid, BASELINE))
+            frame, replicates = baseline_tables(grid, ops, self._run(ops, grid, BASELINE))
             self.baseline_runs += grid.n_ops
-            self._baselines[replicate] = frame.set_index("op_id", drop=False).sort_index()
+            self._baselines[replicate] = (frame.set_index("op_id", drop=False).sort_index(), replicates)
         return self._baselines[replicate]
 
     def evaluate(self, designs: dict[str, np.ndarray], replicate: int = 0) -> pd.DataFrame:
@@ -137,7 +145,7 @@ class ScenarioEvaluator:
         variables evaluates its config's own design (P = 1; ``designs`` empty)."""
         t0 = time.perf_counter()
         grid = dataclasses.replace(self.grid, replicate=replicate)
-        base = self.baselines(replicate)
+        base, base_replicates = self._baseline_tables(replicate)
         values = {name: np.asarray(designs[name], dtype=float) for name in self.variables}
         P = len(next(iter(values.values()))) if values else 1
         S = self.n_scenarios
@@ -156,7 +164,7 @@ class ScenarioEvaluator:
         for name, v in values.items():  # every design admissible (the evaluator may come from Python)
             for x in (float(v.min()), float(v.max())):
                 self.cfg.replace(**{name: x})
-        frame = design_frame(grid, chunk, self._run(chunk, grid, self.model), base)
+        frame = design_frame(grid, chunk, self._run(chunk, grid, self.model), base, base_replicates)
         self.evaluations += P * S
         lead = pd.DataFrame(
             {
