@@ -28,14 +28,9 @@ import pandas as pd
 
 from ..config import Config, canonical_name, column_of, field_spec
 from ..errors import ConfigError
-from ..host import available_cores
-from ..io.traces import load_pressure_traces, load_speed_traces
 from ..layout import BASELINE, Model
-from .batches import Drives, build_batch
-from .devices import resolve_devices
-from .executors import Job, create_executor, warm_kernels
+from .chunk_integrator import ChunkIntegrator
 from .grid import Chunk, Grid, parse_sweep
-from .kernel_tuning import resolve_tuning, tuning_metadata
 from .tables import baseline_tables, design_frame, parameter_units
 
 
@@ -62,27 +57,11 @@ class ScenarioEvaluator:
         self.cfg = cfg
         self.variables = tuple(variables)
         self.grid: Grid = parse_sweep(cfg)
-        self.tuning = resolve_tuning(tuning)
-        self.devices = resolve_devices(device or cfg.solver.device)
-        self.cuda = self.devices[0].startswith("cuda")
-        self.drives = Drives(self.grid, load_pressure_traces(cfg), load_speed_traces(cfg))
-        self.drives.check_all()
-        self.workers = len(self.devices) if self.cuda else (workers or available_cores())
+        self.integrator = ChunkIntegrator(cfg, self.grid, device, tuning, workers)
         self.model = cfg.model
-        self.compile_s = warm_kernels(cfg.solver, self.devices[0], self.model, self.tuning)
-        self.executor = create_executor(
-            "local",
-            devices=self.devices,
-            workers=self.workers,
-            capacity=1,
-            precision=cfg.solver.precision,
-            tuning=self.tuning,
-        )
-        self.tuning_meta = tuning_metadata(self.tuning, self.cuda)
         self._baselines: dict[int, tuple[pd.DataFrame, pd.DataFrame | None]] = {}
         self.evaluations = 0  # design x scenario integrations so far
         self.baseline_runs = 0
-        self.integrate_s = 0.0
 
     @property
     def n_scenarios(self) -> int:
@@ -95,7 +74,16 @@ class ScenarioEvaluator:
 
     @property
     def description(self) -> str:
-        return self.executor.description
+        return self.integrator.description
+
+    @property
+    def integrate_s(self) -> float:
+        """The kernels' time so far, summed over jobs [s]."""
+        return self.integrator.integrate_s
+
+    @property
+    def tuning_meta(self) -> dict:
+        return self.integrator.tuning_meta
 
     def units(self) -> dict[str, str]:
         units = parameter_units(self.grid)
@@ -106,22 +94,10 @@ class ScenarioEvaluator:
         return units
 
     def close(self) -> None:
-        self.executor.close()
+        self.integrator.close()
 
     def _run(self, chunk: Chunk, grid: Grid, model: Model):
-        """Integrate a chunk as ``model``: one job on a GPU, one per worker on the CPU;
-        results joined."""
-        parts = 1 if self.cuda else max(1, min(self.workers, len(chunk.ids)))
-        bounds = np.linspace(0, len(chunk.ids), parts + 1).astype(int)
-        futures = []
-        for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-            sub = _slice(chunk, a, b)
-            futures.append(
-                self.executor.submit(Job(build_batch(grid, sub, self.drives, model), self.cfg.solver, model))
-            )
-        results = [f.result() for f in futures]
-        self.integrate_s += sum(r.run_s for r in results)
-        return _join(results, model)
+        return self.integrator.run(chunk, grid, model)
 
     def baselines(self, replicate: int = 0) -> pd.DataFrame:
         """The 2-DOF baseline of every scenario's operating point, indexed by op_id."""
@@ -177,32 +153,6 @@ class ScenarioEvaluator:
         frame = pd.concat([lead, frame.drop(columns=["design_id"])], axis=1)
         frame.attrs["wall_s"] = time.perf_counter() - t0
         return frame
-
-
-def _slice(chunk: Chunk, a: int, b: int) -> Chunk:
-    return Chunk(
-        ids=chunk.ids[a:b],
-        values={k: v[a:b] for k, v in chunk.values.items()},
-        op_id=chunk.op_id[a:b],
-        drive_id=chunk.drive_id[a:b],
-        scenario=None if chunk.scenario is None else chunk.scenario[a:b],
-        initial=None if chunk.initial is None else chunk.initial[a:b],
-    )
-
-
-def _join(results, model: Model):
-    if len(results) == 1:
-        return results[0]
-    from .runner import BatchResult
-
-    return BatchResult(
-        stats=np.concatenate([r.stats for r in results]),
-        flags=np.concatenate([r.flags for r in results]),
-        history=None,
-        compile_s=sum(r.compile_s for r in results),
-        run_s=sum(r.run_s for r in results),
-        model=model,
-    )
 
 
 def objective_arrays(frame: pd.DataFrame, metric: str, shape: tuple[int, int], base_ok: np.ndarray):
