@@ -67,6 +67,33 @@ def test_sampling_is_reproducible_whatever_the_chunking(mode):
 
 
 @pytest.mark.parametrize(
+    "text",
+    [
+        "[sweep]\nspeed_rpm = [3000.0, 3500.0]\nk_t = [10.0, 60.0, 110.0]\n[sweep.piston]\nclearance = [15e-6, 20e-6]\n",
+        "[sweep]\nmode = 'random'\nn = 9\nseed = 7\nspeed_rpm = [3000.0, 4000.0]\nk_t = {start = 10.0, stop = 110.0}\n"
+        "[sweep.scenarios]\nn = 3\nseed = 5\nm_pis = { distribution = 'uniform', start = 0.19, stop = 0.34 }\n",
+    ],
+)
+def test_any_ids_give_the_designs_and_operating_points_of_the_whole_grid(text):
+    """chunk_of and op_chunk_of (a sweep's picks, integrated again) give, for ids in any
+    order, what chunk and op_chunk give at those ids: every value a function of the id."""
+    g = grid_of(text)
+    whole, ops = g.chunk(0, g.size), g.op_chunk(0, g.n_ops)
+    ids = np.random.default_rng(1).permutation(g.size)[: g.size // 2]
+    some = g.chunk_of(ids)
+    for name, values in whole.values.items():
+        np.testing.assert_array_equal(some.values[name], values[ids], err_msg=name)
+    for field in ("op_id", "drive_id", "scenario"):
+        np.testing.assert_array_equal(getattr(some, field), getattr(whole, field)[ids])
+    op_ids = np.unique(some.op_id)[::-1]
+    at = g.op_chunk_of(op_ids)
+    np.testing.assert_array_equal(at.ids, op_ids)
+    for name, values in ops.values.items():
+        np.testing.assert_array_equal(at.values[name], values[op_ids], err_msg=name)
+    np.testing.assert_array_equal(at.drive_id, ops.drive_id[op_ids])
+
+
+@pytest.mark.parametrize(
     "body, words",
     [
         ("k_t = []", ["k_t", "[]", "at least one"]),

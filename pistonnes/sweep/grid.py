@@ -205,7 +205,12 @@ class Grid:
 
     def chunk(self, start: int, stop: int) -> Chunk:
         """Designs [start, stop): their parameter values and ids."""
-        ids = np.arange(start, stop, dtype=np.int64)
+        return self.chunk_of(np.arange(start, stop, dtype=np.int64))
+
+    def chunk_of(self, ids) -> Chunk:
+        """The designs of any ids, in their order: each the same as in chunk() (every
+        value is a function of the id alone), e.g. a sweep's picks to integrate again."""
+        ids = np.asarray(ids, dtype=np.int64)
         d = self.digits(ids)
         values = {a.name: a.values[d[a.name]] for a in self.grid_axes}
         if self.sampled_axes and self.mode != "sobol":
@@ -225,7 +230,11 @@ class Grid:
 
     def op_chunk(self, start: int, stop: int) -> Chunk:
         """Operating points [start, stop) (baselines): values of the base axes."""
-        ids = np.arange(start, stop, dtype=np.int64)
+        return self.op_chunk_of(np.arange(start, stop, dtype=np.int64))
+
+    def op_chunk_of(self, ids) -> Chunk:
+        """The operating points of any op ids, in their order, as op_chunk() gives them."""
+        ids = np.asarray(ids, dtype=np.int64)
         extra = self._extra(("drive", "piston"))
         d = self._decode(ids, self.base_axes, extra)
         values = {a.name: a.values[d[a.name]] for a in self.base_axes}
