@@ -13,7 +13,11 @@ For one criterion M (``dV_M``, the improvement over the 2-DOF baseline [%], + be
   which the text says.
 
 Every selection is a maximum over noisy estimates, so the values picked are biased
-upward by up to a few standard errors; the text says so. ``best_designs`` reads a
+upward by up to a few standard errors; the text says so. The picks' rows can be
+integrated again on a fresh set of starts (pistonnes.sweep.reevaluate), which their
+choice did not see: ``with_reevaluation`` sets those unbiased values beside the search's
+(columns ``dV_fresh``, ``se_fresh``, ``significant_fresh``, ``status_fresh``), and the
+text shows both. ``best_designs`` reads a
 table (a DataFrame, or a finished sweep's dataset through ``DatasetRows``: only the
 columns it needs, in one scan) column by column as numpy, codes each row's operating
 point and design, computes the picks over the codes, and returns only the rows it shows
@@ -22,7 +26,7 @@ as tables; ``best_text`` renders them with io.display's names and units.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -55,6 +59,58 @@ class BestDesigns:
     units: dict = field(default_factory=dict)
     sampled: frozenset = frozenset()
     n_points: int = 1
+    reevaluation: Reevaluation | None = None  # the picks integrated again (with_reevaluation)
+    not_reevaluated: str = ""  # why the picks were not re-evaluated, where that was asked
+
+    def pick_ids(self, short: bool = False) -> np.ndarray:
+        """The design_id of every row the answer shows with a value (ok): the best at
+        each point, the robust design's and the default's rows; ``short``: the last two
+        alone (the sweep's summary). Empty where the table has no design_id."""
+        tables = (self.robust, self.default) if short else (self.best, self.robust, self.default)
+        ids = []
+        for t in tables:
+            if "design_id" in t and len(t):
+                shown = np.isfinite(t["dV"].to_numpy(dtype=float))
+                if "status" in t:
+                    shown &= t["status"].to_numpy() == "ok"
+                ids.append(t["design_id"].to_numpy(dtype=np.int64)[shown])
+        return np.unique(np.concatenate(ids)) if ids else np.array([], dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class Reevaluation:
+    """What integrating the picks again on a fresh set of starts did."""
+
+    fresh: int  # the fresh set: Grid.replicate (the sweep's own is 0)
+    starts: str  # the set's starts in words, e.g. "the piston started 1 nm off centre"
+    rows: int  # design rows integrated again (each a design at one operating point)
+    baselines: int  # 2-DOF baselines integrated again (one per operating point of a pick)
+    device: str  # where (the integrator's description)
+    wall_s: float  # how long it took, kernels' compile or load included [s]
+
+
+def with_reevaluation(b: BestDesigns, rows: pd.DataFrame, info: Reevaluation) -> BestDesigns:
+    """``b`` with each shown row's re-evaluated value beside its own, matched by
+    design_id: ``rows`` are designs-table rows (design_id, status, dV_M, its se and
+    significance) of the picks integrated on the fresh set; a row not among them (not
+    ok in the search, or left out of a short answer) gets no value and status
+    ``not re-evaluated``."""
+    dv = f"dV_{b.metric}"
+    by_id = rows.set_index("design_id")
+
+    def attach(table: pd.DataFrame) -> pd.DataFrame:
+        if "design_id" not in table or table.empty:
+            return table
+        at = by_id.reindex(table["design_id"].to_numpy())
+        out = table.copy()
+        out["dV_fresh"] = at[dv].to_numpy(dtype=float)
+        out["se_fresh"] = at[f"{dv}_se"].to_numpy(dtype=float)
+        out["significant_fresh"] = at[f"{dv}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False)
+        status = at["status"].astype(object).to_numpy()
+        out["status_fresh"] = np.where(pd.isna(status), "not re-evaluated", status.astype(str))
+        return out
+
+    return replace(b, best=attach(b.best), robust=attach(b.robust), default=attach(b.default), reevaluation=info)
 
 
 def best_from_folder(folder: Path, metric: str = "severity_top", n: int = 3) -> BestDesigns:
@@ -127,7 +183,7 @@ def best_designs(
         points.append("scenario")
     design = [a["column"] for a in axes if not _point_axis(a)]
     sampled = frozenset(a["column"] for a in axes if a.get("sampled"))
-    rows.load([*points, *design, "status", dv, f"{dv}_se", f"{dv}_significant"])
+    rows.load([*points, *design, "design_id", "status", dv, f"{dv}_se", f"{dv}_significant"])
     values = rows.column(dv)
     valid = rows.ok() & np.isfinite(values)
     better = valid & rows.column(f"{dv}_significant") & (values > 0)
@@ -167,15 +223,22 @@ class _Table:
     design: list[str]
     metric: str
 
+    @property
+    def ids(self) -> list[str]:
+        """``design_id`` where the table has it (a sweep's dataset does)."""
+        return ["design_id"] if "design_id" in self.rows.names else []
+
     def of(self, index: np.ndarray) -> pd.DataFrame:
         dv = f"dV_{self.metric}"
         names = [
             c
-            for c in (*self.points, *self.design, dv, f"{dv}_se", f"{dv}_significant", "status")
+            for c in (*self.points, *self.design, "design_id", dv, f"{dv}_se", f"{dv}_significant", "status")
             if c in self.rows.names
         ]
         picked = self.rows.take(np.asarray(index, dtype=np.int64), list(dict.fromkeys(names)))
         out = picked[[*self.points, *self.design]].copy()
+        if "design_id" in picked:  # which row of the sweep: what a re-evaluation integrates again
+            out["design_id"] = picked["design_id"].to_numpy(dtype=np.int64)
         out["dV"] = picked[dv].to_numpy(dtype=float)
         out["se"] = picked[f"{dv}_se"].to_numpy(dtype=float)
         out["significant"] = picked[f"{dv}_significant"].astype("boolean").to_numpy(dtype=bool, na_value=False)
@@ -210,7 +273,7 @@ def _top_candidates(point: np.ndarray, values: np.ndarray, better: np.ndarray, n
 
 
 def _top(better: pd.DataFrame, points: list[str], design: list[str], n: int) -> pd.DataFrame:
-    columns = [*points, "rank", *design, "dV", "se"]
+    columns = [*points, "rank", *design, "dV", "se", *(["design_id"] if "design_id" in better else [])]
     if better.empty:
         return pd.DataFrame(columns=columns)
     ordered = _ordered(better, design)
@@ -224,7 +287,7 @@ def _robust(table: _Table, values, valid, designs_of: _Groups, n_points: int, sa
     """(the robust design at each point, why there is none, designs ok at every point):
     per design its count of ok points, worst and mean value, from the group codes."""
     points, design = table.points, table.design
-    columns = [*points, *design, "dV", "se", "significant"]
+    columns = [*points, *design, "dV", "se", "significant", *table.ids]
     if not design:  # no absorber axis: the only design is the config's, ok everywhere or not
         index = np.flatnonzero(valid)
         complete = table.of(index) if len(index) == n_points else table.of(index[:0])
@@ -260,7 +323,7 @@ def _default(table: _Table, point, designs_of: _Groups, want: dict):
     """The default design's row at each point (nearest swept design where it was not
     run) and whether every one is the config's own."""
     points, design = table.points, table.design
-    columns = [*points, *design, "dV", "se", "significant", "status"]
+    columns = [*points, *design, "dV", "se", "significant", "status", *table.ids]
     if not design:
         return table.of(np.arange(table.rows.n))[columns].reset_index(drop=True), True
     # a design's distance, in units of each axis' span, from its code's values
@@ -333,10 +396,16 @@ def _significance(row) -> str:
 def best_text(b: BestDesigns, folder: str | Path | None = None, short: bool = False) -> str:
     """The answer as text: per point the best designs and the default's value, then the
     robust design against the default; ``short``: the two summary lines and where the
-    rest is (``pistonnes best FOLDER``)."""
+    rest is (``pistonnes best FOLDER``). Re-evaluated (b.reevaluation), each value has
+    its re-evaluated one beside it (``search | re-evaluated``), and the short lines lead
+    with the re-evaluated value, which is the unbiased one."""
     d = display(b.metric)
     head = f"best designs for {d.name}: ΔV [%] ± 1 se, + = better than the 2-DOF piston"
-    lines = [f"  {head}:"] if short else [f"pistonnes best: {head}; significant: |ΔV| ≥ 2 se"]
+    fresh = f"re-evaluated on fresh starts (set {b.reevaluation.fresh})" if b.reevaluation else ""
+    if short:
+        lines = [f"  {head}" + (f"; {fresh} | as the search saw it" if fresh else "") + ":"]
+    else:
+        lines = [f"pistonnes best: {head}; significant: |ΔV| ≥ 2 se" + (f"; search | {fresh}" if fresh else "")]
     indent = "    " if short else "  "
     if not short:
         for _, point in _point_rows(b):
@@ -345,19 +414,38 @@ def best_text(b: BestDesigns, folder: str | Path | None = None, short: bool = Fa
             if ranked.empty:
                 lines.append("    no design is significantly better here")
             for _, r in ranked.iterrows():
-                lines.append(f"    {int(r['rank'])}. {_values(b, r, b.design)}: {_pm(r['dV'], r['se'])}")
+                value = _pm(r["dV"], r["se"]) + _fresh_value(b, r)
+                lines.append(f"    {int(r['rank'])}. {_values(b, r, b.design)}: {value}")
             for _, r in _matching(b.default, b.points, point).iterrows():
-                lines.append(f"    {_default_name(b, r)}: {_default_value(r)}")
-    lines.append(indent + _robust_line(b))
-    lines.append(indent + _default_worst_line(b))
+                lines.append(f"    {_default_name(b, r)}: {_default_value(r)}{_fresh_value(b, r)}")
+    lines.append(indent + _robust_line(b, short))
+    lines.append(indent + _default_worst_line(b, short))
     if short:
+        if b.not_reevaluated:
+            lines.append(f"{indent}not re-evaluated: {b.not_reevaluated}")
         where = f"pistonnes best {folder}" if folder else "pistonnes best"
         lines.append(f"{indent}the best designs at each operating point: {where}")
     else:
         lines.append(
-            "  Each pick is a maximum over noisy estimates: its ΔV is biased upward by up to a few standard errors."
+            "  Each pick is a maximum over noisy estimates: its search ΔV is biased upward by up to a few standard errors."
+            if b.reevaluation
+            else "  Each pick is a maximum over noisy estimates: its ΔV is biased upward by up to a few standard errors."
         )
+        if b.reevaluation:
+            lines.append("  " + _reevaluation_note(b.reevaluation))
+        elif b.not_reevaluated:
+            lines.append(f"  Not re-evaluated: {b.not_reevaluated.rstrip('.')}.")
     return "\n".join(lines)
+
+
+def _reevaluation_note(r: Reevaluation) -> str:
+    rows = f"{r.rows} design row{'s' if r.rows != 1 else ''}"
+    points = f"{r.baselines} operating point{'s' if r.baselines != 1 else ''}"
+    return (
+        f"Re-evaluated: the {rows} shown integrated again, with the 2-DOF baselines of their {points}, "
+        f"on fresh starts (set {r.fresh}: {r.starts}) that their choice did not see, so that ΔV is not biased "
+        f"({r.device}, {r.wall_s:.1f} s; --no-reevaluate skips it)."
+    )
 
 
 def _point_rows(b: BestDesigns):
@@ -391,24 +479,52 @@ def _default_value(row) -> str:
     return _pm(row["dV"], row["se"]) + _significance(row)
 
 
-def _worst(table: pd.DataFrame, b: BestDesigns) -> str:
-    """``worst +1.0 ± 2.0 % (at engine speed = 4000 rpm), mean +3.1 %``."""
-    worst = table.loc[table["dV"].idxmin()]
+def _fresh_value(b: BestDesigns, row) -> str:
+    """`` | +1.2 ± 2.9 %``: a row's re-evaluated value ('' without a re-evaluation)."""
+    if b.reevaluation is None or "status_fresh" not in row:
+        return ""
+    if row["status_fresh"] != "ok":
+        return f" | no value ({str(row['status_fresh']).replace('_', ' ')})"
+    mark = "" if bool(row["significant_fresh"]) else " (not significant)"
+    return f" | {_pm(row['dV_fresh'], row['se_fresh'])}{mark}"
+
+
+def _worst(table: pd.DataFrame, b: BestDesigns, fresh: bool = False) -> str:
+    """``worst +1.0 ± 2.0 % (at engine speed = 4000 rpm), mean +3.1 %``: of the search's
+    values, or ``fresh`` of the re-evaluated ones (``no value at ... (diverged)`` where
+    one is missing)."""
+    dv, se, status = ("dV_fresh", "se_fresh", "status_fresh") if fresh else ("dV", "se", "status")
+    if fresh or status in table:
+        failed = table[(table[status] != "ok") | ~np.isfinite(table[dv])]
+        if len(failed):
+            where = f" at {_point(b, failed.iloc[0])}" if b.points and b.n_points > 1 else ""
+            return f"no value{where} ({str(failed.iloc[0][status]).replace('_', ' ')})"
+    worst = table.loc[table[dv].idxmin()]
     where = f" (at {_point(b, worst)})" if b.points and b.n_points > 1 else ""
-    mean = f", mean {table['dV'].mean():+.1f} %" if b.n_points > 1 else ""
-    return f"worst {_pm(worst['dV'], worst['se'])}{where}{mean}"
+    mean = f", mean {table[dv].mean():+.1f} %" if b.n_points > 1 else ""
+    return f"worst {_pm(worst[dv], worst[se])}{where}{mean}"
 
 
-def _robust_line(b: BestDesigns) -> str:
+def _search_and_fresh(table: pd.DataFrame, b: BestDesigns, short: bool) -> str:
+    """The search's worst and mean beside the re-evaluated ones: the re-evaluated first
+    in the short lines (the sweep's summary), the search's first in the full answer."""
+    search = _worst(table, b)
+    if b.reevaluation is None or "status_fresh" not in table:
+        return search
+    fresh = _worst(table, b, fresh=True)
+    return f"re-evaluated {fresh} | search {search}" if short else f"{search} | re-evaluated {fresh}"
+
+
+def _robust_line(b: BestDesigns, short: bool = False) -> str:
     every = f"at every one of the {b.n_points} operating points" if b.n_points > 1 else "at the operating point"
     if b.robust.empty:
         return f"best {every}: none, {b.robust_reason}"
     design = _values(b, b.robust.iloc[0], b.design) if b.design else "the configured design"
     among = f" (of {b.n_complete} designs ok at all of them)" if b.design else ""
-    return f"best {every}{among}: {design}: {_worst(b.robust, b)}"
+    return f"best {every}{among}: {design}: {_search_and_fresh(b.robust, b, short)}"
 
 
-def _default_worst_line(b: BestDesigns) -> str:
+def _default_worst_line(b: BestDesigns, short: bool = False) -> str:
     name = "default design" if b.default_exact or not b.design else "nearest to the default design"
     given = ", ".join(
         f"{display(c, b.units).symbol or c} = {number(v * display(c, b.units).scale, decimals([v * display(c, b.units).scale], 3))}"
@@ -419,4 +535,4 @@ def _default_worst_line(b: BestDesigns) -> str:
     if len(failed):
         where = f" at {_point(b, failed.iloc[0])}" if b.points else ""
         return f"{label}: no value{where} ({str(failed.iloc[0]['status']).replace('_', ' ')})"
-    return f"{label}: {_worst(b.default, b)}"
+    return f"{label}: {_search_and_fresh(b.default, b, short)}"
