@@ -244,14 +244,29 @@ def cmd_sweep(args) -> int:
 
 
 def _best_lines(folder: Path) -> str:
-    """The top lines of ``pistonnes best`` for a finished sweep (nothing without an absorber)."""
+    """The top lines of ``pistonnes best`` for a finished sweep, the robust and default
+    designs re-evaluated on fresh starts (nothing without an absorber)."""
     from .errors import QueryError
     from .io.best import best_from_folder, best_text
 
     try:
-        return best_text(best_from_folder(folder), folder=folder, short=True)
+        b = best_from_folder(folder)
     except QueryError as exc:
         return f"  best: {exc}"
+    return best_text(_reevaluated(folder, b, None, short=True), folder=folder, short=True)
+
+
+def _reevaluated(folder: Path, b, device: str | None, short: bool = False):
+    """``b`` with its picks re-evaluated on fresh starts (sweep.reevaluate), or as it is
+    with the reason where that cannot be done (a device or trace missing here, say)."""
+    import dataclasses
+
+    from .sweep.reevaluate import reevaluate_best
+
+    try:
+        return reevaluate_best(folder, b, device=device, short=short)
+    except PistonnesError as exc:
+        return dataclasses.replace(b, not_reevaluated=str(exc))
 
 
 def _draw_sweep_plots(folder: Path, on_figure=None, pool=None):
@@ -344,7 +359,10 @@ def cmd_best(args) -> int:
     from .io.best import best_from_folder, best_text
 
     folder = Path(args.dir)
-    print(best_text(best_from_folder(folder, metric=args.metric, n=args.n), folder=folder))
+    b = best_from_folder(folder, metric=args.metric, n=args.n)
+    if not args.no_reevaluate:
+        b = _reevaluated(folder, b, args.device)
+    print(best_text(b, folder=folder))
     return 0
 
 
@@ -466,6 +484,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--metric", default="severity_top", help="criterion whose improvement ranks the designs (default: severity_top)"
     )
     p.add_argument("--n", type=int, default=3, help="designs listed per operating point (default: 3)")
+    p.add_argument(
+        "--no-reevaluate",
+        action="store_true",
+        help="the search's values alone: skip integrating the picks again on fresh starts (a few designs)",
+    )
+    p.add_argument(
+        "--device",
+        help="where the picks are integrated again: auto | cpu | cuda | cuda:N (default: cpu if the sweep ran there, else auto)",
+    )
     p.set_defaults(func=cmd_best)
 
     from .service.cli import register

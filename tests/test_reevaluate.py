@@ -1,7 +1,7 @@
 """A finished sweep's picks integrated again on a fresh set of starts
 (pistonnes.sweep.reevaluate): the same integration as the sweep's (set 0 gives its rows
 back, bit for bit), an independent evaluation's on the fresh set, a fresh realisation
-unlike the search's."""
+unlike the search's, and both values in ``pistonnes best`` and the sweep's summary."""
 
 import dataclasses
 import subprocess
@@ -13,7 +13,7 @@ import pytest
 
 import pistonnes
 from pistonnes.errors import QueryError
-from pistonnes.io.best import best_designs, best_from_folder
+from pistonnes.io.best import _pm, best_designs, best_from_folder, best_text
 from pistonnes.sweep.evaluate import ScenarioEvaluator
 from pistonnes.sweep.reevaluate import FRESH, integrate_again, reevaluate_best
 from pistonnes.sweep.spec import SweepSpec
@@ -109,6 +109,44 @@ def test_the_reevaluated_value_is_a_fresh_realisation_not_the_search_one(sweep):
     np.testing.assert_array_equal(_picks(twice)["dV_fresh"], picks["dV_fresh"])
 
 
+def test_the_command_prints_the_search_value_beside_the_reevaluated_one(sweep):
+    """``pistonnes best`` shows, row by row, the search's ΔV ± se | the re-evaluated one
+    (as reevaluate_best computes them here), and says on what starts; --no-reevaluate
+    prints today's answer, the search's values alone."""
+    out, _, _ = sweep
+    b = reevaluate_best(out, best_from_folder(out, n=2), device="cpu")
+    run = [sys.executable, "-m", "pistonnes", "best", str(out), "--n", "2"]
+    proc = subprocess.run(run, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert "search | re-evaluated on fresh starts (set 1)" in proc.stdout
+    assert "fresh starts (set 1: " in proc.stdout and "--no-reevaluate skips it" in proc.stdout
+    for _, r in b.best.iterrows():
+        assert f": {_pm(r['dV'], r['se'])} | {_pm(r['dV_fresh'], r['se_fresh'])}" in proc.stdout
+    robust = b.robust.loc[b.robust["dV_fresh"].idxmin()]
+    assert f"| re-evaluated worst {_pm(robust['dV_fresh'], robust['se_fresh'])}" in proc.stdout
+    quick = subprocess.run([*run, "--no-reevaluate"], capture_output=True, text=True, timeout=300)
+    assert quick.returncode == 0, quick.stderr
+    assert quick.stdout.strip() == best_text(best_from_folder(out, n=2), folder=out)
+    assert "re-evaluated" not in quick.stdout and " | " not in quick.stdout
+
+
+def test_the_sweeps_summary_leads_its_best_line_with_the_reevaluated_value(sweep):
+    """The summary printed after the sweep: its 'best at every operating point' line
+    gives the robust design's re-evaluated worst ΔV first, the search's after it."""
+    out, _, stdout = sweep
+    b = reevaluate_best(out, best_from_folder(out), device="cpu", short=True)
+    line = next(x for x in stdout.splitlines() if "best at every one of the 2 operating points" in x)
+    fresh = b.robust.loc[b.robust["dV_fresh"].idxmin()]
+    search = b.robust.loc[b.robust["dV"].idxmin()]
+    want = f": re-evaluated worst {_pm(fresh['dV_fresh'], fresh['se_fresh'])}"
+    assert want in line and f"| search worst {_pm(search['dV'], search['se'])}" in line
+    assert line.index(want) < line.index("| search")
+    assert "re-evaluated on fresh starts (set 1)" in stdout
+    assert b.reevaluation.rows == len(b.robust) + len(b.default) - len(
+        set(b.robust.design_id) & set(b.default.design_id)
+    )
+
+
 def test_without_a_pick_nothing_is_integrated_and_without_ids_it_says_so(tmp_path):
     """No design ok: the answer comes back as it is, without reading the folder (none
     here). A table without design_id (not a sweep's) cannot be integrated again."""
@@ -142,3 +180,22 @@ def test_a_config_that_does_not_rebuild_the_sweeps_designs_is_refused(sweep):
     wrong = b.robust.assign(k_t=b.robust["k_t"] + 1.0)
     with pytest.raises(QueryError, match=r"design_id \d+: the dataset's config gives k_t = "):
         reevaluate_best(out, dataclasses.replace(b, robust=wrong), device="cpu", short=True)
+
+
+def test_a_reevaluation_that_cannot_run_here_leaves_the_search_answer_and_says_why(sweep):
+    """``--device cuda`` on a machine without a GPU: the search's answer, exit 0, and
+    one line saying why it was not re-evaluated (the device's own error)."""
+    from pistonnes.sweep.devices import cuda_count
+
+    if cuda_count() > 0:
+        pytest.skip("this machine has a CUDA device: the re-evaluation runs there")
+    out, _, _ = sweep
+    proc = subprocess.run(
+        [sys.executable, "-m", "pistonnes", "best", str(out), "--device", "cuda"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1].startswith("  Not re-evaluated: device = 'cuda': ")
+    assert " | " not in proc.stdout
