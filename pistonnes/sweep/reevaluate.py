@@ -82,7 +82,7 @@ def fresh_starts(cfg: Config, fresh: int = FRESH) -> str:
     s = cfg.solver
     if s.replicates == 1:
         return f"the piston started {fresh * REPLICATE_OFFSET * 1e9:g} nm off centre"
-    return f"{s.replicates} starts drawn from start_seed = {s.start_seed}, stream {fresh} (the sweep's: stream 0)"
+    return f"{s.replicates} starts drawn from start_seed = {s.start_seed}, stream {fresh}, where the sweep's came from stream 0"
 
 
 def default_device(metadata: dict) -> str:
