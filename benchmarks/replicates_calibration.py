@@ -86,7 +86,11 @@ def _integrate(cfg: Config, rows: list[dict], solver, k: int, fresh: int) -> pd.
         results = [f.result() for f in futures]
     stats = np.concatenate([r.stats for r in results])
     flags = np.concatenate([r.flags for r in results])
-    return replicate_summary(metric_columns(stats, flags, True), k, True)[0]
+    rows = metric_columns(stats, flags, True)
+    out = replicate_summary(rows, k, True)[0]
+    for m in METRICS:  # the within-window part of the standard error, for the study of estimators
+        out[m + "_within"] = np.sqrt(np.mean(rows[m + "_se"].to_numpy().reshape(-1, k) ** 2, axis=1) / k)
+    return out
 
 
 def calibration(reduced: bool, replicates: int | None = None, long_warmup: int = LONG_WARMUP, **solver) -> pd.DataFrame:
@@ -116,11 +120,16 @@ def calibration(reduced: bool, replicates: int | None = None, long_warmup: int =
                         se_a=a[m + "_se"].iloc[i],
                         b=b[m].iloc[i],
                         se_b=b[m + "_se"].iloc[i],
+                        sd_starts_a=a[m + "_sd_starts"].iloc[i],
+                        sd_starts_b=b[m + "_sd_starts"].iloc[i],
+                        within_a=a[m + "_within"].iloc[i],
+                        within_b=b[m + "_within"].iloc[i],
                         z=(a[m].iloc[i] - b[m].iloc[i]) / se,
                         status=str(a["status"].iloc[i]),
                         capture_a=a["capture_probability"].iloc[i],
                         capture_b=b["capture_probability"].iloc[i],
                         warmup_a=a["warmup_used"].iloc[i],
+                        k_a=replicates,
                     )
                 )
     return pd.DataFrame(out)
@@ -184,6 +193,7 @@ def main(argv=None) -> int:
     study = calibration(args.reduced, k, args.long_warmup, **solver)
     if args.save:
         study.to_parquet(args.save)
+    costs = cost_table(study, args.eval_cycles or Config().solver.eval_cycles)
     table = summary(study)
     ok = study[study["status"] == "ok"]
     text = markdown(table)
@@ -194,6 +204,12 @@ def main(argv=None) -> int:
         f"{rms(ok['z']):.2f}, |z| > 3 in {100 * np.mean(np.abs(ok['z']) > 3):.1f} % of {len(ok)} comparisons; "
         f"{time.perf_counter() - t0:.0f} s",
     ]
+    lines += [
+        "",
+        "se^2 x cost against eval_cycles (median over ok designs, relative to the study's):",
+        "",
+        markdown(costs),
+    ]
     print("\n".join(lines))
     if args.out:
         args.out.write_text("\n".join(lines) + "\n")
@@ -202,3 +218,29 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+def cost_table(study: pd.DataFrame, eval_cycles: int = 10, options=(5, 10, 20, 40)) -> pd.DataFrame:
+    """Standard error per second of integration (docs/convergence.md, "Replicates"), per
+    c_t, for other eval_cycles E, from the study's default runs: a replicate's mean has
+    the variance V(E) = w^2 E0 / E + tau^2 (w^2 its within-window variance at the
+    study's E0, tau^2 = max(0, sd_starts^2 - w^2) what the starts add) and costs
+    C(E) = W + 2 E cycles (W the warm-up before its check window: warmup_used - E0, the
+    rest its check window and window; a GPU second integrates a fixed number of
+    design-cycles at a speed), so k replicates give se^2 = V / k for k C cycles:
+    se^2 x cost = V(E) C(E), whatever k. The table gives its median over the ok designs
+    relative to E0, per metric mean."""
+    ok = study[study["status"] == "ok"].copy()
+    k = ok["k_a"].iloc[0] if "k_a" in ok else 8
+    w2 = ok["within_a"] ** 2 * k  # one replicate's within-window variance at E0
+    tau2 = np.fmax(ok["sd_starts_a"] ** 2 - w2, 0.0)
+    warm = ok["warmup_a"] - eval_cycles
+    base = (w2 + tau2) * (warm + 2 * eval_cycles)
+    rows = []
+    for c_t, g in ok.assign(w2=w2, tau2=tau2, warm=warm, base=base).groupby("c_t"):
+        row = {"c_t": c_t, "warm-up before the check [cycles]": float(g["warm"].median())}
+        for e in options:
+            product = (g["w2"] * eval_cycles / e + g["tau2"]) * (g["warm"] + 2 * e)
+            row[f"E = {e}"] = float(np.median(product / g["base"]))
+        rows.append(row)
+    return pd.DataFrame(rows)

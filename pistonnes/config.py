@@ -224,21 +224,21 @@ class Solver:
     )
     eval_cycles: int = param(10, "-", "engine cycles measured for the cycle statistics", at_least(1))
     warmup_decay_times: float = param(
-        0.0,
+        30.0,
         "-",
         "least warm-up of a damped pendulum, in its decay times 2 m_t L_t^2 / c_t, before its window is checked (docs/convergence.md, 'Replicates')",
         nonnegative,
     )
     max_warmup_cycles: int = param(
-        40,
+        150,
         "-",
         "most warm-up cycles a design may take to become stationary before it is flagged unsettled (docs/convergence.md)",
         at_least(0),
     )
     replicates: int = param(
-        1,
+        8,
         "-",
-        "independent starts of every design and baseline (docs/convergence.md, 'Replicates'): 1 is MODEL.md's start alone; k >= 2 draws k starts from start_seed",
+        "independent starts of every design and baseline (docs/convergence.md, 'Replicates'): k >= 2 draws k starts from start_seed, as rows of the same batch; 1 is MODEL.md's start alone",
         integer_from(1, 64),
     )
     start_seed: int = param(

@@ -23,11 +23,14 @@ Host-side numpy/pandas, no Warp, no files. Units: see layout.METRICS.
   a 2-DOF piston) are null.
 - Improvement, seed eq. 10: dV = 100 (V_2dof - V_3dof) / V_2dof [%], positive = better,
   with its standard error by first-order propagation of the two means' standard errors,
-  and ``significant`` when dV != 0 and |dV| >= 2 se. Null wherever either side is not
+  and ``significant`` when dV != 0 and |dV| >= 2 se (with k >= 2 replicates, t_factor(k - 1)
+  se: replicate_improvements). Null wherever either side is not
   ``ok`` (an unsettled design included) or V_2dof = 0.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pandas as pd
@@ -143,18 +146,42 @@ def _groups(values, k: int) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).reshape(-1, k)
 
 
-def _starts_se(means: np.ndarray, within: np.ndarray) -> np.ndarray:
-    """Standard error of the mean over k replicates [n] from their means [n, k] and their
-    within-window standard errors [n, k]: sqrt(max(s_b^2, mean(se_r^2)) / k), s_b the
-    spread between the replicate means (ddof 1). Both estimate the variance of one
-    replicate's mean, s_b with what the starts add (a locking and a non-locking start),
-    mean(se_r^2) without it but with many cycles' worth of degrees of freedom: the
-    method-of-moments random-effects estimate (docs/convergence.md, 'Replicates')."""
-    k = means.shape[1]
+def _starts_se(means: np.ndarray) -> np.ndarray:
+    """Standard error of the mean over k >= 2 replicates [n] from their means [n, k]:
+    s_b / sqrt(k), s_b the spread (ddof 1) between the replicates' means. The replicates
+    are independent (other starts, other trajectories), so s_b^2 estimates the variance
+    of one replicate's mean whatever its cycles' correlation and whatever the starts add
+    (a locking and a non-locking start), with k - 1 degrees of freedom: the error of the
+    mean is then a Student t with k - 1 of them. Against 8 other starts of 40 cycles after
+    200 warm-up cycles this gave rms z 1.02 over the calibration designs, against 0.90
+    for max(s_b^2, the within-window errors' mean square) and 2.07 for the within-window
+    errors alone (docs/convergence.md, 'Replicates')."""
     with np.errstate(invalid="ignore"):
-        between = np.var(means, axis=1, ddof=1)
-        pooled = np.mean(within**2, axis=1)
-    return np.sqrt(np.fmax(between, pooled) / k)
+        return np.std(means, axis=1, ddof=1) / np.sqrt(means.shape[1])
+
+
+def t_factor(dof: int) -> float:
+    """The Student t quantile, for ``dof`` degrees of freedom, of the normal's 2 sigma
+    (two-sided 4.55 %): the multiple of a standard error beyond which a mean of k = dof + 1
+    replicates differs significantly from zero as often by chance as a known-variance
+    mean beyond 2 se. Exact for 1 and 2 degrees of freedom, else Cornish-Fisher's
+    expansion to fourth order (within 0.3 % from 3 degrees of freedom on); 2 for dof = 0
+    (one run: its standard error is the within-window one, with many degrees of freedom)."""
+    p = 0.5 + 0.5 * math.erf(2.0 / math.sqrt(2.0))  # 0.97725
+    if dof <= 0:
+        return 2.0
+    if dof == 1:
+        return math.tan(math.pi * (p - 0.5))
+    if dof == 2:
+        return (2.0 * p - 1.0) / math.sqrt(2.0 * p * (1.0 - p))
+    z, v = 2.0, float(dof)
+    return (
+        z
+        + (z**3 + z) / (4 * v)
+        + (5 * z**5 + 16 * z**3 + 3 * z) / (96 * v**2)
+        + (3 * z**7 + 19 * z**5 + 17 * z**3 - 15 * z) / (384 * v**3)
+        + (79 * z**9 + 776 * z**7 + 1482 * z**5 - 1920 * z**3 - 945 * z) / (92160 * v**4)
+    )
 
 
 def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -163,8 +190,8 @@ def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[
     ``<metric>_sd_starts``, ``capture_probability`` and ``replicates``; per replicate,
     the rows as they came with ``replicate``).
 
-    - ``<metric>``: the mean over the replicates' window means; ``<metric>_se`` as
-      _starts_se; ``<metric>_sd_starts`` the spread between the replicates' means (ddof 1);
+    - ``<metric>``: the mean over the replicates' window means; ``<metric>_sd_starts`` the
+      spread between them (ddof 1) and ``<metric>_se`` = sd_starts / sqrt(k) (_starts_se);
       ``<metric>_std`` the cycle-to-cycle spread pooled over the replicates;
     - ``locked_share``: the share of all replicates' evaluation cycles that were locked;
       ``capture_probability``: the share of replicates locked at the window's end;
@@ -181,7 +208,7 @@ def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[
         with np.errstate(invalid="ignore"):
             out[name] = means.mean(axis=1)
             out[name + "_std"] = np.sqrt(np.mean(_groups(rows[name + "_std"], k) ** 2, axis=1))
-            out[name + "_se"] = _starts_se(means, _groups(rows[name + "_se"], k))
+            out[name + "_se"] = _starts_se(means)
             out[name + "_sd_starts"] = np.std(means, axis=1, ddof=1)
     out["bore_margin"] = _groups(rows["bore_margin"], k).min(axis=1)
     stationary = rows["stationary"].to_numpy(dtype=np.float64, na_value=np.nan).reshape(n, k)
@@ -220,35 +247,34 @@ def replicate_improvements(
     baseline (aligned); ``design_rows``/``base_rows``: their replicates (row i k + r,
     replicate r of design i and of its baseline, which share start r). With the means
     V_3 and V_2 over the replicates, dV = 100 (V_2 - V_3) / V_2 and, to first order,
-    se = 100 / |V_2| sqrt(max(s_d^2, mean(se_3r^2) + R^2 mean(se_2r^2)) / k) with
-    R = V_3 / V_2 and s_d the spread (ddof 1) of the paired d_r = V_3r - R V_2r: the
-    random-effects estimate of _starts_se applied to the paired difference. Null where
-    either status is not ok, as improvement_columns."""
+    se = 100 s_d / (|V_2| sqrt(k)) with s_d the spread (ddof 1) of the paired
+    d_r = V_3r - R V_2r, R = V_3 / V_2 (the spread of each replicate's own
+    100 (V_2r - V_3r) / V_2 about dV): a design and its baseline that move together from
+    start to start cancel that part. ``significant`` where |dV| >= t_factor(k - 1) se.
+    Null where either status is not ok, as improvement_columns."""
     ok = (design["status"] == "ok").to_numpy(dtype=bool, na_value=False) & (base["status"] == "ok").to_numpy(
         dtype=bool, na_value=False
     )
     out = {}
     for name in IMPROVED:
         v3r, v2r = _groups(design_rows[name], k), _groups(base_rows[name], k)
-        se3r, se2r = _groups(design_rows[name + "_se"], k), _groups(base_rows[name + "_se"], k)
         with np.errstate(invalid="ignore", divide="ignore"):
             v3, v2 = v3r.mean(axis=1), v2r.mean(axis=1)
-            ratio = v3 / v2
-            d = v3r - ratio[:, None] * v2r
-            between = np.var(d, axis=1, ddof=1)
-            within = np.mean(se3r**2, axis=1) + ratio**2 * np.mean(se2r**2, axis=1)
+            d = v3r - (v3 / v2)[:, None] * v2r
             dv = 100.0 * (v2 - v3) / v2
-            se = 100.0 * np.sqrt(np.fmax(between, within) / k) / np.abs(v2)
+            se = 100.0 * np.std(d, axis=1, ddof=1) / (np.abs(v2) * np.sqrt(k))
         valid = ok & np.isfinite(dv) & (v2 != 0)
         out["dV_" + name] = np.where(valid, dv, np.nan)
         out["dV_" + name + "_se"] = np.where(valid, se, np.nan)
-        out["dV_" + name + "_significant"] = _significant(out["dV_" + name], out["dV_" + name + "_se"], valid)
+        out["dV_" + name + "_significant"] = _significant(
+            out["dV_" + name], out["dV_" + name + "_se"], valid, t_factor(k - 1)
+        )
     return pd.DataFrame(out, index=design.index, copy=False)
 
 
-def _significant(dv: np.ndarray, se: np.ndarray, valid: np.ndarray):
-    """|dV| >= 2 se and dV != 0, null where dV or its se is not known."""
+def _significant(dv: np.ndarray, se: np.ndarray, valid: np.ndarray, factor: float = 2.0):
+    """|dV| >= factor se and dV != 0, null where dV or its se is not known."""
     known = valid & np.isfinite(se)
-    significant = pd.array(np.where(known, (np.abs(dv) >= 2.0 * se) & (dv != 0), False), dtype="boolean")
+    significant = pd.array(np.where(known, (np.abs(dv) >= factor * se) & (dv != 0), False), dtype="boolean")
     significant[~known] = pd.NA
     return significant

@@ -15,7 +15,7 @@ from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
 from pistonnes.errors import SweepCancelled
 from pistonnes.layout import P
-from pistonnes.statistics import STATUSES, replicate_improvements, replicate_summary
+from pistonnes.statistics import STATUSES, replicate_improvements, replicate_summary, t_factor
 from pistonnes.sweep.runner import Batch, design_row, integrate
 from pistonnes.sweep.starts import start_draws
 
@@ -87,7 +87,7 @@ def test_a_design_row_is_the_summary_of_its_replicates(sweep):
         assert row["severity_top_sd_starts"] == pytest.approx(mine["severity_top"].std(ddof=1), rel=1e-12)
         assert row["capture_probability"] == pytest.approx(mine["locked_end"].astype(float).mean())
         assert mine["severity_top"].nunique() == 3
-        assert row["severity_top_se"] >= row["severity_top_sd_starts"] / np.sqrt(3) * (1 - 1e-12)
+        assert row["severity_top_se"] == pytest.approx(row["severity_top_sd_starts"] / np.sqrt(3), rel=1e-12)
 
 
 def test_the_dataset_does_not_depend_on_chunking_and_resumes_to_the_same(sweep, tmp_path):
@@ -168,20 +168,30 @@ def _rows(rows: dict, n: int, k: int) -> pd.DataFrame:
 
 @pytest.mark.parametrize("tau", [0.0, 2.0, 8.0])
 def test_the_standard_error_over_starts_is_calibrated_whether_or_not_starts_matter(tau):
-    """z = (mean - truth) / se over 8,000 synthetic designs of k = 8 replicates. Where the
-    starts add nothing (tau = 0) the within-window errors carry the standard error and z
-    has rms within 0.9-1.1. Where they add as much as or 4x the within-window scatter
-    (tau = 2, 8), the spread between the 8 starts carries it and z is a Student t with
-    k - 1 = 7 degrees of freedom at most: rms at most sqrt(7 / 5) = 1.18 (+ 0.07), and at
-    least 0.9. The bands are 3.5 or more standard deviations of the rms of 8,000 such z's
-    wide (about 0.014 for a t_7), a false-alarm probability below 1e-3 on any draw."""
+    """z = (mean - truth) / se over 8,000 synthetic designs of k = 8 replicates, whether
+    the starts add nothing (tau = 0), add as much as, or 4x the within-window scatter: the
+    spread between independent replicates makes z a Student t with k - 1 = 7 degrees of
+    freedom, so rms z = sqrt(7 / 5) = 1.183 and |z| >= t_factor(7) = 2.43 in 4.55 % of
+    designs (as |z| >= 2 for a known variance), which ``significant`` uses. The bands are
+    4 or more standard deviations of those statistics over 8,000 designs wide (0.0135 for
+    the rms, 0.0023 for the share): a false-alarm probability below 1e-3 on any draw."""
     rng = np.random.default_rng(11)
     n, k, within = 8000, 8, 2.0
     truth, rows = _synthetic(rng, n, k, tau, within)
     design, _ = replicate_summary(_rows(rows, n, k), k, True)
     z = (design["severity_top"].to_numpy() - truth) / design["severity_top_se"].to_numpy()
-    high = 1.1 if tau == 0.0 else np.sqrt((k - 1) / (k - 3)) + 0.07
-    assert 0.9 <= np.sqrt(np.mean(z**2)) <= high, np.sqrt(np.mean(z**2))
+    assert abs(np.sqrt(np.mean(z**2)) - np.sqrt((k - 1) / (k - 3))) <= 0.06, np.sqrt(np.mean(z**2))
+    assert abs(np.mean(np.abs(z) >= t_factor(k - 1)) - 0.0455) <= 0.01
+
+
+def test_the_t_factor_is_student_s_quantile_of_two_sigma():
+    """t_factor(dof) is the two-sided 4.55 % point of Student's t (scipy's, an independent
+    implementation), to 0.2 %, and 2 for one run (a known-variance mean)."""
+    from scipy import stats
+
+    for dof in (1, 2, 3, 5, 7, 15, 63):
+        assert t_factor(dof) == pytest.approx(stats.t.ppf(0.5 + 0.5 * 0.9544997, dof), rel=2e-3)
+    assert t_factor(0) == 2.0
 
 
 def test_a_flagged_replicate_flags_its_design():
