@@ -292,7 +292,7 @@ def _build(real, model: Model):
             widest = wp.max(widest, series[i, w + j, wp.static(WIDEST)])
         stats[i, S_BORE_MIN] = f64(real(0.5) * params[i, wp.static(model.P["bore"])]) - f64(widest)
         stats[i, S_CYCLES] = f64(n)
-        n_locked = 0
+        n_locked = int(0)  # noqa: UP018 (Warp: a variable, which the loop changes)
         for j in range(n):
             if locked(series, i, w + j):
                 n_locked = n_locked + 1
