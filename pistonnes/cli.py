@@ -85,19 +85,20 @@ def _config(path: str | None):
 def cmd_run(args) -> int:
     from .io.parquet import write_frame
     from .io.plots_run import draw_run_figures, evaluation_windows
-    from .sweep.single import drive_frame, history_frame, run_single
+    from .sweep.single import cycle_frame, drive_frame, history_frame, run_single
 
     cfg = _config(args.config)
     tuning = tuning_from_environment()
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config, "run-"))
     run = run_single(cfg, device=args.device, stride=args.history_stride, tuning=tuning)
     meta = run_metadata(cfg, run.device, run.tuning)
-    drive, history = drive_frame(run.drive), history_frame(run)
+    drive, history, cycles = drive_frame(run.drive), history_frame(run), cycle_frame(run)
     try:
         write_frame(drive, out / "drive.parquet", meta)
         write_frame(history, out / "history.parquet", meta)
         write_frame(run.metrics, out / "metrics.parquet", meta)
-        draw_run_figures(history, drive, cfg.to_dict(), out / "plots", evaluation_windows(run.metrics))
+        write_frame(cycles, out / "cycles.parquet", meta)
+        draw_run_figures(history, drive, cfg.to_dict(), out / "plots", evaluation_windows(run.metrics), cycles)
     except OSError as exc:
         raise OutputError(
             f"writing into --out {str(out)!r} failed: {exc.strerror or exc}; expected room and permission to write there"

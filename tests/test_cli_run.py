@@ -10,10 +10,18 @@ import pyarrow.parquet as pq
 from pistonnes.layout import METRIC_NAMES
 from pistonnes.statistics import IMPROVED
 
-FIGURES = ("eccentricities.png", "accelerations.png", "motion.png", "hysteresis.png", "spectra.png", "drive.png")
+FIGURES = (
+    "eccentricities.png",
+    "accelerations.png",
+    "motion.png",
+    "hysteresis.png",
+    "spectra.png",
+    "drive.png",
+    "cycles.png",
+)
 
 
-def test_run_writes_drive_history_metrics_and_figures(tmp_path):
+def test_run_writes_drive_history_metrics_cycles_and_figures(tmp_path):
     cfg = tmp_path / "short.toml"
     # a fixed warm-up (max_warmup_cycles = warmup_cycles): this test is about the files written
     cfg.write_text("[solver]\nwarmup_cycles = 1\nmax_warmup_cycles = 1\neval_cycles = 2\nhistory_stride = 2\n")
@@ -66,6 +74,14 @@ def test_run_writes_drive_history_metrics_and_figures(tmp_path):
     assert (metrics["cycles"] == 2).all() and (metrics["status"] == "ok").all()
     meta = pq.read_schema(out / "metrics.parquet").metadata
     assert b"pistonnes.config_hash" in meta and b"pistonnes.units" in meta
+
+    cycles = pd.read_parquet(out / "cycles.parquet")
+    assert list(cycles.groupby("model").size()) == [3, 3], "warm-up and window: 1 + 2 cycles each"
+    for col in ("cycle", "window", "severity_top", "gamma_peak", "bore_margin", "locked"):
+        assert col in cycles, col
+    assert (
+        cycles["window"].sum() == 4 and pq.read_schema(out / "cycles.parquet").field("locked").metadata[b"unit"] == b"1"
+    )
 
     for name in FIGURES:
         path = out / "plots" / name

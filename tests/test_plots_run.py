@@ -180,3 +180,61 @@ def test_each_model_is_read_over_its_own_evaluation_window():
     assert amplitude[np.argmin(np.abs(order - 1.0))] < 1e-3 * amplitude.max(), "the transient's order 1 is left out"
     failed = pd.DataFrame({"model": ["2dof"], "warmup_used": [np.nan], "cycles": [0]})
     assert plots_run.evaluation_windows(failed) == {}, "a failed run has no window of its own"
+
+
+def synthetic_cycles(n: int = 20, lock_at: int = 8) -> pd.DataFrame:
+    """Per-cycle rows of both models: the 3-DOF pendulum's peak angle grows and then
+    repeats from ``lock_at`` on, as a captured pendulum's does; its evaluation window
+    is its last 5 cycles, the 2-DOF model's cycles 3-7."""
+    cycle = np.arange(n)
+    peak = np.where(cycle < lock_at, 0.05 * (cycle + 1), 0.45)
+    frames = []
+    for model, window in (("2dof", (cycle >= 3) & (cycle < 8)), ("3dof", cycle >= n - 5)):
+        frames.append(
+            pd.DataFrame(
+                {
+                    "model": model,
+                    "cycle": cycle,
+                    "window": window,
+                    "severity_top": 12000.0
+                    + 500.0 * np.sin(cycle)
+                    - (800.0 * (cycle >= lock_at) if model == "3dof" else 0.0),
+                    "gamma_peak": peak if model == "3dof" else np.nan,
+                    "locked": (cycle >= lock_at + 2) if model == "3dof" else np.zeros(n, dtype=bool),
+                }
+            )
+        )
+    return pd.concat(frames, ignore_index=True)
+
+
+def test_with_a_per_cycle_table_a_seventh_figure_shows_it(tmp_path):
+    history, drive = synthetic()
+    paths = draw_run_figures(history, drive, CONFIG, tmp_path, cycles=synthetic_cycles())
+    assert sorted(p.name for p in paths) == sorted([*ALL, "cycles.png"])
+    assert_png_drawn(tmp_path / "cycles.png")
+
+
+def test_the_cycles_figure_shades_the_locked_cycles_and_marks_each_window():
+    """Severity of both models and the pendulum's peak angle per cycle; one shaded band
+    over the locked cycles (10..19, from half a cycle before to half after) on each
+    panel; filled markers are a model's window cycles, open ones its warm-up."""
+    cycles = synthetic_cycles()
+    fig = plots_run._cycles_figure(cycles)
+    severity, angle = fig.axes[:2]
+    for ax in (severity, angle):
+        (band,) = ax.patches
+        assert (band.get_x(), band.get_x() + band.get_width()) == (pytest.approx(9.5), pytest.approx(19.5))
+    filled = [line for line in angle.lines if line.get_marker() == "o" and line.get_markerfacecolor() != "white"]
+    (shown,) = [line for line in filled if len(line.get_xdata())]
+    np.testing.assert_array_equal(shown.get_xdata(), np.arange(15, 20))
+    np.testing.assert_allclose(shown.get_ydata(), np.degrees(0.45))
+    assert "locked" in " ".join(t.get_text() for t in fig.legends + severity.get_legend().get_texts())
+
+
+def test_locked_runs_are_shaded_one_band_each():
+    from matplotlib.figure import Figure
+
+    ax = Figure().subplots()
+    plots_run.mark_locked(ax, np.arange(10), np.array([0, 1, 1, 0, 0, 1, 0, 1, 1, 1], dtype=bool))
+    spans = sorted((p.get_x(), p.get_x() + p.get_width()) for p in ax.patches)
+    assert spans == [(0.5, 2.5), (4.5, 5.5), (6.5, 9.5)]

@@ -43,6 +43,9 @@ UNITS: dict[str, str] = {
     "bore_margin": "m",
     "locked_share": "1",  # share of evaluation cycles with every pendulum locked (kernels/lock.py)
     "locked_end": "1",
+    "locked": "1",  # a cycle of pistonnes run's cycles.parquet: every pendulum locked (kernels/lock.py)
+    "cycle": "1",  # engine cycle from 0 (cycles.parquet)
+    "window": "1",  # the cycle is in the evaluation window (cycles.parquet)
     "capture_probability": "1",  # share of replicates locked at the window's end
     "replicates": "1",
     "replicate": "1",

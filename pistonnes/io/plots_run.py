@@ -1,7 +1,8 @@
 """Figures of one finished run, 2-DOF and 3-DOF overlaid (after the seed's figs. 5, 9, 15-19).
 
 ``draw_run_figures`` reads the run's ``history`` and ``drive`` tables (SI units, crank
-angle ``theta_deg`` unwrapped from -360 deg, 720 deg per cycle) and writes six PNGs.
+angle ``theta_deg`` unwrapped from -360 deg, 720 deg per cycle) and writes six PNGs,
+and a seventh, ``cycles.png``, from its per-cycle table where given (``cycles``).
 Crank-angle axes show the last evaluation cycle as -360..360 deg (firing TDC at 0), or
 the last three cycles as 0..2160 deg. Spectra use every evaluation cycle. Each model has
 its own evaluation window: its warm-up lasts until it is stationary (``warmup_used`` in
@@ -47,6 +48,7 @@ def draw_run_figures(
     config: dict,
     out_dir: Path,
     windows: dict[str, tuple[int, int]] | None = None,
+    cycles: pd.DataFrame | None = None,
 ) -> list[Path]:
     """Write the run's figures into ``out_dir`` (created) and return their paths.
 
@@ -55,7 +57,9 @@ def draw_run_figures(
     (``p`` Pa, ``omega`` rad/s, ``ydd`` m/s², ``F_G`` N); ``config``: the resolved config
     as a dict (the ``config`` entry of the Parquet metadata); ``windows``: per model, its
     evaluation window (``evaluation_windows`` of the run's metrics; default: the config's
-    ``warmup_cycles`` and ``eval_cycles`` for each). Without 3-DOF rows the 2-DOF run is
+    ``warmup_cycles`` and ``eval_cycles`` for each); ``cycles``: the run's per-cycle
+    table (sweep.single.cycle_frame: ``model``, ``cycle``, ``window``, the metrics,
+    ``locked``), drawn as ``cycles.png`` where given. Without 3-DOF rows the 2-DOF run is
     drawn alone and ``hysteresis.png`` is not written.
     """
     out_dir = Path(out_dir)
@@ -74,6 +78,8 @@ def draw_run_figures(
     }
     if "3dof" in models:
         figures["hysteresis.png"] = _hysteresis(models["3dof"], config, windows["3dof"])
+    if cycles is not None:
+        figures["cycles.png"] = _cycles_figure(cycles)
     paths = []
     for name, fig in figures.items():
         paths.append(save_figure(fig, out_dir / name))
@@ -320,4 +326,63 @@ def _drive(drive: pd.DataFrame, config: dict, total: int, with_absorber: bool) -
         loc="upper right", fontsize=8, title="$F_{side} = (F_G + m(\\ddot y + g)) \\tan φ$", title_fontsize=8
     )
     _crank_axis(axes[-1], -360, 360, 90)
+    return fig
+
+
+def mark_locked(ax, cycle: np.ndarray, locked: np.ndarray, label: str | None = "locked cycles (NES capture)") -> None:
+    """Shade each run of locked cycles (kernels/lock.py) of ``cycle`` [-] on ``ax``, one
+    band per run from half a cycle before its first to half a cycle after its last, so
+    that a single locked cycle shows as well as a long capture."""
+    cycle, locked = np.asarray(cycle), np.asarray(locked, dtype=bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], locked.astype(np.int8), [0]])))
+    for k, (start, stop) in enumerate(zip(edges[::2], edges[1::2], strict=True)):
+        ax.axvspan(
+            cycle[start] - 0.5,
+            cycle[stop - 1] + 0.5,
+            color="tab:green",
+            alpha=0.15,
+            lw=0,
+            label=label if k == 0 else None,
+        )
+
+
+def _cycles_figure(cycles: pd.DataFrame) -> Figure:
+    """Per engine cycle, warm-up included: the skirt-top severity [m/s²] of both models
+    and the pendulum's peak angle [deg]; each model's evaluation window marked by
+    filled markers (open ones before it), the cycles in which the pendulum was locked
+    into a periodic orbit (NES capture, kernels/lock.py) shaded on both panels."""
+    fig, axes = _figure(2, "Per engine cycle: skirt-top severity and the pendulum's peak angle")
+    rows = {m: g.sort_values("cycle") for m, g in cycles.groupby("model", observed=True) if m in STYLE}
+    rows = {m: rows[m] for m in STYLE if m in rows}
+    locked = rows.get("3dof")
+    for ax in axes:
+        if locked is not None and locked["locked"].any():
+            mark_locked(ax, locked["cycle"].to_numpy(), locked["locked"].to_numpy(), "locked: NES capture")
+    for model, g in rows.items():
+        n = g["cycle"].to_numpy()
+        inside = g["window"].to_numpy(dtype=bool)
+        panels = [(axes[0], g["severity_top"].to_numpy(dtype=float))]
+        if model == "3dof":
+            panels.append((axes[1], np.degrees(g["gamma_peak"].to_numpy(dtype=float))))
+        for ax, y in panels:
+            style = STYLE[model]
+            ax.plot(n, y, "-", color=style["color"], lw=0.8, alpha=0.6, label=style["label"])
+            ax.plot(n[inside], y[inside], "o", color=style["color"], ms=3.5)
+            ax.plot(n[~inside], y[~inside], "o", color=style["color"], mfc="white", ms=3.5)
+    axes[0].set_ylabel("severity top $S_t$ [m/s²]")
+    axes[1].set_ylabel("peak pendulum angle [deg]")
+    if locked is None:
+        _no_absorber(axes[1])
+    _legend(axes[0])
+    last = int(cycles["cycle"].max()) if len(cycles) else 0
+    axes[-1].set_xlim(-0.5, last + 0.5)
+    axes[-1].set_xlabel("engine cycle from the start (720° each)")
+    fig.supxlabel(
+        "Filled markers: the model's evaluation window; open: its warm-up. Shaded: locked cycles, in which the "
+        "pendulum's per-cycle peak angle repeats itself (kernels/lock.py): it has locked into a periodic orbit with "
+        "the engine, the NES's capture.",
+        fontsize=8,
+        color="0.25",
+        wrap=True,
+    )
     return fig

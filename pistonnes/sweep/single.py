@@ -1,4 +1,5 @@
-"""One configured design and its 2-DOF baseline, with time histories (``pistonnes run``)."""
+"""One configured design and its 2-DOF baseline, with time histories and per-cycle
+metrics (``pistonnes run``)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,9 @@ from ..config import Config
 from ..drive.tables import Drive, OperatingPoint, build_drive
 from ..errors import ConfigError
 from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import BASELINE, HISTORY, ONE_PENDULUM, S_STEPS
+from ..kernels.lock import locked_cycles
+from ..kernels.series import peak_angles
+from ..layout import BASELINE, EXCURSION, HISTORY, ONE_PENDULUM, S_STEPS
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_device
 from .runner import Batch, design_row, integrate
@@ -21,7 +24,8 @@ from .runner import Batch, design_row, integrate
 class SingleRun:
     """The drive, per-model histories ([n_records, N_HISTORY], SI: every ``stride``-th
     step up to the last one the model ran, which differs between models where their
-    warm-ups do), and metric rows."""
+    warm-ups do), per-model series ([cycles run, model.n_series] float32: each engine
+    cycle's metrics, layout.Model.series, warm-up included) and metric rows."""
 
     config: Config
     device: str
@@ -32,6 +36,7 @@ class SingleRun:
     run_s: float
     compile_s: float
     tuning: object = None  # the pistonnes.kernels.Tuning it ran with
+    series: dict[str, np.ndarray] | None = None
 
 
 def operating_point(cfg: Config) -> OperatingPoint:
@@ -68,11 +73,15 @@ def run_single(cfg, device: str | None = None, stride: int | None = None, tuning
     drive = build_drive(operating_point(cfg), s.dt, s.max_cycles)
     batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,))
     models = [BASELINE] + ([ONE_PENDULUM] if cfg.absorber.enabled else [])
-    histories, rows = {}, []
+    histories, series, rows = {}, {}, []
     run_s = compile_s = 0.0
     for model in models:
-        res = integrate(batch, s, model, alias, record_stride=stride, tuning=tuning)
-        histories[model.name] = res.history[0][: int(res.stats[0, S_STEPS]) // stride + 1]
+        res = integrate(batch, s, model, alias, record_stride=stride, tuning=tuning, keep_series=True)
+        steps = int(res.stats[0, S_STEPS])
+        histories[model.name] = res.history[0][: steps // stride + 1]
+        # the cycles it completed (a diverged run stops within one; a settled one after its window)
+        done = int(np.searchsorted(drive.cycle_start, steps, side="right")) - 1
+        series[model.name] = res.series[0, : max(0, min(done, res.series.shape[1]))]
         row = metric_columns(res.stats, res.flags, model)
         row.insert(0, "model", model.name)
         rows.append(row)
@@ -83,7 +92,43 @@ def run_single(cfg, device: str | None = None, stride: int | None = None, tuning
         imp = improvement_columns(metrics.iloc[[1]].reset_index(drop=True), metrics.iloc[[0]].reset_index(drop=True))
         imp.index = [1]
         metrics = metrics.join(imp)
-    return SingleRun(cfg, alias, drive, histories, metrics, stride, run_s, compile_s, tuning)
+    return SingleRun(cfg, alias, drive, histories, metrics, stride, run_s, compile_s, tuning, series)
+
+
+def cycle_frame(run: SingleRun) -> pd.DataFrame:
+    """Long table: one row per model and engine cycle it ran (warm-up included), cycles
+    counted from 0: ``window`` (whether the cycle is in the model's evaluation window),
+    each per-cycle metric of layout.Model.metrics (SI; the pendulum's null for the 2-DOF
+    piston), the cycle's ``bore_margin`` B/2 - the masses' largest distance from the
+    axis [m] and ``locked``: whether every pendulum's peak angle had repeated itself
+    over the last LOCK_RUN cycles (NES capture, kernels/lock.locked_cycles; the rule
+    window_stats counts into ``locked_share``), false for the 2-DOF piston."""
+    frames = []
+    bore = run.config.engine.bore
+    for model_name, series in (run.series or {}).items():
+        model = BASELINE if model_name == BASELINE.name else run.config.row_model
+        layout = model.shape  # the baseline's series have the one-pendulum layout
+        n = len(series)
+        row = run.metrics[run.metrics["model"] == model_name].iloc[0]
+        first, count = int(row["warmup_used"]), int(row["cycles"])
+        cycle = np.arange(n, dtype=np.int64)
+        cols: dict[str, object] = {
+            "model": model_name,
+            "cycle": cycle,
+            "window": (cycle >= first) & (cycle < first + count),
+        }
+        pendulum = {layout.column(m, j) for j in range(1, layout.slots + 1) for m, _ in layout.kind.metrics}
+        for name in layout.metric_names:
+            values = series[:, layout.series_column(name)].astype(np.float64)
+            cols[name] = np.full(n, np.nan) if model.absorbers == 0 and name in pendulum else values
+        if model.absorbers == 0:
+            cols["bore_margin"] = np.full(n, np.nan)
+            cols["locked"] = np.zeros(n, dtype=bool)
+        else:
+            cols["bore_margin"] = 0.5 * bore - series[:, layout.series_column(EXCURSION)].astype(np.float64)
+            cols["locked"] = locked_cycles(series[:, list(peak_angles(layout))])
+        frames.append(pd.DataFrame(cols))
+    return pd.concat(frames, ignore_index=True)
 
 
 def history_frame(run: SingleRun) -> pd.DataFrame:
