@@ -65,6 +65,23 @@ def designs(speeds=SPEEDS, k_t=K_T, c_t=C_T, sampled_k_t: int = 0) -> pd.DataFra
     return df
 
 
+def with_capture(df: pd.DataFrame, starts: int = 4, seed: int = 2) -> pd.DataFrame:
+    """``df`` with the capture columns of a sweep with an absorber: ``replicates`` and
+    ``capture_probability``, a share of ``starts`` (null where the design diverged)."""
+    rng = np.random.default_rng(seed)
+    df = df.copy()
+    df["replicates"] = starts
+    df["capture_probability"] = np.where(
+        df["status"] == "diverged", np.nan, rng.integers(0, starts + 1, len(df)) / starts
+    )
+    return df
+
+
+def capture_axes(fig):
+    """The capture panel of a map figure (none where the dataset has no capture)."""
+    return [ax for ax in fig.axes if ax.get_title().startswith("NES capture probability")]
+
+
 def assert_png_drawn(path):
     assert SAFE_NAME.match(path.name) and "=" not in path.name, path.name
     assert path.exists() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -474,3 +491,100 @@ def test_whether_the_baseline_varies_along_an_axis_is_decided_as_group_by_group(
         want = any(g.nunique(dropna=False) > 1 for _, g in rows.groupby("held")["base"])
         assert _varies(rows, "base", "held") == want, (trial, rows)
         assert _varies(rows, "base", None) == (rows["base"].nunique(dropna=False) > 1), (trial, rows)
+
+
+# --- NES capture ----------------------------------------------------------------------
+
+
+def test_a_capture_panel_maps_each_design_s_capture_probability_in_its_own_cell():
+    """With the dataset's capture_probability (the share of 4 starts locked at the
+    window's end), each grid figure has a last panel of it over the same cells: each
+    design's own value, on a 0-1 scale of one band per share (0, 1/4, ..., 1); nothing
+    hatched (a count of starts has no se), a design that failed by itself masked (a
+    diverged one has no value, one that left the bore keeps one that is not shown)."""
+    df = with_capture(designs())
+    at = df[df.speed_rpm == 3000.0].index
+    df.loc[at[3], "status"] = "outside_bore"
+    df.loc[at[4], "base_status"] = "unsettled"  # the baseline's status does not matter here
+    fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3000.png"))
+    (ax,) = capture_axes(fig)
+    assert "share of 4 starts" in ax.get_title()
+    assert ax is fig.axes[len(CRITERIA) + 1], "after the criteria and the baseline's panel"
+    values, fills = [c for c in ax.collections if isinstance(c, QuadMesh)]
+    rows = df.loc[at]
+    shown_p = rows["capture_probability"].where(rows["status"].isin(["ok", "unsettled"]))
+    want = rows.assign(p=shown_p).pivot(index="c_t", columns="k_t", values="p").sort_index().sort_index(axis=1)
+    z = values.get_array()
+    np.testing.assert_array_equal(np.ma.getmaskarray(z), want.isna().to_numpy())
+    np.testing.assert_allclose(z.compressed(), want.to_numpy()[want.notna().to_numpy()])
+    assert np.ma.getmaskarray(z).sum() == (rows["status"] != "ok").sum() > 0
+    assert fills.get_array().count() == np.ma.getmaskarray(z).sum(), "each masked design in the failed fill"
+    np.testing.assert_allclose(values.norm.boundaries, (np.arange(6) - 0.5) / 4)
+    assert not [c for c in ax.collections if isinstance(c, PatchCollection)], "nothing hatched"
+    bars = [a for a in fig.axes if a.get_label() == "<colorbar>"]
+    assert len(bars) == 2
+    np.testing.assert_allclose(bars[1].get_xticks(), [0.0, 0.25, 0.5, 0.75, 1.0])
+    assert "NES capture" in fig.legends[0].get_title().get_text()
+    assert ax.get_xlabel() == "cubic stiffness k_t [N m/rad³]"
+
+
+def test_one_start_maps_locked_or_not_and_no_capture_column_draws_no_capture_panel():
+    """[solver] replicates = 1: the capture probability is 0 or 1 from the one run, two
+    bands named as such; a dataset without the column (written before it existed, or
+    all null) draws the figure as before, without the panel."""
+    df = with_capture(designs(), starts=1)
+    fig = figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3500.png"))
+    (ax,) = capture_axes(fig)
+    assert "one start" in ax.get_title()
+    bar = [a for a in fig.axes if a.get_label() == "<colorbar>"][1]
+    assert [t.get_text() for t in bar.get_xticklabels()] == ["0: not locked", "1: locked"]
+    for rows in (designs(), df.assign(capture_probability=np.nan)):
+        fig = figure(task_named(tasks_of(rows), "map_k_t-c_t_at_speed_rpm-3500.png"))
+        assert not capture_axes(fig) and len(fig.axes) == len(CRITERIA) + 2  # the panels and one colour bar
+        assert "NES capture" not in fig.legends[0].get_title().get_text()
+
+
+def test_a_line_map_draws_the_capture_probability_along_its_axis():
+    df = with_capture(designs(speeds=[3500.0], c_t=[0.01], k_t=list(np.linspace(10.0, 110.0, 11))), starts=8)
+    (task,) = tasks_of(df, axes=AXES[1:2])
+    (ax,) = capture_axes(figure(task))
+    ok = df["status"] == "ok"
+    (line,) = [line for line in ax.lines if line.get_marker() == "o"]
+    np.testing.assert_allclose(line.get_xdata(), df.loc[ok, "k_t"])
+    np.testing.assert_allclose(line.get_ydata(), df.loc[ok, "capture_probability"])
+    assert ax.get_ylim() == (-0.05, 1.05) and not ax.containers, "no error bars"
+
+
+def test_a_large_grid_paints_the_capture_cells_in_one_image_on_their_own_scale():
+    from matplotlib.colors import to_rgba
+
+    from pistonnes.io.map_panels import CAPTURE_CMAP, FILL, capture_scale
+
+    k_t, c_t = np.linspace(10.0, 110.0, 30), np.linspace(0.0, 0.045, 30)
+    df = with_capture(designs(speeds=[3500.0], k_t=k_t, c_t=c_t), starts=3)
+    (ax,) = capture_axes(figure(task_named(tasks_of(df), "map_k_t-c_t_at_speed_rpm-3500.png")))
+    (image,) = ax.images
+    rgba = np.asarray(image.get_array()) / 255.0
+    p = df.pivot(index="c_t", columns="k_t", values="capture_probability").sort_index().sort_index(axis=1).to_numpy()
+    scale, _ = capture_scale(3)
+    has = np.isfinite(p)
+    np.testing.assert_allclose(rgba[has], CAPTURE_CMAP(scale(p[has])), atol=1.5 / 255)
+    np.testing.assert_allclose(rgba[~has], np.tile(to_rgba(FILL[FAILED]), ((~has).sum(), 1)), atol=1.5 / 255)
+
+
+def test_draw_from_folder_maps_the_dataset_s_capture_probability(tmp_path, monkeypatch):
+    """The maps read capture_probability and replicates from the dataset with the rest,
+    and the capture panel's cells are that column's values."""
+    df = with_capture(designs())
+    write_dataset(tmp_path, df, config(maps=[["k_t", "c_t"]]))
+    seen = []
+    real = plots_sweep.figure
+    monkeypatch.setattr(plots_sweep, "figure", lambda task: seen.append(real(task)) or seen[-1])
+    drawn = draw_from_folder(tmp_path)
+    assert len(drawn.paths) == len(SPEEDS)
+    for fig, speed in zip(seen, SPEEDS, strict=True):
+        (ax,) = capture_axes(fig)
+        z = next(c for c in ax.collections if isinstance(c, QuadMesh)).get_array()
+        rows = df[df.speed_rpm == speed]
+        want = rows.pivot(index="c_t", columns="k_t", values="capture_probability").sort_index().sort_index(axis=1)
+        np.testing.assert_allclose(z.compressed(), want.to_numpy()[want.notna().to_numpy()])

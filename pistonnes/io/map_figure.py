@@ -1,8 +1,12 @@
 """One map figure of a sweep (io.plots_sweep makes the tasks and draws them): a panel per
 criterion of the improvement ΔV over two swept axes (cells of a grid, points of sampled
 designs) or along one (ΔV ± 2 se), one diverging colour scale, the categories of designs
-without a value, and a last panel of the 2-DOF baseline's level of the first criterion.
-Built with matplotlib's object API (``Figure``); the panels themselves are io.map_panels'.
+without a value, a panel of the 2-DOF baseline's level of the first criterion and, where
+the dataset has it (a sweep with an absorber), a last panel of the designs' NES capture
+probability (``capture_probability``: the share of their starts whose pendulum was locked
+at the window's end; docs/model.md, "NES capture"), which says where the improvement
+comes from a captured pendulum. Built with matplotlib's object API (``Figure``); the
+panels themselves are io.map_panels'.
 """
 
 from __future__ import annotations
@@ -18,11 +22,15 @@ from matplotlib.figure import Figure
 
 from .display import decimals, display, label, number, shown, value_se
 from .map_panels import (
+    CAPTURE_CMAP,
     CATEGORIES,
     CMAP,
+    FAILED,
     MAX_GRID_TICKED,
     NO_VALUE,
     VALUE,
+    capture_line_panel,
+    capture_scale,
     category,
     cell_edges,
     grid_panel,
@@ -36,7 +44,8 @@ from .map_panels import (
     scatter_panel,
 )
 
-NCOLS = 3  # panels per figure row
+NCOLS = 3  # panels per figure row (4 where that leaves fewer empty: 4 or 7 panels)
+CAPTURE = "capture_probability"
 
 
 @dataclass(frozen=True)
@@ -101,6 +110,69 @@ DRAWN = {
     "scatter": "One point per sampled design: nothing is interpolated.",
     "line": "One marker per design; lines join neighbouring grid values.",
 }
+
+
+CAPTURE_CAPTION = (
+    "\nNES capture: the share of a design's starts ([solver] replicates) whose pendulum was locked into a "
+    "periodic orbit at the window's end."
+)
+
+
+def _columns(n: int) -> int:
+    """Panels per row for n panels: NCOLS, or one more where that leaves fewer empty."""
+    if n <= NCOLS:
+        return max(n, 1)
+    return min((NCOLS, NCOLS + 1), key=lambda c: (-n % c, c))
+
+
+def _has_capture(rows: pd.DataFrame) -> bool:
+    """Whether the designs have a capture probability to map (a dataset of a sweep with
+    an absorber, written since the column exists)."""
+    return CAPTURE in rows and bool(np.isfinite(rows[CAPTURE].to_numpy(dtype=float)).any())
+
+
+def _capture_panel(ax, task: MapTask, x, y, xs, ys, index) -> set[str]:
+    """The designs' capture probability [0-1] over the same cells, points or line as
+    the ΔV panels, on its own scale (io.map_panels.capture_scale: a band per share that
+    k starts can give, so one start shows locked or not). Nothing is hatched: it is a
+    count of starts, not a mean with a standard error; only a design that itself failed
+    is masked (its baseline does not change whether its pendulum locked). Returns the
+    categories drawn, for the legend."""
+    rows = task.rows
+    p = rows[CAPTURE].to_numpy(dtype=float)
+    status = rows["status"].astype(object).to_numpy() if "status" in rows else np.full(len(rows), "ok", object)
+    failed = ~np.isin(status, ("ok", "unsettled"))
+    has = np.isfinite(p) & ~failed
+    cat = np.where(has, CATEGORIES.index(VALUE), CATEGORIES.index(FAILED)).astype(np.int8)
+    starts = int(np.nanmax(rows["replicates"].to_numpy(dtype=float))) if "replicates" in rows else 1
+    what = f"share of {starts} starts locked at the end" if starts > 1 else "locked at the window's end (one start)"
+    ax.set_title(f"NES capture probability\n({what})", fontsize=10)
+    present = {VALUE} if has.any() else set()
+    present |= {FAILED} if (~has).any() else set()
+    if task.kind == "line":
+        capture_line_panel(ax, x, p, cat, joined=not _sampled(task, task.x))
+        _axis(ax, "x", task.x, xs, task, not _sampled(task, task.x))
+        ax.set_ylabel("capture probability", fontsize=9)
+        return present
+    scale, ticks = capture_scale(starts)
+    logx, logy = log_axis(xs), log_axis(ys)
+    sig = np.ones(len(p), dtype=bool)  # nothing to hatch
+    if task.kind == "grid":
+        grid_panel(ax, x, y, xs, ys, p, cat, sig, scale, logx, logy, index=index, cmap=CAPTURE_CMAP)
+    else:
+        scatter_panel(ax, x, y, p, cat, sig, scale, logx, logy, cmap=CAPTURE_CMAP)
+    _axis(ax, "x", task.x, xs, task, not _sampled(task, task.x))
+    _axis(ax, "y", task.y, ys, task, not _sampled(task, task.y))
+    # below its panel: a bar beside it would widen its column in every row of the figure
+    mappable = ScalarMappable(norm=scale, cmap=CAPTURE_CMAP)
+    bar = ax.figure.colorbar(mappable, ax=ax, ticks=ticks, location="bottom", shrink=0.9, aspect=30, pad=0.02)
+    if starts == 1:
+        bar.set_ticklabels(["0: not locked", "1: locked"])
+    elif len(ticks) > 6:
+        bar.set_ticks(ticks[::2])
+    bar.set_label("capture probability", fontsize=9)
+    bar.ax.tick_params(labelsize=8)
+    return present
 
 
 def _codes(rows: pd.DataFrame, column: str) -> tuple[np.ndarray, np.ndarray]:
@@ -169,8 +241,9 @@ def figure(task: MapTask) -> Figure:
     criterion in the panel after them, a legend of the marks."""
     rows = task.rows
     base_metric = task.metrics[0] if f"base_{task.metrics[0]}" in rows else None
-    n = len(task.metrics) + (base_metric is not None)
-    ncols = min(n, NCOLS)
+    capture = _has_capture(rows)
+    n = len(task.metrics) + (base_metric is not None) + capture
+    ncols = _columns(n)
     nrows = math.ceil(n / ncols)
     fig = Figure(figsize=(4.3 * ncols + 1.3, 3.5 * nrows + 1.9), dpi=110, layout="constrained")
     panels = list(fig.subplots(nrows, ncols, squeeze=False).ravel())
@@ -210,6 +283,8 @@ def figure(task: MapTask) -> Figure:
         _share_y(metric_axes)
     if base_metric is not None:
         _baseline_panel(panels[len(task.metrics)], task, base_metric, x, y)
+    if capture:
+        present |= _capture_panel(panels[n - 1], task, x, y, xs, ys, index)
     for ax in panels[n:]:
         ax.set_visible(False)
     fig.suptitle(_title(task), fontsize=11)
@@ -222,7 +297,7 @@ def figure(task: MapTask) -> Figure:
         ncol=2,
         fontsize=8,
         frameon=False,
-        title=CAPTION + DRAWN[task.kind],
+        title=CAPTION + DRAWN[task.kind] + (CAPTURE_CAPTION if capture else ""),
         title_fontsize=8,
     )
     return fig

@@ -19,6 +19,14 @@ The marks are the same on every panel:
   stationary state within its warm-up;
 - light cell with ∅: no value although both ran (the baseline's criterion is zero).
 
+A figure's capture panel (``capture_scale``) paints its cells, points or line the same
+way, on its own sequential scale: the NES capture probability, from 0 (no start locked)
+to 1 (every start locked), in bands of one start each (1/k with k starts, tenths beyond
+ten starts). It is a count of starts, not a mean over correlated cycles, so it has no
+standard error to hatch and no baseline to compare with: failed designs alone are
+masked there (a design's own failure; its baseline's does not change whether its
+pendulum locked).
+
 Inputs are arrays already in their display units (io.display); no pandas here.
 """
 
@@ -35,6 +43,10 @@ from matplotlib.patches import Patch, Rectangle
 from matplotlib.ticker import NullLocator
 
 CMAP = colormaps["RdBu"]  # low (worse) red, high (better) blue
+# capture probability: light (no start locked) to dark green (every start locked), its
+# lightest end kept off white, which is a grid point without a design
+CAPTURE_CMAP = ListedColormap(colormaps["Greens"](np.linspace(0.18, 0.92, 256)), name="capture")
+MAX_CAPTURE_BANDS = 10  # with more starts than this the capture scale has bands of a tenth
 MARK = "0.25"  # hatching and markers
 HATCH = "///"
 VALUE, FAILED, UNSETTLED, UNDEFINED = "value", "failed", "unsettled", "undefined"
@@ -99,6 +111,16 @@ def norm(edges: np.ndarray) -> BoundaryNorm:
     return BoundaryNorm(edges, CMAP.N)
 
 
+def capture_scale(starts: int) -> tuple[BoundaryNorm, np.ndarray]:
+    """The capture panel's colour scale and its ticks: a band centred on each value a
+    share of ``starts`` starts can take (0, 1/k, ..., 1; two bands, not locked and
+    locked, for one start), or on each tenth beyond MAX_CAPTURE_BANDS starts."""
+    k = int(starts) if 1 <= starts <= MAX_CAPTURE_BANDS else MAX_CAPTURE_BANDS
+    ticks = np.arange(k + 1) / k
+    edges = (np.arange(k + 2) - 0.5) / k
+    return BoundaryNorm(edges, CAPTURE_CMAP.N), ticks
+
+
 def log_axis(values: np.ndarray) -> bool:
     """Whether an axis reads better logarithmic: positive values spanning a factor 20
     or more that are at least as evenly spaced in log as in linear terms."""
@@ -152,7 +174,7 @@ def _as_image(xe: np.ndarray, ye: np.ndarray, log: bool, large: bool) -> bool:
     )
 
 
-def cell_colours(shape: tuple[int, int], cells: np.ndarray, dv, cat, sig, scale: BoundaryNorm) -> np.ndarray:
+def cell_colours(shape: tuple[int, int], cells: np.ndarray, dv, cat, sig, scale: BoundaryNorm, cmap=CMAP) -> np.ndarray:
     """The cells of a grid of ``shape`` (ny, nx) as one RGBA image [ny, nx, 4] of bytes,
     as the layers of a small grid are painted, from each design's cell (``cells``: its
     flat index iy * nx + ix), ΔV ``dv`` [%], category ``cat`` and significance ``sig``:
@@ -166,7 +188,7 @@ def cell_colours(shape: tuple[int, int], cells: np.ndarray, dv, cat, sig, scale:
     edges = scale.boundaries
     inside = np.concatenate([[edges[0] - 1.0], 0.5 * (edges[:-1] + edges[1:]), [edges[-1]]])
     fills = np.round(np.array([to_rgba(FILL[c]) for c in NO_VALUE]) * 255).astype(np.uint8)
-    table = np.concatenate([CMAP(scale(inside), bytes=True), fills, np.zeros((1, 4), np.uint8)])
+    table = np.concatenate([cmap(scale(inside), bytes=True), fills, np.zeros((1, 4), np.uint8)])
     alpha = FADE[3]
     veiled = table.copy()
     faded = table[:, :3].astype(np.float32) * (1 - alpha) + 255 * np.asarray(FADE[:3], np.float32) * alpha
@@ -189,12 +211,15 @@ def fades(n_cells: int) -> bool:
     return n_cells > MAX_HATCHED_CELLS
 
 
-def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool, index=None) -> None:
+def grid_panel(
+    ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool, index=None, cmap=CMAP
+) -> None:
     """One cell per grid point (x[i], y[i]) of the grid xs × ys (sorted distinct display
-    values): coloured by dv[i] where cat[i] is VALUE, filled by its category otherwise,
-    hatched (faded, on a large grid: ``fades``) where not significant. A grid point
-    without a design stays white. ``index``: each design's cell (ix, iy) in xs, ys,
-    where the caller has them (a figure's panels share them)."""
+    values): coloured by dv[i] where cat[i] is VALUE (on ``scale`` and ``cmap``: ΔV's
+    by default), filled by its category otherwise, hatched (faded, on a large grid:
+    ``fades``) where not significant. A grid point without a design stays white.
+    ``index``: each design's cell (ix, iy) in xs, ys, where the caller has them (a
+    figure's panels share them)."""
     ix, iy = index if index is not None else (np.searchsorted(xs, x), np.searchsorted(ys, y))
     shape = (len(ys), len(xs))
     value = is_(cat, VALUE)
@@ -202,7 +227,7 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
     ax.set_facecolor("white")
     hatched = value & ~sig
     if _as_image(xe, ye, logx or logy, large=fades(len(xs) * len(ys))):
-        image = cell_colours(shape, iy * len(xs) + ix, dv, cat, sig, scale)
+        image = cell_colours(shape, iy * len(xs) + ix, dv, cat, sig, scale, cmap)
         extent = (xe[0], xe[-1], ye[0], ye[-1])
         ax.imshow(image, extent=extent, origin="lower", aspect="auto", interpolation="nearest")
     else:
@@ -212,7 +237,7 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
         for k, c in enumerate(NO_VALUE):
             where = is_(cat, c)
             code[iy[where], ix[where]] = k
-        ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap=CMAP, norm=scale)
+        ax.pcolormesh(xe, ye, np.ma.masked_invalid(z), cmap=cmap, norm=scale)
         if (code >= 0).any():
             fills = ListedColormap([FILL[c] for c in NO_VALUE])
             ax.pcolormesh(xe, ye, np.ma.masked_less(code, 0), cmap=fills, vmin=-0.5, vmax=len(NO_VALUE) - 0.5)
@@ -239,16 +264,16 @@ def grid_panel(ax, x, y, xs, ys, dv, cat, sig, scale: BoundaryNorm, logx: bool, 
     ax.set_ylim(ye[0], ye[-1])
 
 
-def scatter_panel(ax, x, y, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool) -> None:
-    """One point per sampled design, in its ΔV colour, hatched where not significant;
-    its category's marker where it has no value."""
+def scatter_panel(ax, x, y, dv, cat, sig, scale: BoundaryNorm, logx: bool, logy: bool, cmap=CMAP) -> None:
+    """One point per sampled design, in its ΔV colour (or ``cmap``'s on ``scale``),
+    hatched where not significant; its category's marker where it has no value."""
     ok = is_(cat, VALUE)
     for where, hatch in ((ok & sig, None), (ok & ~sig, HATCH * 2)):
         points = ax.scatter(
             x[where],
             y[where],
             c=dv[where],
-            cmap=CMAP,
+            cmap=cmap,
             norm=scale,
             s=POINT,
             edgecolors=MARK,
@@ -284,6 +309,25 @@ def line_panel(ax, t, dv, se, cat, sig, joined: bool) -> None:
             ax.plot(
                 t[where], np.full(where.sum(), 0.04), MARKER[c], color=MARK, mfc="none", transform=foot, clip_on=False
             )
+    ax.grid(alpha=0.3)
+
+
+def capture_line_panel(ax, t, p, cat, joined: bool) -> None:
+    """The capture probability ``p`` [0-1] against ``t`` (sorted): markers (joined by a
+    line for grid values, broken where a design has none), no error bars (a share of
+    starts, not a mean); a failed design's marker at the panel's foot."""
+    value = is_(cat, VALUE)
+    if joined:
+        ax.plot(t, np.where(value, p, np.nan), "-", color="tab:green", lw=1.0)
+    ax.plot(t[value], p[value], "o", color="tab:green", ms=5)
+    foot = ax.get_xaxis_transform()
+    for c in NO_VALUE:
+        where = is_(cat, c)
+        if where.any():
+            ax.plot(
+                t[where], np.full(where.sum(), 0.04), MARKER[c], color=MARK, mfc="none", transform=foot, clip_on=False
+            )
+    ax.set_ylim(-0.05, 1.05)
     ax.grid(alpha=0.3)
 
 

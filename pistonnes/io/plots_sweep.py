@@ -9,7 +9,8 @@ other. One diverging colour scale per figure (blue = better, red = worse) with t
 its band edges; not significant (|ΔV| < 2 se) hatched, failed and unsettled designs
 masked each in its own cell (io.map_panels); labels and rounded values from io.display.
 The panel after the criteria shows the 2-DOF baseline's level of the first one: what
-the percentages are of.
+the percentages are of; the last, where the dataset has it (a sweep with an absorber),
+the designs' NES capture probability on a 0-1 scale (io.map_figure).
 
 The optional ``[plots]`` section of the config chooses the maps (``pistonnes.io.plot_spec``,
 validated when the config loads, without matplotlib);
@@ -47,7 +48,7 @@ from .atomic import save_figure
 from .dataset import finished_designs, finished_metadata
 from .display import decimals, number, shown
 from .drawing_pool import kill_workers
-from .map_figure import MapTask, figure, laid_out
+from .map_figure import CAPTURE, MapTask, figure, laid_out
 from .plot_spec import CRITERIA, PLOT_KEYS, PREFERRED_MAPS, SPEED, MapSpec, plot_spec  # noqa: F401 (re-exported)
 
 STARTUP_FIGURES = 2  # a spawned drawing worker starts in about the time two figures take (~1.5 s)
@@ -73,9 +74,9 @@ def _designs_columns(
 ) -> list[str]:
     """The columns of a designs table that the maps of ``metrics`` read (the baseline's
     level of ``base_metrics`` only: each figure's first criterion; ΔV's se only where
-    ``errors``: the line of a one-axis map draws it, a map's cells do not), of those
-    it has."""
-    wanted = [a["column"] for a in axes] + [*STATUSES, "base_cycles", "scenario"]
+    ``errors``: the line of a one-axis map draws it, a map's cells do not; the capture
+    probability and the starts it is a share of), of those it has."""
+    wanted = [a["column"] for a in axes] + [*STATUSES, "base_cycles", "scenario", CAPTURE, "replicates"]
     for m in metrics:
         wanted += [f"dV_{m}", f"dV_{m}_significant"] + ([f"dV_{m}_se"] if errors else [])
     for m in base_metrics:
