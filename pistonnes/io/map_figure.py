@@ -168,8 +168,9 @@ def _capture_panel(ax, task: MapTask, x, y, xs, ys, index) -> set[str]:
     bar = ax.figure.colorbar(mappable, ax=ax, ticks=ticks, location="bottom", shrink=0.9, aspect=30, pad=0.02)
     if starts == 1:
         bar.set_ticklabels(["0: not locked", "1: locked"])
-    elif len(ticks) > 6:
-        bar.set_ticks(ticks[::2])
+    else:
+        shown_ticks = ticks[::2] if len(ticks) > 6 else ticks
+        bar.set_ticks(shown_ticks, labels=[f"{t:.2g}" for t in shown_ticks])  # 1/3 as 0.33
     bar.set_label("capture probability", fontsize=9)
     bar.ax.tick_params(labelsize=8)
     return present
