@@ -13,6 +13,7 @@ from pistonnes.kernels.lock import locked_cycles
 from pistonnes.layout import MEAN, S_LOCKED, S_LOCKED_END, S_STATIONARY, S_WARMUP, SE, SERIES, STD, P, stat_column
 from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, design_row, integrate
+from pistonnes.sweep.warmup import least_warmup
 
 from .reference import series_numpy
 
@@ -61,7 +62,8 @@ def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_lo
     periodic orbit after about ten cycles (its per-cycle peak angle then repeats to 0.1 %); one
     with c_t = 0.045 stays a small forced response from the start. The first is measured
     only after the lock: its window starts later, and its peak angle keeps within 0.1 % there.
-    The second needs no more than the least warm-up, warmup_cycles + one check window."""
+    The second needs no more than its least warm-up (30 decay times of 5 ms: 4 cycles) and
+    one check window."""
     cfg = Config().replace(**{"speed.speed_rpm": 3000.0})
     s = cfg.solver
     drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
@@ -73,13 +75,15 @@ def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_lo
     lock = next(k for k in range(s.max_cycles - 5) if np.ptp(gamma[k : k + 5]) < 1e-3 * gamma[k])
     assert 5 <= lock <= 20, lock
     assert locking["warmup_used"] >= lock and locking["gamma_peak_std"] < 1e-3 * locking["gamma_peak"]
-    assert damped["status"] == "ok" and damped["warmup_used"] == s.warmup_cycles + s.eval_cycles
+    least = least_warmup(params, np.full(2, 120.0 / 3000.0), True, s)[1]
+    assert damped["status"] == "ok" and damped["warmup_used"] == least + s.eval_cycles
     assert damped["gamma_peak_std"] > 0.0
 
 
 def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
     """settle and window_stats on the device follow their definitions (tests/reference/
-    series_numpy.py) design by design: the window's first cycle, the verdict (stationary,
+    series_numpy.py) design by design, each with its least warm-up (pistonnes.sweep.warmup):
+    the window's first cycle, the verdict (stationary,
     unsettled within a budget too small, or unchecked with a fixed warm-up) and each
     metric's mean, std and standard error of the window; and how many of the window's
     cycles were locked into a periodic orbit (kernels/lock.py's rule in numpy)."""
@@ -94,10 +98,9 @@ def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
         drive = build_drive(OperatingPoint.from_config(base), solver.dt, solver.max_cycles)
         params = _designs(base, pairs)
         res = integrate(Batch(params, np.zeros(len(pairs), np.int64), (drive,)), solver, True, "cpu", keep_series=True)
+        least = least_warmup(params, np.full(len(pairs), 120.0 / 4200.0), True, solver)
         for i in range(len(pairs)):
-            warmup, stationary = series_numpy.settle(
-                res.series[i], solver.warmup_cycles, solver.eval_cycles, solver.max_cycles
-            )
+            warmup, stationary = series_numpy.settle(res.series[i], least[i], solver.eval_cycles, solver.max_cycles)
             assert res.stats[i, S_WARMUP] == warmup, (solver, pairs[i])
             np.testing.assert_equal(res.stats[i, S_STATIONARY], stationary)
             verdicts.add(stationary if stationary == stationary else "unchecked")
@@ -162,3 +165,27 @@ def test_a_captured_pendulum_is_seen_locked_and_an_undamped_or_stiffly_damped_on
     assert rows["locked_share"].tolist() == [1.0, 0.0, 0.0]
     assert rows["locked_end"].tolist() == [True, False, False]
     assert rows["gamma_peak"].iloc[2] < 0.01 < rows["gamma_peak"].iloc[1]
+
+
+def test_a_damped_pendulum_waits_its_decay_times_before_its_window_is_checked():
+    """warmup_decay_times = N: a pendulum's check window starts no earlier than N decay
+    times tau = 2 m_t L_t^2 / c_t in engine cycles (here c_t = 0.0025 N m s/rad at 4200 rpm:
+    m_t = 0.125 x 0.36 kg, L_t = 0.05 m, tau = 0.09 s = 3.15 cycles, 30 tau = 95 cycles),
+    and no later than max_warmup_cycles - eval_cycles; an undamped one (no decay, no
+    capture) and the 2-DOF piston only warmup_cycles."""
+    cfg = Config().replace(**{"speed.speed_rpm": 4200.0})
+    s = cfg.solver
+    params = _designs(cfg, [(60.0, 0.0025), (60.0, 0.0), (60.0, 1e-5), (60.0, 0.045)])
+    cycle = 120.0 / 4200.0
+    tau = 2.0 * 0.125 * 0.36 * 0.05**2 / np.array([0.0025, 1e-5, 0.045])
+    want = [int(np.ceil(30.0 * tau[0] / cycle)), s.warmup_cycles, s.max_warmup_cycles - s.eval_cycles]
+    want.append(max(s.warmup_cycles, int(np.ceil(30.0 * tau[2] / cycle))))
+    assert least_warmup(params, np.full(4, cycle), True, s).tolist() == want
+    assert least_warmup(params, np.full(4, cycle), False, s).tolist() == [s.warmup_cycles] * 4
+    res = integrate(
+        Batch(params[:1], np.zeros(1, np.int64), (build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles),)),
+        s,
+        True,
+        "cpu",
+    )
+    assert res.stats[0, S_WARMUP] >= want[0] + s.eval_cycles

@@ -31,7 +31,7 @@ from ..layout import (
     Model,
 )
 from .cache import built_once
-from .lock import LOCK_FLOOR, LOCK_RUN, LOCK_TOLERANCE
+from .lock import LOCK_FLOOR, LOCK_PERIODS, LOCK_RUN, LOCK_TOLERANCE
 from .tuning import cpu_compiler_flags
 
 f32 = wp.float32
@@ -119,6 +119,7 @@ def _build(real, model: Model):
     WIDEST = model.series_column(EXCURSION)
     IS_PEAK = _mask(peak_angles(model), N_SERIES)
     assert set(collapsing(model)) <= set(detected(model))
+    assert LOCK_PERIODS == (1, 2)  # locked() tests these two
     cpu_options = {"cpu_compiler_flags": cpu_compiler_flags()}  # the named target, as the integrator's
 
     @wp.func
@@ -181,13 +182,13 @@ def _build(real, model: Model):
         return wp.sqrt(var * (f64(1.0) + rho) / (f64(1.0) - rho) / f64(n_mean))
 
     @wp.func
-    def repeats(series: wp.array3d(dtype=f32), i: int, j: int) -> bool:
-        """Whether every pendulum's peak angle of cycle j repeats cycle j - 1's
+    def repeats(series: wp.array3d(dtype=f32), i: int, j: int, lag: int) -> bool:
+        """Whether every pendulum's peak angle of cycle j repeats cycle j - lag's
         (kernels/lock.py: within LOCK_TOLERANCE of itself, both above LOCK_FLOOR)."""
         ok = bool(True)  # noqa: UP018 (Warp: a variable that the loop may change)
         for m in range(N_SERIES):
             if IS_PEAK[m] != 0:
-                a = f64(series[i, j - 1, m])
+                a = f64(series[i, j - lag, m])
                 b = f64(series[i, j, m])
                 if not (a > f64(LOCK_FLOOR) and b > f64(LOCK_FLOOR)):
                     ok = False
@@ -196,15 +197,22 @@ def _build(real, model: Model):
         return ok
 
     @wp.func
-    def locked(series: wp.array3d(dtype=f32), i: int, j: int) -> bool:
-        """Whether cycle j of design i is locked: its peaks and the LOCK_RUN - 1 cycles'
-        before it repeat from each cycle to the next (False before cycle LOCK_RUN - 1)."""
-        ok = j >= LOCK_RUN - 1
+    def locked_at(series: wp.array3d(dtype=f32), i: int, j: int, lag: int) -> bool:
+        """Whether the LOCK_RUN - 1 cycles up to j each repeat the cycle ``lag`` before them."""
+        ok = j >= LOCK_RUN - 2 + lag
         if ok:
             for back in range(LOCK_RUN - 1):
-                if not repeats(series, i, j - back):
+                if not repeats(series, i, j - back, lag):
                     ok = False
         return ok
+
+    @wp.func
+    def locked(series: wp.array3d(dtype=f32), i: int, j: int) -> bool:
+        """Whether cycle j of design i is locked: in an orbit of one or two engine cycles
+        (kernels/lock.py, LOCK_PERIODS)."""
+        one = locked_at(series, i, j, 1)
+        two = locked_at(series, i, j, 2)
+        return one or two
 
     @wp.kernel(module="unique", enable_backward=False, module_options=cpu_options)
     def settle(
