@@ -15,12 +15,14 @@ def test_an_orbit_of_one_or_two_cycles_is_locked_from_its_third_or_fourth_cycle(
     assert two.tolist() == [False] * LOCK_RUN + [True] * (8 - LOCK_RUN)
 
 
-def test_irregular_swings_small_forced_responses_and_a_piston_alone_are_never_locked():
-    """Peaks scattering by 10 % from cycle to cycle, a steady response below LOCK_FLOOR
-    (a heavily damped pendulum) and the 2-DOF piston's zeros: no cycle locked; a change
-    just beyond LOCK_TOLERANCE breaks a lock."""
+def test_irregular_swings_small_forced_responses_and_a_piston_alone_are_not_locked():
+    """Peaks scattering by 10 % from cycle to cycle (an unlocked pendulum) look locked by
+    chance in about 0.15 % of cycles (two near-repeats in a row, at either period): over
+    40,000 cycles fewer than 0.4 % (the expected 60 +- 8 cycles, bound 19 standard
+    deviations away). A steady response below LOCK_FLOOR (a heavily damped pendulum), the
+    2-DOF piston's zeros and a change just beyond LOCK_TOLERANCE a cycle: never."""
     rng = np.random.default_rng(0)
-    assert not locked_cycles(0.5 * (1 + 0.1 * rng.standard_normal(500))).any()
+    assert locked_cycles(0.5 * (1 + 0.1 * rng.standard_normal(40_000))).mean() < 0.004
     assert not locked_cycles(np.full(20, 0.5 * LOCK_FLOOR)).any()
     assert not locked_cycles(np.zeros(20)).any()
     drift = 0.5 * (1 + 1.5 * LOCK_TOLERANCE) ** np.arange(10)
