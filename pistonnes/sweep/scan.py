@@ -66,10 +66,12 @@ def sweep_hash(cfg: Config) -> str:
     return cfg.hash(ignore=HASH_IGNORES)
 
 
-def default_chunk_size(n_designs: int, devices: list[str], workers: int) -> int:
+def default_chunk_size(n_designs: int, devices: list[str], workers: int, replicates: int = 1) -> int:
+    """Designs a chunk: GPU_CHUNK (CPU_CHUNK_MAX) batch rows at most, each design's
+    ``replicates`` being rows of its own."""
     if devices[0].startswith("cuda"):
-        return GPU_CHUNK
-    return int(min(CPU_CHUNK_MAX, max(16, math.ceil(n_designs / (4 * workers)))))
+        return max(1, GPU_CHUNK // replicates)
+    return int(min(max(1, CPU_CHUNK_MAX // replicates), max(16, math.ceil(n_designs / (4 * workers)))))
 
 
 @dataclass
@@ -174,7 +176,7 @@ def _plan(config, executor, tuning, device, chunk_size, workers, executor_option
     cuda = devices[0].startswith("cuda")
     n_workers = executor.workers if instance is not None else len(devices) if cuda else (workers or available_cores())
     size = chunk_size or drive_limited(
-        grid, default_chunk_size(grid.size, devices, n_workers), "cuda" if cuda else "cpu"
+        grid, default_chunk_size(grid.size, devices, n_workers, cfg.solver.replicates), "cuda" if cuda else "cpu"
     )
     return _Plan(
         cfg,
