@@ -20,6 +20,7 @@ import numpy as np
 
 from ..config import Speed
 from ..errors import ConfigError
+from . import exact_math
 from .angle_grid import NODES, interpolate_traces, theta_grid
 
 
@@ -51,8 +52,9 @@ def harmonic_speed(speed: Speed, omega_mean: float) -> CrankSpeed:
     shape = np.ones(NODES)
     dshape = np.zeros(NODES)
     for k, amp, ph in zip(speed.orders, speed.amplitudes, np.deg2rad(speed.phases_deg), strict=True):
-        shape += amp * np.cos(k * th + ph)
-        dshape -= amp * k * np.sin(k * th + ph)
+        s, c = exact_math.sincos(k * th + ph)
+        shape += amp * c
+        dshape -= amp * k * s
     scale = omega_mean * _cycle_time(shape) / (4.0 * np.pi)
     omega = scale * shape
     return CrankSpeed(omega=omega, alpha=omega * scale * dshape, period=4.0 * np.pi / omega_mean)
@@ -78,7 +80,7 @@ def flywheel_speed(
     # the cycle time falls as E_0 rises: bisect between a slow and a fast crank
     target = 4.0 * np.pi / omega_mean
     lo = -work.min() * (1.0 + 1e-12) + 1e-12
-    hi = max(lo, 0.0) + 0.5 * j_eff.max() * omega_mean**2 * 4.0 + 1.0
+    hi = max(lo, 0.0) + 0.5 * j_eff.max() * (omega_mean * omega_mean) * 4.0 + 1.0
     while _cycle_time(omega_of(hi)) > target:
         hi *= 2.0
     for _ in range(200):

@@ -9,6 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import exact_math
+
 
 @dataclass(frozen=True)
 class CrankKinematics:
@@ -32,16 +34,16 @@ def crank_kinematics(
     y'' = -r cos theta + r sin theta tan phi - r^2 cos^2 theta / (l cos^3 phi)."""
     r, l = crank_radius, conrod
     theta = np.asarray(theta, dtype=np.float64)
-    st, ct = np.sin(theta), np.cos(theta)
+    st, ct = exact_math.sincos(theta)  # host-independent bits (exact_math's docstring)
     sin_phi = (r * st - crank_offset + pin_offset) / l
     cos_phi = np.sqrt(1.0 - sin_phi**2)
     tan_phi = sin_phi / cos_phi
     y = r * ct + l * cos_phi
     y1 = -r * st - r * ct * tan_phi
-    y2 = -r * ct + r * st * tan_phi - r**2 * ct**2 / (l * cos_phi**3)
+    y2 = -r * ct + r * st * tan_phi - r * r * ct**2 / (l * (cos_phi * cos_phi * cos_phi))
     return CrankKinematics(y=y, y1=y1, y2=y2, tan_phi=tan_phi)
 
 
 def piston_area(bore: float) -> float:
     """Crown area pi B^2 / 4 [m^2]."""
-    return 0.25 * np.pi * bore**2
+    return 0.25 * np.pi * (bore * bore)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..config import Engine, Pressure
+from . import exact_math
 from .angle_grid import interpolate_traces, theta_grid_deg
 from .kinematics import crank_kinematics, piston_area
 
@@ -25,7 +26,7 @@ BAR = 1.0e5  # Pa
 def _blend(x):
     """Half-cosine ramp from 0 at x <= 0 to 1 at x >= 1."""
     x = np.clip(x, 0.0, 1.0)
-    return 0.5 * (1.0 - np.cos(np.pi * x))
+    return 0.5 * (1.0 - exact_math.cos(np.pi * x))
 
 
 def cylinder_volume(theta, engine: Engine, pin_offset: float):
@@ -54,7 +55,9 @@ def wiebe_pressure(engine: Engine, pressure: Pressure, pin_offset: float) -> np.
         # dp/dtheta = -A(theta) p + B(theta), linear in p
         vol, dvol = cylinder_volume(at, engine, pin_offset)
         x = np.maximum(at - np.deg2rad(pr.soc_deg), 0.0) / delta
-        dxb = pr.wiebe_a * (pr.wiebe_m + 1.0) / delta * x**pr.wiebe_m * np.exp(-pr.wiebe_a * x ** (pr.wiebe_m + 1.0))
+        # exact_math, not numpy's exp and power: the same bits on any host (its docstring)
+        x_m = exact_math.power(x, pr.wiebe_m)
+        dxb = pr.wiebe_a * (pr.wiebe_m + 1.0) / delta * x_m * exact_math.exp(-pr.wiebe_a * (x_m * x))
         return pr.kappa * dvol / vol, (pr.kappa - 1.0) / vol * pr.q_total * dxb
 
     a0, b0 = coefficients(th)
