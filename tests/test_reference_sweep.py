@@ -8,9 +8,9 @@ A changed digest means a changed result: the code, Warp (its LLVM) or a dependen
 computes other numbers for the same config. Where that is meant, regenerate the digests
 with ``python tests/reference_sweep.py --write`` (PYTHONPATH at this checkout) and say
 why in the commit; where it is not, it is a bug. A host that compiles for a fallback
-target (no AVX2/FMA, or not x86-64) skips: its bits are legitimately other. Not yet
-covered: numpy computes the drive tables on the host, and its float64 exp and power take
-another path without AVX-512, so such a host fails here too (docs/model.md, "Precision").
+target (no AVX2/FMA, or not x86-64) skips: its bits are legitimately other. The drive
+tables, computed on the host, do not depend on numpy's SIMD path either
+(drive/exact_math.py, tests/test_exact_math.py; docs/model.md, "Precision").
 """
 
 import pytest
@@ -32,6 +32,5 @@ def test_the_reference_sweep_gives_the_committed_bits(tmp_path, precision):
     assert got == want, (
         f"the reference sweep's {precision} numbers changed (SHA-256 {got}, committed {want}): a changed "
         "hash means a changed result. If the change is meant, regenerate with "
-        "`python tests/reference_sweep.py --write` and say why in the commit; otherwise it is a bug (or, on a "
-        "host without AVX-512, numpy's drive tables: docs/model.md, 'Precision')"
+        "`python tests/reference_sweep.py --write` and say why in the commit; otherwise it is a bug"
     )
