@@ -49,7 +49,8 @@ def _ulps(got, want) -> float:
 
 def test_exact_math_is_within_a_few_ulps_of_the_c_library():
     """exp within 1 ulp, log 3, sin and cos 2e-16 over crank angles of many cycles, integer
-    powers as repeated products and others as exp(a log x); edge values as IEEE's."""
+    powers as repeated products and others as exp(a log x); edge values as IEEE's, NaN
+    as NaN."""
     rng = np.random.default_rng(7)
     x = np.concatenate(
         [rng.uniform(-700.0, 700.0, 20000), rng.uniform(-1.0, 1.0, 20000), rng.uniform(-745.0, -708.0, 2000)]
@@ -72,6 +73,10 @@ def test_exact_math_is_within_a_few_ulps_of_the_c_library():
     np.testing.assert_array_equal(em.log(np.array([0.0, -1.0, np.inf, 1.0])), [-np.inf, np.nan, np.inf, 0.0])
     np.testing.assert_array_equal(em.power(np.array([0.0, 1.0]), 0.0), [1.0, 1.0])
     np.testing.assert_array_equal(em.power(np.array([0.0, 1.0]), 1.7), [0.0, 1.0])
+    nan = np.array([np.nan])  # a NaN stays NaN (tests/test_reliability.py's rule)
+    assert all(
+        np.isnan(v).all() for v in (*em.sincos(nan), em.exp(nan), em.log(nan), em.power(nan, 2.5), em.power(nan, 3.0))
+    )
     with pytest.raises(ValueError, match="sincos"):
         em.sincos(np.array([2e6]))
 

@@ -70,17 +70,19 @@ def _pow2(k: np.ndarray) -> np.ndarray:
 def sincos(x) -> tuple[np.ndarray, np.ndarray]:
     """(sin x, cos x) [rad -> -] for |x| < 1.6e6 rad, within 2e-16."""
     x = np.asarray(x, dtype=np.float64)
-    if x.size and not np.nanmax(np.abs(x)) < SINCOS_LIMIT:
-        raise ValueError(f"sincos: |x| up to {np.nanmax(np.abs(x)):g} rad; expected below {SINCOS_LIMIT:g} rad")
+    too_big = np.abs(x) >= SINCOS_LIMIT  # not a NaN: that comes out NaN
+    if np.any(too_big):
+        raise ValueError(f"sincos: |x| up to {np.max(np.abs(x[too_big])):g} rad; expected below {SINCOS_LIMIT:g} rad")
     k = np.rint(x * (2.0 / math.pi))
     r = ((x - k * PIO2_1) - k * PIO2_2) - k * PIO2_2T
     r2 = r * r
     s = _horner(SIN_COEFFS[1:], r2) * r2 * r + r
     c = _horner(COS_COEFFS, r2)
-    # quadrant q = k mod 4: (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s)
-    q = np.nan_to_num(k).astype(np.int64) & 3
-    both = np.stack([s, c, -s, -c])
-    return np.choose(q, both), np.choose((q + 1) & 3, both)
+    # quadrant q = k mod 4 (exact in floats): (sin, cos) = (s, c), (c, -s), (-s, -c), (-c, s)
+    q = k - 4.0 * np.floor(0.25 * k)
+    sin_x = np.where(q == 0, s, np.where(q == 1, c, np.where(q == 2, -s, -c)))
+    cos_x = np.where(q == 0, c, np.where(q == 1, -s, np.where(q == 2, -c, s)))
+    return sin_x, cos_x
 
 
 def sin(x) -> np.ndarray:
@@ -94,7 +96,8 @@ def cos(x) -> np.ndarray:
 def exp(x) -> np.ndarray:
     """e^x within an ulp (0 below -745.2, inf above 709.8)."""
     x = np.asarray(x, dtype=np.float64)
-    xc = np.clip(np.nan_to_num(x), -EXP_CLIP, EXP_CLIP)
+    nan = np.isnan(x)  # computed as 0 (k must be an integer), and NaN again at the end
+    xc = np.clip(np.where(nan, 0.0, x), -EXP_CLIP, EXP_CLIP)
     k = np.rint(xc * (1.0 / math.log(2.0)))
     r = (xc - k * LN2_HI) - k * LN2_LO
     p = _horner(EXP_COEFFS, r)
@@ -103,7 +106,7 @@ def exp(x) -> np.ndarray:
     half = ki >> 1
     with np.errstate(over="ignore"):
         out = p * _pow2(half) * _pow2(ki - half)
-    return np.where(np.isnan(x), np.nan, out)
+    return np.where(nan, np.nan, out)
 
 
 def log(x) -> np.ndarray:
