@@ -38,11 +38,11 @@ def test_a_failed_write_ends_in_a_clear_error_and_a_resumable_state(tmp_path, mo
     real_write = SweepFolder.write_chunk
     calls = {"n": 0}
 
-    def full_disk(self, k, table):
-        calls["n"] += 1
+    def full_disk(self, k, table, kind="designs"):
+        calls["n"] += kind == "designs"  # a chunk writes its replicates' table, then its designs'
         if calls["n"] == 3:
             raise OSError(errno.ENOSPC, "No space left on device")
-        return real_write(self, k, table)
+        return real_write(self, k, table, kind)
 
     monkeypatch.setattr(SweepFolder, "write_chunk", full_disk)
     out = tmp_path / "out"
@@ -56,6 +56,8 @@ def test_a_failed_write_ends_in_a_clear_error_and_a_resumable_state(tmp_path, mo
     assert sorted(manifest["chunks"]) == ["0", "1"] and not manifest["complete"]
     listed = {f for c in manifest["chunks"].values() for f in c["files"]}
     assert {f.name for f in (out / "designs.unfinished").iterdir()} == listed and not (out / "designs").exists()
+    replicates = {f for c in manifest["chunks"].values() for f in c.get("replicate_files", [])}
+    assert replicates and replicates <= {f.name for f in (out / "replicates.unfinished").iterdir()}
     monkeypatch.setattr(SweepFolder, "write_chunk", real_write)
     assert main(["sweep", str(SMOKE), "--out", str(out), "--device", "cpu", "--resume", "--quiet"]) == 0
     pd.testing.assert_frame_equal(designs(out), designs(full))

@@ -18,6 +18,7 @@ SMALL = """
 warmup_cycles = 1
 max_warmup_cycles = 1
 eval_cycles = 2
+replicates = 1  # MODEL.md's start, which the tests integrate alone (replicates: tests/test_replicates.py)
 """
 
 SCENARIOS = """

@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from pistonnes.layout import METRIC_NAMES
-from pistonnes.statistics import IMPROVED
+from pistonnes.statistics import IMPROVED, t_factor
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -49,8 +49,9 @@ def test_smoke_sweep_has_one_row_per_design_and_every_column(smoke):
     for name in IMPROVED:
         for suffix in ("", "_se", "_significant"):
             assert "dV_" + name + suffix in df
-    assert {"status", "cycles", "bore_margin", "op_id", "base_status"} <= set(df.columns)
-    assert (df["cycles"] == 2).all()
+    assert {"status", "cycles", "bore_margin", "op_id", "base_status", "replicates"} <= set(df.columns)
+    k = df.attrs.get("config", {}).get("solver", {}).get("replicates") or int(df["replicates"].iloc[0])
+    assert (df["replicates"] == k).all() and (df["cycles"] == 2 * k).all()  # two evaluation cycles a replicate
     assert "36 designs" in proc.stdout and "designs/" in proc.stdout
 
 
@@ -103,26 +104,28 @@ def test_baselines_one_row_per_operating_point_and_consistent(smoke):
 
 
 def test_vanishing_absorber_matches_its_baseline_within_its_standard_error(smoke):
-    """A 1e-3 mass ratio leaves the cycle statistics of the piston unchanged: at each
-    speed, each such design's cycle mean lies within its standard error of the baseline's
-    (3.5 sigma for the worst of nine), and their average within 2.5 standard errors.
+    """A 1e-3 mass ratio pendulum without damping leaves the piston's cycle statistics
+    unchanged (MODEL.md §7 item 5): over its 6 designs (3 stiffnesses x 2 speeds) the
+    improvement over the baseline, z = dV / se (paired by replicate), averages to zero
+    within 3.6 standard deviations, for severity top and bottom and energy.
 
-    With two evaluation cycles a single row's std rests on one degree of freedom, so the
-    per-cycle sigma is pooled over the ten runs (nine designs and the baseline) at that
-    speed; the tiny absorber changes the trajectory, not its statistics, so each run is
-    an independent draw of the same cycle-to-cycle variation."""
+    Each z is a Student t with k - 1 = 7 degrees of freedom (variance 7 / 5); the designs
+    at one speed share their baseline, so at worst their z's move together and the mean
+    rests on the 2 speeds alone: standard deviation sqrt(1.4 / 2) = 0.84, and 3.6 of them
+    is a false-alarm probability of 3e-4 per metric, 1e-3 for the three, on any
+    realisation. (With c_t = 0.01-0.02 N m s/rad even this pendulum is not vanishing: its
+    damper, between the piston and a mass that barely follows the impacts' tilt
+    accelerations, takes 2-5 % of the energy the skirt sends into the liner.)"""
     out, _ = smoke
     df = read_designs(out)
-    tiny = df[(df["mass_ratio"] == 1e-3) & (df["status"] == "ok")]
-    assert len(tiny) >= 16
-    for speed, g in tiny.groupby("speed_rpm"):
-        cycles = g["cycles"].iloc[0]
-        for name in ("severity_top", "severity_bottom", "energy"):
-            base, base_std = g["base_" + name].iloc[0], g["base_" + name + "_std"].iloc[0]
-            sigma = np.sqrt(np.mean(np.r_[g[name + "_std"] ** 2, base_std**2]))
-            z_rows = (g[name] - base) / (sigma * np.sqrt(2 / cycles))
-            z_mean = (g[name].mean() - base) / (sigma * np.sqrt(1 / (len(g) * cycles) + 1 / cycles))
-            assert np.abs(z_rows).max() < 3.5 and abs(z_mean) < 2.5, (speed, name, z_rows.to_numpy(), z_mean)
+    tiny = df[(df["mass_ratio"] == 1e-3) & (df["c_t"] == 0.0) & (df["status"] == "ok")]
+    assert len(tiny) >= 5 and tiny["speed_rpm"].nunique() == 2
+    k = int(tiny["replicates"].iloc[0])
+    assert k >= 5, "the bound needs the t's variance (k - 1) / (k - 3)"
+    spread = np.sqrt((k - 1) / (k - 3) / tiny["speed_rpm"].nunique())
+    for name in ("severity_top", "severity_bottom", "energy"):
+        z = tiny["dV_" + name] / tiny["dV_" + name + "_se"]
+        assert abs(z.mean()) < 3.6 * spread, (name, z.to_numpy())
 
 
 def test_improvements_follow_from_the_severity_columns(smoke):
@@ -134,7 +137,8 @@ def test_improvements_follow_from_the_severity_columns(smoke):
         np.testing.assert_allclose(df.loc[ok, "dV_" + name], want[ok], rtol=1e-12)
         assert df.loc[~ok, "dV_" + name].isna().all()
     sig = df.loc[ok, "dV_severity_top_significant"].astype(bool)
-    assert (sig == (df.loc[ok, "dV_severity_top"].abs() >= 2 * df.loc[ok, "dV_severity_top_se"])).all()
+    factor = t_factor(int(df["replicates"].iloc[0]) - 1)  # a Student t's 2 sigma: k - 1 degrees of freedom
+    assert (sig == (df.loc[ok, "dV_severity_top"].abs() >= factor * df.loc[ok, "dV_severity_top_se"])).all()
 
 
 def test_plots_are_drawn_and_redrawn_from_the_dataset_alone(smoke, tmp_path):

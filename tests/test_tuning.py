@@ -153,14 +153,17 @@ def test_a_stalled_float32_step_ends_by_bisection_not_at_max_iter():
 
 # --- a whole sweep under each knob --------------------------------------------------
 
+# two replicates (rows of the batch like any other) and the warm-up rule without decay
+# times (a budget of 40 cycles) keep it quick
+FAST = {"warmup_cycles": 1, "eval_cycles": 2, "max_warmup_cycles": 40, "warmup_decay_times": 0.0, "replicates": 2}
 TUNING_SWEEP = {
-    "solver": {"warmup_cycles": 1, "eval_cycles": 2},
+    "solver": FAST,
     "sweep": {"speed_rpm": [3000.0, 4000.0], "k_t": [20.0, 65.0, 110.0], "c_t": [0.0, 0.01]},
 }
 # a GPU-sized sweep: 33,024 designs in one chunk, so that two CUDA streams each get more
 # than their minimum (runner.MIN_STREAM_DESIGNS)
 TUNING_SWEEP_CUDA = {
-    "solver": {"warmup_cycles": 1, "eval_cycles": 2},
+    "solver": FAST,
     "sweep": {
         "speed_rpm": [3000.0, 4000.0],
         "k_t": {"start": 10.0, "stop": 110.0, "num": 129},

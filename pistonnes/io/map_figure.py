@@ -144,7 +144,7 @@ def _capture_panel(ax, task: MapTask, x, y, xs, ys, index) -> set[str]:
     failed = ~np.isin(status, ("ok", "unsettled"))
     has = np.isfinite(p) & ~failed
     cat = np.where(has, CATEGORIES.index(VALUE), CATEGORIES.index(FAILED)).astype(np.int8)
-    starts = int(np.nanmax(rows["replicates"].to_numpy(dtype=float))) if "replicates" in rows else 1
+    starts = int(rows["replicates"].max()) if "replicates" in rows and len(rows) else 1  # an int column, never null
     what = f"share of {starts} starts locked at the end" if starts > 1 else "locked at the window's end (one start)"
     ax.set_title(f"NES capture probability\n({what})", fontsize=10)
     present = {VALUE} if has.any() else set()

@@ -284,7 +284,7 @@ def integrate(
     if ws.device != device or ws.precision != solver.precision or not ws.serves(model):
         raise ValueError(f"the workspace belongs to another device, precision or model than {model.name}")
     ws.ensure_cycles(n_cycles)
-    least = least_warmup(batch.params, cycle_seconds(batch.drives, batch.op_index), model, solver)
+    least = least_warmup(batch.params, cycle_seconds(batch.drives, batch.op_index), model, solver, n_cycles)
     ws.load(batch, thread_order(batch, tuning, model), least)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)

@@ -18,18 +18,24 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..kernels.series import checks_stationarity
 from ..layout import Model, as_model
 
 
-def least_warmup(params: np.ndarray, cycle_s: np.ndarray, model: Model | bool, solver) -> np.ndarray:
+def least_warmup(
+    params: np.ndarray, cycle_s: np.ndarray, model: Model | bool, solver, max_cycles: int | None = None
+) -> np.ndarray:
     """[n] int32: the cycle before which no design's check window may start, from its
     parameter rows ``params`` [n, len(model.params)] (SI) and its engine cycle's duration
-    ``cycle_s`` [n] [s]; ``solver`` gives warmup_decay_times, warmup_cycles,
-    max_warmup_cycles and eval_cycles."""
+    ``cycle_s`` [n] [s]; ``solver`` gives warmup_decay_times, warmup_cycles and
+    eval_cycles, and ``max_cycles`` the run's cycles (default solver.max_cycles). A run
+    too short to check stationarity (a fixed warm-up) keeps warmup_cycles."""
     model = as_model(model)
     n = len(params)
     least = np.full(n, int(solver.warmup_cycles), dtype=np.int64)
-    if model.absorbers == 0 or solver.warmup_decay_times <= 0:
+    max_cycles = solver.max_cycles if max_cycles is None else int(max_cycles)
+    checked = checks_stationarity(solver.warmup_cycles, solver.eval_cycles, max_cycles)
+    if model.absorbers == 0 or solver.warmup_decay_times <= 0 or not checked:
         return least.astype(np.int32)
     P = model.P
     carried = params[:, P["m_pis"]] + params[:, P["m_pin"]]
@@ -40,7 +46,7 @@ def least_warmup(params: np.ndarray, cycle_s: np.ndarray, model: Model | bool, s
         inertia = mu * carried * L_t**2
         with np.errstate(divide="ignore", invalid="ignore"):
             tau = np.fmax(tau, np.where(c_t > 0, 2.0 * inertia / c_t, 0.0))
-    cap = max(int(solver.warmup_cycles), int(solver.max_warmup_cycles) - int(solver.eval_cycles))
+    cap = max(int(solver.warmup_cycles), max_cycles - 2 * int(solver.eval_cycles))
     cycles = np.ceil(solver.warmup_decay_times * tau / np.asarray(cycle_s, dtype=np.float64))
     cycles = np.where(np.isfinite(cycles), cycles, cap)
     return np.clip(np.maximum(least, cycles), 0, cap).astype(np.int32)
