@@ -38,13 +38,17 @@ def operating_point(cfg: Config) -> OperatingPoint:
     return OperatingPoint.from_config(cfg, load_pressure_traces(cfg), load_speed_traces(cfg))
 
 
-def run_single(cfg, device: str | None = None, stride: int | None = None, tuning=None) -> SingleRun:
+def run_single(
+    cfg, device: str | None = None, stride: int | None = None, tuning=None, initial: np.ndarray | None = None
+) -> SingleRun:
     """Integrate the config's design (if its absorber is enabled) and its 2-DOF baseline,
     keeping every ``stride``-th step's state (default: [solver] history_stride).
 
     cfg: a Config, or what pistonnes.load_config reads (a path, TOML text, a dict);
     device: 'auto' | 'cpu' | 'cuda' | 'cuda:N' (default: the config's); tuning: a
-    pistonnes.kernels.Tuning or its spec (speed only)."""
+    pistonnes.kernels.Tuning or its spec (speed only); initial: [6] the start of both
+    models (e_t, e_b, gamma [m, m, rad], then their rates), the baseline reading the
+    piston's part, or None for MODEL.md's (centred, along the axis, at rest)."""
     from ..io.config import load_config
     from .kernel_tuning import resolve_tuning
 
@@ -66,7 +70,8 @@ def run_single(cfg, device: str | None = None, stride: int | None = None, tuning
     s = cfg.solver
     stride = stride or s.history_stride
     drive = build_drive(operating_point(cfg), s.dt, s.max_cycles)
-    batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,))
+    start = None if initial is None else np.asarray(initial, dtype=np.float64).reshape(1, 6)
+    batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,), initial=start)
     models = [BASELINE] + ([ONE_PENDULUM] if cfg.absorber.enabled else [])
     histories, rows = {}, []
     run_s = compile_s = 0.0
