@@ -290,6 +290,7 @@ def cmd_reproduce(args) -> int:
         log=(lambda *a: None) if args.quiet else print,
         plot_workers=0,
         tuning=tuning_from_environment(),
+        sets=args.sets,
     )
     return 0
 
@@ -457,6 +458,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--work", help="folder of the studies' results (default: as --out's default)")
     p.add_argument("--device", help="auto | cpu | cuda | cuda:N")
     p.add_argument("--reduced", action="store_true", help="four values per axis and three cycles (the CI size)")
+    p.add_argument(
+        "--sets",
+        type=int,
+        metavar="R",
+        help="replicate sets, set j with [solver] start_seed = j; a verdict that differs between them is undecided (default: 3, or 2 with --reduced)",
+    )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_reproduce)
 

@@ -26,7 +26,7 @@ class Claim:
     seed: str
     ours: str
     rule: str
-    verdict: str  # "agrees", "partly", "disagrees"
+    verdict: str  # "agrees", "partly", "disagrees" (over replicate sets also "undecided": verdicts.py)
     note: str = ""
 
 
@@ -133,16 +133,32 @@ def _fig12(r: StudyResults) -> pd.DataFrame:
     return _ok(r.designs["fig12_14"])
 
 
-def severity_rule(df: pd.DataFrame):
+def _averaged(r: StudyResults) -> str:
+    """What a map's values average, in words: "20 cycles from each of 2 starts"."""
+    s = r.configs["fig12_14"].solver
+    starts = f" from each of {s.replicates} starts" if s.replicates > 1 else ""
+    return f"{s.eval_cycles} cycles{starts}"
+
+
+def severity_rule(df: pd.DataFrame, again: pd.Series | None = None):
     """Claim 4's rule on a k_t x c_t map at one speed (its ok designs): (verdict, the best
-    design near c_t = 0.01, mean and se at 0.01, mean and se above 0.02)."""
+    design near c_t = 0.01, mean and se at 0.01, mean and se above 0.02).
+
+    ``again``: the best design's row integrated again from starts its choice did not see
+    (pistonnes.sweep.reevaluate): the best is still chosen on ``df``, but whether it
+    improves by 10-30 % is judged on ``again``, free of the upward bias of a maximum over
+    noisy designs (the returned best is then ``again``). The means at and above 0.02 are
+    over fixed designs, and stay ``df``'s."""
     near = df[(df["c_t"] >= 0.005 - 1e-12) & (df["c_t"] <= 0.015 + 1e-12)]
     best = near.loc[near["dV_severity_top"].idxmax()]
+    if again is not None:
+        best = again
     at01 = df[np.isclose(df["c_t"], 0.01)]
     above = df[df["c_t"] > 0.02 + 1e-12]
     m01, s01 = _mean_se(at01["dV_severity_top"], at01["dV_severity_top_se"])
     mab, sab = _mean_se(above["dV_severity_top"], above["dV_severity_top_se"])
-    up_to_20 = 10.0 <= best["dV_severity_top"] <= 30.0 and bool(best["dV_severity_top_significant"])
+    significant_best = bool(significant(pd.Series([best["dV_severity_top_significant"]])).iloc[0])
+    up_to_20 = 10.0 <= best["dV_severity_top"] <= 30.0 and significant_best
     worse = mab < m01 - 2 * np.hypot(s01, sab)
     verdict = "agrees" if up_to_20 and worse else ("partly" if up_to_20 or worse else "disagrees")
     return verdict, best, m01, s01, mab, sab
@@ -155,7 +171,7 @@ def severity_near_001(r: StudyResults) -> Claim:
     note = (
         f"From a single cycle, as the seed computed its maps, the same designs at c_t = 0.01 range from {one01.min():+.0f} to {one01.max():+.0f} %, "
         f"and {100 * np.mean(np.abs(one['dV_severity_top']) >= 20):.0f} % of the one-cycle map lies beyond ±20 % (question 1: one cycle scatters by about "
-        "as much as the seed's reported gains). Over twenty cycles our gains near c_t = 0.01 are a few per cent."
+        f"as much as the seed's reported gains). Over {_averaged(r)} our gains near c_t = 0.01 are a few per cent."
     )
     return Claim(
         "Severity at the skirt top improved by up to about 20 % near c_t ≈ 0.01, worsening above 0.02 (3500 rpm)",
@@ -168,13 +184,13 @@ def severity_near_001(r: StudyResults) -> Claim:
     )
 
 
-def speed_rule(fig10: pd.DataFrame, fig11: pd.DataFrame):
-    """Claim 5's rule on the k_t x speed and c_t x speed sweeps: (verdict, per sweep its
-    name, axis, best value and that value's shares and range over speed)."""
-    rows = []
-    for name, axis, frame in (("fig10", "k_t", fig10), ("fig11", "c_t", fig11)):
-        df = _ok(frame)
-        per = df.groupby(axis).apply(
+def _speed_shares(df: pd.DataFrame, axis: str) -> pd.DataFrame:
+    """Per value of ``axis``, over its ok rows (one per speed): the share of speeds where
+    severity improves, where it improves significantly, and the least and largest ΔV."""
+    return (
+        _ok(df)
+        .groupby(axis)
+        .apply(
             lambda g: pd.Series(
                 {
                     "improved": float((g["dV_severity_top"] > 0).mean()),
@@ -187,8 +203,22 @@ def speed_rule(fig10: pd.DataFrame, fig11: pd.DataFrame):
             ),
             include_groups=False,
         )
+    )
+
+
+def speed_rule(fig10: pd.DataFrame, fig11: pd.DataFrame, again: dict[str, pd.DataFrame] | None = None):
+    """Claim 5's rule on the k_t x speed and c_t x speed sweeps: (verdict, per sweep its
+    name, axis, best value and that value's shares and range over speed).
+
+    ``again``: per sweep ("fig10", "fig11"), the best value's rows at every speed
+    integrated again from starts its choice did not see: the best is still chosen on the
+    sweep, its shares are ``again``'s (as severity_rule's ``again``)."""
+    rows = []
+    for name, axis, frame in (("fig10", "k_t", fig10), ("fig11", "c_t", fig11)):
+        per = _speed_shares(frame, axis)
         best = per["significant"].idxmax()
-        rows.append((name, axis, best, per.loc[best]))
+        judged = per if again is None else _speed_shares(again[name], axis)
+        rows.append((name, axis, best, judged.loc[best]))
     robust = all(s["significant"] >= 6 / 7 - 1e-9 for *_, s in rows)
     some = any(s["improved"] >= 6 / 7 - 1e-9 for *_, s in rows)
     return ("agrees" if robust else ("partly" if some else "disagrees")), rows
@@ -234,7 +264,7 @@ def impacts_tradeoff(r: StudyResults) -> Claim:
         f"About six impacts a cycle at each end: one impact more or less is ±{100 / base['impacts_top']:.0f} %, so the seed's ±25 % is about ±1.5 impacts a cycle. "
         f"From a single cycle the same band gives {lo_t:+.0f} to {hi_t:+.0f} % at the top and {lo_b:+.0f} to {hi_b:+.0f} % at the bottom: "
         + (
-            "a single cycle can show the seed's pattern here, twenty cycles do not."
+            f"a single cycle can show the seed's pattern here, {_averaged(r)} do not."
             if reach
             else "our model does not show the seed's pattern even in a single cycle; the contact pattern at the skirt ends is where our parameters and the seed's differ."
         )

@@ -1,8 +1,11 @@
 """The questions the seed left open, answered with numbers and their uncertainty.
 
 Each function returns a :class:`Answer`: the tables its figure is drawn from and a
-paragraph whose numbers come from those tables. Improvements in % (positive = better)
-with standard errors from the evaluation cycles.
+paragraph whose numbers come from those tables, and where the answer comes to a
+conclusion (question 2's "better than", question 4's pick), that conclusion and the rule that
+draws it, which pistonnes.reproduce.verdicts combines over replicate sets. Improvements
+in % (positive = better) with standard errors over the replicates and their evaluation
+cycles.
 """
 
 from __future__ import annotations
@@ -24,6 +27,12 @@ class Answer:
     title: str
     text: str
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    conclusion: str | None = None  # what the text concludes, in a few words; None: no conclusion to judge
+    rule: str = ""  # how the conclusion is drawn from the numbers
+
+
+def _replicates(r: StudyResults, study: str) -> int:
+    return int(r.configs[study].solver.replicates)
 
 
 def _ok(df: pd.DataFrame) -> pd.DataFrame:
@@ -47,16 +56,20 @@ def noise(r: StudyResults) -> Answer:
     d1, dm, se = both["dV_" + METRIC + "_one"], both["dV_" + METRIC + "_many"], both["dV_" + METRIC + "_se"]
     sig = significant(both["dV_" + METRIC + "_significant"])
     cycles = int(r.configs["fig12_14"].solver.eval_cycles)
+    k = _replicates(r, "fig12_14")
     rms = float(np.sqrt(np.mean((d1 - dm) ** 2)))
-    # the spread one cycle would show if only noise: the per-cycle scatter of the improvement
-    one_cycle_se = float(np.median(se) * np.sqrt(cycles))
+    # the spread one cycle would show if only noise: the per-cycle scatter of the
+    # improvement (the mean's se holds cycles x starts cycles)
+    one_cycle_se = float(np.median(se) * np.sqrt(cycles * k))
+    many_text = f"{cycles}-cycle mean" + (f" over {k} starts" if k > 1 else "")
+    root = f"√{cycles}" if k == 1 else f"√({cycles} × {k})"
     flips = float(np.mean(np.sign(d1[sig]) != np.sign(dm[sig]))) if sig.any() else float("nan")
     frac_sig = float(sig.mean())
     corr = float(np.corrcoef(d1, dm)[0, 1]) if len(both) > 2 else float("nan")
     text = (
-        f"At 3500 rpm over the seed's k_t × c_t grid ({len(both)} designs), the single-cycle map differs from the {cycles}-cycle mean "
+        f"At 3500 rpm over the seed's k_t × c_t grid ({len(both)} designs), the single-cycle map (one start, one cycle) differs from the {many_text} "
         f"by {rms:.1f} % rms, against a per-cycle scatter of the improvement of {one_cycle_se:.1f} % (the median standard error "
-        f"{np.median(se):.1f} % times √{cycles}): a single cycle's map is mostly that scatter. The two maps correlate at r = {corr:.2f}. "
+        f"{np.median(se):.1f} % times {root}): a single cycle's map is mostly that scatter. The two maps correlate at r = {corr:.2f}. "
         f"Only {100 * frac_sig:.0f} % of the {cycles}-cycle cells are significant (|ΔV| ≥ 2 se), and among those the single cycle gets "
         f"the sign wrong in {100 * flips:.0f} % of cells. Contours drawn from one cycle, as the seed's were, cannot be read "
         f"at the scale of its reported gains."
@@ -98,7 +111,13 @@ def cubic_vs_linear(r: StudyResults) -> Answer:
         f"{100 * wins:.0f} % of pairs and significantly worse in {100 * losses:.0f} %. Across speed the improvement varies by "
         f"{spread_c:.1f} % (cubic) and {spread_l:.1f} % (linear), standard deviation over speed averaged over designs."
     )
-    return Answer("Is a cubic spring better than a linear one?", text, {"pairs": merged})
+    return Answer(
+        "Is a cubic spring better than a linear one?",
+        text,
+        {"pairs": merged},
+        verdict,
+        "better than where the mean paired difference exceeds 2 standard errors, worse than below -2, else not distinguishable from",
+    )
 
 
 REMEDIES = (
@@ -153,16 +172,23 @@ def remedies(r: StudyResults) -> Answer:
     absorber = rows[-1][1]
     best_remedy = max(rows[:-1], key=lambda x: x[1]["mean"])
     steadier = absorber["std"] < min(s["std"] for _, s in rows[:-1])
+    se = pd.concat([c["dV_" + METRIC + "_se"] for c in curves.values()]).median()
     text = (
         "Severity improvement at the skirt top over the default 2-DOF piston across 3000-4200 rpm, for the best setting of each "
         "remedy (best mean over speed) and the absorber design with the best mean over the seed's grid among those valid at every "
         "speed: " + "; ".join(parts) + ". "
         f"The best remedy here is the {best_remedy[0]}. The absorber's improvement {'varies less' if steadier else 'does not vary less'} "
         "with speed than every remedy's, so on these numbers the seed's claim that the absorber is more robust with speed "
-        f"{'holds' if steadier else 'does not hold'}. Each point has a standard error of 2-4 % (20 cycles); the spreads above are "
-        "of the same size, so rankings between close entries are not firm."
+        f"{'holds' if steadier else 'does not hold'}. Each point has a standard error of about {se:.1f} % (the median); where the spreads "
+        "above differ by about as much, rankings between close entries are not firm."
     )
-    return Answer("The absorber against the conventional remedies", text, {name: c for name, c in curves.items()})
+    return Answer(
+        "The absorber against the conventional remedies",
+        text,
+        {name: c for name, c in curves.items()},
+        "holds" if steadier else "does not hold",
+        "the claim that the absorber is more robust with speed holds if its spread over speed is below every remedy's",
+    )
 
 
 def robust_design(r: StudyResults) -> Answer:
@@ -188,7 +214,11 @@ def robust_design(r: StudyResults) -> Answer:
         "the robust design's worst case less so (it is a minimum first)."
     )
     return Answer(
-        "Which design works at every speed?", text, {"robust": robust.reset_index(), "best": best.reset_index()}
+        "Which design works at every speed?",
+        text,
+        {"robust": robust.reset_index(), "best": best.reset_index()},
+        f"k_t = {kt:g}, c_t = {ct:g}",
+        "the design of the grid, valid at every speed, whose worst-speed improvement is largest",
     )
 
 

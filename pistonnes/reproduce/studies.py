@@ -3,6 +3,16 @@ questions (configs/paper/*.toml), each into its own results folder.
 
 ``reduced`` keeps four values of each axis and three evaluation cycles (one for the
 single-cycle study): the CI size, which checks the machinery, not the physics.
+
+**Replicate sets.** The studies run once per replicate set (replicate_set): set j (1, 2,
+...) with ``[solver] start_seed`` = j and ``replicates`` = k >= 2 starts per design (the
+config's k, at least MIN_REPLICATES: with one start MODEL.md's centred start is used
+whatever start_seed says, and every set would be the same; the reduced size uses
+REDUCED_REPLICATES), into ``studies/set-<j>/``. The single run of figs. 15-19 integrates
+one trajectory with its time histories: set j's starts from that set's first start
+(the start replicate 0 of its sweeps take). The single-cycle map of question 1 is, as
+the seed's, one start's one cycle: set j's replicate 0 (noise_one_cycle's rows).
+SETS (full) and SETS_REDUCED are ``pistonnes reproduce``'s default number of sets.
 """
 
 from __future__ import annotations
@@ -11,6 +21,7 @@ import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..config import Config
@@ -20,6 +31,7 @@ from ..io.dataset import read_sweep
 from ..sweep.scan import run_sweep
 from ..sweep.single import drive_frame, history_frame, run_single
 from ..sweep.spec import AxisSpec, SweepSpec
+from ..sweep.starts import replicate_initial
 
 SWEEPS = (
     "fig10",
@@ -33,6 +45,12 @@ SWEEPS = (
     "remedy_clearance",
 )
 SINGLE = "fig15_19"
+ONE_CYCLE = "noise_one_cycle"  # judged, as the seed's maps, on one start's one cycle
+
+SETS = 3  # replicate sets of a full-size reproduction (pistonnes reproduce --sets)
+SETS_REDUCED = 2  # of the reduced (CI) size
+MIN_REPLICATES = 2  # starts per design in a set: with one, start_seed changes nothing
+REDUCED_REPLICATES = 2
 
 
 def config_dir() -> Path:
@@ -64,9 +82,41 @@ def reduce_config(cfg: Config) -> Config:
     return dataclasses.replace(cfg, solver=solver).with_sweep(sweep)
 
 
-def study_config(name: str, reduced: bool) -> Config:
+def replicate_set(cfg: Config, index: int, reduced: bool) -> Config:
+    """Replicate set ``index`` (0, 1, ...; shown as set index + 1) of a study's config:
+    ``[solver] start_seed`` = index + 1 and ``replicates`` = REDUCED_REPLICATES at the
+    reduced size, else the config's, at least MIN_REPLICATES (module doc)."""
+    k = REDUCED_REPLICATES if reduced else max(cfg.solver.replicates, MIN_REPLICATES)
+    return cfg.replace(**{"solver.replicates": k, "solver.start_seed": index + 1})
+
+
+def study_config(name: str, reduced: bool, index: int = 0) -> Config:
+    """A study's config (configs/paper/<name>.toml) at its size, in replicate set ``index``."""
     cfg = load_config(config_dir() / f"{name}.toml")
-    return reduce_config(cfg) if reduced else cfg
+    return replicate_set(reduce_config(cfg) if reduced else cfg, index, reduced)
+
+
+def first_start(cfg: Config) -> np.ndarray:
+    """[6] the first of the starts ``[solver] start_seed`` draws (e_t, e_b, gamma [m, m,
+    rad], at rest): replicate 0 of a sweep of that seed starts here (sweep.starts)."""
+    s = cfg.solver
+    return replicate_initial(np.array([cfg.piston.clearance]), None, 1, s.start_seed, 0, s.start_angle, False)[0]
+
+
+def one_start(folder: Path, designs: pd.DataFrame) -> pd.DataFrame:
+    """A sweep's designs table with replicate 0's own metrics and improvements (over its
+    baseline's replicate 0) in place of the means over the replicates: one start's
+    values, as one trajectory gives them; the designs themselves where the sweep ran one
+    start."""
+    if not (folder / "replicates").is_dir():
+        return designs
+    rows = pd.read_parquet(folder / "replicates")
+    rows = rows[rows["replicate"] == 0].set_index("design_id").reindex(designs["design_id"])
+    out = designs.copy()
+    for column in rows.columns:
+        if column in out.columns and column != "op_id":
+            out[column] = rows[column].set_axis(out.index)
+    return out
 
 
 @dataclass
@@ -81,6 +131,7 @@ class StudyResults:
     drive: pd.DataFrame | None = None
     wall_s: dict[str, float] = field(default_factory=dict)
     device: str = ""
+    index: int = 0  # the replicate set (0: set 1)
 
 
 def _read(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
@@ -100,32 +151,43 @@ def linear_config(cubic: pd.DataFrame, base: Config) -> Config:
             "absorber.c_t": base.absorber.c_t,
             "solver.warmup_cycles": base.solver.warmup_cycles,
             "solver.eval_cycles": base.solver.eval_cycles,
+            "solver.replicates": base.solver.replicates,
+            "solver.start_seed": base.solver.start_seed,
         }
     )
     return cfg.with_sweep(SweepSpec.parse({"speed_rpm": speeds, "k_l": k_l}))
 
 
-def run_studies(out: Path, device: str | None = None, reduced: bool = False, log=print, tuning=None) -> StudyResults:
-    """Every study into out/studies/<name>/ (kept where complete, resumed where
-    unfinished); ``tuning`` as for
-    run_sweep (speed only)."""
+def set_folder(out: Path, index: int) -> Path:
+    """Where replicate set ``index``'s studies go."""
+    return out / "studies" / f"set-{index + 1}"
+
+
+def run_studies(
+    out: Path, device: str | None = None, reduced: bool = False, log=print, tuning=None, index: int = 0
+) -> StudyResults:
+    """Every study of replicate set ``index`` into out/studies/set-<index + 1>/<name>/
+    (kept where complete, resumed where unfinished); ``tuning`` as for run_sweep (speed
+    only)."""
     import time
 
-    res = StudyResults()
-    studies = out / "studies"
-    cfg = study_config(SINGLE, reduced)
+    res = StudyResults(index=index)
+    studies = set_folder(out, index)
+    cfg = study_config(SINGLE, reduced, index)
     t0 = time.perf_counter()
-    res.single = run_single(cfg, device=device, stride=1, tuning=tuning)
+    res.single = run_single(cfg, device=device, stride=1, tuning=tuning, initial=first_start(cfg))
     res.history, res.drive = history_frame(res.single), drive_frame(res.single.drive)
     res.configs[SINGLE] = cfg
     res.wall_s[SINGLE] = time.perf_counter() - t0
     res.device = res.single.device
     log(f"  {SINGLE}: single design, {res.wall_s[SINGLE]:.1f} s")
     for name in SWEEPS:
-        cfg = study_config(name, reduced)
+        cfg = study_config(name, reduced, index)
         t0 = time.perf_counter()
         r = run_sweep(cfg, studies / name, device=device, tuning=tuning, resume=True)
         res.designs[name], res.baselines[name] = _read(studies / name)
+        if name == ONE_CYCLE:
+            res.designs[name] = one_start(studies / name, res.designs[name])
         res.configs[name] = cfg
         res.wall_s[name] = time.perf_counter() - t0
         log(f"  {name}: {r.n_designs} designs, {res.wall_s[name]:.1f} s")
