@@ -1,15 +1,24 @@
 """pistonnes robust-study at the CI size: docs/robust_design.md's three studies run and
-the report holds their numbers and figures (the reduced size checks the machinery)."""
+the report holds their numbers and figures (the reduced size checks the machinery);
+section (c) judges each claim's pick on fresh starts, with its stability."""
 
 from __future__ import annotations
 
+import pandas as pd
 import pytest
 
 from pistonnes.robust_study.report import write_study
 
 
-def test_the_reduced_study_writes_its_report(tmp_path):
-    path = write_study(tmp_path / "out", tmp_path / "work", device="cpu", reduced=True, log=lambda *a: None)
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("robust-study")
+    path = write_study(root / "out", root / "work", device="cpu", reduced=True, log=lambda *a: None)
+    return path, root
+
+
+def test_the_reduced_study_writes_its_report(study):
+    path, tmp_path = study
     text = path.read_text()
     for heading in (
         "## (a) Which parameters matter",
@@ -32,6 +41,62 @@ def test_the_reduced_study_writes_its_report(tmp_path):
     ]
     for name in figures:
         assert f"(robust_design/{name})" in text
+
+
+def test_part_c_judges_each_pick_on_fresh_starts_and_states_the_rule(study):
+    """Section (c) states its rule; each piston's verdict of a claim is the one all its
+    fresh sets give, else undecided (verdicts.combine), and the report's counts are
+    those verdicts'; claim 6 picks nothing, so every fresh set gives the sweep's."""
+    from pistonnes.reproduce.verdicts import combine
+    from pistonnes.robust_study.report import CLAIMS
+    from pistonnes.robust_study.studies import REDUCED
+
+    path, root = study
+    text = path.read_text()
+    assert "**The rule of (c).**" in text and "judged on the same design integrated again from fresh starts" in text
+    assert "| claim | rule | agrees | partly | disagrees | undecided | no value |" in text
+    v = pd.read_csv(root / "work" / "claims" / "verdicts.csv", index_col="scenario")
+    assert len(v) == REDUCED.claim_pistons
+    for claim in CLAIMS:
+        fresh = [f"{claim} fresh {f}" for f in range(1, REDUCED.claim_fresh + 1)]
+        for _, row in v.iterrows():
+            combined = combine([row[c] for c in fresh], "fresh set")
+            assert (row[claim], row[claim + " stability"]) == (combined.verdict, combined.stability)
+        counts = v[claim].value_counts()
+        table = text[text.index("| claim | rule | agrees |") :].split("\n\n")[0]
+        line = next(ln for ln in table.splitlines() if ln.startswith(f"| {claim} |"))
+        cells = [c.strip() for c in line.split("|")[3:8]]
+        for cell, verdict in zip(cells, ("agrees", "partly", "disagrees", "undecided", "no value"), strict=True):
+            assert cell.startswith(f"{counts.get(verdict, 0)} ("), (claim, verdict, line)
+    assert (
+        v[[f"claim 6 fresh {f}" for f in range(1, REDUCED.claim_fresh + 1)]].to_numpy()
+        == v[["claim 6 picked"]].to_numpy()
+    ).all()
+
+
+def test_part_c_judged_on_the_sweeps_own_starts_again_gives_the_picked_verdicts(study):
+    """The picks' design_ids integrated again on the sweep's own starts (fresh set 0:
+    its rows again) and judged as on fresh ones give the verdicts judged on the sweep:
+    the re-evaluated rows are the picks' own."""
+    from pistonnes.io.dataset import read_sweep
+    from pistonnes.robust_study.report import _piston, judge_again, pick_claims
+    from pistonnes.robust_study.studies import REDUCED, claim_configs
+    from pistonnes.sweep.reevaluate import integrate_again
+
+    _, root = study
+    configs = claim_configs(REDUCED)
+    tables = {name: read_sweep(root / "work" / "claims" / name) for name in configs}
+    for s in range(REDUCED.claim_pistons):
+        maps = _piston(tables, s)
+        verdicts, ids, picked = pick_claims(maps)
+        again = {
+            name: integrate_again(cfg, ids[name], fresh=0, device="cpu")[0].set_index("design_id")
+            for name, cfg in configs.items()
+            if ids[name]
+        }
+        judged, values = judge_again(maps, verdicts, again)
+        assert judged == verdicts
+        assert values == pytest.approx(picked)
 
 
 def test_a_regenerated_report_keeps_the_sections_other_commands_made():

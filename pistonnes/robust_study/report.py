@@ -21,8 +21,10 @@ from ..optimize.run import run_optimize, score
 from ..optimize.spec import load_optimize
 from ..reproduce.claims import impacts_rule, severity_rule, speed_rule
 from ..reproduce.report import source_commit
+from ..reproduce.verdicts import ORDER, UNDECIDED, combine
 from ..sensitivity import sobol_from_folder
 from ..sweep.evaluate import ScenarioEvaluator
+from ..sweep.reevaluate import integrate_again
 from ..sweep.scan import run_sweep
 from .studies import FULL, PISTON, REDUCED, TABLE1, claim_configs, optimize_text, sobol_config
 
@@ -175,46 +177,130 @@ def _robust(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
     return lines, files, wall, {"best": r.best, "evaluations": r.evaluations}
 
 
+CLAIMS = ("claim 4", "claim 5", "claim 6")
+NO_VALUE = "no value"
+RULES = {
+    "claim 4": "the best design near c_t = 0.01 improves severity significantly by 10-30 % and the mean above c_t = 0.02 is lower than at 0.01 by > 2 se (partly: one of the two)",
+    "claim 5": "in both the k_t × speed and c_t × speed sweeps some design improves severity significantly at ≥ 6 of 7 speeds (partly: improves, significantly or not, at ≥ 6 of 7)",
+    "claim 6": "over c_t 0.01-0.02 the top's impacts improve and the bottom's worsen, each by > 2 se, by 12.5-50 % (partly: only the signs)",
+}
+
+
+def _piston(tables: dict[str, pd.DataFrame], s: int) -> dict[str, pd.DataFrame]:
+    """Piston ``s``'s rows of the three claim maps (fig12_14's ok rows alone, as the rules take them)."""
+    out = {name: t[t["scenario"] == s] for name, t in tables.items()}
+    out["fig12_14"] = out["fig12_14"][out["fig12_14"]["status"] == "ok"]
+    return out
+
+
+def pick_claims(maps: dict[str, pd.DataFrame]) -> tuple[dict[str, str], dict[str, list[int]], dict]:
+    """One piston's claims 4-6 judged on its own maps (docs/reproduction.md's rules, the
+    best of many as picked), and the design_ids each claim's pick stands on: claim 4's
+    best design near c_t = 0.01 (fig12_14), claim 5's best k_t (fig10) and c_t (fig11)
+    at every speed; and the picked values (claim 4's ΔV, claim 5's shares)."""
+    verdicts, ids, picked = {}, {"fig12_14": [], "fig10": [], "fig11": []}, {}
+    f12 = maps["fig12_14"]
+    try:
+        verdicts["claim 4"], best, *_ = severity_rule(f12)
+        ids["fig12_14"] = [int(best["design_id"])]
+        picked["claim 4"] = float(best[METRIC])
+    except (ValueError, KeyError):
+        verdicts["claim 4"] = NO_VALUE
+    try:
+        verdicts["claim 5"], rows = speed_rule(maps["fig10"], maps["fig11"])
+        for name, axis, value, shares in rows:
+            frame = maps[name]
+            ids[name] = [int(i) for i in frame.loc[np.isclose(frame[axis], value), "design_id"]]
+            picked[name] = float(shares["significant"])
+    except (ValueError, KeyError):
+        verdicts["claim 5"] = NO_VALUE
+    verdicts["claim 6"] = impacts_rule(f12)[0] if len(f12) else NO_VALUE
+    return verdicts, ids, picked
+
+
+def judge_again(maps: dict[str, pd.DataFrame], verdicts: dict[str, str], again: dict[str, pd.DataFrame]) -> dict:
+    """One piston's claims 4-6 with each pick judged on ``again`` (per map, its picked
+    designs' rows integrated again on a fresh set of starts, indexed by design_id), the
+    picks and the fixed parts of the rules still the sweep's (_claims' rule); and the
+    re-evaluated values (as pick_claims's)."""
+    out, values = dict(verdicts), {}
+    f12 = maps["fig12_14"]
+    if verdicts["claim 4"] != NO_VALUE:
+        _, best, *_ = severity_rule(f12)
+        row = again["fig12_14"].loc[int(best["design_id"])]
+        out["claim 4"] = severity_rule(f12, again=row)[0]
+        values["claim 4"] = float(row[METRIC])
+    if verdicts["claim 5"] != NO_VALUE:
+        _, rows = speed_rule(maps["fig10"], maps["fig11"])
+        ids = {name: maps[name].loc[np.isclose(maps[name][axis], value), "design_id"] for name, axis, value, _ in rows}
+        picked = {name: again[name].loc[list(i)] for name, i in ids.items()}
+        try:
+            out["claim 5"], judged = speed_rule(maps["fig10"], maps["fig11"], again=picked)
+            values.update({name: float(shares["significant"]) for name, _, _, shares in judged})
+        except (ValueError, KeyError):  # the pick not ok at any speed on the fresh starts
+            out["claim 5"] = NO_VALUE
+    return out, values
+
+
+def _mean_se(x) -> str:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if len(x) < 2:
+        return f"{x.mean():+.1f}" if len(x) else "-"
+    return f"{x.mean():+.1f} ± {x.std(ddof=1) / np.sqrt(len(x)):.1f}"
+
+
 def _claims(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], list[Path], float]:
     t0 = time.perf_counter()
+    configs = claim_configs(size)
     tables = {}
-    for name, cfg in claim_configs(size).items():
+    for name, cfg in configs.items():
         run_sweep(cfg, work / "claims" / name, device=device, resume=True)
         tables[name] = read_sweep(work / "claims" / name)
     n = size.claim_pistons
     pistons = tables["fig12_14"].groupby("scenario")[list(PISTON)].first()
-    verdicts = []
-    for s in range(n):
-        f12 = tables["fig12_14"][tables["fig12_14"]["scenario"] == s]
-        f12 = f12[f12["status"] == "ok"]
+    maps = [_piston(tables, s) for s in range(n)]
+    picks = [pick_claims(m) for m in maps]
+    # the picks integrated again on fresh sets of starts their choice did not see
+    fresh = range(1, size.claim_fresh + 1)
+    again = {}
+    for f in fresh:
+        again[f] = {}
+        for name, cfg in configs.items():
+            ids = [i for _, by_map, _ in picks for i in by_map[name]]
+            rows = integrate_again(cfg, ids, fresh=f, device=device)[0] if ids else pd.DataFrame({"design_id": []})
+            again[f][name] = rows.set_index("design_id")
+    verdicts, drops = [], {"claim 4": [], "fig10": [], "fig11": []}
+    for s, (m, (picked_v, _, picked)) in enumerate(zip(maps, picks, strict=True)):
+        per_fresh = [judge_again(m, picked_v, again[f]) for f in fresh]
         row = {"scenario": s}
-        try:
-            row["claim 4"] = severity_rule(f12)[0]
-        except (ValueError, KeyError):
-            row["claim 4"] = "no value"
-        try:
-            row["claim 5"] = speed_rule(
-                tables["fig10"][tables["fig10"]["scenario"] == s], tables["fig11"][tables["fig11"]["scenario"] == s]
-            )[0]
-        except (ValueError, KeyError):
-            row["claim 5"] = "no value"
-        row["claim 6"] = impacts_rule(f12)[0] if len(f12) else "no value"
+        for claim in CLAIMS:
+            combined = combine([v[claim] for v, _ in per_fresh], "fresh set")
+            row[claim] = combined.verdict
+            row[claim + " stability"] = combined.stability
+            row[claim + " picked"] = picked_v[claim]
+            for f, (v, _) in zip(fresh, per_fresh, strict=True):
+                row[f"{claim} fresh {f}"] = v[claim]
+        for key in drops:
+            if key in picked:
+                drops[key].append(picked[key] - np.mean([vals.get(key, np.nan) for _, vals in per_fresh]))
         verdicts.append(row)
     v = pd.DataFrame(verdicts).set_index("scenario")
     common = []
     position = (pistons - pd.Series({k: lo for k, (lo, _) in PISTON.items()})) / pd.Series(
         {k: hi - lo for k, (lo, hi) in PISTON.items()}
     )
-    for claim in ("claim 4", "claim 5", "claim 6"):
+    for claim in CLAIMS:
         holds = v[claim].isin(["agrees", "partly"])
+        fails = v[claim] == "disagrees"  # undecided and no value in neither group
         for p in PISTON:
-            a, b = position.loc[holds, p], position.loc[~holds, p]
+            a, b = position.loc[holds, p], position.loc[fails, p]
             common.append(
                 {
                     "claim": claim,
                     "parameter": p,
                     "n_holds": int(holds.sum()),
-                    "n_fails": int((~holds).sum()),
+                    "n_fails": int(fails.sum()),
                     "mean_holds": a.mean() if len(a) else np.nan,
                     "se_holds": a.std(ddof=1) / np.sqrt(len(a)) if len(a) > 1 else np.nan,
                     "mean_fails": b.mean() if len(b) else np.nan,
@@ -224,29 +310,53 @@ def _claims(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
     common = pd.DataFrame(common)
     files = [claims_figure(common, PISTON, fig_dir / "c_claims.png")]
     wall = time.perf_counter() - t0
-    log(f"  (c) claims: {n} pistons, {wall:.0f} s")
-    rules = {
-        "claim 4": "the best design near c_t = 0.01 improves severity significantly by 10-30 % and the mean above c_t = 0.02 is lower than at 0.01 by > 2 se (partly: one of the two)",
-        "claim 5": "in both the k_t × speed and c_t × speed sweeps some design improves severity significantly at ≥ 6 of 7 speeds (partly: improves, significantly or not, at ≥ 6 of 7)",
-        "claim 6": "over c_t 0.01-0.02 the top's impacts improve and the bottom's worsen, each by > 2 se, by 12.5-50 % (partly: only the signs)",
-    }
+    log(f"  (c) claims: {n} pistons, {len(fresh)} fresh sets of the picks, {wall:.0f} s")
+    k = configs["fig12_14"].solver.replicates
+    near = maps[0]["fig12_14"]
+    n_near = int(((near["c_t"] >= 0.005 - 1e-12) & (near["c_t"] <= 0.015 + 1e-12)).sum())
+    n_k, n_c = tables["fig10"]["k_t"].nunique(), tables["fig11"]["c_t"].nunique()
     lines = [
         f"{n} pistons sampled uniformly in Table 1's seven piston ranges (L_t at the seed's 0.05 m); for each, the seed's "
         "sweeps of figures 10-14 (k_t × c_t at 3500 rpm, k_t × speed at c_t = 0.01, c_t × speed at k_t = 40) with the "
-        "reproduction's cycles, and each claim's rule from docs/reproduction.md applied to that piston's maps.",
+        f"reproduction's cycles, each design from {k} starts, and each claim's rule from docs/reproduction.md applied to that piston's maps.",
         "",
-        "| claim | rule | agrees | partly | disagrees | no value |",
-        "|---|---|---|---|---|---|",
+        f"**The rule of (c).** Claims 4 and 5 are about the best design: claim 4 reads the best of the {n_near} designs near "
+        f"c_t = 0.01 (c_t 0.005-0.015), claim 5 the stiffness (of {n_k}, fig. 10) and the damping (of {n_c}, fig. 11) "
+        "significantly better at the most speeds. The best of many noisy estimates is biased upward (the winner's curse), so "
+        "each pick is chosen on the sweep, as docs/reproduction.md's rule chooses it, and **judged on the same design "
+        f"integrated again from fresh starts its choice did not see**: fresh sets 1-{len(fresh)} "
+        "(pistonnes.sweep.reevaluate.integrate_again; the baselines integrated again with them), the pick's improvement and "
+        "significance (claim 4) and its shares of speeds (claim 5) taken from each. The parts of a rule that average fixed "
+        "designs (claim 4's means at c_t = 0.01 and above 0.02, claim 6's band c_t 0.01-0.02) choose nothing and keep the "
+        f"sweep's values. A piston's verdict is the one all {len(fresh)} fresh sets give, else *undecided* "
+        "(pistonnes/reproduce/verdicts.py); claim 6 chooses nothing, so its verdict is the sweep's in every set.",
+        "",
+        "| claim | rule | agrees | partly | disagrees | undecided | no value |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for claim, rule in rules.items():
+    for claim, rule in RULES.items():
         c = v[claim].value_counts()
-        cells = [
-            f"{c.get(k, 0)} ({100 * c.get(k, 0) / n:.0f} %)" for k in ("agrees", "partly", "disagrees", "no value")
-        ]
+        cells = [f"{c.get(x, 0)} ({100 * c.get(x, 0) / n:.0f} %)" for x in (*ORDER, UNDECIDED, NO_VALUE)]
         lines.append(f"| {claim} | {rule} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "What the pistons where a claim holds (agrees or partly) have in common, as the mean position in each range (0 = start, 1 = stop) ± 1 se, against the others; |z| > 2 marked, no z where either group has fewer than 3 pistons:",
+        "Judged on the sweep's own values instead, the picks as they were chosen (the best of many, biased upward; the rule of earlier versions of this report):",
+        "",
+        "| claim | agrees | partly | disagrees | no value |",
+        "|---|---|---|---|---|",
+    ]
+    for claim in CLAIMS:
+        c = v[claim + " picked"].value_counts()
+        cells = [f"{c.get(x, 0)} ({100 * c.get(x, 0) / n:.0f} %)" for x in (*ORDER, NO_VALUE)]
+        lines.append(f"| {claim} | " + " | ".join(cells) + " |")
+    lines += [
+        "",
+        "What the picks lost when integrated again (as picked minus the mean over the fresh sets, mean over the pistons ± 1 se): "
+        f"claim 4's best ΔV severity near c_t = 0.01, {_mean_se(drops['claim 4'])} %; claim 5's share of speeds significantly "
+        f"better, fig. 10 {_mean_se(100 * np.asarray(drops['fig10'], dtype=float))} %, fig. 11 "
+        f"{_mean_se(100 * np.asarray(drops['fig11'], dtype=float))} % (points of share).",
+        "",
+        "What the pistons where a claim holds (agrees or partly) have in common, as the mean position in each range (0 = start, 1 = stop) ± 1 se, against those where it disagrees (undecided and no value in neither); |z| > 2 marked, no z where either group has fewer than 3 pistons:",
         "",
     ]
     lines += ["| claim | parameter | holds | does not | z |", "|---|---|---|---|---|"]
@@ -352,7 +462,8 @@ HOW = """## How the numbers are made
 - **Selection bias**: the designs that looked best during a search are worse when
   re-evaluated (the same test: the top 6 of 40 lose 3.7 ± 1.4 % on re-evaluation, while
   two re-evaluations of them differ by 2.2 ± 1.4 %). So the optimiser re-evaluates its
-  candidates twice, picks by the first and reports the second.
+  candidates twice, picks by the first and reports the second; section (c) judges each
+  claim's pick on fresh sets of starts in the same way.
 - **Standard errors** of an objective: `se_noise` holds the cycles' noise with the
   scenarios fixed (first-order propagation for the mean, a parametric bootstrap for worst,
   CVaR and the share significantly better); `se`, reported, adds the sampling variance

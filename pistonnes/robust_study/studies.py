@@ -6,7 +6,9 @@
     (CMA-ES, CVaR of the severity improvement), then the pick and the default design
     re-evaluated on the same scenarios;
 (c) the seed's claims 4-6 for sampled pistons inside Table 1: the seed's figure 10-14
-    sweeps crossed with piston scenarios.
+    sweeps crossed with piston scenarios, at least two starts per design; the best
+    design a claim's rule picks is chosen on the sweep and judged on ``claim_fresh``
+    fresh sets of starts (robust_study.report, "The rule of (c)").
 
 Table 1 gives m_pis + m_pin 0.25-0.4 kg: with the default pin (0.06 kg) the piston is
 0.19-0.34 kg. ``reduced`` is the CI size (a minute or two on 2 CPU cores): it checks the
@@ -19,6 +21,7 @@ from dataclasses import dataclass
 
 from ..config import Config
 from ..io.config import load_config
+from ..reproduce.studies import MIN_REPLICATES
 
 # Table 1 of the seed (SI); L_t is the pendulum's, the other seven the piston's
 TABLE1 = {
@@ -45,11 +48,12 @@ class Size:
     claim_values: int | None  # values per axis of the claim maps (None: the seed's grids)
     solver: str  # [solver] TOML of the Sobol and optimisation studies
     claim_solver: str  # of the claim maps (the reproduction's 20 cycles)
+    claim_fresh: int = 3  # fresh sets of starts each claim map's pick is judged on
 
 
-FULL = Size(64, 12, 8, (3000.0, 3400.0, 3800.0, 4200.0), 8, 16, None, "", "eval_cycles = 20\n")
+FULL = Size(64, 12, 8, (3000.0, 3400.0, 3800.0, 4200.0), 8, 16, None, "", "eval_cycles = 20\n", 3)
 FIXED = "warmup_cycles = 1\nmax_warmup_cycles = 1\neval_cycles = 3\n"
-REDUCED = Size(4, 4, 2, (3000.0, 4200.0), 2, 3, 4, FIXED, FIXED)
+REDUCED = Size(4, 4, 2, (3000.0, 4200.0), 2, 3, 4, FIXED, FIXED + "replicates = 2\n", 2)
 
 
 def _ranges(params: dict, distribution: bool) -> str:
@@ -92,14 +96,21 @@ def _claim_axis(start: float, stop: float, step: float, values: int | None) -> s
 
 def claim_configs(size: Size) -> dict[str, Config]:
     """The seed's figure sweeps (configs/paper/fig10, fig11, fig12_14) crossed with
-    ``claim_pistons`` pistons sampled uniformly inside Table 1 (L_t at the seed's 0.05 m)."""
+    ``claim_pistons`` pistons sampled uniformly inside Table 1 (L_t at the seed's 0.05 m),
+    each design from the default ``[solver] replicates`` starts, at least MIN_REPLICATES
+    (the reproduction's rule; the reduced size sets 2)."""
     k_t = _claim_axis(10.0, 110.0, 10.0, size.claim_values)
     c_t = _claim_axis(0.0, 0.045, 0.005, size.claim_values)
     speed = _claim_axis(3000.0, 4200.0, 200.0, size.claim_values)
     pistons = f"[sweep.scenarios]\nn = {size.claim_pistons}\nseed = 29\n" + _ranges(PISTON, True)
     head = f"[solver]\n{size.claim_solver}"
-    return {
-        "fig12_14": load_config(head + f"[speed]\nspeed_rpm = 3500.0\n[sweep]\nk_t = {k_t}\nc_t = {c_t}\n" + pistons),
-        "fig10": load_config(head + f"[absorber]\nc_t = 0.01\n[sweep]\nspeed_rpm = {speed}\nk_t = {k_t}\n" + pistons),
-        "fig11": load_config(head + f"[absorber]\nk_t = 40.0\n[sweep]\nspeed_rpm = {speed}\nc_t = {c_t}\n" + pistons),
+    texts = {
+        "fig12_14": head + f"[speed]\nspeed_rpm = 3500.0\n[sweep]\nk_t = {k_t}\nc_t = {c_t}\n" + pistons,
+        "fig10": head + f"[absorber]\nc_t = 0.01\n[sweep]\nspeed_rpm = {speed}\nk_t = {k_t}\n" + pistons,
+        "fig11": head + f"[absorber]\nk_t = 40.0\n[sweep]\nspeed_rpm = {speed}\nc_t = {c_t}\n" + pistons,
     }
+    out = {}
+    for name, text in texts.items():
+        cfg = load_config(text)
+        out[name] = cfg.replace(**{"solver.replicates": max(cfg.solver.replicates, MIN_REPLICATES)})
+    return out
