@@ -38,7 +38,8 @@ class Combined:
         return self.verdict != UNDECIDED
 
 
-def _sets(n: int, what: str) -> str:
+def sets_text(n: int, what: str = "replicate set") -> str:
+    """ "1 replicate set", "3 replicate sets"."""
     return f"{n} {what}" + ("" if n == 1 else "s")
 
 
@@ -53,9 +54,9 @@ def combine(per_set: Sequence[str], what: str = "replicate set") -> Combined:
     n = len(per_set)
     counts = Counter(per_set)
     if len(counts) == 1:
-        return Combined(per_set[0], per_set, f"{per_set[0]} in {n} of {_sets(n, what)}")
+        return Combined(per_set[0], per_set, f"{per_set[0]} in {n} of {sets_text(n, what)}")
     first = {v: per_set.index(v) for v in counts}
     rank = {v: (ORDER.index(v) if v in ORDER else len(ORDER) + first[v]) for v in counts}
     split = sorted(counts, key=lambda v: (-counts[v], rank[v]))
     text = "; ".join(f"{v} in {counts[v]}" for v in split)
-    return Combined(UNDECIDED, per_set, f"{UNDECIDED}: {text} (of {_sets(n, what)})")
+    return Combined(UNDECIDED, per_set, f"{UNDECIDED}: {text} (of {sets_text(n, what)})")
