@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..statistics import improvement_columns
+from ..statistics import improvement_columns, t_factor
 from .claims import significant
 from .studies import StudyResults
 
@@ -70,7 +70,7 @@ def noise(r: StudyResults) -> Answer:
         f"At 3500 rpm over the seed's k_t × c_t grid ({len(both)} designs), the single-cycle map (one start, one cycle) differs from the {many_text} "
         f"by {rms:.1f} % rms, against a per-cycle scatter of the improvement of {one_cycle_se:.1f} % (the median standard error "
         f"{np.median(se):.1f} % times {root}): a single cycle's map is mostly that scatter. The two maps correlate at r = {corr:.2f}. "
-        f"Only {100 * frac_sig:.0f} % of the {cycles}-cycle cells are significant (|ΔV| ≥ 2 se), and among those the single cycle gets "
+        f"Only {100 * frac_sig:.0f} % of the {cycles}-cycle cells are significant (|ΔV| ≥ {t_factor(k - 1):.2f} se), and among those the single cycle gets "
         f"the sign wrong in {100 * flips:.0f} % of cells. Contours drawn from one cycle, as the seed's were, cannot be read "
         f"at the scale of its reported gains."
     )
