@@ -27,10 +27,10 @@ STOP_S = 30.0  # for it to end after SIGTERM (its job stops between chunks)
 
 def smoke(maps: str = "[]", cycles: int | None = None) -> str:
     """The smoke config (36 designs) with ``[plots] maps = maps`` and, where given,
-    ``eval_cycles`` evaluation cycles (more: a longer job)."""
+    ``eval_cycles`` evaluation cycles of one start (more: a longer job)."""
     text = SMOKE_TEXT.replace(SMOKE_MAPS, f"maps = {maps}")
-    if cycles is not None:
-        text = text.replace("eval_cycles = 2", f"eval_cycles = {cycles}")
+    if cycles is not None:  # one start a design, so that a job's length is set by its cycles alone
+        text = text.replace("eval_cycles = 2", f"eval_cycles = {cycles}\nreplicates = 1")
     return text
 
 

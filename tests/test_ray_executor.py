@@ -301,8 +301,9 @@ def test_the_sweep_service_runs_each_job_on_the_cluster(cluster, smoke_reference
                 cwd=ROOT,
             )
             assert proc.returncode == 0, proc.stderr[-3000:]
-            job = re.search(r"job ([0-9a-f]{16}) succeeded: 36 designs \(36 ok\)", proc.stdout).group(1)
-            folder = root / "jobs" / job
+            job = re.search(r"job ([0-9a-f]{16}) succeeded: 36 designs \((\d+) ok", proc.stdout)
+            folder = root / "jobs" / job.group(1)
+            assert int(job.group(2)) == (pistonnes.read_sweep(folder)["status"] == "ok").sum()
             assert_same(folder, smoke_reference)
             manifest = json.loads((folder / "manifest.json").read_text())
             assert_each_chunk_once(folder, len(manifest["chunks"]))  # and no chunk written twice

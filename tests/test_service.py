@@ -170,7 +170,8 @@ def test_best_lists_ok_significant_designs_best_first(finished):
     rows = best["rows"]
     df = pistonnes.read_sweep(svc.app.state.service.root / "jobs" / first["id"])
     significant = df[(df.status == "ok") & df.dV_severity_top_significant.fillna(False) & (df.dV_severity_top > 0)]
-    assert len(rows) == len(significant) > 0, "every significant improvement, at most 10 per speed"
+    per_speed = significant.groupby("speed_rpm").size().clip(upper=10).sum()
+    assert len(rows) == per_speed > 0, "every significant improvement, at most 10 per speed"
     assert [r["dV"] for r in rows] == sorted((r["dV"] for r in rows), reverse=True)
     for row in rows:
         assert row["dV"] >= 2 * row["se"] > 0
@@ -307,7 +308,7 @@ def test_a_job_whose_disk_fills_ends_failed_with_its_message_and_the_server_goes
 
     real = SweepFolder.write_chunk
 
-    def full(self, index, table):
+    def full(self, index, table, kind="designs"):
         raise OSError(errno.ENOSPC, "No space left on device")
 
     monkeypatch.setattr(SweepFolder, "write_chunk", full)

@@ -112,7 +112,8 @@ def test_the_command_line_client_submits_waits_lists_and_fetches(tmp_path):
         job_id = out.stdout.split()[3]
         assert f"pistonnes submit: job {job_id} queued (36 designs)" in out.stdout
         assert "36/36 designs 100.0 %" in out.stderr, "progress shown while waiting"
-        assert f"job {job_id} succeeded: 36 designs (36 ok)" in out.stdout
+        ok = int((pistonnes.read_sweep(root / "jobs" / job_id)["status"] == "ok").sum())
+        assert f"job {job_id} succeeded: 36 designs ({ok} ok" in out.stdout, "the status counts, ok first"
         jobs = pistonnes_cli("jobs", env=env)
         assert jobs.returncode == 0 and jobs.stdout.startswith(f"{job_id}  succeeded") and "smoke.toml" in jobs.stdout
         fetched = pistonnes_cli("fetch", job_id, "--out", str(tmp_path / "got"), env=env)

@@ -149,7 +149,7 @@ async function loadBest(job) {
       body.append(tr);
     }
     $("best-note").textContent = best.rows.length
-      ? "ok designs significantly better than the 2-DOF baseline (ΔV ≥ 2 se), best first; ΔV of severity_top in %"
+      ? "ok designs significantly better than the 2-DOF baseline (ΔV beyond Student's t at 2σ for its replicates), best first; ΔV of severity_top in %"
       : "no design is significantly better than the 2-DOF baseline";
   } catch (err) { $("best-note").textContent = err.message; }
 }
