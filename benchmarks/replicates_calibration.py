@@ -13,11 +13,14 @@ ratios:
 - B, an independent long estimate: LONG_STARTS other starts (fresh set 1), each after
   LONG_WARMUP warm-up cycles, over LONG_CYCLES evaluation cycles, estimated the same way.
 
+``within_a``/``within_b`` keep each estimate's within-window standard error (the one a
+single trajectory would report), for comparing estimators.
+
 If A's standard error is honest, z = (A - B) / sqrt(se_A^2 + se_B^2) has rms about 1
 for every c_t (severity top and bottom, energy) and |z| > 3 is rare. Designs that A
 flags (not ok: unsettled, outside the bore) are counted and left out of z.
 
-    python benchmarks/replicates_calibration.py [--reduced] [--replicates K] [--eval-cycles N] [--out FILE]
+    python benchmarks/replicates_calibration.py [--reduced] [--replicates K] [--eval-cycles N] [--seed S] [--out FILE]
 """
 
 from __future__ import annotations
@@ -49,7 +52,7 @@ C_T = (0.0, 0.0015, 0.0025, 0.005, 0.01, 0.02, 0.045)
 SPEEDS = (3000.0, 4200.0)
 L_T = (0.04, 0.06)
 MASS_RATIO = (0.1, 0.15)
-LONG_STARTS, LONG_WARMUP, LONG_CYCLES = 8, 100, 40
+LONG_STARTS, LONG_WARMUP, LONG_CYCLES = 8, 200, 40
 
 
 def design_set(reduced: bool) -> list[dict]:
@@ -100,7 +103,11 @@ def calibration(reduced: bool, replicates: int | None = None, long_warmup: int =
     default = dataclasses.replace(base.solver, **solver)
     replicates = replicates or default.replicates
     long = dataclasses.replace(
-        base.solver, warmup_cycles=long_warmup, max_warmup_cycles=long_warmup, eval_cycles=LONG_CYCLES
+        base.solver,
+        warmup_cycles=long_warmup,
+        max_warmup_cycles=long_warmup,
+        eval_cycles=LONG_CYCLES,
+        start_seed=default.start_seed,  # B's starts: fresh set 1 of A's seed
     )
     designs = design_set(reduced)
     out = []
@@ -184,10 +191,16 @@ def main(argv=None) -> int:
     ap.add_argument("--max-warmup", type=int, default=None, help="A's max_warmup_cycles (default: the config's)")
     ap.add_argument("--long-warmup", type=int, default=LONG_WARMUP, help="B's warm-up cycles")
     ap.add_argument("--save", type=Path, default=None, help="write every comparison here (Parquet)")
+    ap.add_argument("--seed", type=int, default=None, help="[solver] start_seed (default: the config's)")
     ap.add_argument("--out", type=Path, default=None, help="write the table as Markdown here")
     args = ap.parse_args(argv)
     k = args.replicates or Config().solver.replicates
-    asked = dict(eval_cycles=args.eval_cycles, warmup_decay_times=args.decay_times, max_warmup_cycles=args.max_warmup)
+    asked = dict(
+        eval_cycles=args.eval_cycles,
+        warmup_decay_times=args.decay_times,
+        max_warmup_cycles=args.max_warmup,
+        start_seed=args.seed,
+    )
     solver = {key: v for key, v in asked.items() if v is not None}
     t0 = time.perf_counter()
     study = calibration(args.reduced, k, args.long_warmup, **solver)

@@ -3,17 +3,33 @@
 - Tests marked ``cuda`` (pyproject's marker) run where a CUDA device is present and are
   skipped elsewhere, so that ``pytest -m cuda`` on a GPU machine runs every CUDA test and
   CI (no GPU) skips them.
+- Tests marked ``statistical`` check a statistic of chaotic trajectories (a calibration,
+  a mean within its standard error) with bounds built for a false-alarm probability of at
+  most 1e-3, on any realisation. They draw their starts, or their random numbers, from
+  ``START_SEED`` (the environment's ``PISTONNES_TEST_START_SEED``, default 1), and
+  ``.ci/run`` runs them again under two other seeds: a test that passes only on one
+  realisation fails there.
 - No process may outlive the test suite: at the end of the session, no process started
   during it may still run as a child of this pytest process or in its process group
   (where a killed command's orphans stay). A test that starts a process in its own
   session checks and stops it by its pid itself (tests/test_processes.py).
 """
 
+import os
 import sys
 
 import pytest
 
 from tests import processes
+
+
+START_SEED = int(os.environ.get("PISTONNES_TEST_START_SEED", "1"))  # [solver] start_seed of the statistical tests
+
+
+@pytest.fixture(scope="session")
+def start_seed() -> int:
+    """The statistical tests' start seed (PISTONNES_TEST_START_SEED, default 1)."""
+    return START_SEED
 
 
 def pytest_collection_modifyitems(config, items):

@@ -1,6 +1,7 @@
 """The lock rule (kernels/lock.py) on made-up peak-angle series: what it calls NES capture."""
 
 import numpy as np
+import pytest
 
 from pistonnes.kernels.lock import LOCK_FLOOR, LOCK_RUN, LOCK_TOLERANCE, locked_cycles
 
@@ -15,13 +16,14 @@ def test_an_orbit_of_one_or_two_cycles_is_locked_from_its_third_or_fourth_cycle(
     assert two.tolist() == [False] * LOCK_RUN + [True] * (8 - LOCK_RUN)
 
 
-def test_irregular_swings_small_forced_responses_and_a_piston_alone_are_not_locked():
+@pytest.mark.statistical
+def test_irregular_swings_small_forced_responses_and_a_piston_alone_are_not_locked(start_seed):
     """Peaks scattering by 10 % from cycle to cycle (an unlocked pendulum) look locked by
     chance in about 0.15 % of cycles (two near-repeats in a row, at either period): over
     40,000 cycles fewer than 0.4 % (the expected 60 +- 8 cycles, bound 19 standard
     deviations away). A steady response below LOCK_FLOOR (a heavily damped pendulum), the
     2-DOF piston's zeros and a change just beyond LOCK_TOLERANCE a cycle: never."""
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(start_seed)
     assert locked_cycles(0.5 * (1 + 0.1 * rng.standard_normal(40_000))).mean() < 0.004
     assert not locked_cycles(np.full(20, 0.5 * LOCK_FLOOR)).any()
     assert not locked_cycles(np.zeros(20)).any()

@@ -86,7 +86,8 @@ def _without_k_t(spec):
     return SweepSpec(tuple(a for a in spec.axes if a.column != "k_t"), scenarios=spec.scenarios)
 
 
-def test_fresh_cycles_remove_the_selection_bias_and_their_errors_are_calibrated():
+@pytest.mark.statistical
+def test_fresh_cycles_remove_the_selection_bias_and_their_errors_are_calibrated(start_seed):
     """Statistics: 40 random designs, 2 speeds, the default replicates and warm-up rule.
     (1) Two independent re-evaluations (fresh sets 1 and 2) of each design's mean
     improvement agree: z = (r1 - r2) / sqrt(se1^2 + se2^2) has rms within 0.5-1.45 (each
@@ -97,7 +98,7 @@ def test_fresh_cycles_remove_the_selection_bias_and_their_errors_are_calibrated(
     no difference (within 3.3 standard errors of their mean: a false alarm below 1e-3).
     How large the bias of the picks' search values is depends on how their true values
     spread against the noise; docs/robust_design.md shows it where it matters."""
-    cfg = pistonnes.load_config("[sweep]\nspeed_rpm = [3400.0, 4000.0]\n")
+    cfg = pistonnes.load_config(f"[solver]\nstart_seed = {start_seed}\n[sweep]\nspeed_rpm = [3400.0, 4000.0]\n")
     spec = parse_optimize(
         {
             "objectives": ["mean:dV_severity_top"],
@@ -107,7 +108,7 @@ def test_fresh_cycles_remove_the_selection_bias_and_their_errors_are_calibrated(
         cfg,
     )
     ev = ScenarioEvaluator(spec.scenario_config(cfg), ["absorber.k_t", "absorber.c_t"], device="cpu")
-    rng = np.random.default_rng(4)
+    rng = np.random.default_rng(4 + start_seed)
     designs = {"absorber.k_t": rng.uniform(10, 110, 40), "absorber.c_t": rng.uniform(0.01, 0.045, 40)}
     try:
         s = [score(ev.evaluate(designs, replicate=r), spec, ev, seed=r) for r in (0, 1, 2)]

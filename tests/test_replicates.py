@@ -166,8 +166,9 @@ def _rows(rows: dict, n: int, k: int) -> pd.DataFrame:
     return pd.DataFrame(frame)
 
 
+@pytest.mark.statistical
 @pytest.mark.parametrize("tau", [0.0, 2.0, 8.0])
-def test_the_standard_error_over_starts_is_calibrated_whether_or_not_starts_matter(tau):
+def test_the_standard_error_over_starts_is_calibrated_whether_or_not_starts_matter(tau, start_seed):
     """z = (mean - truth) / se over 8,000 synthetic designs of k = 8 replicates, whether
     the starts add nothing (tau = 0), add as much as, or 4x the within-window scatter: the
     spread between independent replicates makes z a Student t with k - 1 = 7 degrees of
@@ -175,7 +176,7 @@ def test_the_standard_error_over_starts_is_calibrated_whether_or_not_starts_matt
     designs (as |z| >= 2 for a known variance), which ``significant`` uses. The bands are
     4 or more standard deviations of those statistics over 8,000 designs wide (0.0135 for
     the rms, 0.0023 for the share): a false-alarm probability below 1e-3 on any draw."""
-    rng = np.random.default_rng(11)
+    rng = np.random.default_rng([11, start_seed])
     n, k, within = 8000, 8, 2.0
     truth, rows = _synthetic(rng, n, k, tau, within)
     design, _ = replicate_summary(_rows(rows, n, k), k, True)
@@ -208,11 +209,12 @@ def test_a_flagged_replicate_flags_its_design():
     assert design["status"].astype(str).tolist() == ["unsettled", "diverged", "not_converged", "ok"]
 
 
-def test_the_paired_improvement_uses_the_shared_starts():
+@pytest.mark.statistical
+def test_the_paired_improvement_uses_the_shared_starts(start_seed):
     """Where a design and its baseline move together from start to start (replicate r of
     both shares start r), the paired difference cancels that shared part: the paired
     standard error of dV is below the unpaired one, and dV is 100 (V2 - V3) / V2 of the means."""
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng([5, start_seed])
     n, k = 200, 8
     shared = rng.normal(0.0, 10.0, (n, k))
     v2 = 100.0 + shared + rng.normal(0.0, 1.0, (n, k))

@@ -29,9 +29,14 @@ def read_designs(out: Path) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    out = tmp_path_factory.mktemp("smoke") / "out"
-    proc = cli("sweep", str(ROOT / "configs" / "smoke.toml"), "--out", str(out), "--device", "cpu")
+def smoke(tmp_path_factory, start_seed):
+    """The CI smoke sweep, its starts drawn from the statistical tests' seed."""
+    here = tmp_path_factory.mktemp("smoke")
+    config = here / "smoke.toml"
+    text = (ROOT / "configs" / "smoke.toml").read_text()
+    config.write_text(text.replace("[solver]\n", f"[solver]\nstart_seed = {start_seed}\n", 1))
+    out = here / "out"
+    proc = cli("sweep", str(config), "--out", str(out), "--device", "cpu")
     assert proc.returncode == 0, proc.stderr
     return out, proc
 
@@ -103,6 +108,7 @@ def test_baselines_one_row_per_operating_point_and_consistent(smoke):
         np.testing.assert_array_equal(merged["base_" + name], merged[name + "_b"])
 
 
+@pytest.mark.statistical
 def test_vanishing_absorber_matches_its_baseline_within_its_standard_error(smoke):
     """A 1e-3 mass ratio pendulum without damping leaves the piston's cycle statistics
     unchanged (MODEL.md §7 item 5): over its 6 designs (3 stiffnesses x 2 speeds) the
