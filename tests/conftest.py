@@ -22,7 +22,6 @@ import pytest
 
 from tests import processes
 
-
 START_SEED = int(os.environ.get("PISTONNES_TEST_START_SEED", "1"))  # [solver] start_seed of the statistical tests
 
 
