@@ -155,7 +155,8 @@ def test_on_a_real_sweep_the_answer_follows_from_the_dataset(smoke):
         good = g[g.dV_severity_top_significant.fillna(False) & (g.dV_severity_top > 0)]
         want = good.sort_values("dV_severity_top", ascending=False).head(2)
         got = b.best[b.best.speed_rpm == speed]
-        np.testing.assert_allclose(got.dV, want.dV_severity_top)
+        assert len(got) == len(want), speed  # none where no design is significantly better over its starts
+        np.testing.assert_allclose(got.dV.to_numpy(dtype=float), want.dV_severity_top.to_numpy(dtype=float))
     worst = ok.groupby(design).filter(lambda g: len(g) == 2).groupby(design)["dV_severity_top"].min()
     assert b.robust.dV.min() == pytest.approx(worst.max())
     assert b.default_exact and set(b.default.k_t) == {65.0} and set(b.default.mass_ratio) == {0.125}

@@ -337,7 +337,7 @@ class _SweepRun:
                 plan.executor_name,
                 devices=plan.devices,
                 workers=plan.workers,
-                capacity=size,
+                capacity=size * solver.replicates,  # batch rows: each design a row a replicate
                 precision=solver.precision,
                 tuning=plan.tuning,
                 **plan.executor_options,
