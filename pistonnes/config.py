@@ -229,6 +229,12 @@ class Solver:
         "least warm-up of a damped pendulum, in its decay times 2 m_t L_t^2 / c_t, before its window is checked (docs/convergence.md, 'Replicates')",
         nonnegative,
     )
+    settle_budget_cycles: int = param(
+        27,
+        "-",
+        "engine cycles a design's stationarity check may go on past its first chance (its least warm-up, a check window and a window) before it is flagged unsettled (docs/convergence.md)",
+        at_least(0),
+    )
     max_warmup_cycles: int = param(
         150,
         "-",

@@ -255,7 +255,9 @@ def test_the_stationarity_check_watches_every_pendulum_s_peak_angles(n):
     # the check after the first cycle that can close a window: a budget of one more cycle
     k = cycles - 1
     least = wp.full(5, warmup, dtype=wp.int32, device="cpu")  # every design's least warm-up [cycles]
-    inputs = launch_inputs(settle, **arrays, k=k, warmup=least, eval_cycles=n_eval, max_cycles=cycles + 1)
+    inputs = launch_inputs(
+        settle, **arrays, k=k, warmup=least, eval_cycles=n_eval, max_cycles=cycles + 1, budget=cycles + 1
+    )
     wp.launch(settle, dim=5, inputs=inputs, device="cpu")
     verdict = arrays["state"].numpy()
     assert list(verdict) == [SETTLED if w == 1.0 else RUNNING for w in want]

@@ -82,7 +82,8 @@ def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_lo
 
 def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
     """settle and window_stats on the device follow their definitions (tests/reference/
-    series_numpy.py) design by design, each with its least warm-up (pistonnes.sweep.warmup):
+    series_numpy.py) design by design, each with its least warm-up (pistonnes.sweep.warmup)
+    and its budget (settle_budget_cycles past its first chance):
     the window's first cycle, the verdict (stationary,
     unsettled within a budget too small, or unchecked with a fixed warm-up) and each
     metric's mean, std and standard error of the window; and how many of the window's
@@ -100,7 +101,8 @@ def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
         res = integrate(Batch(params, np.zeros(len(pairs), np.int64), (drive,)), solver, True, "cpu", keep_series=True)
         least = least_warmup(params, np.full(len(pairs), 120.0 / 4200.0), True, solver)
         for i in range(len(pairs)):
-            warmup, stationary = series_numpy.settle(res.series[i], least[i], solver.eval_cycles, solver.max_cycles)
+            end = min(solver.max_cycles, least[i] + 2 * solver.eval_cycles + solver.settle_budget_cycles)
+            warmup, stationary = series_numpy.settle(res.series[i], least[i], solver.eval_cycles, end)
             assert res.stats[i, S_WARMUP] == warmup, (solver, pairs[i])
             np.testing.assert_equal(res.stats[i, S_STATIONARY], stationary)
             verdicts.add(stationary if stationary == stationary else "unchecked")

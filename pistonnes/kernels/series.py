@@ -226,6 +226,7 @@ def _build(real, model: Model):
         warmup: wp.array(dtype=wp.int32),
         eval_cycles: int,
         max_cycles: int,
+        budget: int,
         stats: wp.array2d(dtype=f64),
         state: wp.array(dtype=wp.int32),
     ):
@@ -233,8 +234,9 @@ def _build(real, model: Model):
         active[first + running[queue] - 1] (a thread beyond returns): SETTLED
         once its last eval_cycles cycles (the window) follow at least warmup[i] cycles
         (its least warm-up: pistonnes.sweep.warmup) and
-        agree with the eval_cycles before them; UNSETTLED when the run's last cycle
-        (max_cycles - 1) is done without that, with the last cycles as its window. Where
+        agree with the eval_cycles before them; UNSETTLED when ``budget`` cycles past its
+        first chance (warmup[i] + 2 eval_cycles), or the run's last cycle (max_cycles - 1),
+        are done without that, with the last cycles as its window. Where
         the run cannot hold a check (checks_stationarity), the window follows
         warmup_cycles and stationarity stays unknown (NaN). Writes S_WARMUP (the window's
         first cycle) and S_STATIONARY of stats."""
@@ -260,7 +262,7 @@ def _build(real, model: Model):
                 stats[i, S_WARMUP] = f64(recorded - n)
                 stats[i, S_STATIONARY] = f64(1.0)
                 return
-        if recorded >= max_cycles:
+        if recorded >= wp.min(max_cycles, warmup_cycles + 2 * n + budget):
             state[i] = UNSETTLED
             stats[i, S_WARMUP] = f64(recorded - n)
             stats[i, S_STATIONARY] = f64(0.0)

@@ -336,6 +336,7 @@ def integrate(
                     warmup=ws.warmup,
                     eval_cycles=int(solver.eval_cycles),
                     max_cycles=int(n_cycles),
+                    budget=int(solver.settle_budget_cycles),
                     stats=ws.stats,
                     state=ws.state,
                 )
