@@ -156,12 +156,17 @@ def time_pistonnes(
     )
 
 
-def time_engine_cycles(device: str, n: int, repeats: int, rpm: float = 3500.0) -> dict:
-    """The default solver on whole engine cycles at one speed: every design warms up until
-    stationary (docs/convergence.md), the batch runs on while some design needs cycles,
-    and every step integrated counts (the warm-up, the check window, the window)."""
+# the warm-up rule before replicates' decay-time warm-up: 40 cycles at most, every design alike
+BEFORE = {"warmup_decay_times": 0.0, "max_warmup_cycles": 40, "settle_budget_cycles": 1000}
+
+
+def time_engine_cycles(device: str, n: int, repeats: int, rpm: float = 3500.0, solver_keys=None, label="") -> dict:
+    """The default solver (or its ``solver_keys`` changed) on whole engine cycles at one
+    speed: every design warms up until stationary (docs/convergence.md), the batch runs on
+    while some design needs cycles, and every step integrated counts (the warm-up, the
+    check window, the window)."""
     cfg = Config().replace(**{"speed.speed_rpm": rpm})
-    solver = cfg.solver
+    solver = dataclasses.replace(cfg.solver, **(solver_keys or {}))
     drive = build_drive(OperatingPoint.from_config(cfg), solver.dt, solver.max_cycles)
     params = random_designs(n)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
@@ -172,7 +177,7 @@ def time_engine_cycles(device: str, n: int, repeats: int, rpm: float = 3500.0) -
     steps = float(first.stats[:, S_STEPS].sum())
     warmup = first.stats[:, S_WARMUP]
     return dict(
-        tool=f"pistonnes, engine cycles at {rpm:g} rpm (warm-up {warmup.mean():.1f} cycles on average, "
+        tool=f"pistonnes, engine cycles{label} at {rpm:g} rpm (warm-up {warmup.mean():.1f} cycles on average, "
         f"{int(np.sum(first.stats[:, S_STATIONARY] == 0))} unsettled)",
         device=device,
         precision=solver.precision,
@@ -289,6 +294,11 @@ def main(argv=None):
         "--engine-cycles", action="store_true", help="also time whole engine cycles with the default warm-up rule"
     )
     ap.add_argument(
+        "--engine-before",
+        action="store_true",
+        help="--engine-cycles: also the warm-up rule before the decay times (40 cycles at most)",
+    )
+    ap.add_argument(
         "--pendulums", default="1", help="models timed: pendulums on the pin, comma-separated (default 1, the seed's)"
     )
     ap.add_argument("--json", help="write the rows here too")
@@ -304,6 +314,11 @@ def main(argv=None):
                 print_row(rows[-1])
     if args.engine_cycles:
         for n in (int(s) for s in args.sizes.split(",")):
+            if args.engine_before:  # the warm-up rule before the decay times, in the same run
+                rows.append(
+                    time_engine_cycles(device, n, args.repeats, solver_keys=BEFORE, label=", the 40-cycle rule")
+                )
+                print_row(rows[-1])
             rows.append(time_engine_cycles(device, n, args.repeats))
             print_row(rows[-1])
     if args.cpu_pool:

@@ -19,7 +19,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pistonnes  # noqa: E402
 
-BEFORE = {"replicates": 1, "warmup_decay_times": 0.0, "max_warmup_cycles": 40}  # the settings before replicates
+# the settings before replicates: one start, the 40-cycle warm-up rule
+BEFORE = {"replicates": 1, "warmup_decay_times": 0.0, "max_warmup_cycles": 40, "settle_budget_cycles": 1000}
 
 
 def run(path: Path, solver: dict, device: str, plots: bool) -> dict:
