@@ -168,6 +168,32 @@ def summary(study: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def cost_table(study: pd.DataFrame, eval_cycles: int = 10, options=(5, 10, 20, 40)) -> pd.DataFrame:
+    """Standard error per second of integration (docs/convergence.md, "Replicates"), per
+    c_t, for other eval_cycles E, from the study's default runs: a replicate's mean has
+    the variance V(E) = w^2 E0 / E + tau^2 (w^2 its within-window variance at the
+    study's E0, tau^2 = max(0, sd_starts^2 - w^2) what the starts add) and costs
+    C(E) = W + 2 E cycles (W the warm-up before its check window: warmup_used - E0, the
+    rest its check window and window; a GPU second integrates a fixed number of
+    design-cycles at a speed), so k replicates give se^2 = V / k for k C cycles:
+    se^2 x cost = V(E) C(E), whatever k. The table gives its median over the ok designs
+    relative to E0, per metric mean."""
+    ok = study[study["status"] == "ok"].copy()
+    k = ok["k_a"].iloc[0] if "k_a" in ok else 8
+    w2 = ok["within_a"] ** 2 * k  # one replicate's within-window variance at E0
+    tau2 = np.fmax(ok["sd_starts_a"] ** 2 - w2, 0.0)
+    warm = ok["warmup_a"] - eval_cycles
+    base = (w2 + tau2) * (warm + 2 * eval_cycles)
+    rows = []
+    for c_t, g in ok.assign(w2=w2, tau2=tau2, warm=warm, base=base).groupby("c_t"):
+        row = {"c_t": c_t, "warm-up before the check [cycles]": float(g["warm"].median())}
+        for e in options:
+            product = (g["w2"] * eval_cycles / e + g["tau2"]) * (g["warm"] + 2 * e)
+            row[f"E = {e}"] = float(np.median(product / g["base"]))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
 def markdown(table: pd.DataFrame) -> str:
     """A Markdown table, numbers to 3 significant digits."""
 
@@ -231,29 +257,3 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
-
-
-def cost_table(study: pd.DataFrame, eval_cycles: int = 10, options=(5, 10, 20, 40)) -> pd.DataFrame:
-    """Standard error per second of integration (docs/convergence.md, "Replicates"), per
-    c_t, for other eval_cycles E, from the study's default runs: a replicate's mean has
-    the variance V(E) = w^2 E0 / E + tau^2 (w^2 its within-window variance at the
-    study's E0, tau^2 = max(0, sd_starts^2 - w^2) what the starts add) and costs
-    C(E) = W + 2 E cycles (W the warm-up before its check window: warmup_used - E0, the
-    rest its check window and window; a GPU second integrates a fixed number of
-    design-cycles at a speed), so k replicates give se^2 = V / k for k C cycles:
-    se^2 x cost = V(E) C(E), whatever k. The table gives its median over the ok designs
-    relative to E0, per metric mean."""
-    ok = study[study["status"] == "ok"].copy()
-    k = ok["k_a"].iloc[0] if "k_a" in ok else 8
-    w2 = ok["within_a"] ** 2 * k  # one replicate's within-window variance at E0
-    tau2 = np.fmax(ok["sd_starts_a"] ** 2 - w2, 0.0)
-    warm = ok["warmup_a"] - eval_cycles
-    base = (w2 + tau2) * (warm + 2 * eval_cycles)
-    rows = []
-    for c_t, g in ok.assign(w2=w2, tau2=tau2, warm=warm, base=base).groupby("c_t"):
-        row = {"c_t": c_t, "warm-up before the check [cycles]": float(g["warm"].median())}
-        for e in options:
-            product = (g["w2"] * eval_cycles / e + g["tau2"]) * (g["warm"] + 2 * e)
-            row[f"E = {e}"] = float(np.median(product / g["base"]))
-        rows.append(row)
-    return pd.DataFrame(rows)

@@ -153,7 +153,7 @@ def _starts_se(means: np.ndarray) -> np.ndarray:
     of one replicate's mean whatever its cycles' correlation and whatever the starts add
     (a locking and a non-locking start), with k - 1 degrees of freedom: the error of the
     mean is then a Student t with k - 1 of them. Against 8 other starts of 40 cycles after
-    200 warm-up cycles this gave rms z 1.02 over the calibration designs, against 0.92
+    200 warm-up cycles this gave rms z 1.05 over the calibration designs, against 0.95
     for max(s_b^2, the within-window errors' mean square) and 2.28 for the within-window
     errors alone (docs/convergence.md, 'Replicates')."""
     with np.errstate(invalid="ignore"):

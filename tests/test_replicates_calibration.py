@@ -22,19 +22,19 @@ def test_the_default_error_bars_hold_against_8_long_independent_starts(study):
 
     Bounds for a false-alarm probability below 1e-3 at this size, from the full study's
     z's (336 designs, docs/convergence.md) resampled design by design: over all ok
-    comparisons (about 400) rms z within 0.8-1.25 (the full study: 1.02; the resampled
-    rms of 140 designs stays within 0.88-1.16 but for 1e-3) and |z| > 3 in at most 2 %
-    (0.5 % in the full study: 9 of 400 or more by chance below 2e-4); per c_t (about 20 ok
-    designs) within 0.6-1.5 (the resampled rms of 20 designs stays within 0.63-1.46 but
-    for 1e-4, 7e-4 over the seven values); and at most 10 % of the designs with
-    c_t >= 0.0025 flagged unsettled (1 of 240 in the full study)."""
+    comparisons (about 400) rms z within 0.8-1.25 (the full study: 1.05; the resampled
+    rms of 140 designs stays within 0.90-1.21 but for 1e-3) and |z| > 3 in at most 2 %
+    (0.6 % in the full study: 9 of 400 or more by chance with 8e-4); per c_t (16-24 ok
+    designs) within 0.55-1.7 (the resampled rms of 16 designs stays within 0.59-1.64 but
+    for 1.4e-4, 1e-3 over the seven values); and at most 10 % of the designs with
+    c_t >= 0.0025 flagged unsettled (3 of 240 in the full study)."""
     ok = study[study["status"] == "ok"]
     assert len(study.drop_duplicates(["c_t", "k_t", "speed_rpm", "L_t", "mass_ratio"])) >= 150
     assert 0.8 <= rms(ok["z"]) <= 1.25, rms(ok["z"])
     assert np.mean(np.abs(ok["z"]) > 3) <= 0.02
     table = summary(study)
     for row in table.itertuples():
-        assert 0.6 <= row.rms_all <= 1.5, (row.c_t, row.rms_all)
+        assert 0.55 <= row.rms_all <= 1.7, (row.c_t, row.rms_all)
     damped = study[(study["c_t"] >= 0.0025)].drop_duplicates(["c_t", "k_t", "speed_rpm", "L_t", "mass_ratio"])
     assert (damped["status"] == "unsettled").mean() <= 0.1
 
