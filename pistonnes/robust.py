@@ -9,7 +9,8 @@ An objective is written ``reduction:metric`` (``worst:dV_severity_top``,
 - ``cvar<level>``: conditional value at risk, the mean of the worst ``ceil(level S)`` of
   the S scenarios (level in (0, 1]; ``cvar1`` is the mean);
 - ``p_significant`` (``dV_*`` only): the share of scenarios where the design is
-  significantly better (ΔV > 0 and ΔV ≥ 2 se).
+  significantly better (ΔV > 0 and the dataset's ``dV_*_significant``: |ΔV| ≥ 2 se for one
+  start, Student's t_factor(k - 1) se for k replicates, pistonnes.statistics).
 
 Improvements (``dV_*``, p_significant) are maximised, raw metrics (severity, impacts,
 energy: lower is better) minimised (``Objective.sense``).

@@ -4,7 +4,8 @@ For one criterion M (``dV_M``, the improvement over the 2-DOF baseline [%], + be
 
 - per operating point (each value of the swept drive and piston axes, e.g. each
   speed; the one configured point when none is swept), the ``n`` best designs among
-  those that are ``ok`` and *significantly* better (ΔV > 0 and |ΔV| ≥ 2 se);
+  those that are ``ok`` and *significantly* better (ΔV > 0 and ``dV_*_significant``: |ΔV|
+  beyond Student's t at 2 sigma for the replicates, 2.43 se at 8; 2 se for one start);
 - the robust design: among the designs (values of the swept absorber axes) that are
   ``ok`` with a value at every operating point, the one whose worst point is best
   (max over designs of the min over points), with that worst value ± se;
@@ -405,7 +406,10 @@ def best_text(b: BestDesigns, folder: str | Path | None = None, short: bool = Fa
     if short:
         lines = [f"  {head}" + (f"; {fresh} | as the search saw it" if fresh else "") + ":"]
     else:
-        lines = [f"pistonnes best: {head}; significant: |ΔV| ≥ 2 se" + (f"; search | {fresh}" if fresh else "")]
+        lines = [
+            f"pistonnes best: {head}; significant: |ΔV| beyond Student's t at 2σ (2.43 se for 8 starts)"
+            + (f"; search | {fresh}" if fresh else "")
+        ]
     indent = "    " if short else "  "
     if not short:
         for _, point in _point_rows(b):
