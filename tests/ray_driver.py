@@ -66,7 +66,7 @@ def main() -> None:
             "ray",
             devices=[args.device],
             workers=None,
-            capacity=args.chunk,
+            capacity=args.chunk * pistonnes.load_config(args.config).solver.replicates,  # batch rows: a row a replicate
             precision="float64",
             tuning=Tuning(),
             keep_s=args.keep,
