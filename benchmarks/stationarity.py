@@ -10,7 +10,7 @@ stationary and the standard errors honest, z = (mean_A - mean_B) / sqrt(se_A^2 +
 has rms 1. The same z for the old rule (3 warm-up cycles, standard errors std/sqrt(n))
 is shown beside it.
 
-    python benchmarks/stationarity.py [--reduced] [--out docs/stationarity_table.md]
+    python benchmarks/stationarity.py [--reduced] [--seed S] [--out docs/stationarity_table.md]
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
 from pistonnes.host import available_cores  # noqa: E402
 from pistonnes.layout import MEAN, S_STATIONARY, S_WARMUP, SE, P, stat_column  # noqa: E402
 from pistonnes.sweep.runner import Batch, design_row, integrate  # noqa: E402
+from tests.helpers import drawn_starts  # noqa: E402
 from tests.reference import series_numpy  # noqa: E402
 
 METRICS = ("severity_top", "severity_bottom", "energy")  # the issue's table
@@ -47,14 +48,14 @@ def design_set(reduced: bool) -> tuple[np.ndarray, tuple[float, ...], tuple[floa
     return k_t, C_T, (3500.0, 4000.0)
 
 
-def _run(params: np.ndarray, drive, solver, keep_series: bool):
+def _run(params: np.ndarray, drive, solver, keep_series: bool, initial: np.ndarray | None):
     """integrate() on the CPU, the designs split over the cores."""
     parts = np.array_split(np.arange(len(params)), min(available_cores(), len(params)))
     with cf.ThreadPoolExecutor(len(parts)) as pool:
         futures = [
             pool.submit(
                 integrate,
-                Batch(params[p], np.zeros(len(p), np.int64), (drive,)),
+                Batch(params[p], np.zeros(len(p), np.int64), (drive,), None if initial is None else initial[p]),
                 solver,
                 True,
                 "cpu",
@@ -69,9 +70,11 @@ def _run(params: np.ndarray, drive, solver, keep_series: bool):
     return results
 
 
-def calibration(reduced: bool = True, cfg: Config | None = None) -> pd.DataFrame:
+def calibration(reduced: bool = True, cfg: Config | None = None, start_seed: int | None = None) -> pd.DataFrame:
     """One row per design and metric: speed, k_t, c_t, stationary, warmup_used, the z of
-    windows A and B (``z``), and the old rule's z (``z_old``)."""
+    windows A and B (``z``), and the old rule's z (``z_old``). Every design starts from
+    MODEL.md's start, or with ``start_seed`` from a start of its own drawn as the
+    replicates' are (tests/helpers.drawn_starts: the tests' realisations)."""
     cfg = cfg or Config()
     solver = cfg.solver
     n = solver.eval_cycles
@@ -79,14 +82,19 @@ def calibration(reduced: bool = True, cfg: Config | None = None) -> pd.DataFrame
     fixed = dataclasses.replace(solver, warmup_cycles=0, eval_cycles=horizon, max_warmup_cycles=0)
     k_ts, c_ts, speeds = design_set(reduced)
     rows = []
-    for rpm in speeds:
+    per_speed = len(k_ts) * len(c_ts)
+    starts = None
+    if start_seed is not None:
+        starts = drawn_starts(np.full(len(speeds) * per_speed, cfg.piston.clearance), start_seed)
+    for j, rpm in enumerate(speeds):
+        initial = None if starts is None else starts[j * per_speed : (j + 1) * per_speed]
         c = cfg.replace(**{"speed.speed_rpm": rpm})
         drive = build_drive(OperatingPoint.from_config(c), solver.dt, horizon)
         params = np.repeat(design_row(c)[None, :], len(k_ts) * len(c_ts), axis=0)
         params[:, P["k_t"]] = np.repeat(k_ts, len(c_ts))
         params[:, P["c_t"]] = np.tile(c_ts, len(k_ts))
-        decided = _run(params, drive, solver, keep_series=True)
-        long = _run(params, drive, fixed, keep_series=True)
+        decided = _run(params, drive, solver, True, initial)
+        long = _run(params, drive, fixed, True, initial)
         stats = np.concatenate([r.stats for r in decided])
         flags = np.concatenate([r.flags for r in decided])
         short_series = [s for r in decided for s in r.series]
@@ -181,10 +189,13 @@ def markdown(table: pd.DataFrame, df: pd.DataFrame, seconds: float) -> str:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reduced", action="store_true", help="11 stiffnesses instead of 21 (the CI size)")
+    ap.add_argument(
+        "--seed", type=int, help="start each design from a start drawn from this seed (default: MODEL.md's)"
+    )
     ap.add_argument("--out", help="write the table (markdown) here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    df = calibration(reduced=args.reduced)
+    df = calibration(reduced=args.reduced, start_seed=args.seed)
     text = markdown(summary(df), df, time.perf_counter() - t0)
     print(text)
     if args.out:

@@ -10,6 +10,8 @@ from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
 from pistonnes.layout import ONE_PENDULUM, PARAMS, H, Model, as_model
 from pistonnes.sweep.runner import Batch, design_row, integrate
+from pistonnes.sweep.scenarios import initial_for
+from pistonnes.sweep.starts import start_draws
 
 
 def params_dict(cfg: Config | None = None, **changes) -> dict:
@@ -36,6 +38,20 @@ def pendulum_design(model: Model, base: dict, *pendulums: dict) -> dict:
     for j, pendulum in enumerate(pendulums, start=1):
         design.update({model.column(name, j): pendulum.get(name, base[name]) for name in own})
     return design
+
+
+def drawn_starts(clearance, seed: int, model: Model | bool = ONE_PENDULUM, fresh: int = 0) -> np.ndarray:
+    """Initial rows [n, 2 model.dofs], one start of its own per row, drawn from ``seed``
+    as the replicates' are (row i takes start i of pistonnes.sweep.starts.start_draws(n,
+    seed, fresh)): the eccentricities uniform in (-c, c) with the row's clearance c [m]
+    (``clearance``, [n]), every pendulum at one angle uniform in [-start_angle,
+    start_angle] [rad], at rest. The statistical tests start their trajectories here, so
+    that tests/conftest.py's START_SEED changes the realisation."""
+    c = np.asarray(clearance, dtype=np.float64).ravel()
+    draws = start_draws(len(c), seed, fresh)
+    rows = np.zeros((len(c), 6))
+    rows[:, 0], rows[:, 1], rows[:, 2] = draws[:, 0] * c, draws[:, 1] * c, draws[:, 2] * Solver().start_angle
+    return initial_for(as_model(model), rows)
 
 
 def solver(**changes) -> Solver:

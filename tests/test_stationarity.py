@@ -15,6 +15,7 @@ from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, design_row, integrate
 from pistonnes.sweep.warmup import least_warmup
 
+from .helpers import drawn_starts
 from .reference import series_numpy
 
 GAMMA = SERIES.index("gamma_peak")
@@ -27,57 +28,105 @@ def _designs(cfg: Config, pairs) -> np.ndarray:
     return params
 
 
+STARTS = 8  # starts of each design in the tests of one design's behaviour
+
+
+def _from_starts(cfg: Config, pairs, seed: int, keep_series: bool = False):
+    """Each (k_t, c_t) of ``pairs`` integrated from STARTS starts of its own drawn from
+    ``seed`` (row j STARTS + r: start r of pair j), with the default solver: the result,
+    its metric_columns rows, and the parameter rows."""
+    s = cfg.solver
+    drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
+    params = np.repeat(_designs(cfg, pairs), STARTS, axis=0)
+    initial = drawn_starts(params[:, P["clearance"]], seed)
+    batch = Batch(params, np.zeros(len(params), np.int64), (drive,), initial)
+    res = integrate(batch, s, True, "cpu", keep_series=keep_series)
+    return res, metric_columns(res.stats, res.flags, True), params
+
+
 @pytest.fixture(scope="module")
-def study():
-    return calibration(reduced=True)
+def study(start_seed):
+    return calibration(reduced=False, start_seed=start_seed)
 
 
+@pytest.mark.statistical
 def test_two_disjoint_windows_agree_within_their_standard_errors_for_every_damping(study):
-    """For 132 designs (k_t 10-110, c_t 0-0.045, 3500 and 4000 rpm), the window a run
-    reports and the next window of the same trajectory differ by z = (mean_A - mean_B) /
-    sqrt(se_A^2 + se_B^2) with rms within 0.8-1.25 for every c_t (severity top and
+    """For 252 designs (k_t 10-110 in 21 steps, c_t 0-0.045, 3500 and 4000 rpm), each from
+    a start of its own drawn from the statistical tests' seed, the window a run reports
+    and the next window of the same trajectory differ by z = (mean_A - mean_B) /
+    sqrt(se_A^2 + se_B^2) with rms within 0.72-1.35 for every c_t (severity top and
     bottom, energy; over the designs found stationary), |z| > 3 in at most 2 % of the
-    comparisons, and at most 20 % of the designs with c_t >= 0.0025 unsettled."""
+    comparisons, and at most 20 % of the designs with c_t >= 0.0025 unsettled.
+
+    Bounds for a false alarm below 1e-3 on any realisation, from 776 designs per c_t
+    under other seeds (benchmarks/stationarity.py: the reduced study under 20 seeds, this
+    one under 8), their rms z 0.99-1.10 by c_t, resampled design by design (a design's
+    three z's together: they move together). The rms of 42 resampled designs leaves
+    0.72-1.35 in 2.6e-4 of draws over the six values of c_t; |z| > 3 was 16 of 13968
+    comparisons (0.1 %: over 2 % of about 750 is beyond any realisation), and no design
+    of 4656 unsettled."""
     table = summary(study)
-    assert len(study.drop_duplicates(["speed_rpm", "k_t", "c_t"])) >= 100
+    assert len(study.drop_duplicates(["speed_rpm", "k_t", "c_t"])) >= 250
     for row in table.itertuples():
-        assert 0.8 <= row.rms_all <= 1.25, (row.c_t, row.rms_all)
+        assert 0.72 <= row.rms_all <= 1.35, (row.c_t, row.rms_all)
     stationary = study[study["stationary"] & study["metric"].isin(METRICS)]
     assert np.mean(np.abs(stationary["z"]) > 3) <= 0.02
     damped = table[table["c_t"] >= 0.0025]
     assert damped["unsettled"].sum() <= 0.2 * damped["designs"].sum()
 
 
+@pytest.mark.statistical
 def test_the_old_fixed_warm_up_fails_the_same_check(study):
     """The check can fail: three warm-up cycles and std/sqrt(n) standard errors, on the
     same trajectories, leave lightly damped pendulums (c_t = 0.0025 N m s/rad, about two
     decay times 2 m_t L_t^2 / c_t in three cycles, and a pendulum that locks into a
-    periodic orbit tens of cycles later) with rms z well above 1.25."""
+    periodic orbit tens of cycles later) with rms z above 1.3, which the default rule's z's
+    at this c_t exceed in 3e-5 of resampled sets.
+
+    Its z's are heavy-tailed (a few designs far off, others not): the 776 designs at this
+    c_t under other seeds (as above) give rms 2.02, and the rms of 42 of them resampled
+    design by design falls to 1.3 in 4e-4 of draws; the reduced study's 22 designs would
+    miss it in 0.5 % of realisations, hence the full set of k_t here."""
     light = study[np.isclose(study["c_t"], 0.0025) & study["metric"].isin(METRICS)]
-    assert rms(light["z_old"]) > 1.5
+    assert rms(light["z_old"]) > 1.3, rms(light["z_old"])
 
 
-def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_locked():
-    """At 3000 rpm a pendulum with c_t = 0.01 N m s/rad grows from rest and locks into a
-    periodic orbit after about ten cycles (its per-cycle peak angle then repeats to 0.1 %); one
-    with c_t = 0.045 stays a small forced response from the start. The first is measured
-    only after the lock: its window starts later, and its peak angle keeps within 0.1 % there.
-    The second needs no more than its least warm-up (30 decay times of 5 ms: 4 cycles) and
-    one check window."""
+@pytest.mark.statistical
+def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_locked(start_seed):
+    """At 3000 rpm a pendulum with c_t = 0.01 N m s/rad locks into a periodic orbit some
+    cycles after its start (its per-cycle peak angle then repeats to 0.1 %); one with
+    c_t = 0.045 stays a small forced response. Eight starts of each, drawn from the
+    statistical tests' seed. The first is measured only after the lock: every start has
+    locked before its window begins, is stationary there, and its peak angle keeps
+    within 0.1 % through the window. The second needs little more than its least warm-up
+    (30 decay times of 5 ms: 4 cycles) and one check window: on average at most 5 cycles
+    more over its starts, where any wait for the check is a chance disagreement of two
+    windows.
+
+    From 3000 starts of each (other seeds): every start of the first locked, by cycle
+    2-23 against a window from cycle 27; its gamma_peak_std / gamma_peak was 4.2e-4 +-
+    1.0e-4, above 8e-4 in 0.1 % of starts and falling sevenfold each 1e-4 beyond (1e-3:
+    about 2e-5 a start). The second's extra cycles averaged 1.0 (0 in two thirds of the
+    starts, at most 14): the mean of 8 exceeds 5 in 2e-5 of resampled sets. Both ended with
+    a step at max_iter (not_converged) once in 3000 starts; such a start is left out, and
+    more than one of the 16 (probability 1e-5) fails the test."""
     cfg = Config().replace(**{"speed.speed_rpm": 3000.0})
     s = cfg.solver
-    drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
-    params = _designs(cfg, [(50.0, 0.01), (50.0, 0.045)])
-    res = integrate(Batch(params, np.zeros(2, np.int64), (drive,)), s, True, "cpu", keep_series=True)
-    locking, damped = (metric_columns(res.stats, res.flags, True).iloc[k] for k in (0, 1))
-    assert locking["status"] == "ok" and bool(locking["stationary"])
-    gamma = res.series[0, :, GAMMA].astype(float)
-    lock = next(k for k in range(s.max_cycles - 5) if np.ptp(gamma[k : k + 5]) < 1e-3 * gamma[k])
-    assert 5 <= lock <= 20, lock
-    assert locking["warmup_used"] >= lock and locking["gamma_peak_std"] < 1e-3 * locking["gamma_peak"]
-    least = least_warmup(params, np.full(2, 120.0 / 3000.0), True, s)[1]
-    assert damped["status"] == "ok" and damped["warmup_used"] == least + s.eval_cycles
-    assert damped["gamma_peak_std"] > 0.0
+    res, rows, params = _from_starts(cfg, [(50.0, 0.01), (50.0, 0.045)], start_seed, keep_series=True)
+    ok = (rows["status"] == "ok").to_numpy()
+    assert ok.sum() >= 2 * STARTS - 1, rows["status"].tolist()
+    for r in np.flatnonzero(ok[:STARTS]):
+        locking = rows.iloc[r]
+        assert bool(locking["stationary"]), r
+        gamma = res.series[r, :, GAMMA].astype(float)
+        lock = next((k for k in range(s.max_cycles - 5) if np.ptp(gamma[k : k + 5]) < 1e-3 * gamma[k]), None)
+        assert lock is not None and lock <= locking["warmup_used"], (r, lock, locking["warmup_used"])
+        assert locking["gamma_peak_std"] < 1e-3 * locking["gamma_peak"], r
+    least = least_warmup(params[STARTS:], np.full(STARTS, 120.0 / 3000.0), True, s)
+    damped = rows.iloc[STARTS:][ok[STARTS:]]
+    extra = damped["warmup_used"].to_numpy() - least[ok[STARTS:]] - s.eval_cycles
+    assert (extra >= 0).all() and extra.mean() <= 5.0, extra
+    assert (damped["gamma_peak_std"] > 0.0).all()
 
 
 def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
@@ -135,36 +184,64 @@ def test_a_design_s_result_does_not_depend_on_the_designs_that_finish_beside_it(
         np.testing.assert_array_equal(alone.stats[0], together.stats[i])
 
 
-def test_the_piston_without_absorber_is_stationary_after_its_first_windows():
+@pytest.mark.statistical
+def test_the_piston_without_absorber_is_stationary_after_its_first_windows(start_seed):
     """The 2-DOF piston has no slow mode (its only motion is the contact-damped rocking
-    in the clearance), so its baseline settles at once: at 3000 and 4200 rpm it is
-    stationary, with at most a few cycles beyond the least warm-up. (Its pendulum
-    columns are zero cycle after cycle, which must count as agreeing.)"""
+    in the clearance), so its baseline settles at once: at 3000 and 4200 rpm, from 16
+    starts drawn from the statistical tests' seed, every start is stationary, with on
+    average at most 2.5 cycles beyond the least warm-up and its check window. (Its
+    pendulum columns are zero cycle after cycle, which must count as agreeing.)
+
+    Any wait is a chance disagreement of two windows (the check's z of 2 on three
+    metrics): over 4000 starts at each speed, 84-86 % needed none, the mean was 0.37 and
+    0.31 cycles and the most 10 and 13, the share needing more than x falling about
+    twofold each cycle (so 150 cycles, an unsettled start, is beyond any realisation).
+    The mean of 16 resampled starts exceeded 2 in 3e-5 of draws and 2.5 in none of
+    4e5, and no start of the 8000 failed."""
     for rpm in (3000.0, 4200.0):
         cfg = Config().replace(**{"speed.speed_rpm": rpm})
         s = cfg.solver
         drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
-        res = integrate(Batch(design_row(cfg)[None, :], np.zeros(1, np.int64), (drive,)), s, False, "cpu")
-        row = metric_columns(res.stats, res.flags, False).iloc[0]
-        assert row["status"] == "ok" and bool(row["stationary"]), rpm
-        assert row["warmup_used"] <= s.warmup_cycles + s.eval_cycles + 5, (rpm, row["warmup_used"])
+        params = np.repeat(design_row(cfg)[None, :], 16, axis=0)
+        initial = drawn_starts(params[:, P["clearance"]], start_seed, model=False)
+        res = integrate(Batch(params, np.zeros(16, np.int64), (drive,), initial), s, False, "cpu")
+        rows = metric_columns(res.stats, res.flags, False)
+        assert (rows["status"] == "ok").all() and rows["stationary"].all(), rpm
+        extra = rows["warmup_used"] - (s.warmup_cycles + s.eval_cycles)
+        assert (extra >= 0).all() and extra.mean() <= 2.5, (rpm, extra.tolist())
 
 
-def test_a_captured_pendulum_is_seen_locked_and_an_undamped_or_stiffly_damped_one_is_not():
-    """NES capture (kernels/lock.py): at 3000 rpm a pendulum with c_t = 0.01 N m s/rad
-    locks into a periodic orbit within its warm-up, so every cycle of its window is
-    locked and it is locked at the end; an undamped one (c_t = 0) keeps swinging
-    irregularly with the slap, and a heavily damped one (c_t = 0.045) is a small forced
-    response (peak angle about 2 mrad, below the lock floor): neither is ever locked."""
+@pytest.mark.statistical
+def test_a_captured_pendulum_is_seen_locked_and_an_undamped_or_stiffly_damped_one_is_not(start_seed):
+    """NES capture (kernels/lock.py): at 3000 rpm, from eight starts each drawn from the
+    statistical tests' seed, a pendulum with c_t = 0.01 N m s/rad locks into a periodic
+    orbit within its warm-up, so every cycle of its window is locked and it is locked at
+    the end; an undamped one (c_t = 0) keeps swinging irregularly with the slap, locked
+    by chance in at most 5 % of its window cycles and at the end of at most one start;
+    and a heavily damped one (c_t = 0.045) is a small forced response (peak angle about
+    2 mrad, below the lock floor): never locked.
+
+    From 3000 starts of each (other seeds): the first locked in every start, first at
+    cycle 3-11 (the counts falling threefold each cycle from 8, so cycle 26, its window's
+    earliest start, is beyond any realisation), and stayed locked; the undamped one had
+    97.8 % of its windows without a locked cycle (at most 3 of 10) and 4 starts locked at
+    the end: over 8 resampled starts more than 5 % locked in 1.3e-4 of draws, more than
+    one locked at the end in 5e-5; peak angles at most 1.7 mrad damped and at least 0.43
+    rad undamped. A start that ends with a step at max_iter (not_converged, once in 3000
+    starts) is left out, and more than one of the 24 fails the test (3e-5)."""
     cfg = Config().replace(**{"speed.speed_rpm": 3000.0})
-    s = cfg.solver
-    drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
-    params = _designs(cfg, [(50.0, 0.01), (50.0, 0.0), (50.0, 0.045)])
-    res = integrate(Batch(params, np.zeros(3, np.int64), (drive,)), s, True, "cpu")
-    rows = metric_columns(res.stats, res.flags, True)
-    assert rows["locked_share"].tolist() == [1.0, 0.0, 0.0]
-    assert rows["locked_end"].tolist() == [True, False, False]
-    assert rows["gamma_peak"].iloc[2] < 0.01 < rows["gamma_peak"].iloc[1]
+    _, rows, _ = _from_starts(cfg, [(50.0, 0.01), (50.0, 0.0), (50.0, 0.045)], start_seed)
+    ok = (rows["status"] == "ok").to_numpy()
+    assert ok.sum() >= 3 * STARTS - 1, rows["status"].tolist()
+    captured, undamped, damped = (
+        rows.iloc[j * STARTS : (j + 1) * STARTS][ok[j * STARTS : (j + 1) * STARTS]] for j in range(3)
+    )
+    assert (captured["locked_share"] == 1.0).all() and captured["locked_end"].all()
+    assert undamped["locked_share"].mean() <= 0.05 and undamped["locked_end"].sum() <= 1, undamped[
+        "locked_share"
+    ].tolist()
+    assert (damped["locked_share"] == 0.0).all() and not damped["locked_end"].any()
+    assert damped["gamma_peak"].max() < 0.01 < undamped["gamma_peak"].min()
 
 
 def test_a_damped_pendulum_waits_its_decay_times_before_its_window_is_checked():
