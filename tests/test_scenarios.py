@@ -31,12 +31,22 @@ gamma0 = { distribution = "triangular", start = -0.2, mode = 0.0, stop = 0.2 }
 """
 
 
-def test_distributions_have_their_means_and_stay_in_bounds():
+@pytest.mark.statistical
+def test_distributions_have_their_means_and_stay_in_bounds(start_seed):
     """Uniform mean (a+b)/2, triangular (a+c+b)/3, truncated normal near its mean (the
-    bounds cut it symmetrically): sample means within 4 standard errors, all in bounds."""
+    bounds cut it symmetrically), 4000 samples drawn from the statistical tests' seed:
+    sample means within 4 standard errors, all in bounds.
+
+    Each z = (mean - truth) / (std / sqrt(4000)) of bounded draws is a standard normal
+    to well under a percent (the central limit theorem at n = 4000): |z| >= 4 has
+    probability 6.3e-5, 1.9e-4 for the three. The normal cut at +-2.5 sigma has std
+    0.9546 sigma, and the std of 4000 of its draws scatters by 0.0096 sigma (its kurtosis
+    2.62): 0.9 and 1.0 sigma lie 5.7 and 4.7 of those away (probabilities 7e-9 and
+    1.2e-6), a false alarm below 1e-3 in all."""
     spec = ScenarioSpec.parse(
         {
             "n": 4000,
+            "seed": start_seed,
             "m_pis": {"distribution": "uniform", "start": 0.19, "stop": 0.34},
             "a": {"distribution": "triangular", "start": 0.015, "mode": 0.018, "stop": 0.03},
             "I_pis": {"distribution": "normal", "mean": 2.25e-4, "std": 3e-5, "start": 1.5e-4, "stop": 3e-4},
