@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
+import pandas as pd
 
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
 from pistonnes.layout import ONE_PENDULUM, PARAMS, H, Model, as_model
+from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, design_row, integrate
 from pistonnes.sweep.scenarios import initial_for
-from pistonnes.sweep.starts import start_draws
+from pistonnes.sweep.starts import replicate_initial, start_draws
 
 
 def params_dict(cfg: Config | None = None, **changes) -> dict:
@@ -52,6 +55,45 @@ def drawn_starts(clearance, seed: int, model: Model | bool = ONE_PENDULUM, fresh
     rows = np.zeros((len(c), 6))
     rows[:, 0], rows[:, 1], rows[:, 2] = draws[:, 0] * c, draws[:, 1] * c, draws[:, 2] * Solver().start_angle
     return initial_for(as_model(model), rows)
+
+
+def replicated(batch: Batch, s: Solver, model: Model | bool, k: int, seed: int, device: str = "cpu") -> pd.DataFrame:
+    """Each design of ``batch`` (its rows, op_index and drives; not its initial states)
+    integrated from the k starts that ``[solver] replicates = k``, ``start_seed = seed``
+    draw (pistonnes.sweep.starts: start r the same for every design), with solver ``s``.
+    Per design: ``starts_ok``, the starts that ended ok, and for each metric its mean over
+    them and the standard error from their spread (sd / sqrt(starts_ok)): about a Student
+    t with starts_ok - 1 degrees of freedom around the design's mean over starts, whatever
+    its trajectories do. A start that ends otherwise is left out (a step at max_iter
+    flags about one trajectory in 5000), where a sweep would flag its design."""
+    model = as_model(model)
+    n = len(batch.params)
+    clearance = batch.params[:, model.params.index("clearance")]
+    initial = initial_for(model, replicate_initial(clearance, None, k, seed, 0, s.start_angle, False))
+    rows = Batch(np.repeat(batch.params, k, axis=0), np.repeat(batch.op_index, k), batch.drives, initial)
+    res = integrate(rows, s, model, device)
+    table = metric_columns(res.stats, res.flags, model)
+    ok = (table["status"] == "ok").to_numpy().reshape(n, k)
+    out = {"starts_ok": ok.sum(axis=1)}
+    with warnings.catch_warnings():  # a 2-DOF piston's pendulum columns are all null
+        warnings.simplefilter("ignore", RuntimeWarning)
+        for name in (*model.metric_names, "iterations_per_step"):
+            v = np.where(ok, table[name].to_numpy(dtype=np.float64, na_value=np.nan).reshape(n, k), np.nan)
+            out[name] = np.nanmean(v, axis=1)
+            out[name + "_se"] = np.nanstd(v, axis=1, ddof=1) / np.sqrt(ok.sum(axis=1))
+    return pd.DataFrame(out)
+
+
+def replicate_z(a, b, names, b_names=None) -> np.ndarray:
+    """[designs, metrics] z = (b - a) / sqrt(se_a^2 + se_b^2) of two replicated() tables
+    (metrics ``names`` of a, ``b_names`` of b, default the same): equal means with no
+    spread score 0, a difference with no spread inf."""
+    z = []
+    for name, other in zip(names, b_names or names, strict=True):
+        se = np.hypot(np.asarray(a[name + "_se"], float), np.asarray(b[other + "_se"], float))
+        diff = np.asarray(b[other], float) - np.asarray(a[name], float)
+        z.append(np.where(se > 0, diff / np.where(se > 0, se, 1.0), np.where(diff == 0, 0.0, np.inf)))
+    return np.column_stack(z)
 
 
 def solver(**changes) -> Solver:
@@ -120,15 +162,3 @@ def run(
 def column(history: np.ndarray, name: str, model: Model = ONE_PENDULUM) -> np.ndarray:
     """One field of a design's history [n_records, model.n_history]."""
     return history[:, (H if model.slots == 1 else model.H)[name]]
-
-
-def cycle_mean_z_scores(a, b, names, cycles: int) -> np.ndarray:
-    """|mean_a - mean_b| / combined standard error, per design and metric, of two
-    metric_columns tables over ``cycles`` evaluation cycles: equal means with no spread
-    score 0, a difference with no spread scores inf."""
-    z = []
-    for name in names:
-        se = np.sqrt((a[name + "_std"] ** 2 + b[name + "_std"] ** 2) / cycles)
-        diff = np.abs(a[name] - b[name])
-        z.extend(np.where(se > 0, diff / np.where(se > 0, se, 1.0), np.where(diff == 0, 0.0, np.inf)))
-    return np.array(z)

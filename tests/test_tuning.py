@@ -9,11 +9,10 @@ import pytest
 
 from pistonnes.kernels import Tuning
 from pistonnes.kernels.corrector import MAX_PREDICTOR, predictor_weights
-from pistonnes.layout import MEAN, S_BRACKETED, S_EVALS, S_MAXITER_STEPS, S_STEPS, P, stat_column
-from pistonnes.statistics import metric_columns
+from pistonnes.layout import MEAN, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P, stat_column
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import cycle_mean_z_scores, engine_drive, params_array, params_dict, solver
+from .helpers import engine_drive, params_array, params_dict, replicate_z, replicated, solver
 
 
 def random_absorbers(n: int, seed: int) -> np.ndarray:
@@ -116,25 +115,37 @@ def test_the_predictor_of_order_p_extrapolates_polynomials_of_degree_p_exactly(o
             assert extrapolated != 4.0**degree
 
 
-def test_a_higher_predictor_order_starts_the_corrector_closer_and_keeps_the_statistics():
+@pytest.mark.statistical
+def test_a_higher_predictor_order_starts_the_corrector_closer_and_keeps_the_statistics(start_seed):
     """The predictor only decides where the fixed-point iteration starts. From order 1
     (linear) to 2 and 4 (quartic, the float64 default) it lands closer to the fixed
     point, so each order takes fewer iterations a step; the converged steps, and so the
-    cycle statistics, stay those of the same tolerance: over 8 evaluation cycles of 8
-    random designs the means of severity, energy and impacts at orders 2 and 4 lie
-    within the combined standard error (4 sigma for the worst of 32 comparisons, 1.5 on
-    average: the response is not periodic, so single cycles differ)."""
-    params = random_absorbers(8, seed=11)
+    cycle statistics, stay those of the same tolerance: 8 random designs (drawn from the
+    statistical tests' seed), each from the default replicates' eight starts (drawn from
+    it too), 2 warm-up and 8 evaluation cycles; the means over the starts of severity,
+    energy and impacts at orders 2 and 4 differ by z = (mean_4 - mean_2) / sqrt(se_2^2 +
+    se_4^2) with rms below 1.5 over the 32 comparisons and no |z| above 6.4 (the
+    response is not periodic, so single cycles differ).
+
+    Each z is a Welch t of two sets of eight starts with the same spread, 14 degrees of
+    freedom (the shared starts can only narrow it). Over 40 other seeds (320 designs)
+    the z's had rms 0.90 (0.73-1.00 by metric); the rms of 8 designs resampled from
+    them exceeded 1.5 in 7e-5 of draws. |t_14| > 6.4 has probability 1.7e-5, 5.3e-4 for
+    the 32; more than one failed start in a design (a step at max_iter, about one
+    trajectory in 5000), about 1e-6."""
+    params = random_absorbers(8, seed=[11, start_seed])
     cycles = 8
-    s = solver(warmup_cycles=2, eval_cycles=cycles)
+    s = solver(warmup_cycles=2, max_warmup_cycles=2, eval_cycles=cycles)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=2 + cycles),))
-    runs = {order: integrate(batch, dataclasses.replace(s, predictor=order), True, "cpu") for order in (1, 2, 4)}
-    iterations = {order: r.stats[:, S_EVALS].sum() / r.stats[:, S_STEPS].sum() for order, r in runs.items()}
+    runs = {
+        order: replicated(batch, dataclasses.replace(s, predictor=order), True, s.replicates, start_seed)
+        for order in (1, 2, 4)
+    }
+    assert all((r["starts_ok"] >= s.replicates - 1).all() for r in runs.values())
+    iterations = {order: r["iterations_per_step"].mean() for order, r in runs.items()}
     assert iterations[1] > iterations[2] > iterations[4], iterations
-    a, b = (metric_columns(runs[order].stats, runs[order].flags, True) for order in (2, 4))
-    assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
-    z = cycle_mean_z_scores(a, b, ("severity_top", "severity_bottom", "energy", "impacts_bottom"), cycles)
-    assert np.isfinite(z).all() and z.max() < 4.0 and z.mean() < 1.5, z
+    z = replicate_z(runs[2], runs[4], ("severity_top", "severity_bottom", "energy", "impacts_bottom"))
+    assert np.isfinite(z).all() and np.sqrt(np.mean(z**2)) < 1.5 and np.abs(z).max() < 6.4, np.round(z, 2)
 
 
 def test_a_stalled_float32_step_ends_by_bisection_not_at_max_iter():
