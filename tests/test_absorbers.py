@@ -203,38 +203,62 @@ def test_the_single_table_and_the_array_of_one_give_bit_identical_datasets(tmp_p
     assert a["severity_top"].notna().all()
 
 
-def test_a_vanishing_second_absorber_leaves_the_sweep_within_its_standard_errors(tmp_path):
-    """The physical limit through the whole config path: beside the one-pendulum design
-    (k_t 65, c_t 0.01) at six speeds, a second [[absorber]] of mass ratio 1e-6, similar
-    to the first (its k_t, k_l and c_t scaled by 1e-6 / 0.125: as slow as the first),
-    adds a mass a millionth of the piston's, so that the two sweeps are two samples of
-    one statistic: z = (mean_2 - mean_1) / sqrt(se_1^2 + se_2^2) over 9 metrics and six
-    speeds has an rms below 1.5 and no |z| above 4. The baselines are the same runs. The
-    second pendulum, whose equation divided by its mass is the first's, started with
-    it and moved by the same piston, follows it: its peak angles are the first's (to the
-    float32 of the per-cycle series), which holds only if each table's mass, stiffness
-    and damping reach its own pendulum."""
-    solver = "[solver]\nwarmup_cycles = 3\nmax_warmup_cycles = 3\neval_cycles = 8\n"
+SECOND_PAIRS = [(m, m) for m in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")]
+SECOND_PAIRS += [("slap_ke", "slap_ke"), ("force_peak", "force_peak")]
+SECOND_PAIRS += [("gamma_peak", "gamma_peak_1"), ("rel_angle_peak", "rel_angle_peak_1")]
+
+
+def _vanishing_second_sweeps(folder, seed: int):
+    """The one-pendulum sweep (k_t 65, c_t 0.01 at six speeds; the default replicates, a
+    fixed warm-up of 3 cycles and 8 evaluation cycles, starts drawn from ``seed``) and the
+    same beside a second [[absorber]] of mass ratio 1e-6: both datasets and z [speeds, 9]
+    of SECOND_PAIRS."""
+    solver = f"[solver]\nwarmup_cycles = 3\nmax_warmup_cycles = 3\neval_cycles = 8\nstart_seed = {seed}\n"
     sweep = "[sweep]\nspeed_rpm = [3000.0, 3200.0, 3500.0, 3800.0, 4000.0, 4200.0]\n"
     first = "mass_ratio = 0.125\nk_t = 65.0\nk_l = 0.0\nc_t = 0.01\n"
     s = 1e-6 / 0.125
     second = f"mass_ratio = 1e-6\nk_t = {65.0 * s!r}\nk_l = 0.0\nc_t = {0.01 * s!r}\n"
-    pistonnes.run_sweep(pistonnes.load_config(solver + "[absorber]\n" + first + sweep), tmp_path / "1", device="cpu")
+    pistonnes.run_sweep(pistonnes.load_config(solver + "[absorber]\n" + first + sweep), folder / "1", device="cpu")
     text = solver + "[[absorber]]\n" + first + "[[absorber]]\n" + second + sweep
-    pistonnes.run_sweep(pistonnes.load_config(text), tmp_path / "2", device="cpu")
-    a, b = pistonnes.read_sweep(tmp_path / "1"), pistonnes.read_sweep(tmp_path / "2")
+    pistonnes.run_sweep(pistonnes.load_config(text), folder / "2", device="cpu")
+    a, b = pistonnes.read_sweep(folder / "1"), pistonnes.read_sweep(folder / "2")
+    z = np.column_stack([(b[m2] - a[m1]) / np.sqrt(a[m1 + "_se"] ** 2 + b[m2 + "_se"] ** 2) for m1, m2 in SECOND_PAIRS])
+    return a, b, z
+
+
+@pytest.mark.statistical
+def test_a_vanishing_second_absorber_leaves_the_sweep_within_its_standard_errors(tmp_path, start_seed):
+    """The physical limit through the whole config path: beside the one-pendulum design
+    (k_t 65, c_t 0.01) at six speeds, a second [[absorber]] of mass ratio 1e-6, similar
+    to the first (its k_t, k_l and c_t scaled by 1e-6 / 0.125: as slow as the first),
+    adds a mass a millionth of the piston's, so that the two sweeps (each design from the
+    default replicates' starts, drawn from the statistical tests' seed) are two samples
+    of one statistic: z = (mean_2 - mean_1) / sqrt(se_1^2 + se_2^2) over 9 metrics and six
+    speeds has an rms below 1.5 and no |z| above 6.8. The baselines are the same runs. The
+    second pendulum, whose equation divided by its mass is the first's, started with
+    it and moved by the same piston, follows it: its peak angles are the first's (to the
+    float32 of the per-cycle series), which holds only if each table's mass, stiffness
+    and damping reach its own pendulum.
+
+    Each z is a Welch t of two sets of eight starts with the same spread, 14 degrees of
+    freedom (the shared starts can only narrow it). Over 40 other seeds the z's had rms
+    0.83 (0.17-1.03 by metric: the pendulum's peak angles, locked, barely differ); the rms
+    of six speeds resampled from them (one per speed) never exceeded 1.4 in 1e6 draws.
+    |t_14| > 6.8 has probability 8.6e-6, 4.6e-4 for the 54. A design with a failed start
+    (a step at max_iter, about one trajectory in 5000 of 30 cycles; here about 0.5 % of
+    the sweeps) is flagged in its sweep; at most one of the six speeds may be left out
+    for it (two: about 1e-5)."""
+    a, b, z = _vanishing_second_sweeps(tmp_path, start_seed)
     assert b.attrs["metadata"]["model"] == "4dof" and "gamma_peak_2" in b
-    assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
     np.testing.assert_array_equal(a["base_severity_top"], b["base_severity_top"])
-    pairs = [(m, m) for m in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")]
-    pairs += [("slap_ke", "slap_ke"), ("force_peak", "force_peak")]
-    pairs += [("gamma_peak", "gamma_peak_1"), ("rel_angle_peak", "rel_angle_peak_1")]
-    z = np.concatenate([(b[m2] - a[m1]) / np.sqrt(a[m1 + "_se"] ** 2 + b[m2 + "_se"] ** 2) for m1, m2 in pairs])
+    ok = (a["status"] == "ok").to_numpy() & (b["status"] == "ok").to_numpy()
+    assert ok.sum() >= 5, (a["status"].tolist(), b["status"].tolist())
+    z = z[ok]
     assert np.all(np.isfinite(z))
-    assert np.sqrt(np.mean(z**2)) < 1.5 and np.abs(z).max() < 4.0, np.round(z, 2)
+    assert np.sqrt(np.mean(z**2)) < 1.5 and np.abs(z).max() < 6.8, np.round(z, 2)
     assert not np.array_equal(a["severity_top"], b["severity_top"]), "two samples, not one trajectory twice"
     for name in ("gamma_peak", "rel_angle_peak"):
-        np.testing.assert_allclose(b[f"{name}_2"], b[f"{name}_1"], rtol=1e-6, atol=0)
+        np.testing.assert_allclose(b[f"{name}_2"][ok], b[f"{name}_1"][ok], rtol=1e-6, atol=0)
 
 
 def test_a_design_variable_of_the_second_absorber_reaches_its_pendulum(tmp_path):

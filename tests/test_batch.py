@@ -8,10 +8,9 @@ import pytest
 
 from pistonnes.config import Config
 from pistonnes.layout import METRIC_NAMES, S_CYCLES
-from pistonnes.statistics import metric_columns
 from pistonnes.sweep.runner import Batch, integrate
 
-from .helpers import column, engine_drive, params_array, params_dict, solver
+from .helpers import column, engine_drive, params_array, params_dict, replicate_z, replicated, solver
 
 
 def random_designs(rng, n):
@@ -56,10 +55,21 @@ def test_design_result_independent_of_batch_place_and_size(device, absorber):
 
 
 @pytest.mark.cuda
-def test_cuda_agrees_with_cpu():
+@pytest.mark.statistical
+def test_cuda_agrees_with_cpu(start_seed):
     """float64 on CUDA and on the CPU: the same trajectory to rounding over a short
     horizon (fused multiply-adds differ, so not bitwise), and cycle statistics that
-    agree within their standard errors over the evaluation cycles."""
+    agree within their standard errors over the evaluation cycles: 8 random designs
+    (drawn from the statistical tests' seed), each from the default replicates' eight
+    starts (drawn from it too) on both devices, 3 warm-up and 10 evaluation cycles: z =
+    (mean_cuda - mean_cpu) / sqrt(se_cpu^2 + se_cuda^2) for severity, energy and peak
+    force with rms below 2.3 over the 32 comparisons and no |z| above 6.4.
+
+    Each z is a Welch t of two sets of eight starts with the same spread, 14 degrees of
+    freedom (the shared starts can only narrow it): even if a design's four z's moved
+    together, the rms of 8 designs' |t_14| exceeds 2.3 in 5e-4 of draws, and |t_14| >
+    6.4 has probability 1.7e-5, 5.3e-4 for the 32. (The CPU's float32 and predictor-order
+    tests, the same comparison of two roundings, saw rms 0.84-0.90 over 40 seeds.)"""
     drive = engine_drive(n_cycles=1)
     p = params_dict()
     from .helpers import run
@@ -71,18 +81,11 @@ def test_cuda_agrees_with_cpu():
     assert np.abs(column(cpu, "e_t")[:m] - column(gpu, "e_t")[:m]).max() < 1e-9 * c
     assert np.abs(column(cpu, "gamma")[:m] - column(gpu, "gamma")[:m]).max() < 1e-9
 
-    cfg = Config()
-    full = engine_drive(cfg)
-    designs = random_designs(np.random.default_rng(8), 8)
-    s = solver()
-    stats = {
-        dev: integrate(Batch(params_array(*designs), np.zeros(8, int), (full,)), s, True, dev)
-        for dev in ("cpu", "cuda:0")
-    }
-    a = metric_columns(stats["cpu"].stats, stats["cpu"].flags, True)
-    b = metric_columns(stats["cuda:0"].stats, stats["cuda:0"].flags, True)
-    for name in ("severity_top", "severity_bottom", "energy", "force_peak"):
-        se = np.sqrt((a[name + "_std"] ** 2 + b[name + "_std"] ** 2) / a["cycles"])
-        z = np.abs(a[name] - b[name]) / se
-        assert np.all(z < 4), (name, z.max())
+    s = solver(max_warmup_cycles=3)  # a fixed warm-up: a design of c_t near 0 may not settle within the budget
+    designs = random_designs(np.random.default_rng([8, start_seed]), 8)
+    batch = Batch(params_array(*designs), np.zeros(8, int), (engine_drive(n_cycles=s.max_cycles),))
+    a, b = (replicated(batch, s, True, s.replicates, start_seed, device=dev) for dev in ("cpu", "cuda:0"))
+    assert (a["starts_ok"] >= s.replicates - 1).all() and (b["starts_ok"] >= s.replicates - 1).all()
+    z = replicate_z(a, b, ("severity_top", "severity_bottom", "energy", "force_peak"))
+    assert np.sqrt(np.mean(z**2)) < 2.3 and np.abs(z).max() < 6.4, np.round(z, 2)
     assert set(METRIC_NAMES) <= set(a.columns)

@@ -5,14 +5,24 @@ second pendulum gives back the one-pendulum model."""
 import itertools
 
 import numpy as np
+import pytest
 
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
 from pistonnes.layout import ONE_PENDULUM, S_MAXITER_STEPS, pendulums
-from pistonnes.statistics import metric_columns
-from pistonnes.sweep.runner import Batch, integrate
+from pistonnes.sweep.runner import Batch
 
-from .helpers import column, engine_drive, function_drive, params_array, params_dict, pendulum_design, run
+from .helpers import (
+    column,
+    engine_drive,
+    function_drive,
+    params_array,
+    params_dict,
+    pendulum_design,
+    replicate_z,
+    replicated,
+    run,
+)
 
 
 def test_vanishing_absorber_reproduces_the_2dof_piston():
@@ -116,31 +126,50 @@ def test_a_vanishing_second_pendulum_perturbs_the_one_pendulum_trajectory_by_its
         assert 5 < big / small < 20, diffs
 
 
-def test_a_vanishing_second_pendulum_leaves_the_one_pendulum_statistics_unchanged():
-    """Beside each of six one-pendulum designs (k_t 20-110 N m/rad^3, c_t 0.01 and 0.03
-    N m s/rad, 3500 rpm), a second pendulum of mass ratio 1e-6, similar to the first,
-    changes no cycle statistic of the piston or of the first pendulum beyond its
-    standard errors: the two runs part within a cycle (a non-periodic response redrawn
-    by any perturbation) and are then two samples of one statistic, so that z = (mean_2 -
-    mean_1) / sqrt(se_1^2 + se_2^2) over 9 metrics and 6 designs has an rms below 1.5
-    and no |z| above 4, with every design settled in both models."""
+SECOND_PAIRS = [(m, m) for m in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")]
+SECOND_PAIRS += [("slap_ke", "slap_ke"), ("force_peak", "force_peak")]
+SECOND_PAIRS += [("gamma_peak", "gamma_peak_1"), ("rel_angle_peak", "rel_angle_peak_1")]
+
+
+def _vanishing_second_z(seed: int, k: int = 8):
+    """Six one-pendulum designs (k_t 20-110 N m/rad^3, c_t 0.01 and 0.03 N m s/rad, 3500
+    rpm) and the same beside a second pendulum of mass ratio 1e-6, each from the k starts
+    ``seed`` draws: the two replicate tables and z [6, 9] of SECOND_PAIRS."""
     cfg = Config()
     s = cfg.solver
     drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
     two = pendulums(2)
     designs = [params_dict(k_t=k_t, c_t=c_t) for k_t in (20.0, 65.0, 110.0) for c_t in (0.01, 0.03)]
     rows = np.zeros(len(designs), dtype=np.int64)
-    one = integrate(Batch(params_array(*designs), rows, (drive,)), s, ONE_PENDULUM, "cpu")
+    a = replicated(Batch(params_array(*designs), rows, (drive,)), s, ONE_PENDULUM, k, seed)
     second = [_with_vanishing_second(p, 1e-6) for p in designs]
-    both = integrate(Batch(params_array(*second, model=two), rows, (drive,)), s, two, "cpu")
-    a, b = metric_columns(one.stats, one.flags, ONE_PENDULUM), metric_columns(both.stats, both.flags, two)
-    assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
-    pairs = [(m, m) for m in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")]
-    pairs += [("slap_ke", "slap_ke"), ("force_peak", "force_peak")]
-    pairs += [("gamma_peak", "gamma_peak_1"), ("rel_angle_peak", "rel_angle_peak_1")]
-    z = np.concatenate([(b[m2] - a[m1]) / np.sqrt(a[m1 + "_se"] ** 2 + b[m2 + "_se"] ** 2) for m1, m2 in pairs])
+    b = replicated(Batch(params_array(*second, model=two), rows, (drive,)), s, two, k, seed)
+    return a, b, replicate_z(a, b, [m for m, _ in SECOND_PAIRS], [m for _, m in SECOND_PAIRS])
+
+
+@pytest.mark.statistical
+def test_a_vanishing_second_pendulum_leaves_the_one_pendulum_statistics_unchanged(start_seed):
+    """Beside each of six one-pendulum designs (k_t 20-110 N m/rad^3, c_t 0.01 and 0.03
+    N m s/rad, 3500 rpm), a second pendulum of mass ratio 1e-6, similar to the first,
+    changes no cycle statistic of the piston or of the first pendulum beyond its
+    standard errors: each model runs from the same eight starts drawn from the
+    statistical tests' seed, the runs part within a cycle (a non-periodic response
+    redrawn by any perturbation), and the replicates' means are two samples of one
+    statistic, so that z = (mean_2 - mean_1) / sqrt(se_1^2 + se_2^2) over 9 metrics and 6
+    designs has an rms below 1.5 and no |z| above 6.8, with at most one start of a
+    design failed in either model.
+
+    Each z is a Welch t of two sets of eight starts with the same spread, 14 degrees of
+    freedom (the shared starts can only narrow it). Over 40 other seeds the z's had rms
+    0.92 (0.61-1.11 by metric) and reached 4.52 (a bound of 4 would fail now and then);
+    the rms of the six designs resampled from them (each from its own 40) exceeded 1.4
+    in 4e-5 of 1e6 draws and 1.5 in none. |t_14| > 6.8 has
+    probability 8.6e-6, 4.6e-4 for the 54. A start fails with a step at max_iter about
+    once in 5000 trajectories: two in one design of these 96, about 1e-6."""
+    a, b, z = _vanishing_second_z(start_seed)
+    assert (a["starts_ok"] >= 7).all() and (b["starts_ok"] >= 7).all()
     assert np.all(np.isfinite(z))
-    assert np.sqrt(np.mean(z**2)) < 1.5 and np.abs(z).max() < 4.0, np.round(z, 2)
+    assert np.sqrt(np.mean(z**2)) < 1.5 and np.abs(z).max() < 6.8, np.round(z, 2)
     assert not np.array_equal(a["severity_top"], b["severity_top"]), "two samples, not one trajectory twice"
 
 
