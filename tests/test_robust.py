@@ -65,32 +65,43 @@ def test_mean_standard_error_propagates_the_per_scenario_errors():
     assert r.se[0] == r.se_noise[0]  # no random samples: nothing to add
 
 
-@pytest.mark.parametrize("text", ["mean:dV_energy", "worst:dV_energy", "cvar0.3:dV_energy", "p_significant:dV_energy"])
-def test_noise_standard_errors_are_calibrated(text):
-    """Two independent noisy evaluations of the same designs on the same scenarios differ
-    by z = (a - b) / sqrt(se_a^2 + se_b^2) with rms within 0.85-1.15 (300 designs: the rms
-    of 300 standard normals is within +-0.1 of 1 at about 4 sigma); for the worst case
-    from 0.8: the bootstrap of a minimum over scenarios of similar values is conservative
-    by up to about 15 % (pistonnes.robust)."""
-    rng = np.random.default_rng(5)
+def _noise_z(text: str, rng: np.random.Generator) -> np.ndarray:
+    """z = (a - b) / sqrt(se_a^2 + se_b^2) of two independent noisy evaluations of 300
+    designs on the same 4 x 3 scenarios, their bootstraps seeded from ``rng``."""
     D, L, N = 300, 4, 3
     truth = rng.normal(2.0, 3.0, size=(D, L, N))
     se = rng.uniform(1.0, 3.0, size=(D, L, N))
     ok = np.ones((D, L, N), dtype=bool)
-    runs = [reduce_scenarios(_obj(text), truth + se * rng.standard_normal(truth.shape), se, ok, seed=s) for s in (1, 2)]
+    runs = [
+        reduce_scenarios(_obj(text), truth + se * rng.standard_normal(truth.shape), se, ok, seed=int(s))
+        for s in rng.integers(1 << 30, size=2)
+    ]
     z = (runs[0].value - runs[1].value) / np.hypot(runs[0].se_noise, runs[1].se_noise)
-    z = z[np.isfinite(z)]
+    return z[np.isfinite(z)]
+
+
+@pytest.mark.statistical
+@pytest.mark.parametrize("text", ["mean:dV_energy", "worst:dV_energy", "cvar0.3:dV_energy", "p_significant:dV_energy"])
+def test_noise_standard_errors_are_calibrated(text, start_seed):
+    """Two independent noisy evaluations of the same designs on the same scenarios differ
+    by z = (a - b) / sqrt(se_a^2 + se_b^2) with rms within 0.85-1.15 (300 designs); for
+    the worst case and the share significantly better from 0.8: their bootstraps, of a
+    minimum and of a count over scenarios of similar values, are conservative (by about
+    3.5 % here; up to about 15 % elsewhere: pistonnes.robust).
+
+    Over 400 other seeds the rms was 0.999 +- 0.039 (mean), 0.965 +- 0.040 (worst),
+    1.006 +- 0.042 (cvar0.3) and 0.966 +- 0.041 (p_significant), normal to the eye (an
+    rms of 300 terms): every bound lies 3.4 or more of those deviations away, a false
+    alarm of 4e-4 at most. (p_significant's lower bound was 0.85, 2.8 deviations: 2e-3.)"""
+    z = _noise_z(text, np.random.default_rng([5, start_seed]))
     assert len(z) > 250
-    low = 0.8 if text.startswith("worst") else 0.85
+    low = 0.8 if text.startswith(("worst", "p_significant")) else 0.85
     assert low < np.sqrt(np.mean(z**2)) < 1.15, np.sqrt(np.mean(z**2))
 
 
-@pytest.mark.parametrize("text", ["mean:dV_energy", "cvar0.5:dV_energy"])
-def test_sampling_standard_errors_cover_a_new_set_of_random_scenarios(text):
-    """Random scenarios: the objective over one random set of pistons against another
-    independent set (and new cycles), z on the total se (noise and sampling): rms within
-    0.8-1.25 (the bootstrap of a tail mean over 12 samples is rougher than the noise's)."""
-    rng = np.random.default_rng(11)
+def _sampling_z(text: str, rng: np.random.Generator):
+    """z on the total se of the objective over one random set of 12 pistons against
+    another independent set (and new cycles), 300 designs; and the first set's result."""
     D, L, N = 300, 2, 12
     design_effect = rng.normal(0, 2, size=(D, 1, 1))
 
@@ -108,7 +119,18 @@ def test_sampling_standard_errors_cover_a_new_set_of_random_scenarios(text):
         return reduce_scenarios(_obj(text), v, se, np.ones((D, L, N), bool), random=True, seed=int(rng.integers(1e9)))
 
     a, b = draw(), draw()
-    z = (a.value - b.value) / np.hypot(a.se, b.se)
+    return (a.value - b.value) / np.hypot(a.se, b.se), a
+
+
+@pytest.mark.statistical
+@pytest.mark.parametrize("text", ["mean:dV_energy", "cvar0.5:dV_energy"])
+def test_sampling_standard_errors_cover_a_new_set_of_random_scenarios(text, start_seed):
+    """Random scenarios: the objective over one random set of pistons against another
+    independent set (and new cycles), z on the total se (noise and sampling): rms within
+    0.8-1.25 (the bootstrap of a tail mean over 12 samples is rougher than the noise's).
+    Over 200 other seeds the rms was 1.043 +- 0.042 (mean) and 1.047 +- 0.042 (cvar0.5):
+    the bounds lie 4.8 or more deviations away, a false alarm below 1e-5."""
+    z, a = _sampling_z(text, np.random.default_rng([11, start_seed]))
     assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25, np.sqrt(np.mean(z**2))
     assert np.all(a.se >= a.se_noise - 1e-12)
 
@@ -132,18 +154,14 @@ def test_bad_objectives_are_one_line_errors(text, words):
         assert w in msg, (w, msg)
 
 
-@pytest.mark.parametrize("text", ["mean:dV_energy", "cvar0.5:dV_energy", "cvar0.25:dV_energy"])
-def test_the_paired_difference_of_two_designs_has_calibrated_errors(text):
-    """Two designs on one random set of pistons that both feel (a piston effect common
-    to both, larger than the designs' own scatter): the difference of their objectives
-    over one set against another independent set (and new cycles) gives z on the
-    difference's total se with rms within 0.8-1.25, and over the same set with new cycles
-    z on se_noise within 0.8-1.25; pairing matters here: the difference's se is below
-    half of what the two designs' own errors would give, combined as if independent."""
+def _paired(text: str, rng: np.random.Generator):
+    """240 pairs of designs on one random set of 12 pistons that both feel: z of their
+    difference over that set against another independent set (total se), z over the same
+    set with new cycles (se_noise), each pair's se over the se of its two designs'
+    objectives combined as if independent, and the first evaluation's results."""
     from pistonnes.robust import reduce_difference
 
-    rng = np.random.default_rng(23)
-    pairs, L, N = 120, 2, 12
+    pairs, L, N = 240, 2, 12
     obj = _obj(text)
     effects = rng.normal(0, 2, size=(pairs, 2, 1, 1))
     se = np.full((2, L, N), 1.0)
@@ -164,12 +182,32 @@ def test_the_paired_difference_of_two_designs_has_calibrated_errors(text):
     a, b, same = evaluate(first_set), evaluate(truth()), evaluate(first_set)
     z = np.array([(x.value - y.value) / np.hypot(x.se, y.se) for x, y in zip(a, b, strict=True)])
     z_noise = np.array([(x.value - y.value) / np.hypot(x.se_noise, y.se_noise) for x, y in zip(a, same, strict=True)])
+    seeds = rng.integers(1 << 30, size=pairs)
+    alone = [reduce_scenarios(obj, first_set[i] + se * rng.standard_normal((2, L, N)), se, ok, random=True,
+                              seed=int(seeds[i])) for i in range(pairs)]  # fmt: skip
+    ratio = np.array([x.se for x in a]) / np.array([np.hypot(*r.se) for r in alone])
+    return z, z_noise, ratio, a
+
+
+@pytest.mark.statistical
+@pytest.mark.parametrize("text", ["mean:dV_energy", "cvar0.5:dV_energy", "cvar0.25:dV_energy"])
+def test_the_paired_difference_of_two_designs_has_calibrated_errors(text, start_seed):
+    """Two designs on one random set of pistons that both feel (a piston effect common
+    to both, larger than the designs' own scatter): the difference of their objectives
+    over one set against another independent set (and new cycles) gives z on the
+    difference's total se with rms within 0.8-1.25, and over the same set with new cycles
+    z on se_noise within 0.8-1.25; pairing matters here: the difference's se is below
+    half of what the two designs' own errors would give, combined as if independent.
+
+    240 pairs (120 left the rms of z within 0.8-1.25 but for 3e-3). Over 100 other seeds
+    the rms of z was 1.043 +- 0.047, 1.008 +- 0.046 and 1.008 +- 0.049 (mean, cvar0.5,
+    cvar0.25), of z_noise 1.004 +- 0.048, 1.006 +- 0.051 and 1.000 +- 0.050, and the
+    median se ratio 0.27, 0.34 and 0.39 (+- 0.007-0.014): every bound 4 or more
+    deviations away, a false alarm below 1e-4."""
+    z, z_noise, ratio, a = _paired(text, np.random.default_rng([23, start_seed]))
     assert 0.8 < np.sqrt(np.mean(z**2)) < 1.25, np.sqrt(np.mean(z**2))
     assert 0.8 < np.sqrt(np.mean(z_noise**2)) < 1.25, np.sqrt(np.mean(z_noise**2))
-    alone = [reduce_scenarios(obj, first_set[i] + se * rng.standard_normal((2, L, N)), se, ok, random=True, seed=i)
-             for i in range(pairs)]  # fmt: skip
-    unpaired = np.array([np.hypot(*r.se) for r in alone])
-    assert np.median([x.se for x in a] / unpaired) < 0.5
+    assert np.median(ratio) < 0.5
     assert all(x.se >= x.se_noise - 1e-12 for x in a)
 
 
