@@ -1,19 +1,29 @@
 """The default engine behaves as the seed describes its dry piston model (MODEL.md §2,
-seed section 'The equations of piston secondary motion')."""
+seed section 'The equations of piston secondary motion').
+
+The 2-DOF baseline runs from a start drawn from the statistical tests' seed (3 warm-up
+and 10 evaluation cycles at 3500 rpm). Each bound sits far outside what any start gives:
+over 4000 other starts, the share of the expansion stroke on the thrust side was
+0.972-0.974 and of the compression stroke on the other 0.928-0.987 (bound 0.8), the
+widest eccentricity 2.06-2.15 clearances (bounds 1 and 3), and the impacts a cycle 5.9-7.5
+at the top (6.0 in 63 % of starts, each 0.2 more about a third as often: 8 is beyond
+any realisation) and 5.9-6.4 at the bottom (bounds 4 and 8)."""
 
 import numpy as np
 import pytest
 
 from pistonnes.statistics import metric_columns
 
-from .helpers import column, engine_drive, params_dict, run
+from .helpers import column, drawn_starts, engine_drive, params_dict, run
+
+pytestmark = pytest.mark.statistical
 
 
 @pytest.fixture(scope="module")
-def baseline():
+def baseline(start_seed):
     drive = engine_drive()
     p = params_dict()
-    res = run(p, drive, False, stride=1, warmup=3)
+    res = run(p, drive, False, initial=drawn_starts([p["clearance"]], start_seed, model=False), stride=1, warmup=3)
     deg = (np.rad2deg(drive.theta) + 360.0) % 720.0 - 360.0
     cycle = np.searchsorted(drive.cycle_start, np.arange(len(deg)), side="right") - 1
     return p, res, deg, cycle >= 3
