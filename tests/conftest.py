@@ -6,7 +6,8 @@
 - Tests marked ``statistical`` check a statistic of chaotic trajectories (a calibration,
   a mean within its standard error) with bounds built for a false-alarm probability of at
   most 1e-3, on any realisation. They draw their starts, or their random numbers, from
-  ``START_SEED`` (the environment's ``PISTONNES_TEST_START_SEED``, default 1), and
+  ``START_SEED`` (the environment's ``PISTONNES_TEST_START_SEED``, default 1; one start a
+  trajectory with tests/helpers.drawn_starts, the replicates' with helpers.replicated), and
   ``.ci/run`` runs them again under two other seeds: a test that passes only on one
   realisation fails there.
 - No process may outlive the test suite: at the end of the session, no process started
