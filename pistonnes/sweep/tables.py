@@ -7,7 +7,12 @@ Warp, no files).
   metrics of its model (3-DOF with one pendulum; with n, each pendulum's metrics under
   numbered names, ``gamma_peak_1`` .. ``gamma_peak_n``), the improvements over its
   baseline and the baseline's metrics as ``base_*`` (design_frame); without an absorber
-  a design's row is its baseline's (_baseline_rows).
+  a design's row is its baseline's (_baseline_rows);
+- with ``[solver] replicates`` k >= 2, a row is the summary of the design's k starts
+  (statistics.replicate_summary, improvements paired by replicate), and
+  ``replicates/`` (``baseline_replicates.parquet``) holds one row per start: design_id
+  (op_id), replicate, the start [m, m, rad], that start's own metrics and improvement
+  (design_tables, baseline_tables).
 
 Units of the swept parameters come from the config schema (parameter_units); those of
 the metrics from pistonnes.io.parquet.UNITS.
