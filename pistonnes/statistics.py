@@ -146,9 +146,9 @@ def _groups(values, k: int) -> np.ndarray:
     return np.asarray(values, dtype=np.float64).reshape(-1, k)
 
 
-def _starts_se(means: np.ndarray) -> np.ndarray:
-    """Standard error of the mean over k >= 2 replicates [n] from their means [n, k]:
-    s_b / sqrt(k), s_b the spread (ddof 1) between the replicates' means. The replicates
+def _starts_se(spread: np.ndarray, k: int) -> np.ndarray:
+    """Standard error of the mean over k >= 2 replicates [n] from the spread s_b (ddof 1)
+    between the replicates' means [n]: s_b / sqrt(k). The replicates
     are independent (other starts, other trajectories), so s_b^2 estimates the variance
     of one replicate's mean whatever its cycles' correlation and whatever the starts add
     (a locking and a non-locking start), with k - 1 degrees of freedom: the error of the
@@ -156,8 +156,7 @@ def _starts_se(means: np.ndarray) -> np.ndarray:
     200 warm-up cycles this gave rms z 1.05 over the calibration designs, against 0.95
     for max(s_b^2, the within-window errors' mean square) and 2.28 for the within-window
     errors alone (docs/convergence.md, 'Replicates')."""
-    with np.errstate(invalid="ignore"):
-        return np.std(means, axis=1, ddof=1) / np.sqrt(means.shape[1])
+    return spread / np.sqrt(k)
 
 
 def t_factor(dof: int) -> float:
@@ -208,8 +207,9 @@ def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[
         with np.errstate(invalid="ignore"):
             out[name] = means.mean(axis=1)
             out[name + "_std"] = np.sqrt(np.mean(_groups(rows[name + "_std"], k) ** 2, axis=1))
-            out[name + "_se"] = _starts_se(means)
-            out[name + "_sd_starts"] = np.std(means, axis=1, ddof=1)
+            spread = np.std(means, axis=1, ddof=1)
+            out[name + "_se"] = _starts_se(spread, k)
+            out[name + "_sd_starts"] = spread
     out["bore_margin"] = _groups(rows["bore_margin"], k).min(axis=1)
     stationary = rows["stationary"].to_numpy(dtype=np.float64, na_value=np.nan).reshape(n, k)
     verdict = pd.array(np.all(stationary == 1.0, axis=1), dtype="boolean")

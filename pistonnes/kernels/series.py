@@ -307,11 +307,13 @@ def _build(real, model: Model):
         stats[i, S_BORE_MIN] = f64(real(0.5) * params[i, wp.static(model.P["bore"])]) - f64(widest)
         stats[i, S_CYCLES] = f64(n)
         n_locked = int(0)  # noqa: UP018 (Warp: a variable, which the loop changes)
+        last = bool(False)  # noqa: UP018 (Warp: a variable, which the loop changes) the window's last cycle
         for j in range(n):
-            if locked(series, i, w + j):
+            last = locked(series, i, w + j)
+            if last:
                 n_locked = n_locked + 1
         stats[i, S_LOCKED] = f64(n_locked)
-        stats[i, S_LOCKED_END] = wp.where(locked(series, i, w + n - 1), f64(1.0), f64(0.0))
+        stats[i, S_LOCKED_END] = wp.where(last, f64(1.0), f64(0.0))
 
     assert N_SERIES == N_METRICS + 1
     return settle, window_stats
