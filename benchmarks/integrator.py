@@ -160,24 +160,31 @@ def time_pistonnes(
 BEFORE = {"warmup_decay_times": 0.0, "max_warmup_cycles": 40, "settle_budget_cycles": 1000}
 
 
-def time_engine_cycles(device: str, n: int, repeats: int, rpm: float = 3500.0, solver_keys=None, label="") -> dict:
+def time_engine_cycles(
+    device: str, n: int, repeats: int, rpm: float = 3500.0, solver_keys=None, label="", tuning_spec: str = ""
+) -> dict:
     """The default solver (or its ``solver_keys`` changed) on whole engine cycles at one
     speed: every design warms up until stationary (docs/convergence.md), the batch runs on
     while some design needs cycles, and every step integrated counts (the warm-up, the
-    check window, the window)."""
+    check window, the window). ``tuning_spec``: the launch's Tuning (Tuning.from_spec;
+    for instance in_flight=0, every design in flight from the first cycle)."""
+    from pistonnes.kernels import Tuning
+
+    tuning = Tuning.from_spec(tuning_spec)
     cfg = Config().replace(**{"speed.speed_rpm": rpm})
     solver = dataclasses.replace(cfg.solver, **(solver_keys or {}))
     drive = build_drive(OperatingPoint.from_config(cfg), solver.dt, solver.max_cycles)
     params = random_designs(n)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
     ws = Workspace(n, device, solver.precision, solver.max_cycles)
-    first = integrate(batch, solver, True, device, workspace=ws)
-    times = [integrate(batch, solver, True, device, workspace=ws).run_s for _ in range(repeats)]
+    first = integrate(batch, solver, True, device, workspace=ws, tuning=tuning)
+    times = [integrate(batch, solver, True, device, workspace=ws, tuning=tuning).run_s for _ in range(repeats)]
     run_s = float(np.median(times))
     steps = float(first.stats[:, S_STEPS].sum())
     warmup = first.stats[:, S_WARMUP]
     return dict(
-        tool=f"pistonnes, engine cycles{label} at {rpm:g} rpm (warm-up {warmup.mean():.1f} cycles on average, "
+        tool=f"pistonnes, engine cycles{label}{', ' + tuning_spec if tuning_spec else ''} at {rpm:g} rpm "
+        f"(warm-up {warmup.mean():.1f} cycles on average, "
         f"{int(np.sum(first.stats[:, S_STATIONARY] == 0))} unsettled)",
         device=device,
         precision=solver.precision,
@@ -299,6 +306,12 @@ def main(argv=None):
         help="--engine-cycles: also the warm-up rule before the decay times (40 cycles at most)",
     )
     ap.add_argument(
+        "--engine-tunings",
+        default="",
+        help="--engine-cycles: launch tunings to time beside the default, ';'-separated Tuning specs "
+        "(for instance 'in_flight=0' for every design in flight at once, the launch before the conveyor)",
+    )
+    ap.add_argument(
         "--pendulums", default="1", help="models timed: pendulums on the pin, comma-separated (default 1, the seed's)"
     )
     ap.add_argument("--json", help="write the rows here too")
@@ -318,6 +331,9 @@ def main(argv=None):
                 rows.append(
                     time_engine_cycles(device, n, args.repeats, solver_keys=BEFORE, label=", the 40-cycle rule")
                 )
+                print_row(rows[-1])
+            for spec in [x.strip() for x in args.engine_tunings.split(";") if x.strip()]:
+                rows.append(time_engine_cycles(device, n, args.repeats, tuning_spec=spec))
                 print_row(rows[-1])
             rows.append(time_engine_cycles(device, n, args.repeats))
             print_row(rows[-1])

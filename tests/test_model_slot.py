@@ -249,6 +249,7 @@ def test_the_stationarity_check_watches_every_pendulum_s_peak_angles(n):
         running=wp.array([5], dtype=wp.int32, device="cpu"),
         queue=0,
         flags=wp.zeros(5, dtype=wp.int32, device="cpu"),
+        begin=wp.zeros(5, dtype=wp.int32, device="cpu"),  # every design began at the first launch cycle
         stats=wp.array(stats, dtype=wp.float64, device="cpu"),
         state=wp.zeros(5, dtype=wp.int32, device="cpu"),
     )

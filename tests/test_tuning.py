@@ -59,15 +59,19 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     [
         ("cpu", dict(slices=4)),
         ("cpu", dict(order="params")),
+        ("cpu", dict(in_flight=5)),
         pytest.param("cuda:0", dict(slices=3, streams=2), marks=pytest.mark.cuda),
         pytest.param("cuda:0", dict(slices=3, streams=2, order="params"), marks=pytest.mark.cuda),
+        pytest.param("cuda:0", dict(slices=3, streams=2, in_flight=9000), marks=pytest.mark.cuda),
     ],
 )
 def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(device, plan):
     """Integrating each engine cycle in several launches (the cycle's metrics so far and
     the state in the carry), over designs split between CUDA streams, with the threads
-    taking the designs sorted by their parameters (Tuning.order), is a launch plan:
-    every design's statistics and flags are those of one launch per cycle, bit for bit.
+    taking the designs sorted by their parameters (Tuning.order), or with fewer designs
+    in flight than the batch holds (Tuning.in_flight: the others start when places free
+    up), is a launch plan: every design's statistics and flags are those of one launch
+    per cycle, bit for bit.
     Three cycles (one warm-up) of 24 random designs; on a GPU 32,775 of them, so that each
     stream holds more than its minimum of designs."""
     from pistonnes.sweep.runner import MIN_STREAM_DESIGNS
@@ -83,12 +87,42 @@ def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(d
     np.testing.assert_array_equal(cut.flags, whole.flags)
 
 
+def test_the_conveyor_starts_the_longest_warm_ups_first_and_computes_the_same_bits():
+    """With 4 of 16 designs in flight (Tuning.in_flight), the designs with the longest
+    least warm-up (4 decay times of their pendulums, 1-6 cycles at 3500 rpm) start first,
+    each place a finished design frees goes to a waiting one, and a late design runs its
+    own cycles from its own start (the drive of its own cycle 0 on): every design's
+    statistics, warm-up and flags are those of all 16 in flight at once, bit for bit."""
+    from pistonnes.config import Config
+    from pistonnes.sweep.runner import Workspace
+    from pistonnes.sweep.warmup import cycle_seconds, least_warmup
+
+    n = 16
+    params = random_absorbers(n, seed=9)
+    s = solver(warmup_cycles=1, eval_cycles=2, warmup_decay_times=4.0, max_warmup_cycles=14, settle_budget_cycles=3)
+    drive = engine_drive(Config().replace(**{"speed.speed_rpm": 3500.0}), n_cycles=14)
+    batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
+    least = least_warmup(params, cycle_seconds(batch.drives, batch.op_index), True, s, 14)
+    assert len(set(least)) >= 3, least
+    together = integrate(batch, s, True, "cpu", tuning=Tuning(in_flight=0))
+    ws = Workspace(n, "cpu", s.precision, 14)
+    conveyed = integrate(batch, s, True, "cpu", tuning=Tuning(in_flight=4), workspace=ws)
+    assert np.all(together.flags == 0) and np.all(together.stats[:, S_STEPS] > 0)
+    np.testing.assert_array_equal(conveyed.stats, together.stats)
+    np.testing.assert_array_equal(conveyed.flags, together.flags)
+    begin = ws.begin.numpy()[:n]
+    first = np.flatnonzero(begin == 0)
+    assert len(first) == 4 and begin.max() > 0, begin
+    assert least[first].min() >= np.sort(least)[-4], (least[first], np.sort(least))
+
+
 @pytest.mark.parametrize(
     ("spec", "message"),
     [
         ("accept=maybe", "kernel tuning 'accept=maybe': expected accept one of branch, select"),
         ("block_dim=big", "kernel tuning 'block_dim=big': expected an integer or none"),
         ("slices=0", "kernel tuning slices=0: expected an integer >= 1"),
+        ("in_flight=-1", "kernel tuning in_flight=-1: expected an integer >= 0"),
         ("smem_spilling=maybe", "kernel tuning 'smem_spilling=maybe': expected smem_spilling true or false"),
         ("predictor=4", "kernel tuning 'predictor=4': expected key=value with key one of"),
         ("warps=4", "kernel tuning 'warps=4': expected key=value with key one of"),
@@ -192,8 +226,9 @@ KNOBS = {
     "max_registers": 128,
     "smem_spilling": False,
     "order": "params",
+    "in_flight": 5,  # the conveyor: 5 of a chunk's designs at once, the others as places free up
 }
-CUDA_KNOBS = {**KNOBS, "accept": "branch"}  # CUDA's default is select
+CUDA_KNOBS = {**KNOBS, "accept": "branch", "in_flight": 9000}  # CUDA's default accept is select
 
 
 def sweep_dataset(out, config, device, tuning):

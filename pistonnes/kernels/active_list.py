@@ -14,6 +14,11 @@ order, from one list buffer to the other, and set ``running[q]`` to their number
   new one to ``running[q]``;
 - ``scatter_running``: thread j copies its tile's running designs to their places.
 
+A queue whose designs do not all fit in flight at once (Tuning.in_flight, the conveyor
+of sweep/launch_plan.py) then fills the places left free: ``plan_refill`` (one thread)
+counts how many of its waiting designs join, and ``scatter_waiting`` copies them, in the
+queue's order, after the running ones and marks the launch cycle they begin at.
+
 Nothing here waits for the host, so a queue's next cycle starts on its stream as soon
 as its compaction is done, whatever the other queues are doing (the host learns the
 counts later, from copies it does not wait for: sweep/runner.py). The integrator and
@@ -103,4 +108,49 @@ def scatter_running(
             place += 1
 
 
-KERNELS = (count_running, tile_offsets, scatter_running)
+@wp.kernel(module="unique", enable_backward=False, module_options=CPU_OPTIONS)
+def plan_refill(
+    running: wp.array(dtype=wp.int32),
+    queue: int,
+    width: int,
+    size: int,
+    taken: wp.array(dtype=wp.int32),
+    refill: wp.array2d(dtype=wp.int32),
+):
+    """One thread, after tile_offsets: of the queue's ``size`` designs, ``taken[queue]``
+    have joined; as many of the others as the list has free places below ``width`` (its
+    designs in flight) join now. refill[queue] gets (their first place in the list, the
+    first of them in the queue's order, their count); running and taken count them."""
+    n = running[queue]
+    done = taken[queue]
+    count = wp.max(0, wp.min(width - n, size - done))
+    refill[queue, 0] = n
+    refill[queue, 1] = done
+    refill[queue, 2] = count
+    running[queue] = n + count
+    taken[queue] = done + count
+
+
+@wp.kernel(module="unique", enable_backward=False, module_options=CPU_OPTIONS)
+def scatter_waiting(
+    order: wp.array(dtype=wp.int32),
+    first: int,
+    queue: int,
+    refill: wp.array2d(dtype=wp.int32),
+    k: int,
+    begin: wp.array(dtype=wp.int32),
+    compacted: wp.array(dtype=wp.int32),
+):
+    """Thread j: the joining designs j TILE .. (j + 1) TILE - 1 of plan_refill's count,
+    from the queue's order (``order``, as the batch was loaded) to their places after
+    the running ones; each begins its own cycle 0 at the batch's launch cycle k + 1."""
+    j = wp.tid()
+    lo = j * TILE
+    hi = wp.min(lo + TILE, refill[queue, 2])
+    for t in range(lo, hi):
+        i = order[first + refill[queue, 1] + t]
+        compacted[first + refill[queue, 0] + t] = i
+        begin[i] = k + 1
+
+
+KERNELS = (count_running, tile_offsets, scatter_running, plan_refill, scatter_waiting)

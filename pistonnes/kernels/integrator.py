@@ -97,20 +97,22 @@ def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int)
     launch plans of a tuning) and predictor order (``[solver] predictor``, 1 to
     MAX_PREDICTOR: predictor_weights).
 
-    One launch integrates slice ``part`` of ``parts`` of engine cycle k (the steps
-    from cycle_start[op, k] + part L // parts on, L the cycle's length) of the designs
-    whose slots are active[first] to active[first + running[queue] - 1] (a thread beyond
-    returns: the launch's dim may exceed the count), and, at the cycle's last
-    slice, writes that cycle's metrics to ``series`` at cycle k. The state and the cycle
-    so far cross from one launch to the next in ``carry``; slice 0 of k = 0 starts from
-    ``initial``. Keeping the cycle's close out of the time loop keeps its stores (and
+    One launch, the batch's k-th cycle of launches, integrates slice ``part`` of
+    ``parts`` of each design's own engine cycle k - begin[i] (the steps from
+    cycle_start[op, k - begin[i]] + part L // parts on, L the cycle's length: a design
+    that joined the launches late, sweep/launch_plan.py, runs its own cycles from its
+    own start) of the designs whose slots are active[first] to active[first +
+    running[queue] - 1] (a thread beyond returns: the launch's dim may exceed the count),
+    and, at the cycle's last slice, writes that cycle's metrics to ``series`` at its own
+    cycle. The state and the cycle so far cross from one launch to the next in
+    ``carry``; slice 0 of a design's cycle 0 starts from ``initial``. Keeping the cycle's close out of the time loop keeps its stores (and
     their addresses) out of the loop's registers.
 
     Inputs: params [n, len(model.params)] (real), op_of [n] (int32: row of the drive
     tables), initial [n, 2 model.dofs] (real: q then q_dot at t = 0, zero for MODEL.md's start), drive
     [n_ops, n_steps_max + 1] of (ydd + g [m/s^2], tan_phi, F_G [N]), cycle_start
     [n_ops, K + 1] (int32), active [n] (int32 slots), first, running [queues] (int32), queue,
-    k, part, parts, dt [s],
+    begin [n] (int32: the launch cycle of each design's cycle 0), k, part, parts, dt [s],
     tol, atol [m/s^2], max_iter.
     In-out: carry [n] (carry_struct), stats [n, N_STATS] (float64: the counters
     S_EVALS .. S_BRACKETED), flags [n] (int32; a flagged design is skipped), bracket
@@ -452,6 +454,7 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         first: int,
         running: wp.array(dtype=wp.int32),
         queue: int,
+        begin: wp.array(dtype=wp.int32),
         k: int,
         part: int,
         parts: int,
@@ -476,13 +479,14 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
             return
         d = E.load_design(params, i)
         op = int(op_of[i])
-        s = start(i, d, op, params, initial, drive, cycle_start, k, part, parts, dt, carry, history, poly)
+        own = k - int(begin[i])  # the design's own cycle
+        s = start(i, d, op, params, initial, drive, cycle_start, own, part, parts, dt, carry, history, poly)
         # One force evaluation per pass of this loop. A lane whose step has converged
         # starts its next step on the next pass, so the lanes of a warp (designs that
         # need different numbers of corrector iterations) never wait for one another:
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
             s = advance(s, i, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
-        finish(s, i, k, int(part == parts - 1), carry, stats, flags, series)
+        finish(s, i, own, int(part == parts - 1), carry, stats, flags, series)
 
     return integrate

@@ -222,6 +222,7 @@ def _build(real, model: Model):
         running: wp.array(dtype=wp.int32),
         queue: int,
         flags: wp.array(dtype=wp.int32),
+        begin: wp.array(dtype=wp.int32),
         k: int,
         warmup: wp.array(dtype=wp.int32),
         eval_cycles: int,
@@ -230,7 +231,8 @@ def _build(real, model: Model):
         stats: wp.array2d(dtype=f64),
         state: wp.array(dtype=wp.int32),
     ):
-        """After cycle k (k + 1 cycles recorded) of the designs active[first] ..
+        """After the batch's launch cycle k, the own cycle k - begin[i] of design i
+        (k - begin[i] + 1 cycles recorded), of the designs active[first] ..
         active[first + running[queue] - 1] (a thread beyond returns): SETTLED
         once its last eval_cycles cycles (the window) follow at least warmup[i] cycles
         (its least warm-up: pistonnes.sweep.warmup) and
@@ -247,7 +249,7 @@ def _build(real, model: Model):
         if flags[i] == wp.static(FLAG_DIVERGED):
             state[i] = UNSETTLED
             return
-        recorded = k + 1
+        recorded = k - int(begin[i]) + 1
         n = eval_cycles
         warmup_cycles = warmup[i]
         if not (n >= 2 and max_cycles >= warmup_cycles + 2 * n):

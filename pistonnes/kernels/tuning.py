@@ -27,9 +27,12 @@ ORDERS = ("slots", "params")
 # were the fastest measured on an H100 (benchmarks/RESULTS.md, fifth session); on the CPU
 # the select acceptance ran 15 % slower than the branch, and slices and streams buy nothing
 DEVICE_DEFAULTS = {
-    "cpu": dict(accept="branch", slices=1, streams=1),
+    "cpu": dict(accept="branch", slices=1, streams=1, in_flight=0),
     "cuda": dict(accept="select", slices=8, streams=3),
 }
+# designs in flight on a GPU (Tuning.in_flight None): this many waves of the designs its
+# SMs hold at once (launch_plan.designs_a_wave)
+IN_FLIGHT_WAVES = 2
 # The CPU kernels' compiler flags, besides the instruction set (kernels/cpu_target.py:
 # x86-64-v3, named, never the host's -march=native, so that every host that runs it
 # computes the same bits). WARP_CPU_FLAGS are Warp 1.19's default flags
@@ -95,6 +98,12 @@ class Tuning:
     order: which design each thread integrates: "slots", in the batch's order; "params",
         sorted by operating point and absorber parameters (runner.thread_order), so that
         a warp's lanes hold alike designs and diverge less. Rows keep the batch's order.
+    in_flight: designs a batch integrates at once (sweep/launch_plan.py, "conveyor"):
+        0, all of them from the first cycle; n > 0, the n that need the most cycles first
+        (by their least warm-up), each finished design's slot going to the next waiting
+        one, so that a batch's last cycles do not run a few long designs on an emptying
+        GPU. None: the device's default (all on the CPU, where a thread runs its designs
+        one after another anyway; IN_FLIGHT_WAVES waves of what a GPU's SMs hold).
     """
 
     block_dim: int = 64
@@ -105,16 +114,17 @@ class Tuning:
     slices: int | None = None
     streams: int | None = None
     order: str = "slots"
+    in_flight: int | None = None
 
     def __post_init__(self):
         if self.accept is not None and self.accept not in ACCEPTS:
             raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
         if self.order not in ORDERS:
             raise ValueError(f"kernel tuning order={self.order!r}: expected one of {', '.join(ORDERS)}")
-        for key in ("block_dim", "max_registers", "min_blocks", "slices", "streams"):
-            value = getattr(self, key)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
-                raise ValueError(f"kernel tuning {key}={value!r}: expected an integer >= 1")
+        for key in ("block_dim", "max_registers", "min_blocks", "slices", "streams", "in_flight"):
+            value, least = getattr(self, key), 0 if key == "in_flight" else 1
+            if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < least):
+                raise ValueError(f"kernel tuning {key}={value!r}: expected an integer >= {least}")
 
     @classmethod
     def from_spec(cls, spec: str) -> Tuning:
@@ -165,7 +175,7 @@ class Tuning:
 
     def kernel(self) -> Tuning:
         """This tuning without its launch plan: what the kernel's build depends on."""
-        return replace(self, slices=None, streams=None, order="slots")
+        return replace(self, slices=None, streams=None, order="slots", in_flight=None)
 
     def kernel_options(self, precision: str) -> dict:
         """Options of ``wp.kernel`` for this tuning and a precision ('float64', 'float32')."""

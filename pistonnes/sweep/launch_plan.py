@@ -14,11 +14,23 @@ copies into pinned memory that the host does not wait for, except to stay at mos
 LEAD cycles ahead of a queue (so that its launches never run far past its designs'
 needs). On the CPU every launch is synchronous, and the count is read after each
 compaction.
+
+The conveyor. A batch whose designs need very different numbers of cycles (a lightly
+damped pendulum warms up for up to max_warmup_cycles, a damped one for 20-40:
+sweep/warmup.py) would run its last cycles with a few long designs on an emptying GPU.
+So a queue keeps at most ``width`` designs in flight (Tuning.in_flight, over the
+queues): they start with those of the longest least warm-up (``longest_first``: the
+batch's designs dealt to the queues in turn, so each queue gets its share of long ones),
+and each compaction hands the places it frees to the next waiting designs
+(kernels/active_list.py), which begin their own cycle 0 at the next launch cycle (the
+kernels run each design's own cycle, k - begin). What a design computes does not
+depend on when it starts: the bits are those of every design in flight at once
+(tests/test_tuning.py). On the CPU all designs are in flight (a thread runs them one
+after another anyway), unless a tuning says otherwise.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -26,24 +38,64 @@ import numpy as np
 
 from ..kernels import Tuning, wp
 from ..kernels import active_list as al
+from ..kernels.tuning import IN_FLIGHT_WAVES
 
 MIN_STREAM_DESIGNS = 16384  # fewer designs than this a stream: one stream (no tail to fill)
 LEAD = 2  # cycles a queue's launches may run ahead of the last count the host has read
 RING = LEAD + 2  # pinned slots a queue's count copies rotate through
 
 
+def designs_a_wave(tuning: Tuning, device: str) -> int:
+    """Designs a CUDA device's SMs hold at once for the kernel of ``tuning``: its SMs x
+    min_blocks blocks of block_dim threads (2,048 threads an SM where the tuning asks no
+    blocks an SM)."""
+    per_sm = tuning.min_blocks * tuning.block_dim if tuning.min_blocks else 2048
+    return wp.get_device(device).sm_count * per_sm
+
+
+def queue_sizes(tuning: Tuning, n: int) -> list[int]:
+    """Designs of each queue (stream) of a batch of n: Tuning.streams queues (none of
+    fewer than MIN_STREAM_DESIGNS designs), sizes within one of each other."""
+    streams = max(1, min(tuning.streams, n // MIN_STREAM_DESIGNS))
+    return [n // streams + (q < n % streams) for q in range(streams)]
+
+
+def in_flight(tuning: Tuning, device: str, n: int) -> int:
+    """Designs of a batch of n in flight at once (Tuning.in_flight, resolved: None is
+    IN_FLIGHT_WAVES waves on a CUDA device, all on the CPU)."""
+    if tuning.in_flight is None:
+        return n if not wp.get_device(device).is_cuda else min(n, IN_FLIGHT_WAVES * designs_a_wave(tuning, device))
+    return n if tuning.in_flight == 0 else min(n, tuning.in_flight)
+
+
+def longest_first(order: np.ndarray | None, least: np.ndarray, sizes: list[int]) -> np.ndarray:
+    """The conveyor's order of a batch's slots: ``order`` (the threads' order, None for
+    slot order) stably sorted by least warm-up ``least`` [cycles], longest first, then
+    dealt to the queues of ``sizes`` in turn (so each queue takes its share of the long
+    ones), each queue's part contiguous."""
+    n = len(least)
+    order = np.arange(n, dtype=np.int32) if order is None else np.asarray(order, dtype=np.int32)
+    ranked = order[np.argsort(-np.asarray(least, dtype=np.int64)[order], kind="stable")]
+    queues = len(sizes)
+    return np.concatenate([ranked[q::queues] for q in range(queues)]).astype(np.int32)
+
+
 @dataclass
 class Queue:
-    """Designs active[first] .. active[first + capacity - 1] of a batch, launched on
-    ``stream`` (None: the device's own, the CPU); ``known``, the count of them still
-    running that the host last read (an upper bound of the device's)."""
+    """The designs order[first] .. order[first + capacity - 1] of a batch, launched on
+    ``stream`` (None: the device's own, the CPU), at most ``width`` of them in flight in
+    active[first] .. active[first + width - 1]; ``known``, the count of them still
+    running that the host last read (an upper bound of the device's: ``width`` while
+    some may still join), ``waiting`` whether the host last read designs yet to join."""
 
     index: int
     first: int
     capacity: int
+    width: int
     stream: object
     known: int
     tile_counts: object
+    waiting: bool = False
     events: list = field(default_factory=list)  # one a ring slot (CUDA)
     pending: deque = field(default_factory=deque)  # (cycle, ring slot) copies not yet read
 
@@ -51,37 +103,59 @@ class Queue:
 class LaunchPlan:
     """The queues, slices and list buffers of one batch on one device (see the module
     docstring). ``lists`` are two int32 arrays of the batch's slots, the first loaded
-    in the order threads take the designs; compaction copies from one to the other.
-    ``state`` [n] int32 is settle's verdict per slot (kernels/series.py)."""
+    in the order threads take the designs (``order``: the conveyor's, self.order, when
+    it runs); compaction copies from one to the other. ``state`` [n] int32 is settle's
+    verdict per slot (kernels/series.py), ``begin`` [n] int32 the launch cycle each
+    design's cycle 0 runs at (zero when loaded)."""
 
-    def __init__(self, tuning: Tuning, device: str, n: int, starts: np.ndarray, lists, state):
+    def __init__(self, tuning: Tuning, device: str, n: int, starts: np.ndarray, lists, state, order, begin):
         self.device = device
         self.is_cuda = wp.get_device(device).is_cuda
         self.slices = max(1, min(tuning.slices, int(np.diff(starts, axis=1).min())))
-        streams = max(1, min(tuning.streams, n // MIN_STREAM_DESIGNS))
-        own = self.is_cuda and streams > 1
-        bounds = np.linspace(0, n, streams + 1).astype(int)
-        spans = [(int(a), int(b - a)) for a, b in itertools.pairwise(bounds)]
-        self.queues = [
-            Queue(
-                index=q,
-                first=first,
-                capacity=count,
-                stream=wp.Stream(device) if own else wp.get_stream(device) if self.is_cuda else None,
-                known=count,
-                tile_counts=wp.zeros(al.tiles(count), dtype=wp.int32, device=device),
+        sizes = queue_sizes(tuning, n)
+        own = self.is_cuda and len(sizes) > 1
+        flying = in_flight(tuning, device, n)
+        self.conveyor = flying < n
+        firsts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(int)
+        self.queues = []
+        for q, (first, count) in enumerate(zip(firsts, sizes, strict=True)):
+            width = count if not self.conveyor else max(1, min(count, -(-flying * count // n)))
+            self.queues.append(
+                Queue(
+                    index=q,
+                    first=int(first),
+                    capacity=count,
+                    width=width,
+                    stream=wp.Stream(device) if own else wp.get_stream(device) if self.is_cuda else None,
+                    known=width,
+                    waiting=width < count,
+                    tile_counts=wp.zeros(al.tiles(width), dtype=wp.int32, device=device),
+                )
             )
-            for q, (first, count) in enumerate(spans)
-        ]
+        self.sizes = sizes
         for q in self.queues if self.is_cuda else ():
             q.events = [wp.Event(device) for _ in range(RING)]
-        self.running = wp.array([q.capacity for q in self.queues], dtype=wp.int32, device=device)
+        self.running = wp.array([q.width for q in self.queues], dtype=wp.int32, device=device)
+        self.taken = wp.array([q.width for q in self.queues], dtype=wp.int32, device=device)
+        self.refill = wp.zeros((len(self.queues), 3), dtype=wp.int32, device=device)
         self.launched = wp.zeros(len(self.queues), dtype=wp.int32, device=device)
         self.readback = (
-            wp.zeros(RING * len(self.queues), dtype=wp.int32, device="cpu", pinned=True) if self.is_cuda else None
+            wp.zeros(2 * RING * len(self.queues), dtype=wp.int32, device="cpu", pinned=True) if self.is_cuda else None
         )
-        self.lists, self.state = lists, state
+        self.lists, self.state, self.order_d, self.begin = lists, state, order, begin
         self.current = 0  # which of ``lists`` the next launches read
+
+    def order(self, threads: np.ndarray | None, least: np.ndarray) -> np.ndarray | None:
+        """The order to load the batch's slots in: the threads' own (None: slot order),
+        or the conveyor's (longest_first) when it runs."""
+        return longest_first(threads, least, self.sizes) if self.conveyor else threads
+
+    @property
+    def turns(self) -> int:
+        """Designs one place of the active list may run one after another (a queue's
+        capacity / width, rounded up): the batch takes at most this many times the run's
+        cycles of launch cycles."""
+        return max(-(-q.capacity // q.width) for q in self.queues)
 
     @property
     def active(self):
@@ -118,14 +192,34 @@ class LaunchPlan:
             inputs=[source, q.first, self.launched, q.index, self.state, q.tile_counts, target],
             **common,
         )
+        if q.waiting:  # the places left free go to the queue's next designs
+            wp.launch(
+                al.plan_refill,
+                dim=1,
+                inputs=[self.running, q.index, q.width, q.capacity, self.taken, self.refill],
+                **common,
+            )
+            wp.launch(
+                al.scatter_waiting,
+                dim=al.tiles(q.width),
+                inputs=[self.order_d, q.first, q.index, self.refill, k, self.begin, target],
+                **common,
+            )
         if not self.is_cuda:
-            q.known = int(self.running.numpy()[q.index])
+            self._take(q, int(self.running.numpy()[q.index]), int(self.taken.numpy()[q.index]))
             return
         slot = k % RING
-        place = slot * len(self.queues) + q.index
-        wp.copy(self.readback, self.running, dest_offset=place, src_offset=q.index, count=1, stream=q.stream)
+        place = 2 * (slot * len(self.queues) + q.index)
+        for offset, counts in enumerate((self.running, self.taken)):
+            wp.copy(self.readback, counts, dest_offset=place + offset, src_offset=q.index, count=1, stream=q.stream)
         q.stream.record_event(q.events[slot])
         q.pending.append((k, slot))
+
+    @staticmethod
+    def _take(q: Queue, running: int, taken: int) -> None:
+        """The host's bound on q's running designs from counts the device wrote."""
+        q.waiting = taken < q.capacity
+        q.known = q.width if q.waiting else running
 
     def swap(self) -> None:
         """The next cycle reads the list the compactions wrote."""
@@ -139,5 +233,7 @@ class LaunchPlan:
                 wp.synchronize_event(q.events[slot])
             elif not q.events[slot].is_complete:
                 return
-            q.known = int(self.readback.numpy()[slot * len(self.queues) + q.index])
+            place = 2 * (slot * len(self.queues) + q.index)
+            running, taken = (int(x) for x in self.readback.numpy()[place : place + 2])
+            self._take(q, running, taken)
             q.pending.popleft()

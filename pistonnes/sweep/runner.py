@@ -137,10 +137,14 @@ class Workspace:
         # scratch for stalled steps
         self.carry = wp.zeros(capacity, dtype=carry_struct(wp_real, m), device=device)
         self.bracket = wp.zeros((capacity, 2), dtype=wp.types.vector(m.dofs, wp_real), device=device)
-        # which designs still run (their slots) and settle's verdict
+        # which designs still run (their slots) and settle's verdict; the order the
+        # designs were loaded in (the queues' designs, the waiting ones too) and the
+        # launch cycle each one's cycle 0 ran at (sweep/launch_plan.py, the conveyor)
         self.active = wp.zeros(capacity, dtype=wp.int32, device=device)
         self.spare = wp.zeros(capacity, dtype=wp.int32, device=device)  # the list compaction writes
         self.state = wp.zeros(capacity, dtype=wp.int32, device=device)
+        self.order = wp.zeros(capacity, dtype=wp.int32, device=device)
+        self.begin = wp.zeros(capacity, dtype=wp.int32, device=device)
         self.warmup = wp.zeros(capacity, dtype=wp.int32, device=device)  # each design's least warm-up [cycles]
         self.series = wp.zeros((capacity, max(1, int(cycles)), m.n_series), dtype=wp.float32, device=device)
 
@@ -157,7 +161,7 @@ class Workspace:
     @property
     def nbytes(self) -> int:
         arrays = (self.params, self.op_index, self.initial, self.stats, self.flags, self.carry, self.bracket)
-        arrays += (self.active, self.spare, self.state, self.warmup, self.series)
+        arrays += (self.active, self.spare, self.state, self.order, self.begin, self.warmup, self.series)
         return sum(a.capacity for a in arrays)
 
     @staticmethod
@@ -168,7 +172,7 @@ class Workspace:
         real = 8 if wp_real == wp.float64 else 4
         carry = wp.types.type_size_in_bytes(carry_struct(wp_real, m))
         return (
-            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 6 + carry + m.series_bytes * cycles
+            (len(m.params) + 2 * m.dofs + 2 * m.dofs) * real + 8 * m.n_stats + 4 * 8 + carry + m.series_bytes * cycles
         )
 
     def load(self, batch: Batch, order: np.ndarray | None = None, warmup: np.ndarray | None = None) -> None:
@@ -178,6 +182,7 @@ class Workspace:
         n = batch.size
         if n > self.capacity:
             raise ValueError(f"batch of {n} designs exceeds the workspace's {self.capacity}")
+        slots = np.arange(n, dtype=np.int32) if order is None else np.asarray(order, dtype=np.int32)
         _, np_real = REALS[self.precision]
         m = self.model
         stats = np.zeros((n, m.n_stats))
@@ -189,7 +194,9 @@ class Workspace:
             (self.initial, np.asarray(initial, dtype=np_real)),
             (self.stats, stats),
             (self.flags, np.zeros(n, dtype=np.int32)),
-            (self.active, np.arange(n, dtype=np.int32) if order is None else np.asarray(order, dtype=np.int32)),
+            (self.active, slots),
+            (self.order, slots),
+            (self.begin, np.zeros(n, dtype=np.int32)),
             (self.state, np.zeros(n, dtype=np.int32)),
             (self.warmup, np.zeros(n, dtype=np.int32) if warmup is None else np.asarray(warmup, dtype=np.int32)),
         ):
@@ -285,7 +292,8 @@ def integrate(
         raise ValueError(f"the workspace belongs to another device, precision or model than {model.name}")
     ws.ensure_cycles(n_cycles)
     least = least_warmup(batch.params, cycle_seconds(batch.drives, batch.op_index), model, solver, n_cycles)
-    ws.load(batch, thread_order(batch, tuning, model), least)
+    plan = LaunchPlan(tuning, device, n, starts, (ws.active, ws.spare), ws.state, ws.order, ws.begin)
+    ws.load(batch, plan.order(thread_order(batch, tuning, model), least), least)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
@@ -312,15 +320,16 @@ def integrate(
     # one) and its window have run
     checked = checks_stationarity(solver.warmup_cycles, solver.eval_cycles, n_cycles)
     first_check = solver.warmup_cycles + (2 if checked else 1) * solver.eval_cycles - 1
-    plan = LaunchPlan(tuning, device, n, starts, (ws.active, ws.spare), ws.state)
     wp.synchronize_device(device)  # the inputs above were copied on the device's own stream
     t1 = time.perf_counter()
-    for k in range(n_cycles):
+    # launch cycle k runs each design's own cycle k - begin (all begin at 0 but those
+    # the conveyor starts later: sweep/launch_plan.py)
+    for k in range(n_cycles * plan.turns):
         if plan.finished:
             break
         checks = k >= first_check
         for q in plan.live(k):
-            lists = dict(active=plan.active, first=q.first, running=plan.running, queue=q.index)
+            lists = dict(active=plan.active, first=q.first, running=plan.running, queue=q.index, begin=ws.begin)
             for part in range(plan.slices):  # launches per engine cycle: see integrator_kernel and Tuning
                 inputs = launch_inputs(kernel, **constant, **lists, k=k, part=part, parts=plan.slices)
                 wp.launch(
