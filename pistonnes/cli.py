@@ -18,9 +18,9 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import __version__
-from .cli_sweep import executor_options, stopped_text, sweep_summary
-from .errors import (
+from pistonnes import __version__
+from pistonnes.cli_sweep import executor_options, stopped_text, sweep_summary
+from pistonnes.errors import (
     ChunkSizeMismatch,
     ConfigMismatch,
     DeviceKindMismatch,
@@ -68,7 +68,7 @@ def tuning_from_environment():
     spec = os.environ.get(TUNING_VARIABLE)
     if spec is None:
         return None
-    from .sweep.kernel_tuning import resolve_tuning
+    from pistonnes.sweep.kernel_tuning import resolve_tuning
 
     try:
         return resolve_tuning(spec)
@@ -77,15 +77,15 @@ def tuning_from_environment():
 
 
 def _config(path: str | None):
-    from .io.config import load_config, load_config_file
+    from pistonnes.io.config import load_config, load_config_file
 
     return load_config(None) if path is None else load_config_file(path)
 
 
 def cmd_run(args) -> int:
-    from .io.parquet import write_frame
-    from .io.plots_run import draw_run_figures, evaluation_windows
-    from .sweep.single import cycle_frame, drive_frame, history_frame, run_single
+    from pistonnes.io.parquet import write_frame
+    from pistonnes.io.plots_run import draw_run_figures, evaluation_windows
+    from pistonnes.sweep.single import cycle_frame, drive_frame, history_frame, run_single
 
     cfg = _config(args.config)
     tuning = tuning_from_environment()
@@ -111,7 +111,7 @@ def cmd_run(args) -> int:
 def run_metadata(cfg, device: str, tuning) -> dict:
     import warp
 
-    from .sweep.kernel_tuning import tuning_metadata
+    from pistonnes.sweep.kernel_tuning import tuning_metadata
 
     return {
         "config": cfg.to_dict(),
@@ -125,7 +125,7 @@ def run_metadata(cfg, device: str, tuning) -> dict:
 
 
 def summary_text(run, out: Path) -> str:
-    from .layout import METRICS
+    from pistonnes.layout import METRICS
 
     lines = [
         f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; tables in {out}/, figures in {out}/plots/"
@@ -159,9 +159,9 @@ def cmd_sweep(args) -> int:
     import signal
     import threading
 
-    from .errors import ConfigError, SweepCancelled
-    from .interrupts import StopOnSignal, exit_status
-    from .io.progress import Progress
+    from pistonnes.errors import ConfigError, SweepCancelled
+    from pistonnes.interrupts import StopOnSignal, exit_status
+    from pistonnes.io.progress import Progress
 
     progress = Progress(enabled=not args.quiet)
     phase = ["starting"]  # the phase of the last progress report
@@ -185,7 +185,7 @@ def cmd_sweep(args) -> int:
         drawn.append(_draw_sweep_plots(folder, figure_done, drawing[0] if drawing else None))
 
     def draw_ahead(n_figures: int) -> None:
-        from .io.drawing_pool import DrawingPool, drawing_workers
+        from pistonnes.io.drawing_pool import DrawingPool, drawing_workers
 
         if workers := drawing_workers(n_figures):
             drawing.append(DrawingPool(workers))
@@ -205,8 +205,8 @@ def cmd_sweep(args) -> int:
     stop = StopOnSignal(cancel, interruptible, lambda signum: progress.stopping(), at_once)
     try:  # around the handlers too: a signal may come while they are being set
         with stop:
-            from .io.config import locate_later_error
-            from .sweep.scan import run_sweep  # numpy, pandas, Warp: a second or two, interruptible
+            from pistonnes.io.config import locate_later_error
+            from pistonnes.sweep.scan import run_sweep  # numpy, pandas, Warp: a second or two, interruptible
 
             cfg = _config(args.config)
             tuning = tuning_from_environment()
@@ -247,8 +247,8 @@ def cmd_sweep(args) -> int:
 def _best_lines(folder: Path) -> str:
     """The top lines of ``pistonnes best`` for a finished sweep, the robust and default
     designs re-evaluated on fresh starts (nothing without an absorber)."""
-    from .errors import QueryError
-    from .io.best import best_from_folder, best_text
+    from pistonnes.errors import QueryError
+    from pistonnes.io.best import best_from_folder, best_text
 
     try:
         b = best_from_folder(folder)
@@ -262,7 +262,7 @@ def _reevaluated(folder: Path, b, device: str | None, short: bool = False):
     with the reason where that cannot be done (a device or trace missing here, say)."""
     import dataclasses
 
-    from .sweep.reevaluate import reevaluate_best
+    from pistonnes.sweep.reevaluate import reevaluate_best
 
     try:
         return reevaluate_best(folder, b, device=device, short=short)
@@ -271,14 +271,14 @@ def _reevaluated(folder: Path, b, device: str | None, short: bool = False):
 
 
 def _draw_sweep_plots(folder: Path, on_figure=None, pool=None):
-    from .io.plots_sweep import draw_from_folder
+    from pistonnes.io.plots_sweep import draw_from_folder
 
     # one process per core (io.plots_sweep), or the workers started ahead
     return draw_from_folder(folder, workers=0, on_figure=on_figure, pool=pool)
 
 
 def cmd_reproduce(args) -> int:
-    from .reproduce.report import write_report
+    from pistonnes.reproduce.report import write_report
 
     default = Path("results") / ("reproduce-reduced" if args.reduced else "reproduce")
     out = check_output_dir(Path(args.out) if args.out else default)
@@ -297,8 +297,8 @@ def cmd_reproduce(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from .io.dataset import finished_metadata
-    from .io.plots_sweep import draw_from_folder
+    from pistonnes.io.dataset import finished_metadata
+    from pistonnes.io.plots_sweep import draw_from_folder
 
     folder = Path(args.dir)
     maps, slices = plot_request(args, finished_metadata(folder)["axes"])
@@ -314,7 +314,7 @@ def plot_request(args, axes: list[dict]) -> tuple[list | None, dict | None]:
     """The map (--x, --y) and slice (--slice K=V ...) that ``pistonnes plot`` asks for,
     checked against the dataset's axes; None for what is not asked (the [plots] of the
     dataset's last run, the default maps)."""
-    from .errors import QueryError
+    from pistonnes.errors import QueryError
 
     columns = [a["column"] for a in axes]
     grid = [a["column"] for a in axes if not a["sampled"]]
@@ -358,7 +358,7 @@ def plot_request(args, axes: list[dict]) -> tuple[list | None, dict | None]:
 
 
 def cmd_best(args) -> int:
-    from .io.best import best_from_folder, best_text
+    from pistonnes.io.best import best_from_folder, best_text
 
     folder = Path(args.dir)
     b = best_from_folder(folder, metric=args.metric, n=args.n)
@@ -403,8 +403,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from .io.plot_spec import CRITERIA
-    from .sweep.executors import executor_names
+    from pistonnes.io.plot_spec import CRITERIA
+    from pistonnes.sweep.executors import executor_names
 
     parser = _Parser(
         prog="pistonnes",
@@ -503,11 +503,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=cmd_best)
 
-    from .service.cli import register
+    from pistonnes.service.cli import register
 
     register(sub)  # serve, token, submit, jobs, fetch
 
-    from . import cli_robust
+    from pistonnes import cli_robust
 
     cli_robust.register(sub)
     return parser
@@ -521,7 +521,7 @@ def main(argv: list[str] | None = None) -> int:
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} {value}: expected an integer >= 1")
     if getattr(args, "device", None) is not None:
-        from .config import device_name
+        from pistonnes.config import device_name
 
         expected = device_name(args.device)
         if expected:

@@ -14,9 +14,9 @@ from pathlib import Path
 
 
 def cmd_optimize(args) -> int:
-    from .cli import check_output_dir, tuning_from_environment
-    from .optimize.run import run_optimize
-    from .optimize.spec import load_optimize
+    from pistonnes.cli import check_output_dir, tuning_from_environment
+    from pistonnes.optimize.run import run_optimize
+    from pistonnes.optimize.spec import load_optimize
 
     cfg, spec = load_optimize(args.config)
     out = check_output_dir(Path(args.out) if args.out else Path("results") / f"optimize-{Path(args.config).stem}")
@@ -35,7 +35,7 @@ def cmd_optimize(args) -> int:
 
 
 def cmd_analyze_sobol(args) -> int:
-    from .sensitivity import sobol_from_folder, sobol_text
+    from pistonnes.sensitivity import sobol_from_folder, sobol_text
 
     result = sobol_from_folder(Path(args.dir), args.metric, resamples=args.resamples, seed=args.seed)
     if not args.quiet:
@@ -44,8 +44,8 @@ def cmd_analyze_sobol(args) -> int:
 
 
 def cmd_robust_study(args) -> int:
-    from .cli import check_output_dir
-    from .robust_study.report import write_study
+    from pistonnes.cli import check_output_dir
+    from pistonnes.robust_study.report import write_study
 
     default = Path("results") / ("robust-study-reduced" if args.reduced else "robust-study")
     out = check_output_dir(Path(args.out) if args.out else default)

@@ -29,12 +29,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
-from .errors import ConfigError, shown
-from .layout import BASELINE, MAX_ABSORBERS, Model, pendulums
+from pistonnes.errors import ConfigError, shown
+from pistonnes.layout import BASELINE, MAX_ABSORBERS, Model, pendulums
 
 if TYPE_CHECKING:
-    from .io.plot_spec import PlotsSpec
-    from .sweep.spec import SweepSpec
+    from pistonnes.io.plot_spec import PlotsSpec
+    from pistonnes.sweep.spec import SweepSpec
 
 # --------------------------------------------------------------------------- checks
 # A check takes a value and returns None when it is admissible, else the phrase that
@@ -283,13 +283,13 @@ SECTIONS: dict[str, type] = {
 
 
 def _no_sweep() -> SweepSpec:
-    from .sweep.spec import SweepSpec  # the spec modules import this one
+    from pistonnes.sweep.spec import SweepSpec  # the spec modules import this one
 
     return SweepSpec()
 
 
 def _no_plots() -> PlotsSpec:
-    from .io.plot_spec import PlotsSpec
+    from pistonnes.io.plot_spec import PlotsSpec
 
     return PlotsSpec()
 
@@ -671,7 +671,7 @@ def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config
             raise ConfigError(
                 f"[{key}]: unknown section; expected one of " + ", ".join(f"[{s}]" for s in allowed), key=key
             )
-    from .sweep.spec import SweepSpec
+    from pistonnes.sweep.spec import SweepSpec
 
     sections = {s: _build_section(s, raw.get(s, {})) for s in SECTIONS if s != "absorber"}
     first, more = _build_absorbers(raw.get("absorber", {}))
@@ -685,7 +685,7 @@ def config_from_dict(raw: dict, base_dir: str = ".", source: str = "") -> Config
 
 
 def _parse_plots(raw: dict, sweep: SweepSpec) -> PlotsSpec:
-    from .io.plot_spec import PlotsSpec
+    from pistonnes.io.plot_spec import PlotsSpec
 
     return PlotsSpec.parse(raw, _axes_of(sweep))
 
@@ -698,7 +698,7 @@ def _axes_of(sweep: SweepSpec) -> list[dict]:
 def check_specs(cfg: Config) -> None:
     """The [sweep] section against the rest of the config, then [plots] against the
     sweep's axes (the sections themselves are checked by their parsers)."""
-    from .sweep.spec import check_sweep
+    from pistonnes.sweep.spec import check_sweep
 
     check_sweep(cfg)
     check_plots(cfg)
@@ -706,7 +706,7 @@ def check_specs(cfg: Config) -> None:
 
 def check_plots(cfg: Config) -> None:
     """[plots] against the sweep's axes (a config whose sweep was replaced in Python)."""
-    from .io.plot_spec import PlotsSpec
+    from pistonnes.io.plot_spec import PlotsSpec
 
     PlotsSpec.parse(cfg.plots.to_dict(), _axes_of(cfg.sweep))
 

@@ -51,8 +51,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConfigError
-from .statistics import IMPROVED
+from pistonnes.errors import ConfigError
+from pistonnes.statistics import IMPROVED
 
 REDUCTIONS = ("mean", "worst", "cvar", "p_significant")
 RAW_METRICS = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy", "contacts_top")
@@ -83,7 +83,7 @@ class Objective:
     def unit(self) -> str:
         if self.reduction == "p_significant":
             return "1"
-        from .io.parquet import unit_of
+        from pistonnes.io.parquet import unit_of
 
         return unit_of(self.metric)
 

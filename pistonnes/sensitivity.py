@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .errors import OutputError, QueryError
+from pistonnes.errors import OutputError, QueryError
 
 
 @dataclass
@@ -54,9 +54,9 @@ def sobol_from_folder(folder: Path, metric: str, resamples: int = 1000, seed: in
     ``sobol-<metric>.parquet`` and ``plots/sobol-<metric>.png`` there. An unfinished
     sweep is refused (SweepUnfinished): its Saltelli blocks would be dropped as if
     they had failed."""
-    from .io.dataset import finished_designs, read_sweep
-    from .io.parquet import write_frame
-    from .io.plots_sensitivity import sobol_figure
+    from pistonnes.io.dataset import finished_designs, read_sweep
+    from pistonnes.io.parquet import write_frame
+    from pistonnes.io.plots_sensitivity import sobol_figure
 
     folder = Path(folder)
     finished_designs(folder)

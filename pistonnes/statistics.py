@@ -35,7 +35,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from .layout import (
+from pistonnes.layout import (
     FLAG_DIVERGED,
     MEAN,
     PISTON_METRICS,

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError
+from pistonnes.errors import ConfigError
 
 STEP_DEG = 0.05
 NODES = int(round(720.0 / STEP_DEG)) + 1

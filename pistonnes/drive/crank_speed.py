@@ -18,10 +18,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Speed
-from ..errors import ConfigError
-from . import exact_math
-from .angle_grid import NODES, interpolate_traces, theta_grid
+from pistonnes.config import Speed
+from pistonnes.drive import exact_math
+from pistonnes.drive.angle_grid import NODES, interpolate_traces, theta_grid
+from pistonnes.errors import ConfigError
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import exact_math
+from pistonnes.drive import exact_math
 
 
 @dataclass(frozen=True)

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import Engine, Pressure
-from . import exact_math
-from .angle_grid import interpolate_traces, theta_grid_deg
-from .kinematics import crank_kinematics, piston_area
+from pistonnes.config import Engine, Pressure
+from pistonnes.drive import exact_math
+from pistonnes.drive.angle_grid import interpolate_traces, theta_grid_deg
+from pistonnes.drive.kinematics import crank_kinematics, piston_area
 
 BAR = 1.0e5  # Pa
 

@@ -12,11 +12,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..config import Config, Engine, Pressure, Speed
-from .angle_grid import theta_grid, theta_grid_deg
-from .crank_speed import CrankSpeed, constant_speed, flywheel_speed, harmonic_speed, rpm_to_rad_s, trace_speed
-from .kinematics import crank_kinematics, piston_area
-from .pressure import BAR, trace_pressure, wiebe_pressure
+from pistonnes.config import Config, Engine, Pressure, Speed
+from pistonnes.drive.angle_grid import theta_grid, theta_grid_deg
+from pistonnes.drive.crank_speed import (
+    CrankSpeed,
+    constant_speed,
+    flywheel_speed,
+    harmonic_speed,
+    rpm_to_rad_s,
+    trace_speed,
+)
+from pistonnes.drive.kinematics import crank_kinematics, piston_area
+from pistonnes.drive.pressure import BAR, trace_pressure, wiebe_pressure
 
 Traces = dict  # {speed_rpm: (theta_deg [deg], values)}: pressure in Pa, crank speed in rad/s
 

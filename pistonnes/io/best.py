@@ -33,12 +33,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..config import value_in_dict
-from ..errors import QueryError
-from ..statistics import IMPROVED as CRITERIA
-from .dataset import finished_designs, finished_metadata
-from .display import decimals, display, number, shown, value_se
-from .table_rows import DatasetRows, FrameRows
+from pistonnes.config import value_in_dict
+from pistonnes.errors import QueryError
+from pistonnes.io.dataset import finished_designs, finished_metadata
+from pistonnes.io.display import decimals, display, number, shown, value_se
+from pistonnes.io.table_rows import DatasetRows, FrameRows
+from pistonnes.statistics import IMPROVED as CRITERIA
 
 
 @dataclass(frozen=True)

@@ -13,8 +13,8 @@ import tomllib
 from importlib import resources
 from pathlib import Path
 
-from ..config import Config, config_from_dict
-from ..errors import ConfigError
+from pistonnes.config import Config, config_from_dict
+from pistonnes.errors import ConfigError
 
 DEFAULT_SWEEP = "default_sweep.toml"
 

@@ -36,9 +36,9 @@ import pyarrow as pa
 import pyarrow.dataset as pads
 import pyarrow.parquet as pq
 
-from ..errors import FolderBusy, OutputError
-from . import pid_lock
-from .parquet import write_atomic
+from pistonnes.errors import FolderBusy, OutputError
+from pistonnes.io import pid_lock
+from pistonnes.io.parquet import write_atomic
 
 MANIFEST = "manifest.json"
 UNFINISHED = "designs.unfinished"  # the designs/ folder of a sweep that is not complete
@@ -213,7 +213,7 @@ def read_sweep(folder: str | Path) -> pd.DataFrame:
     is partial, and a warning (PartialSweepWarning) says so."""
     import warnings
 
-    from ..errors import NotASweep
+    from pistonnes.errors import NotASweep
 
     sweep = SweepFolder(folder)
     shown = str(sweep.path)
@@ -240,7 +240,7 @@ def read_sweep(folder: str | Path) -> pd.DataFrame:
 
 
 def _read_listed(sweep: SweepFolder, manifest: dict) -> pd.DataFrame:
-    from .parquet import read_metadata
+    from pistonnes.io.parquet import read_metadata
 
     listed = sorted(f for c in manifest.get("chunks", {}).values() for f in c["files"])
     where = sweep.designs if manifest.get("complete") or not sweep.unfinished.exists() else sweep.unfinished
@@ -274,7 +274,7 @@ def finished_designs(folder: str | Path) -> tuple[Path, dict | None]:
     written without one), for the questions a finished sweep answers (maps, best
     designs). Refused: a folder that does not exist or holds no dataset (NotASweep), and
     an unfinished sweep (SweepUnfinished)."""
-    from ..errors import NotASweep, SweepUnfinished
+    from pistonnes.errors import NotASweep, SweepUnfinished
 
     sweep = SweepFolder(folder)
     shown = str(sweep.path)
@@ -299,7 +299,7 @@ class PartialSweepWarning(UserWarning):
 def finished_metadata(folder: str | Path) -> dict:
     """The ``pistonnes.*`` metadata of a finished sweep's dataset (finished_designs's
     refusals), its [plots] the last run's."""
-    from .parquet import read_metadata
+    from pistonnes.io.parquet import read_metadata
 
     designs, manifest = finished_designs(folder)
     meta = read_metadata(sorted(designs.glob("*.parquet"))[0])

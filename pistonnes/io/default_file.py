@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import json
 
-from ..config import SECTIONS
+from pistonnes.config import SECTIONS
 
 HEADER = """\
 # pistonnes: every configuration key with its unit, meaning and default (MODEL.md §2).

@@ -16,7 +16,7 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 
-from ..host import available_cores, follow_parent
+from pistonnes.host import available_cores, follow_parent
 
 
 def drawing_workers(n_figures: int) -> int:
@@ -80,7 +80,7 @@ def _start_worker(parent_pid: int) -> None:
 
     from matplotlib.figure import Figure
 
-    from . import plots_sweep  # noqa: F401 - the drawing modules, imported once here
+    from pistonnes.io import plots_sweep  # noqa: F401 - the drawing modules, imported once here
 
     fig = Figure(figsize=(2, 1.5), dpi=50, layout="constrained")
     ax = fig.subplots()

@@ -27,9 +27,9 @@ from __future__ import annotations
 import collections
 import json
 
-from ..config import without
-from ..errors import ChunkSizeMismatch, ConfigMismatch, DeviceKindMismatch, ForeignResults, UnfinishedSweep
-from .dataset import SweepFolder
+from pistonnes.config import without
+from pistonnes.errors import ChunkSizeMismatch, ConfigMismatch, DeviceKindMismatch, ForeignResults, UnfinishedSweep
+from pistonnes.io.dataset import SweepFolder
 
 FORMAT = 2
 

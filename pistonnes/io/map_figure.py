@@ -20,8 +20,8 @@ import pandas as pd
 from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
 
-from .display import decimals, display, label, number, shown, value_se
-from .map_panels import (
+from pistonnes.io.display import decimals, display, label, number, shown, value_se
+from pistonnes.io.map_panels import (
     CAPTURE_CMAP,
     CATEGORIES,
     CMAP,

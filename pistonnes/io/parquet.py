@@ -23,8 +23,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ..layout import HISTORY, MAX_ABSORBERS, METRICS, pendulums
-from .atomic import replacing
+from pistonnes.io.atomic import replacing
+from pistonnes.layout import HISTORY, MAX_ABSORBERS, METRICS, pendulums
 
 UNITS: dict[str, str] = {
     "t": "s",

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 from typing import NoReturn
 
-from ..errors import ConfigError, shown
+from pistonnes.errors import ConfigError, shown
 
 CRITERIA = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
 PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
@@ -113,7 +113,7 @@ def _fail(key: str, value, expected: str) -> NoReturn:
 def _base_value(config: dict, name: str) -> float:
     """The config's (non-swept) value of parameter ``name`` ("section.key", or
     "absorber.J.key")."""
-    from ..config import value_in_dict
+    from pistonnes.config import value_in_dict
 
     return value_in_dict(config, name)
 

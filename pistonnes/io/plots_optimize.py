@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from .atomic import save_figure
+from pistonnes.io.atomic import save_figure
 
 
 def _unit(o) -> str:

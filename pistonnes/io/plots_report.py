@@ -13,9 +13,9 @@ import pandas as pd
 from matplotlib.cm import ScalarMappable
 from matplotlib.figure import Figure
 
-from .atomic import save_figure
-from .display import decimals, label, number, shown
-from .map_panels import CMAP, category, grid_panel, grid_ticks, legend_handles, levels, log_axis, norm
+from pistonnes.io.atomic import save_figure
+from pistonnes.io.display import decimals, label, number, shown
+from pistonnes.io.map_panels import CMAP, category, grid_panel, grid_ticks, legend_handles, levels, log_axis, norm
 
 METRIC = "severity_top"
 

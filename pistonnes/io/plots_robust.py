@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from .atomic import save_figure
+from pistonnes.io.atomic import save_figure
 
 
 def distribution_figure(rows: dict[str, pd.DataFrame], metric: str, path: Path) -> Path:

@@ -21,8 +21,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from ..spectra import amplitude_spectrum
-from .atomic import save_figure
+from pistonnes.io.atomic import save_figure
+from pistonnes.spectra import amplitude_spectrum
 
 CYCLE_DEG = 720.0  # one four-stroke cycle [deg]
 START_DEG = -360.0  # crank angle at the start of the run [deg]

@@ -9,8 +9,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-from .atomic import save_figure
-from .display import label
+from pistonnes.io.atomic import save_figure
+from pistonnes.io.display import label
 
 
 def sobol_figure(table: pd.DataFrame, metric: str, grid: list[str], path: Path, title: str | None = None) -> Path:

@@ -42,14 +42,14 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from ..errors import QueryError
-from ..host import available_cores, follow_parent
-from .atomic import save_figure
-from .dataset import finished_designs, finished_metadata
-from .display import decimals, number, shown
-from .drawing_pool import kill_workers
-from .map_figure import CAPTURE, MapTask, figure, laid_out
-from .plot_spec import CRITERIA, PLOT_KEYS, PREFERRED_MAPS, SPEED, MapSpec, plot_spec  # noqa: F401 (re-exported)
+from pistonnes.errors import QueryError
+from pistonnes.host import available_cores, follow_parent
+from pistonnes.io.atomic import save_figure
+from pistonnes.io.dataset import finished_designs, finished_metadata
+from pistonnes.io.display import decimals, number, shown
+from pistonnes.io.drawing_pool import kill_workers
+from pistonnes.io.map_figure import CAPTURE, MapTask, figure, laid_out
+from pistonnes.io.plot_spec import CRITERIA, PLOT_KEYS, PREFERRED_MAPS, SPEED, MapSpec, plot_spec  # noqa: F401 (re-exported)
 
 STARTUP_FIGURES = 2  # a spawned drawing worker starts in about the time two figures take (~1.5 s)
 

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..config import Config
-from ..errors import ConfigError
+from pistonnes.config import Config
+from pistonnes.errors import ConfigError
 
 PRESSURE_UNITS = {"bar": 1.0e5, "Pa": 1.0}
 SPEED_UNITS = {"rpm": 2.0 * np.pi / 60.0, "rad/s": 1.0}

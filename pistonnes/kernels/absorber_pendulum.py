@@ -31,8 +31,8 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from . import trig
-from .cache import built_once
+from pistonnes.kernels import trig
+from pistonnes.kernels.cache import built_once
 
 f32 = wp.float32
 

@@ -30,9 +30,9 @@ from __future__ import annotations
 
 import warp as wp
 
-from .cpu_target import baseline
-from .series import RUNNING
-from .tuning import WARP_CPU_FLAGS
+from pistonnes.kernels.cpu_target import baseline
+from pistonnes.kernels.series import RUNNING
+from pistonnes.kernels.tuning import WARP_CPU_FLAGS
 
 TILE = 256  # list entries a thread of count_running and scatter_running covers
 # integers only, so any instruction set gives the same bits: the architecture's named

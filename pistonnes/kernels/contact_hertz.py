@@ -17,7 +17,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from .cache import built_once
+from pistonnes.kernels.cache import built_once
 
 
 @built_once

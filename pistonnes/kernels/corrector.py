@@ -15,7 +15,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from .cache import built_once
+from pistonnes.kernels.cache import built_once
 
 BRACKET_AFTER = 8  # corrector iterations before a stalled step is bracketed and bisected
 MAX_PREDICTOR = 5  # highest order of the predictor's extrapolation ([solver] predictor)

@@ -20,9 +20,9 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from ..layout import Model
-from . import models, trig
-from .cache import built_once
+from pistonnes.kernels import models, trig
+from pistonnes.kernels.cache import built_once
+from pistonnes.layout import Model
 
 # kept here for the callers that found them in this module
 SIN_COEFFS, COS_COEFFS = trig.SIN_COEFFS, trig.COS_COEFFS

@@ -43,7 +43,11 @@ benchmarks/RESULTS.md, fourth session: those layouts are in the git history).
 
 import warp as wp
 
-from ..layout import (
+from pistonnes.kernels import corrector, eom, metrics
+from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
+from pistonnes.kernels.tuning import Tuning
+from pistonnes.layout import (
     DIVERGENCE_FACTOR,
     FLAG_DIVERGED,
     S_BRACKETED,
@@ -53,10 +57,6 @@ from ..layout import (
     Model,
     as_model,
 )
-from . import corrector, eom, metrics
-from .cache import built_once
-from .corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
-from .tuning import Tuning
 
 f32 = wp.float32
 f64 = wp.float64

@@ -29,9 +29,9 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from ..layout import PISTON_METRICS, Model
-from . import models
-from .cache import built_once
+from pistonnes.kernels import models
+from pistonnes.kernels.cache import built_once
+from pistonnes.layout import PISTON_METRICS, Model
 
 f32 = wp.float32
 f64 = wp.float64

@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from ..layout import Model
+from pistonnes.layout import Model
 
 
 def contact_law(model: Model) -> ModuleType:

@@ -6,10 +6,10 @@ states, drive values and designs, with the same Warp functions the integrator us
 
 import warp as wp
 
-from ..layout import Model, as_model
-from . import eom
-from .cache import built_once
-from .tuning import cpu_compiler_flags
+from pistonnes.kernels import eom
+from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.tuning import cpu_compiler_flags
+from pistonnes.layout import Model, as_model
 
 
 def acceleration_kernel(real, model):

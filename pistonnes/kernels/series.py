@@ -18,7 +18,10 @@ from __future__ import annotations
 
 import warp as wp
 
-from ..layout import (
+from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.lock import LOCK_FLOOR, LOCK_PERIODS, LOCK_RUN, LOCK_TOLERANCE
+from pistonnes.kernels.tuning import cpu_compiler_flags
+from pistonnes.layout import (
     EXCURSION,
     FLAG_DIVERGED,
     ONE_PENDULUM,
@@ -30,9 +33,6 @@ from ..layout import (
     S_WARMUP,
     Model,
 )
-from .cache import built_once
-from .lock import LOCK_FLOOR, LOCK_PERIODS, LOCK_RUN, LOCK_TOLERANCE
-from .tuning import cpu_compiler_flags
 
 f32 = wp.float32
 f64 = wp.float64

@@ -8,7 +8,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from .cache import built_once
+from pistonnes.kernels.cache import built_once
 
 # sin and cos on [-pi/4, pi/4]: Taylor coefficients in r^2 (degrees 15 and 16 leave a
 # truncation error below 1e-16 there: under one float64 ulp)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, replace
 
-from .cpu_target import cpu_target
+from pistonnes.kernels.cpu_target import cpu_target
 
 ACCEPTS = ("branch", "select")
 ORDERS = ("slots", "params")

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import ConfigError
+from pistonnes.errors import ConfigError
 
 PENALTY_GAP = 1.0  # below the worst feasible value of the generation, in the objective's unit
 

@@ -43,15 +43,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__
-from ..config import Config
-from ..errors import OutputError
-from ..io.atomic import replacing
-from ..io.parquet import write_frame
-from ..robust import reduce_scenarios
-from ..sweep.evaluate import ScenarioEvaluator, objective_arrays, scenario_base_ok
-from .engines import make_engine
-from .spec import OptimizeSpec
+from pistonnes import __version__
+from pistonnes.config import Config
+from pistonnes.errors import OutputError
+from pistonnes.io.atomic import replacing
+from pistonnes.io.parquet import write_frame
+from pistonnes.optimize.engines import make_engine
+from pistonnes.optimize.spec import OptimizeSpec
+from pistonnes.robust import reduce_scenarios
+from pistonnes.sweep.evaluate import ScenarioEvaluator, objective_arrays, scenario_base_ok
 
 MANIFEST = "optimize.json"
 
@@ -211,7 +211,7 @@ def reference_rows(spec: OptimizeSpec, ev: ScenarioEvaluator, pick_rows: pd.Data
     """[optimize.reference] evaluated on the evaluator's scenarios at replicate 2, and
     set against the pick's rows of that replicate: (its rows, a dict per reduction of
     the pick's and the reference's value ± se and the paired difference ± se)."""
-    from ..robust import Objective, reduce_difference
+    from pistonnes.robust import Objective, reduce_difference
 
     ref = spec.reference
     rev = ScenarioEvaluator(spec.scenario_config(ref.config), [], **options)
@@ -356,7 +356,7 @@ def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0, options) -> Opt
         reference=reference,
     )
     if draw_plots:
-        from ..io.plots_optimize import draw_optimize_figures
+        from pistonnes.io.plots_optimize import draw_optimize_figures
 
         result.files = draw_optimize_figures(result, out / "plots")
     result.summary = summary_text(result)

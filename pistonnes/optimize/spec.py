@@ -29,10 +29,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from ..config import Config, canonical_name, column_of, resolve_name
-from ..errors import ConfigError
-from ..robust import Objective
-from ..sweep.spec import SweepSpec, flatten_axes
+from pistonnes.config import Config, canonical_name, column_of, resolve_name
+from pistonnes.errors import ConfigError
+from pistonnes.robust import Objective
+from pistonnes.sweep.spec import SweepSpec, flatten_axes
 
 METHODS = ("cmaes", "nsga2")
 KEYS = (
@@ -170,7 +170,7 @@ def parse_optimize(raw, cfg: Config) -> OptimizeSpec:
 def _reference(raw, cfg: Config, n_objectives: int) -> Reference:
     """[optimize.reference]: name (text) and absorber (a table or tables), validated as
     a config's absorbers are."""
-    from ..config import config_from_dict
+    from pistonnes.config import config_from_dict
 
     where = "[optimize.reference]"
     if not isinstance(raw, dict):
@@ -297,8 +297,8 @@ def load_optimize(path) -> tuple[Config, OptimizeSpec]:
     does) and its [optimize] section; errors are located FILE:LINE like the config's."""
     from pathlib import Path
 
-    from ..config import config_from_dict
-    from ..io.config import load_config_file, located, parse_toml
+    from pistonnes.config import config_from_dict
+    from pistonnes.io.config import load_config_file, located, parse_toml
 
     p = Path(path)
     load_config_file(p) if not p.exists() or p.is_dir() else None  # the loader's own one-line errors

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..io.plots_run import evaluation_windows
-from ..spectra import amplitude_spectrum
-from .studies import StudyResults
+from pistonnes.io.plots_run import evaluation_windows
+from pistonnes.reproduce.studies import StudyResults
+from pistonnes.spectra import amplitude_spectrum
 
 CYCLE = 720.0
 

@@ -15,9 +15,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..statistics import improvement_columns, t_factor
-from .claims import significant
-from .studies import StudyResults
+from pistonnes.reproduce.claims import significant
+from pistonnes.reproduce.studies import StudyResults
+from pistonnes.statistics import improvement_columns, t_factor
 
 METRIC = "severity_top"
 

@@ -29,18 +29,18 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__
-from ..errors import QueryError
-from ..io.atomic import replacing
-from ..io.parquet import read_metadata
-from ..io.plots_report import cubic_linear_figure, noise_figure, remedies_figure, robust_figure
-from ..io.plots_run import draw_run_figures, evaluation_windows
-from ..io.plots_sweep import draw_sweep_maps
-from ..statistics import t_factor
-from .claims import Claim, claims
-from .questions import Answer, answers
-from .studies import SETS, SETS_REDUCED, config_dir, run_studies
-from .verdicts import UNDECIDED, Combined, combine, sets_text
+from pistonnes import __version__
+from pistonnes.errors import QueryError
+from pistonnes.io.atomic import replacing
+from pistonnes.io.parquet import read_metadata
+from pistonnes.io.plots_report import cubic_linear_figure, noise_figure, remedies_figure, robust_figure
+from pistonnes.io.plots_run import draw_run_figures, evaluation_windows
+from pistonnes.io.plots_sweep import draw_sweep_maps
+from pistonnes.reproduce.claims import Claim, claims
+from pistonnes.reproduce.questions import Answer, answers
+from pistonnes.reproduce.studies import SETS, SETS_REDUCED, config_dir, run_studies
+from pistonnes.reproduce.verdicts import UNDECIDED, Combined, combine, sets_text
+from pistonnes.statistics import t_factor
 
 REGENERATE = "scripts/regenerate_docs.sh"
 NUMBER = re.compile(r"[-+]?\d+(?:\.\d+)?")

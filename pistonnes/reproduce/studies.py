@@ -24,14 +24,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..config import Config
-from ..errors import PistonnesError
-from ..io.config import load_config
-from ..io.dataset import read_sweep
-from ..sweep.scan import run_sweep
-from ..sweep.single import drive_frame, history_frame, run_single
-from ..sweep.spec import AxisSpec, SweepSpec
-from ..sweep.starts import replicate_initial
+from pistonnes.config import Config
+from pistonnes.errors import PistonnesError
+from pistonnes.io.config import load_config
+from pistonnes.io.dataset import read_sweep
+from pistonnes.sweep.scan import run_sweep
+from pistonnes.sweep.single import drive_frame, history_frame, run_single
+from pistonnes.sweep.spec import AxisSpec, SweepSpec
+from pistonnes.sweep.starts import replicate_initial
 
 SWEEPS = (
     "fig10",

@@ -13,20 +13,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import __version__
-from ..io.atomic import replacing
-from ..io.dataset import read_sweep
-from ..io.plots_robust import claims_figure, distribution_figure
-from ..optimize.run import run_optimize, score
-from ..optimize.spec import load_optimize
-from ..reproduce.claims import impacts_rule, severity_rule, speed_rule
-from ..reproduce.report import source_commit
-from ..reproduce.verdicts import ORDER, UNDECIDED, combine
-from ..sensitivity import sobol_from_folder
-from ..sweep.evaluate import ScenarioEvaluator
-from ..sweep.reevaluate import integrate_again
-from ..sweep.scan import run_sweep
-from .studies import FULL, PISTON, REDUCED, TABLE1, claim_configs, optimize_text, sobol_config
+from pistonnes import __version__
+from pistonnes.io.atomic import replacing
+from pistonnes.io.dataset import read_sweep
+from pistonnes.io.plots_robust import claims_figure, distribution_figure
+from pistonnes.optimize.run import run_optimize, score
+from pistonnes.optimize.spec import load_optimize
+from pistonnes.reproduce.claims import impacts_rule, severity_rule, speed_rule
+from pistonnes.reproduce.report import source_commit
+from pistonnes.reproduce.verdicts import ORDER, UNDECIDED, combine
+from pistonnes.robust_study.studies import FULL, PISTON, REDUCED, TABLE1, claim_configs, optimize_text, sobol_config
+from pistonnes.sensitivity import sobol_from_folder
+from pistonnes.sweep.evaluate import ScenarioEvaluator
+from pistonnes.sweep.reevaluate import integrate_again
+from pistonnes.sweep.scan import run_sweep
 
 METRIC = "dV_severity_top"
 
@@ -114,8 +114,8 @@ def _robust(work: Path, fig_dir: Path, size, device, log) -> tuple[list[str], li
             }
         rows = ev.evaluate(designs, replicate=3)
         scores = score(rows, spec, ev, seed=3)
-        from ..robust import Objective, reduce_scenarios
-        from ..sweep.evaluate import objective_arrays, scenario_base_ok
+        from pistonnes.robust import Objective, reduce_scenarios
+        from pistonnes.sweep.evaluate import objective_arrays, scenario_base_ok
 
         extra = {}
         for text in ("mean:dV_severity_top", "worst:dV_severity_top", "p_significant:dV_severity_top"):
@@ -399,7 +399,7 @@ def write_study(out: Path, work: Path, device: str | None = None, reduced: bool 
     b_lines, b_files, b_s, _ = _robust(work, fig_dir, size, device, log)
     c_lines, c_files, c_s = _claims(work, fig_dir, size, device, log)
     rel = lambda p: Path(p).relative_to(out).as_posix()  # noqa: E731
-    from ..sweep.devices import resolve_device
+    from pistonnes.sweep.devices import resolve_device
 
     dev = resolve_device(device or "auto")
     total = time.perf_counter() - t0

@@ -19,9 +19,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import Config
-from ..io.config import load_config
-from ..reproduce.studies import MIN_REPLICATES
+from pistonnes.config import Config
+from pistonnes.io.config import load_config
+from pistonnes.reproduce.studies import MIN_REPLICATES
 
 # Table 1 of the seed (SI); L_t is the pendulum's, the other seven the piston's
 TABLE1 = {

@@ -17,8 +17,8 @@ import math
 import sys
 from pathlib import Path
 
-from ..config import config_from_dict, field_spec
-from ..errors import OutputError
+from pistonnes.config import config_from_dict, field_spec
+from pistonnes.errors import OutputError
 
 HEADING = "## (d) Two pendulums against the best single one (the seed's proposed study)"
 ROWS = (
@@ -147,7 +147,7 @@ def section_lines(folder: str | Path, command: str) -> list[str]:
 
 
 def _flat_variables(raw: dict) -> dict:
-    from ..sweep.spec import flatten_axes
+    from pistonnes.sweep.spec import flatten_axes
 
     return flatten_axes(raw)
 

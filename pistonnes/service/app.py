@@ -22,12 +22,12 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from .. import __version__
-from ..errors import ConfigError, OutputError, PistonnesError, QueryError, ServiceError
-from ..io import pid_lock
-from .jobs import DEFAULT_MAX_DESIGNS, Worker
-from .routes import ROUTES, service_error_status
-from .store import Store
+from pistonnes import __version__
+from pistonnes.errors import ConfigError, OutputError, PistonnesError, QueryError, ServiceError
+from pistonnes.io import pid_lock
+from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS, Worker
+from pistonnes.service.routes import ROUTES, service_error_status
+from pistonnes.service.store import Store
 
 DEFAULT_ROOT = Path("results") / "service"
 LOCK = "server.lock"

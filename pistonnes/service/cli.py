@@ -13,9 +13,9 @@ import os
 import sys
 from pathlib import Path
 
-from ..cli_sweep import executor_options
-from ..errors import ServiceError
-from .jobs import DEFAULT_MAX_DESIGNS
+from pistonnes.cli_sweep import executor_options
+from pistonnes.errors import ServiceError
+from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS
 
 TOKEN_VARIABLE = "PISTONNES_TOKEN"
 SERVER_VARIABLE = "PISTONNES_SERVER"
@@ -28,13 +28,13 @@ def _default_server() -> str:
 
 
 def _root(args) -> Path:
-    from .app import DEFAULT_ROOT
+    from pistonnes.service.app import DEFAULT_ROOT
 
     return Path(args.root) if args.root else DEFAULT_ROOT
 
 
 def _client(args):
-    from .client import Client
+    from pistonnes.service.client import Client
 
     token = os.environ.get(TOKEN_VARIABLE)
     if not token:
@@ -48,10 +48,10 @@ def _client(args):
 
 
 def cmd_serve(args) -> int:
-    from ..sweep.executors import check_executor
+    from pistonnes.sweep.executors import check_executor
 
     try:
-        from .app import serve
+        from pistonnes.service.app import serve
     except ModuleNotFoundError as exc:
         raise ServiceError(
             f"pistonnes serve needs the service extra ({exc.name} is not installed); expected pip install -c requirements.lock -e '.[service]'"
@@ -81,8 +81,8 @@ def cmd_serve(args) -> int:
 
 
 def cmd_token(args) -> int:
-    from .store import DATABASE, Store
-    from .tokens import add_token, check_name, revoke_token
+    from pistonnes.service.store import DATABASE, Store
+    from pistonnes.service.tokens import add_token, check_name, revoke_token
 
     root = _root(args)
     if args.action != "list":
@@ -157,7 +157,7 @@ def _wait(client, job: dict) -> dict:
 
 
 def cmd_submit(args) -> int:
-    from ..io.config import load_config_file
+    from pistonnes.io.config import load_config_file
 
     path = Path(args.config)
     load_config_file(path)  # the command line's own check, file and line, before anything is sent

@@ -22,7 +22,7 @@ import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 
-from ..errors import ServiceError
+from pistonnes.errors import ServiceError
 
 TIMEOUT_S = 30.0
 

@@ -28,8 +28,8 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..errors import ConfigError, PistonnesError, ServiceError, SweepCancelled, WorkersLost
-from .store import Store
+from pistonnes.errors import ConfigError, PistonnesError, ServiceError, SweepCancelled, WorkersLost
+from pistonnes.service.store import Store
 
 DEFAULT_MAX_DESIGNS = 20_000_000  # the library's default [sweep] limit
 JOB_NICE = 10  # the job threads' nice value above the server's (_lower_priority)
@@ -54,14 +54,14 @@ def job_folder(root: Path, job_id: str) -> Path:
 
 
 def _located(exc: ConfigError, text: str, name: str) -> ConfigError:
-    from ..io.config import located
+    from pistonnes.io.config import located
 
     return located(exc, text, name) if exc.key else exc
 
 
 def load_job_config(text: str, name: str, base_dir: Path):
     """The Config of a job's TOML text (errors as the command line words them)."""
-    from ..io.config import load_config_text
+    from pistonnes.io.config import load_config_text
 
     return load_config_text(text, where=name, base_dir=base_dir, source="")
 
@@ -95,7 +95,7 @@ def check_traces(cfg, text: str, name: str, traces: Path | None) -> None:
 def check_submission(body: bytes, name: str, max_designs: int, traces: Path | None) -> Submission:
     """Check a submitted config; raises ConfigError (the command line's line) or a
     ServiceError with status 413 (too large) before anything is stored."""
-    from ..sweep.grid import parse_sweep
+    from pistonnes.sweep.grid import parse_sweep
 
     if len(body) > MAX_CONFIG_BYTES:
         raise ServiceError(
@@ -268,7 +268,7 @@ class Worker:
     def _sweep(self, job, cancel: threading.Event):
         run_sweep = self._run_sweep
         if run_sweep is None:
-            from ..sweep.scan import run_sweep
+            from pistonnes.sweep.scan import run_sweep
 
             _import_job_modules()
 
@@ -310,14 +310,14 @@ def _import_job_modules() -> None:
     pays once rather than a request arriving while its maps begin."""
     import matplotlib.figure  # noqa: F401
 
-    from ..io import plots_sweep  # noqa: F401
-    from ..sweep import scan  # noqa: F401
+    from pistonnes.io import plots_sweep  # noqa: F401
+    from pistonnes.sweep import scan  # noqa: F401
 
 
 def _draw_maps(folder: Path) -> None:
     """The maps, drawn in this process: the job thread is the only one drawing, and a
     server that spawned drawing workers would have more processes to end with it."""
-    from ..io.plots_sweep import draw_from_folder
+    from pistonnes.io.plots_sweep import draw_from_folder
 
     draw_from_folder(folder, workers=1)
 

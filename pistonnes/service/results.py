@@ -10,7 +10,7 @@ import os
 import re
 from pathlib import Path
 
-from .store import JobRow
+from pistonnes.service.store import JobRow
 
 TIMINGS = ("queued_s", "compile_s", "kernels_s", "writing_s", "maps_s", "wall_s")
 PLOT_NAME = re.compile(r"^[A-Za-z0-9_.=+-]+$")
@@ -62,7 +62,7 @@ def export_designs(folder: Path, cache: Path) -> Path:
     import pyarrow.dataset as pads
     import pyarrow.parquet as pq
 
-    from ..io.dataset import SweepFolder
+    from pistonnes.io.dataset import SweepFolder
 
     out = cache / "designs.parquet"
     if out.exists():
@@ -110,7 +110,7 @@ def best_json(folder: Path, metric: str, n: int) -> dict:
     and significantly better than the 2-DOF baseline, best first (ΔV [%] and its se),
     with the operating point and rank there; ``robust`` the design whose worst point is
     best, ``default`` the config's own design at each point."""
-    from ..io.best import best_from_folder
+    from pistonnes.io.best import best_from_folder
 
     b = best_from_folder(folder, metric=metric, n=n)
     best = b.best.sort_values(["dV", *b.points], ascending=[False] + [True] * len(b.points), kind="stable")

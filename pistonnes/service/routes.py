@@ -20,12 +20,12 @@ from fastapi import HTTPException, Request
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
-from .. import __version__
-from ..errors import ServiceError
-from .jobs import check_submission, job_folder, new_job_id
-from .results import best_json, export_designs, plot_names, plot_path, status_json
-from .store import FINAL, STATES, JobRow
-from .tokens import authenticate
+from pistonnes import __version__
+from pistonnes.errors import ServiceError
+from pistonnes.service.jobs import check_submission, job_folder, new_job_id
+from pistonnes.service.results import best_json, export_designs, plot_names, plot_path, status_json
+from pistonnes.service.store import FINAL, STATES, JobRow
+from pistonnes.service.tokens import authenticate
 
 # The status routes are coroutines: two indexed SQLite reads (WAL: never blocked by the
 # job thread's writes) are quicker on the event loop than a hop to the thread pool, and

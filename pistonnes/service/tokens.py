@@ -12,8 +12,8 @@ import hashlib
 import re
 import secrets
 
-from ..errors import ServiceError
-from .store import Store, TokenRow
+from pistonnes.errors import ServiceError
+from pistonnes.service.store import Store, TokenRow
 
 PREFIX = "pst_"
 NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.@-]{0,63}$")

@@ -8,15 +8,15 @@ import collections
 
 import numpy as np
 
-from ..config import column_of
-from ..drive.angle_grid import check_trace_speed
-from ..drive.tables import Drive, OperatingPoint, build_drive
-from ..host import available_cores
-from ..layout import Model
-from .grid import Chunk, Grid, config_at
-from .runner import Batch, design_row
-from .scenarios import initial_for
-from .starts import chunk_initial
+from pistonnes.config import column_of
+from pistonnes.drive.angle_grid import check_trace_speed
+from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
+from pistonnes.host import available_cores
+from pistonnes.layout import Model
+from pistonnes.sweep.grid import Chunk, Grid, config_at
+from pistonnes.sweep.runner import Batch, design_row
+from pistonnes.sweep.scenarios import initial_for
+from pistonnes.sweep.starts import chunk_initial
 
 DRIVE_CACHE = 32  # drives kept by a sweep (about 28 MB each on the host at the default horizon)
 

@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import Config
-from ..host import available_cores
-from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import Model
-from .batches import Drives, build_batch
-from .devices import resolve_devices
-from .executors import Job, create_executor, warm_kernels
-from .grid import Chunk, Grid
-from .kernel_tuning import resolve_tuning, tuning_metadata
+from pistonnes.config import Config
+from pistonnes.host import available_cores
+from pistonnes.io.traces import load_pressure_traces, load_speed_traces
+from pistonnes.layout import Model
+from pistonnes.sweep.batches import Drives, build_batch
+from pistonnes.sweep.devices import resolve_devices
+from pistonnes.sweep.executors import Job, create_executor, warm_kernels
+from pistonnes.sweep.grid import Chunk, Grid
+from pistonnes.sweep.kernel_tuning import resolve_tuning, tuning_metadata
 
 
 class ChunkIntegrator:
@@ -102,7 +102,7 @@ def _slice(chunk: Chunk, a: int, b: int) -> Chunk:
 def _join(results, model: Model):
     if len(results) == 1:
         return results[0]
-    from .runner import BatchResult
+    from pistonnes.sweep.runner import BatchResult
 
     return BatchResult(
         stats=np.concatenate([r.stats for r in results]),

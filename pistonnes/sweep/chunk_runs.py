@@ -10,7 +10,7 @@ import concurrent.futures as cf
 import threading
 from collections.abc import Callable
 
-from .executors import Executor
+from pistonnes.sweep.executors import Executor
 
 
 def close_behind(runner: Executor) -> cf.Future:

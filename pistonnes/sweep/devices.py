@@ -13,8 +13,8 @@ import sys
 import tempfile
 import threading
 
-from ..errors import DeviceError
-from ..kernels import wp
+from pistonnes.errors import DeviceError
+from pistonnes.kernels import wp
 
 DRIVER_WARNING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
 

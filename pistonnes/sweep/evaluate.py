@@ -26,12 +26,12 @@ import time
 import numpy as np
 import pandas as pd
 
-from ..config import Config, canonical_name, column_of, field_spec
-from ..errors import ConfigError
-from ..layout import BASELINE, Model
-from .chunk_integrator import ChunkIntegrator
-from .grid import Chunk, Grid, parse_sweep
-from .tables import baseline_tables, design_frame, parameter_units
+from pistonnes.config import Config, canonical_name, column_of, field_spec
+from pistonnes.errors import ConfigError
+from pistonnes.layout import BASELINE, Model
+from pistonnes.sweep.chunk_integrator import ChunkIntegrator
+from pistonnes.sweep.grid import Chunk, Grid, parse_sweep
+from pistonnes.sweep.tables import baseline_tables, design_frame, parameter_units
 
 
 class ScenarioEvaluator:

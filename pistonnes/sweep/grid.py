@@ -23,10 +23,10 @@ from functools import cached_property
 
 import numpy as np
 
-from ..config import Config, column_of
-from ..errors import ConfigError
-from .scenarios import INITIAL_ANGLE, ScenarioSpec, initial_states
-from .spec import axis_kind, check_sweep
+from pistonnes.config import Config, column_of
+from pistonnes.errors import ConfigError
+from pistonnes.sweep.scenarios import INITIAL_ANGLE, ScenarioSpec, initial_states
+from pistonnes.sweep.spec import axis_kind, check_sweep
 
 
 @dataclass(frozen=True)

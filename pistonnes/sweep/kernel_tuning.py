@@ -5,13 +5,13 @@ from __future__ import annotations
 
 import dataclasses
 
-from ..errors import TuningError
+from pistonnes.errors import TuningError
 
 
 def resolve_tuning(tuning):
     """A Tuning from None (the default), a Tuning, or a spec string (Tuning.from_spec,
     'accept=select,slices=4'); a bad spec is a TuningError naming the item."""
-    from ..kernels.tuning import Tuning
+    from pistonnes.kernels.tuning import Tuning
 
     if tuning is None:
         return Tuning()
@@ -39,7 +39,7 @@ def tuning_metadata(tuning, device_is_cuda: bool) -> dict:
         "resolved": tuning.for_device(device_is_cuda).to_dict(),
     }
     if not device_is_cuda:
-        from ..kernels.cpu_target import cpu_target
+        from pistonnes.kernels.cpu_target import cpu_target
 
         meta["cpu_target"] = cpu_target().metadata()
     return meta
@@ -48,7 +48,7 @@ def tuning_metadata(tuning, device_is_cuda: bool) -> dict:
 def _refuse_solver_keys(spec: str) -> None:
     """A [solver] key in a tuning spec (predictor=2, tol=...) changes results, so it is
     the config's to set, hashed and recorded with it: say so rather than 'unknown key'."""
-    from ..config import Solver
+    from pistonnes.config import Solver
 
     solver_keys = {f.name for f in dataclasses.fields(Solver)}
     for item in filter(None, (x.strip() for x in spec.split(","))):

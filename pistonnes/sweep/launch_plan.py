@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..kernels import Tuning, wp
-from ..kernels import active_list as al
-from ..kernels.tuning import IN_FLIGHT_WAVES
+from pistonnes.kernels import Tuning, wp
+from pistonnes.kernels import active_list as al
+from pistonnes.kernels.tuning import IN_FLIGHT_WAVES
 
 MIN_STREAM_DESIGNS = 16384  # fewer designs than this a stream: one stream (no tail to fill)
 LEAD = 2  # cycles a queue's launches may run ahead of the last count the host has read

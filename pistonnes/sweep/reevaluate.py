@@ -34,14 +34,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..config import Config
-from ..errors import QueryError
-from ..io.best import BestDesigns, Reevaluation, with_reevaluation
-from ..layout import BASELINE
-from .chunk_integrator import ChunkIntegrator
-from .grid import parse_sweep
-from .scenarios import REPLICATE_OFFSET
-from .tables import baseline_tables, design_tables
+from pistonnes.config import Config
+from pistonnes.errors import QueryError
+from pistonnes.io.best import BestDesigns, Reevaluation, with_reevaluation
+from pistonnes.layout import BASELINE
+from pistonnes.sweep.chunk_integrator import ChunkIntegrator
+from pistonnes.sweep.grid import parse_sweep
+from pistonnes.sweep.scenarios import REPLICATE_OFFSET
+from pistonnes.sweep.tables import baseline_tables, design_tables
 
 FRESH = 1  # the fresh set of starts the picks are re-evaluated on (the sweep's own is 0)
 
@@ -104,8 +104,8 @@ def reevaluate_best(
     ``fresh`` (io.best.with_reevaluation); ``short``: the robust and default designs'
     rows alone (what the sweep's summary shows). ``device`` None: default_device. A sweep
     without a pick (no design ok) comes back as it is."""
-    from ..io.config import load_config
-    from ..io.dataset import finished_metadata
+    from pistonnes.io.config import load_config
+    from pistonnes.io.dataset import finished_metadata
 
     ids = b.pick_ids(short)
     if not len(ids):

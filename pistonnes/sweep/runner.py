@@ -14,14 +14,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config, Solver
-from ..drive.tables import Drive
-from ..kernels import Tuning, carry_struct, integrator_kernel, trig, wp
-from ..kernels.series import build as series_kernels
-from ..kernels.series import checks_stationarity
-from ..layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
-from .launch_plan import MIN_STREAM_DESIGNS, LaunchPlan  # noqa: F401 (MIN_STREAM_DESIGNS re-exported)
-from .warmup import cycle_seconds, least_warmup
+from pistonnes.config import Config, Solver
+from pistonnes.drive.tables import Drive
+from pistonnes.kernels import Tuning, carry_struct, integrator_kernel, trig, wp
+from pistonnes.kernels.series import build as series_kernels
+from pistonnes.kernels.series import checks_stationarity
+from pistonnes.layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
+from pistonnes.sweep.launch_plan import MIN_STREAM_DESIGNS, LaunchPlan  # noqa: F401 (MIN_STREAM_DESIGNS re-exported)
+from pistonnes.sweep.warmup import cycle_seconds, least_warmup
 
 REALS = {"float64": (wp.float64, np.float64), "float32": (wp.float32, np.float32)}
 
@@ -399,7 +399,7 @@ def evaluate_accelerations(
     with_absorber flag): params [n, len(model.params)], state [n, 2 model.dofs] (q,
     q_dot), drive [n, 3] (ydd + g [m/s^2], tan_phi, F_G [N]) -> [n, model.dofs + 2]
     (e_t_dd, e_b_dd, the absorbers' gamma_dd .., W_top, W_bottom)."""
-    from ..kernels.probe import acceleration_kernel
+    from pistonnes.kernels.probe import acceleration_kernel
 
     wp_real, np_real = REALS[precision]
     model = as_model(model)

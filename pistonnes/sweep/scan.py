@@ -21,20 +21,20 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import __version__
-from ..config import Config, check_plots, without
-from ..errors import ExecutorError, SweepCancelled, WriteFailed
-from ..host import available_cores
-from ..io.dataset import SweepFolder
-from ..io.manifest import Manifest, open_sweep
-from ..io.parquet import to_arrow
-from ..io.plot_spec import figure_count
-from ..io.traces import load_pressure_traces, load_speed_traces
-from ..layout import BASELINE
-from .batches import Drives, build_batch, drive_limited
-from .chunk_runs import Cancelled, close_behind, end_executor, run_chunks, span, spans
-from .devices import remote_devices, resolve_devices
-from .executors import (
+from pistonnes import __version__
+from pistonnes.config import Config, check_plots, without
+from pistonnes.errors import ExecutorError, SweepCancelled, WriteFailed
+from pistonnes.host import available_cores
+from pistonnes.io.dataset import SweepFolder
+from pistonnes.io.manifest import Manifest, open_sweep
+from pistonnes.io.parquet import to_arrow
+from pistonnes.io.plot_spec import figure_count
+from pistonnes.io.traces import load_pressure_traces, load_speed_traces
+from pistonnes.layout import BASELINE
+from pistonnes.sweep.batches import Drives, build_batch, drive_limited
+from pistonnes.sweep.chunk_runs import Cancelled, close_behind, end_executor, run_chunks, span, spans
+from pistonnes.sweep.devices import remote_devices, resolve_devices
+from pistonnes.sweep.executors import (
     DEFAULT_EXECUTOR,
     Executor,
     Job,
@@ -43,10 +43,17 @@ from .executors import (
     runs_elsewhere,
     warm_kernels,
 )
-from .grid import Grid, parse_sweep
-from .kernel_tuning import resolve_tuning, tuning_metadata
-from .progress import NOMINAL_STEPS_S, ProgressClock, SweepProgress, Work, inverse_rpm_sum, mean_inverse_rpm
-from .tables import _baseline_rows, baseline_tables, design_tables, parameter_units, scenario_metadata
+from pistonnes.sweep.grid import Grid, parse_sweep
+from pistonnes.sweep.kernel_tuning import resolve_tuning, tuning_metadata
+from pistonnes.sweep.progress import (
+    NOMINAL_STEPS_S,
+    ProgressClock,
+    SweepProgress,
+    Work,
+    inverse_rpm_sum,
+    mean_inverse_rpm,
+)
+from pistonnes.sweep.tables import _baseline_rows, baseline_tables, design_tables, parameter_units, scenario_metadata
 
 GPU_CHUNK = 1 << 18  # enough threads to fill an H100 several times over
 CPU_CHUNK_MAX = 4096
@@ -152,7 +159,7 @@ class _Plan:
 def _plan(config, executor, tuning, device, chunk_size, workers, executor_options) -> _Plan:
     """Everything that can be checked before the folder is touched: the config and its
     sweep, the traces against every swept speed, the devices, the executor, the tuning."""
-    from ..io.config import load_config
+    from pistonnes.io.config import load_config
 
     cfg = config if isinstance(config, Config) else load_config(config)
     tuning = resolve_tuning(tuning)

@@ -38,8 +38,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import field_spec, resolve_name
-from ..errors import ConfigError
+from pistonnes.config import field_spec, resolve_name
+from pistonnes.errors import ConfigError
 
 DISTRIBUTIONS = ("uniform", "normal", "triangular")
 INITIAL_ANGLE = "gamma0"  # the pendulum's initial angle [rad]
@@ -72,7 +72,7 @@ class Uncertain:
         """'drive', 'piston' or 'initial': what a change of it invalidates."""
         if self.name == INITIAL_ANGLE:
             return "initial"
-        from .spec import axis_kind
+        from pistonnes.sweep.spec import axis_kind
 
         return axis_kind(self.name)
 

@@ -8,16 +8,16 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..config import Config
-from ..drive.tables import Drive, OperatingPoint, build_drive
-from ..errors import ConfigError
-from ..io.traces import load_pressure_traces, load_speed_traces
-from ..kernels.lock import locked_cycles
-from ..kernels.series import peak_angles
-from ..layout import BASELINE, EXCURSION, HISTORY, ONE_PENDULUM, S_STEPS
-from ..statistics import improvement_columns, metric_columns
-from .devices import resolve_device
-from .runner import Batch, design_row, integrate
+from pistonnes.config import Config
+from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
+from pistonnes.errors import ConfigError
+from pistonnes.io.traces import load_pressure_traces, load_speed_traces
+from pistonnes.kernels.lock import locked_cycles
+from pistonnes.kernels.series import peak_angles
+from pistonnes.layout import BASELINE, EXCURSION, HISTORY, ONE_PENDULUM, S_STEPS
+from pistonnes.statistics import improvement_columns, metric_columns
+from pistonnes.sweep.devices import resolve_device
+from pistonnes.sweep.runner import Batch, design_row, integrate
 
 
 @dataclass
@@ -54,12 +54,12 @@ def run_single(
     pistonnes.kernels.Tuning or its spec (speed only); initial: [6] the start of both
     models (e_t, e_b, gamma [m, m, rad], then their rates), the baseline reading the
     piston's part, or None for MODEL.md's (centred, along the axis, at rest)."""
-    from ..io.config import load_config
-    from .kernel_tuning import resolve_tuning
+    from pistonnes.io.config import load_config
+    from pistonnes.sweep.kernel_tuning import resolve_tuning
 
     cfg = load_config(cfg)
     if cfg.n_absorbers > 1:
-        from ..io.config import locate_later_error
+        from pistonnes.io.config import locate_later_error
 
         raise locate_later_error(
             cfg,

@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..config import Config, canonical_name, column_of, field_spec, resolve_name
-from ..errors import ConfigError, shown
-from .scenarios import INITIAL_ANGLE, ScenarioSpec
+from pistonnes.config import Config, canonical_name, column_of, field_spec, resolve_name
+from pistonnes.errors import ConfigError, shown
+from pistonnes.sweep.scenarios import INITIAL_ANGLE, ScenarioSpec
 
 # piston keys that change the drive (reciprocating mass, rod angle) besides the baseline
 DRIVE_PISTON_KEYS = {"piston.m_pis", "piston.m_pin", "piston.C_p"}

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .scenarios import INITIAL_ANGLE
+from pistonnes.sweep.scenarios import INITIAL_ANGLE
 
 STARTS_KEY = 0x57A7  # keeps the starts' stream apart from the scenarios' and the design sampler's
 START_COLUMNS = ("start_e_t", "start_e_b", "start_gamma")  # the replicates table's columns of a start [m, m, rad]

@@ -23,17 +23,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from ..config import column_of, field_spec
-from ..layout import METRIC_NAMES, as_model
-from ..statistics import (
+from pistonnes.config import column_of, field_spec
+from pistonnes.layout import METRIC_NAMES, as_model
+from pistonnes.statistics import (
     PENDULUM_ONLY,
     improvement_columns,
     metric_columns,
     replicate_improvements,
     replicate_summary,
 )
-from .grid import Chunk, Grid
-from .starts import START_COLUMNS, chunk_initial
+from pistonnes.sweep.grid import Chunk, Grid
+from pistonnes.sweep.starts import START_COLUMNS, chunk_initial
 
 BASE_COLUMNS = ("status", "cycles", "stationary", "warmup_used", "replicates")  # a design's base_* besides the metrics
 

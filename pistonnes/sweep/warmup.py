@@ -18,8 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.series import checks_stationarity
-from ..layout import Model, as_model
+from pistonnes.kernels.series import checks_stationarity
+from pistonnes.layout import Model, as_model
 
 
 def least_warmup(

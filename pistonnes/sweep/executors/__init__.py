@@ -42,13 +42,13 @@ import time
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
-from ...config import Solver
-from ...errors import ExecutorError
-from ...layout import BASELINE, Model, as_model
+from pistonnes.config import Solver
+from pistonnes.errors import ExecutorError
+from pistonnes.layout import BASELINE, Model, as_model
 
 if TYPE_CHECKING:
-    from ...kernels import Tuning
-    from ..runner import Batch, BatchResult
+    from pistonnes.kernels import Tuning
+    from pistonnes.sweep.runner import Batch, BatchResult
 
 # name -> "module:class", imported when asked for (an executor's own dependencies, a
 # cluster client say, load only when it is used)
@@ -162,8 +162,8 @@ def warm_kernels(solver: Solver, device: str, model: Model | bool, tuning: Tunin
     before its chunks start: the 2-DOF baseline's and ``model``'s (a layout.Model, or the
     older with_absorber flag); returns the seconds it took. Worker processes then load
     them from the cache."""
-    from ...kernels import Tuning, integrator_kernel, wp
-    from ..runner import REALS
+    from pistonnes.kernels import Tuning, integrator_kernel, wp
+    from pistonnes.sweep.runner import REALS
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]

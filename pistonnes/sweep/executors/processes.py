@@ -14,9 +14,9 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 
-from ...host import available_cores, follow_parent
-from . import Job
-from .local import run_job
+from pistonnes.host import available_cores, follow_parent
+from pistonnes.sweep.executors import Job
+from pistonnes.sweep.executors.local import run_job
 
 # a CUDA worker's workspace, kept from one job to the next (one per worker process)
 _WORKSPACE: dict = {}
@@ -25,7 +25,7 @@ _WORKSPACE: dict = {}
 def _run_in_worker(job: Job, device: str, tuning, capacity: int, precision: str):
     if device == "cpu":
         return run_job(job, device, tuning)
-    from ..runner import Workspace
+    from pistonnes.sweep.runner import Workspace
 
     key = (device, job.model.shape)  # the baseline shares the one-pendulum layout
     ws = _WORKSPACE.get(key)
@@ -67,7 +67,7 @@ class ProcessExecutor:
     @property
     def description(self) -> str:
         if self.cuda:
-            from ..devices import device_description
+            from pistonnes.sweep.devices import device_description
 
             return ", ".join(device_description(d) + " (worker process)" for d in self.devices)
         return f"cpu ({self.workers} worker process{'es' if self.workers > 1 else ''})"

@@ -54,9 +54,9 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from ...errors import ExecutorError, WorkersLost
-from ...host import available_cores, descendants, end_with_this_process
-from . import Job
+from pistonnes.errors import ExecutorError, WorkersLost
+from pistonnes.host import available_cores, descendants, end_with_this_process
+from pistonnes.sweep.executors import Job
 
 NAME = "ray"
 CONNECT_PROBE_S = 5.0  # for the head's port to answer before anything is written
@@ -114,7 +114,7 @@ def _seconds(options: dict, key: str, default: float) -> float:
 def _code_digest() -> str:
     """SHA-256 of this pistonnes' Python sources and version: actors kept warm by one
     version of the code are never taken over by another."""
-    from ... import __version__
+    from pistonnes import __version__
 
     root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     digest = hashlib.sha256(f"{__version__} {sys.version}".encode())
@@ -162,7 +162,7 @@ class _ChunkWorker:
     def where(self) -> dict:
         import ray
 
-        from ..devices import device_description
+        from pistonnes.sweep.devices import device_description
 
         self._touch()
         name = device_description(self.device)
@@ -173,7 +173,7 @@ class _ChunkWorker:
         """Load the sweep's kernels on this actor's device (compiled once into this
         node's Warp cache); the seconds it took, about none once loaded. A kept actor
         takes the latest sweep's ``keep_s`` [s]."""
-        from . import warm_kernels
+        from pistonnes.sweep.executors import warm_kernels
 
         if keep_s > 0 and self.keep_s > 0:
             self.keep_s = float(keep_s)
@@ -181,8 +181,8 @@ class _ChunkWorker:
             return warm_kernels(solver, self.device, model, self.tuning)
 
     def run(self, job: Job):
-        from ..runner import Workspace
-        from .local import run_job
+        from pistonnes.sweep.executors.local import run_job
+        from pistonnes.sweep.runner import Workspace
 
         with self._using():
             ws = getattr(self._local, "workspace", None)
