@@ -3,7 +3,7 @@ capture; docs/model.md, "NES capture"; the figure docs/model/capture.png).
 
 A lightly damped pendulum absorber has more than one long-run behaviour, and which one a
 run ends in depends on where it starts. This script integrates one design from two of
-the starts ``[solver] replicates`` draws (pistonnes.sweep.starts, start_seed 1 and
+the starts ``[solver] replicates`` draws (pistonnes.solver.starts, start_seed 1 and
 start_angle 0.2 rad: the defaults) with a fixed horizon of CYCLES engine cycles, and
 draws each start's per-cycle peak pendulum angle and skirt-top severity, the cycles the
 lock rule (kernels/lock.py) calls locked filled, beside the 2-DOF piston's severity
@@ -35,9 +35,9 @@ sys.path.insert(0, str(ROOT))
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
 from pistonnes.kernels.lock import LOCK_FLOOR, LOCK_RUN, LOCK_TOLERANCE, locked_cycles  # noqa: E402
-from pistonnes.layout import BASELINE, ONE_PENDULUM, SERIES, P  # noqa: E402
-from pistonnes.sweep.runner import Batch, design_row, integrate  # noqa: E402
-from pistonnes.sweep.starts import replicate_initial  # noqa: E402
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM, SERIES, P  # noqa: E402
+from pistonnes.solver.runner import Batch, design_row, integrate  # noqa: E402
+from pistonnes.solver.starts import replicate_initial  # noqa: E402
 
 CYCLES = 100  # engine cycles from the start, all kept (a fixed horizon: no early stop)
 REPLICATES = 8  # starts drawn per design, as [solver] replicates = 8 would
@@ -59,7 +59,7 @@ def _config(speed_rpm: float, cycles: int = CYCLES) -> Config:
 
 def run(speed_rpm: float, designs: list[tuple[float, float]], starts: int, model=ONE_PENDULUM, cycles: int = CYCLES):
     """Per-cycle series [len(designs) * starts, cycles, n_series] of (k_t, c_t) designs at
-    ``speed_rpm``, each from start 0..starts-1 of pistonnes.sweep.starts (row i starts + r:
+    ``speed_rpm``, each from start 0..starts-1 of pistonnes.solver.starts (row i starts + r:
     start r of design i), and the starts [starts, 6]."""
     cfg = _config(speed_rpm, cycles)
     s = cfg.solver

@@ -16,11 +16,11 @@ import time
 
 import numpy as np
 
+from pistonnes.analysis.estimates import metric_columns
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.statistics import metric_columns
-from pistonnes.sweep.devices import resolve_device
-from pistonnes.sweep.runner import Batch, design_row, integrate
+from pistonnes.solver.devices import resolve_device
+from pistonnes.solver.runner import Batch, design_row, integrate
 
 COLUMNS = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
 

@@ -30,8 +30,8 @@ import dataclasses, json, sys
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from pistonnes.config import Config
-from pistonnes.sweep.runner import Batch, integrate
-from pistonnes.layout import S_STEPS
+from pistonnes.solver.runner import Batch, integrate
+from pistonnes.model.layout import S_STEPS
 from benchmarks.integrator import horizon_drive, random_designs
 n, steps, precision, tol, device = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5]), sys.argv[6]
 cfg = Config()
@@ -67,8 +67,8 @@ def main(argv=None):
 
     from benchmarks.integrator import horizon_drive, random_designs, variant
     from pistonnes.config import Config
-    from pistonnes.layout import S_EVALS, S_STEPS, pendulums
-    from pistonnes.sweep.runner import Batch, Workspace, integrate
+    from pistonnes.model.layout import S_EVALS, S_STEPS, pendulums
+    from pistonnes.solver.runner import Batch, Workspace, integrate
 
     drive = horizon_drive(args.steps)
     sizes = [int(x) for x in args.n.split(",")]

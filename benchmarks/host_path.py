@@ -34,9 +34,9 @@ import json, resource, sys, time
 t0 = time.perf_counter()
 phase, folder, workers = sys.argv[1], sys.argv[2], int(sys.argv[3])
 if phase == "maps":
-    from pistonnes.io.plots_sweep import draw_from_folder
+    from pistonnes.plots.sweep import draw_from_folder
 elif phase == "best":
-    from pistonnes.cli import _best_lines
+    from pistonnes.cli.main import _best_lines
 import numpy, pandas, pyarrow  # noqa: the imports a sweep has made by then
 def cpu():
     own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
@@ -181,9 +181,9 @@ import numpy as np
 from pistonnes.io.config import load_config_text
 from pistonnes.io.dataset import SweepFolder
 from pistonnes.io.parquet import to_arrow
-from pistonnes.layout import BASELINE, ONE_PENDULUM, S_CYCLES, S_MAXITER_STEPS, S_STATIONARY, S_BORE_MIN, S_STEPS, S_EVALS, S_WARMUP
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM, S_CYCLES, S_MAXITER_STEPS, S_STATIONARY, S_BORE_MIN, S_STEPS, S_EVALS, S_WARMUP
 from pistonnes.sweep.grid import parse_sweep
-from pistonnes.sweep.runner import BatchResult
+from pistonnes.solver.runner import BatchResult
 from pistonnes.sweep.tables import baseline_frame, design_frame, parameter_units
 t1 = time.perf_counter()
 rows, out = int(sys.argv[1]), sys.argv[2]

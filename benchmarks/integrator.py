@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive  # noqa: E402
-from pistonnes.layout import (  # noqa: E402
+from pistonnes.model.layout import (  # noqa: E402
     FLAG_OK,
     MEAN,
     ONE_PENDULUM,
@@ -45,8 +45,8 @@ from pistonnes.layout import (  # noqa: E402
     pendulums,
     stat_column,
 )
-from pistonnes.sweep.devices import device_description, resolve_device  # noqa: E402
-from pistonnes.sweep.runner import Batch, Workspace, design_row, integrate, model_row  # noqa: E402
+from pistonnes.solver.devices import device_description, resolve_device  # noqa: E402
+from pistonnes.solver.runner import Batch, Workspace, design_row, integrate, model_row  # noqa: E402
 
 
 def random_designs(n: int, seed: int = 0, pendulums_on_pin: int = 1) -> np.ndarray:

@@ -104,7 +104,7 @@ def main(argv=None):
     from benchmarks.integrator import variant
     from pistonnes.config import Config
     from pistonnes.kernels import integrator_kernel
-    from pistonnes.layout import pendulums
+    from pistonnes.model.layout import pendulums
 
     ptxas = ptxas_path()
     work = Path(args.keep or tempfile.mkdtemp(prefix="pistonnes-ptx-"))

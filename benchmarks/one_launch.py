@@ -17,7 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.integrator import horizon_drive, random_designs  # noqa: E402
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.kernels import Tuning  # noqa: E402
-from pistonnes.sweep.runner import Batch, integrate  # noqa: E402
+from pistonnes.solver.runner import Batch, integrate  # noqa: E402
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 262144
 steps = int(sys.argv[2]) if len(sys.argv) > 2 else 2000

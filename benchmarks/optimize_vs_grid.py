@@ -26,12 +26,12 @@ from pathlib import Path
 import numpy as np
 
 import pistonnes
-from pistonnes.io.best import best_from_folder
-from pistonnes.io.plot_spec import PlotsSpec
+from pistonnes.analysis.best import best_from_folder
+from pistonnes.config.plots import PlotsSpec
+from pistonnes.config.sweep import SweepSpec
+from pistonnes.optimize.evaluate import ScenarioEvaluator
 from pistonnes.optimize.run import run_optimize, score
 from pistonnes.optimize.spec import parse_optimize
-from pistonnes.sweep.evaluate import ScenarioEvaluator
-from pistonnes.sweep.spec import SweepSpec
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEEDS = [3000.0 + 200.0 * k for k in range(7)]

@@ -44,7 +44,7 @@ def main(argv=None):
     from pistonnes.kernels.active_list import KERNELS as ACTIVE_LIST_KERNELS
     from pistonnes.kernels.probe import acceleration_kernel
     from pistonnes.kernels.series import build as series_kernels
-    from pistonnes.layout import pendulums
+    from pistonnes.model.layout import pendulums
 
     order = Config().solver.predictor
     tuning = Tuning().for_device(True)

@@ -67,7 +67,7 @@ RUN_S = 1200.0
 def child(args) -> None:
     """One end-to-end sweep, as `pistonnes sweep` makes it, with the mode's executor."""
     from pistonnes.io.config import load_config_file
-    from pistonnes.io.plots_sweep import draw_from_folder
+    from pistonnes.plots.sweep import draw_from_folder
     from pistonnes.sweep.scan import run_sweep
 
     executor, options, _ = MODES[args.device][args.child]

@@ -7,7 +7,7 @@ then says little about the design. For each design of a grid spanning c_t 0-0.04
 (0 and 0.0015 included), k_t 10-110, two engine speeds, two pendulum lengths and two mass
 ratios:
 
-- A, the default: ``replicates`` starts of fresh set 0 (pistonnes.sweep.starts), each
+- A, the default: ``replicates`` starts of fresh set 0 (pistonnes.solver.starts), each
   with the default solver (warm-up until stationary, eval_cycles evaluation cycles); its
   mean and standard error as the sweep reports them (statistics.replicate_summary);
 - B, an independent long estimate: LONG_STARTS other starts (fresh set 1), each after
@@ -39,13 +39,13 @@ import pandas as pd
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pistonnes.analysis.estimates import metric_columns, replicate_summary  # noqa: E402
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
-from pistonnes.host import available_cores  # noqa: E402
-from pistonnes.layout import P  # noqa: E402
-from pistonnes.statistics import metric_columns, replicate_summary  # noqa: E402
-from pistonnes.sweep.runner import Batch, design_row, integrate  # noqa: E402
-from pistonnes.sweep.starts import replicate_initial  # noqa: E402
+from pistonnes.model.layout import P  # noqa: E402
+from pistonnes.solver.host import available_cores  # noqa: E402
+from pistonnes.solver.runner import Batch, design_row, integrate  # noqa: E402
+from pistonnes.solver.starts import replicate_initial  # noqa: E402
 
 METRICS = ("severity_top", "severity_bottom", "energy")
 C_T = (0.0, 0.0015, 0.0025, 0.005, 0.01, 0.02, 0.045)

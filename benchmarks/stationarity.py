@@ -30,9 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
-from pistonnes.host import available_cores  # noqa: E402
-from pistonnes.layout import MEAN, S_STATIONARY, S_WARMUP, SE, P, stat_column  # noqa: E402
-from pistonnes.sweep.runner import Batch, design_row, integrate  # noqa: E402
+from pistonnes.model.layout import MEAN, S_STATIONARY, S_WARMUP, SE, P, stat_column  # noqa: E402
+from pistonnes.solver.host import available_cores  # noqa: E402
+from pistonnes.solver.runner import Batch, design_row, integrate  # noqa: E402
 from tests.helpers import drawn_starts  # noqa: E402
 from tests.reference import series_numpy  # noqa: E402
 

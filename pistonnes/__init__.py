@@ -22,15 +22,15 @@ _API = {
     "SweepProgress": ("pistonnes.sweep.progress", "SweepProgress"),
     "read_sweep": ("pistonnes.io.dataset", "read_sweep"),
     "PartialSweepWarning": ("pistonnes.io.dataset", "PartialSweepWarning"),
-    "run_single": ("pistonnes.sweep.single", "run_single"),
+    "run_single": ("pistonnes.solver.single", "run_single"),
     "Executor": ("pistonnes.sweep.executors", "Executor"),
     "Job": ("pistonnes.sweep.executors", "Job"),
     "executor_names": ("pistonnes.sweep.executors", "executor_names"),
     "Tuning": ("pistonnes.kernels.tuning", "Tuning"),
     "build_drive": ("pistonnes.drive.tables", "build_drive"),
     "OperatingPoint": ("pistonnes.drive.tables", "OperatingPoint"),
-    "Batch": ("pistonnes.sweep.runner", "Batch"),
-    "integrate": ("pistonnes.sweep.runner", "integrate"),
+    "Batch": ("pistonnes.solver.runner", "Batch"),
+    "integrate": ("pistonnes.solver.runner", "integrate"),
 }
 _ERRORS = (
     "PistonnesError",

@@ -1,5 +1,5 @@
 import sys
 
-from pistonnes.cli import main
+from pistonnes.cli.main import main
 
 sys.exit(main())

@@ -1,7 +1,7 @@
 """The errors that are the user's to fix, each a typed exception with a one-line message.
 
 Library code raises these with messages worded for a Python caller (``resume=True``,
-"another folder"); the command line (``pistonnes.cli``) words the ones that name its
+"another folder"); the command line (``pistonnes.cli.main``) words the ones that name its
 flags (``--resume``, ``--out``) from their attributes. Every message names the key or
 path, the value and what was expected.
 """

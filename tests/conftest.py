@@ -36,7 +36,7 @@ def pytest_collection_modifyitems(config, items):
     cuda_tests = [item for item in items if "cuda" in item.keywords]
     if not cuda_tests:
         return
-    from pistonnes.sweep.devices import cuda_count
+    from pistonnes.solver.devices import cuda_count
 
     if cuda_count() == 0:
         skip = pytest.mark.skip(reason="no CUDA device on this machine")

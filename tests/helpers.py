@@ -8,13 +8,12 @@ import warnings
 import numpy as np
 import pandas as pd
 
+from pistonnes.analysis.estimates import metric_columns
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
-from pistonnes.layout import ONE_PENDULUM, PARAMS, H, Model, as_model
-from pistonnes.statistics import metric_columns
-from pistonnes.sweep.runner import Batch, design_row, integrate
-from pistonnes.sweep.scenarios import initial_for
-from pistonnes.sweep.starts import replicate_initial, start_draws
+from pistonnes.model.layout import ONE_PENDULUM, PARAMS, H, Model, as_model
+from pistonnes.solver.runner import Batch, design_row, integrate
+from pistonnes.solver.starts import initial_for, replicate_initial, start_draws
 
 
 def params_dict(cfg: Config | None = None, **changes) -> dict:
@@ -45,7 +44,7 @@ def pendulum_design(model: Model, base: dict, *pendulums: dict) -> dict:
 
 def drawn_starts(clearance, seed: int, model: Model | bool = ONE_PENDULUM, fresh: int = 0) -> np.ndarray:
     """Initial rows [n, 2 model.dofs], one start of its own per row, drawn from ``seed``
-    as the replicates' are (row i takes start i of pistonnes.sweep.starts.start_draws(n,
+    as the replicates' are (row i takes start i of pistonnes.solver.starts.start_draws(n,
     seed, fresh)): the eccentricities uniform in (-c, c) with the row's clearance c [m]
     (``clearance``, [n]), every pendulum at one angle uniform in [-start_angle,
     start_angle] [rad], at rest. The statistical tests start their trajectories here, so
@@ -60,7 +59,7 @@ def drawn_starts(clearance, seed: int, model: Model | bool = ONE_PENDULUM, fresh
 def replicated(batch: Batch, s: Solver, model: Model | bool, k: int, seed: int, device: str = "cpu") -> pd.DataFrame:
     """Each design of ``batch`` (its rows, op_index and drives; not its initial states)
     integrated from the k starts that ``[solver] replicates = k``, ``start_seed = seed``
-    draw (pistonnes.sweep.starts: start r the same for every design), with solver ``s``.
+    draw (pistonnes.solver.starts: start r the same for every design), with solver ``s``.
     Per design: ``starts_ok``, the starts that ended ok, and for each metric its mean over
     them and the standard error from their spread (sd / sqrt(starts_ok)): about a Student
     t with starts_ok - 1 degrees of freedom around the design's mean over starts, whatever

@@ -10,7 +10,7 @@ the designs' files and the baselines' file, the rows in design_id (op_id) order 
 columns the kernels compute, each metric's mean, _std and _se and the run's own columns
 (RUN_COLUMNS), in name order, each as its name, its kind and its values' bytes
 (little-endian float64 with one NaN pattern, int64, bool, UTF-8 text) with its nulls.
-The columns derived from those (dV_*, base_*: pistonnes.statistics) and any column added
+The columns derived from those (dV_*, base_*: pistonnes.analysis.estimates) and any column added
 later are left out, so that the digest changes when what the kernels compute changes.
 """
 
@@ -73,7 +73,7 @@ def committed() -> dict[str, str]:
 
 
 def _computed(column: str) -> bool:
-    from pistonnes.layout import METRIC_NAMES
+    from pistonnes.model.layout import METRIC_NAMES
 
     base = column.removesuffix("_std").removesuffix("_se")
     return base in METRIC_NAMES or column in RUN_COLUMNS
@@ -105,7 +105,7 @@ def main(argv=None) -> int:
     ap.add_argument("--write", action="store_true", help=f"record the digests in {DIGESTS.relative_to(ROOT)}")
     args = ap.parse_args(argv)
     from pistonnes.kernels.cpu_target import cpu_target
-    from pistonnes.sweep.devices import init_warp
+    from pistonnes.solver.devices import init_warp
 
     init_warp("cpu")  # before the target is chosen: LLVM's reading of the CPU, on any OS
     target = cpu_target()

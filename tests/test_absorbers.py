@@ -14,13 +14,13 @@ import pyarrow.parquet as pq
 import pytest
 
 import pistonnes
-from pistonnes.cli import main
+from pistonnes.cli.main import main
 from pistonnes.config import column_of, config_from_dict
 from pistonnes.errors import ConfigError, ConfigMismatch
+from pistonnes.optimize.evaluate import ScenarioEvaluator
 from pistonnes.optimize.spec import parse_optimize
-from pistonnes.sweep.evaluate import ScenarioEvaluator
+from pistonnes.solver.starts import initial_for, initial_states
 from pistonnes.sweep.scan import sweep_hash
-from pistonnes.sweep.scenarios import initial_for, initial_states
 
 # a fixed warm-up and few cycles: these tests check the path, not the physics' settling
 FEW = "[solver]\nwarmup_cycles = 1\nmax_warmup_cycles = 1\neval_cycles = 2\n"

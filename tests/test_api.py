@@ -56,11 +56,11 @@ def test_a_bad_plots_section_in_toml_text_fails_at_load_with_its_line():
 
 
 def test_importing_the_sweep_layer_imports_no_matplotlib():
-    """The sweep layer validates [plots] with pistonnes.io.plot_spec, not the drawing
+    """The sweep layer validates [plots] with pistonnes.config.plots, not the drawing
     module: a service that runs sweeps need not load matplotlib."""
     code = (
         "import sys, pistonnes, pistonnes.sweep.scan, pistonnes.sweep.executors.local, "
-        "pistonnes.sweep.executors.processes, pistonnes.io.plot_spec, pistonnes.io.config\n"
+        "pistonnes.sweep.executors.processes, pistonnes.config.plots, pistonnes.io.config\n"
         "pistonnes.load_config(sys.argv[1]); pistonnes.run_sweep; pistonnes.read_sweep\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))"
     )
@@ -235,7 +235,7 @@ def test_resuming_with_other_settings_is_refused_naming_them(tmp_path, changes, 
 
 
 def test_the_command_line_words_the_refusal_with_its_flags(tmp_path, capsys):
-    from pistonnes.cli import main
+    from pistonnes.cli.main import main
 
     out = started(tmp_path)
     cfg = tmp_path / "other.toml"
@@ -262,7 +262,7 @@ def test_a_resume_on_another_kind_of_device_is_refused(tmp_path):
 def test_a_resume_with_another_chunk_size_is_refused_and_the_same_or_none_is_honoured(tmp_path, capsys):
     """A resumed sweep keeps its chunking (its files are per chunk): an explicit other
     chunk size is refused, naming both, never silently ignored."""
-    from pistonnes.cli import main
+    from pistonnes.cli.main import main
     from pistonnes.errors import ChunkSizeMismatch
 
     out = started(tmp_path, chunk_size=4)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pistonnes.cli import main
+from pistonnes.cli.main import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -557,7 +557,7 @@ def run_case(tmp: Path, files: dict, argv: list[str], env: dict | None = None) -
 
 
 def cuda_present() -> bool:
-    from pistonnes.sweep.devices import cuda_count
+    from pistonnes.solver.devices import cuda_count
 
     return cuda_count() > 0
 

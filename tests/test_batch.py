@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from pistonnes.config import Config
-from pistonnes.layout import METRIC_NAMES, S_CYCLES
-from pistonnes.sweep.runner import Batch, integrate
+from pistonnes.model.layout import METRIC_NAMES, S_CYCLES
+from pistonnes.solver.runner import Batch, integrate
 
 from .helpers import column, engine_drive, params_array, params_dict, replicate_z, replicated, solver
 

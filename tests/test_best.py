@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from pistonnes.analysis.best import best_designs, best_from_folder, best_text
 from pistonnes.errors import QueryError
-from pistonnes.io.best import best_designs, best_from_folder, best_text
 
 ROOT = Path(__file__).resolve().parents[1]
 AXES = [

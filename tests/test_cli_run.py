@@ -7,8 +7,8 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 
-from pistonnes.layout import METRIC_NAMES
-from pistonnes.statistics import IMPROVED
+from pistonnes.analysis.estimates import IMPROVED
+from pistonnes.model.layout import METRIC_NAMES
 
 FIGURES = (
     "eccentricities.png",

@@ -4,7 +4,7 @@ conservation of energy when nothing dissipates, with one pendulum and with two."
 import numpy as np
 import pytest
 
-from pistonnes.layout import S_MAXITER_STEPS, pendulums
+from pistonnes.model.layout import S_MAXITER_STEPS, pendulums
 
 from .helpers import column, constant_drive, params_dict, pendulum_design, run
 

@@ -9,7 +9,7 @@ import pytest
 
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.sweep.runner import Batch, design_row
+from pistonnes.solver.runner import Batch, design_row
 
 from .helpers import replicated
 

@@ -11,7 +11,7 @@ import pytest
 
 from pistonnes.kernels import Tuning
 from pistonnes.kernels import cpu_target as ct
-from pistonnes.sweep.kernel_tuning import tuning_metadata
+from pistonnes.solver.kernel_tuning import tuning_metadata
 
 ROOT = Path(__file__).resolve().parents[1]
 V3 = frozenset(ct.X86_64_V3_FEATURES) | {"avx512f", "64bit"}
@@ -37,7 +37,7 @@ def test_no_kernel_is_built_for_the_host_cpu():
 
     from pistonnes.kernels import active_list, series
     from pistonnes.kernels.probe import acceleration_kernel
-    from pistonnes.layout import ONE_PENDULUM
+    from pistonnes.model.layout import ONE_PENDULUM
 
     target = ct.cpu_target().flag
     flags = [Tuning().kernel_options(p)["module_options"]["cpu_compiler_flags"] for p in ("float64", "float32")]
@@ -58,7 +58,7 @@ def test_no_kernel_is_built_for_the_host_cpu():
 def test_llvm_and_proc_cpuinfo_agree_on_the_target():
     """The target must not depend on whether Warp was initialised when it was chosen:
     LLVM's features (after wp.init) and /proc/cpuinfo's (before) give the same one."""
-    from pistonnes.sweep.devices import init_warp
+    from pistonnes.solver.devices import init_warp
 
     init_warp("cpu")
     llvm = ct._llvm_features()
@@ -81,9 +81,9 @@ import numpy as np
 from pistonnes.kernels import cpu_target as ct
 ct.host_features = lambda: (frozenset(ct.X86_64_V3_FEATURES) - {"fma"}, "llvm")  # an x86 CPU without FMA
 from pistonnes.kernels import Tuning
-from pistonnes.layout import MEAN, stat_column
-from pistonnes.sweep.kernel_tuning import tuning_metadata
-from pistonnes.sweep.runner import Batch, integrate
+from pistonnes.model.layout import MEAN, stat_column
+from pistonnes.solver.kernel_tuning import tuning_metadata
+from pistonnes.solver.runner import Batch, integrate
 from tests.helpers import engine_drive, params_array, params_dict, solver
 with warnings.catch_warnings(record=True) as caught:
     warnings.simplefilter("always")

@@ -15,9 +15,9 @@ import polars as pl
 import pytest
 
 import pistonnes
-from pistonnes.cli import main
+from pistonnes.analysis.best import best_from_folder
+from pistonnes.cli.main import main
 from pistonnes.errors import SweepCancelled, SweepUnfinished
-from pistonnes.io.best import best_from_folder
 
 TINY = """\
 [solver]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from pistonnes.config import SECTIONS
-from pistonnes.io.display import DISPLAY, decimals, display, label, number, value_se, value_text
-from pistonnes.layout import METRIC_NAMES
+from pistonnes.model.display import DISPLAY, decimals, display, label, number, value_se, value_text
+from pistonnes.model.layout import METRIC_NAMES
 
 
 @pytest.mark.parametrize(

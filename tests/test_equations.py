@@ -6,8 +6,8 @@ the 2-DOF piston, one pendulum, and two and three pendulums on the pin."""
 import numpy as np
 import pytest
 
-from pistonnes.layout import pendulums
-from pistonnes.sweep.runner import evaluate_accelerations, model_row
+from pistonnes.model.layout import pendulums
+from pistonnes.solver.runner import evaluate_accelerations, model_row
 
 from .helpers import params_array
 from .reference import newton_euler

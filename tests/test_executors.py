@@ -101,8 +101,8 @@ def test_the_registry_names_a_class_per_executor_that_meets_the_protocol():
 
 def test_a_job_and_its_result_survive_pickling_unchanged():
     """What the processes executor (and a cluster's) sends between processes."""
+    from pistonnes.solver.runner import Batch
     from pistonnes.sweep.executors.local import run_job
-    from pistonnes.sweep.runner import Batch
 
     from .helpers import engine_drive, params_array, params_dict, solver
 

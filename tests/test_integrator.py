@@ -90,8 +90,8 @@ def test_corrector_converges_through_stalling_contact_onsets():
     of the seed's grid met such a step (the skirt 1e-13 m from the wall) once in 90,000
     steps. Bracketing and bisecting a stalled step converges it: over 120 designs the
     bracketing is exercised, and no step of any design ends at max_iter."""
-    from pistonnes.layout import S_BRACKETED, S_MAXITER_STEPS
-    from pistonnes.sweep.runner import Batch, integrate
+    from pistonnes.model.layout import S_BRACKETED, S_MAXITER_STEPS
+    from pistonnes.solver.runner import Batch, integrate
 
     from .helpers import params_array, solver
 

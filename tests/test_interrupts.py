@@ -185,7 +185,7 @@ def test_a_signal_while_the_maps_are_drawn_ends_the_drawing_workers_and_says_the
     proc = start(["sweep", "four_speeds.toml", "--out", "out", "--device", "cpu"], tmp_path)
     below = []
     try:
-        # the drawing workers start with the integration (io.drawing_pool): the maps
+        # the drawing workers start with the integration (plots.drawing_pool): the maps
         # phase is when they are there and the dataset is complete (designs/ published)
         wait_for(
             proc,

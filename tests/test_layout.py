@@ -53,7 +53,7 @@ def test_importing_io_does_not_load_warp():
 
 def test_loading_a_config_loads_neither_warp_nor_matplotlib():
     """Configs, [sweep] and [plots] included, are validated without Warp or matplotlib
-    (pistonnes.sweep.spec and pistonnes.io.plot_spec): a service can check a submitted
+    (pistonnes.config.sweep and pistonnes.config.plots): a service can check a submitted
     config cheaply."""
     smoke = PKG.parent / "configs" / "smoke.toml"
     code = (

@@ -9,8 +9,8 @@ import pytest
 
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.layout import ONE_PENDULUM, S_MAXITER_STEPS, pendulums
-from pistonnes.sweep.runner import Batch
+from pistonnes.model.layout import ONE_PENDULUM, S_MAXITER_STEPS, pendulums
+from pistonnes.solver.runner import Batch
 
 from .helpers import (
     column,

@@ -6,8 +6,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pistonnes.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES, pendulums
-from pistonnes.statistics import improvement_columns, metric_columns
+from pistonnes.analysis.estimates import improvement_columns, metric_columns
+from pistonnes.model.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES, pendulums
 
 from .helpers import column, engine_drive, params_dict, pendulum_design, run
 from .reference.metrics_numpy import per_cycle_metrics
@@ -70,7 +70,7 @@ def test_diverging_design_is_flagged_and_never_becomes_a_number(tmp_path):
     import pyarrow.parquet as pq
 
     from pistonnes.io.parquet import write_frame
-    from pistonnes.sweep.runner import Batch, integrate
+    from pistonnes.solver.runner import Batch, integrate
 
     from .helpers import params_array, solver
 
@@ -110,7 +110,7 @@ def test_metric_memory_does_not_grow_with_the_number_of_steps():
     holds costs SERIES_BYTES a design."""
     from pistonnes.config import Config
     from pistonnes.drive.tables import OperatingPoint, build_drive
-    from pistonnes.sweep.runner import Batch, Workspace, integrate
+    from pistonnes.solver.runner import Batch, Workspace, integrate
 
     from .helpers import params_array, solver
 

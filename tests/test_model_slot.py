@@ -11,7 +11,7 @@ from pistonnes.kernels import Tuning, trig, wp
 from pistonnes.kernels import eom as kernel_eom
 from pistonnes.kernels.series import RUNNING, SETTLED
 from pistonnes.kernels.series import build as series_kernels
-from pistonnes.layout import (
+from pistonnes.model.layout import (
     BASELINE,
     HISTORY,
     MEAN,
@@ -32,7 +32,7 @@ from pistonnes.layout import (
     pendulums,
     stat_column,
 )
-from pistonnes.sweep.runner import REALS, Batch, integrate, launch_inputs, model_row
+from pistonnes.solver.runner import REALS, Batch, integrate, launch_inputs, model_row
 
 from .helpers import constant_drive, params_array, params_dict, pendulum_design, solver
 from .reference import eom_one_pendulum, series_numpy

@@ -14,9 +14,9 @@ import pyarrow.parquet as pq
 import pytest
 
 import pistonnes
+from pistonnes.optimize.evaluate import ScenarioEvaluator
 from pistonnes.optimize.run import run_optimize, score
 from pistonnes.optimize.spec import load_optimize, parse_optimize
-from pistonnes.sweep.evaluate import ScenarioEvaluator
 
 SMALL = """
 [solver]
@@ -81,7 +81,7 @@ m_pis = { distribution = "uniform", start = 0.19, stop = 0.34 }
 
 
 def _without_k_t(spec):
-    from pistonnes.sweep.spec import SweepSpec
+    from pistonnes.config.sweep import SweepSpec
 
     return SweepSpec(tuple(a for a in spec.axes if a.column != "k_t"), scenarios=spec.scenarios)
 

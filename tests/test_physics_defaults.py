@@ -12,7 +12,7 @@ any realisation) and 5.9-6.4 at the bottom (bounds 4 and 8)."""
 import numpy as np
 import pytest
 
-from pistonnes.statistics import metric_columns
+from pistonnes.analysis.estimates import metric_columns
 
 from .helpers import column, drawn_starts, engine_drive, params_dict, run
 

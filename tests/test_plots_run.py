@@ -5,9 +5,9 @@ import pandas as pd
 import pytest
 from matplotlib.image import imread
 
-from pistonnes.io import plots_run
-from pistonnes.io.plots_run import draw_run_figures
-from pistonnes.spectra import amplitude_spectrum
+from pistonnes.analysis.spectra import amplitude_spectrum
+from pistonnes.plots import run as plots_run
+from pistonnes.plots.run import draw_run_figures
 
 ALL = ["eccentricities.png", "accelerations.png", "motion.png", "spectra.png", "drive.png", "hysteresis.png"]
 CONFIG = {

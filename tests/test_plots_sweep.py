@@ -12,11 +12,11 @@ from matplotlib.contour import ContourSet
 from matplotlib.image import imread
 
 from pistonnes.errors import ConfigError, QueryError
-from pistonnes.io import plots_sweep
-from pistonnes.io.display import value_se
-from pistonnes.io.map_panels import FAILED, NO_VALUE, UNSETTLED
 from pistonnes.io.parquet import write_frame
-from pistonnes.io.plots_sweep import CRITERIA, MapSpec, draw_from_folder, draw_sweep_maps, figure, map_tasks, plot_spec
+from pistonnes.model.display import value_se
+from pistonnes.plots import sweep as plots_sweep
+from pistonnes.plots.map_panels import FAILED, NO_VALUE, UNSETTLED
+from pistonnes.plots.sweep import CRITERIA, MapSpec, draw_from_folder, draw_sweep_maps, figure, map_tasks, plot_spec
 
 SPEEDS = [3000.0, 3500.0, 4000.0]
 K_T = list(np.linspace(10.0, 110.0, 4))
@@ -438,7 +438,7 @@ def test_a_large_grid_is_an_image_of_its_cells_with_faded_not_significant_ones()
     took minutes on large grids), no marker a cell, and the legend says so."""
     from matplotlib.colors import to_rgba
 
-    from pistonnes.io.map_panels import CMAP, FADE, FILL, MAX_HATCHED_CELLS, NOT_SIGNIFICANT_FADED, norm
+    from pistonnes.plots.map_panels import CMAP, FADE, FILL, MAX_HATCHED_CELLS, NOT_SIGNIFICANT_FADED, norm
 
     k_t, c_t = np.linspace(10.0, 110.0, 60), np.linspace(0.0, 0.045, 60)
     assert len(k_t) * len(c_t) > MAX_HATCHED_CELLS
@@ -477,7 +477,7 @@ def test_whether_the_baseline_varies_along_an_axis_is_decided_as_group_by_group(
     """The baseline panel's choice (text, line or cells) rests on whether the baseline
     takes two values or more (NaN, a failed baseline, one of them) at some value of the
     other axis: the vectorised test agrees with asking each group, on random slices."""
-    from pistonnes.io.map_figure import _varies
+    from pistonnes.plots.map_figure import _varies
 
     rng = np.random.default_rng(5)
     for trial in range(200):
@@ -558,7 +558,7 @@ def test_a_line_map_draws_the_capture_probability_along_its_axis():
 def test_a_large_grid_paints_the_capture_cells_in_one_image_on_their_own_scale():
     from matplotlib.colors import to_rgba
 
-    from pistonnes.io.map_panels import CAPTURE_CMAP, FILL, capture_scale
+    from pistonnes.plots.map_panels import CAPTURE_CMAP, FILL, capture_scale
 
     k_t, c_t = np.linspace(10.0, 110.0, 30), np.linspace(0.0, 0.045, 30)
     df = with_capture(designs(speeds=[3500.0], k_t=k_t, c_t=c_t), starts=3)

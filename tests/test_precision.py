@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from pistonnes.config import Config
-from pistonnes.sweep.runner import Batch
+from pistonnes.solver.runner import Batch
 
 from .helpers import engine_drive, params_array, params_dict, replicate_z, replicated
 

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from pistonnes.host import available_cores
-from pistonnes.io.plots_sweep import draw_from_folder
+from pistonnes.plots.sweep import draw_from_folder
+from pistonnes.solver.host import available_cores
 from tests import processes
 from tests.test_plots_sweep import config, designs, write_dataset
 
@@ -120,7 +120,7 @@ def test_map_workers_end_when_a_sweep_is_killed_while_drawing(tmp_path):
 @pytest.mark.parametrize("sig, status", [(signal.SIGINT, 130), (signal.SIGTERM, 143)], ids=["SIGINT", "SIGTERM"])
 def test_drawing_workers_started_ahead_end_with_a_sweep_stopped_before_its_maps(tmp_path, sig, status):
     """Where the kernels leave a core free, the drawing workers start as the integration
-    begins (io.drawing_pool), so that they are ready when the dataset is complete; a sweep stopped while its kernels run
+    begins (plots.drawing_pool), so that they are ready when the dataset is complete; a sweep stopped while its kernels run
     ends them with itself, with its usual exit status and no traceback."""
     cfg = tmp_path / "slow.toml"
     cfg.write_text(

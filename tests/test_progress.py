@@ -8,7 +8,7 @@ import time
 import pytest
 
 import pistonnes
-from pistonnes.io.progress import Progress
+from pistonnes.cli.progress import Progress
 from pistonnes.sweep.progress import ProgressClock, SweepProgress, Work
 
 TINY = {
@@ -178,7 +178,7 @@ def test_a_sweep_reports_an_estimate_from_its_first_report_and_its_rate_leaves_t
 
 
 def test_no_plots_skips_the_maps_phase_and_the_summary_says_how_to_draw_them(tmp_path, capsys):
-    from pistonnes.cli import main
+    from pistonnes.cli.main import main
 
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(

@@ -21,7 +21,7 @@ import pandas as pd
 import pytest
 
 import pistonnes
-from pistonnes import cli
+from pistonnes.cli import main as cli
 from pistonnes.errors import DeviceError, ExecutorError, SweepCancelled, WorkersLost
 from tests import processes
 from tests.ray_cluster import LoopbackCluster, namespaces_available
@@ -413,7 +413,7 @@ def test_a_ray_sweep_takes_one_gpu_per_actor_from_the_cluster_not_a_numbered_one
 def test_a_remote_executors_device_kind_is_taken_as_asked_or_from_this_machine_for_auto():
     """'cpu' and 'cuda' stand as asked (no GPU is looked for here), 'auto' is this
     machine's kind (the CPU: CI has no GPU), anything else one line naming it."""
-    from pistonnes.sweep.devices import cuda_count, remote_devices
+    from pistonnes.solver.devices import cuda_count, remote_devices
 
     assert remote_devices("cpu", "ray") == ["cpu"] and remote_devices("cuda", "ray") == ["cuda"]
     assert remote_devices("auto", "ray") == (["cuda"] if cuda_count() else ["cpu"])

@@ -12,11 +12,11 @@ import pandas as pd
 import pytest
 
 import pistonnes
+from pistonnes.analysis.best import _pm, best_designs, best_from_folder, best_text
+from pistonnes.config.sweep import SweepSpec
 from pistonnes.errors import QueryError
-from pistonnes.io.best import _pm, best_designs, best_from_folder, best_text
-from pistonnes.sweep.evaluate import ScenarioEvaluator
+from pistonnes.optimize.evaluate import ScenarioEvaluator
 from pistonnes.sweep.reevaluate import FRESH, integrate_again, reevaluate_best
-from pistonnes.sweep.spec import SweepSpec
 
 CONFIG = """\
 [solver]
@@ -185,7 +185,7 @@ def test_a_config_that_does_not_rebuild_the_sweeps_designs_is_refused(sweep):
 def test_a_reevaluation_that_cannot_run_here_leaves_the_search_answer_and_says_why(sweep):
     """``--device cuda`` on a machine without a GPU: the search's answer, exit 0, and
     one line saying why it was not re-evaluated (the device's own error)."""
-    from pistonnes.sweep.devices import cuda_count
+    from pistonnes.solver.devices import cuda_count
 
     if cuda_count() > 0:
         pytest.skip("this machine has a CUDA device: the re-evaluation runs there")

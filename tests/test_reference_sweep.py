@@ -16,7 +16,7 @@ tables, computed on the host, do not depend on numpy's SIMD path either
 import pytest
 
 from pistonnes.kernels.cpu_target import PREFERRED, cpu_target
-from pistonnes.sweep.devices import init_warp
+from pistonnes.solver.devices import init_warp
 
 from .reference_sweep import committed, digest, run
 

@@ -15,7 +15,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from pistonnes.cli import main
+from pistonnes.cli.main import main
 from pistonnes.io.config import load_config, load_config_text
 from pistonnes.io.dataset import SweepFolder
 from pistonnes.sweep.scan import run_sweep

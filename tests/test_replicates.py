@@ -1,4 +1,4 @@
-"""Replicates (pistonnes.sweep.starts, statistics.replicate_summary): every design and
+"""Replicates (pistonnes.solver.starts, statistics.replicate_summary): every design and
 baseline from k independent starts in the same lockstep batch, a design's value the mean
 over them, its standard error from their spread, and every replicate's row kept."""
 
@@ -11,13 +11,13 @@ import polars as pl
 import pytest
 
 import pistonnes
+from pistonnes.analysis.estimates import STATUSES, replicate_improvements, replicate_summary, t_factor
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
 from pistonnes.errors import SweepCancelled
-from pistonnes.layout import P
-from pistonnes.statistics import STATUSES, replicate_improvements, replicate_summary, t_factor
-from pistonnes.sweep.runner import Batch, design_row, integrate
-from pistonnes.sweep.starts import start_draws
+from pistonnes.model.layout import P
+from pistonnes.solver.runner import Batch, design_row, integrate
+from pistonnes.solver.starts import start_draws
 
 CONFIG = """\
 [solver]
@@ -64,7 +64,7 @@ def test_each_replicate_is_the_design_integrated_alone_from_its_start(sweep):
         initial = np.array([[draws[r, 0] * c, draws[r, 1] * c, draws[r, 2] * s.start_angle, 0.0, 0.0, 0.0]])
         alone = integrate(Batch(params[None, :], np.zeros(1, np.int64), (drive,), initial), s, True, "cpu")
         mine = reps[(reps["design_id"] == row["design_id"]) & (reps["replicate"] == r)].iloc[0]
-        from pistonnes.statistics import metric_columns
+        from pistonnes.analysis.estimates import metric_columns
 
         want = metric_columns(alone.stats, alone.flags, True).iloc[0]
         for m in ("severity_top", "energy", "gamma_peak", "severity_top_se"):
@@ -145,7 +145,7 @@ def _synthetic(rng, n, k, tau, within):
 
 
 def _rows(rows: dict, n: int, k: int) -> pd.DataFrame:
-    from pistonnes.layout import ONE_PENDULUM
+    from pistonnes.model.layout import ONE_PENDULUM
 
     frame = {}
     for name in ONE_PENDULUM.metric_names:

@@ -14,12 +14,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pistonnes.cli import main
-from pistonnes.reproduce import report as report_module
-from pistonnes.reproduce.claims import ALL, severity_rule, speed_rule
-from pistonnes.reproduce.report import REGENERATE, differences
-from pistonnes.reproduce.studies import SETS_REDUCED, first_start, study_config
-from pistonnes.reproduce.verdicts import UNDECIDED, combine
+from pistonnes.cli.main import main
+from pistonnes.studies.reproduction import report as report_module
+from pistonnes.studies.reproduction.claims import ALL, severity_rule, speed_rule
+from pistonnes.studies.reproduction.report import REGENERATE, differences
+from pistonnes.studies.reproduction.studies import SETS_REDUCED, first_start, study_config
+from pistonnes.studies.reproduction.verdicts import UNDECIDED, combine
 
 ROOT = Path(__file__).resolve().parents[1]
 REFERENCE = ROOT / "docs" / "reproduction-reduced.json"
@@ -121,7 +121,7 @@ def test_a_single_run_starts_both_models_where_it_is_asked_to():
     """run_single(initial=...): both models' histories begin at the given start (the
     baseline at its skirt ends, the design at its pendulum's angle too), and without it
     at MODEL.md's centred start."""
-    from pistonnes.sweep.single import run_single
+    from pistonnes.solver.single import run_single
 
     cfg = study_config("fig15_19", True, 1)
     start = first_start(cfg)

@@ -1,4 +1,4 @@
-"""Robust objectives over scenarios (pistonnes.robust): values, the infeasible rule, and
+"""Robust objectives over scenarios (pistonnes.analysis.objectives): values, the infeasible rule, and
 standard errors calibrated against independent repeats (z-scores)."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pistonnes.analysis.objectives import Objective, reduce_scenarios
 from pistonnes.errors import ConfigError
-from pistonnes.robust import Objective, reduce_scenarios
 
 
 def _obj(text):
@@ -87,7 +87,7 @@ def test_noise_standard_errors_are_calibrated(text, start_seed):
     by z = (a - b) / sqrt(se_a^2 + se_b^2) with rms within 0.85-1.15 (300 designs); for
     the worst case and the share significantly better from 0.8: their bootstraps, of a
     minimum and of a count over scenarios of similar values, are conservative (by about
-    3.5 % here; up to about 15 % elsewhere: pistonnes.robust).
+    3.5 % here; up to about 15 % elsewhere: pistonnes.analysis.objectives).
 
     Over 400 other seeds the rms was 0.999 +- 0.039 (mean), 0.965 +- 0.040 (worst),
     1.006 +- 0.042 (cvar0.3) and 0.966 +- 0.041 (p_significant), normal to the eye (an
@@ -159,7 +159,7 @@ def _paired(text: str, rng: np.random.Generator):
     difference over that set against another independent set (total se), z over the same
     set with new cycles (se_noise), each pair's se over the se of its two designs'
     objectives combined as if independent, and the first evaluation's results."""
-    from pistonnes.robust import reduce_difference
+    from pistonnes.analysis.objectives import reduce_difference
 
     pairs, L, N = 240, 2, 12
     obj = _obj(text)
@@ -212,7 +212,7 @@ def test_the_paired_difference_of_two_designs_has_calibrated_errors(text, start_
 
 
 def test_a_difference_with_an_infeasible_design_has_no_value():
-    from pistonnes.robust import reduce_difference
+    from pistonnes.analysis.objectives import reduce_difference
 
     v = np.array([[[1.0, 4.0]], [[3.0, 3.0]]])
     ok = np.ones_like(v, dtype=bool)

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pandas as pd
 import pytest
 
-from pistonnes.robust_study.report import write_study
+from pistonnes.studies.robust.report import write_study
 
 
 @pytest.fixture(scope="module")
@@ -47,9 +47,9 @@ def test_part_c_judges_each_pick_on_fresh_starts_and_states_the_rule(study):
     """Section (c) states its rule; each piston's verdict of a claim is the one all its
     fresh sets give, else undecided (verdicts.combine), and the report's counts are
     those verdicts'; claim 6 picks nothing, so every fresh set gives the sweep's."""
-    from pistonnes.reproduce.verdicts import combine
-    from pistonnes.robust_study.report import CLAIMS
-    from pistonnes.robust_study.studies import REDUCED
+    from pistonnes.studies.reproduction.verdicts import combine
+    from pistonnes.studies.robust.report import CLAIMS
+    from pistonnes.studies.robust.studies import REDUCED
 
     path, root = study
     text = path.read_text()
@@ -79,8 +79,8 @@ def test_part_c_judged_on_the_sweeps_own_starts_again_gives_the_picked_verdicts(
     its rows again) and judged as on fresh ones give the verdicts judged on the sweep:
     the re-evaluated rows are the picks' own."""
     from pistonnes.io.dataset import read_sweep
-    from pistonnes.robust_study.report import _piston, judge_again, pick_claims
-    from pistonnes.robust_study.studies import REDUCED, claim_configs
+    from pistonnes.studies.robust.report import _piston, judge_again, pick_claims
+    from pistonnes.studies.robust.studies import REDUCED, claim_configs
     from pistonnes.sweep.reevaluate import integrate_again
 
     _, root = study
@@ -101,9 +101,9 @@ def test_part_c_judged_on_the_sweeps_own_starts_again_gives_the_picked_verdicts(
 
 def test_a_regenerated_report_keeps_the_sections_other_commands_made():
     """robust-study rewrites (a)-(c) and the closing section; section (d), made by
-    pistonnes optimize and pistonnes.robust_study.two_pendulums, is carried over as it
+    pistonnes optimize and pistonnes.studies.robust.two_pendulums, is carried over as it
     was, and nothing it makes is carried twice."""
-    from pistonnes.robust_study.report import HOW, carried_sections
+    from pistonnes.studies.robust.report import HOW, carried_sections
 
     made = ["## (a) A", "## (b) B"]
     old = "\n".join(["# title", "", "## (a) A", "old a", "", "## (d) Two", "kept", "| x |", "", HOW, "old how"])
@@ -117,7 +117,7 @@ def test_the_spring_alone_order_of_a_pendulum():
     frequency goes as the square root of k_l."""
     from math import pi
 
-    from pistonnes.robust_study.two_pendulums import spring_order
+    from pistonnes.studies.robust.two_pendulums import spring_order
 
     m_t, L_t = 0.0625 * 0.36, 0.0428
     k_l = m_t * L_t**2 * (2 * pi * 2 * 3600.0 / 60.0) ** 2
@@ -134,7 +134,7 @@ def test_section_d_renders_the_pick_against_the_reference_from_an_optimize_folde
 
     from pistonnes.optimize.run import run_optimize
     from pistonnes.optimize.spec import load_optimize
-    from pistonnes.robust_study import two_pendulums
+    from pistonnes.studies.robust import two_pendulums
 
     from .test_optimize import REFERENCED
 

@@ -1,5 +1,5 @@
 """Scenarios: uncertain parameters sampled from distributions, crossed with every design,
-each sample an operating point with its own 2-DOF baseline (pistonnes.sweep.scenarios)."""
+each sample an operating point with its own 2-DOF baseline (pistonnes.config.scenarios)."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import pandas as pd
 import pytest
 
 import pistonnes
+from pistonnes.config.scenarios import ScenarioSpec
+from pistonnes.solver.runner import Batch, design_row, integrate
+from pistonnes.solver.single import operating_point
 from pistonnes.sweep.grid import parse_sweep
-from pistonnes.sweep.runner import Batch, design_row, integrate
-from pistonnes.sweep.scenarios import ScenarioSpec
-from pistonnes.sweep.single import operating_point
 
 SMALL = """
 [solver]
@@ -93,8 +93,8 @@ def test_a_scenario_is_an_operating_point_with_its_own_baseline(tmp_path):
         assert g["op_id"].nunique() == 1 and g["base_severity_top"].nunique() == 1
     assert df.groupby("scenario")["m_pis"].nunique().eq(1).all()
     # pistonnes best judges a design at every (speed, scenario); the maps, one value a cell, decline
-    from pistonnes.io.best import best_from_folder
-    from pistonnes.io.plots_sweep import draw_from_folder
+    from pistonnes.analysis.best import best_from_folder
+    from pistonnes.plots.sweep import draw_from_folder
 
     assert best_from_folder(tmp_path / "a").n_points == 6
     drawn = draw_from_folder(tmp_path / "a")

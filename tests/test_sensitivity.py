@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 import pistonnes
-from pistonnes.sensitivity import sobol_from_folder
+from pistonnes.studies.sensitivity import sobol_from_folder
 from pistonnes.sweep.grid import parse_sweep
 
 SOBOL = """

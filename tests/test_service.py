@@ -97,7 +97,7 @@ def loaded_kernel_modules() -> dict:
     """The Warp executables of the smoke sweep's kernels (2-DOF and 3-DOF) loaded in this
     process, by (model, key): identity tells a module loaded once from one loaded again."""
     from pistonnes.kernels import Tuning, integrator_kernel, wp
-    from pistonnes.sweep.runner import REALS
+    from pistonnes.solver.runner import REALS
 
     solver = pistonnes.load_config(SMOKE_TEXT).solver
     resolved = Tuning().for_device(False)
@@ -382,7 +382,7 @@ def test_a_job_whose_cluster_is_lost_fails_with_what_its_client_can_do(tmp_path)
 
 def test_importing_the_app_loads_neither_warp_nor_matplotlib():
     code = (
-        "import sys; import pistonnes.service.app, pistonnes.cli; pistonnes.cli.build_parser();"
+        "import sys; import pistonnes.service.app, pistonnes.cli.main; pistonnes.cli.main.build_parser();"
         "print(sorted(m for m in ('warp', 'matplotlib') if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

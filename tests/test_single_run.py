@@ -1,4 +1,4 @@
-"""`pistonnes run`'s per-cycle table (sweep.single.cycle_frame): each engine cycle's
+"""`pistonnes run`'s per-cycle table (solver.single.cycle_frame): each engine cycle's
 metrics and whether the pendulum was locked into a periodic orbit (NES capture,
 kernels/lock.py)."""
 
@@ -7,7 +7,7 @@ import pytest
 
 from pistonnes.config import Config
 from pistonnes.kernels.lock import LOCK_RUN, locked_cycles
-from pistonnes.sweep.single import cycle_frame, run_single
+from pistonnes.solver.single import cycle_frame, run_single
 
 from .helpers import drawn_starts
 

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from benchmarks.stationarity import METRICS, calibration, rms, summary
+from pistonnes.analysis.estimates import metric_columns
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
 from pistonnes.kernels.lock import locked_cycles
-from pistonnes.layout import MEAN, S_LOCKED, S_LOCKED_END, S_STATIONARY, S_WARMUP, SE, SERIES, STD, P, stat_column
-from pistonnes.statistics import metric_columns
-from pistonnes.sweep.runner import Batch, design_row, integrate
-from pistonnes.sweep.warmup import least_warmup
+from pistonnes.model.layout import MEAN, S_LOCKED, S_LOCKED_END, S_STATIONARY, S_WARMUP, SE, SERIES, STD, P, stat_column
+from pistonnes.solver.runner import Batch, design_row, integrate
+from pistonnes.solver.warmup import least_warmup
 
 from .helpers import drawn_starts
 from .reference import series_numpy
@@ -131,7 +131,7 @@ def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_lo
 
 def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
     """settle and window_stats on the device follow their definitions (tests/reference/
-    series_numpy.py) design by design, each with its least warm-up (pistonnes.sweep.warmup)
+    series_numpy.py) design by design, each with its least warm-up (pistonnes.solver.warmup)
     and its budget (settle_budget_cycles past its first chance):
     the window's first cycle, the verdict (stationary,
     unsettled within a budget too small, or unchecked with a fixed warm-up) and each

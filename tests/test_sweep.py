@@ -14,8 +14,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from pistonnes.layout import METRIC_NAMES
-from pistonnes.statistics import IMPROVED, t_factor
+from pistonnes.analysis.estimates import IMPROVED, t_factor
+from pistonnes.model.layout import METRIC_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -9,8 +9,8 @@ import pytest
 
 from pistonnes.kernels import Tuning
 from pistonnes.kernels.corrector import MAX_PREDICTOR, predictor_weights
-from pistonnes.layout import MEAN, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P, stat_column
-from pistonnes.sweep.runner import Batch, integrate
+from pistonnes.model.layout import MEAN, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P, stat_column
+from pistonnes.solver.runner import Batch, integrate
 
 from .helpers import engine_drive, params_array, params_dict, replicate_z, replicated, solver
 
@@ -74,7 +74,7 @@ def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(d
     per cycle, bit for bit.
     Three cycles (one warm-up) of 24 random designs; on a GPU 32,775 of them, so that each
     stream holds more than its minimum of designs."""
-    from pistonnes.sweep.runner import MIN_STREAM_DESIGNS
+    from pistonnes.solver.runner import MIN_STREAM_DESIGNS
 
     n = 24 if device == "cpu" else 2 * MIN_STREAM_DESIGNS + 7
     params = random_absorbers(n, seed=6)
@@ -94,8 +94,8 @@ def test_the_conveyor_starts_the_longest_warm_ups_first_and_computes_the_same_bi
     own cycles from its own start (the drive of its own cycle 0 on): every design's
     statistics, warm-up and flags are those of all 16 in flight at once, bit for bit."""
     from pistonnes.config import Config
-    from pistonnes.sweep.runner import Workspace
-    from pistonnes.sweep.warmup import cycle_seconds, least_warmup
+    from pistonnes.solver.runner import Workspace
+    from pistonnes.solver.warmup import cycle_seconds, least_warmup
 
     n = 16
     params = random_absorbers(n, seed=9)

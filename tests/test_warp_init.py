@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from pistonnes.sweep.devices import DRIVER_WARNING, init_warp
+from pistonnes.solver.devices import DRIVER_WARNING, init_warp
 
 ROOT = Path(__file__).resolve().parents[1]
 WARNING_LINE = DRIVER_WARNING + ". GPU execution will not be available.\n"

@@ -35,9 +35,9 @@ import dataclasses
 import numpy as np
 
 from pistonnes.config import Config
-from pistonnes.layout import MEAN, S_BORE_MIN, S_EVALS, S_MAXITER_STEPS, H, P, stat_column
-from pistonnes.layout import METRIC_NAMES as PISTONNES_METRICS
-from pistonnes.sweep.runner import Batch, integrate
+from pistonnes.model.layout import MEAN, S_BORE_MIN, S_EVALS, S_MAXITER_STEPS, H, P, stat_column
+from pistonnes.model.layout import METRIC_NAMES as PISTONNES_METRICS
+from pistonnes.solver.runner import Batch, integrate
 
 from .common import METRIC_NAMES, engine_drive, peer, random_designs
 

@@ -1,7 +1,7 @@
 """Shared inputs of the peers, and their timing.
 
 Inputs, as every peer's ``run`` takes them:
-- params [N, len(pistonnes.layout.PARAMS)] float64, SI, pistonnes' column order;
+- params [N, len(pistonnes.model.layout.PARAMS)] float64, SI, pistonnes' column order;
 - drive_table [n_steps + 1, 3] float64: (ydd + g [m/s^2], tan_phi [-], F_G [N]) on
   t_n = n dt, from ``pistonnes.drive.tables.build_drive(...).kernel_table()``;
 - dt [s], tol, atol, max_iter: the corrector of MODEL.md §5 as pistonnes runs it;
@@ -33,8 +33,8 @@ import numpy as np
 
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
-from pistonnes.layout import METRIC_NAMES as PISTONNES_METRICS
-from pistonnes.layout import S_EVALS, S_STEPS, P
+from pistonnes.model.layout import METRIC_NAMES as PISTONNES_METRICS
+from pistonnes.model.layout import S_EVALS, S_STEPS, P
 
 PEERS = ("numpy", "numba", "jax")
 METRIC_NAMES = PISTONNES_METRICS + ("bore_min",)
@@ -62,7 +62,7 @@ def peer(name: str):
 
 
 def base_row(cfg: Config | None = None) -> np.ndarray:
-    from pistonnes.sweep.runner import design_row
+    from pistonnes.solver.runner import design_row
 
     return design_row(cfg or Config())
 
@@ -159,7 +159,7 @@ def time_pistonnes(
     device) on the default drive truncated to n_steps (solver: Config()'s by default).
     run_s is the median kernel time pistonnes reports (launch to synchronise),
     system_steps_per_s = stats[:, S_STEPS].sum() / run_s."""
-    from pistonnes.sweep.runner import Batch, integrate
+    from pistonnes.solver.runner import Batch, integrate
 
     cfg = cfg or Config()
     solver = solver or cfg.solver

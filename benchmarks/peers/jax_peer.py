@@ -30,7 +30,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from pistonnes.layout import DIVERGENCE_FACTOR, P
+from pistonnes.model.layout import DIVERGENCE_FACTOR, P
 
 from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, PREDICTOR_WEIGHTS, M, cramer_solve3
 

@@ -29,7 +29,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from pistonnes.layout import DIVERGENCE_FACTOR, P
+from pistonnes.model.layout import DIVERGENCE_FACTOR, P
 
 from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, PREDICTOR_WEIGHTS, cramer_solve3
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pistonnes.layout import DIVERGENCE_FACTOR, P
+from pistonnes.model.layout import DIVERGENCE_FACTOR, P
 
 from .common import BRACKET_AFTER, BRACKET_OPEN, N_METRICS, OPEN, PREDICTOR_WEIGHTS, M, cramer_solve3
 

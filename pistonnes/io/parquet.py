@@ -24,7 +24,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from pistonnes.io.atomic import replacing
-from pistonnes.layout import HISTORY, MAX_ABSORBERS, METRICS, pendulums
+from pistonnes.model.layout import HISTORY, MAX_ABSORBERS, METRICS, pendulums
 
 UNITS: dict[str, str] = {
     "t": "s",
@@ -49,7 +49,7 @@ UNITS: dict[str, str] = {
     "capture_probability": "1",  # share of replicates locked at the window's end
     "replicates": "1",
     "replicate": "1",
-    "start_e_t": "m",  # a replicate's start (pistonnes.sweep.starts)
+    "start_e_t": "m",  # a replicate's start (pistonnes.solver.starts)
     "start_e_b": "m",
     "start_gamma": "rad",
     **{name: unit for name, unit in HISTORY},

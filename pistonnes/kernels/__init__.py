@@ -1,4 +1,7 @@
-"""Warp kernels: the physics on the device. Nothing here reads or writes files."""
+"""Warp kernels: the physics on the device (equations of motion, contact, the absorber,
+the corrector, per-cycle metrics and series, the active list) and how they are built
+(``tuning``, ``cpu_target``). Nothing here reads or writes files or knows the host's
+policy. May import: pistonnes.errors, model (docs/architecture.md)."""
 
 import warp as wp
 

@@ -15,13 +15,13 @@ order, from one list buffer to the other, and set ``running[q]`` to their number
 - ``scatter_running``: thread j copies its tile's running designs to their places.
 
 A queue whose designs do not all fit in flight at once (Tuning.in_flight, the conveyor
-of sweep/launch_plan.py) then fills the places left free: ``plan_refill`` (one thread)
+of solver/launch_plan.py) then fills the places left free: ``plan_refill`` (one thread)
 counts how many of its waiting designs join, and ``scatter_waiting`` copies them, in the
 queue's order, after the running ones and marks the launch cycle they begin at.
 
 Nothing here waits for the host, so a queue's next cycle starts on its stream as soon
 as its compaction is done, whatever the other queues are doing (the host learns the
-counts later, from copies it does not wait for: sweep/runner.py). The integrator and
+counts later, from copies it does not wait for: solver/runner.py). The integrator and
 settle read ``running[q]`` too: a thread whose place in the list is beyond it returns
 at once, so a launch may be sized by a count the host knows to be an upper bound.
 """

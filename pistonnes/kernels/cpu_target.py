@@ -17,7 +17,7 @@ CPU runs) on an older x86 CPU, ``generic`` (LLVM's baseline CPU of the host's
 architecture, e.g. ARMv8-A on arm64) elsewhere. A fallback's bits are its own: right
 numbers, but not those of an x86-64-v3 host, so a committed reference (its hash in
 tests/data/reference_sweep.sha256) does not apply there. Every dataset records the
-target it ran with (sweep/kernel_tuning.py: tuning_metadata).
+target it ran with (solver/kernel_tuning.py: tuning_metadata).
 
 Warp's embedded clang takes the target as a cc1 flag, ``-target-cpu x86-64-v3``; it
 refuses the driver's ``-march=x86-64-v3`` ("unknown argument").

@@ -22,7 +22,7 @@ import warp as wp
 
 from pistonnes.kernels import models, trig
 from pistonnes.kernels.cache import built_once
-from pistonnes.layout import Model
+from pistonnes.model.layout import Model
 
 # kept here for the callers that found them in this module
 SIN_COEFFS, COS_COEFFS = trig.SIN_COEFFS, trig.COS_COEFFS

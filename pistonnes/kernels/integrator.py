@@ -47,7 +47,7 @@ from pistonnes.kernels import corrector, eom, metrics
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
 from pistonnes.kernels.tuning import Tuning
-from pistonnes.layout import (
+from pistonnes.model.layout import (
     DIVERGENCE_FACTOR,
     FLAG_DIVERGED,
     S_BRACKETED,
@@ -100,7 +100,7 @@ def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int)
     One launch, the batch's k-th cycle of launches, integrates slice ``part`` of
     ``parts`` of each design's own engine cycle k - begin[i] (the steps from
     cycle_start[op, k - begin[i]] + part L // parts on, L the cycle's length: a design
-    that joined the launches late, sweep/launch_plan.py, runs its own cycles from its
+    that joined the launches late, solver/launch_plan.py, runs its own cycles from its
     own start) of the designs whose slots are active[first] to active[first +
     running[queue] - 1] (a thread beyond returns: the launch's dim may exceed the count),
     and, at the cycle's last slice, writes that cycle's metrics to ``series`` at its own

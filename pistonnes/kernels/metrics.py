@@ -31,7 +31,7 @@ import warp as wp
 
 from pistonnes.kernels import models
 from pistonnes.kernels.cache import built_once
-from pistonnes.layout import PISTON_METRICS, Model
+from pistonnes.model.layout import PISTON_METRICS, Model
 
 f32 = wp.float32
 f64 = wp.float64

@@ -9,7 +9,7 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-from pistonnes.layout import Model
+from pistonnes.model.layout import Model
 
 
 def contact_law(model: Model) -> ModuleType:

@@ -9,7 +9,7 @@ import warp as wp
 from pistonnes.kernels import eom
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.tuning import cpu_compiler_flags
-from pistonnes.layout import Model, as_model
+from pistonnes.model.layout import Model, as_model
 
 
 def acceleration_kernel(real, model):

@@ -21,7 +21,7 @@ import warp as wp
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.lock import LOCK_FLOOR, LOCK_PERIODS, LOCK_RUN, LOCK_TOLERANCE
 from pistonnes.kernels.tuning import cpu_compiler_flags
-from pistonnes.layout import (
+from pistonnes.model.layout import (
     EXCURSION,
     FLAG_DIVERGED,
     ONE_PENDULUM,
@@ -235,7 +235,7 @@ def _build(real, model: Model):
         (k - begin[i] + 1 cycles recorded), of the designs active[first] ..
         active[first + running[queue] - 1] (a thread beyond returns): SETTLED
         once its last eval_cycles cycles (the window) follow at least warmup[i] cycles
-        (its least warm-up: pistonnes.sweep.warmup) and
+        (its least warm-up: pistonnes.solver.warmup) and
         agree with the eval_cycles before them; UNSETTLED when ``budget`` cycles past its
         first chance (warmup[i] + 2 eval_cycles), or the run's last cycle (max_cycles - 1),
         are done without that, with the last cycles as its window. Where

@@ -98,7 +98,7 @@ class Tuning:
     order: which design each thread integrates: "slots", in the batch's order; "params",
         sorted by operating point and absorber parameters (runner.thread_order), so that
         a warp's lanes hold alike designs and diverge less. Rows keep the batch's order.
-    in_flight: designs a batch integrates at once (sweep/launch_plan.py, "conveyor"):
+    in_flight: designs a batch integrates at once (solver/launch_plan.py, "conveyor"):
         0, all of them from the first cycle; n > 0, the n that need the most cycles first
         (by their least warm-up), each finished design's slot going to the next waiting
         one, so that a batch's last cycles do not run a few long designs on an emptying

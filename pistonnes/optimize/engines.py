@@ -9,7 +9,7 @@ population, ``tell()`` takes its objective values, so one population is one eval
   Optuna's ask-and-tell interface with an in-memory study.
 
 Both maximise or minimise as each objective's sense says. An infeasible design (no value:
-it failed in some scenario, pistonnes.robust) is told a value worse than every feasible
+it failed in some scenario, pistonnes.analysis.objectives) is told a value worse than every feasible
 one of its generation (cmaes ranks, so only the order matters; NSGA-II sees a value
 below any it met), so it never ranks above a feasible design.
 """

@@ -1,8 +1,8 @@
 """``pistonnes optimize``: robust absorber design by CMA-ES or NSGA-II over scenarios.
 
 Each generation, the method asks for a population of designs; the evaluator integrates the
-whole population at every scenario as one chunk (pistonnes.sweep.evaluate), the robust
-objectives reduce each design's rows over its scenarios (pistonnes.robust), and the method
+whole population at every scenario as one chunk (pistonnes.optimize.evaluate), the robust
+objectives reduce each design's rows over its scenarios (pistonnes.analysis.objectives), and the method
 is told them. Every evaluation is written as it lands, one Parquet file per generation
 (atomically), with the objectives of every design.
 
@@ -10,7 +10,7 @@ With ``[optimize.reference]`` (a design of any number of absorbers: the best sin
 pendulum against two, say), the reference is evaluated on the same scenarios and the
 same fresh cycles as the pick's reported number (replicate 2), and the pick minus the
 reference is given with the standard error of that paired difference
-(pistonnes.robust.reduce_difference), for the objective and the mean, worst case and
+(pistonnes.analysis.objectives.reduce_difference), for the objective and the mean, worst case and
 share significantly better of its metric.
 
 A maximum over noisy estimates is biased upward: the design that looked best was, in part,
@@ -44,14 +44,14 @@ import numpy as np
 import pandas as pd
 
 from pistonnes import __version__
+from pistonnes.analysis.objectives import reduce_scenarios
 from pistonnes.config import Config
 from pistonnes.errors import OutputError
 from pistonnes.io.atomic import replacing
 from pistonnes.io.parquet import write_frame
 from pistonnes.optimize.engines import make_engine
+from pistonnes.optimize.evaluate import ScenarioEvaluator, objective_arrays, scenario_base_ok
 from pistonnes.optimize.spec import OptimizeSpec
-from pistonnes.robust import reduce_scenarios
-from pistonnes.sweep.evaluate import ScenarioEvaluator, objective_arrays, scenario_base_ok
 
 MANIFEST = "optimize.json"
 
@@ -211,7 +211,7 @@ def reference_rows(spec: OptimizeSpec, ev: ScenarioEvaluator, pick_rows: pd.Data
     """[optimize.reference] evaluated on the evaluator's scenarios at replicate 2, and
     set against the pick's rows of that replicate: (its rows, a dict per reduction of
     the pick's and the reference's value ± se and the paired difference ± se)."""
-    from pistonnes.robust import Objective, reduce_difference
+    from pistonnes.analysis.objectives import Objective, reduce_difference
 
     ref = spec.reference
     rev = ScenarioEvaluator(spec.scenario_config(ref.config), [], **options)
@@ -356,7 +356,7 @@ def _optimize(cfg, scen_cfg, spec, ev, out, log, draw_plots, t0, options) -> Opt
         reference=reference,
     )
     if draw_plots:
-        from pistonnes.io.plots_optimize import draw_optimize_figures
+        from pistonnes.plots.optimize import draw_optimize_figures
 
         result.files = draw_optimize_figures(result, out / "plots")
     result.summary = summary_text(result)

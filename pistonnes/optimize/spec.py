@@ -4,7 +4,7 @@
 
     [optimize]
     method = "cmaes"                          # or "nsga2" (several objectives)
-    objectives = ["worst:dV_severity_top"]    # reduction:metric (pistonnes.robust)
+    objectives = ["worst:dV_severity_top"]    # reduction:metric (pistonnes.analysis.objectives)
     generations = 20
     population = 64
     seed = 1
@@ -20,7 +20,7 @@
     m_pis = { distribution = "uniform", start = 0.19, stop = 0.34 }
 
 Listed scenario values become grid axes of the evaluator's sweep, uncertain ones its
-``[sweep.scenarios]`` (pistonnes.sweep.scenarios). Every message names the key, the value
+``[sweep.scenarios]`` (pistonnes.config.scenarios). Every message names the key, the value
 and what was expected.
 """
 
@@ -29,10 +29,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from pistonnes.analysis.objectives import Objective
 from pistonnes.config import Config, canonical_name, column_of, resolve_name
+from pistonnes.config.sweep import SweepSpec, flatten_axes
 from pistonnes.errors import ConfigError
-from pistonnes.robust import Objective
-from pistonnes.sweep.spec import SweepSpec, flatten_axes
 
 METHODS = ("cmaes", "nsga2")
 KEYS = (

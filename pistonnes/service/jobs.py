@@ -310,14 +310,14 @@ def _import_job_modules() -> None:
     pays once rather than a request arriving while its maps begin."""
     import matplotlib.figure  # noqa: F401
 
-    from pistonnes.io import plots_sweep  # noqa: F401
+    from pistonnes.plots import sweep  # noqa: F401
     from pistonnes.sweep import scan  # noqa: F401
 
 
 def _draw_maps(folder: Path) -> None:
     """The maps, drawn in this process: the job thread is the only one drawing, and a
     server that spawned drawing workers would have more processes to end with it."""
-    from pistonnes.io.plots_sweep import draw_from_folder
+    from pistonnes.plots.sweep import draw_from_folder
 
     draw_from_folder(folder, workers=1)
 

@@ -110,7 +110,7 @@ def best_json(folder: Path, metric: str, n: int) -> dict:
     and significantly better than the 2-DOF baseline, best first (ΔV [%] and its se),
     with the operating point and rank there; ``robust`` the design whose worst point is
     best, ``default`` the config's own design at each point."""
-    from pistonnes.io.best import best_from_folder
+    from pistonnes.analysis.best import best_from_folder
 
     b = best_from_folder(folder, metric=metric, n=n)
     best = b.best.sort_values(["dV", *b.points], ascending=[False] + [True] * len(b.points), kind="stable")

@@ -11,12 +11,11 @@ import numpy as np
 from pistonnes.config import column_of
 from pistonnes.drive.angle_grid import check_trace_speed
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
-from pistonnes.host import available_cores
-from pistonnes.layout import Model
+from pistonnes.model.layout import Model
+from pistonnes.solver.host import available_cores
+from pistonnes.solver.runner import Batch, design_row
+from pistonnes.solver.starts import chunk_initial, initial_for
 from pistonnes.sweep.grid import Chunk, Grid, config_at
-from pistonnes.sweep.runner import Batch, design_row
-from pistonnes.sweep.scenarios import initial_for
-from pistonnes.sweep.starts import chunk_initial
 
 DRIVE_CACHE = 32  # drives kept by a sweep (about 28 MB each on the host at the default horizon)
 
@@ -99,7 +98,7 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives, model: Model | None = 
     Config.row_model, which the 2-DOF baseline reads too) and the drives of its
     operating points; initial states, where the chunk has them, for ``model`` (default:
     the config's, Config.model), every pendulum started as the first. With ``[solver]
-    replicates`` k >= 2 each row is k rows, from the k starts (pistonnes.sweep.starts)."""
+    replicates`` k >= 2 each row is k rows, from the k starts (pistonnes.solver.starts)."""
     layout = grid.base.row_model
     params = np.repeat(design_row(grid.base)[None, :], len(chunk.ids), axis=0)
     for name, values in chunk.values.items():
@@ -111,7 +110,7 @@ def build_batch(grid: Grid, chunk: Chunk, drives: Drives, model: Model | None = 
     unique, inverse = np.unique(chunk.drive_id, return_inverse=True)
     initial = chunk.initial
     k = grid.base.solver.replicates
-    if k > 1:  # replicate r of row i is row i k + r, from start r (pistonnes.sweep.starts)
+    if k > 1:  # replicate r of row i is row i k + r, from start r (pistonnes.solver.starts)
         params = np.repeat(params, k, axis=0)
         inverse = np.repeat(inverse, k)
         initial = chunk_initial(grid, chunk)

@@ -1,5 +1,5 @@
 """A few chunks integrated on this machine, now: what the optimiser's evaluator
-(pistonnes.sweep.evaluate) and the re-evaluation of a sweep's picks
+(pistonnes.optimize.evaluate) and the re-evaluation of a sweep's picks
 (pistonnes.sweep.reevaluate) run, without a sweep's folder, manifest or progress.
 
 The chunks go to the sweep's ``local`` executor (pistonnes.sweep.executors): on a GPU
@@ -13,14 +13,14 @@ from __future__ import annotations
 import numpy as np
 
 from pistonnes.config import Config
-from pistonnes.host import available_cores
 from pistonnes.io.traces import load_pressure_traces, load_speed_traces
-from pistonnes.layout import Model
+from pistonnes.model.layout import Model
+from pistonnes.solver.devices import resolve_devices
+from pistonnes.solver.host import available_cores
+from pistonnes.solver.kernel_tuning import resolve_tuning, tuning_metadata
 from pistonnes.sweep.batches import Drives, build_batch
-from pistonnes.sweep.devices import resolve_devices
 from pistonnes.sweep.executors import Job, create_executor, warm_kernels
 from pistonnes.sweep.grid import Chunk, Grid
-from pistonnes.sweep.kernel_tuning import resolve_tuning, tuning_metadata
 
 
 class ChunkIntegrator:
@@ -102,7 +102,7 @@ def _slice(chunk: Chunk, a: int, b: int) -> Chunk:
 def _join(results, model: Model):
     if len(results) == 1:
         return results[0]
-    from pistonnes.sweep.runner import BatchResult
+    from pistonnes.solver.runner import BatchResult
 
     return BatchResult(
         stats=np.concatenate([r.stats for r in results]),

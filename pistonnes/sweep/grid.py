@@ -1,11 +1,11 @@
-"""The design space of a sweep: its validated ``[sweep]`` section (pistonnes.sweep.spec),
+"""The design space of a sweep: its validated ``[sweep]`` section (pistonnes.config.sweep),
 expanded lazily into chunks.
 
 Grid axes' product is the grid; with ``mode = "random"`` or ``"lhs"`` the sampled axes
 are drawn ``n`` times per grid point with ``seed`` and crossed with the grid axes; with
 ``mode = "sobol"`` they are the rows of one Saltelli matrix (SALib), the same at every
 grid point. ``[sweep.scenarios]`` adds ``n`` samples of uncertain parameters
-(pistonnes.sweep.scenarios), crossed with everything else.
+(pistonnes.config.scenarios), crossed with everything else.
 
 Ids are arithmetic, so nothing grows with the number of designs:
 - design_id: mixed-radix index over (grid axes..., scenario, sample), last fastest;
@@ -24,9 +24,11 @@ from functools import cached_property
 import numpy as np
 
 from pistonnes.config import Config, column_of
+from pistonnes.config.core import check_sweep
+from pistonnes.config.scenarios import INITIAL_ANGLE, ScenarioSpec
+from pistonnes.config.sections import axis_kind
 from pistonnes.errors import ConfigError
-from pistonnes.sweep.scenarios import INITIAL_ANGLE, ScenarioSpec, initial_states
-from pistonnes.sweep.spec import axis_kind, check_sweep
+from pistonnes.solver.starts import initial_states
 
 
 @dataclass(frozen=True)
@@ -64,7 +66,7 @@ class Grid:
     n_samples: int
     seed: int
     scenarios: ScenarioSpec | None = None
-    replicate: int = 0  # fresh cycles: see pistonnes.sweep.scenarios
+    replicate: int = 0  # fresh cycles: see pistonnes.config.scenarios
 
     @property
     def grid_axes(self) -> tuple[Axis, ...]:
@@ -327,7 +329,7 @@ def feistel_permutation(i: np.ndarray, n: int, key) -> np.ndarray:
 
 def parse_sweep(cfg: Config) -> Grid:
     """The :class:`Grid` of a config's ``[sweep]`` section (an empty one: one design),
-    checked against the rest of the config (pistonnes.sweep.spec.check_sweep)."""
+    checked against the rest of the config (pistonnes.config.core.check_sweep)."""
     check_sweep(cfg)
     spec = cfg.sweep.for_absorbers(cfg.n_absorbers)
     axes = tuple(Axis(a.name, a.values(), *(a.extremes() if a.sampled else (math.nan, math.nan))) for a in spec.axes)

@@ -10,7 +10,7 @@ picks again on starts that their choice did not see gives values without that bi
 Each pick's row is a design_id of the sweep. It is integrated again exactly as the sweep
 integrated it (the sweep's grid, rebuilt from the dataset's config: the same drive,
 scenario, piston and absorber values; the same build_batch, kernels and design_tables),
-but for its starts: Grid.replicate = FRESH, a fresh set (pistonnes.sweep.starts: with
+but for its starts: Grid.replicate = FRESH, a fresh set (pistonnes.solver.starts: with
 ``[solver] replicates`` k = 1 the piston starts 1 nm off centre, with k >= 2 the k starts
 are drawn from the stream (start_seed, 1) instead of (start_seed, 0)). The 2-DOF baseline
 of each pick's operating point is integrated again on the same fresh set, and the
@@ -34,13 +34,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pistonnes.analysis.best import BestDesigns, Reevaluation, with_reevaluation
 from pistonnes.config import Config
+from pistonnes.config.scenarios import REPLICATE_OFFSET
 from pistonnes.errors import QueryError
-from pistonnes.io.best import BestDesigns, Reevaluation, with_reevaluation
-from pistonnes.layout import BASELINE
+from pistonnes.model.layout import BASELINE
 from pistonnes.sweep.chunk_integrator import ChunkIntegrator
 from pistonnes.sweep.grid import parse_sweep
-from pistonnes.sweep.scenarios import REPLICATE_OFFSET
 from pistonnes.sweep.tables import baseline_tables, design_tables
 
 FRESH = 1  # the fresh set of starts the picks are re-evaluated on (the sweep's own is 0)
@@ -101,7 +101,7 @@ def reevaluate_best(
     short: bool = False,
 ) -> BestDesigns:
     """``b`` (best_from_folder of ``folder``) with its picks re-evaluated on the fresh set
-    ``fresh`` (io.best.with_reevaluation); ``short``: the robust and default designs'
+    ``fresh`` (analysis.best.with_reevaluation); ``short``: the robust and default designs'
     rows alone (what the sweep's summary shows). ``device`` None: default_device. A sweep
     without a pick (no design ok) comes back as it is."""
     from pistonnes.io.config import load_config

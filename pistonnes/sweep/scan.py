@@ -23,17 +23,18 @@ import pandas as pd
 
 from pistonnes import __version__
 from pistonnes.config import Config, check_plots, without
+from pistonnes.config.plots import figure_count
 from pistonnes.errors import ExecutorError, SweepCancelled, WriteFailed
-from pistonnes.host import available_cores
 from pistonnes.io.dataset import SweepFolder
 from pistonnes.io.manifest import Manifest, open_sweep
 from pistonnes.io.parquet import to_arrow
-from pistonnes.io.plot_spec import figure_count
 from pistonnes.io.traces import load_pressure_traces, load_speed_traces
-from pistonnes.layout import BASELINE
+from pistonnes.model.layout import BASELINE
+from pistonnes.solver.devices import remote_devices, resolve_devices
+from pistonnes.solver.host import available_cores
+from pistonnes.solver.kernel_tuning import resolve_tuning, tuning_metadata
 from pistonnes.sweep.batches import Drives, build_batch, drive_limited
 from pistonnes.sweep.chunk_runs import Cancelled, close_behind, end_executor, run_chunks, span, spans
-from pistonnes.sweep.devices import remote_devices, resolve_devices
 from pistonnes.sweep.executors import (
     DEFAULT_EXECUTOR,
     Executor,
@@ -44,7 +45,6 @@ from pistonnes.sweep.executors import (
     warm_kernels,
 )
 from pistonnes.sweep.grid import Grid, parse_sweep
-from pistonnes.sweep.kernel_tuning import resolve_tuning, tuning_metadata
 from pistonnes.sweep.progress import (
     NOMINAL_STEPS_S,
     ProgressClock,
@@ -234,8 +234,8 @@ def run_sweep(
         one per core); executor_options: the named executor's own options.
     draw_plots: called with the folder once the dataset is complete (the maps phase).
     plots_ahead: called once, as the integration begins, with the number of figures the
-        maps will draw (io.plot_spec.figure_count): to start drawing workers while the
-        kernels run (io.drawing_pool). Called only where the kernels leave host cores
+        maps will draw (config.plots.figure_count): to start drawing workers while the
+        kernels run (plots.drawing_pool). Called only where the kernels leave host cores
         free (CUDA, or fewer CPU workers than cores), not for a dataset already complete.
 
     Everything that can be checked is checked before the folder is touched; the errors

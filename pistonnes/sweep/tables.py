@@ -23,17 +23,17 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from pistonnes.config import column_of, field_spec
-from pistonnes.layout import METRIC_NAMES, as_model
-from pistonnes.statistics import (
+from pistonnes.analysis.estimates import (
     PENDULUM_ONLY,
     improvement_columns,
     metric_columns,
     replicate_improvements,
     replicate_summary,
 )
+from pistonnes.config import column_of, field_spec
+from pistonnes.model.layout import METRIC_NAMES, as_model
+from pistonnes.solver.starts import START_COLUMNS, chunk_initial
 from pistonnes.sweep.grid import Chunk, Grid
-from pistonnes.sweep.starts import START_COLUMNS, chunk_initial
 
 BASE_COLUMNS = ("status", "cycles", "stationary", "warmup_used", "replicates")  # a design's base_* besides the metrics
 

@@ -44,11 +44,11 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from pistonnes.config import Solver
 from pistonnes.errors import ExecutorError
-from pistonnes.layout import BASELINE, Model, as_model
+from pistonnes.model.layout import BASELINE, Model, as_model
 
 if TYPE_CHECKING:
     from pistonnes.kernels import Tuning
-    from pistonnes.sweep.runner import Batch, BatchResult
+    from pistonnes.solver.runner import Batch, BatchResult
 
 # name -> "module:class", imported when asked for (an executor's own dependencies, a
 # cluster client say, load only when it is used)
@@ -163,7 +163,7 @@ def warm_kernels(solver: Solver, device: str, model: Model | bool, tuning: Tunin
     older with_absorber flag); returns the seconds it took. Worker processes then load
     them from the cache."""
     from pistonnes.kernels import Tuning, integrator_kernel, wp
-    from pistonnes.sweep.runner import REALS
+    from pistonnes.solver.runner import REALS
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]

@@ -12,15 +12,15 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 
-from pistonnes.host import available_cores
+from pistonnes.solver.host import available_cores
 from pistonnes.sweep.executors import Job
 
 
 def run_job(job: Job, device: str, tuning, workspace=None):
     """Integrate one job on ``device`` (in whichever thread or process calls it; a CPU
-    worker process initialises Warp without its no-CUDA-driver warning: sweep.devices)."""
-    from pistonnes.sweep.devices import init_warp
-    from pistonnes.sweep.runner import integrate
+    worker process initialises Warp without its no-CUDA-driver warning: solver.devices)."""
+    from pistonnes.solver.devices import init_warp
+    from pistonnes.solver.runner import integrate
 
     if device == "cpu":
         init_warp("cpu")
@@ -46,7 +46,7 @@ class LocalExecutor:
         self._next = 0
 
     def _run_on_device(self, device: str, job: Job):
-        from pistonnes.sweep.runner import Workspace
+        from pistonnes.solver.runner import Workspace
 
         key = (device, job.model.shape)  # the baseline shares the one-pendulum layout
         ws = self._workspaces.get(key)
@@ -68,7 +68,7 @@ class LocalExecutor:
 
     @property
     def description(self) -> str:
-        from pistonnes.sweep.devices import device_description
+        from pistonnes.solver.devices import device_description
 
         if self.cuda:
             return ", ".join(device_description(d) for d in self.devices)

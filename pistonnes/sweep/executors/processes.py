@@ -14,7 +14,7 @@ import concurrent.futures as cf
 import multiprocessing
 import os
 
-from pistonnes.host import available_cores, follow_parent
+from pistonnes.solver.host import available_cores, follow_parent
 from pistonnes.sweep.executors import Job
 from pistonnes.sweep.executors.local import run_job
 
@@ -25,7 +25,7 @@ _WORKSPACE: dict = {}
 def _run_in_worker(job: Job, device: str, tuning, capacity: int, precision: str):
     if device == "cpu":
         return run_job(job, device, tuning)
-    from pistonnes.sweep.runner import Workspace
+    from pistonnes.solver.runner import Workspace
 
     key = (device, job.model.shape)  # the baseline shares the one-pendulum layout
     ws = _WORKSPACE.get(key)
@@ -67,7 +67,7 @@ class ProcessExecutor:
     @property
     def description(self) -> str:
         if self.cuda:
-            from pistonnes.sweep.devices import device_description
+            from pistonnes.solver.devices import device_description
 
             return ", ".join(device_description(d) + " (worker process)" for d in self.devices)
         return f"cpu ({self.workers} worker process{'es' if self.workers > 1 else ''})"

@@ -55,7 +55,7 @@ import time
 from dataclasses import dataclass, field
 
 from pistonnes.errors import ExecutorError, WorkersLost
-from pistonnes.host import available_cores, descendants, end_with_this_process
+from pistonnes.solver.host import available_cores, descendants, end_with_this_process
 from pistonnes.sweep.executors import Job
 
 NAME = "ray"
@@ -162,7 +162,7 @@ class _ChunkWorker:
     def where(self) -> dict:
         import ray
 
-        from pistonnes.sweep.devices import device_description
+        from pistonnes.solver.devices import device_description
 
         self._touch()
         name = device_description(self.device)
@@ -181,8 +181,8 @@ class _ChunkWorker:
             return warm_kernels(solver, self.device, model, self.tuning)
 
     def run(self, job: Job):
+        from pistonnes.solver.runner import Workspace
         from pistonnes.sweep.executors.local import run_job
-        from pistonnes.sweep.runner import Workspace
 
         with self._using():
             ws = getattr(self._local, "workspace", None)

@@ -1,2 +1,0 @@
-"""The reproduction report: the seed's study rerun with error bars, its claims checked,
-and the questions it left open answered (docs/reproduction.md)."""

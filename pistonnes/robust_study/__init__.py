@@ -1,1 +1,0 @@
-"""The robust-design study (docs/robust_design.md): pistonnes robust-study."""
