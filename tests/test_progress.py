@@ -196,3 +196,30 @@ def test_no_plots_skips_the_maps_phase_and_the_summary_says_how_to_draw_them(tmp
     assert phases[0] == "baselines" and "designs" in phases and "maps" not in phases
     assert main(["sweep", str(cfg), "--out", str(out), "--device", "cpu", "--no-plots"]) == 0
     assert "plots not redrawn (--no-plots)" in capsys.readouterr().out and not (out / "plots").exists()
+
+
+def test_before_a_rate_is_measured_an_estimate_that_has_run_out_reads_unknown_not_0_00_00(monkeypatch):
+    """The nominal estimate of a small sweep rounds to nothing, and any nominal estimate
+    runs out while a first chunk outlasts it; with no rate measured the time left is then
+    unknown ("ETA --:--"), not 0:00:00 (which jumped to the measured 0:00:20 once the
+    first chunk was in). A measured estimate still counts down to 0:00:00."""
+    stream, now = io.StringIO(), FakeClock()
+    display = Progress(stream=stream, tty=False, now=now, timer=False)
+    display(SweepProgress("baselines", 0, chunks_done=0, baselines_done=0, elapsed_s=0.1, eta_s=0.2, **COMMON))
+    assert stream.getvalue().splitlines()[-1].endswith(", ETA --:-- (not yet known)")
+    display(SweepProgress("designs", 0, chunks_done=0, baselines_done=2, elapsed_s=1.0, eta_s=8.0, **COMMON))
+    assert stream.getvalue().splitlines()[-1].endswith(", ETA ~0:00:08 (estimate)")
+    now.t += 9.0  # no chunk in yet: the nominal 8 s have run out
+    display.tick()
+    assert stream.getvalue().splitlines()[-1].endswith(", 0:00:10 elapsed, ETA --:-- (not yet known)")
+    display(
+        SweepProgress(
+            "designs", 12, chunks_done=3, baselines_done=2, elapsed_s=10.0, eta_s=0.2, eta_measured=True, **COMMON
+        )
+    )
+    assert stream.getvalue().splitlines()[-1].endswith(", ETA 0:00:00")
+    monkeypatch.setenv("COLUMNS", "120")
+    tty = io.StringIO()
+    on_terminal = Progress(stream=tty, tty=True, now=now, timer=False)
+    on_terminal(SweepProgress("baselines", 0, chunks_done=0, baselines_done=0, elapsed_s=0.1, eta_s=0.2, **COMMON))
+    assert "ETA --:--" in tty.getvalue() and "ETA ~0:00:00" not in tty.getvalue()

@@ -2,9 +2,10 @@
 
 It counts designs (the rows of the dataset), names the phase (baselines, designs, maps)
 and shows the time left from the start (an estimate from a nominal rate, marked ``~``,
-until this run has measured its own; pistonnes.sweep.progress). On a terminal it is one
-line redrawn in place (at most ten times a second, and every half second so that the
-clock runs between chunks); elsewhere (a CI log, a file) it prints a plain line at each
+until this run has measured its own; pistonnes.sweep.progress; ``--:--`` where that
+estimate rounds to nothing or has run out before the rate is measured). On a terminal
+it is one line redrawn in place (at most ten times a second, and every half second so
+that the clock runs between chunks); elsewhere (a CI log, a file) it prints a plain line at each
 change of phase and every few seconds in between (every 5 s, then every tenth of the
 time elapsed, so that an hour-long sweep writes a line every six minutes). A timer
 thread keeps both going between the sweep's reports; ``close`` stops it.
@@ -163,10 +164,12 @@ class Progress:
 
 
 def _eta(p, since: float, short: bool) -> str:
-    """The time left, counting down from the report; ``~``: an estimate from the nominal rate."""
-    if p.eta_s is None:
-        return "ETA ?"
-    left = max(0.0, p.eta_s - since)
-    if p.eta_measured:
+    """The time left, counting down from the report; ``~``: an estimate from the nominal
+    rate; ``--:--``: unknown (no estimate, or a nominal one that rounds to nothing or has
+    run out before this run measured its rate: 0:00:00 would jump up at the first chunk)."""
+    left = None if p.eta_s is None else max(0.0, p.eta_s - since)
+    if left is not None and p.eta_measured:
         return f"ETA {clock(left)}"
+    if left is None or round(left) == 0:
+        return "ETA --:--" + ("" if short else " (not yet known)")
     return f"ETA ~{clock(left)}" + ("" if short else " (estimate)")
