@@ -87,7 +87,7 @@ def test_the_plain_lines_thin_out_to_a_tenth_of_the_time_elapsed():
     assert len(stream.getvalue().splitlines()) == 2
 
 
-def test_on_a_terminal_the_bar_counts_designs_and_the_maps_phase_counts_figures(monkeypatch):
+def test_on_a_terminal_the_bar_and_percent_count_designs_and_the_maps_phase_counts_figures(monkeypatch):
     monkeypatch.setenv("COLUMNS", "120")
     stream, now = io.StringIO(), FakeClock()
     display = Progress(stream=stream, tty=True, now=now, timer=False)
@@ -104,10 +104,10 @@ def test_on_a_terminal_the_bar_counts_designs_and_the_maps_phase_counts_figures(
     display.figures(2, 5)
     display.close()
     frames = [f.removesuffix("\033[K") for f in stream.getvalue().strip("\n").split("\r") if f]
-    assert frames[0].startswith("baselines [" + "-" * 20 + "] 0/12 designs  baselines 1/2  0:00:02  ETA ~0:00:30")
-    assert frames[1].startswith("designs   [" + "#" * 15 + "-" * 5 + "] 9/12 designs  0:01:05  ETA 0:00:30")
-    assert frames[2].startswith("maps      [" + "#" * 20 + "] 12/12 designs  maps  0:01:30")
-    assert frames[3].startswith("maps      [" + "#" * 20 + "] 12/12 designs  maps 2/5  0:01:31")
+    assert frames[0].startswith("baselines [" + "-" * 20 + "] 0 %  0/12 designs  baselines 1/2  0:00:02  ETA ~0:00:30")
+    assert frames[1].startswith("designs   [" + "#" * 15 + "-" * 5 + "] 75 %  9/12 designs  0:01:05  ETA 0:00:30")
+    assert frames[2].startswith("maps      [" + "#" * 20 + "] 100 %  12/12 designs  maps  0:01:30")
+    assert frames[3].startswith("maps      [" + "#" * 20 + "] 100 %  12/12 designs  maps 2/5  0:01:31")
     assert "ETA" not in frames[3] and stream.getvalue().endswith("\n")
 
 
@@ -223,3 +223,29 @@ def test_before_a_rate_is_measured_an_estimate_that_has_run_out_reads_unknown_no
     on_terminal = Progress(stream=tty, tty=True, now=now, timer=False)
     on_terminal(SweepProgress("baselines", 0, chunks_done=0, baselines_done=0, elapsed_s=0.1, eta_s=0.2, **COMMON))
     assert "ETA --:--" in tty.getvalue() and "ETA ~0:00:00" not in tty.getvalue()
+
+
+@pytest.mark.parametrize("columns", [24, 40, 60, 80, 100, 160])
+def test_on_a_terminal_the_line_fits_its_width_and_keeps_the_phase_the_percent_and_stopping(monkeypatch, columns):
+    """The redrawn line is at most one character short of the terminal's width (a full
+    one would wrap); what gives way first is the rate, the long form of "stopping", the
+    bar, the clocks and counts: the phase, the percent done and "stopping" stay (an
+    80-column terminal used to cut "stopping" off the end)."""
+    monkeypatch.setenv("COLUMNS", str(columns))
+    stream, now = io.StringIO(), FakeClock()
+    display = Progress(stream=stream, tty=True, now=now, timer=False)
+    report = SweepProgress(
+        "designs", 9, chunks_done=2, baselines_done=2, elapsed_s=65.0, eta_s=30.4, eta_measured=True,
+        rate_designs_s=12345.0, **COMMON,
+    )  # fmt: skip
+    display(report)
+    display.stopping()
+    frames = [f.removesuffix("\033[K") for f in stream.getvalue().split("\r") if f]
+    assert len(frames) == 2 and all(len(f) <= columns - 1 for f in frames), [len(f) for f in frames]
+    running, stopping = frames
+    assert "75 %" in running and "75 %" in stopping and "stopping" in stopping
+    assert columns <= 30 or stopping.startswith("designs"), "the phase goes only on the narrowest terminals"
+    if columns >= 80:
+        assert "ETA 0:00:30" in running and "9/12 designs" in stopping and "(again: at once)" in stopping
+    if columns >= 160:
+        assert stopping.endswith("12,345 designs/s  0:01:05  stopping after the chunks in flight (again: at once)")

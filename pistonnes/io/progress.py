@@ -5,9 +5,11 @@ and shows the time left from the start (an estimate from a nominal rate, marked 
 until this run has measured its own; pistonnes.sweep.progress; ``--:--`` where that
 estimate rounds to nothing or has run out before the rate is measured). On a terminal
 it is one line redrawn in place (at most ten times a second, and every half second so
-that the clock runs between chunks); elsewhere (a CI log, a file) it prints a plain line at each
-change of phase and every few seconds in between (every 5 s, then every tenth of the
-time elapsed, so that an hour-long sweep writes a line every six minutes). A timer
+that the clock runs between chunks), as wide as the terminal allows: the rate, the bar
+and the clocks give way before the phase, the percent done and "stopping" (FIT_STEPS);
+elsewhere (a CI log, a file) it prints a plain line at each change of phase and every
+few seconds in between (every 5 s, then every tenth of the time elapsed, so that an
+hour-long sweep writes a line every six minutes). A timer
 thread keeps both going between the sweep's reports; ``close`` stops it.
 """
 
@@ -104,32 +106,40 @@ class Progress:
     # ------------------------------------------------------------------ showing
     def line(self, p, now: float | None = None) -> str:
         """One SweepProgress as the display shows it, ``now`` seconds on the display's
-        clock (its elapsed time and time left move on from when the report came)."""
+        clock (its elapsed time and time left move on from when the report came). On a
+        terminal the line fits its width (fitted)."""
         since = 0.0 if now is None else max(0.0, now - self._at)
         done, total = p.designs_done, p.designs_total
         share = done / total if total else 1.0
-        parts = [f"{done:,}/{total:,} designs" + ("" if self.tty else f" ({100 * share:.0f} %)")]
+        designs, percent = f"{done:,}/{total:,} designs", f"{100 * share:.0f} %"
+        count = ""
         if p.phase == "baselines":
-            parts.append(f"baselines {p.baselines_done:,}/{p.baselines_total:,}")
+            count = f"baselines {p.baselines_done:,}/{p.baselines_total:,}"
         if p.phase == "maps":
-            parts.append(f"maps {self._figures[0]}/{self._figures[1]}" if self._figures else "maps")
-        if p.rate_designs_s:
-            parts.append(f"{p.rate_designs_s:,.0f} designs/s")
-        parts.append(clock(p.elapsed_s + since) + ("" if self.tty else " elapsed"))
-        if self._stopping:
-            what = "the figures being drawn" if p.phase == "maps" else "the chunks in flight"
-            parts.append(
-                f"stopping after {what} (again: at once)"
-                if self.tty
-                else f"stopping: {what} finish first (a second signal stops at once)"
-            )
-        elif p.phase != "maps":
-            parts.append(_eta(p, since, self.tty))
+            count = f"maps {self._figures[0]}/{self._figures[1]}" if self._figures else "maps"
+        rate = f"{p.rate_designs_s:,.0f} designs/s" if p.rate_designs_s else ""
+        elapsed = clock(p.elapsed_s + since)
+        what = "the figures being drawn" if p.phase == "maps" else "the chunks in flight"
+        eta = _eta(p, since, self.tty) if not self._stopping and p.phase != "maps" else ""
         if not self.tty:
-            return f"pistonnes sweep: {p.phase}: " + ", ".join(parts)
+            stopping = f"stopping: {what} finish first (a second signal stops at once)" if self._stopping else ""
+            parts = [f"{designs} ({percent})", count, rate, f"{elapsed} elapsed", stopping or eta]
+            return f"pistonnes sweep: {p.phase}: " + ", ".join(part for part in parts if part)
         filled = int(round(BAR * share))
-        text = f"{p.phase:9s} [{'#' * filled}{'-' * (BAR - filled)}] " + "  ".join(parts)
-        return text[: max(20, shutil.get_terminal_size().columns - 1)]
+        forms = {
+            "phase": [f"{p.phase:9s}", p.phase, ""],
+            "bar": [f"[{'#' * filled}{'-' * (BAR - filled)}]", ""],
+            "percent": [percent],
+            "designs": [designs, ""],
+            "count": [count, ""],
+            "rate": [rate, ""],
+            "elapsed": [elapsed, ""],
+            "eta": [eta, ""],
+            "stopping": [f"stopping after {what} (again: at once)", "stopping (again: at once)", "stopping"]
+            if self._stopping
+            else [""],
+        }
+        return fitted(forms, max(20, shutil.get_terminal_size().columns - 1))
 
     def _show(self, force: bool = False) -> None:
         """Draw the last state if it is due (called with the lock held)."""
@@ -161,6 +171,31 @@ class Progress:
         step = TERMINAL_TICK_S if self.tty else 1.0
         while not self._closed.wait(step):
             self.tick()
+
+
+# what gives way first where the terminal line is wider than the terminal: each step
+# takes one part to its next, shorter form ("" drops it); the percent never goes
+FIT_STEPS = ("rate", "stopping", "bar", "elapsed", "count", "designs", "eta", "stopping", "phase", "phase")
+
+
+def fitted(forms: dict[str, list[str]], width: int) -> str:
+    """The terminal line of at most ``width`` characters: its parts in ``forms``' order,
+    each part's first form (its forms run from the longest), the phase and the bar
+    followed by one space and the others by two; shortened by FIT_STEPS until it fits,
+    and cut at ``width`` if even the shortest does not."""
+    forms = {name: list(texts) for name, texts in forms.items()}
+    steps = iter(FIT_STEPS)
+    while True:
+        text, gap = "", ""
+        for name, texts in forms.items():
+            if texts[0]:
+                text += gap + texts[0]
+                gap = " " if name in ("phase", "bar") else "  "
+        step = next(steps, None) if len(text) > width else None
+        if step is None:
+            return text[:width]
+        if len(forms[step]) > 1:
+            forms[step].pop(0)
 
 
 def _eta(p, since: float, short: bool) -> str:
