@@ -232,12 +232,16 @@ class SweepCancelled(PistonnesError):
 
     The folder ``out`` is left resumable: its manifest lists the ``chunks_done`` of
     ``chunks_total`` design chunks whose files are complete, and ``run_sweep(...,
-    resume=True)`` completes it to the dataset an uninterrupted run gives."""
+    resume=True)`` completes it to the dataset an uninterrupted run gives. Where the
+    chunks that finished were the last, the dataset is complete (only its maps are not
+    drawn)."""
 
     def __init__(self, out: str, chunks_done: int, chunks_total: int):
-        super().__init__(
-            f"sweep into {out!r} cancelled after {chunks_done} of {chunks_total} chunks; resume=True continues it"
-        )
+        if chunks_done == chunks_total:
+            kept = f"with all {chunks_total} chunks kept: the dataset is complete, its maps not drawn"
+        else:
+            kept = f"after {chunks_done} of {chunks_total} chunks; resume=True continues it"
+        super().__init__(f"sweep into {out!r} cancelled {kept}")
         self.out, self.chunks_done, self.chunks_total = out, chunks_done, chunks_total
         self._init_args = (out, chunks_done, chunks_total)
 

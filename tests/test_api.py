@@ -193,6 +193,36 @@ def test_a_cancel_before_the_first_chunk_starts_nothing(tmp_path):
     assert not (tmp_path / "out" / "baselines.parquet").exists()
 
 
+def test_a_cancel_as_the_last_chunk_lands_leaves_the_sweep_finished_not_unfinished(tmp_path):
+    """A cancel set as the last of 3 chunks is recorded (a Ctrl-C then): every chunk is
+    kept, so the sweep is written as complete (designs/ published, the manifest complete,
+    ``best`` answers, a rerun finds it done), although the cancel still ends run_sweep
+    with SweepCancelled and the maps are not drawn; it used to be left "3 of 3 chunks"
+    unfinished, which ``best`` refuses."""
+    from pistonnes.io.best import best_from_folder
+
+    full = tmp_path / "full"
+    pistonnes.run_sweep(TINY, full, device="cpu", chunk_size=4, workers=1)
+    event, progress = cancelling_at(3)
+    out, drawn = tmp_path / "out", []
+    with pytest.raises(SweepCancelled) as err:
+        pistonnes.run_sweep(
+            TINY, out, device="cpu", chunk_size=4, workers=1, progress=progress, cancel=event, draw_plots=drawn.append
+        )
+    assert event.is_set() and drawn == []
+    assert err.value.chunks_done == err.value.chunks_total == 3 and "complete" in str(err.value)
+    import json
+
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["complete"] and len(manifest["chunks"]) == manifest["n_chunks"] == 3
+    assert (out / "designs").is_dir() and not (out / "designs.unfinished").exists()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", pistonnes.PartialSweepWarning)
+        pd.testing.assert_frame_equal(pistonnes.read_sweep(out), pistonnes.read_sweep(full), check_exact=True)
+    assert len(best_from_folder(out).best), "pistonnes best answers for the finished sweep"
+    assert pistonnes.run_sweep(TINY, out, device="cpu").already_complete
+
+
 def started(tmp_path, config=TINY, **kw) -> Path:
     """A sweep folder holding an unfinished sweep of ``config`` (cancelled at once)."""
     out = tmp_path / "out"

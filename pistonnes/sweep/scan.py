@@ -227,7 +227,8 @@ def run_sweep(
     resume: continue an unfinished sweep in ``out`` (without it, one is refused).
     progress: called with a SweepProgress after each chunk and at the start of each phase.
     cancel: a threading.Event; once set, no chunk starts, those running finish and are
-        recorded, and SweepCancelled is raised, the folder left resumable.
+        recorded, and SweepCancelled is raised, the folder left resumable (complete, its
+        maps not drawn, where those running were the last).
     tuning: a pistonnes.kernels.Tuning or its spec (speed only; recorded in every file).
     device: 'auto' | 'cpu' | 'cuda' | 'cuda:N' (default: the config's [solver] device).
     chunk_size: designs per job (default: per device); workers: CPU workers (default:
@@ -375,7 +376,14 @@ class _SweepRun:
             self.clock.start_designs()
             self.report("designs")
             designs_before = manifest.rows_done()
-            self.designs(size, baselines)
+            try:
+                self.designs(size, baselines)
+            except Cancelled:
+                # a stop that came as the last chunks ran: every chunk is kept, so the
+                # dataset is complete and written so (``best`` reads it); no maps
+                if manifest.chunks_done == manifest.n_chunks:
+                    manifest.finish(runner.description)
+                raise
             # every chunk is in: the executor ends while the maps are drawn (a cluster's
             # disconnect takes a few tenths of a second, a Ray instance's end seconds)
             closing = close_behind(runner) if owned else None
