@@ -124,8 +124,19 @@ def dataset(out: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
 
 
 def run_trials(trials: int, seed: int, cycles: int = 6, chunk: int = 2, work: Path | None = None, log=print) -> dict:
+    """The trials in ``work`` (the caller's: left as it is), or in a pistonnes-chaos-*
+    folder of the temporary directory, removed at the end, whether they pass or fail."""
+    if work is not None:
+        return _run_trials(trials, seed, cycles, chunk, Path(work), log)
+    made = Path(tempfile.mkdtemp(prefix="pistonnes-chaos-"))
+    try:
+        return _run_trials(trials, seed, cycles, chunk, made, log)
+    finally:
+        shutil.rmtree(made, ignore_errors=True)
+
+
+def _run_trials(trials: int, seed: int, cycles: int, chunk: int, work: Path, log) -> dict:
     rng = random.Random(seed)
-    work = Path(work or tempfile.mkdtemp(prefix="pistonnes-chaos-"))
     work.mkdir(parents=True, exist_ok=True)
     cfg = work / "chaos.toml"
     cfg.write_text(CONFIG.format(cycles=cycles))

@@ -142,17 +142,48 @@ def test_same_values_run_after_run_whatever_the_chunk_size_and_workers(tmp_path)
         pd.testing.assert_frame_equal(b, base[0], check_exact=True)
 
 
-def test_kill_and_resume_at_random_moments_reduced():
+def test_kill_and_resume_at_random_moments_reduced(tmp_path):
     """The chaos script at reduced size: random SIGKILLs (one trial during kernel
     compilation), resumed each time, datasets equal to the uninterrupted run, and no
     reader (pyarrow, DuckDB) ever meets a partial file. The full 20-trial run:
-    python -m tests.chaos_kill_resume --trials 20."""
+    python -m tests.chaos_kill_resume --trials 20. Its folders are in tmp_path."""
     from tests.chaos_kill_resume import run_trials  # its reader uses DuckDB, of the [test] extra
 
-    summary = run_trials(trials=2, seed=5, cycles=4)
+    summary = run_trials(trials=2, seed=5, cycles=4, work=tmp_path / "chaos")
     assert summary["matched"] == summary["trials"] == 2
     assert summary["kills"] >= summary["trials"] and summary["reads"] > 100
     assert summary["reader_failures"] == []
+
+
+@pytest.mark.parametrize("reference", ["fails", "succeeds"])
+def test_the_chaos_script_removes_the_temporary_folder_it_made(tmp_path, monkeypatch, reference):
+    """Without a ``work`` folder the chaos script makes a pistonnes-chaos-* one in the
+    temporary directory and removes it at the end, whether its reference sweep fails or
+    its trials pass (the test suite used to leave one behind a run); a ``work`` folder
+    given is the caller's and stays."""
+    import tempfile
+
+    import tests.chaos_kill_resume as chaos
+
+    made = []
+
+    def sweep(cmd, check):
+        made.append(Path(cmd[cmd.index("--out") + 1]).parent)
+        if reference == "fails":
+            raise subprocess.CalledProcessError(1, cmd)
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setattr(chaos.subprocess, "run", sweep)
+    monkeypatch.setattr(chaos, "dataset", lambda out: (pd.DataFrame(), pd.DataFrame()))
+    if reference == "fails":
+        with pytest.raises(subprocess.CalledProcessError):
+            chaos.run_trials(trials=0, seed=1)
+    else:
+        assert chaos.run_trials(trials=0, seed=1)["trials"] == 0
+        chaos.run_trials(trials=0, seed=1, work=tmp_path / "given")
+        assert (tmp_path / "given" / "chaos.toml").exists(), "a work folder given is the caller's"
+    assert made[0].name.startswith("pistonnes-chaos-") and made[0].parent == tmp_path
+    assert list(tmp_path.glob("pistonnes-chaos-*")) == [], "the folder it made is gone"
 
 
 def test_a_sweep_with_failing_designs_completes_flags_and_counts_them(tmp_path, capsys):
