@@ -2,6 +2,7 @@
 is best, and the default design beside them; on synthetic tables whose answer is known
 and on a real smoke sweep."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -248,3 +249,17 @@ def test_the_vectorised_answer_is_the_plain_one_on_tables_with_ties_failures_and
         )
         assert list(b.default.status) == list(default.status)
         np.testing.assert_allclose(b.baseline["value"], [1000.0, 3500.0 / 3, 4000.0 / 3])
+
+
+def test_a_parameter_is_shown_with_the_digits_that_write_it_never_as_another_value():
+    """μ = 0.125 beside μ = 0.25: rounded to two significant digits it read 0.12 in the
+    design lines (a value another sweep may hold) while the default's line said 0.125;
+    a value that a few digits write exactly is shown in full, the same in every line."""
+    df = table()
+    df["mass_ratio"] = np.where(df.pop("c_t") == 0.0, 0.125, 0.25)
+    mass_ratio = {"name": "absorber.mass_ratio", "column": "mass_ratio", "kind": "absorber", "sampled": False}
+    config = {"speed": {"speed_rpm": 3500.0}, "absorber": {"k_t": 65.0, "mass_ratio": 0.125}}
+    b = best_designs(df, [*AXES[:2], mass_ratio], config, UNITS | {"mass_ratio": "1"}, n=2)
+    text = best_text(b)
+    assert b.default_exact and "default design (k_t = 65 N m/rad³, μ = 0.125): +2.5" in text
+    assert set(re.findall(r"μ = [0-9.]+", text)) == {"μ = 0.125", "μ = 0.25"}, text

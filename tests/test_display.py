@@ -5,7 +5,16 @@ import numpy as np
 import pytest
 
 from pistonnes.config import SECTIONS
-from pistonnes.io.display import DISPLAY, decimals, display, label, number, value_se, value_text
+from pistonnes.io.display import (
+    DISPLAY,
+    decimals,
+    display,
+    label,
+    number,
+    parameter_decimals,
+    value_se,
+    value_text,
+)
 from pistonnes.layout import METRIC_NAMES
 
 
@@ -40,6 +49,20 @@ def test_rounding_examples():
     assert value_text("clearance", 1.8e-5) == "c = 18 µm"
     assert value_text("mass_ratio", 0.125) == "μ = 0.125"
     assert value_se(13823.0, 221.0) == "13820 ± 220" and value_se(36.74, 1.13) == "36.7 ± 1.1"
+
+
+def test_a_parameter_that_a_few_digits_write_is_shown_in_full_and_others_are_rounded_as_before():
+    """0.125 beside 0.25 keeps its three digits (two significant digits read 0.12, a value
+    of its own), 12.5 keeps its 5; a value no six digits write (66.5789... of a linspace)
+    is rounded as decimals rounds it, and distinct values stay distinct."""
+    assert decimals([0.125, 0.25]) == 2, "two significant digits alone: 0.12"
+    assert [number(v, parameter_decimals([0.125, 0.25])) for v in (0.125, 0.25)] == ["0.125", "0.25"]
+    assert number(12.5, parameter_decimals([12.5, 20.0])) == "12.5"
+    assert number(18.0, parameter_decimals([1.8e-5 * 1e6])) == "18", "a display scale's rounding error is not a digit"
+    values = np.linspace(10.0, 110.0, 20)
+    assert parameter_decimals(values) == decimals(values) and number(66.5789, parameter_decimals(values)) == "67"
+    assert [number(v, parameter_decimals([0.12, 0.125])) for v in (0.12, 0.125)] == ["0.12", "0.125"]
+    assert number(0.0125, parameter_decimals([0.0125], 3)) == "0.0125"
 
 
 def test_labels_carry_words_symbols_and_pretty_units():

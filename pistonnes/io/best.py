@@ -36,7 +36,7 @@ import pandas as pd
 from pistonnes.config import value_in_dict
 from pistonnes.errors import QueryError
 from pistonnes.io.dataset import finished_designs, finished_metadata
-from pistonnes.io.display import decimals, display, number, shown, value_se
+from pistonnes.io.display import display, number, parameter_decimals, shown, value_se
 from pistonnes.io.table_rows import DatasetRows, FrameRows
 from pistonnes.statistics import IMPROVED as CRITERIA
 
@@ -371,19 +371,20 @@ def _pm(dv: float, se: float) -> str:
 
 
 def _values(b: BestDesigns, row, columns: list[str]) -> str:
-    """``k_t = 67 N m/rad³, c_t = 0.01 N m s/rad``: rounded as the axis' swept values."""
+    """``k_t = 67 N m/rad³, c_t = 0.01 N m s/rad``: rounded as the axis' swept values
+    (a value that a few digits write in full: μ = 0.125, display.parameter_decimals)."""
     parts = []
     for c in columns:
         d = display(c, b.units)
         v = float(row[c]) * d.scale
-        digits = decimals([v], 3) if c in b.sampled else _digits(b, c)
+        digits = parameter_decimals([v], 3) if c in b.sampled else _digits(b, c)
         parts.append(f"{d.symbol or d.name} = {number(v, digits)} {d.unit}".rstrip())
     return ", ".join(parts)
 
 
 def _digits(b: BestDesigns, column: str) -> int:
     values = pd.concat([t[column] for t in (b.best, b.robust, b.default) if column in t and len(t)])
-    return decimals(shown(column, values.unique(), b.units))
+    return parameter_decimals(shown(column, values.unique(), b.units))
 
 
 def _point(b: BestDesigns, row) -> str:
@@ -531,7 +532,7 @@ def _robust_line(b: BestDesigns, short: bool = False) -> str:
 def _default_worst_line(b: BestDesigns, short: bool = False) -> str:
     name = "default design" if b.default_exact or not b.design else "nearest to the default design"
     given = ", ".join(
-        f"{display(c, b.units).symbol or c} = {number(v * display(c, b.units).scale, decimals([v * display(c, b.units).scale], 3))}"
+        f"{display(c, b.units).symbol or c} = {number(v * display(c, b.units).scale, parameter_decimals([v * display(c, b.units).scale], 3))}"
         for c, v in b.default_design.items()
     )
     label = f"{name}" + (f" ({given})" if given else "")

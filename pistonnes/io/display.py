@@ -11,7 +11,8 @@ dataset gives it.
 ``decimals`` and ``number`` round values for titles and file names: to the fewest
 decimals that keep every distinct swept value of an axis distinct and give each
 non-zero value at least two significant digits (k_t = 66.5789 -> 67, c_t = 0.005 ->
-0.005, speed 3500 -> 3500).
+0.005, speed 3500 -> 3500). ``parameter_decimals``, for design parameters in text,
+also keeps every digit of a value that a few digits write (μ = 0.125, not 0.12).
 """
 
 from __future__ import annotations
@@ -136,6 +137,23 @@ def decimals(values, significant: int = 2) -> int:
     d = int(max((significant - 1 - math.floor(math.log10(x)) for x in nonzero), default=0))
     while d < 15 and len(np.unique(np.round(v, d))) < len(v):
         d += 1
+    return d
+
+
+SHORT_DIGITS = 6  # a value that this many significant digits write exactly is shown in full
+
+
+def parameter_decimals(values, significant: int = 2) -> int:
+    """decimals(values, significant), or more where a value is short: one that at most
+    SHORT_DIGITS significant digits write exactly (as a config gives it: 0.125, 12.5)
+    keeps all of them, so that a parameter never reads as another value (0.125 as 0.12);
+    a longer one (66.5789... of a linspace) is rounded as decimals rounds it."""
+    d = decimals(values, significant)
+    v = np.asarray(values, dtype=float)
+    for x in np.abs(v[np.isfinite(v) & (v != 0)]):
+        top = math.floor(math.log10(x))
+        short = (k - top for k in range(SHORT_DIGITS) if math.isclose(round(x, k - top), x, rel_tol=1e-9))
+        d = max(d, next(short, d))
     return d
 
 
