@@ -588,3 +588,40 @@ def test_draw_from_folder_maps_the_dataset_s_capture_probability(tmp_path, monke
         rows = df[df.speed_rpm == speed]
         want = rows.pivot(index="c_t", columns="k_t", values="capture_probability").sort_index().sort_index(axis=1)
         np.testing.assert_allclose(z.compressed(), want.to_numpy()[want.notna().to_numpy()])
+
+
+def drawn_tick_labels(fig):
+    """Per axis of every visible panel (colour bars included) of ``fig`` rendered as
+    save_figure renders it (laid out, Agg at the figure's dpi): the tick labels shown
+    and their boxes on the canvas [px]."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from pistonnes.io.map_figure import laid_out
+
+    FigureCanvasAgg(laid_out(fig)).draw()
+    renderer = fig.canvas.get_renderer()
+    out = []
+    for ax in (a for a in fig.axes if a.get_visible()):
+        for axis in (ax.xaxis, ax.yaxis):
+            labels = [t for t in axis.get_ticklabels() if t.get_visible() and t.get_text()]
+            out.append((ax, axis, [(t.get_text(), t.get_window_extent(renderer)) for t in labels]))
+    return out
+
+
+def test_tick_labels_of_an_axis_never_overlap_on_the_drawn_figure():
+    """The default sweep's c_t axis (ten values, 0 to 0.045 N m s/rad) across a panel
+    of a five-criteria figure: its labels, as Agg draws them, do not run into each
+    other (no two boxes of one axis overlap), the first grid value is labelled and
+    every label shown is a grid value's rounded text (issue 29 item 7)."""
+    c_t = list(np.arange(10) * 0.005)
+    df = with_capture(designs(speeds=list(np.arange(3000.0, 4201.0, 200.0)), k_t=[40.0, 100.0], c_t=c_t))
+    fig = figure(task_named(tasks_of(df), "map_c_t-speed_rpm_at_k_t-40.png"))
+    checked = 0
+    for ax, axis, labels in drawn_tick_labels(fig):
+        for (a, box_a), (b, box_b) in zip(labels, labels[1:], strict=False):
+            assert not box_a.overlaps(box_b), f"{ax.get_title()!r} {axis.axis_name}: {a!r} runs into {b!r}"
+        if axis is ax.xaxis and ax.get_xlabel().startswith("damping c_t"):
+            texts = [t for t, _ in labels]
+            assert texts[0] == "0" and set(texts) <= {"0", *(f"{v:.3f}".rstrip("0") for v in c_t[1:])}, texts
+            checked += 1
+    assert checked >= 5, "every ΔV and capture panel has the c_t axis"

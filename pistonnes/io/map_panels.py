@@ -34,13 +34,16 @@ from __future__ import annotations
 
 import math
 
+import matplotlib as mpl
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.collections import PatchCollection
 from matplotlib.colors import BoundaryNorm, ListedColormap, to_rgba
+from matplotlib.font_manager import FontProperties
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch, Rectangle
-from matplotlib.ticker import NullLocator
+from matplotlib.textpath import text_to_path
+from matplotlib.ticker import FuncFormatter, Locator, NullLocator
 
 CMAP = colormaps["RdBu"]  # low (worse) red, high (better) blue
 # capture probability: light (no start locked) to dark green (every start locked), its
@@ -66,6 +69,7 @@ MAX_HATCHED_CELLS = 600  # above this many cells a grid fades its not-significan
 POINT = 30  # marker area of a sampled design [pt²]
 MAX_MARKED_POINTS = 2500  # above this many cells, the cells themselves show the grid
 MAX_LABELLED_TICKS = 10  # at most this many grid values are written on an axis
+TICK_GAP = 0.5  # least space between two tick labels of an axis, in units of their font size
 MAX_GRID_TICKED = 40  # an axis of more grid values than this takes matplotlib's round ticks
 CATEGORIES = (VALUE, *NO_VALUE)  # a category's code is its index here (one byte a design)
 
@@ -149,10 +153,62 @@ def cell_edges(values: np.ndarray, log: bool) -> np.ndarray:
     return np.exp(e) if log else e
 
 
+class GridTicks(Locator):
+    """Ticks at the grid ``values`` (sorted) labelled ``texts``, every k-th: the least k,
+    at least len(values) / MAX_LABELLED_TICKS, at which no two neighbouring labels come
+    closer than TICK_GAP of their font size, measured when the axis is drawn (its length
+    on the canvas [px], each label's width, or height on a y axis, in the axis' font), so
+    that labels such as 0.005 and 0.01 never run together on a narrow panel."""
+
+    def __init__(self, values: np.ndarray, texts: list[str]):
+        self.values = np.asarray(values, dtype=float)
+        self.texts = list(texts)
+
+    def text(self, value: float) -> str:
+        """The label of the grid value nearest ``value``."""
+        return self.texts[int(np.argmin(np.abs(self.values - value)))] if len(self.values) else ""
+
+    def _extents(self, along_x: bool) -> tuple[np.ndarray, float]:
+        """Each label's extent along the axis and the least gap between two [pt]."""
+        size = self.axis.get_tick_params().get("labelsize", mpl.rcParams[f"{self.axis.axis_name}tick.labelsize"])
+        prop = FontProperties(size=size)
+        measured = [text_to_path.get_text_width_height_descent(t, prop, ismath=False) for t in self.texts]
+        extents = np.array([w if along_x else h for w, h, _ in measured], dtype=float)
+        return extents, TICK_GAP * prop.get_size_in_points()
+
+    def step(self) -> int:
+        """How many grid values apart the labelled ticks are, at the axis' size now."""
+        n = len(self.values)
+        least = max(1, math.ceil(n / MAX_LABELLED_TICKS))
+        ax = getattr(self.axis, "axes", None)
+        if n < 2 or ax is None:
+            return least
+        along_x = self.axis.axis_name == "x"
+        length = (ax.bbox.width if along_x else ax.bbox.height) * 72.0 / ax.figure.dpi  # [pt]
+        scale = self.axis.get_transform()
+        lo, hi = scale.transform(np.reshape(self.axis.get_view_interval(), (-1, 1))).ravel()
+        at = (scale.transform(self.values.reshape(-1, 1)).ravel() - lo) / (hi - lo) * length  # [pt]
+        extents, gap = self._extents(along_x)
+        for k in range(least, n):
+            room = np.abs(np.diff(at[::k]))
+            need = 0.5 * (extents[::k][:-1] + extents[::k][1:]) + gap
+            if np.all(room >= need):
+                return k
+        return n  # one label
+
+    def __call__(self):
+        return self.values[:: self.step()]
+
+    def tick_values(self, vmin, vmax):
+        return self.values
+
+
 def grid_ticks(axis, values: np.ndarray, texts: list[str]) -> None:
-    """Ticks at the grid values (every k-th where there are many), written as rounded."""
-    step = max(1, math.ceil(len(values) / MAX_LABELLED_TICKS))
-    axis.set_ticks(values[::step], texts[::step])
+    """Ticks at the grid values, written as rounded: every k-th where they are many or
+    their labels would run together (GridTicks)."""
+    locator = GridTicks(values, texts)
+    axis.set_major_locator(locator)
+    axis.set_major_formatter(FuncFormatter(lambda value, _: locator.text(value)))
     axis.set_minor_locator(NullLocator())
 
 
