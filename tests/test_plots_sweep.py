@@ -625,3 +625,19 @@ def test_tick_labels_of_an_axis_never_overlap_on_the_drawn_figure():
             assert texts[0] == "0" and set(texts) <= {"0", *(f"{v:.3f}".rstrip("0") for v in c_t[1:])}, texts
             checked += 1
     assert checked >= 5, "every ΔV and capture panel has the c_t axis"
+
+
+def test_a_figure_whose_panels_share_one_colour_scale_says_so():
+    """The ΔV panels of a map figure are painted on one colour scale (the figure's), and
+    the figure says it in words beside that scale: "one colour scale for all 5 ΔV
+    panels" on the colour bar of a figure of the five criteria; a figure of one
+    criterion has no other panel to share it with and claims nothing (issue 29 item 7)."""
+    df = designs()
+    tasks = tasks_of(df)
+    fig = figure(task_named(tasks, "map_k_t-c_t_at_speed_rpm-3000.png"))
+    assert len({id(m.norm) for m in value_meshes(fig, len(CRITERIA))}) == 1  # shared, as the figure says
+    (bar,) = [a for a in fig.axes if a.get_label() == "<colorbar>" and a.get_ylabel().startswith("ΔV")]
+    assert f"one colour scale for all {len(CRITERIA)} ΔV panels" in bar.get_ylabel()
+    assert "one colour scale" in all_text(fig)
+    (alone,) = tasks_of(df, config(metrics=["energy"], maps=[["k_t", "c_t"]]), slices=None)[:1]
+    assert "one colour scale" not in all_text(figure(alone))

@@ -238,8 +238,9 @@ def _axis(ax, which: str, column: str, values: np.ndarray, task: MapTask, ticks:
 
 
 def figure(task: MapTask) -> Figure:
-    """A panel per criterion, one ΔV colour scale, the baseline's level of the first
-    criterion in the panel after them, a legend of the marks."""
+    """A panel per criterion, one ΔV colour scale (its bar says that the panels share
+    it), the baseline's level of the first criterion in the panel after them, a legend
+    of the marks."""
     rows = task.rows
     base_metric = task.metrics[0] if f"base_{task.metrics[0]}" in rows else None
     capture = _has_capture(rows)
@@ -278,7 +279,7 @@ def figure(task: MapTask) -> Figure:
     metric_axes = panels[: len(task.metrics)]
     if task.kind != "line":
         bar = fig.colorbar(ScalarMappable(norm=scale, cmap=CMAP), ax=metric_axes, ticks=edges, shrink=0.9, aspect=30)
-        bar.set_label("ΔV [%]  (+ better: blue)", fontsize=9)
+        bar.set_label("ΔV [%]  (+ better: blue)" + _shared(len(metric_axes)), fontsize=9)
         bar.ax.tick_params(labelsize=8)
     else:
         _share_y(metric_axes)
@@ -302,6 +303,12 @@ def figure(task: MapTask) -> Figure:
         title_fontsize=8,
     )
     return fig
+
+
+def _shared(n: int) -> str:
+    """What the ΔV colour bar adds where ``n`` panels share it: that their colours
+    compare directly (nothing for a single panel)."""
+    return f"\none colour scale for all {n} ΔV panels" if n > 1 else ""
 
 
 def _sampled(task: MapTask, column: str) -> bool:
