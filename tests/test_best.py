@@ -2,6 +2,7 @@
 is best, and the default design beside them; on synthetic tables whose answer is known
 and on a real smoke sweep."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -97,6 +98,33 @@ def test_without_the_default_in_the_grid_the_nearest_design_stands_in_and_is_nam
     assert not b.default_exact
     assert set(zip(b.default.k_t, b.default.c_t, strict=True)) == {(30.0, 0.01)}
     assert "nearest to the default (k_t = 30 N m/rad³, c_t = 0.01 N m s/rad)" in best_text(b)
+
+
+NEAREST = re.compile(r"^    nearest to the default \((k_t[^)]*)\)", re.MULTILINE)  # a line of one operating point
+
+
+def test_one_answer_names_one_nearest_design_whatever_the_row_order_and_gaps():
+    """Where the config's design was not run, one swept design stands in for it in the
+    whole answer, at every operating point and in the summary lines: the nearest in
+    units of each axis' span, of two equally near the one of smaller k_t (the rule of
+    io.best._default), whatever order the dataset's rows come in; at a point where
+    that design was not run, the answer says so and names no other (issue 29 item 7:
+    k_t 60 at one speed and 65 at the next)."""
+    midway = {"absorber": {"k_t": 47.5, "c_t": 0.01}}  # (30, 0.01) and (65, 0.01) equally near
+    df = table(failed=())
+    reordered = pd.concat([df[df.speed_rpm == 3000.0], df[df.speed_rpm == 4000.0].iloc[::-1]])
+    gap = df[~((df.k_t == 30.0) & (df.c_t == 0.01) & (df.speed_rpm == 4000.0))]
+    summary = "nearest to the default (k_t = 47.5, c_t = 0.01, not run): k_t = 30 N m/rad³, c_t = 0.01 N m s/rad: "
+    for rows in (reordered, gap, df):
+        b = best_designs(rows, AXES, midway, UNITS)
+        assert not b.default_exact and set(zip(b.default.k_t, b.default.c_t, strict=True)) == {(30.0, 0.01)}
+        text = best_text(b)
+        assert set(NEAREST.findall(text)) == {"k_t = 30 N m/rad³, c_t = 0.01 N m s/rad"}, text  # at each speed
+        assert text.count("nearest to the default (k_t = 30") == 2 and summary in text
+        assert summary in best_text(b, short=True)
+    b = best_designs(gap, AXES, midway, UNITS)
+    assert list(b.default.status) == ["ok", "not run"]
+    assert "no value at engine speed = 4000 rpm (not run)" in best_text(b)
 
 
 def test_the_text_uses_display_names_units_and_plain_numbers():
@@ -220,8 +248,12 @@ def reference(df: pd.DataFrame, n: int):
     per = complete.groupby(["k_t", "c_t"])["dV_severity_top"].agg(["min", "mean"]).reset_index()
     pick = per.sort_values(["min", "mean", "k_t", "c_t"], ascending=[False, False, True, True]).iloc[0]
     span_k, span_c = np.ptp(df.k_t), np.ptp(df.c_t)
-    distance = ((df.k_t - 65.0) / span_k) ** 2 + ((df.c_t - 0.01) / span_c) ** 2
-    default = df.loc[distance.groupby(df.speed_rpm).idxmin().sort_index()]
+    grid = df[["k_t", "c_t"]].drop_duplicates()
+    grid["distance"] = ((grid.k_t - 65.0) / span_k) ** 2 + ((grid.c_t - 0.01) / span_c) ** 2
+    near = grid.sort_values(["distance", "k_t", "c_t"]).iloc[0]  # one design, the same at every speed
+    speeds = pd.DataFrame({"speed_rpm": np.sort(df.speed_rpm.unique())})
+    default = speeds.merge(df[(df.k_t == near.k_t) & (df.c_t == near.c_t)], on="speed_rpm", how="left")
+    default = default.assign(k_t=near.k_t, c_t=near.c_t, status=default.status.fillna("not run"))
     return top, (pick.k_t, pick.c_t, len(per)), default
 
 
@@ -229,7 +261,8 @@ def reference(df: pd.DataFrame, n: int):
 def test_the_vectorised_answer_is_the_plain_one_on_tables_with_ties_failures_and_gaps(seed, tmp_path):
     """The same answer from the table in memory and from a dataset of three files read
     column by column, and both as the plain pandas computation gives it: the top 3 in
-    order (ties by design), the robust design and its count, the default's rows."""
+    order (ties by design), the robust design and its count, the default's rows (one
+    design, "not run" at a speed where it is missing)."""
     from tests.test_plots_sweep import write_dataset
 
     df = random_table(seed)

@@ -10,8 +10,9 @@ For one criterion M (``dV_M``, the improvement over the 2-DOF baseline [%], + be
   ``ok`` with a value at every operating point, the one whose worst point is best
   (max over designs of the min over points), with that worst value ± se;
 - the default design beside them: the config's own absorber values where the sweep
-  ran them, else the nearest swept design (axis by axis, in units of each axis' span),
-  which the text says.
+  ran them, else the one swept design nearest to them (in units of each axis' span,
+  ties to the smaller values: ``_default``), the same design at every operating point,
+  which the text names.
 
 Every selection is a maximum over noisy estimates, so the values picked are biased
 upward by up to a few standard errors; the text says so. The picks' rows can be
@@ -321,28 +322,47 @@ def _robust(table: _Table, values, valid, designs_of: _Groups, n_points: int, sa
 
 
 def _default(table: _Table, point, designs_of: _Groups, want: dict):
-    """The default design's row at each point (nearest swept design where it was not
-    run) and whether every one is the config's own."""
+    """The default design's row at each point and whether it is the config's own.
+
+    One design for the whole answer: the swept design (a distinct set of values of the
+    design axes) nearest to the config's values ``want``, by the sum over the design
+    axes of ((value - config's value) / the axis' span)² (span 1 where an axis has one
+    value), rounded to 12 decimals; of designs equally near, the one with the smaller
+    value of the first design axis, then of the next. That is the config's own design
+    where the sweep ran it (distance 0). At an operating point where that design was not
+    run its row holds the design's values, no dV or se, status ``not run`` and
+    design_id -1 (no row of the dataset)."""
     points, design = table.points, table.design
     columns = [*points, *design, "dV", "se", "significant", "status", *table.ids]
     if not design:
         return table.of(np.arange(table.rows.n))[columns].reset_index(drop=True), True
-    # a design's distance, in units of each axis' span, from its code's values
     pick = designs_of.code
     first = _first_rows(pick)
+    if not len(first):  # no row at all
+        return table.of(first)[columns].reset_index(drop=True), False
+    values = designs_of.values(first)  # each design's values, by its code
     distance = np.zeros(len(first))
-    for c, u, v in zip(design, designs_of.uniques, designs_of.values(first), strict=True):
+    for c, u, v in zip(design, designs_of.uniques, values, strict=True):
         span = float(np.ptp(u)) or 1.0
         distance += ((v - want[c]) / span) ** 2
-    row_distance = distance[pick]
-    n_points = int(point.max()) + 1 if len(point) else 1
-    nearest = np.full(n_points, np.inf)
-    np.minimum.at(nearest, point, row_distance)
-    at_nearest = np.flatnonzero(row_distance == nearest[point])
-    _, first_at = np.unique(point[at_nearest], return_index=True)  # the first such row of each point
-    default = table.of(at_nearest[first_at])
+    distance = np.round(distance, 12)
+    chosen = int(np.lexsort((*values[::-1], distance))[0])  # np.lexsort sorts by its last key first
+    rows = np.flatnonzero(pick == chosen)
+    _, first_at = np.unique(point[rows], return_index=True)  # its first row at each point where it ran
+    rows = rows[first_at]
+    default = table.of(rows)
+    n_points = int(point.max()) + 1
+    missing = _first_rows(point)[np.setdiff1d(np.arange(n_points), point[rows])]
+    if len(missing):  # points where it was not run: their point values, the design's own
+        absent = table.of(missing)
+        for c, v in zip(design, values, strict=True):
+            absent[c] = v[chosen]
+        absent["dV"], absent["se"], absent["significant"], absent["status"] = np.nan, np.nan, False, "not run"
+        if "design_id" in absent:
+            absent["design_id"] = np.int64(-1)
+        default = pd.concat([default, absent], ignore_index=True)
     default = default.sort_values(points, kind="stable") if points else default
-    exact = bool(np.all(np.isclose(nearest, 0.0, atol=1e-24)))
+    exact = bool(np.isclose(distance[chosen], 0.0, atol=1e-24))
     return default[columns].reset_index(drop=True), exact
 
 
@@ -529,12 +549,18 @@ def _robust_line(b: BestDesigns, short: bool = False) -> str:
 
 
 def _default_worst_line(b: BestDesigns, short: bool = False) -> str:
-    name = "default design" if b.default_exact or not b.design else "nearest to the default design"
+    """The default design over the points: ``default design (k_t = 65, c_t = 0.01):
+    worst ...``, or where the sweep did not run it ``nearest to the default (k_t = 47.5,
+    c_t = 0.01, not run): k_t = 30 N m/rad³, c_t = 0.01 N m s/rad: worst ...``, naming
+    the one design that stands in for it at every point."""
     given = ", ".join(
         f"{display(c, b.units).symbol or c} = {number(v * display(c, b.units).scale, decimals([v * display(c, b.units).scale], 3))}"
         for c, v in b.default_design.items()
     )
-    label = f"{name}" + (f" ({given})" if given else "")
+    if b.default_exact or not b.design or b.default.empty:
+        label = "default design" + (f" ({given})" if given else "")
+    else:
+        label = f"nearest to the default ({given}, not run): {_values(b, b.default.iloc[0], b.design)}"
     failed = b.default[(b.default["status"] != "ok") | ~np.isfinite(b.default["dV"])]
     if len(failed):
         where = f" at {_point(b, failed.iloc[0])}" if b.points else ""
