@@ -125,15 +125,15 @@ def run_metadata(cfg, device: str, tuning) -> dict:
 
 
 def summary_text(run, out: Path) -> str:
-    from .layout import METRICS
-
+    """What ``pistonnes run`` prints: each metric of the config's model (each pendulum's
+    with several) per model, mean ± std over the evaluation cycles, and the improvement."""
     lines = [
         f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; tables in {out}/, figures in {out}/plots/"
     ]
     m = run.metrics
     header = f"  {'metric':18s}" + "".join(f"{model:>24s}" for model in m["model"])
     lines.append(header)
-    for name, unit in METRICS:
+    for name, unit in run.config.row_model.metrics:
         cells = []
         for _, row in m.iterrows():
             v, s = row[name], row[name + "_std"]
@@ -146,7 +146,7 @@ def summary_text(run, out: Path) -> str:
         for name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
             dv, se = row["dV_" + name], row["dV_" + name + "_se"]
             parts.append(f"{name} n/a" if dv != dv else f"{name} {dv:+.1f} ± {se:.1f} %")
-        lines.append("  improvement (2dof -> 3dof, +: better): " + ", ".join(parts))
+        lines.append(f"  improvement (2dof -> {row['model']}, +: better): " + ", ".join(parts))
     return "\n".join(lines)
 
 

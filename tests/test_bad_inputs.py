@@ -332,12 +332,6 @@ CASES = [
         ["optimize", "bad.toml"],
         ["bad.toml:8", "[optimize.variables] absorber.3.c_t", "has 2 absorbers", "absorber.1.c_t or absorber.2.c_t"],
     ),
-    (
-        "pistonnes run with two absorbers",
-        {"bad.toml": TWO_ABSORBERS},
-        ["run", "bad.toml"],
-        ["bad.toml:1", "2 absorbers", "pistonnes sweep"],
-    ),
     ("pressure trace missing", {"bad.toml": PRESSURE_TRACE}, ["run", "bad.toml"], ["p.csv", "file not found"]),
     (
         "pressure trace empty",

@@ -238,3 +238,57 @@ def test_locked_runs_are_shaded_one_band_each():
     plots_run.mark_locked(ax, np.arange(10), np.array([0, 1, 1, 0, 0, 1, 0, 1, 1, 1], dtype=bool))
     spans = sorted((p.get_x(), p.get_x() + p.get_width()) for p in ax.patches)
     assert spans == [(0.5, 2.5), (4.5, 5.5), (6.5, 9.5)]
+
+
+TWO = CONFIG | {
+    "absorber": [
+        {"k_t": 65.0, "k_l": 0.0, "c_t": 0.01, "mass_ratio": 0.0625},
+        {"k_t": 20.0, "k_l": 3.0, "c_t": 0.02, "mass_ratio": 0.0625},
+    ]
+}
+
+
+def two_pendulums(history: pd.DataFrame) -> pd.DataFrame:
+    """``history`` as a run of two pendulums (``4dof``, pendulum j's columns ``gamma_j``,
+    ``gamma_d_j``, ``gamma_dd_j``): pendulum 1 swings at engine order 0.5 as the 3-DOF
+    one does, pendulum 2 at order 1.5 with amplitude 0.2 rad."""
+    out = history.replace({"model": {"3dof": "4dof"}})
+    out = out.rename(columns={"gamma": "gamma_1", "gamma_d": "gamma_d_1", "gamma_dd": "gamma_dd_1"})
+    x = np.radians(out["theta_deg"].to_numpy())
+    omega = 2.0 * np.pi * 3500.0 / 60.0
+    absorber = out["model"] == "4dof"
+    out["gamma_2"] = np.where(absorber, 0.2 * np.sin(1.5 * x), np.nan)
+    out["gamma_d_2"] = np.where(absorber, 0.3 * omega * np.cos(1.5 * x), np.nan)
+    out["gamma_dd_2"] = np.where(absorber, -0.45 * omega**2 * np.sin(1.5 * x), np.nan)
+    return out
+
+
+def test_a_run_of_two_pendulums_draws_every_figure_with_each_pendulum(tmp_path):
+    """A two-pendulum run's figures are the one-pendulum run's files, and those drawn
+    per pendulum show each one: its angle (motion), its spectrum, peaking at its own
+    engine order (0.5 and 1.5), a hysteresis panel of its own spring (k_t,j r³ +
+    k_l,j r) and its peak angle per cycle (issue 29 item 7)."""
+    history, drive = synthetic()
+    history = two_pendulums(history)
+    cycles = synthetic_cycles().replace({"model": {"3dof": "4dof"}}).rename(columns={"gamma_peak": "gamma_peak_1"})
+    cycles["gamma_peak_2"] = 0.5 * cycles["gamma_peak_1"]
+    paths = draw_run_figures(history, drive, TWO, tmp_path, cycles=cycles)
+    assert sorted(p.name for p in paths) == sorted([*ALL, "cycles.png"])
+    for path in paths:
+        assert_png_drawn(path)
+    models, windows = models_of(history), {"2dof": (1, 1), "4dof": (1, 1)}
+    labels = lambda ax: [line.get_label() for line in ax.lines if line.get_label().startswith("pendulum")]  # noqa: E731
+    angle = plots_run._motion(models, TWO, windows).axes[2]
+    assert labels(angle) == ["pendulum 1", "pendulum 2"]
+    np.testing.assert_allclose([np.nanmax(line.get_ydata()) for line in angle.lines], np.degrees([0.3, 0.2]), rtol=0.02)
+    spectra = plots_run._spectra(models, TWO, windows).axes[2]
+    assert labels(spectra) == ["pendulum 1", "pendulum 2"]
+    assert [line.get_xdata()[np.argmax(line.get_ydata())] for line in spectra.lines] == pytest.approx([0.5, 1.5])
+    panels = plots_run._hysteresis(models["4dof"], TWO, (1, 1)).axes
+    assert len(panels) == 2
+    for ax, absorber in zip(panels, TWO["absorber"], strict=True):
+        (spring,) = [line for line in ax.lines if line.get_label().startswith("stiffness")]
+        r, moment = spring.get_xdata(), spring.get_ydata()
+        np.testing.assert_allclose(moment, absorber["k_t"] * r**3 + absorber["k_l"] * r)
+    peaks = plots_run._cycles_figure(cycles, TWO).axes[1]
+    assert labels(peaks) == ["pendulum 1", "pendulum 2"]

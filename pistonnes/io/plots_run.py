@@ -7,6 +7,9 @@ Crank-angle axes show the last evaluation cycle as -360..360 deg (firing TDC at 
 the last three cycles as 0..2160 deg. Spectra use every evaluation cycle. Each model has
 its own evaluation window: its warm-up lasts until it is stationary (``warmup_used`` in
 the run's metrics), so the 2-DOF and 3-DOF windows may start at different cycles.
+A run of n pendulums (``4dof``, ... : [[absorber]] tables, layout.pendulums(n)) is drawn
+as the 3-DOF one is, each pendulum's curve (its angle, its spectrum, its hysteresis
+panel, its peak angle per cycle) in a colour of its own.
 
 Figures are built with matplotlib's object API (``Figure``, rendered by Agg) rather than
 pyplot, so no global figure registry holds them: each is freed once saved, and the
@@ -21,6 +24,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
+from ..layout import pendulums
 from ..spectra import amplitude_spectrum
 from .atomic import save_figure
 
@@ -32,6 +36,42 @@ STYLE = {
     "2dof": {"label": "2-DOF (no absorber)", "color": "tab:blue", "lw": 1.6, "alpha": 0.9},
     "3dof": {"label": "3-DOF (pendulum absorber)", "color": "tab:red", "lw": 1.0, "alpha": 0.85},
 }
+BASELINE = "2dof"
+# pendulum j's colour in a run of several (layout.MAX_ABSORBERS of them at most)
+PENDULUM_COLOURS = ("tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
+
+
+def _style(model: str) -> dict:
+    """The curves' style of a model: STYLE's, the 3-DOF one's for n pendulums (``4dof``)."""
+    if model in STYLE:
+        return STYLE[model]
+    dofs = int(model.split("dof")[0])
+    return STYLE["3dof"] | {"label": f"{dofs}-DOF ({dofs - 2} pendulum absorbers)"}
+
+
+def _absorber_model(models) -> str | None:
+    """The run's model with its absorbers (``3dof``, ``4dof`` ...), None for the 2-DOF alone."""
+    return next((m for m in models if m != BASELINE), None)
+
+
+def _absorbers(config: dict) -> list[dict]:
+    """The config's absorbers: its [absorber] table, or each of its [[absorber]] tables."""
+    absorber = config.get("absorber", {})
+    return list(absorber) if isinstance(absorber, list) else [absorber]
+
+
+def _pendulum_curves(config: dict, base: str) -> list[tuple[int, str, dict]]:
+    """Per pendulum j (1..n): j, the column ``base`` of its (``gamma``; ``gamma_1`` ...
+    with several: layout.Model.column) and the style changes of its curve (none for one
+    pendulum: the 3-DOF style; a colour and ``pendulum j`` for several)."""
+    n = len(_absorbers(config))
+    model = pendulums(n)
+    if n == 1:
+        return [(1, model.column(base, 1), {})]
+    return [
+        (j, model.column(base, j), {"color": PENDULUM_COLOURS[j - 1], "label": f"pendulum {j}"})
+        for j in range(1, n + 1)
+    ]
 
 
 def evaluation_windows(metrics: pd.DataFrame) -> dict[str, tuple[int, int]]:
@@ -59,13 +99,16 @@ def draw_run_figures(
     evaluation window (``evaluation_windows`` of the run's metrics; default: the config's
     ``warmup_cycles`` and ``eval_cycles`` for each); ``cycles``: the run's per-cycle
     table (sweep.single.cycle_frame: ``model``, ``cycle``, ``window``, the metrics,
-    ``locked``), drawn as ``cycles.png`` where given. Without 3-DOF rows the 2-DOF run is
-    drawn alone and ``hysteresis.png`` is not written.
+    ``locked``), drawn as ``cycles.png`` where given. The absorber model's rows are
+    ``3dof``, or for n pendulums ``4dof`` ... with each pendulum's columns numbered
+    (``gamma_1`` ...; the config's [[absorber]] tables say how many). Without them the
+    2-DOF run is drawn alone and ``hysteresis.png`` is not written.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    models = {m: g.sort_values("t") for m, g in history.groupby("model", observed=True) if m in STYLE}
-    models = {m: models[m] for m in STYLE if m in models}
+    models = {m: g.sort_values("t") for m, g in history.groupby("model", observed=True)}
+    models = dict(sorted(models.items(), key=lambda item: item[0] != BASELINE))  # the 2-DOF first
+    absorber = _absorber_model(models)
     default = (int(config["solver"]["warmup_cycles"]), int(config["solver"]["eval_cycles"]))
     windows = {m: (windows or {}).get(m, default) for m in models}
     last = max(first + n for first, n in windows.values())  # the drive is periodic: any run's last cycle
@@ -74,12 +117,12 @@ def draw_run_figures(
         "accelerations.png": _accelerations(models, windows),
         "motion.png": _motion(models, config, windows),
         "spectra.png": _spectra(models, config, windows),
-        "drive.png": _drive(drive, config, last, "3dof" in models),
+        "drive.png": _drive(drive, config, last, absorber),
     }
-    if "3dof" in models:
-        figures["hysteresis.png"] = _hysteresis(models["3dof"], config, windows["3dof"])
+    if absorber is not None:
+        figures["hysteresis.png"] = _hysteresis(models[absorber], config, windows[absorber])
     if cycles is not None:
-        figures["cycles.png"] = _cycles_figure(cycles)
+        figures["cycles.png"] = _cycles_figure(cycles, config)
     paths = []
     for name, fig in figures.items():
         paths.append(save_figure(fig, out_dir / name))
@@ -131,7 +174,13 @@ def _crank_axis(ax, lo: float, hi: float, step: float, label: str = "crank angle
 
 
 def _plot(ax, x: np.ndarray, y: np.ndarray, model: str, **changes) -> None:
-    ax.plot(x, y, **(STYLE[model] | changes))
+    ax.plot(x, y, **(_style(model) | changes))
+
+
+def _pendulum_legend(ax, config: dict) -> None:
+    """A legend naming each pendulum's curve on ``ax``, where the run has several."""
+    if len(_absorbers(config)) > 1:
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.85)
 
 
 def _legend(ax) -> None:
@@ -231,34 +280,46 @@ def _motion(models: dict, config: dict, windows: dict) -> Figure:
         rows, x = _last_cycle(df, sum(windows[model]))
         _plot(axes[0], x, _pin(rows, piston) * UM, model)
         _plot(axes[1], x, rows["beta"].to_numpy() * MRAD, model)
-        if model == "3dof":
-            _plot(axes[2], x, np.degrees(rows["gamma"].to_numpy(dtype=float)), model)
+        if model != BASELINE:
+            for _, column, changes in _pendulum_curves(config, "gamma"):
+                _plot(axes[2], x, np.degrees(rows[column].to_numpy(dtype=float)), model, **changes)
     axes[0].set_ylabel("translation $e_{pin}$ [µm]")
     axes[1].set_ylabel("tilt β [mrad]")
     axes[2].set_ylabel("pendulum γ [deg]")
-    if "3dof" not in models:
+    if _absorber_model(models) is None:
         _no_absorber(axes[2])
+    else:
+        _pendulum_legend(axes[2], config)
     _legend(axes[0])
     _crank_axis(axes[-1], -360, 360, 90)
     return fig
 
 
 def _hysteresis(df: pd.DataFrame, config: dict, window: tuple[int, int]) -> Figure:
-    """Absorber moment [N m] against the relative angle γ - β [rad], evaluation cycles (seed fig. 15)."""
-    ab, L = config["absorber"], config["piston"]["L"]
+    """Absorber moment [N m] against the relative angle γ - β [rad], evaluation cycles
+    (seed fig. 15): a panel per pendulum, each with its own spring and damper."""
+    absorbers, L = _absorbers(config), config["piston"]["L"]
+    n = len(absorbers)
     rows, _ = _select(df, *window)
-    r = rows["gamma"].to_numpy(dtype=float) - rows["beta"].to_numpy()
-    r_d = rows["gamma_d"].to_numpy(dtype=float) - (rows["e_t_d"].to_numpy() - rows["e_b_d"].to_numpy()) / L
-    stiffness = ab["k_t"] * r**3 + ab["k_l"] * r
-    damping = ab["c_t"] * r_d
-    fig, (ax,) = _figure(1, f"Pendulum absorber hysteresis, {_cycles(window[1])} (3-DOF)")
-    ax.plot(r, stiffness + damping, color="tab:red", lw=0.7, alpha=0.6, label="total $M_t$")
-    ax.plot(r, damping, color="tab:green", lw=0.5, alpha=0.6, label="damping $c_t\\,\\dot r$")
-    order = np.argsort(r)
-    ax.plot(r[order], stiffness[order], color="k", lw=1.4, label="stiffness $k_t r^3 + k_l r$")
-    ax.set_xlabel("relative angle r = γ − β [rad]")
-    ax.set_ylabel("moment [N m]")
-    ax.legend(loc="upper left", fontsize=8, title="r = γ − β: pendulum angle relative to the piston", title_fontsize=8)
+    what = "3-DOF" if n == 1 else f"{2 + n}-DOF, {n} pendulums"
+    fig, axes = _figure(n, f"Pendulum absorber hysteresis, {_cycles(window[1])} ({what})")
+    beta_d = (rows["e_t_d"].to_numpy() - rows["e_b_d"].to_numpy()) / L
+    for ax, ab, (j, gamma, _), (_, gamma_d, _) in zip(
+        axes, absorbers, _pendulum_curves(config, "gamma"), _pendulum_curves(config, "gamma_d"), strict=True
+    ):
+        r = rows[gamma].to_numpy(dtype=float) - rows["beta"].to_numpy()
+        r_d = rows[gamma_d].to_numpy(dtype=float) - beta_d
+        stiffness = ab["k_t"] * r**3 + ab["k_l"] * r
+        damping = ab["c_t"] * r_d
+        ax.plot(r, stiffness + damping, color="tab:red", lw=0.7, alpha=0.6, label="total $M_t$")
+        ax.plot(r, damping, color="tab:green", lw=0.5, alpha=0.6, label="damping $c_t\\,\\dot r$")
+        order = np.argsort(r)
+        ax.plot(r[order], stiffness[order], color="k", lw=1.4, label="stiffness $k_t r^3 + k_l r$")
+        ax.set_ylabel("moment [N m]" if n == 1 else f"pendulum {j}: moment [N m]")
+    axes[-1].set_xlabel("relative angle r = γ − β [rad]")
+    axes[0].legend(
+        loc="upper left", fontsize=8, title="r = γ − β: pendulum angle relative to the piston", title_fontsize=8
+    )
     return fig
 
 
@@ -273,20 +334,23 @@ def _spectra(models: dict, config: dict, windows: dict) -> Figure:
         rows, lo = _select(df, *windows[model])
         hi = lo + CYCLE_DEG * windows[model][1]
         theta = rows["theta_deg"].to_numpy()
-        signals = [_pin(rows, piston) * UM, rows["beta"].to_numpy() * MRAD]
-        if model == "3dof":
-            signals.append(np.degrees(rows["gamma"].to_numpy(dtype=float)))
-        for ax, values in zip(axes, signals, strict=False):
+        signals = [(axes[0], _pin(rows, piston) * UM, {}), (axes[1], rows["beta"].to_numpy() * MRAD, {})]
+        if model != BASELINE:
+            for _, column, changes in _pendulum_curves(config, "gamma"):
+                signals.append((axes[2], np.degrees(rows[column].to_numpy(dtype=float)), changes))
+        for ax, values, changes in signals:
             order, amplitude = amplitude_spectrum(theta, values, lo, hi)
             keep = (order > 0) & (order <= MAX_ORDER)
-            _plot(ax, order[keep], amplitude[keep], model)
+            _plot(ax, order[keep], amplitude[keep], model, **changes)
     for ax, name in zip(axes, ("translation $e_{pin}$ [µm]", "tilt β [mrad]", "pendulum γ [deg]"), strict=True):
         _log_scale(ax)
         ax.set_ylabel(name)
         ax.set_xticks(np.arange(0, MAX_ORDER + 0.25, 0.5), minor=True)
         ax.grid(which="minor", axis="x", alpha=0.3)
-    if "3dof" not in models:
+    if _absorber_model(models) is None:
         _no_absorber(axes[2])
+    else:
+        _pendulum_legend(axes[2], config)
     axes[0].legend(loc="upper right", ncol=2, fontsize=8, framealpha=0.85)  # the top edge holds the Hz axis
     axes[-1].set_xlim(0, MAX_ORDER)
     hz = config["speed"]["speed_rpm"] / 60.0  # order 1: once per crank revolution [Hz]
@@ -297,12 +361,13 @@ def _spectra(models: dict, config: dict, windows: dict) -> Figure:
     return fig
 
 
-def _drive(drive: pd.DataFrame, config: dict, total: int, with_absorber: bool) -> Figure:
+def _drive(drive: pd.DataFrame, config: dict, total: int, absorber: str | None) -> Figure:
     """Cylinder pressure [bar], crank speed [rpm], piston side force [N], last cycle (seed fig. 9).
 
     The side force of gas and reciprocating inertia, F_side = (F_G + m (ÿ + g)) tan φ, is
-    drawn with m = m_pis + m_pin (2-DOF) and, where the run has an absorber, with the
-    pendulum's mass lumped in, m = (1 + μ)(m_pis + m_pin) (3-DOF, swing terms left out).
+    drawn with m = m_pis + m_pin (2-DOF) and, where the run has an absorber model
+    (``absorber``: its name, ``3dof`` ...), with the pendulums' masses lumped in,
+    m = (1 + Σ μ_j)(m_pis + m_pin) (swing terms left out).
     """
     piston, g = config["piston"], config["engine"]["g"]
     rows, x = _last_cycle(drive.sort_values("t"), total)
@@ -313,12 +378,12 @@ def _drive(drive: pd.DataFrame, config: dict, total: int, with_absorber: bool) -
     axes[0].plot(x, rows["p"].to_numpy() / 1.0e5, color="k", lw=1.2)
     axes[1].plot(x, rows["omega"].to_numpy() * 60.0 / (2.0 * np.pi), color="k", lw=1.2)
     inertia = rows["ydd"].to_numpy() + g
-    masses = {"2dof": m_rec}
-    if with_absorber:
-        masses["3dof"] = m_rec * (1.0 + config["absorber"]["mass_ratio"])
+    masses = {BASELINE: m_rec}
+    if absorber is not None:
+        masses[absorber] = m_rec * (1.0 + sum(ab["mass_ratio"] for ab in _absorbers(config)))
     for model, m in masses.items():
         side = (rows["F_G"].to_numpy() + m * inertia) * rows["tan_phi"].to_numpy()
-        _plot(axes[2], x, side, model, label=f"{STYLE[model]['label']}: m = {m * 1e3:.0f} g")
+        _plot(axes[2], x, side, model, label=f"{_style(model)['label']}: m = {m * 1e3:.0f} g")
     axes[0].set_ylabel("cylinder pressure p [bar]")
     axes[1].set_ylabel("crank speed [rpm]")
     axes[2].set_ylabel("side force $F_{side}$ [N]")
@@ -346,26 +411,31 @@ def mark_locked(ax, cycle: np.ndarray, locked: np.ndarray, label: str | None = "
         )
 
 
-def _cycles_figure(cycles: pd.DataFrame) -> Figure:
+def _cycles_figure(cycles: pd.DataFrame, config: dict | None = None) -> Figure:
     """Per engine cycle, warm-up included: the skirt-top severity [m/s²] of both models
-    and the pendulum's peak angle [deg]; each model's evaluation window marked by
-    filled markers (open ones before it), the cycles in which the pendulum was locked
-    into a periodic orbit (NES capture, kernels/lock.py) shaded on both panels."""
-    fig, axes = _figure(2, "Per engine cycle: skirt-top severity and the pendulum's peak angle")
-    rows = {m: g.sort_values("cycle") for m, g in cycles.groupby("model", observed=True) if m in STYLE}
-    rows = {m: rows[m] for m in STYLE if m in rows}
-    locked = rows.get("3dof")
+    and each pendulum's peak angle [deg] (``config``'s absorbers say how many; one
+    without it); each model's evaluation window marked by filled markers (open ones
+    before it), the cycles in which every pendulum was locked into a periodic orbit
+    (NES capture, kernels/lock.py) shaded on both panels."""
+    config = config or {}
+    whose = "the pendulum's peak angle" if len(_absorbers(config)) == 1 else "each pendulum's peak angle"
+    fig, axes = _figure(2, f"Per engine cycle: skirt-top severity and {whose}")
+    rows = {m: g.sort_values("cycle") for m, g in cycles.groupby("model", observed=True)}
+    rows = dict(sorted(rows.items(), key=lambda item: item[0] != BASELINE))  # the 2-DOF first
+    absorber = _absorber_model(rows)
+    locked = rows.get(absorber)
     for ax in axes:
         if locked is not None and locked["locked"].any():
             mark_locked(ax, locked["cycle"].to_numpy(), locked["locked"].to_numpy(), "locked: NES capture")
     for model, g in rows.items():
         n = g["cycle"].to_numpy()
         inside = g["window"].to_numpy(dtype=bool)
-        panels = [(axes[0], g["severity_top"].to_numpy(dtype=float))]
-        if model == "3dof":
-            panels.append((axes[1], np.degrees(g["gamma_peak"].to_numpy(dtype=float))))
-        for ax, y in panels:
-            style = STYLE[model]
+        panels = [(axes[0], g["severity_top"].to_numpy(dtype=float), {})]
+        if model != BASELINE:
+            for _, column, changes in _pendulum_curves(config, "gamma_peak"):
+                panels.append((axes[1], np.degrees(g[column].to_numpy(dtype=float)), changes))
+        for ax, y, changes in panels:
+            style = _style(model) | changes
             ax.plot(n, y, "-", color=style["color"], lw=0.8, alpha=0.6, label=style["label"])
             ax.plot(n[inside], y[inside], "o", color=style["color"], ms=3.5)
             ax.plot(n[~inside], y[~inside], "o", color=style["color"], mfc="white", ms=3.5)
@@ -373,6 +443,8 @@ def _cycles_figure(cycles: pd.DataFrame) -> Figure:
     axes[1].set_ylabel("peak pendulum angle [deg]")
     if locked is None:
         _no_absorber(axes[1])
+    else:
+        _pendulum_legend(axes[1], config)
     _legend(axes[0])
     last = int(cycles["cycle"].max()) if len(cycles) else 0
     axes[-1].set_xlim(-0.5, last + 0.5)

@@ -10,11 +10,10 @@ import pandas as pd
 
 from ..config import Config
 from ..drive.tables import Drive, OperatingPoint, build_drive
-from ..errors import ConfigError
 from ..io.traces import load_pressure_traces, load_speed_traces
 from ..kernels.lock import locked_cycles
 from ..kernels.series import peak_angles
-from ..layout import BASELINE, EXCURSION, HISTORY, ONE_PENDULUM, S_STEPS
+from ..layout import BASELINE, EXCURSION, S_STEPS, Model
 from ..statistics import improvement_columns, metric_columns
 from .devices import resolve_device
 from .runner import Batch, design_row, integrate
@@ -22,7 +21,7 @@ from .runner import Batch, design_row, integrate
 
 @dataclass
 class SingleRun:
-    """The drive, per-model histories ([n_records, N_HISTORY], SI: every ``stride``-th
+    """The drive, per-model histories ([n_records, model.n_history], SI: every ``stride``-th
     step up to the last one the model ran, which differs between models where their
     warm-ups do), per-model series ([cycles run, model.n_series] float32: each engine
     cycle's metrics, layout.Model.series, warm-up included) and metric rows."""
@@ -46,41 +45,32 @@ def operating_point(cfg: Config) -> OperatingPoint:
 def run_single(
     cfg, device: str | None = None, stride: int | None = None, tuning=None, initial: np.ndarray | None = None
 ) -> SingleRun:
-    """Integrate the config's design (if its absorber is enabled) and its 2-DOF baseline,
-    keeping every ``stride``-th step's state (default: [solver] history_stride).
+    """Integrate the config's design (if its absorber is enabled: its n pendulums, one
+    per [[absorber]] table, layout.pendulums(n)) and its 2-DOF baseline, keeping every
+    ``stride``-th step's state (default: [solver] history_stride).
 
     cfg: a Config, or what pistonnes.load_config reads (a path, TOML text, a dict);
     device: 'auto' | 'cpu' | 'cuda' | 'cuda:N' (default: the config's); tuning: a
-    pistonnes.kernels.Tuning or its spec (speed only); initial: [6] the start of both
-    models (e_t, e_b, gamma [m, m, rad], then their rates), the baseline reading the
-    piston's part, or None for MODEL.md's (centred, along the axis, at rest)."""
+    pistonnes.kernels.Tuning or its spec (speed only); initial: [2 (2 + n)] the start
+    of the design's model (e_t, e_b [m], the n pendulums' angles [rad], then their rates
+    [m/s, rad/s]), the baseline reading the piston's part, or None for MODEL.md's
+    (centred, along the axis, at rest)."""
     from ..io.config import load_config
     from .kernel_tuning import resolve_tuning
 
     cfg = load_config(cfg)
-    if cfg.n_absorbers > 1:
-        from ..io.config import locate_later_error
-
-        raise locate_later_error(
-            cfg,
-            ConfigError(
-                f"[[absorber]]: {cfg.n_absorbers} absorbers; pistonnes run integrates one design of at most one pendulum "
-                "(its histories and figures are the one-pendulum model's); expected one [absorber] table, or pistonnes sweep "
-                "for several absorbers",
-                key="absorber",
-            ),
-        )
     tuning = resolve_tuning(tuning)
     alias = resolve_device(device or cfg.solver.device)
     s = cfg.solver
     stride = stride or s.history_stride
     drive = build_drive(operating_point(cfg), s.dt, s.max_cycles)
-    start = None if initial is None else np.asarray(initial, dtype=np.float64).reshape(1, 6)
-    batch = Batch(params=design_row(cfg)[None, :], op_index=np.zeros(1, dtype=np.int64), drives=(drive,), initial=start)
-    models = [BASELINE] + ([ONE_PENDULUM] if cfg.absorber.enabled else [])
+    params = design_row(cfg)[None, :]
+    models = [BASELINE] + ([cfg.model] if cfg.absorber.enabled else [])
     histories, series, rows = {}, {}, []
     run_s = compile_s = 0.0
     for model in models:
+        start = None if initial is None else _start(initial, model, models[-1])
+        batch = Batch(params=params, op_index=np.zeros(1, dtype=np.int64), drives=(drive,), initial=start)
         res = integrate(batch, s, model, alias, record_stride=stride, tuning=tuning, keep_series=True)
         steps = int(res.stats[0, S_STEPS])
         histories[model.name] = res.history[0][: steps // stride + 1]
@@ -92,6 +82,10 @@ def run_single(
         rows.append(row)
         run_s += res.run_s
         compile_s += res.compile_s
+    # the baseline's row in the columns of the config's model (each pendulum's null)
+    table = cfg.row_model
+    columns = metric_columns(np.zeros((1, table.n_stats)), np.zeros(1, dtype=np.int8), table).columns  # its names
+    rows[0] = rows[0].reindex(columns=["model", *columns])
     metrics = pd.concat(rows, ignore_index=True)
     if cfg.absorber.enabled:
         imp = improvement_columns(metrics.iloc[[1]].reset_index(drop=True), metrics.iloc[[0]].reset_index(drop=True))
@@ -100,18 +94,35 @@ def run_single(
     return SingleRun(cfg, alias, drive, histories, metrics, stride, run_s, compile_s, tuning, series)
 
 
+def _start(initial, model: Model, design: Model) -> np.ndarray:
+    """``model``'s [1, 2 * dofs] start from ``initial``, the state of the design's model
+    ``design`` (q then its rates: 2 * design.dofs values): the design's as given; the
+    baseline's its first three components of each (the piston's, and the first
+    pendulum's in its unused place)."""
+    x = np.asarray(initial, dtype=np.float64).ravel()
+    if x.size != 2 * design.dofs:
+        raise ValueError(
+            f"initial: {x.size} values; expected {2 * design.dofs}, q and its rates for the {design.name} model"
+        )
+    q, rates = x[: design.dofs], x[design.dofs :]
+    return np.concatenate([q[: model.dofs], rates[: model.dofs]]).reshape(1, -1)
+
+
 def cycle_frame(run: SingleRun) -> pd.DataFrame:
     """Long table: one row per model and engine cycle it ran (warm-up included), cycles
     counted from 0: ``window`` (whether the cycle is in the model's evaluation window),
-    each per-cycle metric of layout.Model.metrics (SI; the pendulum's null for the 2-DOF
-    piston), the cycle's ``bore_margin`` B/2 - the masses' largest distance from the
-    axis [m] and ``locked``: whether every pendulum's peak angle had repeated itself
-    over the last LOCK_RUN cycles (NES capture, kernels/lock.locked_cycles; the rule
-    window_stats counts into ``locked_share``), false for the 2-DOF piston."""
+    each per-cycle metric of the config's layout.Model.metrics (SI; each pendulum's,
+    ``gamma_peak`` or ``gamma_peak_1`` .. ``gamma_peak_n``, null for the 2-DOF piston),
+    the cycle's ``bore_margin`` B/2 - the masses' largest distance from the axis [m] and
+    ``locked``: whether every pendulum's peak angle had repeated itself over the last
+    LOCK_RUN cycles (NES capture, kernels/lock.locked_cycles; the rule window_stats
+    counts into ``locked_share``), false for the 2-DOF piston."""
     frames = []
     bore = run.config.engine.bore
+    table = run.config.row_model  # the table's columns: the piston's metrics, then each pendulum's
+    pendulum = {table.column(m, j) for j in range(1, table.slots + 1) for m, _ in table.kind.metrics}
     for model_name, series in (run.series or {}).items():
-        model = BASELINE if model_name == BASELINE.name else run.config.row_model
+        model = BASELINE if model_name == BASELINE.name else run.config.model
         layout = model.shape  # the baseline's series have the one-pendulum layout
         n = len(series)
         row = run.metrics[run.metrics["model"] == model_name].iloc[0]
@@ -122,10 +133,11 @@ def cycle_frame(run: SingleRun) -> pd.DataFrame:
             "cycle": cycle,
             "window": (cycle >= first) & (cycle < first + count),
         }
-        pendulum = {layout.column(m, j) for j in range(1, layout.slots + 1) for m, _ in layout.kind.metrics}
-        for name in layout.metric_names:
-            values = series[:, layout.series_column(name)].astype(np.float64)
-            cols[name] = np.full(n, np.nan) if model.absorbers == 0 and name in pendulum else values
+        for name in table.metric_names:
+            if model.absorbers == 0 and name in pendulum:
+                cols[name] = np.full(n, np.nan)
+            else:
+                cols[name] = series[:, layout.series_column(name)].astype(np.float64)
         if model.absorbers == 0:
             cols["bore_margin"] = np.full(n, np.nan)
             cols["locked"] = np.zeros(n, dtype=bool)
@@ -137,24 +149,14 @@ def cycle_frame(run: SingleRun) -> pd.DataFrame:
 
 
 def history_frame(run: SingleRun) -> pd.DataFrame:
-    """Long table: one row per model and recorded step."""
-    frames = []
-    t_all = run.drive.t
-    theta_all = np.rad2deg(run.drive.theta)
-    for model, h in run.histories.items():
-        idx = np.arange(len(h)) * run.stride
-        cols = {"model": model, "t": t_all[idx], "theta_deg": theta_all[idx]}
-        names = [n for n, _ in HISTORY]
-        for j, name in enumerate(names):
-            cols[name] = h[:, j]
-        L = run.config.piston.L
-        cols["beta"] = (h[:, names.index("e_t")] - h[:, names.index("e_b")]) / L
-        if model == "2dof":
-            for name in ("gamma", "gamma_d", "gamma_dd"):
-                cols[name] = np.full(len(idx), np.nan)
-        frames.append(pd.DataFrame(cols))
-    df = pd.concat(frames, ignore_index=True)
-    df["iterations"] = df["iterations"].astype(np.int32)
+    """Long table: one row per model and recorded step: time [s], crank angle [deg],
+    the piston's eccentricities, tilt ``beta`` [rad] and each pendulum's angle (``gamma``,
+    or ``gamma_1`` .. ``gamma_n`` with several: layout.Model.column; null for the 2-DOF
+    piston), their rates and accelerations, the corner loads [N] and the corrector's
+    iterations."""
+    table = run.config.row_model  # the table's columns: each pendulum's of the config's model
+    name, _ = table.kind.coordinate
+    own = [[table.column(f"{name}{level}", j) for j in range(1, table.slots + 1)] for level in ("", "_d", "_dd")]
     order = [
         "model",
         "t",
@@ -162,20 +164,36 @@ def history_frame(run: SingleRun) -> pd.DataFrame:
         "e_t",
         "e_b",
         "beta",
-        "gamma",
+        *own[0],
         "e_t_d",
         "e_b_d",
-        "gamma_d",
+        *own[1],
         "e_t_dd",
         "e_b_dd",
-        "gamma_dd",
+        *own[2],
         "W_tT",
         "W_tA",
         "W_bT",
         "W_bA",
         "iterations",
     ]
-    return df[order]
+    frames = []
+    t_all = run.drive.t
+    theta_all = np.rad2deg(run.drive.theta)
+    for model_name, h in run.histories.items():
+        model = BASELINE if model_name == BASELINE.name else run.config.model
+        idx = np.arange(len(h)) * run.stride
+        cols = {"model": model_name, "t": t_all[idx], "theta_deg": theta_all[idx]}
+        for j, (field, _) in enumerate(model.shape.history):  # the baseline's: the one-pendulum layout
+            cols[field] = h[:, j]
+        cols["beta"] = (cols["e_t"] - cols["e_b"]) / run.config.piston.L
+        if model.absorbers == 0:
+            for field in (*own[0], *own[1], *own[2]):
+                cols[field] = np.full(len(idx), np.nan)
+        frames.append(pd.DataFrame(cols)[order])
+    df = pd.concat(frames, ignore_index=True)
+    df["iterations"] = df["iterations"].astype(np.int32)
+    return df
 
 
 def drive_frame(drive: Drive) -> pd.DataFrame:
