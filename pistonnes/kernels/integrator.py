@@ -21,7 +21,25 @@ far, cross between launches in a small per-design carry. The predictor and the
 corrector's test are in kernels/corrector.py.
 
 A design stops early, flagged diverged, when a state is non-finite or an eccentricity
-exceeds DIVERGENCE_FACTOR clearances.
+exceeds DIVERGENCE_FACTOR clearances (step_acceptance.health_test).
+
+The kernel (``integrate``, below) reads as the steps of one launch for one design, each
+a Warp function of its own module, built for the kernel's precision, model, record
+option, acceptance (Tuning.accept) and predictor order, and testable on its own
+(tests/test_kernel_pieces.py):
+
+- kernels/lane.py: the Lane, a design's state on its way through a launch (registers),
+  and the Carry, what crosses from one launch to the next (memory);
+- kernels/lane_start.py, ``start_lane``: the lane from the carry, or from ``initial`` at
+  the first slice of the design's cycle 0;
+- kernels/corrector_pass.py, ``corrector_pass``: one pass of the time loop, the Newmark
+  candidate, one force evaluation and one corrector iteration;
+- kernels/step_acceptance.py, ``accept_step``: the converged step taken, or a diverged
+  state stopping the lane;
+- kernels/launch_close.py, ``close_launch``: after the loop, the counters, the cycle's
+  metrics at its last slice and the carry;
+- what a state leaves on its way: metrics.fold_step (the cycle's metrics) and
+  kernels/history_record.py's ``write_history`` (a kernel built with ``record``).
 
 A kernel is built for one model (layout.Model: the 2-DOF baseline, one pendulum, or n
 pendulums on the pin): the state vector has model.dofs components and every loop over
@@ -43,51 +61,20 @@ benchmarks/RESULTS.md, fourth session: those layouts are in the git history).
 
 import warp as wp
 
-from pistonnes.kernels import corrector, eom, metrics
 from pistonnes.kernels.cache import built_once
-from pistonnes.kernels.corrector import BRACKET_AFTER, MAX_PREDICTOR, history_type, predictor_weights
+from pistonnes.kernels.corrector import predictor_weights
+from pistonnes.kernels.corrector_pass import build as build_corrector_pass
+from pistonnes.kernels.eom import build as build_eom
+from pistonnes.kernels.lane import RUNNING, carry_struct
+from pistonnes.kernels.lane_start import build as build_start_lane
+from pistonnes.kernels.launch_close import build as build_close_launch
 from pistonnes.kernels.tuning import Tuning
-from pistonnes.layout import (
-    DIVERGENCE_FACTOR,
-    FLAG_DIVERGED,
-    S_BRACKETED,
-    S_EVALS,
-    S_MAXITER_STEPS,
-    S_STEPS,
-    Model,
-    as_model,
-)
+from pistonnes.layout import Model, as_model
+
+__all__ = ["carry_struct", "integrator_kernel"]
 
 f32 = wp.float32
 f64 = wp.float64
-
-
-def carry_struct(real, model=True):
-    """What a design of ``model`` (layout.Model, or the older with_absorber flag; both
-    2-DOF and one-pendulum designs carry the same) carries from one launch to the next:
-    the state at the launch's first step (q [m, m, then the absorbers' rad], q_dot, q_dd),
-    the previous steps' q_dd for the predictor (rows a_(n-1), a_(n-2), ...: as many as the
-    predictor's order uses, up to MAX_PREDICTOR), the walls its skirt ends touch
-    (metrics.Walls), and, when a cycle is integrated in several slices (Tuning.slices),
-    the cycle's metrics so far (metrics.Cycle)."""
-    return _carry_struct(real, as_model(model).shape)
-
-
-@built_once
-def _carry_struct(real, shape: Model):
-    Vec = wp.types.vector(shape.dofs, real)
-    M = metrics.structs(real, shape)
-
-    @wp.struct
-    class Carry:
-        q: Vec
-        v: Vec
-        acc: Vec
-        history: history_type(real, MAX_PREDICTOR, shape.dofs)
-        walls: M.Walls
-        cycle: M.Cycle
-
-    return Carry
 
 
 def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int):
@@ -130,318 +117,13 @@ def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int)
 
 @built_once
 def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predictor: int):
-    E = eom.build(real, model)
-    M = metrics.build(real, model)
+    eom = build_eom(real, model)
     Carry = carry_struct(real, model)
-    vec3 = E.vec3
-    Vec = E.state  # q, q_dot or q_dd: (e_t, e_b, then the absorbers')
-    dofs = model.dofs
-    Sines = E.absorber.vec
-    order = predictor
-    C = corrector.build(real, order, dofs)
-    History = C.History
-    extrapolate, shifted = C.extrapolate, C.shifted
-    accelerations = E.accelerations
-    HISTORY_COLUMNS = tuple(model.history_columns(j) for j in range(dofs))
-    H = model.H
-
-    @wp.func
-    def write_history(
-        history: wp.array3d(dtype=f64),
-        i: int,
-        rec: int,
-        q: Vec,
-        v: Vec,
-        acc: Vec,
-        W_t: real,
-        W_b: real,
-        iterations: int,
-    ):
-        for j in range(wp.static(dofs)):
-            history[i, rec, wp.static(HISTORY_COLUMNS[j][0])] = f64(q[j])
-            history[i, rec, wp.static(HISTORY_COLUMNS[j][1])] = f64(v[j])
-            history[i, rec, wp.static(HISTORY_COLUMNS[j][2])] = f64(acc[j])
-        zero = f64(0.0)
-        history[i, rec, wp.static(H["W_tT"])] = wp.where(q[0] > real(0.0), f64(W_t), zero)
-        history[i, rec, wp.static(H["W_tA"])] = wp.where(q[0] > real(0.0), zero, f64(W_t))
-        history[i, rec, wp.static(H["W_bT"])] = wp.where(q[1] > real(0.0), f64(W_b), zero)
-        history[i, rec, wp.static(H["W_bA"])] = wp.where(q[1] > real(0.0), zero, f64(W_b))
-        history[i, rec, wp.static(H["iterations"])] = f64(iterations)
-
-    @wp.func
-    def state_sum(q: Vec, v: Vec, acc: Vec) -> real:
-        """q[2] + ... + q[dofs - 1] + v[0] + ... + acc[dofs - 1]: finite only if every term is."""
-        total = q[2]
-        for j in range(3, wp.static(dofs)):
-            total = total + q[j]
-        for j in range(wp.static(dofs)):
-            total = total + v[j]
-        for j in range(wp.static(dofs)):
-            total = total + acc[j]
-        return total
-
-    @wp.func
-    def is_healthy(q: Vec, v: Vec, acc: Vec, clearance: real) -> bool:
-        """Whether a state is finite with both skirt ends within DIVERGENCE_FACTOR
-        clearances [m]: a NaN fails every comparison, and one non-finite term makes the
-        sum so."""
-        bound = real(DIVERGENCE_FACTOR) * clearance
-        if wp.static(tuning.accept == "select"):
-            return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.isfinite(state_sum(q, v, acc))
-        # the same test: |x| < inf is false for +-inf and NaN alike. On the CPU Warp's
-        # isfinite is a call into its runtime (native/crt.h), around which the time loop
-        # saved every live floating-point register at each step
-        return wp.abs(q[0]) < bound and wp.abs(q[1]) < bound and wp.abs(state_sum(q, v, acc)) < real(wp.inf)
-
-    @wp.func
-    def fold(
-        cycle: M.Cycle,
-        walls: M.Walls,
-        params: wp.array2d(dtype=real),
-        i: int,
-        q: Vec,
-        v: Vec,
-        acc: Vec,
-        W_t: real,
-        W_b: real,
-        sin_g: Sines,
-        d: E.Design,
-        dt: real,
-    ):
-        """The state (q [m, m, then rad], v, acc, skirt loads W_t, W_b [N], the absorbers'
-        sines) of one step folded into the cycle's metrics; returns (cycle, walls)."""
-        return M.accumulate(
-            cycle, walls, params, i, q, v[0], v[1], acc[0], acc[1], W_t, W_b, sin_g,
-            d.clearance, d.inv_L, d.a, d.C_p, d.absorber, dt,
-        )  # fmt: skip
-
-    RUNNING, DONE, DIVERGED = 0, 1, 2
-
-    @wp.struct
-    class Lane:
-        """One design on its way through a cycle: its state, the corrector's iterate and
-        counters, and the cycle's metrics so far."""
-
-        q: Vec  # at the last accepted step n [m, m, then rad]
-        v: Vec  # [m/s, m/s, then rad/s]
-        acc: Vec  # [m/s^2, m/s^2, then rad/s^2]
-        previous: History  # the accelerations at steps n - 1, ..., n - order
-        guess: Vec  # the corrector's iterate for step n + 1
-        n: int
-        n_end: int
-        iterations: int  # force evaluations of step n + 1 so far
-        evals: int
-        maxiter_steps: int
-        bracketed: int
-        state: int  # RUNNING, DONE or DIVERGED
-        walls: M.Walls
-        cycle: M.Cycle
-
-    @wp.func
-    def start(
-        i: int,
-        d: E.Design,
-        op: int,
-        params: wp.array2d(dtype=real),
-        initial: wp.array2d(dtype=real),
-        drive: wp.array2d(dtype=vec3),
-        cycle_start: wp.array2d(dtype=wp.int32),
-        k: int,
-        part: int,
-        parts: int,
-        dt: real,
-        carry: wp.array(dtype=Carry),
-        history: wp.array3d(dtype=f64),
-        poly: E.SinCosPoly,
-    ) -> Lane:
-        """Lane of design i at the first step of slice ``part`` of ``parts`` of cycle k:
-        from carry, or from initial at the first slice of k = 0."""
-        s = Lane()
-        first = int(cycle_start[op, k])
-        length = int(cycle_start[op, k + 1]) - first
-        s.n = first + (part * length) // parts
-        s.n_end = first + ((part + 1) * length) // parts
-        c = Carry()
-        if k == 0 and part == 0:
-            # MODEL.md §5 starts centred, along the axis, at rest (initial = 0 from the host)
-            q0 = Vec()
-            v0 = Vec()
-            for j in range(wp.static(dofs)):
-                q0[j] = initial[i, j]
-                v0[j] = initial[i, wp.static(dofs) + j]
-            c.q = q0
-            c.v = v0
-            acc_0, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
-            c.acc = acc_0
-            for j in range(wp.static(order)):
-                c.history[j] = acc_0
-            c.walls = M.new_walls()
-            c.cycle = M.new_cycle()
-            if wp.static(record):
-                write_history(history, i, 0, c.q, c.v, c.acc, W_t, W_b, 0)
-        else:
-            c = carry[i]
-            # the loads at the launch's first step, for its metrics (the same evaluation
-            # as the previous launch's accepted one)
-            unused, W_t, W_b, sin_g = accelerations(c.q, c.v, drive[op, s.n], d, poly)
-            if part == 0:
-                c.cycle = M.new_cycle()
-        s.q = c.q
-        s.v = c.v
-        s.acc = c.acc
-        for j in range(wp.static(order)):
-            s.previous[j] = c.history[j]
-        # the launch's first state is the previous launch's last, which no launch has
-        # folded into a cycle yet
-        cycle, walls = fold(c.cycle, c.walls, params, i, s.q, s.v, s.acc, W_t, W_b, sin_g, d, dt)
-        s.cycle = cycle
-        s.walls = walls
-        s.guess = extrapolate(s.acc, s.previous)
-        s.iterations = 0
-        s.evals = 0
-        s.maxiter_steps = 0
-        s.bracketed = 0
-        s.state = RUNNING
-        if s.n >= s.n_end:
-            s.state = DONE
-        return s
-
-    @wp.func(inline=True)
-    def accepted(
-        lane: Lane,
-        i: int,
-        d: E.Design,
-        params: wp.array2d(dtype=real),
-        dt: real,
-        converged: int,
-        take: bool,
-        q1: Vec,
-        v1: Vec,
-        W_t: real,
-        W_b: real,
-        sin_g: Sines,
-        history: wp.array3d(dtype=f64),
-        stride: int,
-    ) -> Lane:
-        """The lane after this pass, where ``take``: step n + 1 is taken at the
-        corrector's iterate (lane.guess) and the candidate state q1, v1 built from it:
-        the state moves on, the counters count the step, the cycle's metrics take the
-        new state while the lane runs on (not once it diverged or reached its slice's
-        end) and the predictor starts the next step; where not, the lane as it is. Both
-        acceptances (Tuning.accept) use it: "branch" calls it where the step is taken
-        (take True) and folds the metrics in under an if, "select" at every pass and
-        keeps them by selects, so both compute the same values (bit for bit on the CPU
-        because its float64 build does no SLP vectorization: tuning.CPU_FLAGS). Each
-        field is kept or moved on by its own select: a select of the whole Lane struct
-        costs the time loop registers (2.84e10 -> 2.37e10 system-steps/s on an H100,
-        spills 180 -> 288 B)."""
-        s = lane
-        n1 = s.n + 1
-        acc = s.guess
-        if wp.static(record):
-            if take and n1 % stride == 0:
-                write_history(history, i, n1 // stride, q1, v1, acc, W_t, W_b, s.iterations)
-        healthy = is_healthy(q1, v1, acc, d.clearance)
-        live = take and healthy and n1 < s.n_end
-        if wp.static(tuning.accept == "select"):
-            cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
-            s.cycle = wp.where(live, cycle, s.cycle)
-            s.walls = wp.where(live, walls, s.walls)
-        else:
-            # "branch" comes here where the step is taken (take is True): the metrics
-            # under an if spare the CPU's time loop the selects of the two structs and
-            # the registers holding both their versions (benchmarks/RESULTS.md)
-            if live:
-                cycle, walls = fold(s.cycle, s.walls, params, i, q1, v1, acc, W_t, W_b, sin_g, d, dt)
-                s.cycle = cycle
-                s.walls = walls
-        previous = shifted(s.acc, s.previous)
-        s.guess = wp.where(live, extrapolate(acc, previous), acc)
-        s.previous = wp.where(take, previous, s.previous)
-        s.acc = wp.where(take, acc, s.acc)
-        s.q = wp.where(take, q1, s.q)
-        s.v = wp.where(take, v1, s.v)
-        s.n = wp.where(take, n1, s.n)
-        s.evals = s.evals + wp.where(take, s.iterations, 0)
-        s.maxiter_steps = s.maxiter_steps + wp.where(take and converged == 0, 1, 0)
-        s.bracketed = s.bracketed + wp.where(take and s.iterations > BRACKET_AFTER, 1, 0)
-        s.iterations = wp.where(take, 0, s.iterations)
-        # the cycle's last state is the next cycle's first: DONE leaves it to the carry
-        s.state = wp.where(take and not healthy, DIVERGED, wp.where(take and n1 >= s.n_end, DONE, RUNNING))
-        return s
-
-    @wp.func(inline=True)
-    def advance(
-        lane: Lane,
-        i: int,
-        d: E.Design,
-        op: int,
-        params: wp.array2d(dtype=real),
-        drive: wp.array2d(dtype=vec3),
-        dt: real,
-        tol: real,
-        atol: real,
-        max_iter: int,
-        bracket: wp.array2d(dtype=Vec),
-        history: wp.array3d(dtype=f64),
-        stride: int,
-        poly: E.SinCosPoly,
-    ) -> Lane:
-        """One force evaluation of the lane's next step, and the step's acceptance when
-        the corrector has converged (or given up)."""
-        s = lane
-        h = dt
-        h_half = real(0.5) * h
-        h2_quarter = real(0.25) * h * h
-        guess = s.guess
-        q1 = s.q + h * s.v + h2_quarter * (s.acc + guess)
-        v1 = s.v + h_half * (s.acc + guess)
-        new, W_t, W_b, sin_g = accelerations(q1, v1, drive[op, s.n + 1], d, poly)
-        s.iterations = s.iterations + 1
-        guess, converged = C.correct(guess, new, s.iterations, i, bracket, tol, atol)
-        s.guess = guess
-        take = converged != 0 or s.iterations >= max_iter
-        if wp.static(tuning.accept == "select"):
-            # one straight path for the warp: the taken step is computed at every pass
-            # and kept by selects where it is taken (no divergent accept branch)
-            return accepted(s, i, d, params, dt, converged, take, q1, v1, W_t, W_b, sin_g, history, stride)
-        if not take:
-            return s
-        return accepted(s, i, d, params, dt, converged, True, q1, v1, W_t, W_b, sin_g, history, stride)
-
-    @wp.func
-    def finish(
-        lane: Lane,
-        i: int,
-        k: int,
-        closes: int,
-        carry: wp.array(dtype=Carry),
-        stats: wp.array2d(dtype=f64),
-        flags: wp.array(dtype=wp.int32),
-        series: wp.array3d(dtype=f32),
-    ):
-        """Fold a lane's counters into stats, and write its cycle k into ``series`` when
-        this launch ``closes`` the cycle (its last slice); carry the state and the cycle
-        so far on."""
-        s = lane
-        stats[i, wp.static(S_EVALS)] = stats[i, wp.static(S_EVALS)] + f64(s.evals)
-        stats[i, wp.static(S_MAXITER_STEPS)] = stats[i, wp.static(S_MAXITER_STEPS)] + f64(s.maxiter_steps)
-        stats[i, wp.static(S_STEPS)] = f64(s.n)
-        stats[i, wp.static(S_BRACKETED)] = stats[i, wp.static(S_BRACKETED)] + f64(s.bracketed)
-        if s.state == DIVERGED:
-            flags[i] = wp.int32(FLAG_DIVERGED)
-        else:
-            if closes != 0:
-                M.record_cycle(series, i, k, s.cycle)
-            c = Carry()
-            c.q = s.q
-            c.v = s.v
-            c.acc = s.acc
-            for j in range(wp.static(order)):
-                c.history[j] = s.previous[j]
-            c.walls = s.walls
-            c.cycle = s.cycle
-            carry[i] = c
+    start_lane = build_start_lane(real, model, record, predictor)
+    corrector_pass = build_corrector_pass(real, model, record, tuning.accept, predictor)
+    close_launch = build_close_launch(real, model, predictor)
+    Vec = eom.state  # q, q_dot or q_dd: (e_t, e_b, then the absorbers')
+    vec3 = eom.vec3
 
     @wp.kernel(module="unique", enable_backward=False, **tuning.kernel_options(wp.types.type_repr(real)))
     def integrate(
@@ -469,7 +151,7 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         series: wp.array3d(dtype=f32),
         history: wp.array3d(dtype=f64),
         stride: int,
-        poly: E.SinCosPoly,
+        poly: eom.SinCosPoly,
     ):
         t = wp.tid()
         if t >= running[queue]:  # beyond the queue's designs still running (kernels/active_list.py)
@@ -477,16 +159,16 @@ def _integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predict
         i = int(active[first + t])
         if flags[i] != 0:
             return
-        d = E.load_design(params, i)
+        d = eom.load_design(params, i)
         op = int(op_of[i])
         own = k - int(begin[i])  # the design's own cycle
-        s = start(i, d, op, params, initial, drive, cycle_start, own, part, parts, dt, carry, history, poly)
+        s = start_lane(i, d, op, params, initial, drive, cycle_start, own, part, parts, dt, carry, history, poly)
         # One force evaluation per pass of this loop. A lane whose step has converged
         # starts its next step on the next pass, so the lanes of a warp (designs that
         # need different numbers of corrector iterations) never wait for one another:
         # the warp pays the mean iteration count, not the maximum.
         while s.state == RUNNING:
-            s = advance(s, i, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
-        finish(s, i, own, int(part == parts - 1), carry, stats, flags, series)
+            s = corrector_pass(s, i, d, op, params, drive, dt, tol, atol, max_iter, bracket, history, stride, poly)
+        close_launch(s, i, own, int(part == parts - 1), carry, stats, flags, series)
 
     return integrate

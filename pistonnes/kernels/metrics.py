@@ -31,6 +31,7 @@ import warp as wp
 
 from pistonnes.kernels import models
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.eom import design_struct
 from pistonnes.layout import PISTON_METRICS, Model
 
 f32 = wp.float32
@@ -72,9 +73,10 @@ def structs(real, shape: Model):
 @built_once
 def build(real, model: Model):
     """Metric accumulation for ``model`` with states in floating-point type ``real``."""
-    S = structs(real, model.shape)
-    A = models.absorber_type(model).build(real, model)
-    Cycle, Walls = S.Cycle, S.Walls
+    cycle_structs = structs(real, model.shape)
+    absorbers = models.absorber_type(model).build(real, model)
+    Cycle, Walls = cycle_structs.Cycle, cycle_structs.Walls
+    Design = design_struct(real, model.shape)
     state = wp.types.vector(model.dofs, real)
     P = model.P
 
@@ -90,7 +92,7 @@ def build(real, model: Model):
         c.energy = f64(0.0)
         c.slap_ke = f64(0.0)
         c.force_peak = f32(0.0)
-        c.absorber = A.new_peaks()
+        c.absorber = absorbers.new_peaks()
         return c
 
     @wp.func
@@ -125,12 +127,12 @@ def build(real, model: Model):
         e_b_dd: real,
         W_t: real,
         W_b: real,
-        sines: A.vec,
+        sines: absorbers.vec,
         clearance: real,
         inv_L: real,
         a: real,
         C_p: real,
-        absorber: A.Constants,
+        absorber: absorbers.Constants,
         dt: real,
     ):
         """Fold the state at one step into the cycle's values; returns (cycle, walls).
@@ -169,8 +171,33 @@ def build(real, model: Model):
         r.energy = r.energy + f64(0.5) * f64(dt) * (s.power + power)
         s.power = power
 
-        r.absorber = A.record(r.absorber, e_t, e_b, q, sines, inv_L, a, C_p, absorber)
+        r.absorber = absorbers.record(r.absorber, e_t, e_b, q, sines, inv_L, a, C_p, absorber)
         return r, s
+
+    @wp.func
+    def fold_step(
+        cycle: Cycle,
+        walls: Walls,
+        params: wp.array2d(dtype=real),
+        i: int,
+        q: state,
+        v: state,
+        acc: state,
+        W_t: real,
+        W_b: real,
+        sines: absorbers.vec,
+        d: Design,
+        dt: real,
+    ):
+        """The state of design i at one step (q [m, m, then rad], v [m/s, m/s, then
+        rad/s], acc [m/s^2, m/s^2, then rad/s^2], skirt loads W_t, W_b [N], the absorbers'
+        sines) folded into the cycle's metrics, with the design's constants d
+        (eom.Design) and the step dt [s]: :func:`accumulate` of the state's pieces.
+        Returns (cycle, walls)."""
+        return accumulate(
+            cycle, walls, params, i, q, v[0], v[1], acc[0], acc[1], W_t, W_b, sines,
+            d.clearance, d.inv_L, d.a, d.C_p, d.absorber, dt,
+        )  # fmt: skip
 
     @wp.func
     def record_cycle(series: wp.array3d(dtype=f32), i: int, k: int, c: Cycle):
@@ -184,7 +211,7 @@ def build(real, model: Model):
         series[i, k, 6] = f32(c.energy)
         series[i, k, 7] = f32(c.slap_ke)
         series[i, k, 8] = c.force_peak
-        A.write(series, i, k, c.absorber)
+        absorbers.write(series, i, k, c.absorber)
 
     assert model.series[:9] == tuple(m for m, _ in PISTON_METRICS), "record_cycle writes the piston's in this order"
 
@@ -194,5 +221,6 @@ def build(real, model: Model):
         new_cycle=new_cycle,
         new_walls=new_walls,
         accumulate=accumulate,
+        fold_step=fold_step,
         record_cycle=record_cycle,
     )
