@@ -31,8 +31,8 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from pistonnes.kernels import trig
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.trig import build as build_trig
 
 f32 = wp.float32
 
@@ -83,9 +83,14 @@ def build(real, model):
     """The pendulums' functions for ``model`` (layout.Model: n = model.absorbers
     pendulums in model.slots places) in floating-point type ``real``."""
     n = model.absorbers
-    S = structs(real, model.slots)
-    T = trig.build(real)
-    vec, Constants, Rows, Peaks = S.vec, S.Constants, S.Rows, S.Peaks
+    pendulum_structs = structs(real, model.slots)
+    trig = build_trig(real)
+    vec, Constants, Rows, Peaks = (
+        pendulum_structs.vec,
+        pendulum_structs.Constants,
+        pendulum_structs.Rows,
+        pendulum_structs.Peaks,
+    )
     state = wp.types.vector(model.dofs, real)  # q = (e_t, e_b, gamma_1 .. gamma_slots)
     zero = real(0.0)
     one = real(1.0)
@@ -147,7 +152,7 @@ def build(real, model):
         return c
 
     @wp.func
-    def forces(q: state, v: state, tan_phi: real, f1: real, f2: real, inv_L: real, c: Constants, p: T.SinCosPoly):
+    def forces(q: state, v: state, tan_phi: real, f1: real, f2: real, inv_L: real, c: Constants, p: trig.SinCosPoly):
         """The pendulums' terms added to the right sides of rows 1 (f1 [N]) and 2 (f2
         [N m]) at state q, v (q[2 + j] = gamma_j [rad]); returns (f1, f2, Rows)."""
         s = vec()
@@ -155,7 +160,7 @@ def build(real, model):
         M = vec()
         for j in range(wp.static(n)):
             gamma = q[2 + j]
-            sg, cg = T.sincos(gamma, p)
+            sg, cg = trig.sincos(gamma, p)
             rel = gamma - (q[0] - q[1]) * inv_L
             rel_d = v[2 + j] - (v[0] - v[1]) * inv_L
             # MODEL.md §4: M_t = k_t (gamma - beta)^3 + k_l (gamma - beta) + c_t (gamma_d - beta_d)
@@ -202,8 +207,8 @@ def build(real, model):
     @wp.func
     def new_peaks() -> Peaks:
         pk = Peaks()
-        pk.gamma_peak = S.vec32()
-        pk.rel_angle_peak = S.vec32()
+        pk.gamma_peak = pendulum_structs.vec32()
+        pk.rel_angle_peak = pendulum_structs.vec32()
         pk.excursion = f32(0.0)
         return pk
 
@@ -247,7 +252,7 @@ def build(real, model):
         series[i, k, wp.static(EXCURSION)] = pk.excursion
 
     return SimpleNamespace(
-        **vars(S),
+        **vars(pendulum_structs),
         masses=masses,
         total_mass=total_mass,
         constants=constants,

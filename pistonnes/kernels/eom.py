@@ -22,6 +22,7 @@ import warp as wp
 
 from pistonnes.kernels import models, trig
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.trig import build as build_trig
 from pistonnes.layout import Model
 
 # kept here for the callers that found them in this module
@@ -61,33 +62,33 @@ def design_struct(real, shape: Model):
 @built_once
 def build(real, model: Model):
     """The equations of motion of ``model`` in floating-point type ``real``."""
-    T = trig.build(real)
-    C = models.contact_law(model).build(real, models.contact_columns(model))
-    A = models.absorber_type(model).build(real, model)
+    trig = build_trig(real)
+    contact_law = models.contact_law(model).build(real, models.contact_columns(model))
+    absorbers = models.absorber_type(model).build(real, model)
     Design = design_struct(real, model.shape)
     vec3 = wp.types.vector(3, real)  # a drive row: (ydd + g [m/s^2], tan_phi, F_G [N])
     state = wp.types.vector(model.dofs, real)
-    P = model.P
+    column = model.P  # the design row's column of each parameter
     one = real(1.0)
 
     @wp.func
     def load_design(params: wp.array2d(dtype=real), i: int) -> Design:
         """Constants of design i (its row of params, model.params)."""
         d = Design()
-        m_pis = params[i, wp.static(P["m_pis"])]
-        m_pin = params[i, wp.static(P["m_pin"])]
-        I_pis = params[i, wp.static(P["I_pis"])]
-        a = params[i, wp.static(P["a"])]
-        b = params[i, wp.static(P["b"])]
-        L = params[i, wp.static(P["L"])]
-        masses = A.masses(params, i, m_pis + m_pin)
-        m_t = A.total_mass(masses)
+        m_pis = params[i, wp.static(column["m_pis"])]
+        m_pin = params[i, wp.static(column["m_pin"])]
+        I_pis = params[i, wp.static(column["I_pis"])]
+        a = params[i, wp.static(column["a"])]
+        b = params[i, wp.static(column["b"])]
+        L = params[i, wp.static(column["L"])]
+        masses = absorbers.masses(params, i, m_pis + m_pin)
+        m_t = absorbers.total_mass(masses)
         d.M_r = m_pis + m_pin + m_t
         d.inv_L = one / L
         d.a = a
         d.arm_b = L - a
-        d.clearance = params[i, wp.static(P["clearance"])]
-        d.contact = C.constants(params, i, m_pis + m_pin)
+        d.clearance = params[i, wp.static(column["clearance"])]
+        d.contact = contact_law.constants(params, i, m_pis + m_pin)
         # MODEL.md §4 rows 1-2, the piston block
         m11 = m_pis * (one - b / L) + (m_pin + m_t) * (one - a / L)
         m12 = m_pis * b / L + (m_pin + m_t) * a / L
@@ -100,29 +101,29 @@ def build(real, model: Model):
         d.k22 = m11 / det
         d.u1 = (one - a / L) * d.k11 + (a / L) * d.k21
         d.u2 = (one - a / L) * d.k12 + (a / L) * d.k22
-        d.absorber = A.constants(params, i, masses, d.u1)
-        d.C_p = params[i, wp.static(P["C_p"])]
-        d.ms_g = (params[i, wp.static(P["C_g"])] - d.C_p) * m_pis
+        d.absorber = absorbers.constants(params, i, masses, d.u1)
+        d.C_p = params[i, wp.static(column["C_p"])]
+        d.ms_g = (params[i, wp.static(column["C_g"])] - d.C_p) * m_pis
         return d
 
     @wp.func
-    def accelerations(q: state, v: state, drive: vec3, d: Design, p: T.SinCosPoly):
+    def accelerations(q: state, v: state, drive: vec3, d: Design, p: trig.SinCosPoly):
         """q_dd [m/s^2, m/s^2, then the absorbers' (rad/s^2)] at state q, v; drive = (ydd
         + g [m/s^2], tan_phi, F_G [N]); p: trig's sincos_poly(). Returns (q_dd, W_top
         [N], W_bottom [N], the absorbers' sines for their bore check)."""
         A_y = drive[0]
         tan_phi = drive[1]
         F_G = drive[2]
-        W_t, F_t, dd_t = C.load(q[0], v[0], d.clearance, d.contact)
-        W_b, F_b, dd_b = C.load(q[1], v[1], d.clearance, d.contact)
+        W_t, F_t, dd_t = contact_law.load(q[0], v[0], d.clearance, d.contact)
+        W_b, F_b, dd_b = contact_law.load(q[1], v[1], d.clearance, d.contact)
         # MODEL.md §4: f1 = (F_G + M_r (ydd + g)) tan_phi + [absorbers] + F_t + F_b,
         # f2 = M_H + [absorbers' M_t] + M_s, M_s = -C_p F_G + (C_g - C_p) m_pis (ydd + g)
         f1 = (F_G + d.M_r * A_y) * tan_phi
         f2 = d.a * F_t - d.arm_b * F_b
-        f1, f2, rows = A.forces(q, v, tan_phi, f1, f2, d.inv_L, d.absorber, p)
+        f1, f2, rows = absorbers.forces(q, v, tan_phi, f1, f2, d.inv_L, d.absorber, p)
         f1 = f1 + F_t + F_b
         f2 = f2 - d.C_p * F_G + d.ms_g * A_y
-        f1, own = A.eliminate(f1, f2, A_y, tan_phi, d.u1, d.u2, rows, d.absorber)
+        f1, own = absorbers.eliminate(f1, f2, A_y, tan_phi, d.u1, d.u2, rows, d.absorber)
         acc = state()
         acc[0] = d.k11 * f1 + d.k12 * f2
         acc[1] = d.k21 * f1 + d.k22 * f2
@@ -135,11 +136,11 @@ def build(real, model: Model):
         vec3=vec3,
         state=state,
         Design=Design,
-        contact=C,
-        absorber=A,
-        SinCosPoly=T.SinCosPoly,
-        sincos_poly=T.sincos_poly,
-        sincos=T.sincos,
+        contact=contact_law,
+        absorber=absorbers,
+        SinCosPoly=trig.SinCosPoly,
+        sincos_poly=trig.sincos_poly,
+        sincos=trig.sincos,
         load_design=load_design,
         accelerations=accelerations,
     )

@@ -17,7 +17,7 @@ def build(real, model: Model):
     Vec = wp.types.vector(model.dofs, real)  # q, q_dot or q_dd: (e_t, e_b, then the absorbers')
     dofs = model.dofs
     STATE_COLUMNS = tuple(model.history_columns(j) for j in range(dofs))  # (q, v, acc) of each coordinate
-    column = model.H
+    column = model.H  # the history row's column of each quantity
 
     @wp.func
     def write_history(

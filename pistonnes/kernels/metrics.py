@@ -78,7 +78,7 @@ def build(real, model: Model):
     Cycle, Walls = cycle_structs.Cycle, cycle_structs.Walls
     Design = design_struct(real, model.shape)
     state = wp.types.vector(model.dofs, real)
-    P = model.P
+    column = model.P  # the design row's column of each parameter
 
     @wp.func
     def new_cycle() -> Cycle:
@@ -151,14 +151,14 @@ def build(real, model: Model):
         rate_t = f64(side_t) * f64(e_t_d)  # delta_dot of the loaded corner, 0 when free
         rate_b = f64(side_b) * f64(e_b_d)
         if side_t != 0 and side_t != s.side_top:
-            m_eq = f64(params[i, wp.static(P["m_pis"])] + params[i, wp.static(P["m_pin"])])
+            m_eq = f64(params[i, wp.static(column["m_pis"])] + params[i, wp.static(column["m_pin"])])
             r.contacts_top = r.contacts_top + 1
             r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_t * rate_t
             if s.last_top != 0 and s.last_top != side_t:
                 r.impacts_top = r.impacts_top + 1
             s.last_top = side_t
         if side_b != 0 and side_b != s.side_bottom:
-            m_eq = f64(params[i, wp.static(P["m_pis"])] + params[i, wp.static(P["m_pin"])])
+            m_eq = f64(params[i, wp.static(column["m_pis"])] + params[i, wp.static(column["m_pin"])])
             r.contacts_bottom = r.contacts_bottom + 1
             r.slap_ke = r.slap_ke + f64(0.5) * m_eq * rate_b * rate_b
             if s.last_bottom != 0 and s.last_bottom != side_b:

@@ -6,8 +6,8 @@ states, drive values and designs, with the same Warp functions the integrator us
 
 import warp as wp
 
-from pistonnes.kernels import eom
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.eom import build as build_eom
 from pistonnes.kernels.tuning import cpu_compiler_flags
 from pistonnes.layout import Model, as_model
 
@@ -22,7 +22,7 @@ def acceleration_kernel(real, model):
 
 @built_once
 def _acceleration_kernel(real, model: Model):
-    E = eom.build(real, model)
+    eom = build_eom(real, model)
     dofs = model.dofs
     cpu_options = {"cpu_compiler_flags": cpu_compiler_flags()}  # the named target, as the integrator's
 
@@ -30,18 +30,18 @@ def _acceleration_kernel(real, model: Model):
     def probe(
         params: wp.array2d(dtype=real),
         state: wp.array2d(dtype=real),
-        drive: wp.array(dtype=E.vec3),
+        drive: wp.array(dtype=eom.vec3),
         out: wp.array2d(dtype=real),
-        poly: E.SinCosPoly,
+        poly: eom.SinCosPoly,
     ):
         i = wp.tid()
-        d = E.load_design(params, i)
-        q = E.state()
-        v = E.state()
+        d = eom.load_design(params, i)
+        q = eom.state()
+        v = eom.state()
         for j in range(wp.static(dofs)):
             q[j] = state[i, j]
             v[j] = state[i, wp.static(dofs) + j]
-        acc, W_t, W_b, sines = E.accelerations(q, v, drive[i], d, poly)
+        acc, W_t, W_b, sines = eom.accelerations(q, v, drive[i], d, poly)
         for j in range(wp.static(dofs)):
             out[i, j] = acc[j]
         out[i, wp.static(dofs)] = W_t
