@@ -3,7 +3,7 @@ Selenium through Debian's chromedriver, against a ``pistonnes serve`` process. I
 pastes a token, submits a malformed TOML (the error shows inline), a config whose trace
 file turns out bad (the failed job's error shows) and the smoke config, waits for 100 %,
 checks that the maps loaded and the best designs and the Parquet link are there, and
-saves a screenshot (``PISTONNES_SCREENSHOT=docs/service.png`` regenerates the README's).
+saves a screenshot (``PISTONNES_SCREENSHOT=docs/service.png`` regenerates docs/service.md's picture).
 
 CI installs chromium (scripts/install_browser.sh) and must run this test: there a
 missing browser fails it; elsewhere it is skipped, saying why.
