@@ -41,8 +41,15 @@ import numpy as np
 sys.path.insert(0, sys.argv[1])
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.model.layout import P
-from pistonnes.solver.runner import Batch, design_row, evaluate_accelerations, integrate
+import pathlib as _pathlib
+import pistonnes as _pistonnes
+
+if (_pathlib.Path(_pistonnes.__file__).parent / 'model').is_dir():  # the package's layout since issue 29
+    from pistonnes.model.layout import P
+    from pistonnes.solver.runner import Batch, design_row, evaluate_accelerations, integrate
+else:  # a revision before it
+    from pistonnes.layout import P
+    from pistonnes.sweep.runner import Batch, design_row, evaluate_accelerations, integrate
 
 n, out = int(sys.argv[2]), sys.argv[3]
 rng = np.random.default_rng(20261216)
@@ -82,8 +89,15 @@ sys.path.insert(0, sys.argv[1])
 import numpy as np
 from benchmarks.integrator import horizon_drive, random_designs
 from pistonnes.config import Config
-from pistonnes.model.layout import S_STEPS
-from pistonnes.solver.runner import Batch, Workspace, integrate
+import pathlib as _pathlib
+import pistonnes as _pistonnes
+
+if (_pathlib.Path(_pistonnes.__file__).parent / 'model').is_dir():  # the package's layout since issue 29
+    from pistonnes.model.layout import S_STEPS
+    from pistonnes.solver.runner import Batch, Workspace, integrate
+else:  # a revision before it
+    from pistonnes.layout import S_STEPS
+    from pistonnes.sweep.runner import Batch, Workspace, integrate
 n, steps, repeats = 1024, 20000, 5
 s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
 batch = Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),))
