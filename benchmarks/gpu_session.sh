@@ -8,6 +8,10 @@
 #   tol1pc    the 1 %-tolerance rows (the reference): one launch a cycle, and the best
 #   ncu       Nsight Compute's sections for one launch of the kernel ($PISTONNES_TUNING)
 #   bench     the integrator benchmark at 1 to 1M designs, float64 and float32
+#   conveyor  whole engine cycles at 262,144 and 1,048,576 designs, every step counted: the
+#             default launch (the conveyor, 2 waves in flight) beside every design in flight
+#             at once (in_flight=0, the launch before it), 1 and 4 waves, and the previous
+#             tree's (.baseline, when carried) kernel and engine-cycle rates, same call
 #   scans     the 1M-design scan, the paper sweep and configs/scan.toml, end to end
 #   peers     the JAX peer on the same GPU
 #   memory    host memory of a 10M-design scan
@@ -37,6 +41,14 @@ for what in "$@"; do
         python benchmarks/one_launch.py 262144 2000 "${PISTONNES_TUNING:-$(cat $HOME/best_tuning.txt 2>/dev/null)}" > "$OUT/ncu.txt" 2>&1; grep -E "Throughput|Occupancy|Warp Cycles|Issued|Eligible|Registers|L1/TEX Hit|Executed Ipc|No Eligible|Stall" "$OUT/ncu.txt" | head -40 ;;
     bench)
       timeout 150 python benchmarks/integrator.py --device cuda --sizes 1,1024,65536,262144,1048576 --precisions float64,float32 --steps 20000 2>&1 | quiet | tail -14 | tee "$OUT/integrator.txt" ;;
+    conveyor)
+      wave=$(python -c "import warp as wp; wp.init(); print(wp.get_device('cuda:0').sm_count * 6 * 64)")
+      if [ -d .baseline ]; then
+        (cd .baseline && PYTHONPATH=$PWD timeout 200 python benchmarks/integrator.py --device cuda --sizes 262144,1048576 --precisions float64 \
+          --engine-cycles --steps 20000 --repeats 2) 2>&1 | quiet | grep "^|" | sed 's/^| pistonnes/| previous tree/' | tee "$OUT/conveyor.txt"
+      fi
+      timeout 300 python benchmarks/integrator.py --device cuda --sizes 262144,1048576 --precisions float64 --engine-cycles \
+        --engine-tunings "in_flight=0;in_flight=$wave;in_flight=$((4 * wave))" --steps 20000 --repeats 2 2>&1 | quiet | grep "^|" | tee -a "$OUT/conveyor.txt" ;;
     scans)
       for c in benchmarks/configs/scan_1m.toml configs/paper.toml configs/scan.toml; do
         timeout 120 python -m pistonnes sweep $c --out /tmp/sw_$(basename $c .toml) --device cuda 2>&1 | quiet | tee -a "$OUT/sweeps.txt"
