@@ -58,17 +58,14 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     ("device", "plan"),
     [
         ("cpu", dict(slices=4)),
-        ("cpu", dict(order="params")),
         ("cpu", dict(in_flight=5)),
         pytest.param("cuda:0", dict(slices=3, streams=2), marks=pytest.mark.cuda),
-        pytest.param("cuda:0", dict(slices=3, streams=2, order="params"), marks=pytest.mark.cuda),
         pytest.param("cuda:0", dict(slices=3, streams=2, in_flight=9000), marks=pytest.mark.cuda),
     ],
 )
 def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(device, plan):
     """Integrating each engine cycle in several launches (the cycle's metrics so far and
-    the state in the carry), over designs split between CUDA streams, with the threads
-    taking the designs sorted by their parameters (Tuning.order), or with fewer designs
+    the state in the carry), over designs split between CUDA streams, or with fewer designs
     in flight than the batch holds (Tuning.in_flight: the others start when places free
     up), is a launch plan: every design's statistics and flags are those of one launch
     per cycle, bit for bit.
@@ -225,7 +222,6 @@ KNOBS = {
     "min_blocks": 2,
     "max_registers": 128,
     "smem_spilling": False,
-    "order": "params",
     "in_flight": 5,  # the conveyor: 5 of a chunk's designs at once, the others as places free up
 }
 CUDA_KNOBS = {**KNOBS, "accept": "branch", "in_flight": 9000}  # CUDA's default accept is select

@@ -22,7 +22,6 @@ from dataclasses import dataclass, replace
 from pistonnes.kernels.cpu_target import cpu_target
 
 ACCEPTS = ("branch", "select")
-ORDERS = ("slots", "params")
 # what a Tuning left None is on each kind of device (Tuning.for_device). The CUDA values
 # were the fastest measured on an H100 (benchmarks/RESULTS.md, fifth session); on the CPU
 # the select acceptance ran 15 % slower than the branch, and slices and streams buy nothing
@@ -95,9 +94,6 @@ class Tuning:
         the last wave of another leaves idle. On an H100 at 262,144 designs: 2.15e10
         system-steps/s in one launch a cycle, 2.39e10 in 8 slices over 3 streams. None:
         the device's default.
-    order: which design each thread integrates: "slots", in the batch's order; "params",
-        sorted by operating point and absorber parameters (runner.thread_order), so that
-        a warp's lanes hold alike designs and diverge less. Rows keep the batch's order.
     in_flight: designs a batch integrates at once (solver/launch_plan.py, "conveyor"):
         0, all of them from the first cycle; n > 0, the n that need the most cycles first
         (by their least warm-up), each finished design's slot going to the next waiting
@@ -113,14 +109,11 @@ class Tuning:
     accept: str | None = None
     slices: int | None = None
     streams: int | None = None
-    order: str = "slots"
     in_flight: int | None = None
 
     def __post_init__(self):
         if self.accept is not None and self.accept not in ACCEPTS:
             raise ValueError(f"kernel tuning accept={self.accept!r}: expected one of {', '.join(ACCEPTS)}")
-        if self.order not in ORDERS:
-            raise ValueError(f"kernel tuning order={self.order!r}: expected one of {', '.join(ORDERS)}")
         for key in ("block_dim", "max_registers", "min_blocks", "slices", "streams", "in_flight"):
             value, least = getattr(self, key), 0 if key == "in_flight" else 1
             if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < least):
@@ -135,10 +128,9 @@ class Tuning:
             key, sep, value = item.partition("=")
             if not sep or key not in names:
                 raise ValueError(f"kernel tuning {item!r}: expected key=value with key one of {', '.join(names)}")
-            if key in ("accept", "order"):
-                allowed = ACCEPTS if key == "accept" else ORDERS
-                if value not in allowed:
-                    raise ValueError(f"kernel tuning {item!r}: expected {key} one of {', '.join(allowed)}")
+            if key == "accept":
+                if value not in ACCEPTS:
+                    raise ValueError(f"kernel tuning {item!r}: expected accept one of {', '.join(ACCEPTS)}")
                 fields[key] = value
             elif key == "smem_spilling":
                 if value.lower() not in ("1", "true", "0", "false"):
@@ -175,7 +167,7 @@ class Tuning:
 
     def kernel(self) -> Tuning:
         """This tuning without its launch plan: what the kernel's build depends on."""
-        return replace(self, slices=None, streams=None, order="slots", in_flight=None)
+        return replace(self, slices=None, streams=None, in_flight=None)
 
     def kernel_options(self, precision: str) -> dict:
         """Options of ``wp.kernel`` for this tuning and a precision ('float64', 'float32')."""

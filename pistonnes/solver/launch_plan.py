@@ -68,14 +68,11 @@ def in_flight(tuning: Tuning, device: str, n: int) -> int:
     return n if tuning.in_flight == 0 else min(n, tuning.in_flight)
 
 
-def longest_first(order: np.ndarray | None, least: np.ndarray, sizes: list[int]) -> np.ndarray:
-    """The conveyor's order of a batch's slots: ``order`` (the threads' order, None for
-    slot order) stably sorted by least warm-up ``least`` [cycles], longest first, then
-    dealt to the queues of ``sizes`` in turn (so each queue takes its share of the long
-    ones), each queue's part contiguous."""
-    n = len(least)
-    order = np.arange(n, dtype=np.int32) if order is None else np.asarray(order, dtype=np.int32)
-    ranked = order[np.argsort(-np.asarray(least, dtype=np.int64)[order], kind="stable")]
+def longest_first(least: np.ndarray, sizes: list[int]) -> np.ndarray:
+    """The conveyor's order of a batch's slots: slot order stably sorted by least warm-up
+    ``least`` [cycles], longest first, then dealt to the queues of ``sizes`` in turn (so
+    each queue takes its share of the long ones), each queue's part contiguous."""
+    ranked = np.argsort(-np.asarray(least, dtype=np.int64), kind="stable").astype(np.int32)
     queues = len(sizes)
     return np.concatenate([ranked[q::queues] for q in range(queues)]).astype(np.int32)
 
@@ -103,8 +100,8 @@ class Queue:
 class LaunchPlan:
     """The queues, slices and list buffers of one batch on one device (see the module
     docstring). ``lists`` are two int32 arrays of the batch's slots, the first loaded
-    in the order threads take the designs (``order``: the conveyor's, self.order, when
-    it runs); compaction copies from one to the other. ``state`` [n] int32 is settle's
+    in the order threads take the designs (``order``: the conveyor's, self.load_order,
+    when it runs); compaction copies from one to the other. ``state`` [n] int32 is settle's
     verdict per slot (kernels/series.py), ``begin`` [n] int32 the launch cycle each
     design's cycle 0 runs at (zero when loaded)."""
 
@@ -145,10 +142,10 @@ class LaunchPlan:
         self.lists, self.state, self.order_d, self.begin = lists, state, order, begin
         self.current = 0  # which of ``lists`` the next launches read
 
-    def order(self, threads: np.ndarray | None, least: np.ndarray) -> np.ndarray | None:
-        """The order to load the batch's slots in: the threads' own (None: slot order),
-        or the conveyor's (longest_first) when it runs."""
-        return longest_first(threads, least, self.sizes) if self.conveyor else threads
+    def load_order(self, least: np.ndarray) -> np.ndarray | None:
+        """The order to load the batch's slots in: the conveyor's (longest_first) when it
+        runs, else None (slot order)."""
+        return longest_first(least, self.sizes) if self.conveyor else None
 
     @property
     def turns(self) -> int:

@@ -204,23 +204,6 @@ class Workspace:
         self.series.zero_()
 
 
-def thread_order(batch: Batch, tuning: Tuning, model: Model = ONE_PENDULUM) -> np.ndarray | None:
-    """The slots of a batch's designs in the order consecutive threads take them
-    (Tuning.order): None for slot order, or sorted by operating point and absorber
-    parameters (absorber 1's first), so that the 32 lanes of a warp integrate alike
-    designs. Rows, and what is computed, stay those of slot order."""
-    if tuning.order == "slots":
-        return None
-    p = batch.params
-    layout = as_model(model).shape
-    first = ("mass_ratio", "L_t", "c_t", "k_t", "k_l")
-    own = [name for name in first if name in layout.kind.param_names]
-    own += [name for name in layout.kind.param_names if name not in own]
-    columns = [layout.absorber_params(j)[name] for j in range(1, layout.slots + 1) for name in own]
-    keys = [p[:, c] for c in reversed(columns)]
-    return np.lexsort([*keys, batch.op_index]).astype(np.int32)
-
-
 def launch_inputs(kernel, **values) -> list:
     """A kernel's inputs in its own argument order, from keywords: a missing, unknown or
     misspelt argument raises instead of shifting the others."""
@@ -293,7 +276,7 @@ def integrate(
     ws.ensure_cycles(n_cycles)
     least = least_warmup(batch.params, cycle_seconds(batch.drives, batch.op_index), model, solver, n_cycles)
     plan = LaunchPlan(tuning, device, n, starts, (ws.active, ws.spare), ws.state, ws.order, ws.begin)
-    ws.load(batch, plan.order(thread_order(batch, tuning, model), least), least)
+    ws.load(batch, plan.load_order(least), least)
     drive_d = wp.array(table, dtype=wp.types.vector(3, wp_real), device=device)
     starts_d = wp.array(starts, dtype=wp.int32, device=device)
     history_d = wp.full(history_shape, np.nan, dtype=wp.float64, device=device)
