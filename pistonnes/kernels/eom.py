@@ -20,13 +20,10 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from pistonnes.kernels import models, trig
+from pistonnes.kernels import models
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.trig import build as build_trig
 from pistonnes.model.layout import Model
-
-# kept here for the callers that found them in this module
-SIN_COEFFS, COS_COEFFS = trig.SIN_COEFFS, trig.COS_COEFFS
 
 
 @built_once

@@ -77,10 +77,6 @@ def counts(model: Model) -> tuple[int, ...]:
     return tuple(model.series_column(m) for m in COUNT_METRICS)
 
 
-# the one-pendulum model's, under the names they had
-DETECT, COLLAPSE, COUNTS = detected(ONE_PENDULUM), collapsing(ONE_PENDULUM), counts(ONE_PENDULUM)
-
-
 def _mask(indices, length: int):
     """1 at the series columns in ``indices``, else 0: what a kernel loop can index."""
     return wp.constant(wp.types.vector(length, wp.int32)(*(1 if j in indices else 0 for j in range(length))))
@@ -142,8 +138,8 @@ def _build(real, model: Model):
     @wp.func
     def agree(series: wp.array3d(dtype=f32), i: int, start: int, n: int) -> bool:
         """Whether cycles start .. start + n - 1 (check window) and the n after them
-        (window) of design i agree, by the two tests of DETECT and COLLAPSE (every
-        metric of COLLAPSE is one of DETECT)."""
+        (window) of design i agree, by the two tests of detected(model) and
+        collapsing(model) (every column of the second is one of the first)."""
         ok = bool(True)  # noqa: UP018 (Warp: a variable, which a loop over more than max_unroll columns may change)
         for m in range(N_SERIES):
             if IS_DETECT[m] != 0:
@@ -166,7 +162,7 @@ def _build(real, model: Model):
         """Standard error of a mean over n_mean cycles of metric m, from its spread and
         lag-1 autocorrelation over cycles start .. start + n - 1 (the window, and its
         check window where there is one): sqrt(s^2 (1 + rho) / (1 - rho) / n_mean), rho
-        clipped to [RHO_MIN, RHO_MAX]. A count (COUNTS) that never changed over the n
+        clipped to [RHO_MIN, RHO_MAX]. A count (counts(model)) that never changed over the n
         cycles takes the variance 1/(n + 2) of one cycle in n + 2 differing by one (the
         rule of succession) rather than zero."""
         mean, var = segment(series, i, m, start, n)

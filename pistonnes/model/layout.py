@@ -320,11 +320,10 @@ def as_model(model) -> Model:
     raise TypeError(f"expected a layout.Model or a with_absorber flag, got {type(model).__name__}")
 
 
-# The one-pendulum layout (and the baseline's), under the names the host code has always used.
+# The one-pendulum model's layout (the baseline's too), where one pendulum is meant; a Model's
+# own properties give any model's.
 PARAMS = ONE_PENDULUM.params
 P = ONE_PENDULUM.P
-PISTON_PARAMS = PARAMS[:11]
-ABSORBER_PARAMS = PARAMS[11:16]
 METRICS = ONE_PENDULUM.metrics
 METRIC_NAMES = ONE_PENDULUM.metric_names
 N_METRICS = ONE_PENDULUM.n_metrics
@@ -334,7 +333,6 @@ SERIES_BYTES = ONE_PENDULUM.series_bytes  # device memory a design takes per eng
 N_STATS = ONE_PENDULUM.n_stats
 HISTORY = ONE_PENDULUM.history
 H = ONE_PENDULUM.H
-N_HISTORY = ONE_PENDULUM.n_history
 
 
 def stat_column(metric: str, which: int) -> int:
