@@ -19,6 +19,7 @@ import numpy as np
 from pistonnes.analysis.estimates import metric_columns
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM
 from pistonnes.solver.devices import resolve_device
 from pistonnes.solver.runner import Batch, design_row, integrate
 
@@ -36,14 +37,14 @@ def study(device: str, dts, tols, cycles, warmup: int):
             batch = Batch(row, np.zeros(1, dtype=np.int64), (drive,))
             for tol in tols:
                 solver = dataclasses.replace(cfg.solver, dt=dt, tol=tol, warmup_cycles=warmup, eval_cycles=n_eval)
-                for model, absorber in (("2dof", False), ("3dof", True)):
+                for model in (BASELINE, ONE_PENDULUM):
                     t0 = time.perf_counter()
-                    res = integrate(batch, solver, absorber, device)
-                    m = metric_columns(res.stats, res.flags, absorber).iloc[0]
+                    res = integrate(batch, solver, model, device)
+                    m = metric_columns(res.stats, res.flags, model).iloc[0]
                     rows.append(
                         {
                             **{k: m[k] for k in m.index},
-                            "model": model,
+                            "model": model.name,
                             "dt_us": dt * 1e6,
                             "tol": tol,
                             "cycles": n_eval,

@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from pistonnes.model.layout import ONE_PENDULUM
+
 ROOT = Path(__file__).resolve().parents[1]
 
 CHILD = r"""
@@ -31,7 +33,7 @@ import numpy as np
 sys.path.insert(0, sys.argv[1])
 from pistonnes.config import Config
 from pistonnes.solver.runner import Batch, integrate
-from pistonnes.model.layout import S_STEPS
+from pistonnes.model.layout import ONE_PENDULUM, S_STEPS
 from benchmarks.integrator import horizon_drive, random_designs
 n, steps, precision, tol, device = int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], float(sys.argv[5]), sys.argv[6]
 cfg = Config()
@@ -39,8 +41,8 @@ d = horizon_drive(steps)
 params = random_designs(n)  # the same designs as the other rows
 s = dataclasses.replace(cfg.solver, precision=precision, warmup_cycles=0, eval_cycles=1, tol=tol)
 batch = Batch(params, np.zeros(n, dtype=np.int64), (d,))
-first = integrate(batch, s, True, device)
-times = [integrate(batch, s, True, device).run_s for _ in range(3)]
+first = integrate(batch, s, ONE_PENDULUM, device)
+times = [integrate(batch, s, ONE_PENDULUM, device).run_s for _ in range(3)]
 st = first.stats
 print(json.dumps(dict(steps_per_s=float(st[:, S_STEPS].sum()) / float(np.median(times)), compile_s=first.compile_s)))
 """
@@ -112,8 +114,8 @@ def main(argv=None):
     if args.identical:
         s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1, tol=tol)
         same = Batch(np.repeat(params[:1], n, axis=0), np.zeros(n, dtype=np.int64), (drive,))
-        first = integrate(same, s, True, device)
-        times = [integrate(same, s, True, device).run_s for _ in range(3)]
+        first = integrate(same, s, ONE_PENDULUM, device)
+        times = [integrate(same, s, ONE_PENDULUM, device).run_s for _ in range(3)]
         steps = float(first.stats[:, S_STEPS].sum())
         rows.append(
             (

@@ -177,8 +177,8 @@ def time_engine_cycles(
     params = random_designs(n)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
     ws = Workspace(n, device, solver.precision, solver.max_cycles)
-    first = integrate(batch, solver, True, device, workspace=ws, tuning=tuning)
-    times = [integrate(batch, solver, True, device, workspace=ws, tuning=tuning).run_s for _ in range(repeats)]
+    first = integrate(batch, solver, ONE_PENDULUM, device, workspace=ws, tuning=tuning)
+    times = [integrate(batch, solver, ONE_PENDULUM, device, workspace=ws, tuning=tuning).run_s for _ in range(repeats)]
     run_s = float(np.median(times))
     steps = float(first.stats[:, S_STEPS].sum())
     warmup = first.stats[:, S_WARMUP]
@@ -204,7 +204,7 @@ def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
     from pistonnes.sweep.executors import Job, create_executor, warm_kernels
 
     solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
-    compile_s = warm_kernels(solver, "cpu", True)
+    compile_s = warm_kernels(solver, "cpu", ONE_PENDULUM)
     pool = create_executor(
         "processes" if kind == "processes" else "local",
         devices=["cpu"],
@@ -215,7 +215,7 @@ def time_cpu_pool(n: int, drive: Drive, workers: int, kind: str) -> dict:
     )
     params = random_designs(n)
     chunks = np.array_split(np.arange(n), workers * 4)
-    jobs = [Job(Batch(params[c], np.zeros(len(c), dtype=np.int64), (drive,)), solver, True) for c in chunks]
+    jobs = [Job(Batch(params[c], np.zeros(len(c), dtype=np.int64), (drive,)), solver, ONE_PENDULUM) for c in chunks]
     for f in [pool.submit(j) for j in jobs[:workers]]:  # start the processes, load the kernel
         f.result()
     t0 = time.perf_counter()

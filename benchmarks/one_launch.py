@@ -17,6 +17,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from benchmarks.integrator import horizon_drive, random_designs  # noqa: E402
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.kernels import Tuning  # noqa: E402
+from pistonnes.model.layout import ONE_PENDULUM
 from pistonnes.solver.runner import Batch, integrate  # noqa: E402
 
 n = int(sys.argv[1]) if len(sys.argv) > 1 else 262144
@@ -26,7 +27,7 @@ solver = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
 res = integrate(
     Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),)),
     solver,
-    True,
+    ONE_PENDULUM,
     "cuda:0",
     tuning=tuning,
 )

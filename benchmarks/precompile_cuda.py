@@ -44,25 +44,25 @@ def main(argv=None):
     from pistonnes.kernels.active_list import KERNELS as ACTIVE_LIST_KERNELS
     from pistonnes.kernels.probe import acceleration_kernel
     from pistonnes.kernels.series import build as series_kernels
-    from pistonnes.model.layout import pendulums
+    from pistonnes.model.layout import BASELINE, ONE_PENDULUM, pendulums
 
     order = Config().solver.predictor
     tuning = Tuning().for_device(True)
 
     kernels = list(ACTIVE_LIST_KERNELS)
     for real in (wp.float64, wp.float32):
-        for absorber in (False, True):
-            kernels.append(integrator_kernel(real, absorber, True, tuning, order))  # histories (tests, pistonnes run)
-            kernels.append(acceleration_kernel(real, absorber))
-            kernels.append(integrator_kernel(real, absorber, False, tuning, order))
+        for model in (BASELINE, ONE_PENDULUM):
+            kernels.append(integrator_kernel(real, model, True, tuning, order))  # histories (tests, pistonnes run)
+            kernels.append(acceleration_kernel(real, model))
+            kernels.append(integrator_kernel(real, model, False, tuning, order))
         kernels.extend(series_kernels(real))  # the 2-DOF baseline's and one pendulum's
         variants = [variant(spec) for spec in filter(None, args.variants.split(";"))]
         if wp.types.type_repr(real) not in args.variant_precisions.split(","):
             variants = []
         for variant_tuning, predictor in variants:  # gpu_variants.py times the 3-DOF kernel, a sweep
-            for absorber in (False, True):  # (pytest -m cuda's tuning knobs) its 2-DOF baseline too
+            for model in (BASELINE, ONE_PENDULUM):  # (pytest -m cuda's tuning knobs) its 2-DOF baseline too
                 kernels.append(
-                    integrator_kernel(real, absorber, False, variant_tuning.for_device(True), predictor or order)
+                    integrator_kernel(real, model, False, variant_tuning.for_device(True), predictor or order)
                 )
         for count in (int(x) for x in filter(None, args.pendulums.split(","))):
             model = pendulums(count)

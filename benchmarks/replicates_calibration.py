@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 from pistonnes.analysis.estimates import metric_columns, replicate_summary  # noqa: E402
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
-from pistonnes.model.layout import P  # noqa: E402
+from pistonnes.model.layout import ONE_PENDULUM, P  # noqa: E402
 from pistonnes.solver.host import available_cores  # noqa: E402
 from pistonnes.solver.runner import Batch, design_row, integrate  # noqa: E402
 from pistonnes.solver.starts import replicate_initial  # noqa: E402
@@ -81,7 +81,7 @@ def _integrate(cfg: Config, rows: list[dict], solver, k: int, fresh: int) -> pd.
                 integrate,
                 Batch(params[p], np.zeros(len(p), np.int64), (drive,), initial[p]),
                 solver,
-                True,
+                ONE_PENDULUM,
                 "cpu",
             )
             for p in parts
@@ -89,8 +89,8 @@ def _integrate(cfg: Config, rows: list[dict], solver, k: int, fresh: int) -> pd.
         results = [f.result() for f in futures]
     stats = np.concatenate([r.stats for r in results])
     flags = np.concatenate([r.flags for r in results])
-    rows = metric_columns(stats, flags, True)
-    out = replicate_summary(rows, k, True)[0]
+    rows = metric_columns(stats, flags, ONE_PENDULUM)
+    out = replicate_summary(rows, k, ONE_PENDULUM)[0]
     for m in METRICS:  # the within-window part of the standard error, for the study of estimators
         out[m + "_within"] = np.sqrt(np.mean(rows[m + "_se"].to_numpy().reshape(-1, k) ** 2, axis=1) / k)
     return out

@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
-from pistonnes.model.layout import MEAN, S_STATIONARY, S_WARMUP, SE, P, stat_column  # noqa: E402
+from pistonnes.model.layout import MEAN, ONE_PENDULUM, S_STATIONARY, S_WARMUP, SE, P, stat_column  # noqa: E402
 from pistonnes.solver.host import available_cores  # noqa: E402
 from pistonnes.solver.runner import Batch, design_row, integrate  # noqa: E402
 from tests.helpers import drawn_starts  # noqa: E402
@@ -57,7 +57,7 @@ def _run(params: np.ndarray, drive, solver, keep_series: bool, initial: np.ndarr
                 integrate,
                 Batch(params[p], np.zeros(len(p), np.int64), (drive,), None if initial is None else initial[p]),
                 solver,
-                True,
+                ONE_PENDULUM,
                 "cpu",
                 None,
                 None,

@@ -15,7 +15,9 @@ series and the flags of random designs at two operating points sharing one batch
 several engine cycles with the stationarity check active; every 40th step's history of
 eight of them over two cycles; and the accelerations and loads at random states.
 Only calls that both revisions offer are used (integrate(batch, solver, with_absorber,
-...) and evaluate_accelerations(..., with_absorber)).
+...) and evaluate_accelerations(..., with_absorber)); where a side takes a layout.Model
+instead of the flag (this checkout takes nothing else), a shim in its process passes
+BASELINE or ONE_PENDULUM for it.
 
 ``--time ROUNDS`` times instead the one-pendulum model on the CPU, both sides alternated
 ROUNDS times (benchmarks/integrator.py's 1,024 random designs and 20,000 steps, 5
@@ -45,11 +47,17 @@ import pathlib as _pathlib
 import pistonnes as _pistonnes
 
 if (_pathlib.Path(_pistonnes.__file__).parent / 'model').is_dir():  # the package's layout since issue 29
-    from pistonnes.model.layout import P
+    from pistonnes.model.layout import BASELINE, ONE_PENDULUM, P
     from pistonnes.solver.runner import Batch, design_row, evaluate_accelerations, integrate
-else:  # a revision before it
+else:  # a revision before it, which reads the with_absorber flag itself
     from pistonnes.layout import P
     from pistonnes.sweep.runner import Batch, design_row, evaluate_accelerations, integrate
+    BASELINE, ONE_PENDULUM = False, True
+integrate_model, accelerations_of_model = integrate, evaluate_accelerations
+def integrate(batch, solver, absorber, *args, **kw):  # the calls below pass the flag; a Model where one is taken
+    return integrate_model(batch, solver, ONE_PENDULUM if absorber else BASELINE, *args, **kw)
+def evaluate_accelerations(params, state, drive, absorber, **kw):
+    return accelerations_of_model(params, state, drive, ONE_PENDULUM if absorber else BASELINE, **kw)
 
 n, out = int(sys.argv[2]), sys.argv[3]
 rng = np.random.default_rng(20261216)
@@ -93,11 +101,14 @@ import pathlib as _pathlib
 import pistonnes as _pistonnes
 
 if (_pathlib.Path(_pistonnes.__file__).parent / 'model').is_dir():  # the package's layout since issue 29
-    from pistonnes.model.layout import S_STEPS
+    from pistonnes.model.layout import ONE_PENDULUM, S_STEPS
     from pistonnes.solver.runner import Batch, Workspace, integrate
-else:  # a revision before it
+else:  # a revision before it, which reads the with_absorber flag itself
     from pistonnes.layout import S_STEPS
     from pistonnes.sweep.runner import Batch, Workspace, integrate
+    ONE_PENDULUM = True
+integrate_model = integrate
+integrate = lambda batch, s, absorber, *a, **kw: integrate_model(batch, s, ONE_PENDULUM, *a, **kw)  # the calls' True
 n, steps, repeats = 1024, 20000, 5
 s = dataclasses.replace(Config().solver, warmup_cycles=0, eval_cycles=1)
 batch = Batch(random_designs(n), np.zeros(n, dtype=np.int64), (horizon_drive(steps),))

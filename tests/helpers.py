@@ -11,7 +11,7 @@ import pandas as pd
 from pistonnes.analysis.estimates import metric_columns
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
-from pistonnes.model.layout import ONE_PENDULUM, PARAMS, H, Model, as_model
+from pistonnes.model.layout import ONE_PENDULUM, PARAMS, H, Model
 from pistonnes.solver.runner import Batch, design_row, integrate
 from pistonnes.solver.starts import initial_for, replicate_initial, start_draws
 
@@ -42,7 +42,7 @@ def pendulum_design(model: Model, base: dict, *pendulums: dict) -> dict:
     return design
 
 
-def drawn_starts(clearance, seed: int, model: Model | bool = ONE_PENDULUM, fresh: int = 0) -> np.ndarray:
+def drawn_starts(clearance, seed: int, model: Model = ONE_PENDULUM, fresh: int = 0) -> np.ndarray:
     """Initial rows [n, 2 model.dofs], one start of its own per row, drawn from ``seed``
     as the replicates' are (row i takes start i of pistonnes.solver.starts.start_draws(n,
     seed, fresh)): the eccentricities uniform in (-c, c) with the row's clearance c [m]
@@ -53,10 +53,10 @@ def drawn_starts(clearance, seed: int, model: Model | bool = ONE_PENDULUM, fresh
     draws = start_draws(len(c), seed, fresh)
     rows = np.zeros((len(c), 6))
     rows[:, 0], rows[:, 1], rows[:, 2] = draws[:, 0] * c, draws[:, 1] * c, draws[:, 2] * Solver().start_angle
-    return initial_for(as_model(model), rows)
+    return initial_for(model, rows)
 
 
-def replicated(batch: Batch, s: Solver, model: Model | bool, k: int, seed: int, device: str = "cpu") -> pd.DataFrame:
+def replicated(batch: Batch, s: Solver, model: Model, k: int, seed: int, device: str = "cpu") -> pd.DataFrame:
     """Each design of ``batch`` (its rows, op_index and drives; not its initial states)
     integrated from the k starts that ``[solver] replicates = k``, ``start_seed = seed``
     draw (pistonnes.solver.starts: start r the same for every design), with solver ``s``.
@@ -65,7 +65,6 @@ def replicated(batch: Batch, s: Solver, model: Model | bool, k: int, seed: int, 
     t with starts_ok - 1 degrees of freedom around the design's mean over starts, whatever
     its trajectories do. A start that ends otherwise is left out (a step at max_iter
     flags about one trajectory in 5000), where a sweep would flag its design."""
-    model = as_model(model)
     n = len(batch.params)
     clearance = batch.params[:, model.params.index("clearance")]
     initial = initial_for(model, replicate_initial(clearance, None, k, seed, 0, s.start_angle, False))
@@ -134,7 +133,7 @@ def engine_drive(cfg: Config | None = None, n_cycles: int | None = None, dt: flo
 def run(
     designs,
     drive: Drive,
-    absorber: bool | Model,
+    model: Model,
     device: str = "cpu",
     initial=None,
     stride: int | None = None,
@@ -144,18 +143,17 @@ def run(
 ):
     """Integrate a list of design dicts on one drive (all its cycles, the first
     ``warmup`` unmeasured: a fixed warm-up, since the drive holds no more cycles) with a
-    model (layout.Model, or the with_absorber flag); returns the BatchResult."""
+    ``model`` (layout.Model); returns the BatchResult."""
     designs = designs if isinstance(designs, (list, tuple)) else [designs]
     n_cycles = len(drive.cycle_start) - 1
     s = solver(warmup_cycles=warmup, eval_cycles=n_cycles - warmup, **solver_changes)
-    model = as_model(absorber)
     batch = Batch(
         params=params_array(*designs, model=model),
         op_index=np.zeros(len(designs), dtype=np.int64),
         drives=(drive,),
         initial=None if initial is None else np.atleast_2d(np.asarray(initial, dtype=float)),
     )
-    return integrate(batch, s, absorber, device, record_stride=stride, keep_series=keep_series)
+    return integrate(batch, s, model, device, record_stride=stride, keep_series=keep_series)
 
 
 def column(history: np.ndarray, name: str, model: Model = ONE_PENDULUM) -> np.ndarray:

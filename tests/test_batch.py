@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from pistonnes.config import Config
-from pistonnes.model.layout import METRIC_NAMES, S_CYCLES
+from pistonnes.model.layout import BASELINE, METRIC_NAMES, ONE_PENDULUM, S_CYCLES
 from pistonnes.solver.runner import Batch, integrate
 
 from .helpers import column, engine_drive, params_array, params_dict, replicate_z, replicated, solver
@@ -33,20 +33,20 @@ def two_speed_drives(n_cycles=2):
 
 
 @pytest.mark.parametrize("device", ["cpu", pytest.param("cuda:0", marks=pytest.mark.cuda)])
-@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
-def test_design_result_independent_of_batch_place_and_size(device, absorber):
+@pytest.mark.parametrize("model", [BASELINE, ONE_PENDULUM], ids=["2dof", "3dof"])
+def test_design_result_independent_of_batch_place_and_size(device, model):
     """The same design alone, and at position 37 of 300 random designs at two speeds,
     gives bit-identical statistics: one thread per design, nothing shared but the drive."""
     rng = np.random.default_rng(9)
     drives = two_speed_drives()
     target = params_dict(k_t=42.0, c_t=0.013)
     s = solver(warmup_cycles=1, eval_cycles=1)
-    alone = integrate(Batch(params_array(target), np.array([1]), drives), s, absorber, device)
+    alone = integrate(Batch(params_array(target), np.array([1]), drives), s, model, device)
     others = random_designs(rng, 300)
     others[37] = target
     ops = rng.integers(0, 2, size=300)
     ops[37] = 1
-    crowd = integrate(Batch(params_array(*others), ops, drives), s, absorber, device)
+    crowd = integrate(Batch(params_array(*others), ops, drives), s, model, device)
     assert alone.stats[0, S_CYCLES] == 1
     np.testing.assert_array_equal(crowd.stats[37], alone.stats[0])
     assert crowd.flags[37] == alone.flags[0]
@@ -74,8 +74,8 @@ def test_cuda_agrees_with_cpu(start_seed):
     p = params_dict()
     from .helpers import run
 
-    cpu = run(p, drive, True, device="cpu", stride=1).history[0]
-    gpu = run(p, drive, True, device="cuda:0", stride=1).history[0]
+    cpu = run(p, drive, ONE_PENDULUM, device="cpu", stride=1).history[0]
+    gpu = run(p, drive, ONE_PENDULUM, device="cuda:0", stride=1).history[0]
     m = int(0.05 * drive.n_steps)
     c = p["clearance"]
     assert np.abs(column(cpu, "e_t")[:m] - column(gpu, "e_t")[:m]).max() < 1e-9 * c
@@ -84,7 +84,7 @@ def test_cuda_agrees_with_cpu(start_seed):
     s = solver(max_warmup_cycles=3)  # a fixed warm-up: a design of c_t near 0 may not settle within the budget
     designs = random_designs(np.random.default_rng([8, start_seed]), 8)
     batch = Batch(params_array(*designs), np.zeros(8, int), (engine_drive(n_cycles=s.max_cycles),))
-    a, b = (replicated(batch, s, True, s.replicates, start_seed, device=dev) for dev in ("cpu", "cuda:0"))
+    a, b = (replicated(batch, s, ONE_PENDULUM, s.replicates, start_seed, device=dev) for dev in ("cpu", "cuda:0"))
     assert (a["starts_ok"] >= s.replicates - 1).all() and (b["starts_ok"] >= s.replicates - 1).all()
     z = replicate_z(a, b, ("severity_top", "severity_bottom", "energy", "force_peak"))
     assert np.sqrt(np.mean(z**2)) < 2.3 and np.abs(z).max() < 6.4, np.round(z, 2)

@@ -4,7 +4,7 @@ conservation of energy when nothing dissipates, with one pendulum and with two."
 import numpy as np
 import pytest
 
-from pistonnes.model.layout import S_MAXITER_STEPS, pendulums
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM, S_MAXITER_STEPS, pendulums
 
 from .helpers import column, constant_drive, params_dict, pendulum_design, run
 
@@ -22,7 +22,7 @@ def test_single_hertz_impact_matches_closed_form():
     t_contact = 2.943 * delta_max / v0
     dt = 1e-7
     n = int(2 * t_contact / dt)
-    res = run(p, constant_drive(n, dt), False, initial=[c, c, 0, v0, v0, 0], stride=1, tol=1e-12, atol=0.0)
+    res = run(p, constant_drive(n, dt), BASELINE, initial=[c, c, 0, v0, v0, 0], stride=1, tol=1e-12, atol=0.0)
     h = res.history[0]
     e_t, e_b = column(h, "e_t"), column(h, "e_b")
     pen = e_t - c
@@ -78,7 +78,7 @@ def test_energy_is_conserved_without_dissipation():
         res = run(
             p,
             constant_drive(n, dt, A=G),
-            True,
+            ONE_PENDULUM,
             initial=[0, 0, 0.3, 0.25, -0.15, 0],
             stride=1,
             tol=1e-12,

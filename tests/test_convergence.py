@@ -9,6 +9,7 @@ import pytest
 
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM, Model
 from pistonnes.solver.runner import Batch, design_row
 
 from .helpers import replicated
@@ -16,19 +17,19 @@ from .helpers import replicated
 NAMES = ("severity_top", "severity_bottom", "energy")
 
 
-def replicate_means(dt: float, tol: float, absorber: bool, seed: int):
+def replicate_means(dt: float, tol: float, model: Model, seed: int):
     """The default design (3500 rpm) or its 2-DOF baseline from the default replicates'
     starts drawn from ``seed``, with the default solver at step ``dt`` and tolerance
     ``tol``: tests/helpers.replicated's row."""
     cfg = Config()
     s = dataclasses.replace(cfg.solver, dt=dt, tol=tol)
     drive = build_drive(OperatingPoint.from_config(cfg), dt, s.max_cycles)
-    return replicated(Batch(design_row(cfg)[None, :], np.zeros(1, np.int64), (drive,)), s, absorber, s.replicates, seed)
+    return replicated(Batch(design_row(cfg)[None, :], np.zeros(1, np.int64), (drive,)), s, model, s.replicates, seed)
 
 
 @pytest.mark.statistical
-@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
-def test_defaults_agree_with_refined_step_and_tolerance(absorber, start_seed):
+@pytest.mark.parametrize("model", [BASELINE, ONE_PENDULUM], ids=["2dof", "3dof"])
+def test_defaults_agree_with_refined_step_and_tolerance(model, start_seed):
     """The same eight starts (the default replicates, drawn from the statistical tests'
     seed) at the defaults and at half the step and a 100x tighter tolerance: each run's
     means over its starts of severity top and bottom and energy differ by less than 4.72
@@ -45,8 +46,8 @@ def test_defaults_agree_with_refined_step_and_tolerance(absorber, start_seed):
     by about one (its mean over 40 seeds: +0.9 to +1.3 for severity_bottom), which the
     1 % allowance takes back. A bias of 4-11 % (by metric) fails the test."""
     s = Config().solver
-    default = replicate_means(s.dt, s.tol, absorber, start_seed)
-    refined = replicate_means(s.dt / 2, s.tol / 100, absorber, start_seed)
+    default = replicate_means(s.dt, s.tol, model, start_seed)
+    refined = replicate_means(s.dt / 2, s.tol / 100, model, start_seed)
     assert (default["starts_ok"] >= s.replicates - 1).all() and (refined["starts_ok"] >= s.replicates - 1).all()
     for name in NAMES:
         diff = abs(refined[name].iloc[0] - default[name].iloc[0])

@@ -81,7 +81,7 @@ import numpy as np
 from pistonnes.kernels import cpu_target as ct
 ct.host_features = lambda: (frozenset(ct.X86_64_V3_FEATURES) - {"fma"}, "llvm")  # an x86 CPU without FMA
 from pistonnes.kernels import Tuning
-from pistonnes.model.layout import MEAN, stat_column
+from pistonnes.model.layout import MEAN, ONE_PENDULUM, stat_column
 from pistonnes.solver.kernel_tuning import tuning_metadata
 from pistonnes.solver.runner import Batch, integrate
 from tests.helpers import engine_drive, params_array, params_dict, solver
@@ -90,7 +90,7 @@ with warnings.catch_warnings(record=True) as caught:
     meta = tuning_metadata(Tuning(), False)["cpu_target"]
     flags = Tuning().kernel_options("float64")["module_options"]["cpu_compiler_flags"]
     r = integrate(Batch(params_array(params_dict()), np.zeros(1, dtype=np.int64), (engine_drive(n_cycles=1),)),
-                  solver(warmup_cycles=0, eval_cycles=1), True, "cpu")
+                  solver(warmup_cycles=0, eval_cycles=1), ONE_PENDULUM, "cpu")
 said = [w for w in caught if issubclass(w.category, ct.CpuTargetWarning)]
 assert len(said) == 1, [str(w.message) for w in caught]
 assert "x86-64" in str(said[0].message) and "fma" in str(said[0].message)

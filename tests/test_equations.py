@@ -6,7 +6,7 @@ the 2-DOF piston, one pendulum, and two and three pendulums on the pin."""
 import numpy as np
 import pytest
 
-from pistonnes.model.layout import pendulums
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM, pendulums
 from pistonnes.solver.runner import evaluate_accelerations, model_row
 
 from .helpers import params_array
@@ -52,15 +52,16 @@ def random_cases(rng, n):
     return designs, np.array(states), np.array(drives)
 
 
-@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
-def test_kernel_equations_of_motion_match_newton_euler(absorber):
+@pytest.mark.parametrize("model", [BASELINE, ONE_PENDULUM], ids=["2dof", "3dof"])
+def test_kernel_equations_of_motion_match_newton_euler(model):
     """M q_dd = f of MODEL.md §4 as coded in the kernel gives the same accelerations and
     corner loads as free-body diagrams of piston, pin and pendulum solved for the
     internal forces, to rounding, at 400 random states (about half with a skirt end in
     contact)."""
-    rng = np.random.default_rng(20261213 + absorber)
+    absorber = model.absorbers > 0  # the reference's flag
+    rng = np.random.default_rng(20261213 + model.absorbers)
     designs, states, drives = random_cases(rng, 400)
-    got = evaluate_accelerations(params_array(*designs), states, drives, absorber)
+    got = evaluate_accelerations(params_array(*designs), states, drives, model)
     want = np.zeros_like(got)
     for i, p in enumerate(designs):
         qdd, (W_t, W_b) = newton_euler.accelerations(

@@ -13,6 +13,7 @@ import pytest
 
 import pistonnes
 from pistonnes.errors import ExecutorError
+from pistonnes.model.layout import ONE_PENDULUM
 from pistonnes.sweep.executors import EXECUTORS, Executor, Job, create_executor, executor_class, executor_names
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -111,10 +112,10 @@ def test_a_job_and_its_result_survive_pickling_unchanged():
             params_array(params_dict(), params_dict(k_t=20.0)), np.zeros(2, dtype=np.int64), (engine_drive(n_cycles=1),)
         ),
         solver(warmup_cycles=0, eval_cycles=1),
-        True,
+        ONE_PENDULUM,
     )
     back = pickle.loads(pickle.dumps(job))
-    assert back.solver == job.solver and back.with_absorber is True
+    assert back.solver == job.solver and back.model == ONE_PENDULUM
     np.testing.assert_array_equal(back.batch.params, job.batch.params)
     np.testing.assert_array_equal(back.batch.drives[0].kernel_table(), job.batch.drives[0].kernel_table())
     here = run_job(job, "cpu", pistonnes.Tuning())

@@ -10,6 +10,7 @@ from scipy.integrate import solve_ivp
 from pistonnes.config import Config
 from pistonnes.drive.angle_grid import periodic_interp
 from pistonnes.drive.pressure import wiebe_pressure
+from pistonnes.model.layout import ONE_PENDULUM
 
 from .helpers import column, engine_drive, function_drive, params_dict, run
 from .reference import newton_euler
@@ -25,7 +26,7 @@ def test_newmark_is_second_order_without_contact():
     finals = {}
     for dt in (2e-5, 1e-5, 5e-6, 2.5e-6 / 16):
         n = int(round(horizon / dt))
-        res = run(p, function_drive(n, dt, fn), True, stride=n, tol=1e-14, atol=0.0, max_iter=60)
+        res = run(p, function_drive(n, dt, fn), ONE_PENDULUM, stride=n, tol=1e-14, atol=0.0, max_iter=60)
         finals[dt] = res.history[0][-1, :3]
     ref = finals[2.5e-6 / 16]
     errors = [np.abs(finals[dt] - ref) for dt in (2e-5, 1e-5, 5e-6)]
@@ -73,7 +74,7 @@ def test_short_horizon_matches_dop853_reference():
     errors = []
     for dt in (5e-6, 1.25e-6):
         n = int(round(horizon / dt))
-        h = run(p, engine_drive(cfg, n_cycles=1, dt=dt), True, stride=1, tol=1e-8).history[0][: n + 1]
+        h = run(p, engine_drive(cfg, n_cycles=1, dt=dt), ONE_PENDULUM, stride=1, tol=1e-8).history[0][: n + 1]
         ref = sol.sol(np.arange(n + 1) * dt)
         onsets = sum(np.sum(np.diff((np.abs(ref[k]) > c).astype(int)) == 1) for k in (0, 1))
         assert onsets >= 6
@@ -99,6 +100,6 @@ def test_corrector_converges_through_stalling_contact_onsets():
     cfg = dataclasses.replace(cfg, speed=dataclasses.replace(cfg.speed, speed_rpm=3000.0))
     drive = engine_drive(cfg)
     designs = [params_dict(k_t=k, c_t=c) for k in np.linspace(10, 110, 12) for c in np.linspace(0.0, 0.045, 10)]
-    res = integrate(Batch(params_array(*designs), np.zeros(len(designs), int), (drive,)), solver(), True, "cpu")
+    res = integrate(Batch(params_array(*designs), np.zeros(len(designs), int), (drive,)), solver(), ONE_PENDULUM, "cpu")
     assert res.stats[:, S_BRACKETED].sum() >= 1, "the bracketing branch was exercised"
     assert res.stats[:, S_MAXITER_STEPS].sum() == 0, "no step ended at max_iter"

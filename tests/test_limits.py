@@ -9,7 +9,7 @@ import pytest
 
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
-from pistonnes.model.layout import ONE_PENDULUM, S_MAXITER_STEPS, pendulums
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM, S_MAXITER_STEPS, pendulums
 from pistonnes.solver.runner import Batch
 
 from .helpers import (
@@ -34,14 +34,14 @@ def test_vanishing_absorber_reproduces_the_2dof_piston():
     m = int(0.1 * drive.n_steps)
     base = params_dict()
     c = base["clearance"]
-    e_2dof = column(run(base, drive, False, stride=1, tol=1e-10).history[0], "e_t")[:m]
+    e_2dof = column(run(base, drive, BASELINE, stride=1, tol=1e-10).history[0], "e_t")[:m]
     onsets = np.sum(np.diff((np.abs(e_2dof) > c).astype(int)) == 1)
     assert onsets >= 4
     diffs = []
     for mu in (1e-4, 1e-5, 1e-6):
         s = mu / base["mass_ratio"]
         p = params_dict(mass_ratio=mu, k_t=base["k_t"] * s, c_t=base["c_t"] * s)
-        res = run(p, drive, True, stride=1, tol=1e-10)
+        res = run(p, drive, ONE_PENDULUM, stride=1, tol=1e-10)
         assert res.flags[0] == 0
         diffs.append(np.abs(column(res.history[0], "e_t")[:m] - e_2dof).max() / c)
     assert diffs[-1] < 1e-5
@@ -74,13 +74,13 @@ def test_stiff_absorber_moves_as_a_rigidly_attached_mass():
     base = params_dict()
     c = base["clearance"]
     m_t = base["mass_ratio"] * (base["m_pis"] + base["m_pin"])
-    rigid = run(rigid_equivalent(base), drive, False, stride=1, tol=1e-10)
+    rigid = run(rigid_equivalent(base), drive, BASELINE, stride=1, tol=1e-10)
     e_rigid = column(rigid.history[0], "e_t")
     assert np.sum(np.diff((np.abs(e_rigid) > c).astype(int)) == 1) >= 3
     diffs = []
     for k_l in (1e6, 1e7):
         c_t = 2 * np.sqrt(k_l * m_t * base["L_t"] ** 2)
-        res = run(params_dict(k_t=0.0, k_l=k_l, c_t=c_t), drive, True, stride=1, tol=1e-10, max_iter=100)
+        res = run(params_dict(k_t=0.0, k_l=k_l, c_t=c_t), drive, ONE_PENDULUM, stride=1, tol=1e-10, max_iter=100)
         assert res.flags[0] == 0 and res.stats[0, S_MAXITER_STEPS] == 0
         diffs.append(np.abs(column(res.history[0], "e_t") - e_rigid).max() / c)
     assert diffs[1] < 2e-2
@@ -106,7 +106,7 @@ def test_a_vanishing_second_pendulum_perturbs_the_one_pendulum_trajectory_by_its
     m = int(0.1 * drive.n_steps)
     p = params_dict(k_t=40.0, c_t=0.015)
     c = p["clearance"]
-    one = run(p, drive, True, stride=1, tol=1e-10).history[0]
+    one = run(p, drive, ONE_PENDULUM, stride=1, tol=1e-10).history[0]
     e_one, g_one = column(one, "e_t")[:m], column(one, "gamma")[:m]
     assert np.sum(np.diff((np.abs(e_one) > c).astype(int)) == 1) >= 4
     two = pendulums(2)
@@ -184,7 +184,7 @@ def test_two_half_pendulums_started_together_move_as_one():
     p = params_dict(k_t=40.0, k_l=3.0, c_t=0.015)
     c = p["clearance"]
     start = [0.5 * c, -0.3 * c, 0.2, 0.01, -0.02, 3.0]
-    one = run(p, drive, True, initial=start, stride=1, tol=1e-10).history[0]
+    one = run(p, drive, ONE_PENDULUM, initial=start, stride=1, tol=1e-10).history[0]
     assert np.sum(np.diff((np.abs(column(one, "e_t")[:m]) > c).astype(int)) == 1) >= 4
     two = pendulums(2)
     half = {k: 0.5 * p[k] for k in ("mass_ratio", "k_t", "k_l", "c_t")}

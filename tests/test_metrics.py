@@ -7,14 +7,14 @@ import pandas as pd
 import pytest
 
 from pistonnes.analysis.estimates import improvement_columns, metric_columns
-from pistonnes.model.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES, pendulums
+from pistonnes.model.layout import BASELINE, METRIC_NAMES, ONE_PENDULUM, S_STEPS, SERIES, SERIES_BYTES, pendulums
 
 from .helpers import column, engine_drive, params_dict, pendulum_design, run
 from .reference.metrics_numpy import per_cycle_metrics
 
 
-@pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
-def test_in_kernel_metrics_match_numpy_on_the_recorded_history(absorber):
+@pytest.mark.parametrize("model", [BASELINE, ONE_PENDULUM], ids=["2dof", "3dof"])
+def test_in_kernel_metrics_match_numpy_on_the_recorded_history(model):
     """Severity, impacts, contacts, energy, slap energy, peak force, pendulum angles and
     pendulum excursion, accumulated step by step on the device and written once a cycle
     to the per-cycle series (float32), equal the same definitions applied to the full
@@ -24,7 +24,8 @@ def test_in_kernel_metrics_match_numpy_on_the_recorded_history(absorber):
     1 warm-up cycle, a fixed warm-up here)."""
     drive = engine_drive(n_cycles=4)
     p = params_dict(k_t=40.0, c_t=0.015)
-    res = run(p, drive, absorber, stride=1, warmup=1, keep_series=True)
+    res = run(p, drive, model, stride=1, warmup=1, keep_series=True)
+    absorber = model.absorbers > 0
     h = res.history[0]
     hist = {k: column(h, k) for k in ("e_t", "e_b", "gamma", "e_t_d", "e_b_d", "e_t_dd", "e_b_dd")}
     hist["W_t"] = column(h, "W_tT") + column(h, "W_tA")
@@ -50,7 +51,7 @@ def test_in_kernel_metrics_match_numpy_on_the_recorded_history(absorber):
             0.5 * p["bore"] - series[:, SERIES.index("excursion")].astype(float), per_cycle["bore_margin"]
         )
 
-    table = metric_columns(res.stats, res.flags, absorber).iloc[0]
+    table = metric_columns(res.stats, res.flags, model).iloc[0]
     assert table["cycles"] == 3 and table["warmup_used"] == 1 and table["status"] == "ok"
     window = series[1:].astype(np.float64)
     for name in METRIC_NAMES:
@@ -79,13 +80,13 @@ def test_diverging_design_is_flagged_and_never_becomes_a_number(tmp_path):
     bad = [params_dict(c_t=-2.0), params_dict(k_l=1e13, c_t=0.0)]
     designs = [healthy[0], bad[0], healthy[1], bad[1], healthy[2]]
     s = solver(warmup_cycles=1, eval_cycles=2)
-    mixed = integrate(Batch(params_array(*designs), np.zeros(5, int), (drive,)), s, True, "cpu")
-    clean = integrate(Batch(params_array(*healthy), np.zeros(3, int), (drive,)), s, True, "cpu")
+    mixed = integrate(Batch(params_array(*designs), np.zeros(5, int), (drive,)), s, ONE_PENDULUM, "cpu")
+    clean = integrate(Batch(params_array(*healthy), np.zeros(3, int), (drive,)), s, ONE_PENDULUM, "cpu")
     np.testing.assert_array_equal(mixed.stats[[0, 2, 4]], clean.stats)
 
-    table = metric_columns(mixed.stats, mixed.flags, True)
-    base = integrate(Batch(params_array(params_dict()), np.zeros(1, int), (drive,)), s, False, "cpu")
-    base_rows = metric_columns(base.stats, base.flags, False).iloc[[0] * 5].reset_index(drop=True)
+    table = metric_columns(mixed.stats, mixed.flags, ONE_PENDULUM)
+    base = integrate(Batch(params_array(params_dict()), np.zeros(1, int), (drive,)), s, BASELINE, "cpu")
+    base_rows = metric_columns(base.stats, base.flags, BASELINE).iloc[[0] * 5].reset_index(drop=True)
     table = table.join(improvement_columns(table, base_rows))
     assert list(table["status"].astype(str)) == ["ok", "diverged", "ok", "diverged", "ok"]
     for i in (1, 3):
@@ -123,8 +124,8 @@ def test_metric_memory_does_not_grow_with_the_number_of_steps():
         drive = build_drive(OperatingPoint.from_config(cfg), cfg.solver.dt, 3)
         batch = Batch(params_array(*designs), np.zeros(3, int), (drive,))
         s = solver(warmup_cycles=1, eval_cycles=2)
-        shared = integrate(batch, s, True, "cpu", workspace=ws)
-        fresh = integrate(batch, s, True, "cpu")
+        shared = integrate(batch, s, ONE_PENDULUM, "cpu", workspace=ws)
+        fresh = integrate(batch, s, ONE_PENDULUM, "cpu")
         np.testing.assert_array_equal(shared.stats, fresh.stats)
         results.append(shared)
         assert ws.nbytes == size and ws.stats.ptr == stats_ptr

@@ -28,7 +28,6 @@ from pistonnes.model.layout import (
     STD,
     H,
     Model,
-    as_model,
     pendulums,
     stat_column,
 )
@@ -43,7 +42,7 @@ PENDULUM = ("mass_ratio", "L_t", "k_t", "k_l", "c_t")
 def test_the_baseline_and_one_pendulum_keep_the_seed_model_s_layouts():
     """Parameter row, series, statistics and history of the 2-DOF baseline and of the
     one-pendulum model are the module constants the host code has always used, with the
-    plain column names; the older with_absorber flag names these two models."""
+    plain column names."""
     for model in (BASELINE, ONE_PENDULUM):
         assert model.params == PARAMS and model.series == SERIES and model.n_stats == N_STATS
         assert model.history == HISTORY and model.H == H and model.dofs == 3
@@ -52,7 +51,19 @@ def test_the_baseline_and_one_pendulum_keep_the_seed_model_s_layouts():
         ]
     assert PARAMS[11:16] == PENDULUM and PARAMS[16] == "bore"
     assert (BASELINE.name, ONE_PENDULUM.name, pendulums(3).name) == ("2dof", "3dof", "5dof")
-    assert as_model(False) == BASELINE and as_model(True) == ONE_PENDULUM and as_model(np.True_) == ONE_PENDULUM
+
+
+def test_a_model_is_a_layout_model_not_a_with_absorber_flag():
+    """integrate and evaluate_accelerations take a layout.Model; the with_absorber flag
+    of the earliest calls (True for one pendulum) is refused with the models to use."""
+    from pistonnes.solver.runner import evaluate_accelerations
+
+    batch = Batch(params_array(params_dict()), np.zeros(1, np.int64), (constant_drive(10, 1e-6),))
+    expected = r"model = True: expected a pistonnes.model.layout.Model \(BASELINE, ONE_PENDULUM or pendulums\(n\)\)"
+    with pytest.raises(TypeError, match=expected):
+        integrate(batch, solver(warmup_cycles=0, eval_cycles=1), True, "cpu")
+    with pytest.raises(TypeError, match=expected):
+        evaluate_accelerations(batch.params, np.zeros((1, 6)), np.zeros((1, 3)), True)
 
 
 @pytest.mark.parametrize("n", [2, 3])

@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from pistonnes.analysis.estimates import metric_columns
+from pistonnes.model.layout import BASELINE
 
 from .helpers import column, drawn_starts, engine_drive, params_dict, run
 
@@ -23,7 +24,9 @@ pytestmark = pytest.mark.statistical
 def baseline(start_seed):
     drive = engine_drive()
     p = params_dict()
-    res = run(p, drive, False, initial=drawn_starts([p["clearance"]], start_seed, model=False), stride=1, warmup=3)
+    res = run(
+        p, drive, BASELINE, initial=drawn_starts([p["clearance"]], start_seed, model=BASELINE), stride=1, warmup=3
+    )
     deg = (np.rad2deg(drive.theta) + 360.0) % 720.0 - 360.0
     cycle = np.searchsorted(drive.cycle_start, np.arange(len(deg)), side="right") - 1
     return p, res, deg, cycle >= 3
@@ -53,6 +56,6 @@ def test_eccentricities_stay_within_a_few_clearances(baseline):
 def test_about_six_side_to_side_translations_per_cycle(baseline):
     """The seed counts six side-to-side translations of the piston per cycle."""
     _, res, _, _ = baseline
-    m = metric_columns(res.stats, res.flags, False).iloc[0]
+    m = metric_columns(res.stats, res.flags, BASELINE).iloc[0]
     assert 4 <= m["impacts_top"] <= 8
     assert 4 <= m["impacts_bottom"] <= 8

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from pistonnes.config import Config
+from pistonnes.model.layout import ONE_PENDULUM
 from pistonnes.solver.runner import Batch
 
 from .helpers import engine_drive, params_array, params_dict, replicate_z, replicated
@@ -36,7 +37,7 @@ def test_float32_agrees_with_float64_over_the_evaluation_cycles(start_seed):
     batch = Batch(params_array(*designs), np.zeros(len(designs), np.int64), (engine_drive(n_cycles=3 + cycles),))
     s = dataclasses.replace(Config().solver, warmup_cycles=3, max_warmup_cycles=3, eval_cycles=cycles)
     a, b = (
-        replicated(batch, dataclasses.replace(s, precision=p), True, s.replicates, start_seed)
+        replicated(batch, dataclasses.replace(s, precision=p), ONE_PENDULUM, s.replicates, start_seed)
         for p in ("float64", "float32")
     )
     assert (a["starts_ok"] >= s.replicates - 1).all() and (b["starts_ok"] >= s.replicates - 1).all()

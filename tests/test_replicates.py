@@ -15,7 +15,7 @@ from pistonnes.analysis.estimates import STATUSES, replicate_improvements, repli
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
 from pistonnes.errors import SweepCancelled
-from pistonnes.model.layout import P
+from pistonnes.model.layout import ONE_PENDULUM, P
 from pistonnes.solver.runner import Batch, design_row, integrate
 from pistonnes.solver.starts import start_draws
 
@@ -62,11 +62,11 @@ def test_each_replicate_is_the_design_integrated_alone_from_its_start(sweep):
     params[P["k_t"]], params[P["c_t"]] = 110.0, 0.01
     for r in range(3):
         initial = np.array([[draws[r, 0] * c, draws[r, 1] * c, draws[r, 2] * s.start_angle, 0.0, 0.0, 0.0]])
-        alone = integrate(Batch(params[None, :], np.zeros(1, np.int64), (drive,), initial), s, True, "cpu")
+        alone = integrate(Batch(params[None, :], np.zeros(1, np.int64), (drive,), initial), s, ONE_PENDULUM, "cpu")
         mine = reps[(reps["design_id"] == row["design_id"]) & (reps["replicate"] == r)].iloc[0]
         from pistonnes.analysis.estimates import metric_columns
 
-        want = metric_columns(alone.stats, alone.flags, True).iloc[0]
+        want = metric_columns(alone.stats, alone.flags, ONE_PENDULUM).iloc[0]
         for m in ("severity_top", "energy", "gamma_peak", "severity_top_se"):
             assert mine[m] == want[m], (r, m)
         assert (mine["start_e_t"], mine["start_e_b"]) == (initial[0, 0], initial[0, 1])
@@ -145,8 +145,6 @@ def _synthetic(rng, n, k, tau, within):
 
 
 def _rows(rows: dict, n: int, k: int) -> pd.DataFrame:
-    from pistonnes.model.layout import ONE_PENDULUM
-
     frame = {}
     for name in ONE_PENDULUM.metric_names:
         for suffix in ("", "_se", "_std"):
@@ -179,7 +177,7 @@ def test_the_standard_error_over_starts_is_calibrated_whether_or_not_starts_matt
     rng = np.random.default_rng([11, start_seed])
     n, k, within = 8000, 8, 2.0
     truth, rows = _synthetic(rng, n, k, tau, within)
-    design, _ = replicate_summary(_rows(rows, n, k), k, True)
+    design, _ = replicate_summary(_rows(rows, n, k), k, ONE_PENDULUM)
     z = (design["severity_top"].to_numpy() - truth) / design["severity_top_se"].to_numpy()
     assert abs(np.sqrt(np.mean(z**2)) - np.sqrt((k - 1) / (k - 3))) <= 0.06, np.sqrt(np.mean(z**2))
     assert abs(np.mean(np.abs(z) >= t_factor(k - 1)) - 0.0455) <= 0.01
@@ -205,7 +203,7 @@ def test_a_flagged_replicate_flags_its_design():
     codes[4], codes[5] = STATUSES.index("outside_bore"), STATUSES.index("diverged")
     codes[7] = STATUSES.index("not_converged")
     rows["status"] = pd.Categorical.from_codes(codes, categories=STATUSES)
-    design, _ = replicate_summary(rows, k, True)
+    design, _ = replicate_summary(rows, k, ONE_PENDULUM)
     assert design["status"].astype(str).tolist() == ["unsettled", "diverged", "not_converged", "ok"]
 
 
@@ -222,8 +220,8 @@ def test_the_paired_improvement_uses_the_shared_starts(start_seed):
     rows3, rows2 = _rows({"severity_top": v3.ravel()}, n, k), _rows({"severity_top": v2.ravel()}, n, k)
     for r in (rows3, rows2):
         r["severity_top_se"] = 1.0
-    d3, _ = replicate_summary(rows3, k, True)
-    d2, _ = replicate_summary(rows2, k, True)
+    d3, _ = replicate_summary(rows3, k, ONE_PENDULUM)
+    d2, _ = replicate_summary(rows2, k, ONE_PENDULUM)
     imp = replicate_improvements(d3, d2, rows3, rows2, k)
     want = 100.0 * (v2.mean(axis=1) - v3.mean(axis=1)) / v2.mean(axis=1)
     np.testing.assert_allclose(imp["dV_severity_top"], want, rtol=1e-12)

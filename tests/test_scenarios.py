@@ -9,6 +9,7 @@ import pytest
 
 import pistonnes
 from pistonnes.config.scenarios import ScenarioSpec
+from pistonnes.model.layout import BASELINE, ONE_PENDULUM
 from pistonnes.solver.runner import Batch, design_row, integrate
 from pistonnes.solver.single import operating_point
 from pistonnes.sweep.grid import parse_sweep
@@ -118,13 +119,15 @@ def test_a_scenario_is_an_operating_point_with_its_own_baseline(tmp_path):
     initial = np.zeros((1, 6))
     initial[0, 2] = row["gamma0"]
     batch = Batch(design_row(one)[None, :], np.zeros(1, np.int64), (drive,), initial)
-    two = integrate(batch, one.solver, False, "cpu")
-    three = integrate(batch, one.solver, True, "cpu")
+    two = integrate(batch, one.solver, BASELINE, "cpu")
+    three = integrate(batch, one.solver, ONE_PENDULUM, "cpu")
     assert two.stats[0, 0] == pytest.approx(row["base_severity_top"], rel=1e-6)
     assert three.stats[0, 0] == pytest.approx(row["severity_top"], rel=1e-6)
     # and a zero initial angle gives another trajectory: gamma0 did reach the kernel
     batch0 = Batch(design_row(one)[None, :], np.zeros(1, np.int64), (drive,))
-    assert integrate(batch0, one.solver, True, "cpu").stats[0, 0] != pytest.approx(row["severity_top"], rel=1e-6)
+    assert integrate(batch0, one.solver, ONE_PENDULUM, "cpu").stats[0, 0] != pytest.approx(
+        row["severity_top"], rel=1e-6
+    )
 
 
 def test_scenarios_multiply_the_design_count_and_check_their_bounds():

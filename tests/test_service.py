@@ -97,15 +97,16 @@ def loaded_kernel_modules() -> dict:
     """The Warp executables of the smoke sweep's kernels (2-DOF and 3-DOF) loaded in this
     process, by (model, key): identity tells a module loaded once from one loaded again."""
     from pistonnes.kernels import Tuning, integrator_kernel, wp
+    from pistonnes.model.layout import BASELINE, ONE_PENDULUM
     from pistonnes.solver.runner import REALS
 
     solver = pistonnes.load_config(SMOKE_TEXT).solver
     resolved = Tuning().for_device(False)
     out = {}
-    for absorber in (False, True):
-        module = integrator_kernel(REALS[solver.precision][0], absorber, False, resolved, solver.predictor).module
+    for model in (BASELINE, ONE_PENDULUM):
+        module = integrator_kernel(REALS[solver.precision][0], model, False, resolved, solver.predictor).module
         for key, exe in module.execs.items():
-            out[(absorber, key)] = exe
+            out[(model.name, key)] = exe
     assert wp is not None
     return out
 

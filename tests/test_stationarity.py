@@ -11,7 +11,20 @@ from pistonnes.analysis.estimates import metric_columns
 from pistonnes.config import Config
 from pistonnes.drive.tables import OperatingPoint, build_drive
 from pistonnes.kernels.lock import locked_cycles
-from pistonnes.model.layout import MEAN, S_LOCKED, S_LOCKED_END, S_STATIONARY, S_WARMUP, SE, SERIES, STD, P, stat_column
+from pistonnes.model.layout import (
+    BASELINE,
+    MEAN,
+    ONE_PENDULUM,
+    S_LOCKED,
+    S_LOCKED_END,
+    S_STATIONARY,
+    S_WARMUP,
+    SE,
+    SERIES,
+    STD,
+    P,
+    stat_column,
+)
 from pistonnes.solver.runner import Batch, design_row, integrate
 from pistonnes.solver.warmup import least_warmup
 
@@ -40,8 +53,8 @@ def _from_starts(cfg: Config, pairs, seed: int, keep_series: bool = False):
     params = np.repeat(_designs(cfg, pairs), STARTS, axis=0)
     initial = drawn_starts(params[:, P["clearance"]], seed)
     batch = Batch(params, np.zeros(len(params), np.int64), (drive,), initial)
-    res = integrate(batch, s, True, "cpu", keep_series=keep_series)
-    return res, metric_columns(res.stats, res.flags, True), params
+    res = integrate(batch, s, ONE_PENDULUM, "cpu", keep_series=keep_series)
+    return res, metric_columns(res.stats, res.flags, ONE_PENDULUM), params
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +135,7 @@ def test_a_pendulum_that_locks_into_a_periodic_orbit_is_measured_after_it_has_lo
         lock = next((k for k in range(s.max_cycles - 5) if np.ptp(gamma[k : k + 5]) < 1e-3 * gamma[k]), None)
         assert lock is not None and lock <= locking["warmup_used"], (r, lock, locking["warmup_used"])
         assert locking["gamma_peak_std"] < 1e-3 * locking["gamma_peak"], r
-    least = least_warmup(params[STARTS:], np.full(STARTS, 120.0 / 3000.0), True, s)
+    least = least_warmup(params[STARTS:], np.full(STARTS, 120.0 / 3000.0), ONE_PENDULUM, s)
     damped = rows.iloc[STARTS:][ok[STARTS:]]
     extra = damped["warmup_used"].to_numpy() - least[ok[STARTS:]] - s.eval_cycles
     assert (extra >= 0).all() and extra.mean() <= 5.0, extra
@@ -147,8 +160,10 @@ def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
     ):
         drive = build_drive(OperatingPoint.from_config(base), solver.dt, solver.max_cycles)
         params = _designs(base, pairs)
-        res = integrate(Batch(params, np.zeros(len(pairs), np.int64), (drive,)), solver, True, "cpu", keep_series=True)
-        least = least_warmup(params, np.full(len(pairs), 120.0 / 4200.0), True, solver)
+        res = integrate(
+            Batch(params, np.zeros(len(pairs), np.int64), (drive,)), solver, ONE_PENDULUM, "cpu", keep_series=True
+        )
+        least = least_warmup(params, np.full(len(pairs), 120.0 / 4200.0), ONE_PENDULUM, solver)
         for i in range(len(pairs)):
             end = min(solver.max_cycles, least[i] + 2 * solver.eval_cycles + solver.settle_budget_cycles)
             warmup, stationary = series_numpy.settle(res.series[i], least[i], solver.eval_cycles, end)
@@ -179,10 +194,10 @@ def test_a_design_s_result_does_not_depend_on_the_designs_that_finish_beside_it(
     drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
     pairs = [(20.0, 0.0025), (65.0, 0.045), (110.0, 0.01), (40.0, 0.0)]
     params = _designs(cfg, pairs)
-    together = integrate(Batch(params, np.zeros(len(pairs), np.int64), (drive,)), s, True, "cpu")
+    together = integrate(Batch(params, np.zeros(len(pairs), np.int64), (drive,)), s, ONE_PENDULUM, "cpu")
     assert len(set(together.stats[:, S_WARMUP])) > 1, "the designs settle at different cycles"
     for i in range(len(pairs)):
-        alone = integrate(Batch(params[i : i + 1], np.zeros(1, np.int64), (drive,)), s, True, "cpu")
+        alone = integrate(Batch(params[i : i + 1], np.zeros(1, np.int64), (drive,)), s, ONE_PENDULUM, "cpu")
         np.testing.assert_array_equal(alone.stats[0], together.stats[i])
 
 
@@ -205,9 +220,9 @@ def test_the_piston_without_absorber_is_stationary_after_its_first_windows(start
         s = cfg.solver
         drive = build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles)
         params = np.repeat(design_row(cfg)[None, :], 16, axis=0)
-        initial = drawn_starts(params[:, P["clearance"]], start_seed, model=False)
-        res = integrate(Batch(params, np.zeros(16, np.int64), (drive,), initial), s, False, "cpu")
-        rows = metric_columns(res.stats, res.flags, False)
+        initial = drawn_starts(params[:, P["clearance"]], start_seed, model=BASELINE)
+        res = integrate(Batch(params, np.zeros(16, np.int64), (drive,), initial), s, BASELINE, "cpu")
+        rows = metric_columns(res.stats, res.flags, BASELINE)
         assert (rows["status"] == "ok").all() and rows["stationary"].all(), rpm
         extra = rows["warmup_used"] - (s.warmup_cycles + s.eval_cycles)
         assert (extra >= 0).all() and extra.mean() <= 2.5, (rpm, extra.tolist())
@@ -259,12 +274,12 @@ def test_a_damped_pendulum_waits_its_decay_times_before_its_window_is_checked():
     tau = 2.0 * 0.125 * 0.36 * 0.05**2 / np.array([0.0025, 1e-5, 0.045])
     want = [int(np.ceil(30.0 * tau[0] / cycle)), s.warmup_cycles, s.max_warmup_cycles - s.eval_cycles]
     want.append(max(s.warmup_cycles, int(np.ceil(30.0 * tau[2] / cycle))))
-    assert least_warmup(params, np.full(4, cycle), True, s).tolist() == want
-    assert least_warmup(params, np.full(4, cycle), False, s).tolist() == [s.warmup_cycles] * 4
+    assert least_warmup(params, np.full(4, cycle), ONE_PENDULUM, s).tolist() == want
+    assert least_warmup(params, np.full(4, cycle), BASELINE, s).tolist() == [s.warmup_cycles] * 4
     res = integrate(
         Batch(params[:1], np.zeros(1, np.int64), (build_drive(OperatingPoint.from_config(cfg), s.dt, s.max_cycles),)),
         s,
-        True,
+        ONE_PENDULUM,
         "cpu",
     )
     assert res.stats[0, S_WARMUP] >= want[0] + s.eval_cycles

@@ -9,7 +9,7 @@ import pytest
 
 from pistonnes.kernels import Tuning
 from pistonnes.kernels.corrector import MAX_PREDICTOR, predictor_weights
-from pistonnes.model.layout import MEAN, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P, stat_column
+from pistonnes.model.layout import MEAN, ONE_PENDULUM, S_BRACKETED, S_MAXITER_STEPS, S_STEPS, P, stat_column
 from pistonnes.solver.runner import Batch, integrate
 
 from .helpers import engine_drive, params_array, params_dict, replicate_z, replicated, solver
@@ -38,8 +38,8 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     params = random_absorbers(24, seed=5)
     s = solver(precision=precision, warmup_cycles=1, eval_cycles=2)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=3),))
-    branch = integrate(batch, s, True, "cpu", tuning=Tuning(accept="branch"))
-    select = integrate(batch, s, True, "cpu", tuning=Tuning(accept="select"))
+    branch = integrate(batch, s, ONE_PENDULUM, "cpu", tuning=Tuning(accept="branch"))
+    select = integrate(batch, s, ONE_PENDULUM, "cpu", tuning=Tuning(accept="select"))
     assert np.all(branch.flags == 0) and np.all(branch.stats[:, stat_column("contacts_top", MEAN)] > 0), (
         "designs that finish and touch the walls"
     )
@@ -48,8 +48,8 @@ def test_taking_a_step_by_selects_computes_what_the_accept_branch_computes(preci
     # and the recorded histories (pistonnes run), every 5th step of 3 designs
     few = Batch(params[:3], np.zeros(3, dtype=np.int64), (engine_drive(n_cycles=1),))
     one = solver(precision=precision, warmup_cycles=0, eval_cycles=1)
-    h_branch = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="branch")).history
-    h_select = integrate(few, one, True, "cpu", record_stride=5, tuning=Tuning(accept="select")).history
+    h_branch = integrate(few, one, ONE_PENDULUM, "cpu", record_stride=5, tuning=Tuning(accept="branch")).history
+    h_select = integrate(few, one, ONE_PENDULUM, "cpu", record_stride=5, tuning=Tuning(accept="select")).history
     assert np.isfinite(h_branch).all()
     np.testing.assert_array_equal(h_select, h_branch)
 
@@ -77,8 +77,8 @@ def test_a_cycle_cut_into_slices_and_streams_computes_what_one_launch_computes(d
     params = random_absorbers(n, seed=6)
     s = solver(warmup_cycles=1, eval_cycles=2)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (engine_drive(n_cycles=3),))
-    whole = integrate(batch, s, True, device, tuning=Tuning(slices=1, streams=1))
-    cut = integrate(batch, s, True, device, tuning=Tuning(**plan))
+    whole = integrate(batch, s, ONE_PENDULUM, device, tuning=Tuning(slices=1, streams=1))
+    cut = integrate(batch, s, ONE_PENDULUM, device, tuning=Tuning(**plan))
     assert np.all(whole.flags == 0) and np.all(whole.stats[:, S_STEPS] > 0)
     np.testing.assert_array_equal(cut.stats, whole.stats)
     np.testing.assert_array_equal(cut.flags, whole.flags)
@@ -99,11 +99,11 @@ def test_the_conveyor_starts_the_longest_warm_ups_first_and_computes_the_same_bi
     s = solver(warmup_cycles=1, eval_cycles=2, warmup_decay_times=4.0, max_warmup_cycles=14, settle_budget_cycles=3)
     drive = engine_drive(Config().replace(**{"speed.speed_rpm": 3500.0}), n_cycles=14)
     batch = Batch(params, np.zeros(n, dtype=np.int64), (drive,))
-    least = least_warmup(params, cycle_seconds(batch.drives, batch.op_index), True, s, 14)
+    least = least_warmup(params, cycle_seconds(batch.drives, batch.op_index), ONE_PENDULUM, s, 14)
     assert len(set(least)) >= 3, least
-    together = integrate(batch, s, True, "cpu", tuning=Tuning(in_flight=0))
+    together = integrate(batch, s, ONE_PENDULUM, "cpu", tuning=Tuning(in_flight=0))
     ws = Workspace(n, "cpu", s.precision, 14)
-    conveyed = integrate(batch, s, True, "cpu", tuning=Tuning(in_flight=4), workspace=ws)
+    conveyed = integrate(batch, s, ONE_PENDULUM, "cpu", tuning=Tuning(in_flight=4), workspace=ws)
     assert np.all(together.flags == 0) and np.all(together.stats[:, S_STEPS] > 0)
     np.testing.assert_array_equal(conveyed.stats, together.stats)
     np.testing.assert_array_equal(conveyed.flags, together.flags)
@@ -169,7 +169,7 @@ def test_a_higher_predictor_order_starts_the_corrector_closer_and_keeps_the_stat
     s = solver(warmup_cycles=2, max_warmup_cycles=2, eval_cycles=cycles)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=2 + cycles),))
     runs = {
-        order: replicated(batch, dataclasses.replace(s, predictor=order), True, s.replicates, start_seed)
+        order: replicated(batch, dataclasses.replace(s, predictor=order), ONE_PENDULUM, s.replicates, start_seed)
         for order in (1, 2, 4)
     }
     assert all((r["starts_ok"] >= s.replicates - 1).all() for r in runs.values())
@@ -188,7 +188,7 @@ def test_a_stalled_float32_step_ends_by_bisection_not_at_max_iter():
     params = random_absorbers(256, seed=0)
     s = solver(precision="float32", warmup_cycles=0, eval_cycles=1)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (engine_drive(n_cycles=1),))
-    res = integrate(batch, s, True, "cpu")
+    res = integrate(batch, s, ONE_PENDULUM, "cpu")
     assert res.stats[:, S_BRACKETED].sum() > 0, "the sample has stalled steps"
     assert res.stats[:, S_MAXITER_STEPS].sum() == 0
 

@@ -35,7 +35,7 @@ import dataclasses
 import numpy as np
 
 from pistonnes.config import Config
-from pistonnes.model.layout import MEAN, S_BORE_MIN, S_EVALS, S_MAXITER_STEPS, H, P, stat_column
+from pistonnes.model.layout import MEAN, ONE_PENDULUM, S_BORE_MIN, S_EVALS, S_MAXITER_STEPS, H, P, stat_column
 from pistonnes.model.layout import METRIC_NAMES as PISTONNES_METRICS
 from pistonnes.solver.runner import Batch, integrate
 
@@ -52,7 +52,7 @@ def pistonnes_reference(params: np.ndarray, n_steps: int, dt: float = 5e-6, tol:
     solver = dataclasses.replace(cfg.solver, dt=dt, tol=tol, warmup_cycles=0, eval_cycles=1)
     drive = engine_drive(n_steps, dt, cfg)
     batch = Batch(params, np.zeros(len(params), dtype=np.int64), (drive,))
-    return integrate(batch, solver, True, "cpu", record_stride=1), drive, solver
+    return integrate(batch, solver, ONE_PENDULUM, "cpu", record_stride=1), drive, solver
 
 
 def compare(params, ref, out, n_steps) -> dict:

@@ -34,7 +34,7 @@ import numpy as np
 from pistonnes.config import Config, Solver
 from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
 from pistonnes.model.layout import METRIC_NAMES as PISTONNES_METRICS
-from pistonnes.model.layout import S_EVALS, S_STEPS, P
+from pistonnes.model.layout import ONE_PENDULUM, S_EVALS, S_STEPS, P
 
 PEERS = ("numpy", "numba", "jax")
 METRIC_NAMES = PISTONNES_METRICS + ("bore_min",)
@@ -166,9 +166,9 @@ def time_pistonnes(
     drive = engine_drive(n_steps, solver.dt, cfg)
     batch = Batch(np.asarray(params, dtype=np.float64), np.zeros(len(params), dtype=np.int64), (drive,))
     t0 = time.perf_counter()
-    first = integrate(batch, solver, True, device)
+    first = integrate(batch, solver, ONE_PENDULUM, device)
     first_s = time.perf_counter() - t0
-    results = [integrate(batch, solver, True, device) for _ in range(repeats)]
+    results = [integrate(batch, solver, ONE_PENDULUM, device) for _ in range(repeats)]
     run_s = statistics.median(r.run_s for r in results)
     stats = results[-1].stats
     steps = stats[:, S_STEPS].sum()

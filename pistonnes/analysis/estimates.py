@@ -52,7 +52,6 @@ from pistonnes.model.layout import (
     SE,
     STD,
     Model,
-    as_model,
 )
 
 STATUSES = ("ok", "unsettled", "diverged", "not_converged", "outside_bore")
@@ -60,11 +59,10 @@ IMPROVED = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", 
 PENDULUM_ONLY = ("gamma_peak", "rel_angle_peak")  # the one-pendulum model's absorber metrics
 
 
-def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model | bool) -> pd.DataFrame:
-    """One row per design of ``model`` (layout.Model, or the older with_absorber flag:
-    False the 2-DOF baseline, True one pendulum): metric means, stds and standard
-    errors, bore margin, stationarity and warm-up, counters, status."""
-    model = as_model(model)
+def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model) -> pd.DataFrame:
+    """One row per design of ``model`` (layout.Model: BASELINE, ONE_PENDULUM,
+    pendulums(n)): metric means, stds and standard errors, bore margin, stationarity and
+    warm-up, counters, status."""
     stats = np.asarray(stats, dtype=np.float64)
     n = stats[:, S_CYCLES]
     diverged = np.asarray(flags) == FLAG_DIVERGED
@@ -183,7 +181,7 @@ def t_factor(dof: int) -> float:
     )
 
 
-def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[pd.DataFrame, pd.DataFrame]:
+def replicate_summary(rows: pd.DataFrame, k: int, model: Model) -> tuple[pd.DataFrame, pd.DataFrame]:
     """A design's columns from its k replicates' metric_columns rows (replicate r of
     design i at row i k + r; k >= 2): (per design, the same columns as metric_columns plus
     ``<metric>_sd_starts``, ``capture_probability`` and ``replicates``; per replicate,
@@ -199,7 +197,6 @@ def replicate_summary(rows: pd.DataFrame, k: int, model: Model | bool) -> tuple[
       ``stationary`` only where every replicate was; ``bore_margin`` the smallest;
       ``warmup_used`` the most; ``cycles``, ``maxiter_steps``, ``bracketed_steps`` summed.
     """
-    model = as_model(model)
     n = len(rows) // k
     out: dict[str, object] = {}
     for name in model.metric_names:

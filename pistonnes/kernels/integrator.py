@@ -69,7 +69,7 @@ from pistonnes.kernels.lane import RUNNING, carry_struct
 from pistonnes.kernels.lane_start import build as build_start_lane
 from pistonnes.kernels.launch_close import build as build_close_launch
 from pistonnes.kernels.tuning import Tuning
-from pistonnes.model.layout import Model, as_model
+from pistonnes.model.layout import Model
 
 __all__ = ["carry_struct", "integrator_kernel"]
 
@@ -77,9 +77,9 @@ f32 = wp.float32
 f64 = wp.float64
 
 
-def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int):
-    """The batch kernel for one precision, model (layout.Model, or the older
-    with_absorber flag: False the 2-DOF baseline, True the one-pendulum model), history option,
+def integrator_kernel(real, model: Model, record: bool, tuning: Tuning, predictor: int):
+    """The batch kernel for one precision, model (layout.Model: BASELINE, ONE_PENDULUM,
+    pendulums(n)), history option,
     :class:`Tuning` resolved for its device (Tuning.for_device; one kernel serves all
     launch plans of a tuning) and predictor order (``[solver] predictor``, 1 to
     MAX_PREDICTOR: predictor_weights).
@@ -112,7 +112,7 @@ def integrator_kernel(real, model, record: bool, tuning: Tuning, predictor: int)
     if tuning.accept is None:
         raise ValueError("integrator_kernel needs a tuning resolved for its device: Tuning.for_device")
     predictor_weights(predictor)  # raises on an order out of range
-    return _integrator_kernel(real, as_model(model), bool(record), tuning.kernel(), int(predictor))
+    return _integrator_kernel(real, model, bool(record), tuning.kernel(), int(predictor))
 
 
 @built_once

@@ -12,20 +12,20 @@ import warp as wp
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.corrector import MAX_PREDICTOR, history_type
 from pistonnes.kernels.metrics import structs as metrics_structs
-from pistonnes.model.layout import Model, as_model
+from pistonnes.model.layout import Model
 
 RUNNING, DONE, DIVERGED = 0, 1, 2  # Lane.state
 
 
-def carry_struct(real, model=True):
-    """What a design of ``model`` (layout.Model, or the older with_absorber flag; both
-    2-DOF and one-pendulum designs carry the same) carries from one launch to the next:
+def carry_struct(real, model: Model):
+    """What a design of ``model`` (layout.Model; 2-DOF and one-pendulum designs carry
+    the same) carries from one launch to the next:
     the state at the launch's first step (q [m, m, then the absorbers' rad], q_dot, q_dd),
     the previous steps' q_dd for the predictor (rows a_(n-1), a_(n-2), ...: as many as the
     predictor's order uses, up to MAX_PREDICTOR), the walls its skirt ends touch
     (metrics.Walls), and, when a cycle is integrated in several slices (Tuning.slices),
     the cycle's metrics so far (metrics.Cycle)."""
-    return _carry_struct(real, as_model(model).shape)
+    return _carry_struct(real, model.shape)
 
 
 @built_once

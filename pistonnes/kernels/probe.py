@@ -9,15 +9,15 @@ import warp as wp
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.eom import build as build_eom
 from pistonnes.kernels.tuning import cpu_compiler_flags
-from pistonnes.model.layout import Model, as_model
+from pistonnes.model.layout import Model
 
 
-def acceleration_kernel(real, model):
-    """Kernel for ``model`` (layout.Model, or the older with_absorber flag): params [n,
+def acceleration_kernel(real, model: Model):
+    """Kernel for ``model`` (layout.Model): params [n,
     len(model.params)], state [n, 2 model.dofs] (q, q_dot), drive [n] of (ydd + g,
     tan_phi, F_G) -> out [n, model.dofs + 2] of (q_dd [m/s^2, m/s^2, then the absorbers'
     rad/s^2], W_top, W_bottom [N]); poly: trig's sincos_poly()."""
-    return _acceleration_kernel(real, as_model(model))
+    return _acceleration_kernel(real, model)
 
 
 @built_once

@@ -310,16 +310,6 @@ def pendulums(n: int) -> Model:
     return Model(absorbers=n)
 
 
-def as_model(model) -> Model:
-    """A Model, or the ``with_absorber`` flag of the older calls: False is the 2-DOF
-    baseline, True the one-pendulum model."""
-    if isinstance(model, Model):
-        return model
-    if type(model).__name__ in ("bool", "bool_") or (isinstance(model, int) and model in (0, 1)):
-        return ONE_PENDULUM if model else BASELINE
-    raise TypeError(f"expected a layout.Model or a with_absorber flag, got {type(model).__name__}")
-
-
 # The one-pendulum model's layout (the baseline's too), where one pendulum is meant; a Model's
 # own properties give any model's.
 PARAMS = ONE_PENDULUM.params

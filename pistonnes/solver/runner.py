@@ -19,7 +19,7 @@ from pistonnes.drive.tables import Drive
 from pistonnes.kernels import Tuning, carry_struct, integrator_kernel, trig, wp
 from pistonnes.kernels.series import build as series_kernels
 from pistonnes.kernels.series import checks_stationarity
-from pistonnes.model.layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
+from pistonnes.model.layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model
 from pistonnes.solver.launch_plan import MIN_STREAM_DESIGNS, LaunchPlan  # noqa: F401 (MIN_STREAM_DESIGNS re-exported)
 from pistonnes.solver.warmup import cycle_seconds, least_warmup
 
@@ -124,7 +124,7 @@ class Workspace:
     ):
         wp_real, _ = REALS[precision]
         self.capacity, self.device, self.precision = int(capacity), device, precision
-        self.model = as_model(model).shape
+        self.model = model.shape
         m = self.model
         # devices are named in every call, never through Warp's process-wide default
         # device, so that threads may drive different devices (or the CPU) at once
@@ -168,7 +168,7 @@ class Workspace:
     def bytes_per_design(precision: str, cycles: int, model: Model = ONE_PENDULUM) -> int:
         """Device memory [B] one design of ``model`` takes in a workspace covering ``cycles`` cycles."""
         wp_real, _ = REALS[precision]
-        m = as_model(model).shape
+        m = model.shape
         real = 8 if wp_real == wp.float64 else 4
         carry = wp.types.type_size_in_bytes(carry_struct(wp_real, m))
         return (
@@ -217,7 +217,7 @@ def launch_inputs(kernel, **values) -> list:
 def integrate(
     batch: Batch,
     solver: Solver,
-    model: Model | bool,
+    model: Model,
     device: str,
     record_stride: int | None = None,
     workspace: Workspace | None = None,
@@ -230,8 +230,7 @@ def integrate(
     (layout.BASELINE: the absorber parameters are ignored, and the rows may be those of
     any model of its absorber type, which share their first len(BASELINE.params)
     columns), the one-pendulum model (layout.ONE_PENDULUM) or n pendulums
-    (layout.pendulums(n)); the older with_absorber flag is accepted, False for the
-    baseline, True for one pendulum. The batch's rows are in the model's layout
+    (layout.pendulums(n)). The batch's rows are in the model's layout
     (model.params; model_row builds one). The time step is the drives' (they are tabulated on it, for as many cycles
     as a design may run: solver.max_cycles, or fewer); ``solver`` gives the tolerances,
     iteration limit, predictor and cycle counts. Every design runs in lockstep, engine
@@ -244,7 +243,6 @@ def integrate(
     only; None: Tuning()).
     """
     wp_real, np_real = REALS[solver.precision]
-    model = as_model(model)
     _check_layout(batch, model)
     n_cycles = min(len(batch.drives[0].cycle_start) - 1, solver.max_cycles)
     if n_cycles < solver.warmup_cycles + solver.eval_cycles:
@@ -359,8 +357,17 @@ def integrate(
     )
 
 
+def _check_model(model) -> None:
+    """A layout.Model, or a TypeError naming the ones there are."""
+    if not isinstance(model, Model):
+        raise TypeError(
+            f"model = {model!r}: expected a pistonnes.model.layout.Model (BASELINE, ONE_PENDULUM or pendulums(n))"
+        )
+
+
 def _check_layout(batch: Batch, model: Model) -> None:
-    """The batch's rows and initial states fit the model's layout, or raise."""
+    """The model is one, and the batch's rows and initial states fit its layout, or raise."""
+    _check_model(model)
     need, width = len(model.params), batch.params.shape[1]
     if width != need and not (model.absorbers == 0 and width > need):
         raise ValueError(f"params for model {model.name} must be [n, {need}], got [n, {width}]")
@@ -374,18 +381,17 @@ def evaluate_accelerations(
     params: np.ndarray,
     state: np.ndarray,
     drive: np.ndarray,
-    model: Model | bool,
+    model: Model,
     device: str = "cpu",
     precision: str = "float64",
 ) -> np.ndarray:
-    """q_dd and corner loads at given states of ``model`` (layout.Model, or the older
-    with_absorber flag): params [n, len(model.params)], state [n, 2 model.dofs] (q,
+    """q_dd and corner loads at given states of ``model`` (layout.Model): params [n, len(model.params)], state [n, 2 model.dofs] (q,
     q_dot), drive [n, 3] (ydd + g [m/s^2], tan_phi, F_G [N]) -> [n, model.dofs + 2]
     (e_t_dd, e_b_dd, the absorbers' gamma_dd .., W_top, W_bottom)."""
     from pistonnes.kernels.probe import acceleration_kernel
 
     wp_real, np_real = REALS[precision]
-    model = as_model(model)
+    _check_model(model)
     if params.shape[1] != len(model.params) or state.shape[1] != 2 * model.dofs:
         raise ValueError(
             f"model {model.name} takes params [n, {len(model.params)}] and states [n, {2 * model.dofs}], "

@@ -19,18 +19,17 @@ from __future__ import annotations
 import numpy as np
 
 from pistonnes.kernels.series import checks_stationarity
-from pistonnes.model.layout import Model, as_model
+from pistonnes.model.layout import Model
 
 
 def least_warmup(
-    params: np.ndarray, cycle_s: np.ndarray, model: Model | bool, solver, max_cycles: int | None = None
+    params: np.ndarray, cycle_s: np.ndarray, model: Model, solver, max_cycles: int | None = None
 ) -> np.ndarray:
     """[n] int32: the cycle before which no design's check window may start, from its
     parameter rows ``params`` [n, len(model.params)] (SI) and its engine cycle's duration
     ``cycle_s`` [n] [s]; ``solver`` gives warmup_decay_times, warmup_cycles and
     eval_cycles, and ``max_cycles`` the run's cycles (default solver.max_cycles). A run
     too short to check stationarity (a fixed warm-up) keeps warmup_cycles."""
-    model = as_model(model)
     n = len(params)
     least = np.full(n, int(solver.warmup_cycles), dtype=np.int64)
     max_cycles = solver.max_cycles if max_cycles is None else int(max_cycles)

@@ -31,7 +31,7 @@ from pistonnes.analysis.estimates import (
     replicate_summary,
 )
 from pistonnes.config import column_of, field_spec
-from pistonnes.model.layout import METRIC_NAMES, as_model
+from pistonnes.model.layout import BASELINE, METRIC_NAMES
 from pistonnes.solver.starts import START_COLUMNS, chunk_initial
 from pistonnes.sweep.grid import Chunk, Grid
 
@@ -76,8 +76,7 @@ def _metrics(grid: Grid, chunk: Chunk, res, model) -> tuple[pd.DataFrame, pd.Dat
     rows = metric_columns(res.stats, res.flags, model)
     k = grid.base.solver.replicates
     if k == 1:
-        one = as_model(model)
-        extra = {name + "_sd_starts": np.full(len(rows), np.nan) for name in one.metric_names}
+        extra = {name + "_sd_starts": np.full(len(rows), np.nan) for name in model.metric_names}
         end = rows["locked_end"].to_numpy(dtype=np.float64, na_value=np.nan)
         extra.update(capture_probability=end, replicates=np.ones(len(rows), dtype=np.int64))
         return pd.concat([rows, pd.DataFrame(extra, copy=False)], axis=1), None
@@ -92,7 +91,7 @@ def baseline_tables(grid: Grid, chunk: Chunk, res) -> tuple[pd.DataFrame, pd.Dat
     """Rows of a chunk of operating points from its 2-DOF BatchResult, and with k >= 2
     replicates their replicates' rows (op_id, replicate, the start's eccentricities,
     metrics; op-major)."""
-    metrics, replicates = _metrics(grid, chunk, res, False)
+    metrics, replicates = _metrics(grid, chunk, res, BASELINE)
     pendulum = [m + suffix for m in PENDULUM_ONLY for suffix in ("", "_std", "_se", "_sd_starts")]
     lock = ["bore_margin", "locked_share", "locked_end", "capture_probability"]
     df = metrics.drop(columns=[*pendulum, *lock])

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from pistonnes.config import Solver
 from pistonnes.errors import ExecutorError
-from pistonnes.model.layout import BASELINE, Model, as_model
+from pistonnes.model.layout import BASELINE, Model
 
 if TYPE_CHECKING:
     from pistonnes.kernels import Tuning
@@ -63,19 +63,11 @@ DEFAULT_EXECUTOR = "local"
 @dataclass(frozen=True)
 class Job:
     """One chunk's work: integrate ``batch`` with ``solver``'s settings as ``model``
-    (a layout.Model: the 2-DOF baseline, one pendulum, n pendulums; the older
-    with_absorber flag is read as the baseline or one pendulum)."""
+    (a layout.Model: the 2-DOF baseline, one pendulum, n pendulums)."""
 
     batch: Batch
     solver: Solver
     model: Model
-
-    def __post_init__(self):
-        object.__setattr__(self, "model", as_model(self.model))
-
-    @property
-    def with_absorber(self) -> bool:
-        return self.model.absorbers > 0
 
 
 @runtime_checkable
@@ -157,18 +149,17 @@ def create_executor(
     return cls(devices=devices, workers=workers, capacity=capacity, precision=precision, tuning=tuning, **options)
 
 
-def warm_kernels(solver: Solver, device: str, model: Model | bool, tuning: Tuning | None = None) -> float:
+def warm_kernels(solver: Solver, device: str, model: Model, tuning: Tuning | None = None) -> float:
     """Compile (or load from Warp's kernel cache) the sweep's kernels for ``device`` once,
-    before its chunks start: the 2-DOF baseline's and ``model``'s (a layout.Model, or the
-    older with_absorber flag); returns the seconds it took. Worker processes then load
-    them from the cache."""
+    before its chunks start: the 2-DOF baseline's and ``model``'s (a layout.Model);
+    returns the seconds it took. Worker processes then load them from the cache."""
     from pistonnes.kernels import Tuning, integrator_kernel, wp
     from pistonnes.solver.runner import REALS
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
     resolved = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
-    for m in dict.fromkeys((BASELINE, as_model(model))):
+    for m in dict.fromkeys((BASELINE, model)):
         wp.load_module(integrator_kernel(real, m, False, resolved, solver.predictor).module, device=device)
     return time.perf_counter() - t0
 
