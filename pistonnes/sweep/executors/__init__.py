@@ -110,8 +110,9 @@ def executor_class(name: str) -> type:
     return getattr(importlib.import_module(module), attr)
 
 
-def check_executor(name: str, options: dict) -> type:
-    """The class of registered executor ``name``, once ``options`` are all its own."""
+def _executor_taking(name: str, options: dict) -> type:
+    """The class of registered executor ``name``, once ``options`` are all its own
+    (its ``OPTIONS``), or an ExecutorError naming the first that is not."""
     cls = executor_class(name)
     allowed = getattr(cls, "OPTIONS", ())
     unknown = sorted(set(options) - set(allowed))
@@ -120,6 +121,13 @@ def check_executor(name: str, options: dict) -> type:
         raise ExecutorError(
             f"executor {name!r} option {unknown[0]!r}: not an option of this executor; expected {expected}"
         )
+    return cls
+
+
+def check_executor(name: str, options: dict) -> type:
+    """The class of registered executor ``name``, once ``options`` are all its own and
+    pass its own checks (check_options)."""
+    cls = _executor_taking(name, options)
     check = getattr(cls, "check_options", None)
     if check is not None:  # the executor's own checks (a client installed, a cluster answering)
         check(options)
@@ -138,14 +146,7 @@ def create_executor(
 ) -> Executor:
     """The registered executor ``name``, made with the factory's arguments and its own
     ``options`` (unknown ones are an ExecutorError)."""
-    cls = executor_class(name)
-    allowed = getattr(cls, "OPTIONS", ())
-    unknown = sorted(set(options) - set(allowed))
-    if unknown:
-        expected = ("one of " + ", ".join(allowed)) if allowed else "none"
-        raise ExecutorError(
-            f"executor {name!r} option {unknown[0]!r}: not an option of this executor; expected {expected}"
-        )
+    cls = _executor_taking(name, options)
     return cls(devices=devices, workers=workers, capacity=capacity, precision=precision, tuning=tuning, **options)
 
 
