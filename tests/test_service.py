@@ -228,6 +228,17 @@ def test_metrics_count_jobs_by_state_for_loopback_clients_only(finished):
     assert remote.get("/metrics").status_code == 403
 
 
+def test_loopback_is_a_loopback_ip_for_a_client_and_localhost_too_for_an_address_to_listen_on():
+    """/metrics reads the client's address (an IP address: a name is not loopback);
+    serve's warning the address it listens on, where the name localhost is loopback."""
+    from pistonnes.service.loopback import is_loopback_address, listens_on_loopback
+
+    assert is_loopback_address("127.0.0.1") and is_loopback_address("127.9.9.9") and is_loopback_address("::1")
+    assert not any(is_loopback_address(h) for h in ("localhost", "10.1.2.3", "0.0.0.0", "testclient", ""))
+    assert listens_on_loopback("localhost") and listens_on_loopback("127.0.0.1") and listens_on_loopback("::1")
+    assert not any(listens_on_loopback(h) for h in ("0.0.0.0", "::", "10.1.2.3", "example.org", ""))
+
+
 BAD = [
     ("unknown key", "[piston]\nmass = 0.3\n", 422),
     ("malformed TOML", "[piston\nm_pis = 0.3\n", 422),

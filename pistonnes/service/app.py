@@ -13,7 +13,6 @@ when the first job runs, so the server starts in about a second.
 from __future__ import annotations
 
 import contextlib
-import ipaddress
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -26,6 +25,7 @@ from pistonnes import __version__
 from pistonnes.errors import ConfigError, OutputError, PistonnesError, QueryError, ServiceError
 from pistonnes.io import pid_lock
 from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS, Worker
+from pistonnes.service.loopback import listens_on_loopback
 from pistonnes.service.routes import ROUTES, service_error_status
 from pistonnes.service.store import Store
 
@@ -99,13 +99,6 @@ def create_app(
     return app
 
 
-def is_loopback(host: str) -> bool:
-    try:
-        return ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        return host == "localhost"
-
-
 @contextlib.contextmanager
 def server_lock(root: Path):
     """Hold ``root/server.lock`` while a server runs (ServiceError if another holds it)."""
@@ -130,7 +123,7 @@ def serve(root: Path, host: str, port: int, **options) -> None:
         app = create_app(root, **options)
         where = f"http://{host}:{port}/"
         print(f"pistonnes serve: {where} (state in {root}/)", flush=True)
-        if not is_loopback(host):
+        if not listens_on_loopback(host):
             print(
                 f"pistonnes serve: listening on {host}, beyond loopback, without TLS; expected a reverse proxy in front (README)",
                 file=sys.stderr,

@@ -10,7 +10,6 @@ file), 409 not in a state that allows it, 413 too large, 422 a bad config or que
 from __future__ import annotations
 
 import asyncio
-import ipaddress
 import json
 import shutil
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from starlette.concurrency import run_in_threadpool
 from pistonnes import __version__
 from pistonnes.errors import ServiceError
 from pistonnes.service.jobs import check_submission, job_folder, new_job_id
+from pistonnes.service.loopback import is_loopback_address
 from pistonnes.service.results import best_json, export_designs, plot_names, plot_path, status_json
 from pistonnes.service.store import FINAL, STATES, JobRow
 from pistonnes.service.tokens import authenticate
@@ -84,11 +84,7 @@ def health(request: Request):
 def metrics(request: Request):
     """Prometheus text: jobs by state, queue length, designs integrated, designs/s."""
     host = request.client.host if request.client else ""
-    try:
-        loopback = ipaddress.ip_address(host).is_loopback
-    except ValueError:
-        loopback = False
-    if not loopback:
+    if not is_loopback_address(host):
         raise HTTPException(403, f"/metrics from {host or 'an unknown address'}: expected a loopback client")
     svc = _service(request)
     counts = svc.store.counts()
