@@ -49,13 +49,15 @@ def _config(path: str | None):
 def cmd_run(args) -> int:
     from pistonnes.io.parquet import write_frame
     from pistonnes.plots.run import draw_run_figures, evaluation_windows
+    from pistonnes.solver.kernel_tuning import tuning_metadata
+    from pistonnes.solver.provenance import run_provenance
     from pistonnes.solver.single import cycle_frame, drive_frame, history_frame, run_single
 
     cfg = _config(args.config)
     tuning = tuning_from_environment()
     out = check_output_dir(Path(args.out) if args.out else _default_out(args.config, "run-"))
     run = run_single(cfg, device=args.device, stride=args.history_stride, tuning=tuning)
-    meta = run_metadata(cfg, run.device, run.tuning)
+    meta = run_provenance(cfg, cfg.hash(), run.device, tuning_metadata(run.tuning, run.device.startswith("cuda")))
     drive, history, cycles = drive_frame(run.drive), history_frame(run), cycle_frame(run)
     try:
         write_frame(drive, out / "drive.parquet", meta)
@@ -70,22 +72,6 @@ def cmd_run(args) -> int:
     if not args.quiet:
         print(summary_text(run, out))
     return 0
-
-
-def run_metadata(cfg, device: str, tuning) -> dict:
-    import warp
-
-    from pistonnes.solver.kernel_tuning import tuning_metadata
-
-    return {
-        "config": cfg.to_dict(),
-        "config_hash": cfg.hash(),
-        "pistonnes_version": __version__,
-        "warp_version": warp.config.version,
-        "device": device,
-        "precision": cfg.solver.precision,
-        "tuning": tuning_metadata(tuning, device.startswith("cuda")),
-    }
 
 
 def summary_text(run, out: Path) -> str:

@@ -43,7 +43,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pistonnes import __version__
 from pistonnes.analysis.objectives import reduce_scenarios
 from pistonnes.config import Config
 from pistonnes.errors import OutputError
@@ -52,6 +51,7 @@ from pistonnes.io.parquet import write_frame
 from pistonnes.optimize.engines import make_engine
 from pistonnes.optimize.evaluate import ScenarioEvaluator, objective_arrays, scenario_base_ok
 from pistonnes.optimize.spec import OptimizeSpec
+from pistonnes.solver.provenance import run_provenance
 
 MANIFEST = "optimize.json"
 
@@ -96,19 +96,9 @@ def score(frame: pd.DataFrame, spec: OptimizeSpec, ev: ScenarioEvaluator, seed: 
 
 
 def _metadata(cfg: Config, spec: OptimizeSpec, ev: ScenarioEvaluator) -> dict:
-    import warp
-
-    return {
-        "config": cfg.to_dict(),
-        "optimize": spec.to_dict(),
-        "config_hash": cfg.hash(ignore=("solver.device", "solver.history_stride")),
-        "pistonnes_version": __version__,
-        "warp_version": warp.config.version,
-        "versions": _versions(spec.method),
-        "device": ev.description,
-        "precision": cfg.solver.precision,
-        "tuning": ev.tuning_meta,
-    }
+    config_hash = cfg.hash(ignore=("solver.device", "solver.history_stride"))
+    extra = dict(optimize=spec.to_dict(), versions=_versions(spec.method))
+    return run_provenance(cfg, config_hash, ev.description, ev.tuning_meta, **extra)
 
 
 def _versions(method: str) -> dict:

@@ -21,7 +21,6 @@ from pathlib import Path
 
 import pandas as pd
 
-from pistonnes import __version__
 from pistonnes.config import Config, check_plots, without
 from pistonnes.config.plots import figure_count
 from pistonnes.errors import ExecutorError, SweepCancelled, WriteFailed
@@ -33,6 +32,7 @@ from pistonnes.model.layout import BASELINE
 from pistonnes.solver.devices import remote_devices, resolve_devices
 from pistonnes.solver.host import available_cores
 from pistonnes.solver.kernel_tuning import resolve_tuning, tuning_metadata
+from pistonnes.solver.provenance import run_provenance
 from pistonnes.sweep.batches import Drives, build_batch, drive_limited
 from pistonnes.sweep.chunk_runs import Cancelled, close_behind, end_executor, run_chunks, span, spans
 from pistonnes.sweep.executors import (
@@ -111,22 +111,17 @@ class SweepResult:
 
 
 def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
-    import warp
-
-    return {
-        "config": cfg.to_dict(),
-        "config_hash": sweep_hash(cfg),
-        "pistonnes_version": __version__,
-        "warp_version": warp.config.version,
-        "device": device,
-        "precision": cfg.solver.precision,
-        "model": cfg.model.name,  # '3dof' one pendulum, '4dof' two, ..., '2dof' the baseline alone
-        "absorbers": cfg.n_absorbers if cfg.absorber.enabled else 0,
-        "axes": _metadata_axes(grid),
-        "mode": grid.mode,
-        "tuning": tuning,
-        **({"scenarios": scenario_metadata(grid)} if grid.scenarios is not None else {}),
-    }
+    meta = run_provenance(
+        cfg,
+        sweep_hash(cfg),
+        device,
+        tuning,
+        model=cfg.model.name,  # '3dof' one pendulum, '4dof' two, ..., '2dof' the baseline alone
+        absorbers=cfg.n_absorbers if cfg.absorber.enabled else 0,
+        axes=_metadata_axes(grid),
+        mode=grid.mode,
+    )
+    return {**meta, **({"scenarios": scenario_metadata(grid)} if grid.scenarios is not None else {})}
 
 
 def _metadata_axes(grid: Grid) -> list[dict]:
