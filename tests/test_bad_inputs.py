@@ -458,7 +458,7 @@ CASES = [
         "serve with an unknown executor",
         {},
         ["serve", "--root", "out", "--executor", "cluster"],
-        ["executor = 'cluster'", "not a registered executor", "'local'"],
+        ["--executor", "cluster", "local", "processes"],
     ),
     (
         "serve with a Ray cluster address where nothing answers",

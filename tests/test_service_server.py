@@ -189,9 +189,12 @@ def test_a_second_server_on_the_same_root_is_refused_in_one_line(tmp_path):
 
 
 def test_serve_with_an_executor_not_registered_says_so_in_one_line(tmp_path):
+    """serve's --executor takes the registry's names, as sweep's does: argparse refuses
+    another with its one line, the choices listed."""
     out = pistonnes_cli("serve", "--root", str(tmp_path / "s"), "--executor", "dask", "--address", "x:1", timeout=60)
     assert out.returncode == 2
     assert out.stderr.strip() == (
-        "pistonnes: error: executor = 'dask': not a registered executor; expected one of 'local', 'processes', 'ray'"
+        "pistonnes: error: argument --executor: invalid choice: 'dask' (choose from 'local', 'processes', 'ray')"
+        " (see pistonnes serve --help)"
     )
     assert not Path(tmp_path / "s").exists(), "nothing written"

@@ -17,8 +17,9 @@ import sys
 from pathlib import Path
 
 from pistonnes import __version__
+from pistonnes.cli.executor_flags import add_executor_flags, executor_options
 from pistonnes.cli.options import check_output_dir, tuning_from_environment
-from pistonnes.cli.sweep_text import executor_options, stopped_text, sweep_summary
+from pistonnes.cli.sweep_text import stopped_text, sweep_summary
 from pistonnes.errors import (
     ChunkSizeMismatch,
     ConfigMismatch,
@@ -354,7 +355,6 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     from pistonnes.config.plots import CRITERIA
-    from pistonnes.sweep.executors import executor_names
 
     parser = _Parser(
         prog="pistonnes",
@@ -381,22 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--chunk-size", type=int, help="designs per kernel launch (default: per device)")
     p.add_argument("--workers", type=int, help="CPU workers (default: one per core)")
-    p.add_argument(
-        "--executor",
-        default="local",
-        choices=executor_names(),
-        help="where chunks run: local (threads: one per core or per GPU, the default), processes (worker processes) or ray (Ray actors on a cluster: pip install -e '.[ray]')",
-    )
-    p.add_argument(
-        "--address",
-        help="--executor ray: HOST:PORT of the Ray cluster's head (default: RAY_ADDRESS, else a local Ray instance)",
-    )
-    p.add_argument(
-        "--keep-actors",
-        type=float,
-        metavar="SECONDS",
-        help="--executor ray: leave the actors running, warm, for the next sweep until idle this long (default: 0, ended with the sweep)",
-    )
+    add_executor_flags(p, warm_for="for the next sweep", ended_with="the sweep")
     p.add_argument("--resume", action="store_true", help="continue an interrupted sweep in --out")
     p.add_argument("--no-plots", action="store_true", help="skip the maps (pistonnes plot DIR draws them later)")
     p.add_argument("--quiet", action="store_true", help="no progress display, no summary")

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from pistonnes.cli.sweep_text import executor_options
+from pistonnes.cli.executor_flags import add_executor_flags, executor_options
 from pistonnes.errors import ServiceError
 from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS
 
@@ -64,7 +64,7 @@ def cmd_serve(args) -> int:
     if args.traces and not Path(args.traces).is_dir():
         raise ServiceError(f"--traces {args.traces!r}: not a folder; expected the folder of the trace files")
     options = executor_options(args)
-    check_executor(args.executor, options)  # an unknown executor or option: its one line, before serving
+    check_executor(args.executor, options)  # an option not the executor's, or a cluster not there: before serving
     serve(
         _root(args),
         args.host,
@@ -209,14 +209,7 @@ def register(subparsers) -> None:
     p.add_argument("--root", help="folder of the service's state (default: results/service)")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default: 127.0.0.1, loopback only)")
     p.add_argument("--port", type=int, default=DEFAULT_PORT, help=f"port (default: {DEFAULT_PORT})")
-    p.add_argument("--executor", default="local", help="where chunks run: local (the default) or ray")
-    p.add_argument("--address", help="the executor's address (a Ray cluster's, with --executor ray)")
-    p.add_argument(
-        "--keep-actors",
-        type=float,
-        metavar="SECONDS",
-        help="--executor ray: keep the actors warm between jobs until idle this long (default: 0, ended with each job)",
-    )
+    add_executor_flags(p, warm_for="between jobs", ended_with="each job")
     p.add_argument(
         "--max-designs",
         type=int,

@@ -9,16 +9,6 @@ import shlex
 from pathlib import Path
 
 
-def executor_options(args) -> dict:
-    """The executor's own options from ``--address`` and ``--keep-actors`` (Ray's)."""
-    options: dict = {}
-    if getattr(args, "address", None):
-        options["address"] = args.address
-    if getattr(args, "keep_actors", None) is not None:
-        options["keep_s"] = args.keep_actors
-    return options
-
-
 def stopped_text(out: Path, args) -> str:
     """What an interrupted sweep left in ``out`` and how to go on, from its manifest."""
     if out is None:
