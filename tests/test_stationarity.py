@@ -20,7 +20,6 @@ from pistonnes.model.layout import (
     S_STATIONARY,
     S_WARMUP,
     SE,
-    SERIES,
     STD,
     P,
     stat_column,
@@ -31,7 +30,7 @@ from pistonnes.solver.warmup import least_warmup
 from .helpers import drawn_starts
 from .reference import series_numpy
 
-GAMMA = SERIES.index("gamma_peak")
+GAMMA = ONE_PENDULUM.series_column("gamma_peak")
 
 
 def _designs(cfg: Config, pairs) -> np.ndarray:
@@ -173,7 +172,7 @@ def test_the_kernels_decide_and_estimate_as_their_numpy_reference():
             want = series_numpy.window_stats(
                 res.series[i], warmup, solver.eval_cycles, checked=stationary == stationary
             )
-            for m, name in enumerate(SERIES[:11]):
+            for m, name in enumerate(ONE_PENDULUM.series[:11]):
                 for which, value in zip((MEAN, STD, SE), want[m], strict=True):
                     got = res.stats[i, stat_column(name, which)]
                     assert got == pytest.approx(value, rel=1e-12, abs=1e-300), (name, which)
