@@ -155,7 +155,7 @@ def time_peer(name, params, drive_table, dt, tol, atol, max_iter, n_steps, repea
 def time_pistonnes(
     params, n_steps, solver: Solver | None = None, repeats=3, device="cpu", cfg: Config | None = None
 ) -> dict:
-    """pistonnes' own throughput on the same case: integrate(batch, solver, True,
+    """pistonnes' own throughput on the same case: integrate(batch, solver, ONE_PENDULUM,
     device) on the default drive truncated to n_steps (solver: Config()'s by default).
     run_s is the median kernel time pistonnes reports (launch to synchronise),
     system_steps_per_s = stats[:, S_STEPS].sum() / run_s."""
