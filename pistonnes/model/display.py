@@ -2,7 +2,8 @@
 
 One table, ``DISPLAY``, maps a dataset column (a swept parameter, a metric) to its words,
 its symbol and the unit it is shown in, with the factor from the dataset's SI value to
-that unit (a clearance of 1.8e-5 m is shown as 18 µm). Every figure and the ``best``
+that unit (a clearance of 1.8e-5 m is shown as 18 µm); a metric's entry comes from the
+metrics table (pistonnes.model.metrics). Every figure and the ``best``
 text take their labels from here, so a column is called the same everywhere.
 ``dV_<metric>`` is the improvement in that metric [%] and ``base_<metric>`` the 2-DOF
 baseline's value; a column the table lacks is shown by its name and the unit the
@@ -21,6 +22,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from pistonnes.model.metrics import owned_by, table
 
 
 @dataclass(frozen=True)
@@ -64,18 +67,8 @@ DISPLAY: dict[str, Display] = {
     "soc_deg": Display("start of combustion", "", "deg"),
     "burn_deg": Display("combustion duration", "", "deg"),
     "flywheel_inertia": Display("crank-train inertia", "J", "kg m²"),
-    # metrics (layout.METRICS), per evaluation cycle
-    "severity_top": Display("severity at the skirt top", "S_t", "m/s²"),
-    "severity_bottom": Display("severity at the skirt bottom", "S_b", "m/s²"),
-    "impacts_top": Display("impacts at the skirt top", "I_t", "1/cycle"),
-    "impacts_bottom": Display("impacts at the skirt bottom", "I_b", "1/cycle"),
-    "contacts_top": Display("contact onsets at the skirt top", "", "1/cycle"),
-    "contacts_bottom": Display("contact onsets at the skirt bottom", "", "1/cycle"),
-    "energy": Display("energy transferred to the liner", "E", "mJ/cycle", 1e3),
-    "slap_ke": Display("slap kinetic energy", "", "mJ/cycle", 1e3),
-    "force_peak": Display("peak contact force", "", "N"),
-    "gamma_peak": Display("peak pendulum angle", "", "deg", 180.0 / math.pi),
-    "rel_angle_peak": Display("peak relative angle", "", "deg", 180.0 / math.pi),
+    # metrics, per evaluation cycle: their words, symbol and unit are the metrics table's
+    **{m.name: Display(m.words, m.symbol, m.shown_unit, m.scale) for m in table()},
     "bore_margin": Display("bore margin", "", "mm", MM),
 }
 DIMENSIONLESS = ("1", "-", "")
@@ -88,7 +81,7 @@ def pretty_unit(unit: str) -> str:
     return unit.replace("^2", "²").replace("^3", "³")
 
 
-PER_PENDULUM = ("k_t", "k_l", "c_t", "mass_ratio", "L_t", "gamma_peak", "rel_angle_peak")
+PER_PENDULUM = ("k_t", "k_l", "c_t", "mass_ratio", "L_t", *(m.name for m in owned_by("pendulum")))
 
 
 def display(column: str, units: dict | None = None) -> Display:

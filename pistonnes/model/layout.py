@@ -29,6 +29,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+from pistonnes.model.metrics import PISTON, owned_by, piston_metrics, table, units_of
+
 # The piston's own parameters, SI: with the contact law's they define the 2-DOF baseline.
 PISTON_GEOMETRY = (
     "m_pis",  # piston mass [kg]
@@ -47,7 +49,8 @@ BORE = "bore"  # cylinder bore [m], for the absorbers' bore check
 @dataclass(frozen=True)
 class Kind:
     """A contact law or an absorber type: its parameters ((name, unit) per instance, SI),
-    for an absorber its metrics recorded per cycle ((name, unit)) and its coordinate
+    for an absorber its metrics recorded per cycle ((name, unit), from the metrics table
+    of pistonnes.model.metrics: those it owns) and its coordinate
     ((name, unit): one degree of freedom per absorber), and ``kernel``, the module of
     pistonnes.kernels that implements it."""
 
@@ -76,25 +79,21 @@ ABSORBERS = {
             ("k_l", "N m/rad"),  # linear torsional stiffness
             ("c_t", "N m s/rad"),  # torsional damping
         ),
-        metrics=(("gamma_peak", "rad"), ("rel_angle_peak", "rad")),  # max |gamma|, max |gamma - beta|
+        metrics=units_of(owned_by("pendulum")),  # max |gamma|, max |gamma - beta| (pistonnes.model.metrics)
         coordinate=("gamma", "rad"),
         kernel="absorber_pendulum",
     ),
 }
 MAX_ABSORBERS = 8  # the kernels unroll their loops over the absorbers
 
-# Per-cycle metrics of the piston (MODEL.md §6), in the order the kernels accumulate them.
-PISTON_METRICS = (
-    ("severity_top", "m/s^2"),  # max |e_t_dd| over the cycle
-    ("severity_bottom", "m/s^2"),  # max |e_b_dd|
-    ("impacts_top", "1/cycle"),  # side-to-side translations of the skirt top
-    ("impacts_bottom", "1/cycle"),
-    ("contacts_top", "1/cycle"),  # contact onsets at the skirt top, either wall
-    ("contacts_bottom", "1/cycle"),
-    ("energy", "J/cycle"),  # sum over corners of the integral of W d(delta)
-    ("slap_ke", "J/cycle"),  # sum of 1/2 m_eq delta_dot^2 at contact onsets
-    ("force_peak", "N"),  # largest corner load
-)
+# Per-cycle metrics of the piston (MODEL.md §6), (name, unit) in the order of their series
+# columns: pistonnes.model.metrics's table, which says what each one is.
+PISTON_METRICS = units_of(piston_metrics())
+for _metric in table():
+    if _metric.owner != PISTON and _metric.owner not in ABSORBERS:
+        raise ValueError(
+            f"metric {_metric.name!r}: owner {_metric.owner!r}: expected piston or one of {', '.join(ABSORBERS)}"
+        )
 # after each cycle's metrics, the series holds the absorber masses' largest distance from
 # the cylinder axis [m] (the bore margin of the cycle is bore/2 minus it)
 EXCURSION = "excursion"
