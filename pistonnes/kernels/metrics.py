@@ -11,6 +11,12 @@ cycle runs, whatever the integration precision; a cycle's maxima are rounded onc
 float32 (6e-8 relative, far below the cycle-to-cycle scatter) and its counts are int32,
 to keep the time loop's registers few.
 
+Which metrics there are, their units, accumulations and series columns: the metrics
+table (pistonnes.model.metrics). The Cycle struct holds each metric the kernel
+accumulates, one field named as in the table (checked when it is built:
+check_cycle_fields); record_cycle writes each at the table's column, and the table's
+derived metrics (sums or maxima of others) after them with no code of their own.
+
 Definitions, per cycle and per skirt end (top t, bottom b):
 - severity: max |e_dd| [m/s^2];
 - contacts: contact onsets, a step where the end is past the clearance on a wall it was
@@ -32,10 +38,14 @@ import warp as wp
 from pistonnes.kernels import models
 from pistonnes.kernels.cache import built_once
 from pistonnes.kernels.eom import design_struct
-from pistonnes.model.layout import PISTON_METRICS, Model
+from pistonnes.model.layout import Model
+from pistonnes.model.metrics import COUNT, MAX, SUM, piston_metrics
 
 f32 = wp.float32
 f64 = wp.float64
+
+# the type a Cycle field holds a metric in while the cycle runs, by its accumulation
+FIELD_TYPES = {MAX: f32, COUNT: wp.int32, SUM: f64}
 
 
 @built_once
@@ -67,7 +77,57 @@ def structs(real, shape: Model):
         last_bottom: int
         power: f64  # sum of W delta_dot at the previous step [W]
 
+    check_cycle_fields(Cycle)
     return SimpleNamespace(Cycle=Cycle, Walls=Walls)
+
+
+def accumulated() -> tuple:
+    """The piston's metrics that the kernel accumulates step by step (the derived ones
+    left out), in the metrics table's order: the Cycle struct's fields."""
+    return tuple(m for m in piston_metrics() if not m.derived)
+
+
+def check_cycle_fields(Cycle) -> None:
+    """Raise RuntimeError, one line, unless the Cycle struct holds exactly the accumulated
+    metrics, in the table's order, each in its accumulation's type (FIELD_TYPES), then
+    the absorbers' ``absorber``: a metric of the table without its Warp code (or Warp
+    code left after its entry went) fails here, when the kernels are built."""
+    fields = [(name, var.type) for name, var in Cycle.vars.items() if name != "absorber"]
+    wanted = [(m.name, FIELD_TYPES[m.accumulation]) for m in accumulated()]
+    if fields != wanted:
+        names = ", ".join(f"{n}: {t.__name__}" for n, t in wanted)
+        raise RuntimeError(
+            f"kernels/metrics.py's Cycle holds {', '.join(n for n, _ in fields)}; the metrics table "
+            f"(pistonnes.model.metrics) asks for {names}: add each metric's field, its zero in new_cycle, "
+            "its update in accumulate and its line in record_cycle"
+        )
+
+
+@built_once
+def derived_writer(model: Model):
+    """The Warp function ``record_derived(series, i, k)`` that writes cycle k's derived
+    metrics of design i (the metrics table's ``derived_from``: the sum or the maximum of
+    other metrics of the cycle) from the values already in the series [n, K,
+    model.n_series] (float32); without derived metrics, a function that does nothing."""
+    derived = tuple(m for m in piston_metrics() if m.derived)
+    targets = tuple(model.series_column(m.name) for m in derived)
+    sources = tuple(tuple(model.series_column(s) for s in m.derived_from) for m in derived)
+    takes_max = tuple(m.accumulation == MAX for m in derived)
+
+    @wp.func
+    def record_derived(series: wp.array3d(dtype=f32), i: int, k: int):
+        if wp.static(len(derived) > 0):
+            for d in range(wp.static(len(derived))):
+                value = series[i, k, wp.static(sources[d][0])]
+                for j in range(wp.static(len(sources[d]) - 1)):
+                    x = series[i, k, wp.static(sources[d][j + 1])]
+                    if wp.static(takes_max[d]):
+                        value = wp.max(value, x)
+                    else:
+                        value = value + x
+                series[i, k, wp.static(targets[d])] = value
+
+    return record_derived
 
 
 @built_once
@@ -199,21 +259,26 @@ def build(real, model: Model):
             d.clearance, d.inv_L, d.a, d.C_p, d.absorber, dt,
         )  # fmt: skip
 
+    # the series column of each metric (pistonnes.model.metrics's table order)
+    at = {name: model.series_column(name) for name in model.metric_names}
+    record_derived = derived_writer(model.shape)
+
     @wp.func
     def record_cycle(series: wp.array3d(dtype=f32), i: int, k: int, c: Cycle):
-        """Cycle k's values into row i of ``series`` [n, K, model.n_series] (model.series order)."""
-        series[i, k, 0] = c.severity_top
-        series[i, k, 1] = c.severity_bottom
-        series[i, k, 2] = f32(c.impacts_top)
-        series[i, k, 3] = f32(c.impacts_bottom)
-        series[i, k, 4] = f32(c.contacts_top)
-        series[i, k, 5] = f32(c.contacts_bottom)
-        series[i, k, 6] = f32(c.energy)
-        series[i, k, 7] = f32(c.slap_ke)
-        series[i, k, 8] = c.force_peak
+        """Cycle k's values into row i of ``series`` [n, K, model.n_series] (model.series
+        order): each accumulated metric at its column, then the absorbers' and the
+        derived metrics."""
+        series[i, k, wp.static(at["severity_top"])] = c.severity_top
+        series[i, k, wp.static(at["severity_bottom"])] = c.severity_bottom
+        series[i, k, wp.static(at["impacts_top"])] = f32(c.impacts_top)
+        series[i, k, wp.static(at["impacts_bottom"])] = f32(c.impacts_bottom)
+        series[i, k, wp.static(at["contacts_top"])] = f32(c.contacts_top)
+        series[i, k, wp.static(at["contacts_bottom"])] = f32(c.contacts_bottom)
+        series[i, k, wp.static(at["energy"])] = f32(c.energy)
+        series[i, k, wp.static(at["slap_ke"])] = f32(c.slap_ke)
+        series[i, k, wp.static(at["force_peak"])] = c.force_peak
         absorbers.write(series, i, k, c.absorber)
-
-    assert model.series[:9] == tuple(m for m, _ in PISTON_METRICS), "record_cycle writes the piston's in this order"
+        record_derived(series, i, k)
 
     return SimpleNamespace(
         Cycle=Cycle,

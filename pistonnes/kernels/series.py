@@ -33,6 +33,7 @@ from pistonnes.model.layout import (
     S_WARMUP,
     Model,
 )
+from pistonnes.model.metrics import is_count, owned_by, piston_metrics
 
 f32 = wp.float32
 f64 = wp.float64
@@ -41,29 +42,35 @@ RUNNING, SETTLED, UNSETTLED = 0, 1, 2  # settle's verdict on a design, in ``stat
 
 # The stationarity check (docs/convergence.md, "Warm-up until stationary"): the window,
 # the last eval_cycles cycles, is accepted when the eval_cycles before it (the check
-# window) agree with it: for each metric of detected(model) the two means differ by less
-# than Z_CHECK combined standard errors, and each absorber's metrics (collapsing(model):
-# a pendulum's peak angles, every pendulum's alike) keep their cycle-to-cycle spread (a
-# spread that falls VARIANCE_RATIO-fold marks a pendulum locking into a periodic orbit).
+# window) agree with it: for each metric of detected(model) (the metrics table's
+# ``watched``) the two means differ by less than Z_CHECK combined standard errors, and
+# each absorber's metrics of collapsing(model) (``spread_watched``: a pendulum's peak
+# angles, every pendulum's alike) keep their cycle-to-cycle spread (a spread that falls
+# VARIANCE_RATIO-fold marks a pendulum locking into a periodic orbit).
 # Chosen from the study in benchmarks/stationarity.py.
-DETECT_PISTON = ("severity_top", "severity_bottom", "energy")
-COUNT_METRICS = ("impacts_top", "impacts_bottom", "contacts_top", "contacts_bottom")
+DETECT_PISTON = tuple(m.name for m in piston_metrics() if m.watched)
+COUNT_METRICS = tuple(m.name for m in piston_metrics() if is_count(m))
 Z_CHECK = 2.0
 VARIANCE_RATIO = 10.0
 RELATIVE_FLOOR = 1.0e-6  # of a mean: float32 rounding, below which two means are equal
 RHO_MIN, RHO_MAX = -0.5, 0.9  # the lag-1 autocorrelation a standard error takes, clipped
 
 
-def collapsing(model: Model) -> tuple[int, ...]:
-    """Series columns of the absorbers' metrics (every absorber place: the baseline's
-    unused one too, as its layout has it), checked for a collapse of their spread."""
-    names = [model.column(m, j) for j in range(1, model.slots + 1) for m, _ in model.kind.metrics]
+def _per_absorber(model: Model, chosen) -> tuple[int, ...]:
+    """Series columns of the absorber metrics ``chosen`` (a test of a table entry) of
+    every absorber place (the baseline's unused one too, as its layout has it)."""
+    names = [model.column(m.name, j) for j in range(1, model.slots + 1) for m in owned_by(model.absorber) if chosen(m)]
     return tuple(model.series_column(m) for m in names)
+
+
+def collapsing(model: Model) -> tuple[int, ...]:
+    """Series columns of the absorbers' metrics checked for a collapse of their spread."""
+    return _per_absorber(model, lambda m: m.spread_watched)
 
 
 def detected(model: Model) -> tuple[int, ...]:
     """Series columns whose window and check-window means must agree."""
-    return tuple(model.series_column(m) for m in DETECT_PISTON) + collapsing(model)
+    return tuple(model.series_column(m) for m in DETECT_PISTON) + _per_absorber(model, lambda m: m.watched)
 
 
 def peak_angles(model: Model) -> tuple[int, ...]:
@@ -74,6 +81,7 @@ def peak_angles(model: Model) -> tuple[int, ...]:
 
 
 def counts(model: Model) -> tuple[int, ...]:
+    """Series columns of the counts (the metrics table's counts, and sums of counts)."""
     return tuple(model.series_column(m) for m in COUNT_METRICS)
 
 
