@@ -34,12 +34,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pistonnes.analysis.estimates import IMPROVED as CRITERIA
 from pistonnes.analysis.table_rows import DatasetRows, FrameRows
 from pistonnes.config import value_in_dict
 from pistonnes.errors import QueryError
 from pistonnes.io.dataset import finished_designs, finished_metadata
 from pistonnes.model.display import display, number, parameter_decimals, shown, value_se
+from pistonnes.model.metrics import criteria
+
+CRITERIA = criteria()  # what designs can be ranked by: the metrics table's, with an improvement dV_
 
 
 @dataclass(frozen=True)

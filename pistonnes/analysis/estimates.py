@@ -22,10 +22,11 @@ Host-side numpy/pandas, no Warp, no files. Units: see layout.METRICS.
   design has null metrics. Metrics that do not apply (pendulum angles and bore margin of
   a 2-DOF piston) are null.
 - Improvement, seed eq. 10: dV = 100 (V_2dof - V_3dof) / V_2dof [%], positive = better,
+  for each metric of IMPROVED (the criteria of the metrics table, pistonnes.model.metrics),
   with its standard error by first-order propagation of the two means' standard errors,
-  and ``significant`` when dV != 0 and |dV| >= 2 se (with k >= 2 replicates, t_factor(k - 1)
-  se: replicate_improvements). Null wherever either side is not
-  ``ok`` (an unsettled design included) or V_2dof = 0.
+  and ``significant`` when dV != 0 and |dV| >= 2 se (with k >= 2 replicates,
+  t_factor(k - 1) se: replicate_improvements). Null wherever either side is not ``ok``
+  (an unsettled design included) or V_2dof = 0.
 """
 
 from __future__ import annotations
@@ -54,10 +55,11 @@ from pistonnes.model.layout import (
     Model,
     as_model,
 )
+from pistonnes.model.metrics import criteria, owned_by
 
 STATUSES = ("ok", "unsettled", "diverged", "not_converged", "outside_bore")
-IMPROVED = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
-PENDULUM_ONLY = ("gamma_peak", "rel_angle_peak")  # the one-pendulum model's absorber metrics
+IMPROVED = criteria()  # the metrics table's criteria: dV_<metric> is computed for these
+PENDULUM_ONLY = tuple(m.name for m in owned_by("pendulum"))  # the one-pendulum model's absorber metrics
 
 
 def metric_columns(stats: np.ndarray, flags: np.ndarray, model: Model | bool) -> pd.DataFrame:

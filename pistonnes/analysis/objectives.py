@@ -13,7 +13,8 @@ An objective is written ``reduction:metric`` (``worst:dV_severity_top``,
   start, Student's t_factor(k - 1) se for k replicates, pistonnes.analysis.estimates).
 
 Improvements (``dV_*``, p_significant) are maximised, raw metrics (severity, impacts,
-energy: lower is better) minimised (``Objective.sense``).
+energy: lower is better) minimised (``Objective.sense``); which there are is the metrics
+table's (pistonnes.model.metrics: METRICS).
 
 **Failed designs.** A design that is not ``ok`` (diverged, not converged, outside the bore,
 unsettled) in some scenario has no value there. ``mean``, ``worst`` and ``cvar`` of such a
@@ -51,12 +52,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pistonnes.analysis.estimates import IMPROVED
 from pistonnes.errors import ConfigError
+from pistonnes.model.metrics import criteria, piston_metrics
 
 REDUCTIONS = ("mean", "worst", "cvar", "p_significant")
-RAW_METRICS = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy", "contacts_top")
-METRICS = (*(f"dV_{m}" for m in IMPROVED), *RAW_METRICS, "contacts_bottom", "slap_ke", "force_peak")
+# from the metrics table (pistonnes.model.metrics): the improvements of its criteria, which
+# are maximised, and the piston's metrics where lower is better, minimised, criteria first
+IMPROVEMENTS = tuple(f"dV_{m}" for m in criteria())
+RAW_METRICS = (*criteria(), *(m.name for m in piston_metrics() if m.lower_is_better and not m.improved))
+METRICS = (*IMPROVEMENTS, *RAW_METRICS)
 BOOTSTRAP_DRAWS = 400
 _CVAR = re.compile(r"^cvar(\d*\.?\d+)$")
 

@@ -90,7 +90,10 @@ def run_metadata(cfg, device: str, tuning) -> dict:
 
 def summary_text(run, out: Path) -> str:
     """What ``pistonnes run`` prints: each metric of the config's model (each pendulum's
-    with several) per model, mean ± std over the evaluation cycles, and the improvement."""
+    with several) per model, mean ± std over the evaluation cycles, and the improvement
+    in each criterion (the metrics table's, pistonnes.model.metrics)."""
+    from pistonnes.model.metrics import criteria
+
     lines = [
         f"pistonnes run: {run.config.speed.speed_rpm:g} rpm on {run.device}, {run.config.solver.eval_cycles} evaluation cycles; tables in {out}/, figures in {out}/plots/"
     ]
@@ -107,7 +110,7 @@ def summary_text(run, out: Path) -> str:
     if "dV_severity_top" in m:
         row = m.iloc[-1]
         parts = []
-        for name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
+        for name in criteria():
             dv, se = row["dV_" + name], row["dV_" + name + "_se"]
             parts.append(f"{name} n/a" if dv != dv else f"{name} {dv:+.1f} ± {se:.1f} %")
         lines.append(f"  improvement (2dof -> {row['model']}, +: better): " + ", ".join(parts))
@@ -443,7 +446,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="hold AXIS at VALUE (in its unit; the nearest swept value is drawn); repeatable",
     )
     p.add_argument(
-        "--metric", action="append", choices=CRITERIA, help="criterion drawn (default: all five); repeatable"
+        "--metric", action="append", choices=CRITERIA, help="criterion drawn (default: every one); repeatable"
     )
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_plot)

@@ -4,7 +4,7 @@ loads (no matplotlib here: the sweep layer and the config loader import this mod
 Keys: ``maps`` (list of [x, y] axis columns; default the pairs of k_t, c_t, speed_rpm
 that are swept, else the first two axes), ``slice`` ({column = value}: where to hold an
 axis, in the axis' unit; default the config's base value, or each speed for maps without
-speed) and ``metrics`` (criteria, default all five). A sampled axis cannot be held, so
+speed) and ``metrics`` (criteria of CRITERIA, the metrics table's; default all of them). A sampled axis cannot be held, so
 it must be x or y of every map. :class:`PlotsSpec` is the validated section;
 :func:`plot_spec` the maps it asks for, which ``pistonnes.plots.sweep`` draws.
 """
@@ -18,8 +18,9 @@ from typing import NoReturn
 
 from pistonnes.config.sections import value_in_dict
 from pistonnes.errors import ConfigError, shown
+from pistonnes.model.metrics import criteria
 
-CRITERIA = ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy")
+CRITERIA = criteria()  # the metrics table's (pistonnes.model.metrics): those with an improvement dV_
 PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
 SPEED = "speed_rpm"  # drawn once per value when a map neither shows nor slices it
 PLOT_KEYS = ("maps", "slice", "metrics")

@@ -25,6 +25,7 @@ import pyarrow.parquet as pq
 
 from pistonnes.io.atomic import replacing
 from pistonnes.model.layout import HISTORY, MAX_ABSORBERS, METRICS, pendulums
+from pistonnes.model.metrics import criteria
 
 UNITS: dict[str, str] = {
     "t": "s",
@@ -62,7 +63,7 @@ for _name, _unit in (*METRICS, *_MOST.metrics):
     UNITS[_name + "_se"] = _unit
     UNITS[_name + "_sd_starts"] = _unit
 UNITS.update({_name: _unit for _name, _unit in _MOST.history})
-for _name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
+for _name in criteria():  # the improvements over the baseline (pistonnes.model.metrics)
     UNITS["dV_" + _name] = "%"
     UNITS["dV_" + _name + "_se"] = "%"
     UNITS["dV_" + _name + "_significant"] = "1"
