@@ -30,15 +30,16 @@ sys.path.insert(0, str(ROOT))
 
 from pistonnes.config import Config  # noqa: E402
 from pistonnes.drive.tables import OperatingPoint, build_drive  # noqa: E402
-from pistonnes.model.layout import MEAN, S_STATIONARY, S_WARMUP, SE, P, stat_column  # noqa: E402
+from pistonnes.kernels.series import DETECT_PISTON  # noqa: E402
+from pistonnes.model.layout import MEAN, S_STATIONARY, S_WARMUP, SE, SERIES, P, stat_column  # noqa: E402
 from pistonnes.solver.host import available_cores  # noqa: E402
 from pistonnes.solver.runner import Batch, design_row, integrate  # noqa: E402
 from tests.helpers import drawn_starts  # noqa: E402
 from tests.reference import series_numpy  # noqa: E402
 
-METRICS = ("severity_top", "severity_bottom", "energy")  # the table
+METRICS = DETECT_PISTON  # the metrics the check watches (the metrics table's): the table
 ALSO = ("impacts_top", "impacts_bottom")
-SERIES_COLUMN = {"severity_top": 0, "severity_bottom": 1, "impacts_top": 2, "impacts_bottom": 3, "energy": 6}
+SERIES_COLUMN = {name: SERIES.index(name) for name in METRICS + ALSO}
 C_T = (0.0, 0.0025, 0.005, 0.01, 0.02, 0.045)
 
 

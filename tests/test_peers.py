@@ -18,9 +18,10 @@ from benchmarks.peers.check import BOUND, check_peer
 from benchmarks.peers.common import METRIC_NAMES, PREDICTOR_WEIGHTS, inputs, peer, time_peer
 from pistonnes.config import Solver
 from pistonnes.kernels.corrector import predictor_weights
+from pistonnes.kernels.series import COUNT_METRICS
 
 N_DESIGNS, N_STEPS = 4, 1200
-COUNTS = [j for j, name in enumerate(METRIC_NAMES) if name.startswith(("impacts", "contacts"))]
+COUNTS = [j for j, name in enumerate(METRIC_NAMES) if name in COUNT_METRICS]  # the metrics table's counts
 PEERS = ["numpy", "numba", "jax"]
 
 

@@ -1,5 +1,6 @@
-"""What a design is, as every layer above names it: the per-design layout of parameters,
-metrics, per-cycle series and statistics columns (``layout``: one pendulum, n
-pendulums, the 2-DOF baseline), and the names and units they are displayed with
-(``display``). Numbers only, no physics code. May import: pistonnes.errors
+"""What a design is, as every layer above names it: the table of per-cycle metrics
+(``metrics``: one entry each, from which every list of them is derived), the
+per-design layout of parameters, metrics, per-cycle series and statistics columns
+(``layout``: one pendulum, n pendulums, the 2-DOF baseline), and the names and units
+they are displayed with (``display``). Numbers only, no physics code. May import: pistonnes.errors
 (docs/architecture.md)."""

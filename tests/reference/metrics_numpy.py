@@ -10,6 +10,8 @@ ends the run.
 Like the kernel (pistonnes/kernels/metrics.py), a cycle's maxima (severities, peak
 force, peak angles, the pendulum's largest excursion behind the bore margin) are rounded
 once to float32; rounding is monotone, so that is the float32 of the exact maximum.
+The metrics it computes are the metrics table's (pistonnes/model/metrics.py), which
+tests/test_metric_registry.py checks.
 """
 
 from __future__ import annotations

@@ -15,7 +15,8 @@ import numpy as np
 
 # layout.SERIES order: severity_top, severity_bottom, impacts_top, impacts_bottom,
 # contacts_top, contacts_bottom, energy, slap_ke, force_peak, gamma_peak, rel_angle_peak,
-# excursion
+# excursion. Written here by hand, as the reference is; tests/test_metric_registry.py
+# checks them against the metrics table (pistonnes/model/metrics.py).
 DETECT = (0, 1, 6, 9, 10)
 COLLAPSE = (9, 10)
 COUNTS = (2, 3, 4, 5)
