@@ -8,9 +8,13 @@ import pytest
 
 from pistonnes.analysis.estimates import improvement_columns, metric_columns
 from pistonnes.model.layout import METRIC_NAMES, S_STEPS, SERIES, SERIES_BYTES, pendulums
+from pistonnes.model.metrics import SUM, owned_by, table
 
 from .helpers import column, engine_drive, params_dict, pendulum_design, run
 from .reference.metrics_numpy import per_cycle_metrics
+
+SUMS = {m.name for m in table() if m.accumulation == SUM}  # float64 while the cycle runs, rounded once
+PENDULUM = {m.name for m in owned_by("pendulum")}  # zero in the baseline's series, null in its table
 
 
 @pytest.mark.parametrize("absorber", [False, True], ids=["2dof", "3dof"])
@@ -37,11 +41,11 @@ def test_in_kernel_metrics_match_numpy_on_the_recorded_history(absorber):
     for name in METRIC_NAMES:
         got = series[:, SERIES.index(name)]
         if name not in per_cycle:
-            assert not absorber and name in ("gamma_peak", "rel_angle_peak")
+            assert not absorber and name in PENDULUM
             assert (got == 0).all()
             continue
         want = np.asarray(per_cycle[name], dtype=np.float32)
-        if name in ("energy", "slap_ke"):
+        if name in SUMS:
             np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
         else:
             np.testing.assert_array_equal(got, want, err_msg=name)
@@ -54,7 +58,7 @@ def test_in_kernel_metrics_match_numpy_on_the_recorded_history(absorber):
     assert table["cycles"] == 3 and table["warmup_used"] == 1 and table["status"] == "ok"
     window = series[1:].astype(np.float64)
     for name in METRIC_NAMES:
-        if not absorber and name in ("gamma_peak", "rel_angle_peak"):
+        if not absorber and name in PENDULUM:
             assert np.isnan(table[name])
             continue
         x = window[:, SERIES.index(name)]
@@ -157,7 +161,7 @@ def test_in_kernel_metrics_of_two_pendulums_match_numpy_on_the_recorded_history(
     for name in model.metric_names:
         got = series[:, model.series_column(name)]
         want = np.asarray(per_cycle[name], dtype=np.float32)
-        if name in ("energy", "slap_ke"):
+        if name in SUMS:
             np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
         else:
             np.testing.assert_array_equal(got, want, err_msg=name)

@@ -14,7 +14,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from pistonnes.analysis.estimates import IMPROVED, t_factor
+from pistonnes.analysis.estimates import IMPROVED, PENDULUM_ONLY, t_factor
 from pistonnes.model.layout import METRIC_NAMES
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,7 +50,7 @@ def test_smoke_sweep_has_one_row_per_design_and_every_column(smoke):
     for name in METRIC_NAMES:
         assert name in df and name + "_std" in df
         # the 2-DOF baseline has no pendulum
-        assert ("base_" + name in df) == (name not in ("gamma_peak", "rel_angle_peak"))
+        assert ("base_" + name in df) == (name not in PENDULUM_ONLY)
     for name in IMPROVED:
         for suffix in ("", "_se", "_significant"):
             assert "dV_" + name + suffix in df
