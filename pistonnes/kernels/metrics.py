@@ -107,25 +107,25 @@ def check_cycle_fields(Cycle) -> None:
 def derived_writer(model: Model):
     """The Warp function ``record_derived(series, i, k)`` that writes cycle k's derived
     metrics of design i (the metrics table's ``derived_from``: the sum or the maximum of
-    other metrics of the cycle) from the values already in the series [n, K,
-    model.n_series] (float32); without derived metrics, a function that does nothing."""
+    other metrics of the cycle; there must be at least one) from the values already in
+    the series [n, K, model.n_series] (float32)."""
     derived = tuple(m for m in piston_metrics() if m.derived)
+    assert derived, "the metrics table has no derived metric"
     targets = tuple(model.series_column(m.name) for m in derived)
     sources = tuple(tuple(model.series_column(s) for s in m.derived_from) for m in derived)
     takes_max = tuple(m.accumulation == MAX for m in derived)
 
     @wp.func
     def record_derived(series: wp.array3d(dtype=f32), i: int, k: int):
-        if wp.static(len(derived) > 0):
-            for d in range(wp.static(len(derived))):
-                value = series[i, k, wp.static(sources[d][0])]
-                for j in range(wp.static(len(sources[d]) - 1)):
-                    x = series[i, k, wp.static(sources[d][j + 1])]
-                    if wp.static(takes_max[d]):
-                        value = wp.max(value, x)
-                    else:
-                        value = value + x
-                series[i, k, wp.static(targets[d])] = value
+        for d in range(wp.static(len(derived))):
+            value = series[i, k, wp.static(sources[d][0])]
+            for j in range(wp.static(len(sources[d]) - 1)):
+                x = series[i, k, wp.static(sources[d][j + 1])]
+                if wp.static(takes_max[d]):
+                    value = wp.max(value, x)
+                else:
+                    value = value + x
+            series[i, k, wp.static(targets[d])] = value
 
     return record_derived
 
@@ -261,13 +261,11 @@ def build(real, model: Model):
 
     # the series column of each metric (pistonnes.model.metrics's table order)
     at = {name: model.series_column(name) for name in model.metric_names}
-    record_derived = derived_writer(model.shape)
 
     @wp.func
     def record_cycle(series: wp.array3d(dtype=f32), i: int, k: int, c: Cycle):
         """Cycle k's values into row i of ``series`` [n, K, model.n_series] (model.series
-        order): each accumulated metric at its column, then the absorbers' and the
-        derived metrics."""
+        order): each accumulated metric at its column, then the absorbers'."""
         series[i, k, wp.static(at["severity_top"])] = c.severity_top
         series[i, k, wp.static(at["severity_bottom"])] = c.severity_bottom
         series[i, k, wp.static(at["impacts_top"])] = f32(c.impacts_top)
@@ -278,7 +276,18 @@ def build(real, model: Model):
         series[i, k, wp.static(at["slap_ke"])] = f32(c.slap_ke)
         series[i, k, wp.static(at["force_peak"])] = c.force_peak
         absorbers.write(series, i, k, c.absorber)
-        record_derived(series, i, k)
+
+    record = record_cycle
+    if any(m.derived for m in piston_metrics()):  # else the kernel is the one it was without them
+        record_derived = derived_writer(model.shape)
+
+        @wp.func
+        def record_cycle_and_derived(series: wp.array3d(dtype=f32), i: int, k: int, c: Cycle):
+            """record_cycle, then the derived metrics from the values it wrote."""
+            record_cycle(series, i, k, c)
+            record_derived(series, i, k)
+
+        record = record_cycle_and_derived
 
     return SimpleNamespace(
         Cycle=Cycle,
@@ -287,5 +296,5 @@ def build(real, model: Model):
         new_walls=new_walls,
         accumulate=accumulate,
         fold_step=fold_step,
-        record_cycle=record_cycle,
+        record_cycle=record,
     )
