@@ -4,8 +4,8 @@ loads (no matplotlib here: the sweep layer and the config loader import this mod
 Keys: ``maps`` (list of [x, y] axis columns; default the pairs of k_t, c_t, speed_rpm
 that are swept, else the first two axes), ``slice`` ({column = value}: where to hold an
 axis, in the axis' unit; default the config's base value, or each speed for maps without
-speed) and ``metrics`` (criteria of CRITERIA, the metrics table's; default all of them). A sampled axis cannot be held, so
-it must be x or y of every map. :class:`PlotsSpec` is the validated section;
+speed) and ``metrics`` (criteria of CRITERIA, the metrics table's; default all of them).
+A sampled axis cannot be held, so it must be x or y of every map. :class:`PlotsSpec` is the validated section;
 :func:`plot_spec` the maps it asks for, which ``pistonnes.plots.sweep`` draws.
 """
 

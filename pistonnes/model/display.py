@@ -3,8 +3,8 @@
 One table, ``DISPLAY``, maps a dataset column (a swept parameter, a metric) to its words,
 its symbol and the unit it is shown in, with the factor from the dataset's SI value to
 that unit (a clearance of 1.8e-5 m is shown as 18 µm); a metric's entry comes from the
-metrics table (pistonnes.model.metrics). Every figure and the ``best``
-text take their labels from here, so a column is called the same everywhere.
+metrics table (pistonnes.model.metrics). Every figure and the ``best`` text take their
+labels from here, so a column is called the same everywhere.
 ``dV_<metric>`` is the improvement in that metric [%] and ``base_<metric>`` the 2-DOF
 baseline's value; a column the table lacks is shown by its name and the unit the
 dataset gives it.

@@ -105,7 +105,7 @@ TABLE: tuple[Metric, ...] = (
         words="severity at the skirt bottom", symbol="S_b", shown_unit="m/s²", improved=True, watched=True,
     ),
     Metric(
-        "impacts_top", "1/cycle", "side-to-side translations of the skirt top (onsets on the wall opposite to the last)", COUNT,
+        "impacts_top", "1/cycle", "side-to-side translations of the skirt top (onsets opposite the last wall)", COUNT,
         words="impacts at the skirt top", symbol="I_t", shown_unit="1/cycle", improved=True,
     ),
     Metric(
@@ -223,7 +223,11 @@ def check(metrics: tuple[Metric, ...]) -> None:
 def register(m: Metric) -> None:
     """Append a metric to the table (a test's toy metric, a plug-in's), before anything
     has read it: the layout, the kernels and the lists above derive theirs once, on
-    import. Raises RuntimeError after that, ValueError where the entry is inconsistent."""
+    import. Raises RuntimeError after that, ValueError where the entry is inconsistent.
+
+    It holds in this process only: a spawned worker (the drawing pool's, the processes
+    executor's, a Ray actor) imports pistonnes afresh, without it. A metric meant to stay
+    is an entry of TABLE."""
     global TABLE
     if _read or "pistonnes.model.layout" in sys.modules:
         raise RuntimeError(
