@@ -23,22 +23,24 @@ w_j = m_j u1 cs_j and D = 1 - sum_j w_j c_j:
     (e_t_dd, e_b_dd) = K (f1 + sum_j m_j L_j cs_j gamma_j_dd, f2)
 
 For n = 1 the sum over k is empty and this is the seed model's elimination, operation
-for operation. What an absorber module offers eom.py and metrics.py (registry:
-kernels/models.py): structs(real, slots) and build(real, model), below.
+for operation. What the module offers eom.py and metrics.py is kernels/plugins.py's
+AbsorberKernel: structs(real, slots) and build(real, model), below; its registry entry
+is pistonnes.model.absorbers.PENDULUM.
 """
 
-from types import SimpleNamespace
+import dataclasses
 
 import warp as wp
 
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.plugins import AbsorberFunctions, AbsorberStructs
 from pistonnes.kernels.trig import build as build_trig
 
 f32 = wp.float32
 
 
 @built_once
-def structs(real, slots: int):
+def structs(real, slots: int) -> AbsorberStructs:
     """The structs of ``slots`` pendulum places (shared by the models with that many
     places, the 2-DOF baseline's unused one included)."""
     vec = wp.types.vector(slots, real)
@@ -75,11 +77,11 @@ def structs(real, slots: int):
         rel_angle_peak: vec32
         excursion: f32
 
-    return SimpleNamespace(vec=vec, vec32=vec32, Constants=Constants, Rows=Rows, Peaks=Peaks)
+    return AbsorberStructs(vec=vec, vec32=vec32, Constants=Constants, Rows=Rows, Peaks=Peaks)
 
 
 @built_once
-def build(real, model):
+def build(real, model) -> AbsorberFunctions:
     """The pendulums' functions for ``model`` (layout.Model: n = model.absorbers
     pendulums in model.slots places) in floating-point type ``real``."""
     n = model.absorbers
@@ -251,8 +253,8 @@ def build(real, model):
             series[i, k, wp.static(REL_PEAK[j])] = pk.rel_angle_peak[j]
         series[i, k, wp.static(EXCURSION)] = pk.excursion
 
-    return SimpleNamespace(
-        **vars(pendulum_structs),
+    return AbsorberFunctions(
+        **{f.name: getattr(pendulum_structs, f.name) for f in dataclasses.fields(AbsorberStructs)},
         masses=masses,
         total_mass=total_mass,
         constants=constants,

@@ -3,25 +3,21 @@
 A skirt end at lateral position e [m] presses the wall it leans on once past the
 clearance c: delta = |e| - c > 0 (at most one of its two corners can be), and the load
 is W = max(0, k_H delta^1.5 + c_H(delta) delta_dot), c_H(delta) = 2 zeta_H
-sqrt(1.5 k_H delta^(1/2) m_eq), m_eq = m_pis + m_pin. Its parameters are the layout
-entry's (layout.CONTACTS["hertz"]: k_H [N/m^1.5], zeta_H [-]).
-
-What a contact law module offers eom.py (registry: kernels/models.py): ``build(real,
-columns)`` with ``columns`` its parameters' columns in the design row, returning
-Constants (a struct of per-design constants), constants(params, i, m_eq) and
-load(e, e_d, clearance, constants) -> (W [N], lateral force on the piston [N],
-penetration rate [m/s]).
+sqrt(1.5 k_H delta^(1/2) m_eq), m_eq = m_pis + m_pin. Its parameters are its registry
+entry's (pistonnes.model.contacts.HERTZ: k_H [N/m^1.5], zeta_H [-]); what the module
+offers is kernels/plugins.py's ContactLawKernel.
 """
-
-from types import SimpleNamespace
 
 import warp as wp
 
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.plugins import ContactFunctions
 
 
 @built_once
-def build(real, columns: tuple):
+def build(real, columns: tuple) -> ContactFunctions:
+    """The law in floating-point type ``real``; ``columns``: those of k_H and zeta_H in
+    the design row."""
     zero = real(0.0)
     one = real(1.0)
     col_k_H, col_zeta_H = columns
@@ -59,4 +55,4 @@ def build(real, columns: tuple):
             F = -side * W
         return W, F, delta_d
 
-    return SimpleNamespace(Constants=Constants, constants=constants, load=load)
+    return ContactFunctions(Constants=Constants, constants=constants, load=load)

@@ -6,7 +6,8 @@ gamma_j, rad]; the 2-DOF piston is rows 1-2 with no absorber (its state keeps on
 component, always zero). Everything is built per floating-point type ``real``
 (wp.float64 or wp.float32) and model by :func:`build`; the contact law and the absorber
 type are the modules kernels/models.py picks for the model (contact_hertz.py,
-absorber_pendulum.py), chosen when the kernel is built.
+absorber_pendulum.py: their protocols are kernels/plugins.py's), chosen when the kernel
+is built.
 
 Rows 1-2 are the piston's (lateral balance of piston, pin and absorbers; moments on the
 piston about the pin); the absorbers add their terms to both right sides and a row
@@ -16,12 +17,13 @@ module eliminates its rows in closed form (absorber_pendulum.py gives the formul
 returns the corrected f1, and then (e_t_dd, e_b_dd) = K (f1, f2).
 """
 
-from types import SimpleNamespace
+from dataclasses import dataclass
 
 import warp as wp
 
 from pistonnes.kernels import models, trig
 from pistonnes.kernels.cache import built_once
+from pistonnes.kernels.plugins import AbsorberFunctions, ContactFunctions, WarpFunction, WarpStruct, WarpType
 from pistonnes.kernels.trig import build as build_trig
 from pistonnes.model.layout import Model
 
@@ -32,7 +34,7 @@ SIN_COEFFS, COS_COEFFS = trig.SIN_COEFFS, trig.COS_COEFFS
 @built_once
 def design_struct(real, shape: Model):
     """The per-design constants of the models sharing ``shape`` (layout.Model.shape)."""
-    law = models.contact_law(shape).build(real, models.contact_columns(shape))
+    law = models.contact_functions(real, shape)
     own = models.absorber_type(shape).structs(real, shape.slots)
 
     @wp.struct
@@ -59,11 +61,32 @@ def design_struct(real, shape: Model):
     return Design
 
 
+@dataclass(frozen=True)
+class EquationsOfMotion:
+    """The equations of motion of one model in one precision, as Warp objects: the
+    model, the drive row's type ``vec3`` and the state's ``state`` (model.dofs
+    components), the Design struct, the contact law's and the absorbers' functions
+    (kernels/plugins.py), trig's SinCosPoly, sincos_poly and sincos, and the two
+    functions below, load_design and accelerations."""
+
+    model: Model
+    vec3: WarpType
+    state: WarpType
+    Design: WarpStruct
+    contact: ContactFunctions
+    absorber: AbsorberFunctions
+    SinCosPoly: WarpStruct
+    sincos_poly: WarpFunction
+    sincos: WarpFunction
+    load_design: WarpFunction
+    accelerations: WarpFunction
+
+
 @built_once
-def build(real, model: Model):
+def build(real, model: Model) -> EquationsOfMotion:
     """The equations of motion of ``model`` in floating-point type ``real``."""
     trig = build_trig(real)
-    contact_law = models.contact_law(model).build(real, models.contact_columns(model))
+    contact_law = models.contact_functions(real, model)
     absorbers = models.absorber_type(model).build(real, model)
     Design = design_struct(real, model.shape)
     vec3 = wp.types.vector(3, real)  # a drive row: (ydd + g [m/s^2], tan_phi, F_G [N])
@@ -131,7 +154,7 @@ def build(real, model: Model):
             acc[2 + j] = own[j]
         return acc, W_t, W_b, rows.s
 
-    return SimpleNamespace(
+    return EquationsOfMotion(
         model=model,
         vec3=vec3,
         state=state,

@@ -1,27 +1,55 @@
 """Which kernel module implements a model's contact law and its absorber type: the
-modules that the entries of layout.CONTACTS and layout.ABSORBERS name. A new contact
-law or absorber type is a module of this package (with the functions that
-contact_hertz.py or absorber_pendulum.py offer) and its entry there; the choice is made
-when a kernel is built, so it costs nothing at run time."""
+modules that the model's registry entries name (pistonnes.model.contacts.CONTACTS,
+pistonnes.model.absorbers.ABSORBERS), checked against their protocols
+(kernels/plugins.py). A new contact law or absorber type is a module with the functions
+its protocol asks for and its entry in its registry; the choice is made when a kernel is
+built, so it costs nothing at run time."""
 
 from __future__ import annotations
 
 import importlib
-from types import ModuleType
 
+from pistonnes.kernels.plugins import AbsorberKernel, ContactFunctions, ContactLawKernel
 from pistonnes.model.layout import Model
 
 
-def contact_law(model: Model) -> ModuleType:
-    """The module of the model's contact law (layout.CONTACTS[model.contact].kernel)."""
-    return importlib.import_module(f"{__package__}.{model.contact_kind.kernel}")
+def contact_law(model: Model) -> ContactLawKernel:
+    """The kernel module of the model's contact law (its entry's ``kernel``)."""
+    law = model.contact_kind
+    module = importlib.import_module(law.kernel)
+    if not isinstance(module, ContactLawKernel):
+        raise TypeError(
+            f"contact law {law.name!r}: module {law.kernel} has no build(real, columns); "
+            "expected a module of kernels/plugins.py's ContactLawKernel"
+        )
+    return module
 
 
-def absorber_type(model: Model) -> ModuleType:
-    """The module of the model's absorber type (layout.ABSORBERS[model.absorber].kernel)."""
-    return importlib.import_module(f"{__package__}.{model.kind.kernel}")
+def contact_functions(real, model: Model) -> ContactFunctions:
+    """The Warp functions of the model's contact law in floating-point type ``real``."""
+    functions = contact_law(model).build(real, contact_columns(model))
+    if not isinstance(functions, ContactFunctions):
+        raise TypeError(
+            f"contact law {model.contact!r}: build returned {type(functions).__name__}; "
+            "expected a kernels.plugins.ContactFunctions"
+        )
+    return functions
+
+
+def absorber_type(model: Model) -> AbsorberKernel:
+    """The kernel module of the model's absorber type (its entry's ``kernel``)."""
+    kind = model.kind
+    module = importlib.import_module(kind.kernel)
+    if not isinstance(module, AbsorberKernel):
+        raise TypeError(
+            f"absorber type {kind.name!r}: module {kind.kernel} lacks structs(real, slots) or build(real, model); "
+            "expected a module of kernels/plugins.py's AbsorberKernel"
+        )
+    return module
 
 
 def contact_columns(model: Model) -> tuple[int, ...]:
-    """The columns of the contact law's parameters in the model's design row."""
-    return tuple(model.P[name] for name in model.contact_kind.param_names)
+    """The columns in the model's design row of the contact law's parameters, then of
+    the other parameters it reads (its entry's ``reads``)."""
+    law = model.contact_kind
+    return tuple(model.P[name] for name in (*law.param_names, *law.reads))

@@ -1,12 +1,13 @@
 """Column layouts shared by the kernels and the host code (no Warp, no I/O here).
 
 A **model** (:class:`Model`) is the piston in its clearance with a contact law at its
-skirt corners (``CONTACTS``) and n absorbers of one type on its pin (``ABSORBERS``): the
-2-DOF baseline has none, the one-pendulum model of the seed one, an n-pendulum model n,
-each with its own parameters. Everything the kernels and the host code need to know of
-a model comes from it: the per-design parameter row, the state's size, the per-cycle
-series, the statistics and the recorded history. A new contact law or absorber type is
-one kernel module (pistonnes/kernels) and its entry here, which names its columns.
+skirt corners (``CONTACTS``: pistonnes.model.contacts) and n absorbers of one type on its
+pin (``ABSORBERS``: pistonnes.model.absorbers): the 2-DOF baseline has none, the
+one-pendulum model of the seed one, an n-pendulum model n, each with its own parameters.
+Everything the kernels and the host code need to know of a model comes from it: the
+per-design parameter row, the state's size, the per-cycle series, the statistics and the
+recorded history. A new contact law or absorber type is one kernel module
+(pistonnes/kernels) and its entry in its registry, which names its columns.
 
 A batch of designs is a [n_designs, len(model.params)] array of per-design parameters,
 an operating-point index per design, and the operating points' drive tables. The
@@ -29,6 +30,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cached_property
 
+from pistonnes.model.absorbers import ABSORBERS, DEFAULT_ABSORBER, AbsorberType
+from pistonnes.model.contacts import CONTACTS, DEFAULT_CONTACT, ContactLaw
+
 # The piston's own parameters, SI: with the contact law's they define the 2-DOF baseline.
 PISTON_GEOMETRY = (
     "m_pis",  # piston mass [kg]
@@ -42,45 +46,6 @@ PISTON_GEOMETRY = (
     "clearance",  # radial clearance [m]
 )
 BORE = "bore"  # cylinder bore [m], for the absorbers' bore check
-
-
-@dataclass(frozen=True)
-class Kind:
-    """A contact law or an absorber type: its parameters ((name, unit) per instance, SI),
-    for an absorber its metrics recorded per cycle ((name, unit)) and its coordinate
-    ((name, unit): one degree of freedom per absorber), and ``kernel``, the module of
-    pistonnes.kernels that implements it."""
-
-    params: tuple[tuple[str, str], ...]
-    kernel: str
-    metrics: tuple[tuple[str, str], ...] = ()
-    coordinate: tuple[str, str] | None = None
-
-    @property
-    def param_names(self) -> tuple[str, ...]:
-        return tuple(name for name, _ in self.params)
-
-
-CONTACTS = {
-    # MODEL.md §4: W = max(0, k_H delta^1.5 + c_H(delta) delta_dot) at each skirt corner
-    "hertz": Kind(params=(("k_H", "N/m^1.5"), ("zeta_H", "-")), kernel="contact_hertz"),
-}
-ABSORBERS = {
-    # MODEL.md §4: a point mass on a link from the pin, a cubic and linear torsional spring
-    # and a damper between link and piston
-    "pendulum": Kind(
-        params=(
-            ("mass_ratio", "-"),  # m_t / (m_pis + m_pin)
-            ("L_t", "m"),  # pendulum length
-            ("k_t", "N m/rad^3"),  # cubic torsional stiffness
-            ("k_l", "N m/rad"),  # linear torsional stiffness
-            ("c_t", "N m s/rad"),  # torsional damping
-        ),
-        metrics=(("gamma_peak", "rad"), ("rel_angle_peak", "rad")),  # max |gamma|, max |gamma - beta|
-        coordinate=("gamma", "rad"),
-        kernel="absorber_pendulum",
-    ),
-}
 MAX_ABSORBERS = 8  # the kernels unroll their loops over the absorbers
 
 # Per-cycle metrics of the piston (MODEL.md §6), in the order the kernels accumulate them.
@@ -145,8 +110,8 @@ class Model:
     """
 
     absorbers: int = 1
-    absorber: str = "pendulum"
-    contact: str = "hertz"
+    absorber: str = DEFAULT_ABSORBER
+    contact: str = DEFAULT_CONTACT
 
     def __post_init__(self):
         n = self.absorbers
@@ -161,7 +126,8 @@ class Model:
     def name(self) -> str:
         """'2dof', '3dof', '4dof', ... (degrees of freedom), with the absorber type
         and the contact law where they are not the defaults."""
-        tags = [t for t, default in ((self.absorber, "pendulum"), (self.contact, "hertz")) if t != default]
+        defaults = ((self.absorber, DEFAULT_ABSORBER), (self.contact, DEFAULT_CONTACT))
+        tags = [t for t, default in defaults if t != default]
         return "_".join([f"{2 + self.absorbers}dof", *tags])
 
     @property
@@ -181,11 +147,19 @@ class Model:
         return Model(absorbers=self.slots, absorber=self.absorber, contact=self.contact)
 
     @property
-    def kind(self) -> Kind:
+    def baseline(self) -> Model:
+        """The 2-DOF baseline of this model: the piston alone, with the same contact law
+        (and, for its unused place in the layouts, the same absorber type)."""
+        return Model(absorbers=0, absorber=self.absorber, contact=self.contact)
+
+    @property
+    def kind(self) -> AbsorberType:
+        """The absorbers' type (its registry entry)."""
         return ABSORBERS[self.absorber]
 
     @property
-    def contact_kind(self) -> Kind:
+    def contact_kind(self) -> ContactLaw:
+        """The contact law (its registry entry)."""
         return CONTACTS[self.contact]
 
     def column(self, base: str, j: int) -> str:
