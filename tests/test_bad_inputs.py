@@ -64,6 +64,12 @@ CASES = [
         ["bad.toml:1", "pistons", "unknown section"],
     ),
     (
+        "unknown contact law",
+        {"bad.toml": '[piston]\ncontact = "linear"\n'},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "[piston] contact = 'linear'", "expected a registered contact law, one of 'hertz'"],
+    ),
+    (
         "string for a number",
         {"bad.toml": '[piston]\nk_H = "stiff"\n'},
         ["run", "bad.toml"],

@@ -2,7 +2,8 @@
 
 - ``sections``: one frozen dataclass per parameter section (engine, pressure, speed,
   piston, absorber, solver), each field with its unit, meaning and checks; parameter
-  names and dataset columns.
+  names and dataset columns. ``fields``: how a key is declared; ``piston``: the
+  ``[piston]`` section, whose keys are its contact law's (``[piston] contact``).
 - ``scenarios``, ``sweep``, ``plots``: the ``[sweep]`` section (its axes and the uncertain
   piston's scenarios) and the ``[plots]`` section, parsed into frozen specs.
 - ``core``: :class:`Config`, the whole validated config, and :func:`config_from_dict`.
@@ -13,6 +14,7 @@ pistonnes.model only (docs/architecture.md).
 """
 
 from pistonnes.config.core import Config, check_plots, check_specs, config_from_dict
+from pistonnes.config.piston import piston_section
 from pistonnes.config.sections import (
     SECTIONS,
     Absorber,
@@ -27,6 +29,7 @@ from pistonnes.config.sections import (
     field_spec,
     resolve_name,
     value_in_dict,
+    with_later_keys,
     without,
 )
 
@@ -46,7 +49,9 @@ __all__ = [
     "config_from_dict",
     "device_name",
     "field_spec",
+    "piston_section",
     "resolve_name",
     "value_in_dict",
+    "with_later_keys",
     "without",
 ]

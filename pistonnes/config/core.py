@@ -42,14 +42,15 @@ from pistonnes.config.sections import (
     build_absorbers,
     build_section,
     coerce,
+    hashed_settings,
     parameter_names,
+    replaced_piston,
     section_dict,
     split_name,
-    without,
 )
 from pistonnes.config.sweep import MAX_AXIS_VALUES, SweepSpec, count_text
 from pistonnes.errors import ConfigError, shown
-from pistonnes.model.layout import BASELINE, Model, pendulums
+from pistonnes.model.layout import Model
 
 
 def _no_sweep() -> SweepSpec:  # the spec modules import this one
@@ -70,7 +71,7 @@ class Config:
     engine: Engine = field(default_factory=Engine)
     pressure: Pressure = field(default_factory=Pressure)
     speed: Speed = field(default_factory=Speed)
-    piston: Piston = field(default_factory=Piston)
+    piston: Piston = field(default_factory=SECTIONS["piston"])  # its contact law's section (config.piston)
     absorber: Absorber = field(default_factory=Absorber)  # the first (or only) absorber
     more_absorbers: tuple[Absorber, ...] = ()  # absorbers 2..n: the [[absorber]] tables after the first
     solver: Solver = field(default_factory=Solver)
@@ -90,15 +91,16 @@ class Config:
 
     @property
     def model(self) -> Model:
-        """What a design is integrated with: n pendulums (layout.pendulums), or the 2-DOF
-        baseline where ``[absorber] enabled = false``."""
-        return pendulums(self.n_absorbers) if self.absorber.enabled else BASELINE
+        """What a design is integrated with: n pendulums (layout.pendulums) with the
+        config's contact law (``[piston] contact``), or its 2-DOF baseline where
+        ``[absorber] enabled = false``."""
+        return self.row_model if self.absorber.enabled else self.row_model.baseline
 
     @property
     def row_model(self) -> Model:
         """The layout of this config's design rows: n pendulums, enabled or not (the
-        baseline reads the piston's part of any of them)."""
-        return pendulums(self.n_absorbers)
+        baseline reads the piston's part of any of them), with its contact law."""
+        return Model(absorbers=self.n_absorbers, contact=self.piston.contact)
 
     def _absorber(self, j: int | None, name: str) -> Absorber:
         if j is None:
@@ -134,11 +136,14 @@ class Config:
                 changes.setdefault(section, {})[key] = value
         enabled = absorbers[0].enabled
         absorbers = [a if a.enabled == enabled else dataclasses.replace(a, enabled=enabled) for a in absorbers]
+        sections = {s: dataclasses.replace(getattr(self, s), **kv) for s, kv in changes.items() if s != "piston"}
+        if "piston" in changes:  # a change of its contact law changes its keys
+            sections["piston"] = replaced_piston(self.piston, changes["piston"])
         new = dataclasses.replace(
             self,
             absorber=absorbers[0],
             more_absorbers=tuple(absorbers[1:]),
-            **{s: dataclasses.replace(getattr(self, s), **kv) for s, kv in changes.items()},
+            **sections,
         )
         check_config(new)
         return new
@@ -166,8 +171,11 @@ class Config:
 
     def hash(self, ignore: tuple[str, ...] = ()) -> str:
         """SHA-256 of the resolved config (canonical JSON), first 16 hex digits, leaving
-        out what ``ignore`` names: ``section.key`` names, or whole sections (``plots``)."""
-        text = json.dumps(without(self.to_dict(), ignore), sort_keys=True, default=list)
+        out what ``ignore`` names: ``section.key`` names, or whole sections (``plots``),
+        and the keys added since hashes were first recorded where they hold their
+        default (sections.LATER_KEYS: ``[piston] contact = "hertz"``), so that such a
+        config keeps the hash it had before they existed."""
+        text = json.dumps(hashed_settings(self.to_dict(), ignore), sort_keys=True, default=list)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

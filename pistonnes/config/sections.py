@@ -13,75 +13,35 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
+from pistonnes.config.fields import param
+from pistonnes.config.piston import BASE_KEYS, Piston, law_fields, law_keys, law_of_key, piston_section
 from pistonnes.errors import ConfigError, shown
+from pistonnes.model.contacts import DEFAULT_CONTACT
 from pistonnes.model.layout import MAX_ABSORBERS
+from pistonnes.model.parameters import (  # noqa: F401 (the checks of every key, re-exported)
+    Check,
+    at_least,
+    below,
+    between,
+    integer_from,
+    nonnegative,
+    one_of,
+    positive,
+)
 
 # --------------------------------------------------------------------------- checks
 # A check takes a value and returns None when it is admissible, else the phrase that
-# completes "expected ...".
-
-Check = Callable[[Any], "str | None"]
-
-
-def positive(v):
-    return None if v > 0 else "a number > 0"
-
-
-def nonnegative(v):
-    return None if v >= 0 else "a number >= 0"
-
-
-def between(lo, hi):
-    def check(v):
-        return None if lo <= v <= hi else f"a number in [{lo:g}, {hi:g}]"
-
-    return check
-
-
-def integer_from(lo, hi):
-    def check(v):
-        return None if lo <= v <= hi else f"an integer from {lo} to {hi}"
-
-    return check
-
-
-def below(hi):
-    def check(v):
-        return None if v < hi else f"a number < {hi:g}"
-
-    return check
-
-
-def at_least(lo):
-    def check(v):
-        return None if v >= lo else f"an integer >= {lo}"
-
-    return check
-
-
-def one_of(*choices):
-    def check(v):
-        return None if v in choices else "one of " + ", ".join(repr(c) for c in choices)
-
-    return check
+# completes "expected ..." (pistonnes.model.parameters holds the numeric ones, which
+# the contact laws' parameters use too).
 
 
 def device_name(v):
     if v in ("auto", "cpu", "cuda") or (v.startswith("cuda:") and v[5:].isdigit()):
         return None
     return "'auto', 'cpu', 'cuda' or 'cuda:N'"
-
-
-def param(default, unit: str, doc: str, *checks: Check, kind: type | None = None):
-    """A config field: default, unit (SI unless the key says otherwise), meaning, checks."""
-    kind = kind or type(default)
-    if isinstance(default, (list, tuple)):
-        return field(default=tuple(default), metadata=dict(unit=unit, doc=doc, checks=checks, kind=tuple))
-    return field(default=default, metadata=dict(unit=unit, doc=doc, checks=checks, kind=kind))
 
 
 # ------------------------------------------------------------------------- sections
@@ -147,23 +107,6 @@ class Speed:
     phases_deg: tuple = param((), "deg", "harmonic model: phase per order")
     trace: str = param("", "-", "trace model: CSV or Parquet with columns speed_rpm, theta_deg, omega")
     trace_unit: str = param("rpm", "-", "unit of the trace's omega column: 'rpm' or 'rad/s'", one_of("rpm", "rad/s"))
-
-
-@dataclass(frozen=True, kw_only=True)
-class Piston:
-    """The 2-DOF piston in its clearance, with Hertzian corner contacts (MODEL.md §2, §4)."""
-
-    m_pis: float = param(0.30, "kg", "piston mass", positive)
-    m_pin: float = param(0.06, "kg", "piston-pin mass", nonnegative)
-    I_pis: float = param(2.2e-4, "kg m^2", "piston inertia about its CG, transverse", positive)
-    a: float = param(0.022, "m", "skirt top to pin centre, along the axis", nonnegative)
-    b: float = param(0.014, "m", "skirt top to piston CG, along the axis", nonnegative)
-    L: float = param(0.040, "m", "skirt length", positive)
-    C_p: float = param(0.0, "m", "pin offset from the piston axis, + toward the thrust side")
-    C_g: float = param(0.0, "m", "CG offset from the piston axis, + toward the thrust side")
-    clearance: float = param(18e-6, "m", "radial clearance c", positive)
-    k_H: float = param(7.0e10, "N/m^1.5", "Hertz stiffness coefficient", positive)
-    zeta_H: float = param(0.01, "-", "contact damping ratio", nonnegative)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -260,10 +203,41 @@ SECTIONS: dict[str, type] = {
     "engine": Engine,
     "pressure": Pressure,
     "speed": Speed,
-    "piston": Piston,
+    "piston": piston_section(DEFAULT_CONTACT),  # another law's: piston.piston_section
     "absorber": Absorber,
     "solver": Solver,
 }
+
+
+# Keys added after datasets were first written, with their defaults: a config that
+# leaves one at its default hashes as it did before the key existed (hashed_settings),
+# and a dataset written before it resumes (its settings read as holding the default).
+LATER_KEYS = {"piston.contact": DEFAULT_CONTACT}
+
+
+def hashed_settings(config: dict, ignore: tuple[str, ...] = ()) -> dict:
+    """What a config's hash is of: a resolved config (Config.to_dict) less ``ignore``
+    (as :func:`without`) and less the LATER_KEYS that hold their default."""
+    at_default = tuple(name for name, default in LATER_KEYS.items() if _lookup(config, name) == default)
+    return without(config, (*ignore, *at_default))
+
+
+def with_later_keys(config: dict) -> dict:
+    """A resolved config (a manifest's, a dataset's) with the LATER_KEYS it lacks at
+    their defaults, as the config would have been resolved today; the dict given is left
+    as it is."""
+    out = {s: dict(keys) if isinstance(keys, dict) else keys for s, keys in config.items()}
+    for name, default in LATER_KEYS.items():
+        section, _, key = name.partition(".")
+        if isinstance(out.get(section), dict):
+            out[section].setdefault(key, default)
+    return out
+
+
+def _lookup(config: dict, name: str):
+    section, _, key = name.partition(".")
+    table = config.get(section)
+    return table.get(key) if isinstance(table, dict) else None
 
 
 def without(config: dict, ignore: tuple[str, ...]) -> dict:
@@ -289,12 +263,21 @@ def section_dict(section) -> dict:
 # ------------------------------------------------------------------ parameter index
 
 
+def section_fields(section: str) -> dict[str, dataclasses.Field]:
+    """Every key a section may have, with its field: for ``piston``, the parameters of
+    every registered contact law besides the geometry and ``contact``."""
+    fields = {f.name: f for f in dataclasses.fields(SECTIONS[section])}
+    if section == "piston":
+        fields.update({f.name: f for f in law_fields() if f.name not in fields})
+    return fields
+
+
 def parameter_names() -> dict[str, list[str]]:
     """Map each key name to the sections that define it (``trace`` is in two)."""
     index: dict[str, list[str]] = {}
-    for section, cls in SECTIONS.items():
-        for f in dataclasses.fields(cls):
-            index.setdefault(f.name, []).append(section)
+    for section in SECTIONS:
+        for name in section_fields(section):
+            index.setdefault(name, []).append(section)
     return index
 
 
@@ -404,10 +387,10 @@ def resolve_name(name: str) -> str:
 
 def field_spec(dotted: str) -> dict:
     section, _, key = split_name(dotted)
-    for f in dataclasses.fields(SECTIONS[section]):
-        if f.name == key:
-            return dict(f.metadata, default=f.default)
-    raise KeyError(dotted)
+    f = section_fields(section).get(key)
+    if f is None:
+        raise KeyError(dotted)
+    return dict(f.metadata, default=f.default)
 
 
 def value_in_dict(config: dict, name: str):
@@ -458,6 +441,9 @@ def coerce(section: str, f: dataclasses.Field, value):
     return value
 
 
+_CONTACT = next(f for f in dataclasses.fields(Piston) if f.name == "contact")  # checked before the law's keys
+
+
 def build_section(section: str, raw, label: str | None = None) -> Any:
     """A section's dataclass from its table; ``label`` names it in messages and error
     keys (``absorber.2`` for the second [[absorber]] table; default the section)."""
@@ -465,16 +451,48 @@ def build_section(section: str, raw, label: str | None = None) -> Any:
     label = label or section
     if not isinstance(raw, dict):
         raise ConfigError(f"[{label}] = {shown(raw)}: expected a table of keys", key=label)
+    if section == "piston":  # its law says which keys it has
+        cls = piston_section(coerce(label, _CONTACT, raw.get("contact", DEFAULT_CONTACT)))
     fields = {f.name: f for f in dataclasses.fields(cls)}
     values = {}
     for key, value in raw.items():
         if key not in fields:
             raise ConfigError(
-                f"[{label}] {key} = {shown(value)}: unknown key; expected one of " + ", ".join(fields),
+                f"[{label}] {key} = {shown(value)}: {_not_a_key(section, key, raw)}; expected one of "
+                + ", ".join(fields),
                 key=f"{label}.{key}",
             )
         values[key] = coerce(label, fields[key], value)
     return cls(**values)
+
+
+def _not_a_key(section: str, key: str, values: dict) -> str:
+    """Why ``key`` is not one of the section's: unknown, or another contact law's."""
+    law = law_of_key(key) if section == "piston" else None
+    if law is None:
+        return "unknown key"
+    return f"a parameter of contact law {law!r}, not of contact = {values.get('contact', DEFAULT_CONTACT)!r}"
+
+
+def replaced_piston(piston: Piston, changes: dict) -> Piston:
+    """``piston`` with some keys changed (their values unchecked: check_config checks
+    them). A change of ``contact`` makes a section of the new law: the geometry kept,
+    the law's parameters at their defaults but those ``changes`` gives."""
+    contact = changes.get("contact", piston.contact)
+    if contact != piston.contact:
+        coerce("piston", _CONTACT, contact)  # a registered law, or its one-line error
+    keys = law_keys(contact)
+    for key, value in changes.items():
+        if key not in keys:
+            raise ConfigError(
+                f"[piston] {key} = {shown(value)}: {_not_a_key('piston', key, {'contact': contact})}; expected one of "
+                + ", ".join(keys),
+                key=f"piston.{key}",
+            )
+    if contact == piston.contact:
+        return dataclasses.replace(piston, **changes)
+    kept = {k: getattr(piston, k) for k in BASE_KEYS}
+    return piston_section(contact)(**{**kept, **changes})
 
 
 def absorber_label(j: int, n: int) -> str:

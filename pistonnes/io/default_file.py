@@ -23,7 +23,7 @@ SECTION_NOTES = {
     "engine": "Crank train: MODEL.md §2-3.",
     "pressure": "Cylinder pressure: 'wiebe' (single-zone closed cycle) or 'trace' (measured).",
     "speed": "Mean engine speed and the crank-speed model.",
-    "piston": "The piston in its clearance, Hertzian contacts at the four skirt corners.",
+    "piston": "The piston in its clearance and its contact law at the four skirt corners (contact):\n'hertz' takes k_H and zeta_H; another law takes its own keys instead (docs/model.md).",
     "absorber": "Pendulum absorber on the piston pin, cubic torsional spring (3-DOF).\nSeveral pendulums: [[absorber]] tables instead, one per pendulum, each with these keys (docs/config.md).",
     "solver": "Newmark average acceleration, fixed-point corrector; cycle statistics.",
 }

@@ -27,7 +27,7 @@ from __future__ import annotations
 import collections
 import json
 
-from pistonnes.config import without
+from pistonnes.config import with_later_keys, without
 from pistonnes.errors import ChunkSizeMismatch, ConfigMismatch, DeviceKindMismatch, ForeignResults, UnfinishedSweep
 from pistonnes.io.dataset import SweepFolder
 
@@ -138,7 +138,9 @@ def open_sweep(
     if data is not None:
         hashes = (str(data.get("config_hash")), config_hash)
         if data.get("config") is not None:  # compare setting by setting, to name them
-            differences = config_differences(without(data["config"], ignored), without(config, ignored))
+            # a manifest written before a key existed holds its default (sections.LATER_KEYS)
+            there = without(with_later_keys(data["config"]), ignored)
+            differences = config_differences(there, without(with_later_keys(config), ignored))
             if differences:
                 raise ConfigMismatch(path, differences, hashes)
         elif hashes[0] != hashes[1]:  # a format-1 manifest: its hash alone
