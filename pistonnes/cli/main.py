@@ -110,7 +110,7 @@ def summary_text(run, out: Path) -> str:
         for name in ("severity_top", "severity_bottom", "impacts_top", "impacts_bottom", "energy"):
             dv, se = row["dV_" + name], row["dV_" + name + "_se"]
             parts.append(f"{name} n/a" if dv != dv else f"{name} {dv:+.1f} ± {se:.1f} %")
-        lines.append(f"  improvement (2dof -> {row['model']}, +: better): " + ", ".join(parts))
+        lines.append(f"  improvement ({m.iloc[0]['model']} -> {row['model']}, +: better): " + ", ".join(parts))
     return "\n".join(lines)
 
 

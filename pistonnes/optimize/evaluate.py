@@ -28,7 +28,7 @@ import pandas as pd
 
 from pistonnes.config import Config, canonical_name, column_of, field_spec
 from pistonnes.errors import ConfigError
-from pistonnes.model.layout import BASELINE, Model
+from pistonnes.model.layout import Model
 from pistonnes.sweep.chunk_integrator import ChunkIntegrator
 from pistonnes.sweep.grid import Chunk, Grid, parse_sweep
 from pistonnes.sweep.tables import baseline_tables, design_frame, parameter_units
@@ -109,7 +109,7 @@ class ScenarioEvaluator:
         if replicate not in self._baselines:
             grid = dataclasses.replace(self.grid, replicate=replicate)
             ops = grid.op_chunk(0, grid.n_ops)
-            frame, replicates = baseline_tables(grid, ops, self._run(ops, grid, BASELINE))
+            frame, replicates = baseline_tables(grid, ops, self._run(ops, grid, self.model.baseline))
             self.baseline_runs += grid.n_ops
             self._baselines[replicate] = (frame.set_index("op_id", drop=False).sort_index(), replicates)
         return self._baselines[replicate]

@@ -26,6 +26,7 @@ from matplotlib.figure import Figure
 
 from pistonnes.analysis.spectra import amplitude_spectrum
 from pistonnes.io.atomic import save_figure
+from pistonnes.model.contacts import DEFAULT_CONTACT
 from pistonnes.model.layout import pendulums
 
 CYCLE_DEG = 720.0  # one four-stroke cycle [deg]
@@ -36,22 +37,32 @@ STYLE = {
     "2dof": {"label": "2-DOF (no absorber)", "color": "tab:blue", "lw": 1.6, "alpha": 0.9},
     "3dof": {"label": "3-DOF (pendulum absorber)", "color": "tab:red", "lw": 1.0, "alpha": 0.85},
 }
-BASELINE = "2dof"
+BASELINE = "2dof"  # a model name starts with its degrees of freedom (layout.Model.name)
 # pendulum j's colour in a run of several (layout.MAX_ABSORBERS of them at most)
 PENDULUM_COLOURS = ("tab:red", "tab:orange", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan", "tab:gray")
 
 
+def _dofs(model: str) -> str:
+    """A model's name without the tags of a contact law or absorber type other than
+    the defaults (``2dof_linear`` -> ``2dof``)."""
+    return model.split("_")[0]
+
+
+def _is_baseline(model: str) -> bool:
+    return _dofs(model) == BASELINE
+
+
 def _style(model: str) -> dict:
     """The curves' style of a model: STYLE's, the 3-DOF one's for n pendulums (``4dof``)."""
-    if model in STYLE:
-        return STYLE[model]
+    if _dofs(model) in STYLE:
+        return STYLE[_dofs(model)]
     dofs = int(model.split("dof")[0])
     return STYLE["3dof"] | {"label": f"{dofs}-DOF ({dofs - 2} pendulum absorbers)"}
 
 
 def _absorber_model(models) -> str | None:
     """The run's model with its absorbers (``3dof``, ``4dof`` ...), None for the 2-DOF alone."""
-    return next((m for m in models if m != BASELINE), None)
+    return next((m for m in models if not _is_baseline(m)), None)
 
 
 def _absorbers(config: dict) -> list[dict]:
@@ -107,7 +118,7 @@ def draw_run_figures(
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     models = {m: g.sort_values("t") for m, g in history.groupby("model", observed=True)}
-    models = dict(sorted(models.items(), key=lambda item: item[0] != BASELINE))  # the 2-DOF first
+    models = dict(sorted(models.items(), key=lambda item: not _is_baseline(item[0])))  # the 2-DOF first
     absorber = _absorber_model(models)
     default = (int(config["solver"]["warmup_cycles"]), int(config["solver"]["eval_cycles"]))
     windows = {m: (windows or {}).get(m, default) for m in models}
@@ -231,10 +242,12 @@ def _eccentricities(models: dict, config: dict, windows: dict) -> Figure:
         ax.set_ylabel(f"{name} [µm]")
     _legend(axes[0])
     _crank_axis(axes[-1], -360, 360, 90)
+    law = config["piston"].get("contact", DEFAULT_CONTACT)
     k_H = config["piston"].get("k_H")
     stiffness = f" (k_H = {k_H:.3g} N/m^1.5)" if k_H else ""
+    penetration = "Hertzian penetration" if law == DEFAULT_CONTACT else f"penetration (contact law {law!r})"
     fig.supxlabel(
-        "Beyond the clearance lines (shaded): Hertzian penetration. The skirt-liner contact is compliant"
+        f"Beyond the clearance lines (shaded): {penetration}. The skirt-liner contact is compliant"
         f"{stiffness}, so under the side force the skirt presses into the wall; it does not leave the bore.",
         fontsize=8,
         color="0.25",
@@ -280,7 +293,7 @@ def _motion(models: dict, config: dict, windows: dict) -> Figure:
         rows, x = _last_cycle(df, sum(windows[model]))
         _plot(axes[0], x, _pin(rows, piston) * UM, model)
         _plot(axes[1], x, rows["beta"].to_numpy() * MRAD, model)
-        if model != BASELINE:
+        if not _is_baseline(model):
             for _, column, changes in _pendulum_curves(config, "gamma"):
                 _plot(axes[2], x, np.degrees(rows[column].to_numpy(dtype=float)), model, **changes)
     axes[0].set_ylabel("translation $e_{pin}$ [µm]")
@@ -335,7 +348,7 @@ def _spectra(models: dict, config: dict, windows: dict) -> Figure:
         hi = lo + CYCLE_DEG * windows[model][1]
         theta = rows["theta_deg"].to_numpy()
         signals = [(axes[0], _pin(rows, piston) * UM, {}), (axes[1], rows["beta"].to_numpy() * MRAD, {})]
-        if model != BASELINE:
+        if not _is_baseline(model):
             for _, column, changes in _pendulum_curves(config, "gamma"):
                 signals.append((axes[2], np.degrees(rows[column].to_numpy(dtype=float)), changes))
         for ax, values, changes in signals:
@@ -421,7 +434,7 @@ def _cycles_figure(cycles: pd.DataFrame, config: dict | None = None) -> Figure:
     whose = "the pendulum's peak angle" if len(_absorbers(config)) == 1 else "each pendulum's peak angle"
     fig, axes = _figure(2, f"Per engine cycle: skirt-top severity and {whose}")
     rows = {m: g.sort_values("cycle") for m, g in cycles.groupby("model", observed=True)}
-    rows = dict(sorted(rows.items(), key=lambda item: item[0] != BASELINE))  # the 2-DOF first
+    rows = dict(sorted(rows.items(), key=lambda item: not _is_baseline(item[0])))  # the 2-DOF first
     absorber = _absorber_model(rows)
     locked = rows.get(absorber)
     for ax in axes:
@@ -431,7 +444,7 @@ def _cycles_figure(cycles: pd.DataFrame, config: dict | None = None) -> Figure:
         n = g["cycle"].to_numpy()
         inside = g["window"].to_numpy(dtype=bool)
         panels = [(axes[0], g["severity_top"].to_numpy(dtype=float), {})]
-        if model != BASELINE:
+        if not _is_baseline(model):
             for _, column, changes in _pendulum_curves(config, "gamma_peak"):
                 panels.append((axes[1], np.degrees(g[column].to_numpy(dtype=float)), changes))
         for ax, y, changes in panels:

@@ -19,7 +19,7 @@ from pistonnes.drive.tables import Drive
 from pistonnes.kernels import Tuning, carry_struct, integrator_kernel, trig, wp
 from pistonnes.kernels.series import build as series_kernels
 from pistonnes.kernels.series import checks_stationarity
-from pistonnes.model.layout import ONE_PENDULUM, PARAMS, S_STATIONARY, Model, as_model
+from pistonnes.model.layout import ONE_PENDULUM, S_STATIONARY, Model, as_model
 from pistonnes.solver.launch_plan import MIN_STREAM_DESIGNS, LaunchPlan  # noqa: F401 (MIN_STREAM_DESIGNS re-exported)
 from pistonnes.solver.warmup import cycle_seconds, least_warmup
 
@@ -40,8 +40,9 @@ class Batch:
     initial: np.ndarray | None = None
 
     def __post_init__(self):
-        if self.params.ndim != 2 or self.params.shape[1] < len(PARAMS):
-            raise ValueError(f"params must be [n, {len(PARAMS)} or more], got {self.params.shape}")
+        # the width is the model's (a contact law's parameters set it): integrate checks it
+        if self.params.ndim != 2:
+            raise ValueError(f"params must be [n, len(model.params)], got {self.params.shape}")
         if len(self.op_index) != len(self.params):
             raise ValueError("op_index must have one entry per design")
 

@@ -14,7 +14,7 @@ from pistonnes.drive.tables import Drive, OperatingPoint, build_drive
 from pistonnes.io.traces import load_pressure_traces, load_speed_traces
 from pistonnes.kernels.lock import locked_cycles
 from pistonnes.kernels.series import peak_angles
-from pistonnes.model.layout import BASELINE, EXCURSION, S_STEPS, Model
+from pistonnes.model.layout import EXCURSION, S_STEPS, Model
 from pistonnes.solver.devices import resolve_device
 from pistonnes.solver.runner import Batch, design_row, integrate
 
@@ -65,7 +65,7 @@ def run_single(
     stride = stride or s.history_stride
     drive = build_drive(operating_point(cfg), s.dt, s.max_cycles)
     params = design_row(cfg)[None, :]
-    models = [BASELINE] + ([cfg.model] if cfg.absorber.enabled else [])
+    models = [cfg.model.baseline] + ([cfg.model] if cfg.absorber.enabled else [])
     histories, series, rows = {}, {}, []
     run_s = compile_s = 0.0
     for model in models:
@@ -121,8 +121,9 @@ def cycle_frame(run: SingleRun) -> pd.DataFrame:
     bore = run.config.engine.bore
     table = run.config.row_model  # the table's columns: the piston's metrics, then each pendulum's
     pendulum = {table.column(m, j) for j in range(1, table.slots + 1) for m, _ in table.kind.metrics}
+    baseline = run.config.model.baseline
     for model_name, series in (run.series or {}).items():
-        model = BASELINE if model_name == BASELINE.name else run.config.model
+        model = baseline if model_name == baseline.name else run.config.model
         layout = model.shape  # the baseline's series have the one-pendulum layout
         n = len(series)
         row = run.metrics[run.metrics["model"] == model_name].iloc[0]
@@ -180,8 +181,9 @@ def history_frame(run: SingleRun) -> pd.DataFrame:
     frames = []
     t_all = run.drive.t
     theta_all = np.rad2deg(run.drive.theta)
+    baseline = run.config.model.baseline
     for model_name, h in run.histories.items():
-        model = BASELINE if model_name == BASELINE.name else run.config.model
+        model = baseline if model_name == baseline.name else run.config.model
         idx = np.arange(len(h)) * run.stride
         cols = {"model": model_name, "t": t_all[idx], "theta_deg": theta_all[idx]}
         for j, (field, _) in enumerate(model.shape.history):  # the baseline's: the one-pendulum layout

@@ -38,7 +38,6 @@ from pistonnes.analysis.best import BestDesigns, Reevaluation, with_reevaluation
 from pistonnes.config import Config
 from pistonnes.config.scenarios import REPLICATE_OFFSET
 from pistonnes.errors import QueryError
-from pistonnes.model.layout import BASELINE
 from pistonnes.sweep.chunk_integrator import ChunkIntegrator
 from pistonnes.sweep.grid import parse_sweep
 from pistonnes.sweep.tables import baseline_tables, design_tables
@@ -67,7 +66,7 @@ def integrate_again(
     op_ids, position = np.unique(chunk.op_id, return_inverse=True)
     ops = grid.op_chunk_of(op_ids)
     with ChunkIntegrator(cfg, grid, device, tuning, workers, check_drives=False) as integrator:
-        base, base_replicates = baseline_tables(grid, ops, integrator.run(ops, grid, BASELINE))
+        base, base_replicates = baseline_tables(grid, ops, integrator.run(ops, grid, cfg.model.baseline))
         designs = integrator.run(chunk, grid, cfg.model)
         # design_tables finds a row's baseline by position: the ops' positions stand in for their ids
         local = dataclasses.replace(chunk, op_id=position.astype(np.int64))

@@ -29,7 +29,6 @@ from pistonnes.io.dataset import SweepFolder
 from pistonnes.io.manifest import Manifest, open_sweep
 from pistonnes.io.parquet import to_arrow
 from pistonnes.io.traces import load_pressure_traces, load_speed_traces
-from pistonnes.model.layout import BASELINE
 from pistonnes.solver.devices import remote_devices, resolve_devices
 from pistonnes.solver.host import available_cores
 from pistonnes.solver.kernel_tuning import resolve_tuning, tuning_metadata
@@ -442,7 +441,8 @@ class _SweepRun:
 
             # each chunk is expanded once and travels with its job to the writer
             chunks = (grid.op_chunk(*span(i, grid.n_ops, size)) for i in spans(grid.n_ops, size))
-            jobs = ((c, Job(build_batch(grid, c, self.plan.drives, BASELINE), solver, BASELINE)) for c in chunks)
+            baseline = self.plan.cfg.model.baseline  # the piston alone, with the config's contact law
+            jobs = ((c, Job(build_batch(grid, c, self.plan.drives, baseline), solver, baseline)) for c in chunks)
             run_chunks(self.runner, jobs, baseline_done, self.window, self.cancelled)
             baselines = pd.concat(frames, ignore_index=True)
             t0 = time.perf_counter()

@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from pistonnes.config import Solver
 from pistonnes.errors import ExecutorError
-from pistonnes.model.layout import BASELINE, Model, as_model
+from pistonnes.model.layout import Model, as_model
 
 if TYPE_CHECKING:
     from pistonnes.kernels import Tuning
@@ -159,8 +159,9 @@ def create_executor(
 
 def warm_kernels(solver: Solver, device: str, model: Model | bool, tuning: Tuning | None = None) -> float:
     """Compile (or load from Warp's kernel cache) the sweep's kernels for ``device`` once,
-    before its chunks start: the 2-DOF baseline's and ``model``'s (a layout.Model, or the
-    older with_absorber flag); returns the seconds it took. Worker processes then load
+    before its chunks start: ``model``'s (a layout.Model, or the older with_absorber
+    flag) and its 2-DOF baseline's (Model.baseline: its contact law); returns the
+    seconds it took. Worker processes then load
     them from the cache."""
     from pistonnes.kernels import Tuning, integrator_kernel, wp
     from pistonnes.solver.runner import REALS
@@ -168,7 +169,8 @@ def warm_kernels(solver: Solver, device: str, model: Model | bool, tuning: Tunin
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
     resolved = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
-    for m in dict.fromkeys((BASELINE, as_model(model))):
+    model = as_model(model)
+    for m in dict.fromkeys((model.baseline, model)):
         wp.load_module(integrator_kernel(real, m, False, resolved, solver.predictor).module, device=device)
     return time.perf_counter() - t0
 
