@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 from pistonnes.config import Solver
 from pistonnes.errors import ExecutorError
-from pistonnes.model.layout import BASELINE, Model
+from pistonnes.model.layout import Model
 
 if TYPE_CHECKING:
     from pistonnes.kernels import Tuning
@@ -152,15 +152,16 @@ def create_executor(
 
 def warm_kernels(solver: Solver, device: str, model: Model, tuning: Tuning | None = None) -> float:
     """Compile (or load from Warp's kernel cache) the sweep's kernels for ``device`` once,
-    before its chunks start: the 2-DOF baseline's and ``model``'s (a layout.Model);
-    returns the seconds it took. Worker processes then load them from the cache."""
+    before its chunks start: ``model``'s (a layout.Model) and its 2-DOF baseline's
+    (Model.baseline: its contact law); returns the seconds it took. Worker processes
+    then load them from the cache."""
     from pistonnes.kernels import Tuning, integrator_kernel, wp
     from pistonnes.solver.runner import REALS
 
     t0 = time.perf_counter()
     real = REALS[solver.precision][0]
     resolved = (tuning or Tuning()).for_device(wp.get_device(device).is_cuda)
-    for m in dict.fromkeys((BASELINE, model)):
+    for m in dict.fromkeys((model.baseline, model)):
         wp.load_module(integrator_kernel(real, m, False, resolved, solver.predictor).module, device=device)
     return time.perf_counter() - t0
 
