@@ -151,7 +151,7 @@ def test_the_entries_name_modules_that_offer_their_protocols():
     try:
         two = Model(absorbers=2, contact=reading.name)
         assert models.contact_columns(two) == (9, 10, 5, 16) == tuple(two.P[n] for n in ("k_lin", "c_lin", "L", "bore"))
-        with pytest.raises(TypeError, match="contact law 'no_kernel': module math has no build"):
+        with pytest.raises(TypeError, match="contact law 'no_kernel': module math lacks build"):
             models.contact_law(Model(contact=broken.name))
         with pytest.raises(ValueError, match="'linear_spring' is registered already"):
             register_contact_law(LINEAR)

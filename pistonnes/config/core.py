@@ -27,16 +27,12 @@ import itertools
 import json
 from dataclasses import dataclass, field
 
+from pistonnes.config import sections
 from pistonnes.config.plots import PlotsSpec
 from pistonnes.config.scenarios import INITIAL_ANGLE
 from pistonnes.config.sections import (
     SECTIONS,
     Absorber,
-    Engine,
-    Piston,
-    Pressure,
-    Solver,
-    Speed,
     absorber_label,
     absorbers_phrase,
     build_absorbers,
@@ -68,13 +64,13 @@ class Config:
     """A whole validated run configuration: the parameter sections, the design space
     (``sweep``, a SweepSpec: empty for one design) and the maps (``plots``, a PlotsSpec)."""
 
-    engine: Engine = field(default_factory=Engine)
-    pressure: Pressure = field(default_factory=Pressure)
-    speed: Speed = field(default_factory=Speed)
-    piston: Piston = field(default_factory=SECTIONS["piston"])  # its contact law's section (config.piston)
+    engine: sections.Engine = field(default_factory=sections.Engine)
+    pressure: sections.Pressure = field(default_factory=sections.Pressure)
+    speed: sections.Speed = field(default_factory=sections.Speed)
+    piston: sections.Piston = field(default_factory=SECTIONS["piston"])  # its contact law's section (config.piston)
     absorber: Absorber = field(default_factory=Absorber)  # the first (or only) absorber
     more_absorbers: tuple[Absorber, ...] = ()  # absorbers 2..n: the [[absorber]] tables after the first
-    solver: Solver = field(default_factory=Solver)
+    solver: sections.Solver = field(default_factory=sections.Solver)
     sweep: SweepSpec = field(default_factory=_no_sweep)
     plots: PlotsSpec = field(default_factory=_no_plots)
     base_dir: str = field(default=".", compare=False)

@@ -13,16 +13,22 @@ from pistonnes.kernels.plugins import AbsorberKernel, ContactFunctions, ContactL
 from pistonnes.model.layout import Model
 
 
+def _kernel_module(entry, protocol, what: str, needs: str):
+    """The kernel module a registry entry names (its ``kernel``), checked against
+    ``protocol``: a TypeError naming ``what`` (e.g. "contact law 'hertz'") and the
+    functions it ``needs`` where it falls short."""
+    module = importlib.import_module(entry.kernel)
+    if not isinstance(module, protocol):
+        raise TypeError(
+            f"{what}: module {entry.kernel} lacks {needs}; expected a module of kernels/plugins.py's {protocol.__name__}"
+        )
+    return module
+
+
 def contact_law(model: Model) -> ContactLawKernel:
     """The kernel module of the model's contact law (its entry's ``kernel``)."""
     law = model.contact_kind
-    module = importlib.import_module(law.kernel)
-    if not isinstance(module, ContactLawKernel):
-        raise TypeError(
-            f"contact law {law.name!r}: module {law.kernel} has no build(real, columns); "
-            "expected a module of kernels/plugins.py's ContactLawKernel"
-        )
-    return module
+    return _kernel_module(law, ContactLawKernel, f"contact law {law.name!r}", "build(real, columns)")
 
 
 def contact_functions(real, model: Model) -> ContactFunctions:
@@ -39,13 +45,9 @@ def contact_functions(real, model: Model) -> ContactFunctions:
 def absorber_type(model: Model) -> AbsorberKernel:
     """The kernel module of the model's absorber type (its entry's ``kernel``)."""
     kind = model.kind
-    module = importlib.import_module(kind.kernel)
-    if not isinstance(module, AbsorberKernel):
-        raise TypeError(
-            f"absorber type {kind.name!r}: module {kind.kernel} lacks structs(real, slots) or build(real, model); "
-            "expected a module of kernels/plugins.py's AbsorberKernel"
-        )
-    return module
+    return _kernel_module(
+        kind, AbsorberKernel, f"absorber type {kind.name!r}", "structs(real, slots) or build(real, model)"
+    )
 
 
 def contact_columns(model: Model) -> tuple[int, ...]:
