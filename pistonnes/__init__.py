@@ -9,7 +9,8 @@ From Python (README, "From Python"):
 
 The public API is re-exported lazily, so that ``import pistonnes`` (and
 ``pistonnes.io``: configs, Parquet, plots) does not load Warp until a run needs it.
-Errors are the typed exceptions of ``pistonnes.errors``, also exported here.
+Errors are the typed exceptions of ``pistonnes.errors``, also exported here. At import
+time this module imports nothing of the package (layer 0 of docs/architecture.md).
 """
 
 __version__ = "0.1.0"

@@ -32,6 +32,9 @@ then takes the device kind as asked ('cuda': a GPU per worker, given by the clus
 instead of looking for it on this machine, and has the workers load the kernels where
 they run, instead of loading them here (no CUDA context on the driver, which may have no
 GPU).
+
+Part of pistonnes.sweep: may import the layers up to pistonnes.solver
+(docs/architecture.md).
 """
 
 from __future__ import annotations
