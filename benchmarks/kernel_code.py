@@ -80,10 +80,15 @@ def builds():
     """(name, kernel, targets) of every kernel fingerprinted."""
     import warp as wp
 
+    import pistonnes
     from pistonnes.kernels import Tuning, integrator_kernel
     from pistonnes.kernels.probe import acceleration_kernel
     from pistonnes.kernels.series import build as series_kernels
-    from pistonnes.model.layout import pendulums
+
+    if (Path(pistonnes.__file__).parent / "model").is_dir():
+        from pistonnes.model.layout import pendulums
+    else:  # a revision before the package's re-layout (issue 29)
+        from pistonnes.layout import pendulums
 
     reals = {"float64": wp.float64, "float32": wp.float32}
     cases = [
