@@ -33,6 +33,11 @@ instead of looking for it on this machine, and has the workers load the kernels 
 they run, instead of loading them here (no CUDA context on the driver, which may have no
 GPU).
 
+An executor that reruns chunks after a worker failure defines ``faults() -> dict``
+(:data:`NO_FAULTS`'s keys: chunks rerun, actors and nodes lost, and which); the sweep
+records it in its summary, its files' metadata and its manifest (``executor_faults``).
+One that defines none has none to report (zeros).
+
 Part of pistonnes.sweep: may import the layers up to pistonnes.solver
 (docs/architecture.md).
 """
@@ -92,6 +97,26 @@ class Executor(Protocol):
         """Release the workers: after every submitted job has run, or, with ``cancel``,
         dropping the jobs not yet started."""
         ...
+
+
+# what an executor reports of its workers' failures (``faults()``): chunks run again after
+# their worker died, workers (Ray actors) dropped for good, nodes gone, and which
+NO_FAULTS: dict = {"reruns": 0, "actors_lost": 0, "nodes_lost": 0, "lost_actors": [], "lost_nodes": []}
+
+
+def executor_faults(executor) -> dict:
+    """``executor``'s faults so far (its ``faults()``, on NO_FAULTS's keys), or NO_FAULTS
+    where it reports none; a report that fails (a lost connection) is the counts known."""
+    report = getattr(executor, "faults", None)
+    faults = {k: (list(v) if isinstance(v, list) else v) for k, v in NO_FAULTS.items()}
+    if report is not None:
+        faults.update({k: v for k, v in report().items() if k in NO_FAULTS})
+    return faults
+
+
+def any_faults(faults: dict | None) -> bool:
+    """Whether an ``executor_faults`` entry records a failure."""
+    return bool(faults) and any(faults.get(k) for k in ("reruns", "actors_lost", "nodes_lost"))
 
 
 def runs_elsewhere(executor) -> bool:
@@ -172,11 +197,14 @@ def warm_kernels(solver: Solver, device: str, model: Model, tuning: Tuning | Non
 __all__ = [
     "DEFAULT_EXECUTOR",
     "EXECUTORS",
+    "NO_FAULTS",
     "Executor",
     "Job",
+    "any_faults",
     "check_executor",
     "create_executor",
     "executor_class",
+    "executor_faults",
     "executor_names",
     "runs_elsewhere",
     "warm_kernels",

@@ -254,6 +254,8 @@ class _Counters:
     reruns: int = 0  # chunks run again after their actor died
     actors_lost: int = 0  # actors dropped for good
     nodes: set = field(default_factory=set)  # nodes whose actors ran a chunk
+    fault_nodes: set = field(default_factory=set)  # nodes where an actor died or was dropped
+    lost_actors: list = field(default_factory=list)  # the dropped ones, in words
 
 
 class RayExecutor:
@@ -460,6 +462,29 @@ class RayExecutor:
         cpus = actors[0].slots if actors else 1
         return f"cpu ({n} Ray actor{'s' if n > 1 else ''} of {cpus} CPU{'s' if cpus > 1 else ''} {where})"
 
+    def faults(self) -> dict:
+        """Chunks rerun, actors dropped, and the nodes where an actor failed that the
+        cluster no longer lists alive (asked of Ray only once a fault happened), for
+        executors.executor_faults."""
+        with self._cond:
+            c = self.counters
+            suspects, lost_actors = set(c.fault_nodes), list(c.lost_actors)
+            reruns, actors_lost = c.reruns, c.actors_lost
+        gone = sorted(suspects - self._alive_nodes()) if suspects else []
+        return {
+            "reruns": reruns,
+            "actors_lost": actors_lost,
+            "nodes_lost": len(gone),
+            "lost_actors": lost_actors,
+            "lost_nodes": [n[:12] for n in gone],
+        }
+
+    def _alive_nodes(self) -> set:
+        try:
+            return {n.get("NodeID") for n in self._ray.nodes() if n.get("Alive")}
+        except Exception:  # the connection lost too: no node can be said gone
+            return set(self.counters.fault_nodes)
+
     def busy_actors(self) -> list[int]:
         """Indices of the actors running a chunk now, the one given a chunk last first."""
         with self._cond:
@@ -550,6 +575,7 @@ class RayExecutor:
             else:
                 self.counters.reruns += 1
                 self._queue.appendleft(item)
+            self.counters.fault_nodes.add(actor.node)
             if actor.handle is not None and actor.probe is None:
                 actor.probe, actor.probe_since = actor.handle.where.remote(), time.monotonic()
             if not self._live():  # the chunk's actor was the last, and was dropped already
@@ -591,6 +617,9 @@ class RayExecutor:
                 pass
             actor.handle, actor.probe = None, None
             self.counters.actors_lost += 1
+            self.counters.fault_nodes.add(actor.node)
+            index = next(i for i, a in enumerate(self.actors) if a is actor)
+            self.counters.lost_actors.append(f"actor {index} (pid {actor.pid} on node {actor.node[:12]})")
             if not self._live():
                 self._fail_all(self._everyone_lost())
             self._cond.notify_all()
