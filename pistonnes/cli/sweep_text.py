@@ -52,6 +52,20 @@ def _maps_line(out: Path, drawn, skipped: bool) -> str:
     return f"  plots:   {out}/plots/"
 
 
+def faults_text(faults: dict | None) -> str | None:
+    """An executor's faults in words ('1 chunk rerun, 1 actor lost (actor 1 (pid 7 on
+    node ab12)), 1 node lost (ab12)'), or None where there were none."""
+    if not faults or not any(faults.get(k) for k in ("reruns", "actors_lost", "nodes_lost")):
+        return None
+    reruns, actors, nodes = (int(faults.get(k, 0)) for k in ("reruns", "actors_lost", "nodes_lost"))
+    parts = [f"{reruns} chunk{'s' * (reruns != 1)} rerun after a worker failure"]
+    which = ", ".join(faults.get("lost_actors") or [])
+    parts.append(f"{actors} actor{'s' * (actors != 1)} lost" + (f" ({which})" if which else ""))
+    which = ", ".join(faults.get("lost_nodes") or [])
+    parts.append(f"{nodes} node{'s' * (nodes != 1)} lost" + (f" ({which})" if which else ""))
+    return ", ".join(parts)
+
+
 def sweep_summary(r, drawn=None, no_plots: bool = False) -> str:
     counts = ", ".join(f"{v:,} {k}" for k, v in sorted(r.status_counts.items(), key=lambda kv: -kv[1]))
     if r.already_complete:
@@ -62,10 +76,12 @@ def sweep_summary(r, drawn=None, no_plots: bool = False) -> str:
         return f"pistonnes sweep: {r.out}/ already holds this config's complete results ({r.n_designs:,} designs: {counts}); {maps}"
     rate = r.designs_run / r.work_s if r.work_s > 0 else float("nan")
     other = r.wall_s - r.work_s - r.plots_s - r.compile_s
+    faults = faults_text(getattr(r, "faults", None))
     lines = [
         f"pistonnes sweep: {r.n_designs:,} design{'s' * (r.n_designs != 1)} at {r.n_ops:,} operating point{'s' * (r.n_ops != 1)} on {r.device} in {r.wall_s:.1f} s",
         f"  speed:   {rate:,.0f} designs/s: {r.designs_run:,} designs integrated and written in {r.work_s:.1f} s (baselines included; kernels {r.integrate_s:.1f} s summed over workers); besides: start-up {max(other, 0.0):.1f} s, kernel compile/load {r.compile_s:.1f} s, maps {r.plots_s:.1f} s",
         f"  status:  {counts}" + (f"; {r.chunks_skipped} chunk(s) already done, resumed" if r.chunks_skipped else ""),
+        *([f"  faults:  {faults}; the dataset is as without them"] if faults else []),
         *([f"  kernel tuning: {r.tuning['spec']}"] if r.tuning.get("spec") else []),
         f"  dataset: {r.out}/designs/ (one row per design), {r.out}/baselines.parquet (one row per operating point)",
         _maps_line(r.out, drawn, no_plots),

@@ -208,7 +208,8 @@ def read_sweep(folder: str | Path) -> pd.DataFrame:
     ``df.attrs["units"]``: each column's unit; ``df.attrs["config"]``: the resolved
     config (a dict that pistonnes.load_config reads back; its [plots] the last run's);
     ``df.attrs["metadata"]``: the rest of the files' ``pistonnes.*`` metadata (config
-    hash, versions, device, precision, axes, tuning). A folder without a pistonnes
+    hash, versions, device, precision, axes, tuning, executor_faults: the manifest's
+    totals where it records them). A folder without a pistonnes
     manifest is refused (NotASweep); an unfinished sweep's table (designs.unfinished/)
     is partial, and a warning (PartialSweepWarning) says so."""
     import warnings
@@ -254,8 +255,17 @@ def _read_listed(sweep: SweepFolder, manifest: dict) -> pd.DataFrame:
         df = pd.DataFrame()
     df.attrs["units"] = meta.pop("units", {})
     df.attrs["config"] = with_plots(meta.pop("config", manifest.get("config", {})), manifest)
-    df.attrs["metadata"] = meta
+    df.attrs["metadata"] = with_faults(meta, manifest)
     return df
+
+
+def with_faults(meta: dict, manifest: dict | None) -> dict:
+    """A dataset's metadata with the executor faults its manifest records (the totals
+    of the run that finished it) in place of the first file's (those before it was
+    written)."""
+    if manifest is not None and "executor_faults" in manifest:
+        meta = {**meta, "executor_faults": manifest["executor_faults"]}
+    return meta
 
 
 def with_plots(config: dict, manifest: dict | None) -> dict:
@@ -304,4 +314,4 @@ def finished_metadata(folder: str | Path) -> dict:
     designs, manifest = finished_designs(folder)
     meta = read_metadata(sorted(designs.glob("*.parquet"))[0])
     meta["config"] = with_plots(meta.get("config", {}), manifest)
-    return meta
+    return with_faults(meta, manifest)

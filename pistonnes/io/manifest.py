@@ -10,7 +10,9 @@ sweep got:
   its files);
 - ``baselines`` (null until baselines.parquet is in place), ``chunks`` (per design chunk
   whose files are in place: its files, rows and status counts), ``complete``,
-  ``status_counts`` and ``device`` once complete;
+  ``status_counts``, ``device`` and ``executor_faults`` (the finishing run's executor:
+  chunks rerun, actors and nodes lost, and which; pistonnes.sweep.executors) once
+  complete;
 - ``tuning``: the kernel tuning of the run that last wrote here (speed only: a resume may
   use another; each Parquet file records the one that computed it);
 - ``plots``: the ``[plots]`` section of the run that last opened the folder, which the
@@ -94,12 +96,14 @@ class Manifest:
         self.data["chunks"][str(chunk)] = record
         self.write()
 
-    def finish(self, device: str) -> dict[str, int]:
+    def finish(self, device: str, faults: dict | None = None) -> dict[str, int]:
         """Every chunk is recorded: designs.unfinished/ becomes designs/, then the
-        manifest says complete (io.dataset)."""
+        manifest says complete (io.dataset), with the executor's ``faults``."""
         self.folder.publish_designs()
         counts = self.status_counts()
         self.data.update(status_counts=counts, complete=True, device=device)
+        if faults is not None:
+            self.data["executor_faults"] = faults
         self.write()
         return counts
 

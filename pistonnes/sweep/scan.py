@@ -40,6 +40,7 @@ from pistonnes.sweep.executors import (
     Job,
     check_executor,
     create_executor,
+    executor_faults,
     runs_elsewhere,
     warm_kernels,
 )
@@ -88,7 +89,9 @@ class SweepResult:
     from the first chunk submitted to the dataset complete, so without start-up, kernel
     compilation and maps), the kernels summed over workers (``integrate_s``), compiling
     or loading them (``compile_s``), writing the Parquet files and the manifest
-    (``write_s``, part of ``work_s``), drawing the maps (``plots_s``)."""
+    (``write_s``, part of ``work_s``), drawing the maps (``plots_s``); ``faults``: the
+    executor's (executors.executor_faults: chunks rerun, actors and nodes lost), also in
+    the manifest and the files' metadata as ``executor_faults``."""
 
     out: Path
     n_designs: int
@@ -107,6 +110,7 @@ class SweepResult:
     work_s: float = 0.0  # integrating and writing, baselines and designs [s], part of wall_s
     designs_run: int = 0  # designs integrated by this run (not those found done)
     write_s: float = 0.0  # writing Parquet files and the manifest [s], part of wall_s
+    faults: dict = field(default_factory=dict)  # the executor's faults (executors.NO_FAULTS's keys)
 
 
 def _metadata(cfg: Config, grid: Grid, device: str, tuning: dict) -> dict:
@@ -376,12 +380,14 @@ class _SweepRun:
                 # a stop that came as the last chunks ran: every chunk is kept, so the
                 # dataset is complete and written so (``best`` reads it); no maps
                 if manifest.chunks_done == manifest.n_chunks:
-                    manifest.finish(runner.description)
+                    manifest.finish(runner.description, executor_faults(runner))
                 raise
-            # every chunk is in: the executor ends while the maps are drawn (a cluster's
-            # disconnect takes a few tenths of a second, a Ray instance's end seconds)
+            # every chunk is in: its faults asked before the executor ends, while the maps
+            # are drawn (a cluster's disconnect takes a few tenths of a second, a Ray
+            # instance's end seconds)
+            faults = executor_faults(runner)
             closing = close_behind(runner) if owned else None
-            counts = manifest.finish(runner.description)
+            counts = manifest.finish(runner.description, faults)
             work_s = time.perf_counter() - t_work
             plots_s = self.draw(draw_plots)
             if closing is not None:
@@ -411,7 +417,13 @@ class _SweepRun:
             work_s=work_s,
             designs_run=manifest.rows_done() - designs_before,
             write_s=self.write_s,
+            faults=faults,
         )
+
+    def file_meta(self) -> dict:
+        """The metadata of a file written now: the run's, and the executor's faults so
+        far (a file written before a fault does not record it; the manifest the totals)."""
+        return {**self.meta, "executor_faults": executor_faults(self.runner)}
 
     def baselines(self, size: int) -> pd.DataFrame:
         """Phase 1: the 2-DOF run of every operating point, written once all are done
@@ -444,8 +456,8 @@ class _SweepRun:
             if replicated:  # before the baselines: a run that finds those done finds these
                 reps = pd.concat(replicate_frames, ignore_index=True)
                 self.base_replicates = reps.sort_values(["op_id", "replicate"], kind="stable", ignore_index=True)
-                self.folder.write_baseline_replicates(to_arrow(self.base_replicates, self.meta, self.units))
-            self.folder.write_baselines(to_arrow(baselines, self.meta, self.units))
+                self.folder.write_baseline_replicates(to_arrow(self.base_replicates, self.file_meta(), self.units))
+            self.folder.write_baselines(to_arrow(baselines, self.file_meta(), self.units))
             self.manifest.record_baselines(len(baselines))
             self.write_s += time.perf_counter() - t0
         return baselines.set_index("op_id", drop=False).sort_index()
@@ -464,10 +476,11 @@ class _SweepRun:
             else:
                 frame = _baseline_rows(grid, chunk, baselines)
             t0 = time.perf_counter()
+            meta = self.file_meta()
             rep_files = []
             if replicates is not None:  # before the designs: a chunk's files are recorded together
-                rep_files = self.folder.write_chunk(k, to_arrow(replicates, self.meta, self.units), "replicates")
-            files = self.folder.write_chunk(k, to_arrow(frame, self.meta, self.units))
+                rep_files = self.folder.write_chunk(k, to_arrow(replicates, meta, self.units), "replicates")
+            files = self.folder.write_chunk(k, to_arrow(frame, meta, self.units))
             status = frame["status"].astype(str).value_counts().to_dict()
             manifest.record_chunk(k, files, len(frame), status, rep_files)
             self.write_s += time.perf_counter() - t0
