@@ -241,7 +241,9 @@ class Worker:
                 "maps_s": result.plots_s,
                 "wall_s": result.wall_s,
             }
-            self.store.finish(job.id, "succeeded", timings=timings, status_counts=result.status_counts)
+            self.store.finish(
+                job.id, "succeeded", timings=timings, status_counts=result.status_counts, faults=result.faults
+            )
         finally:
             with self._lock:
                 self._current = None

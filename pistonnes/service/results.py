@@ -5,6 +5,7 @@ and a name checked against what is in it, so no request reaches a file outside i
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import re
@@ -26,7 +27,8 @@ def _iso(t: float | None) -> str | None:
 
 def status_json(job: JobRow) -> dict:
     """A job's status (GET /api/sweeps/{id}): state, progress, status counts, timings [s],
-    the error of a failed job."""
+    its executor's faults (chunks rerun, actors and nodes lost, and which: zeros for a
+    job without any, {} before it finished), the error of a failed job."""
     total = job.designs_total + job.baselines_total
     fraction = 1.0 if job.state == "succeeded" else ((job.designs_done + job.baselines_done) / total if total else 0.0)
     return {
@@ -45,6 +47,7 @@ def status_json(job: JobRow) -> dict:
         "eta_s": job.eta_s,
         "status_counts": job.status_counts,
         "timings": {k: job.timings.get(k) for k in TIMINGS},
+        "faults": job.faults,
         "error": job.error,
         "cancel_requested": job.cancel_requested,
         "attempts": job.attempts,
@@ -71,11 +74,20 @@ def export_designs(folder: Path, cache: Path) -> Path:
     files = sorted(str(folder / "designs" / f) for c in manifest.get("chunks", {}).values() for f in c["files"])
     schema = pq.read_schema(files[0])
     table = pads.dataset(files, format="parquet", schema=schema).to_table()
-    table = table.sort_by("design_id").replace_schema_metadata(schema.metadata)
+    table = table.sort_by("design_id").replace_schema_metadata(_with_faults(schema.metadata, manifest))
     cache.mkdir(parents=True, exist_ok=True)
     tmp = cache / f".designs.parquet.{os.getpid()}.tmp"
     pq.write_table(table, tmp, compression="zstd")
     os.replace(tmp, out)
+    return out
+
+
+def _with_faults(metadata: dict | None, manifest: dict) -> dict:
+    """A part's schema metadata with the manifest's executor faults (the totals of the
+    run that finished the job) in place of the part's own (those before it was written)."""
+    out = dict(metadata or {})
+    if "executor_faults" in manifest:
+        out[b"pistonnes.executor_faults"] = json.dumps(manifest["executor_faults"], sort_keys=True).encode()
     return out
 
 

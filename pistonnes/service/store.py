@@ -2,7 +2,9 @@
 
 Jobs: one row per submitted sweep, in submission order (``seq``): its owner (a token's
 name), the TOML text and file name it came with, its state (``STATES``), how far it got
-(the last ``SweepProgress``), its timings [s] and, for a failed job, the one-line error.
+(the last ``SweepProgress``), its timings [s], its executor's faults (chunks rerun,
+actors and nodes lost: ``faults``, '{}' until it finished) and, for a failed job, the
+one-line error.
 The results themselves are in ``DIR/jobs/<id>/``, the layout of ``pistonnes sweep``;
 their manifest, not this database, says which chunks are done, so a job taken up again
 after a restart resumes from it.
@@ -21,7 +23,7 @@ import json
 import sqlite3
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 DATABASE = "service.db"
@@ -52,7 +54,8 @@ CREATE TABLE IF NOT EXISTS jobs (
     chunks_resumed INTEGER NOT NULL DEFAULT 0,
     created_at REAL NOT NULL,
     started_at REAL,
-    finished_at REAL
+    finished_at REAL,
+    faults TEXT NOT NULL DEFAULT '{}'
 );
 CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, seq);
 CREATE TABLE IF NOT EXISTS tokens (
@@ -62,6 +65,9 @@ CREATE TABLE IF NOT EXISTS tokens (
     created_at REAL NOT NULL
 );
 """
+
+# columns added after the first release: (name, declaration) for a database made before
+ADDED_COLUMNS = (("faults", "TEXT NOT NULL DEFAULT '{}'"),)
 
 
 @dataclass(frozen=True)
@@ -91,6 +97,7 @@ class JobRow:
     created_at: float
     started_at: float | None
     finished_at: float | None
+    faults: dict = field(default_factory=dict)  # the executor's (pistonnes.sweep.executors.NO_FAULTS)
 
     @classmethod
     def from_sql(cls, row: sqlite3.Row) -> JobRow:
@@ -98,6 +105,7 @@ class JobRow:
         d["cancel_requested"] = bool(d["cancel_requested"])
         d["status_counts"] = json.loads(d["status_counts"])
         d["timings"] = json.loads(d["timings"])
+        d["faults"] = json.loads(d.get("faults") or "{}")
         return cls(**d)
 
 
@@ -117,6 +125,15 @@ class Store:
         self._local = threading.local()
         self.root.mkdir(parents=True, exist_ok=True)
         self._db().executescript(SCHEMA)
+        self._add_columns()
+
+    def _add_columns(self) -> None:
+        """A database made before ADDED_COLUMNS gets them (empty values)."""
+        db = self._db()
+        have = {row["name"] for row in db.execute("PRAGMA table_info(jobs)")}
+        for name, declaration in ADDED_COLUMNS:
+            if name not in have:
+                db.execute(f"ALTER TABLE jobs ADD COLUMN {name} {declaration}")
 
     # ------------------------------------------------------------ connection
     def _db(self) -> sqlite3.Connection:
@@ -238,8 +255,9 @@ class Store:
         error: str | None = None,
         timings: dict | None = None,
         status_counts: dict | None = None,
+        faults: dict | None = None,
     ) -> None:
-        """The job ends in ``state`` (one of FINAL)."""
+        """The job ends in ``state`` (one of FINAL), with its executor's ``faults``."""
         assert state in FINAL, state
         sets = ["state = ?", "finished_at = ?", "eta_s = ?", "error = ?"]
         values: list = [state, time.time(), 0.0 if state == "succeeded" else None, error]
@@ -249,6 +267,9 @@ class Store:
         if status_counts is not None:
             sets.append("status_counts = ?")
             values.append(json.dumps(status_counts, sort_keys=True))
+        if faults is not None:
+            sets.append("faults = ?")
+            values.append(json.dumps(faults, sort_keys=True))
         with self._tx() as db:
             db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*values, job_id))
 

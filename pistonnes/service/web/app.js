@@ -85,6 +85,16 @@ async function refresh() {
   showDetail();
 }
 
+// an executor's faults in words (cli/sweep_text.faults_text), "" where there were none
+function faultsText(f) {
+  if (!f || !(f.reruns || f.actors_lost || f.nodes_lost)) return "";
+  const n = (k, one) => (f[k] || 0) + " " + one + ((f[k] || 0) === 1 ? "" : "s");
+  const which = (list) => (list && list.length ? " (" + list.join(", ") + ")" : "");
+  return "faults: " + n("reruns", "chunk") + " rerun after a worker failure, " +
+    n("actors_lost", "actor") + " lost" + which(f.lost_actors) + ", " +
+    n("nodes_lost", "node") + " lost" + which(f.lost_nodes) + "; the dataset is as without them";
+}
+
 async function showDetail() {
   const job = state.jobs.find((j) => j.id === state.selected);
   $("detail").hidden = !job;
@@ -99,6 +109,7 @@ async function showDetail() {
   $("detail-summary").textContent = job.state + ": " + job.designs_done.toLocaleString("en") + " of " +
     job.designs_total.toLocaleString("en") + " designs" + (counts ? " (" + counts + ")" : "") +
     (t.wall_s !== null && t.wall_s !== undefined ? " in " + t.wall_s.toFixed(1) + " s" : "") + (times ? "; " + times : "");
+  $("detail-faults").textContent = faultsText(job.faults);
   const key = job.id + ":" + job.state;
   if (state.shown === key) return;
   state.shown = key;
