@@ -103,6 +103,7 @@ def main() -> None:
             chunk_size=args.chunk,
         )
         report.update(device=result.device, chunks_run=result.chunks_run, chunks_skipped=result.chunks_skipped)
+        report["faults"] = result.faults
     except PistonnesError as exc:
         report.update(error_type=type(exc).__name__, error=str(exc))
     report["wall_s"] = time.perf_counter() - t0

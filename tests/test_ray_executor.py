@@ -185,6 +185,21 @@ def test_a_chunk_whose_actor_is_killed_runs_again_and_the_dataset_is_unchanged(c
         assert len(running) == 2 and report["killed"][0]["pid"] not in running, report
     assert_same(out, reference)
     assert_each_chunk_once(out, FAULT_CHUNKS)
+    assert_faults_recorded(out, report)
+
+
+def assert_faults_recorded(out: Path, report: dict) -> None:
+    """The executor's counts of the killed actor, as the sweep's result, the manifest and
+    the dataset's metadata give them (no node was lost: the cluster's two are alive)."""
+    faults = report["faults"]
+    assert (faults["reruns"], faults["actors_lost"], faults["nodes_lost"]) == (
+        report["reruns"],
+        report["actors_lost"],
+        0,
+    ), report
+    assert len(faults["lost_actors"]) == report["actors_lost"] and faults["lost_nodes"] == []
+    assert json.loads((out / "manifest.json").read_text())["executor_faults"] == faults
+    assert pistonnes.read_sweep(out).attrs["metadata"]["executor_faults"] == faults
 
 
 def test_with_every_actor_lost_the_sweep_ends_in_one_line_and_resume_completes_it(cluster, faults, tmp_path):
