@@ -144,3 +144,25 @@ def test_the_page_words_a_jobs_faults_as_the_summary_does():
     shown, none, empty = json.loads(out.stdout)
     assert shown == f"faults: {faults_text(faults)}; the dataset is as without them"
     assert none == "" and empty == ""
+
+
+def test_a_database_made_before_the_faults_column_gets_it(tmp_path):
+    """A service database from before ``faults``: opened, its jobs read with {} and a
+    finished job's faults kept."""
+    import sqlite3
+
+    from pistonnes.service.store import DATABASE, SCHEMA, Store
+
+    old = SCHEMA.replace("    finished_at REAL,\n    faults TEXT NOT NULL DEFAULT '{}'\n", "    finished_at REAL\n")
+    assert old != SCHEMA
+    tmp_path.mkdir(exist_ok=True)
+    with sqlite3.connect(tmp_path / DATABASE) as db:
+        db.executescript(old)
+        db.execute(
+            "INSERT INTO jobs (id, owner, name, config, state, designs_total, created_at)"
+            " VALUES ('old', 'alice', 'a.toml', '', 'succeeded', 1, 0.0)"
+        )
+    store = Store(tmp_path)
+    assert store.job("old").faults == {}
+    store.finish("old", "succeeded", faults={**NO_FAULTS, "reruns": 1})
+    assert store.job("old").faults["reruns"] == 1
