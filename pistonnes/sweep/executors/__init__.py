@@ -111,7 +111,9 @@ def executor_faults(executor) -> dict:
     faults = {k: (list(v) if isinstance(v, list) else v) for k, v in NO_FAULTS.items()}
     if report is not None:
         faults.update({k: v for k, v in report().items() if k in NO_FAULTS})
-    return faults
+    # keys in sorted order, as the manifest's JSON holds them: every file's metadata then
+    # writes the entry as a download of the whole dataset does
+    return dict(sorted(faults.items()))
 
 
 def any_faults(faults: dict | None) -> bool:
