@@ -52,11 +52,36 @@ TWO_ABSORBERS = "[[absorber]]\nmass_ratio = 0.0625\n[[absorber]]\nmass_ratio = 0
 OPTIMIZE_HEAD = '[optimize]\nobjectives = ["mean:dV_severity_top"]\n[optimize.variables]\n'
 PRESSURE_TRACE = '[pressure]\nmodel = "trace"\ntrace = "p.csv"\n'
 SPEED_TRACE = '[speed]\nmodel = "trace"\ntrace = "w.csv"\n'
+DEEP_ARRAYS = "[sweep]\nk_t = " + "[" * 400 + "20.0" + "]" * 400 + "\n"  # tomllib alone: a RecursionError
 
 # (case, files, command line after "pistonnes", words the message must hold)
 CASES = [
     ("malformed TOML", {"bad.toml": "[piston\nm_pis = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:1", "malformed TOML"]),
     ("unknown key", {"bad.toml": "[piston]\nmass = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:2", "mass", "unknown key"]),
+    (
+        "arrays nested 400 deep",
+        {"bad.toml": DEEP_ARRAYS},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "k_t = [[[[", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
+    (
+        "inline tables nested 400 deep",
+        {"bad.toml": "[piston]\nm_pis = " + "{a = " * 400 + "1" + "}" * 400 + "\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "m_pis = {a = {a =", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
+    (
+        "dotted keys nested 400 deep",
+        {"bad.toml": "[sweep]\n" + "a." * 400 + "k_t = [20.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml: sweep.a.a.a...", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
+    (
+        "submit of a config nested 400 deep",
+        {"bad.toml": DEEP_ARRAYS},
+        ["submit", "bad.toml"],
+        ["bad.toml:2", "k_t = [[[[", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
     (
         "unknown section",
         {"bad.toml": "[pistons]\nm_pis = 0.3\n"},

@@ -28,7 +28,7 @@ import pistonnes  # noqa: E402
 from pistonnes.service.app import create_app  # noqa: E402
 from pistonnes.service.tokens import add_token  # noqa: E402
 from tests.service_helpers import SMOKE_TEXT, long_sweep, smoke  # noqa: E402
-from tests.test_bad_inputs import run_case  # noqa: E402
+from tests.test_bad_inputs import DEEP_ARRAYS, run_case  # noqa: E402
 
 WAIT_S = 300.0
 
@@ -241,6 +241,7 @@ def test_loopback_is_a_loopback_ip_for_a_client_and_localhost_too_for_an_address
 
 BAD = [
     ("unknown key", "[piston]\nmass = 0.3\n", 422),
+    ("arrays nested 400 deep", DEEP_ARRAYS, 422),
     ("malformed TOML", "[piston\nm_pis = 0.3\n", 422),
     ("sweep axis of an unknown parameter", "[sweep]\nk_zz = [1.0]\n", 422),
     (

@@ -15,6 +15,7 @@ from pathlib import Path
 
 from pistonnes.config import Config, config_from_dict
 from pistonnes.errors import ConfigError
+from pistonnes.io.nesting import check_dict_depth, check_text_depth
 
 DEFAULT_SWEEP = "default_sweep.toml"
 
@@ -91,8 +92,11 @@ def _mixed_absorbers(text: str, where: str) -> ConfigError | None:
 
 
 def parse_toml(text: str, where: str) -> dict:
+    """The TOML text as a dict; ConfigError (FILE:LINE:) if it is malformed or nested
+    deeper than nesting.MAX_DEPTH (checked before tomllib, which recurses, reads it)."""
+    check_text_depth(text, where)
     try:
-        return tomllib.loads(text)
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         mixed = _mixed_absorbers(text, where)
         if mixed is not None:
@@ -104,6 +108,11 @@ def parse_toml(text: str, where: str) -> dict:
             line = int(found.group(1))
         prefix = f"{where}:{line}" if line else where
         raise ConfigError(f"{prefix}: malformed TOML: {msg}") from None
+    try:
+        check_dict_depth(raw)
+    except ConfigError as exc:
+        raise located(exc, text, where) from None
+    return raw
 
 
 def load_config_text(text: str, where: str = "<config>", base_dir: str | Path = ".", source: str = "") -> Config:
