@@ -456,6 +456,12 @@ CASES = [
     ("best of a folder without a dataset", {"empty/x": ""}, ["best", "empty"], ["empty", "no sweep dataset"]),
     ("best, listing no design", {"empty/x": ""}, ["best", "empty", "--n", "0"], ["--n 0", ">= 1"]),
     (
+        "best, listing more designs than a 64-bit integer holds",
+        {"empty/x": ""},
+        ["best", "empty", "--n", "99999999999999999999999"],
+        ["--n 99999999999999999999999", "expected an integer from 1 to 10,000"],
+    ),
+    (
         "unknown executor",
         {},
         ["sweep", "--executor", "cluster"],

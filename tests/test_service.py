@@ -178,7 +178,64 @@ def test_best_lists_ok_significant_designs_best_first(finished):
         assert row["dV"] >= 2 * row["se"] > 0
     bad = svc.get(f"/api/sweeps/{first['id']}/best?metric=loudness")
     assert bad.status_code == 422 and bad.json()["detail"].startswith("metric 'loudness': expected one of")
-    assert svc.get(f"/api/sweeps/{first['id']}/best?n=0").json()["detail"].startswith("n = '0': expected an integer")
+    zero = svc.get(f"/api/sweeps/{first['id']}/best?n=0")
+    assert zero.status_code == 422
+    assert zero.json()["detail"] == "query parameter n = '0': expected greater than or equal to 1"
+    huge = svc.get(f"/api/sweeps/{first['id']}/best?n=99999999999999999999999")  # was an OverflowError, a 500
+    assert huge.status_code == 422
+    assert (
+        huge.json()["detail"] == "query parameter n = '99999999999999999999999': expected less than or equal to 10000"
+    )
+
+
+BAD_QUERIES = [
+    (
+        "GET",
+        "/api/sweeps/x/best?n=99999999999999999999999",
+        "query parameter n = '99999999999999999999999'",
+        "<= 10000",
+    ),
+    ("GET", "/api/sweeps/x/best?n=-1", "query parameter n = '-1'", "greater than or equal to 1"),
+    ("GET", "/api/sweeps/x/best?n=three", "query parameter n = 'three'", "a valid integer"),
+    ("GET", "/api/sweeps/x/best?n=1e400", "query parameter n = '1e400'", "a valid integer"),
+    ("GET", "/api/sweeps/x/best?metric=../../x", "query parameter metric = '../../x'", "match pattern"),
+    ("GET", "/api/sweeps/x/best?metric=" + "a" * 100, "query parameter metric = 'aaaa", "at most 64 characters"),
+    ("POST", "/api/sweeps?name=" + "n" * 2000, "query parameter name = 'nnnn", "at most 1000 characters"),
+]
+
+
+@pytest.mark.parametrize("method, path, start, words", BAD_QUERIES, ids=[q[1][:60] for q in BAD_QUERIES])
+def test_a_query_parameter_out_of_its_bounds_is_422_with_one_line(tmp_path, method, path, start, words):
+    with Service(tmp_path / "svc") as svc:
+        r = svc.client.request(method, path, headers=svc.headers["alice"], content=b"[sweep]\nk_t = [20.0]\n")
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert detail.startswith(start) and words.replace("<= ", "less than or equal to ") in detail, detail
+        assert "\n" not in detail and len(detail) < 200, detail
+        assert svc.get("/api/sweeps").json()["sweeps"] == []
+
+
+def test_every_query_parameter_has_its_schema_on_the_openapi_page(tmp_path):
+    """Each route's query parameters are declared (FastAPI's Query), with their bounds."""
+    with Service(tmp_path / "svc") as svc:
+        spec = svc.client.get("/openapi.json").json()
+    query = {
+        (path, method, p["name"]): p["schema"]
+        for path, methods in spec["paths"].items()
+        for method, op in methods.items()
+        for p in op.get("parameters", [])
+        if p["in"] == "query"
+    }
+    assert set(query) == {
+        ("/api/sweeps", "post", "name"),
+        ("/api/sweeps/{job_id}/best", "get", "metric"),
+        ("/api/sweeps/{job_id}/best", "get", "n"),
+    }
+    n = query["/api/sweeps/{job_id}/best", "get", "n"]
+    assert (n["type"], n["minimum"], n["maximum"], n["default"]) == ("integer", 1, 10000, 3)
+    metric = query["/api/sweeps/{job_id}/best", "get", "metric"]
+    assert metric["maxLength"] == 64 and metric["pattern"] == "^[A-Za-z0-9_]+$"
+    assert query["/api/sweeps", "post", "name"]["maxLength"] == 1000
 
 
 def test_maps_are_listed_and_served_and_no_name_reaches_outside_the_job(finished):
@@ -426,3 +483,4 @@ def test_at_start_up_a_job_a_dead_server_left_running_goes_back_to_its_place_in_
     assert states == {"a-running": "queued", "b-cancelling": "cancelled", "c-queued": "queued", "d-done": "succeeded"}
     again = store.take_next()
     assert again.id == "a-running" and again.attempts == 2, "first in first out: it was submitted first"
+

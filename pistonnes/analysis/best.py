@@ -36,6 +36,7 @@ import pandas as pd
 
 from pistonnes.analysis.table_rows import DatasetRows, FrameRows
 from pistonnes.config import value_in_dict
+from pistonnes.config.plots import MAX_BEST_N
 from pistonnes.errors import QueryError
 from pistonnes.io.dataset import finished_designs, finished_metadata
 from pistonnes.model.display import display, number, parameter_decimals, shown, value_se
@@ -176,6 +177,8 @@ def best_designs(
         raise QueryError(f"metric {metric!r}: expected one of {', '.join(CRITERIA)}")
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise QueryError(f"n = {n}: expected an integer >= 1 (designs listed per operating point)")
+    if n > MAX_BEST_N:
+        raise QueryError(f"n = {n}: expected an integer from 1 to {MAX_BEST_N:,} (designs listed per operating point)")
     rows = designs if isinstance(designs, FrameRows) else FrameRows(designs)
     dv = f"dV_{metric}"
     if dv not in rows.names:

@@ -20,6 +20,7 @@ from pistonnes import __version__
 from pistonnes.cli.executor_flags import add_executor_flags, executor_options
 from pistonnes.cli.options import check_output_dir, tuning_from_environment
 from pistonnes.cli.sweep_text import stopped_text, sweep_summary
+from pistonnes.config.plots import MAX_BEST_N
 from pistonnes.errors import (
     ChunkSizeMismatch,
     ConfigMismatch,
@@ -458,6 +459,8 @@ def main(argv: list[str] | None = None) -> int:
         value = getattr(args, flag, None)
         if value is not None and value < 1:
             parser.error(f"--{flag.replace('_', '-')} {value}: expected an integer >= 1")
+    if getattr(args, "n", None) is not None and args.n > MAX_BEST_N:
+        parser.error(f"--n {args.n}: expected an integer from 1 to {MAX_BEST_N:,} (designs listed per operating point)")
     if getattr(args, "device", None) is not None:
         from pistonnes.config import device_name
 

@@ -21,6 +21,7 @@ from pistonnes.errors import ConfigError, shown
 from pistonnes.model.metrics import criteria
 
 CRITERIA = criteria()  # the metrics table's (pistonnes.model.metrics): those with an improvement dV_
+MAX_BEST_N = 10_000  # designs listed per operating point, at most (pistonnes best --n, GET .../best?n=)
 PREFERRED_MAPS = (("k_t", "c_t"), ("k_t", "speed_rpm"), ("c_t", "speed_rpm"))
 SPEED = "speed_rpm"  # drawn once per value when a map neither shows nor slices it
 PLOT_KEYS = ("maps", "slice", "metrics")

@@ -26,7 +26,7 @@ from pistonnes.errors import ConfigError, OutputError, PistonnesError, QueryErro
 from pistonnes.io import pid_lock
 from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS, Worker
 from pistonnes.service.loopback import listens_on_loopback
-from pistonnes.service.routes import ROUTES, service_error_status
+from pistonnes.service.routes import ROUTES, service_error_status, validation_detail
 from pistonnes.service.store import Store
 
 DEFAULT_ROOT = Path("results") / "service"
@@ -92,9 +92,7 @@ def create_app(
 
     @app.exception_handler(RequestValidationError)
     async def invalid(request: Request, exc: RequestValidationError):
-        first = exc.errors()[0] if exc.errors() else {}
-        where = ".".join(str(p) for p in first.get("loc", ()))
-        return JSONResponse({"detail": f"{where}: {first.get('msg', 'invalid request')}"}, status_code=422)
+        return JSONResponse({"detail": validation_detail(exc.errors())}, status_code=422)
 
     return app
 

@@ -15,11 +15,12 @@ import shutil
 from dataclasses import dataclass
 from importlib import resources
 
-from fastapi import HTTPException, Request
+from fastapi import HTTPException, Query, Request
 from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response, StreamingResponse
 from starlette.concurrency import run_in_threadpool
 
 from pistonnes import __version__
+from pistonnes.config.plots import MAX_BEST_N
 from pistonnes.errors import ServiceError
 from pistonnes.service.jobs import check_submission, job_folder, new_job_id
 from pistonnes.service.loopback import is_loopback_address
@@ -31,6 +32,7 @@ from pistonnes.service.tokens import authenticate
 # job thread's writes) are quicker on the event loop than a hop to the thread pool, and
 # most of the load is theirs. Routes that read files run in the thread pool.
 EVENT_POLL_S = 0.25  # how often an event stream looks for progress [s]
+MAX_NAME_CHARS = 1000  # of ?name= as sent (what is kept: the first 100 characters of its file name)
 HEARTBEAT_S = 15.0  # a comment line this often keeps proxies from closing a quiet stream [s]
 
 
@@ -105,11 +107,23 @@ def metrics(request: Request):
     return PlainTextResponse("\n".join(lines) + "\n", media_type="text/plain; version=0.0.4")
 
 
-async def submit(request: Request):
+NAME_QUERY = Query(
+    "config.toml", max_length=MAX_NAME_CHARS, description="the file the config came from, named in its errors"
+)
+METRIC_QUERY = Query(
+    "severity_top",
+    min_length=1,
+    max_length=64,
+    pattern=r"^[A-Za-z0-9_]+$",
+    description="the criterion that ranks the designs (severity_top or dV_severity_top, ...)",
+)
+N_QUERY = Query(3, ge=1, le=MAX_BEST_N, description="designs listed per operating point")
+
+
+async def submit(request: Request, name: str = NAME_QUERY):
     """POST /api/sweeps: the body is a TOML config; ``?name=`` the file it came from."""
     who = await run_in_threadpool(_caller, request)
     body = await request.body()
-    name = request.query_params.get("name") or "config.toml"
     name = name.replace("\\", "/").rsplit("/", 1)[-1][:100] or "config.toml"
     svc = _service(request)
     sub = await run_in_threadpool(check_submission, body, name, svc.max_designs, svc.traces)
@@ -192,19 +206,11 @@ def baselines_parquet(request: Request, job_id: str):
     return FileResponse(path, media_type="application/vnd.apache.parquet", filename=f"{job_id}-baselines.parquet")
 
 
-def best(request: Request, job_id: str):
+def best(request: Request, job_id: str, metric: str = METRIC_QUERY, n: int = N_QUERY):
     """?metric=severity_top (or dV_severity_top) & n=3: the best designs, best first."""
     job = _job(request, job_id)
     _finished(job)
-    metric = request.query_params.get("metric", "severity_top").removeprefix("dV_")
-    raw_n = request.query_params.get("n", "3")
-    try:
-        n = int(raw_n)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise HTTPException(422, f"n = {raw_n!r}: expected an integer >= 1 (designs listed per operating point)")
-    return best_json(job_folder(_service(request).root, job_id), metric, n)
+    return best_json(job_folder(_service(request).root, job_id), metric.removeprefix("dV_"), n)
 
 
 def plots(request: Request, job_id: str):
@@ -255,3 +261,21 @@ ROUTES = [
 
 def service_error_status(exc: ServiceError) -> int:
     return exc.status or 422
+
+
+def validation_detail(errors: list[dict]) -> str:
+    """A request FastAPI refused (a query parameter out of its bounds, say) in one line:
+    the parameter, the value sent and what was expected."""
+    first = errors[0] if errors else {}
+    loc = [str(p) for p in first.get("loc", ())]
+    where = f"{loc[0]} parameter {'.'.join(loc[1:])}" if len(loc) > 1 else ".".join(loc) or "the request"
+    msg = (
+        str(first.get("msg", "invalid request"))
+        .replace("Input should be", "expected")
+        .replace("String should", "expected it to")
+    )
+    if "input" not in first or first.get("type") == "missing":
+        return f"{where}: {msg}"
+    value = str(first["input"])
+    shown = value if len(value) <= 60 else value[:57] + "..."
+    return f"{where} = {shown!r}: {msg}"
