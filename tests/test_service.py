@@ -484,3 +484,44 @@ def test_at_start_up_a_job_a_dead_server_left_running_goes_back_to_its_place_in_
     again = store.take_next()
     assert again.id == "a-running" and again.attempts == 2, "first in first out: it was submitted first"
 
+
+def test_sixteen_first_downloads_at_once_all_get_the_same_whole_export(tmp_path):
+    """Each first download writes the export under a temporary name of its own, then
+    renames it into place: none fails, none reads a file another is still writing."""
+    import numpy as np
+    import pyarrow as pa
+
+    from pistonnes.service.results import export_designs
+
+    folder, cache = tmp_path / "job", tmp_path / "cache"
+    (folder / "designs").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    chunks = {}
+    for part in range(4):  # 4 x 100,000 rows: a write long enough for the threads to overlap
+        ids = np.arange(part, 400_000, 4)
+        table = pa.table({"design_id": ids, "x": rng.random(ids.size), "y": rng.random(ids.size)})
+        pq.write_table(table, folder / "designs" / f"part-{part}.parquet")
+        chunks[str(part)] = {"files": [f"part-{part}.parquet"]}
+    (folder / "manifest.json").write_text(json.dumps({"chunks": chunks}))
+    barrier = threading.Barrier(16)
+    results: list = [None] * 16
+
+    def download(i: int) -> None:
+        barrier.wait()
+        try:
+            path = export_designs(folder, cache)
+            results[i] = path.read_bytes()
+        except Exception as exc:  # noqa: BLE001 (the test reports it)
+            results[i] = exc
+
+    threads = [threading.Thread(target=download, args=(i,)) for i in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not [r for r in results if not isinstance(r, bytes)], results
+    table = pq.read_table(io.BytesIO(results[0]))
+    assert table.column("design_id").to_pylist() == list(range(400_000))
+    for body in results[1:]:
+        assert pq.read_table(io.BytesIO(body)).equals(table)
+    assert sorted(p.name for p in cache.iterdir()) == ["designs.parquet"], "no temporary file left"

@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 import re
+import tempfile
 from pathlib import Path
 
 from pistonnes.service.store import JobRow
@@ -58,7 +59,9 @@ def status_json(job: JobRow) -> dict:
 def export_designs(folder: Path, cache: Path) -> Path:
     """The whole designs dataset of a finished job as one Parquet file, in design_id
     order, its schema metadata (units, config, versions) and field metadata kept;
-    written once into ``cache`` (atomically) and reused."""
+    written into ``cache`` under a temporary name of its own and renamed into place, so
+    that first downloads at the same time each write a whole file and all send one; then
+    reused."""
     import pyarrow.dataset as pads
     import pyarrow.parquet as pq
 
@@ -73,9 +76,14 @@ def export_designs(folder: Path, cache: Path) -> Path:
     table = pads.dataset(files, format="parquet", schema=schema).to_table()
     table = table.sort_by("design_id").replace_schema_metadata(schema.metadata)
     cache.mkdir(parents=True, exist_ok=True)
-    tmp = cache / f".designs.parquet.{os.getpid()}.tmp"
-    pq.write_table(table, tmp, compression="zstd")
-    os.replace(tmp, out)
+    fd, tmp = tempfile.mkstemp(prefix=".designs.parquet.", suffix=".tmp", dir=cache)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            pq.write_table(table, f, compression="zstd")
+        os.replace(tmp, out)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
     return out
 
 
