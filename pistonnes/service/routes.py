@@ -22,7 +22,7 @@ from starlette.concurrency import run_in_threadpool
 from pistonnes import __version__
 from pistonnes.config.plots import MAX_BEST_N
 from pistonnes.errors import ServiceError
-from pistonnes.service.jobs import check_submission, job_folder, new_job_id
+from pistonnes.service.jobs import MAX_CONFIG_BYTES, check_submission, job_folder, new_job_id
 from pistonnes.service.loopback import is_loopback_address
 from pistonnes.service.results import best_json, export_designs, plot_names, plot_path, status_json
 from pistonnes.service.store import FINAL, STATES, JobRow
@@ -107,6 +107,26 @@ def metrics(request: Request):
     return PlainTextResponse("\n".join(lines) + "\n", media_type="text/plain; version=0.0.4")
 
 
+def _too_large(size: str) -> ServiceError:
+    return ServiceError(f"the config is {size}; expected at most {MAX_CONFIG_BYTES:,} (a TOML config)", 413)
+
+
+async def read_config_body(request: Request) -> bytes:
+    """The request's body, refused (413) as soon as it is known to be over
+    MAX_CONFIG_BYTES: a declared Content-Length before a byte of the body is read, a
+    chunked body once it passes the limit (what was read is at most the limit and one
+    chunk, never the whole of a large upload)."""
+    declared = request.headers.get("content-length", "")
+    if declared.isdigit() and int(declared) > MAX_CONFIG_BYTES:
+        raise _too_large(f"{int(declared):,} bytes")
+    body = bytearray()
+    async for chunk in request.stream():
+        body += chunk
+        if len(body) > MAX_CONFIG_BYTES:
+            raise _too_large(f"over {MAX_CONFIG_BYTES:,} bytes ({len(body):,} read when it was cut off)")
+    return bytes(body)
+
+
 NAME_QUERY = Query(
     "config.toml", max_length=MAX_NAME_CHARS, description="the file the config came from, named in its errors"
 )
@@ -123,7 +143,7 @@ N_QUERY = Query(3, ge=1, le=MAX_BEST_N, description="designs listed per operatin
 async def submit(request: Request, name: str = NAME_QUERY):
     """POST /api/sweeps: the body is a TOML config; ``?name=`` the file it came from."""
     who = await run_in_threadpool(_caller, request)
-    body = await request.body()
+    body = await read_config_body(request)
     name = name.replace("\\", "/").rsplit("/", 1)[-1][:100] or "config.toml"
     svc = _service(request)
     sub = await run_in_threadpool(check_submission, body, name, svc.max_designs, svc.traces)
