@@ -530,6 +530,12 @@ CASES = [
     ),
     ("submit of a bad config", {"bad.toml": "[piston]\nmass = 0.3\n"}, ["submit", "bad.toml"], ["bad.toml:2", "mass"]),
     (
+        "submit of a config over 1 MiB",
+        {"big.toml": "# " + "x" * (1 << 20) + "\n"},
+        ["submit", "big.toml"],
+        ["the config is 1,048,579 bytes; expected at most 1,048,576 (a TOML config)"],
+    ),
+    (
         "submit without a token",
         {"ok.toml": "[sweep]\nk_t = [20.0]\n"},
         ["submit", "ok.toml", "--server", "http://127.0.0.1:9"],

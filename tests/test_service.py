@@ -460,11 +460,14 @@ def test_importing_the_app_loads_neither_warp_nor_matplotlib():
     assert out.stdout.strip() == "[]"
 
 
-def test_a_body_over_a_megabyte_is_413(tmp_path):
+def test_a_body_over_a_megabyte_is_413_with_the_command_lines_line(tmp_path):
+    text = "# " + "x" * (1 << 20) + "\n"
     with Service(tmp_path / "svc") as svc:
-        r = svc.submit("# " + "x" * (1 << 20) + "\n")
+        r = svc.submit(text)
         assert r.status_code == 413 and r.json()["detail"].startswith("the config is 1,048,579 bytes; expected at most")
         assert svc.get("/api/sweeps").json()["sweeps"] == []
+    rc, err, _ = run_case(tmp_path, {"big.toml": text}, ["submit", "big.toml"])
+    assert rc == 2 and r.json()["detail"] == err.strip().removeprefix("pistonnes: error: ")
 
 
 def test_at_start_up_a_job_a_dead_server_left_running_goes_back_to_its_place_in_the_queue(tmp_path):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pistonnes.cli.executor_flags import add_executor_flags, executor_options
 from pistonnes.errors import ServiceError
-from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS
+from pistonnes.service.jobs import DEFAULT_MAX_DESIGNS, MAX_CONFIG_BYTES
 
 TOKEN_VARIABLE = "PISTONNES_TOKEN"
 SERVER_VARIABLE = "PISTONNES_SERVER"
@@ -160,6 +160,9 @@ def cmd_submit(args) -> int:
     from pistonnes.io.config import load_config_file
 
     path = Path(args.config)
+    size = path.stat().st_size if path.is_file() else 0
+    if size > MAX_CONFIG_BYTES:  # the server's line, without sending it
+        raise ServiceError(f"the config is {size:,} bytes; expected at most {MAX_CONFIG_BYTES:,} (a TOML config)")
     load_config_file(path)  # the command line's own check, file and line, before anything is sent
     client = _client(args)
     job = client.submit(path.read_text(), name=path.name)
