@@ -126,6 +126,18 @@ CASES = [
     ("zero step", {"bad.toml": "[solver]\ndt = 0.0\n"}, ["run", "bad.toml"], ["dt", "0.0", "> 0", "(s)"]),
     ("step too coarse", {"bad.toml": "[solver]\ndt = 0.01\n"}, ["run", "bad.toml"], ["dt", "0.01", "< 0.001"]),
     (
+        "integer beyond 32 bits",
+        {"bad.toml": "[solver]\nhistory_stride = 1000000000000000000000000000000\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "history_stride = 1000000000000000000000000000000", "to 2,147,483,647 (32 bits)"],
+    ),
+    (
+        "more engine cycles than a design may run",
+        {"bad.toml": "[solver]\neval_cycles = 200000\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "eval_cycles = 200000", "200,150 engine cycles", "at most 100,000"],
+    ),
+    (
         "zero evaluation cycles",
         {"bad.toml": "[solver]\neval_cycles = 0\n"},
         ["run", "bad.toml"],

@@ -299,6 +299,7 @@ def test_loopback_is_a_loopback_ip_for_a_client_and_localhost_too_for_an_address
 BAD = [
     ("unknown key", "[piston]\nmass = 0.3\n", 422),
     ("arrays nested 400 deep", DEEP_ARRAYS, 422),
+    ("integer beyond 32 bits", "[solver]\neval_cycles = 1000000000000000000000000000000\n[sweep]\nk_t = [20.0]\n", 422),
     ("malformed TOML", "[piston\nm_pis = 0.3\n", 422),
     ("sweep axis of an unknown parameter", "[sweep]\nk_zz = [1.0]\n", 422),
     (

@@ -48,6 +48,8 @@ from pistonnes.config.sweep import MAX_AXIS_VALUES, SweepSpec, count_text
 from pistonnes.errors import ConfigError, shown
 from pistonnes.model.layout import Model
 
+MAX_CYCLES = 100_000  # engine cycles a design may run (warm-up and evaluation): over an hour of engine time
+
 
 def _no_sweep() -> SweepSpec:  # the spec modules import this one
 
@@ -246,6 +248,12 @@ def check_config(cfg: Config) -> None:
         raise ConfigError(
             f"[solver] max_warmup_cycles = {sv.max_warmup_cycles}: expected at least warmup_cycles = {sv.warmup_cycles}",
             key="solver.max_warmup_cycles",
+        )
+    if sv.max_cycles > MAX_CYCLES:
+        raise ConfigError(
+            f"[solver] eval_cycles = {sv.eval_cycles}: max_warmup_cycles + eval_cycles = {sv.max_cycles:,} engine cycles; "
+            f"expected at most {MAX_CYCLES:,} a design",
+            key="solver.eval_cycles",
         )
     if p.a > p.L:
         raise ConfigError(

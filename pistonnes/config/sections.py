@@ -32,6 +32,8 @@ from pistonnes.model.parameters import (  # noqa: F401 (the checks of every key,
     positive,
 )
 
+MAX_INT = 2**31 - 1  # every integer key fits 32 bits (no OverflowError where it reaches numpy or a kernel)
+
 # --------------------------------------------------------------------------- checks
 # A check takes a value and returns None when it is admissible, else the phrase that
 # completes "expected ..." (pistonnes.model.parameters holds the numeric ones, which
@@ -422,6 +424,10 @@ def coerce(section: str, f: dataclasses.Field, value):
     elif kind is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{name}: expected an integer", key=f"{section}.{f.name}")
+        if not -MAX_INT - 1 <= value <= MAX_INT:  # it reaches the kernels and numpy as a 32-bit integer
+            raise ConfigError(
+                f"{name}: expected an integer from {-MAX_INT - 1:,} to {MAX_INT:,} (32 bits)", key=f"{section}.{f.name}"
+            )
     elif kind is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{name}: expected true or false", key=f"{section}.{f.name}")
