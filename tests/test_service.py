@@ -201,6 +201,7 @@ BAD_QUERIES = [
     ("GET", "/api/sweeps/x/best?metric=../../x", "query parameter metric = '../../x'", "match pattern"),
     ("GET", "/api/sweeps/x/best?metric=" + "a" * 100, "query parameter metric = 'aaaa", "at most 64 characters"),
     ("POST", "/api/sweeps?name=" + "n" * 2000, "query parameter name = 'nnnn", "at most 1000 characters"),
+    ("POST", "/api/sweeps?name=a%0Ab.toml", "query parameter name = 'a\\nb.toml'", "match pattern"),
 ]
 
 

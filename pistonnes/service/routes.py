@@ -128,7 +128,10 @@ async def read_config_body(request: Request) -> bytes:
 
 
 NAME_QUERY = Query(
-    "config.toml", max_length=MAX_NAME_CHARS, description="the file the config came from, named in its errors"
+    "config.toml",
+    max_length=MAX_NAME_CHARS,
+    pattern=r"^[^\x00-\x1f\x7f]*$",  # no control characters: it starts the one-line errors
+    description="the file the config came from, named in its errors",
 )
 METRIC_QUERY = Query(
     "severity_top",
