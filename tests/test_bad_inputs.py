@@ -52,11 +52,36 @@ TWO_ABSORBERS = "[[absorber]]\nmass_ratio = 0.0625\n[[absorber]]\nmass_ratio = 0
 OPTIMIZE_HEAD = '[optimize]\nobjectives = ["mean:dV_severity_top"]\n[optimize.variables]\n'
 PRESSURE_TRACE = '[pressure]\nmodel = "trace"\ntrace = "p.csv"\n'
 SPEED_TRACE = '[speed]\nmodel = "trace"\ntrace = "w.csv"\n'
+DEEP_ARRAYS = "[sweep]\nk_t = " + "[" * 400 + "20.0" + "]" * 400 + "\n"  # tomllib alone: a RecursionError
 
 # (case, files, command line after "pistonnes", words the message must hold)
 CASES = [
     ("malformed TOML", {"bad.toml": "[piston\nm_pis = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:1", "malformed TOML"]),
     ("unknown key", {"bad.toml": "[piston]\nmass = 0.3\n"}, ["run", "bad.toml"], ["bad.toml:2", "mass", "unknown key"]),
+    (
+        "arrays nested 400 deep",
+        {"bad.toml": DEEP_ARRAYS},
+        ["sweep", "bad.toml"],
+        ["bad.toml:2", "k_t = [[[[", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
+    (
+        "inline tables nested 400 deep",
+        {"bad.toml": "[piston]\nm_pis = " + "{a = " * 400 + "1" + "}" * 400 + "\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "m_pis = {a = {a =", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
+    (
+        "dotted keys nested 400 deep",
+        {"bad.toml": "[sweep]\n" + "a." * 400 + "k_t = [20.0]\n"},
+        ["sweep", "bad.toml"],
+        ["bad.toml: sweep.a.a.a...", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
+    (
+        "submit of a config nested 400 deep",
+        {"bad.toml": DEEP_ARRAYS},
+        ["submit", "bad.toml"],
+        ["bad.toml:2", "k_t = [[[[", "nested more than 32 deep", "expected at most 32 levels"],
+    ),
     (
         "unknown section",
         {"bad.toml": "[pistons]\nm_pis = 0.3\n"},
@@ -100,6 +125,18 @@ CASES = [
     ("zero clearance", {"bad.toml": "[piston]\nclearance = 0.0\n"}, ["run", "bad.toml"], ["clearance", "0.0", "> 0"]),
     ("zero step", {"bad.toml": "[solver]\ndt = 0.0\n"}, ["run", "bad.toml"], ["dt", "0.0", "> 0", "(s)"]),
     ("step too coarse", {"bad.toml": "[solver]\ndt = 0.01\n"}, ["run", "bad.toml"], ["dt", "0.01", "< 0.001"]),
+    (
+        "integer beyond 32 bits",
+        {"bad.toml": "[solver]\nhistory_stride = 1000000000000000000000000000000\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "history_stride = 1000000000000000000000000000000", "to 2,147,483,647 (32 bits)"],
+    ),
+    (
+        "more engine cycles than a design may run",
+        {"bad.toml": "[solver]\neval_cycles = 200000\n"},
+        ["run", "bad.toml"],
+        ["bad.toml:2", "eval_cycles = 200000", "200,150 engine cycles", "at most 100,000"],
+    ),
     (
         "zero evaluation cycles",
         {"bad.toml": "[solver]\neval_cycles = 0\n"},
@@ -431,6 +468,12 @@ CASES = [
     ("best of a folder without a dataset", {"empty/x": ""}, ["best", "empty"], ["empty", "no sweep dataset"]),
     ("best, listing no design", {"empty/x": ""}, ["best", "empty", "--n", "0"], ["--n 0", ">= 1"]),
     (
+        "best, listing more designs than a 64-bit integer holds",
+        {"empty/x": ""},
+        ["best", "empty", "--n", "99999999999999999999999"],
+        ["--n 99999999999999999999999", "expected an integer from 1 to 10,000"],
+    ),
+    (
         "unknown executor",
         {},
         ["sweep", "--executor", "cluster"],
@@ -498,6 +541,12 @@ CASES = [
         ["--root 'out'", "no service.db", "pistonnes serve"],
     ),
     ("submit of a bad config", {"bad.toml": "[piston]\nmass = 0.3\n"}, ["submit", "bad.toml"], ["bad.toml:2", "mass"]),
+    (
+        "submit of a config over 1 MiB",
+        {"big.toml": "# " + "x" * (1 << 20) + "\n"},
+        ["submit", "big.toml"],
+        ["the config is 1,048,579 bytes; expected at most 1,048,576 (a TOML config)"],
+    ),
     (
         "submit without a token",
         {"ok.toml": "[sweep]\nk_t = [20.0]\n"},

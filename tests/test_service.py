@@ -28,7 +28,7 @@ import pistonnes  # noqa: E402
 from pistonnes.service.app import create_app  # noqa: E402
 from pistonnes.service.tokens import add_token  # noqa: E402
 from tests.service_helpers import SMOKE_TEXT, long_sweep, smoke  # noqa: E402
-from tests.test_bad_inputs import run_case  # noqa: E402
+from tests.test_bad_inputs import DEEP_ARRAYS, run_case  # noqa: E402
 
 WAIT_S = 300.0
 
@@ -178,7 +178,65 @@ def test_best_lists_ok_significant_designs_best_first(finished):
         assert row["dV"] >= 2 * row["se"] > 0
     bad = svc.get(f"/api/sweeps/{first['id']}/best?metric=loudness")
     assert bad.status_code == 422 and bad.json()["detail"].startswith("metric 'loudness': expected one of")
-    assert svc.get(f"/api/sweeps/{first['id']}/best?n=0").json()["detail"].startswith("n = '0': expected an integer")
+    zero = svc.get(f"/api/sweeps/{first['id']}/best?n=0")
+    assert zero.status_code == 422
+    assert zero.json()["detail"] == "query parameter n = '0': expected greater than or equal to 1"
+    huge = svc.get(f"/api/sweeps/{first['id']}/best?n=99999999999999999999999")  # was an OverflowError, a 500
+    assert huge.status_code == 422
+    assert (
+        huge.json()["detail"] == "query parameter n = '99999999999999999999999': expected less than or equal to 10000"
+    )
+
+
+BAD_QUERIES = [
+    (
+        "GET",
+        "/api/sweeps/x/best?n=99999999999999999999999",
+        "query parameter n = '99999999999999999999999'",
+        "<= 10000",
+    ),
+    ("GET", "/api/sweeps/x/best?n=-1", "query parameter n = '-1'", "greater than or equal to 1"),
+    ("GET", "/api/sweeps/x/best?n=three", "query parameter n = 'three'", "a valid integer"),
+    ("GET", "/api/sweeps/x/best?n=1e400", "query parameter n = '1e400'", "a valid integer"),
+    ("GET", "/api/sweeps/x/best?metric=../../x", "query parameter metric = '../../x'", "match pattern"),
+    ("GET", "/api/sweeps/x/best?metric=" + "a" * 100, "query parameter metric = 'aaaa", "at most 64 characters"),
+    ("POST", "/api/sweeps?name=" + "n" * 2000, "query parameter name = 'nnnn", "at most 1000 characters"),
+    ("POST", "/api/sweeps?name=a%0Ab.toml", "query parameter name = 'a\\nb.toml'", "match pattern"),
+]
+
+
+@pytest.mark.parametrize("method, path, start, words", BAD_QUERIES, ids=[q[1][:60] for q in BAD_QUERIES])
+def test_a_query_parameter_out_of_its_bounds_is_422_with_one_line(tmp_path, method, path, start, words):
+    with Service(tmp_path / "svc") as svc:
+        r = svc.client.request(method, path, headers=svc.headers["alice"], content=b"[sweep]\nk_t = [20.0]\n")
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert detail.startswith(start) and words.replace("<= ", "less than or equal to ") in detail, detail
+        assert "\n" not in detail and len(detail) < 200, detail
+        assert svc.get("/api/sweeps").json()["sweeps"] == []
+
+
+def test_every_query_parameter_has_its_schema_on_the_openapi_page(tmp_path):
+    """Each route's query parameters are declared (FastAPI's Query), with their bounds."""
+    with Service(tmp_path / "svc") as svc:
+        spec = svc.client.get("/openapi.json").json()
+    query = {
+        (path, method, p["name"]): p["schema"]
+        for path, methods in spec["paths"].items()
+        for method, op in methods.items()
+        for p in op.get("parameters", [])
+        if p["in"] == "query"
+    }
+    assert set(query) == {
+        ("/api/sweeps", "post", "name"),
+        ("/api/sweeps/{job_id}/best", "get", "metric"),
+        ("/api/sweeps/{job_id}/best", "get", "n"),
+    }
+    n = query["/api/sweeps/{job_id}/best", "get", "n"]
+    assert (n["type"], n["minimum"], n["maximum"], n["default"]) == ("integer", 1, 10000, 3)
+    metric = query["/api/sweeps/{job_id}/best", "get", "metric"]
+    assert metric["maxLength"] == 64 and metric["pattern"] == "^[A-Za-z0-9_]+$"
+    assert query["/api/sweeps", "post", "name"]["maxLength"] == 1000
 
 
 def test_maps_are_listed_and_served_and_no_name_reaches_outside_the_job(finished):
@@ -241,6 +299,8 @@ def test_loopback_is_a_loopback_ip_for_a_client_and_localhost_too_for_an_address
 
 BAD = [
     ("unknown key", "[piston]\nmass = 0.3\n", 422),
+    ("arrays nested 400 deep", DEEP_ARRAYS, 422),
+    ("integer beyond 32 bits", "[solver]\neval_cycles = 1000000000000000000000000000000\n[sweep]\nk_t = [20.0]\n", 422),
     ("malformed TOML", "[piston\nm_pis = 0.3\n", 422),
     ("sweep axis of an unknown parameter", "[sweep]\nk_zz = [1.0]\n", 422),
     (
@@ -402,11 +462,14 @@ def test_importing_the_app_loads_neither_warp_nor_matplotlib():
     assert out.stdout.strip() == "[]"
 
 
-def test_a_body_over_a_megabyte_is_413(tmp_path):
+def test_a_body_over_a_megabyte_is_413_with_the_command_lines_line(tmp_path):
+    text = "# " + "x" * (1 << 20) + "\n"
     with Service(tmp_path / "svc") as svc:
-        r = svc.submit("# " + "x" * (1 << 20) + "\n")
+        r = svc.submit(text)
         assert r.status_code == 413 and r.json()["detail"].startswith("the config is 1,048,579 bytes; expected at most")
         assert svc.get("/api/sweeps").json()["sweeps"] == []
+    rc, err, _ = run_case(tmp_path, {"big.toml": text}, ["submit", "big.toml"])
+    assert rc == 2 and r.json()["detail"] == err.strip().removeprefix("pistonnes: error: ")
 
 
 def test_at_start_up_a_job_a_dead_server_left_running_goes_back_to_its_place_in_the_queue(tmp_path):
@@ -425,3 +488,45 @@ def test_at_start_up_a_job_a_dead_server_left_running_goes_back_to_its_place_in_
     assert states == {"a-running": "queued", "b-cancelling": "cancelled", "c-queued": "queued", "d-done": "succeeded"}
     again = store.take_next()
     assert again.id == "a-running" and again.attempts == 2, "first in first out: it was submitted first"
+
+
+def test_sixteen_first_downloads_at_once_all_get_the_same_whole_export(tmp_path):
+    """Each first download writes the export under a temporary name of its own, then
+    renames it into place: none fails, none reads a file another is still writing."""
+    import numpy as np
+    import pyarrow as pa
+
+    from pistonnes.service.results import export_designs
+
+    folder, cache = tmp_path / "job", tmp_path / "cache"
+    (folder / "designs").mkdir(parents=True)
+    rng = np.random.default_rng(0)
+    chunks = {}
+    for part in range(4):  # 4 x 100,000 rows: a write long enough for the threads to overlap
+        ids = np.arange(part, 400_000, 4)
+        table = pa.table({"design_id": ids, "x": rng.random(ids.size), "y": rng.random(ids.size)})
+        pq.write_table(table, folder / "designs" / f"part-{part}.parquet")
+        chunks[str(part)] = {"files": [f"part-{part}.parquet"]}
+    (folder / "manifest.json").write_text(json.dumps({"chunks": chunks}))
+    barrier = threading.Barrier(16)
+    results: list = [None] * 16
+
+    def download(i: int) -> None:
+        barrier.wait()
+        try:
+            path = export_designs(folder, cache)
+            results[i] = path.read_bytes()
+        except Exception as exc:  # noqa: BLE001 (the test reports it)
+            results[i] = exc
+
+    threads = [threading.Thread(target=download, args=(i,)) for i in range(16)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert not [r for r in results if not isinstance(r, bytes)], results
+    table = pq.read_table(io.BytesIO(results[0]))
+    assert table.column("design_id").to_pylist() == list(range(400_000))
+    for body in results[1:]:
+        assert pq.read_table(io.BytesIO(body)).equals(table)
+    assert sorted(p.name for p in cache.iterdir()) == ["designs.parquet"], "no temporary file left"
