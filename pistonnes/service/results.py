@@ -10,7 +10,7 @@ import os
 import re
 from pathlib import Path
 
-from pistonnes.service.store import JobRow
+from pistonnes.service.store import AttemptRow, JobRow
 
 TIMINGS = ("queued_s", "compile_s", "kernels_s", "writing_s", "maps_s", "wall_s")
 PLOT_NAME = re.compile(r"^[A-Za-z0-9_.=+-]+$")
@@ -48,10 +48,26 @@ def status_json(job: JobRow) -> dict:
         "error": job.error,
         "cancel_requested": job.cancel_requested,
         "attempts": job.attempts,
+        "attempt_times": [attempt_json(a) for a in job.tries],
         "chunks_resumed": job.chunks_resumed,
         "created_at": _iso(job.created_at),
         "started_at": _iso(job.started_at),
         "finished_at": _iso(job.finished_at),
+    }
+
+
+def attempt_json(a: AttemptRow) -> dict:
+    """One attempt: when its wait began, when it started and ended (UTC), those as
+    seconds (``queued_s`` its wait, ``run_s`` its run; null while running or where a dead
+    server cut it short), and how it ended (null while running)."""
+    return {
+        "attempt": a.n,
+        "queued_at": _iso(a.queued_at),
+        "started_at": _iso(a.started_at),
+        "ended_at": _iso(a.ended_at),
+        "queued_s": round(a.queued_s, 3),
+        "run_s": None if a.run_s is None else round(a.run_s, 3),
+        "outcome": a.outcome,
     }
 
 

@@ -3,6 +3,12 @@
 Jobs: one row per submitted sweep, in submission order (``seq``): its owner (a token's
 name), the TOML text and file name it came with, its state (``STATES``), how far it got
 (the last ``SweepProgress``), its timings [s] and, for a failed job, the one-line error.
+Attempts: one row per time a job was taken up (``attempts``, numbered from 1): when its
+wait began (``queued_at``: the submission, or the moment the last attempt went back to the
+queue), when it started and ended, and how it ended (``OUTCOMES``; NULL while it runs).
+An attempt a dead server cut short keeps ``ended_at`` NULL (its end is not known) and
+ends ``lost`` when the next start puts the job back in the queue. Rows are added, never
+rewritten, so no attempt's times overwrite another's.
 The results themselves are in ``DIR/jobs/<id>/``, the layout of ``pistonnes sweep``;
 their manifest, not this database, says which chunks are done, so a job taken up again
 after a restart resumes from it.
@@ -17,6 +23,7 @@ has its own connection, and each write is one short transaction.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sqlite3
 import threading
@@ -27,6 +34,8 @@ from pathlib import Path
 DATABASE = "service.db"
 STATES = ("queued", "running", "succeeded", "failed", "cancelled")
 FINAL = frozenset({"succeeded", "failed", "cancelled"})
+ATTEMPT_COLUMNS = "job_id, n, queued_at, started_at, ended_at, outcome"
+OUTCOMES = ("succeeded", "failed", "cancelled", "requeued", "lost")  # requeued: the server stopped it
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS jobs (
@@ -55,6 +64,15 @@ CREATE TABLE IF NOT EXISTS jobs (
     finished_at REAL
 );
 CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs (state, seq);
+CREATE TABLE IF NOT EXISTS attempts (
+    job_id TEXT NOT NULL,
+    n INTEGER NOT NULL,
+    queued_at REAL NOT NULL,
+    started_at REAL NOT NULL,
+    ended_at REAL,
+    outcome TEXT,
+    PRIMARY KEY (job_id, n)
+);
 CREATE TABLE IF NOT EXISTS tokens (
     name TEXT PRIMARY KEY,
     hash TEXT UNIQUE NOT NULL,
@@ -62,6 +80,27 @@ CREATE TABLE IF NOT EXISTS tokens (
     created_at REAL NOT NULL
 );
 """
+
+
+@dataclass(frozen=True)
+class AttemptRow:
+    """One attempt of a job (times are Unix seconds [s]; ``ended_at`` None while it
+    runs, or where a dead server cut it short)."""
+
+    job_id: str
+    n: int
+    queued_at: float
+    started_at: float
+    ended_at: float | None
+    outcome: str | None
+
+    @property
+    def queued_s(self) -> float:
+        return self.started_at - self.queued_at
+
+    @property
+    def run_s(self) -> float | None:
+        return None if self.ended_at is None else self.ended_at - self.started_at
 
 
 @dataclass(frozen=True)
@@ -91,10 +130,12 @@ class JobRow:
     created_at: float
     started_at: float | None
     finished_at: float | None
+    tries: tuple[AttemptRow, ...] = ()  # its attempts, first first (Store.attempts)
 
     @classmethod
     def from_sql(cls, row: sqlite3.Row) -> JobRow:
         d = dict(row)
+        d.pop("queued_at", None)  # the attempts' rows carry it
         d["cancel_requested"] = bool(d["cancel_requested"])
         d["status_counts"] = json.loads(d["status_counts"])
         d["timings"] = json.loads(d["timings"])
@@ -117,6 +158,16 @@ class Store:
         self._local = threading.local()
         self.root.mkdir(parents=True, exist_ok=True)
         self._db().executescript(SCHEMA)
+        self._migrate()
+
+    def _migrate(self) -> None:
+        """Bring a database an older server made up to date: ``jobs.queued_at`` (when the
+        job last entered the queue) added where missing; ``attempts`` (made by SCHEMA
+        where missing) starts empty, so a job of before has no attempt rows."""
+        with self._tx() as db:
+            columns = {r[1] for r in db.execute("PRAGMA table_info(jobs)")}
+            if "queued_at" not in columns:
+                db.execute("ALTER TABLE jobs ADD COLUMN queued_at REAL")
 
     # ------------------------------------------------------------ connection
     def _db(self) -> sqlite3.Connection:
@@ -146,16 +197,18 @@ class Store:
 
     # ------------------------------------------------------------------ jobs
     def add_job(self, job_id: str, owner: str, name: str, config: str, designs_total: int) -> JobRow:
+        now = time.time()
         with self._tx() as db:
             db.execute(
-                "INSERT INTO jobs (id, owner, name, config, state, designs_total, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?)",
-                (job_id, owner, name, config, designs_total, time.time()),
+                "INSERT INTO jobs (id, owner, name, config, state, designs_total, created_at, queued_at)"
+                " VALUES (?, ?, ?, ?, 'queued', ?, ?, ?)",
+                (job_id, owner, name, config, designs_total, now, now),
             )
         return self.job(job_id)
 
     def job(self, job_id: str) -> JobRow | None:
         row = self._db().execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
-        return JobRow.from_sql(row) if row else None
+        return dataclasses.replace(JobRow.from_sql(row), tries=tuple(self.attempts(job_id))) if row else None
 
     def jobs(self, owner: str | None = None) -> list[JobRow]:
         """Every job (``owner``: only that owner's), in submission order."""
@@ -163,7 +216,10 @@ class Store:
             rows = self._db().execute("SELECT * FROM jobs ORDER BY seq").fetchall()
         else:
             rows = self._db().execute("SELECT * FROM jobs WHERE owner = ? ORDER BY seq", (owner,)).fetchall()
-        return [JobRow.from_sql(r) for r in rows]
+        tries: dict[str, list[AttemptRow]] = {}
+        for r in self._db().execute(f"SELECT {ATTEMPT_COLUMNS} FROM attempts ORDER BY job_id, n"):
+            tries.setdefault(r[0], []).append(AttemptRow(*r))
+        return [dataclasses.replace(JobRow.from_sql(r), tries=tuple(tries.get(r["id"], ()))) for r in rows]
 
     def counts(self) -> dict[str, int]:
         """Jobs per state (every state named, zero where none)."""
@@ -179,29 +235,46 @@ class Store:
         """At start-up: a job left ``running`` by a server that died goes back to the
         queue (at its place: the queue is in submission order) to resume from its
         manifest, or ends ``cancelled`` if its cancel was asked for; returns their ids."""
+        now = time.time()
         with self._tx() as db:
             rows = db.execute("SELECT id, cancel_requested FROM jobs WHERE state = 'running'").fetchall()
             for job_id, cancelled in rows:
                 if cancelled:
                     db.execute(
                         "UPDATE jobs SET state = 'cancelled', eta_s = NULL, finished_at = ? WHERE id = ?",
-                        (time.time(), job_id),
+                        (now, job_id),
                     )
                 else:
-                    db.execute("UPDATE jobs SET state = 'queued', eta_s = NULL WHERE id = ?", (job_id,))
+                    db.execute(
+                        "UPDATE jobs SET state = 'queued', eta_s = NULL, queued_at = ? WHERE id = ?", (now, job_id)
+                    )
+                _end_attempt(db, job_id, "lost", None)
         return [r[0] for r in rows]
 
     def take_next(self) -> JobRow | None:
         """The first queued job, marked running (one transaction: never taken twice)."""
         with self._tx() as db:
-            row = db.execute("SELECT id FROM jobs WHERE state = 'queued' ORDER BY seq LIMIT 1").fetchone()
+            row = db.execute(
+                "SELECT id, attempts, COALESCE(queued_at, created_at) FROM jobs WHERE state = 'queued' ORDER BY seq LIMIT 1"
+            ).fetchone()
             if row is None:
                 return None
+            now = time.time()
             db.execute(
                 "UPDATE jobs SET state = 'running', attempts = attempts + 1, started_at = ? WHERE id = ?",
-                (time.time(), row[0]),
+                (now, row[0]),
+            )
+            db.execute(
+                "INSERT OR REPLACE INTO attempts (job_id, n, queued_at, started_at) VALUES (?, ?, ?, ?)",
+                (row[0], row[1] + 1, row[2], now),
             )
         return self.job(row[0])
+
+    def attempts(self, job_id: str) -> list[AttemptRow]:
+        """The job's attempts, first first."""
+        query = f"SELECT {ATTEMPT_COLUMNS} FROM attempts WHERE job_id = ? ORDER BY n"
+        rows = self._db().execute(query, (job_id,)).fetchall()
+        return [AttemptRow(*r) for r in rows]
 
     def queue_length(self) -> int:
         return int(self._db().execute("SELECT COUNT(*) FROM jobs WHERE state = 'queued'").fetchone()[0])
@@ -251,11 +324,18 @@ class Store:
             values.append(json.dumps(status_counts, sort_keys=True))
         with self._tx() as db:
             db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*values, job_id))
+            _end_attempt(db, job_id, state, values[1])
 
     def requeue(self, job_id: str) -> None:
         """A running job the server stopped (a shutdown, not a cancel) waits again."""
+        now = time.time()
         with self._tx() as db:
-            db.execute("UPDATE jobs SET state = 'queued', eta_s = NULL WHERE id = ? AND state = 'running'", (job_id,))
+            moved = db.execute(
+                "UPDATE jobs SET state = 'queued', eta_s = NULL, queued_at = ? WHERE id = ? AND state = 'running'",
+                (now, job_id),
+            ).rowcount
+            if moved:
+                _end_attempt(db, job_id, "requeued", now)
 
     def request_cancel(self, job_id: str) -> str:
         """Cancel a job: a queued one ends ``cancelled`` now, a running one is flagged
@@ -281,6 +361,7 @@ class Store:
             if row is None or row[0] == "running":
                 return False
             db.execute("DELETE FROM jobs WHERE id = ?", (job_id,))
+            db.execute("DELETE FROM attempts WHERE job_id = ?", (job_id,))
         return True
 
     # ---------------------------------------------------------------- tokens
@@ -307,3 +388,11 @@ class Store:
     def revoke_token(self, name: str) -> bool:
         with self._tx() as db:
             return db.execute("DELETE FROM tokens WHERE name = ?", (name,)).rowcount > 0
+
+
+def _end_attempt(db: sqlite3.Connection, job_id: str, outcome: str, ended_at: float | None) -> None:
+    """The job's attempt under way ends with ``outcome`` (an attempt already ended stays)."""
+    db.execute(
+        "UPDATE attempts SET outcome = ?, ended_at = ? WHERE job_id = ? AND outcome IS NULL",
+        (outcome, ended_at, job_id),
+    )
