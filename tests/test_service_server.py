@@ -7,9 +7,11 @@ client that drops its event stream does not disturb the job."""
 from __future__ import annotations
 
 import os
+import signal
 import socket
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pandas as pd
@@ -198,3 +200,68 @@ def test_serve_with_an_executor_not_registered_says_so_in_one_line(tmp_path):
         " (see pistonnes serve --help)"
     )
     assert not Path(tmp_path / "s").exists(), "nothing written"
+
+
+def _sigterm_and_poll(server: Server, limit_s: float = 10.0) -> tuple[float, list[str]]:
+    """SIGTERM, then /api/health polled every 0.1 s until the process ends (bounded):
+    the seconds it took to end and what each poll got ('ok', or the error's name)."""
+    t0 = time.monotonic()
+    os.kill(server.proc.pid, signal.SIGTERM)
+    seen = []
+    while server.proc.poll() is None and time.monotonic() - t0 < limit_s:
+        try:
+            seen.append("ok" if request(f"{server.url}/api/health", timeout=1)[0] == 200 else "status")
+        except OSError as exc:
+            seen.append(type(getattr(exc, "reason", exc)).__name__)
+        time.sleep(0.1)
+    return time.monotonic() - t0, seen
+
+
+def test_sigterm_mid_chunk_ends_the_server_in_seconds_and_the_next_start_resumes_the_job(tmp_path):
+    """With a job in a long chunk and an event stream open: SIGTERM ends the server
+    within 5 s (it was 31-32 s: the lifespan joined the job thread for up to 30 s after
+    uvicorn had closed the socket), the socket answering until the job is back in the
+    queue and refusing cleanly after; the chunks done are kept and the job is queued;
+    the next start answers within 3 s and resumes it; each attempt keeps its own times."""
+    root = tmp_path / "service"
+    token = make_token(root, "alice")
+    server = Server(root)
+    try:
+        status, job = request(f"{server.url}/api/sweeps?name=long.toml", token, "POST", long_sweep(400).encode())
+        assert status == 201, job
+        seen = wait_state(server.url, token, job["id"], ("running",), at_least=1, timeout_s=120)
+        stream = socket.create_connection(("127.0.0.1", server.port), timeout=10)
+        stream.sendall(
+            f"GET /api/sweeps/{job['id']}/events HTTP/1.1\r\nHost: x\r\nAuthorization: Bearer {token}\r\n\r\n".encode()
+        )
+        assert b" 200 " in stream.recv(4096).split(b"\r\n")[0]
+        took, polls = _sigterm_and_poll(server)
+        stream.close()
+    finally:
+        clean = server.stop()
+    print(f"SIGTERM to exit: {took:.2f} s; health polls: {polls}")
+    assert clean and took < 5.0, (took, server.output())
+    assert polls[:5] == ["ok"] * 5, "the socket answered after the signal"
+    assert set(polls) <= {"ok", "ConnectionRefusedError"}, "then refused cleanly, never hung"
+    from pistonnes.service.store import Store
+
+    stopped = Store(root).job(job["id"])
+    assert stopped.state == "queued" and stopped.chunks_done >= seen["chunks_done"], "back in the queue, chunks kept"
+    assert [a.outcome for a in stopped.tries] == ["requeued"]
+    t0 = time.monotonic()
+    server = Server(root)
+    started_s = time.monotonic() - t0
+    try:
+        again = wait_state(server.url, token, job["id"], ("running",), at_least=stopped.chunks_done, timeout_s=60)
+        assert again["attempts"] == 2, again
+        took_again, _ = _sigterm_and_poll(server)
+    finally:
+        assert server.stop(), server.output()
+    print(f"start to /api/health answering: {started_s:.2f} s; second SIGTERM to exit: {took_again:.2f} s")
+    assert started_s < 3.0 and took_again < 5.0
+    final = Store(root).job(job["id"])
+    first, second = final.tries
+    assert (first.n, second.n) == (1, 2) and first.outcome == second.outcome == "requeued"
+    assert first.queued_s < 2.0, "the first wait is the submission's, not overwritten by the second"
+    assert second.queued_at == pytest.approx(first.ended_at, abs=1e-6) and second.queued_s >= started_s - 0.5
+    assert first.run_s > 1.0 and second.run_s > 0.0

@@ -14,9 +14,11 @@ from __future__ import annotations
 
 import contextlib
 import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
+import uvicorn
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
@@ -114,11 +116,38 @@ def server_lock(root: Path):
         pid_lock.release(fd)
 
 
-def serve(root: Path, host: str, port: int, **options) -> None:
-    """Run the app under uvicorn until SIGINT or SIGTERM (the running job then stops
-    between chunks and waits in the queue for the next start)."""
-    import uvicorn
+GRACEFUL_S = 1  # what uvicorn gives open requests (event streams) once it stops listening [s]
 
+
+class _Server(uvicorn.Server):
+    """uvicorn's server, whose first SIGINT or SIGTERM asks the job worker to stop at once
+    and keeps serving (the listening socket answers) until the job is back in the queue
+    or the worker's time is up (Worker.stop_by); only then does uvicorn's own shutdown
+    begin. A second signal is uvicorn's: it ends the server now."""
+
+    def __init__(self, config: uvicorn.Config, worker: Worker):
+        super().__init__(config)
+        self.worker = worker
+        self.stopping = False
+
+    def handle_exit(self, sig, frame) -> None:
+        if self.stopping or not self.started:
+            super().handle_exit(sig, frame)
+            return
+        self._captured_signals.append(sig)  # raised again once shut down: the exit status says which
+        self.stopping = True
+        self.worker.begin_stop()
+
+    async def on_tick(self, counter: int) -> bool:
+        if self.stopping and (self.worker.stopped or time.monotonic() >= self.worker.stop_by):
+            self.should_exit = True
+        return await super().on_tick(counter)
+
+
+def serve(root: Path, host: str, port: int, **options) -> None:
+    """Run the app under uvicorn until SIGINT or SIGTERM: the running job is then asked to
+    stop at once and goes back to the queue, its chunks done kept, for the next start
+    to resume; the server ends within about STOP_WAIT_S + GRACEFUL_S seconds."""
     with server_lock(root):
         app = create_app(root, **options)
         where = f"http://{host}:{port}/"
@@ -131,7 +160,8 @@ def serve(root: Path, host: str, port: int, **options) -> None:
             )
         if not app.state.service.store.tokens():
             print(f"pistonnes serve: no tokens yet; make one with: pistonnes token add NAME --root {root}", flush=True)
-        uvicorn.run(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=5)
+        config = uvicorn.Config(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=GRACEFUL_S)
+        _Server(config, app.state.service.worker).run()
 
 
 __all__ = ["DEFAULT_MAX_DESIGNS", "DEFAULT_ROOT", "Service", "create_app", "serve"]

@@ -34,6 +34,7 @@ from pistonnes.service.store import Store
 DEFAULT_MAX_DESIGNS = 20_000_000  # the library's default [sweep] limit
 JOB_NICE = 10  # the job threads' nice value above the server's (_lower_priority)
 MAX_CONFIG_BYTES = 1 << 20  # a TOML config is a few kB; this bounds what a request can send
+STOP_WAIT_S = 2.0  # how long a stopping server waits for its job's chunks in flight [s]
 
 
 @dataclass(frozen=True)
@@ -147,6 +148,7 @@ class Worker:
         self._current: tuple[str, threading.Event] | None = None
         self._rate = (0.0, 0, 0)  # (start [s], designs done then, designs done now) of the running job
         self._thread: threading.Thread | None = None
+        self.stop_by = float("inf")  # when a stop stops waiting for the job (time.monotonic)
 
     # ------------------------------------------------------------- control
     def start(self) -> None:
@@ -164,16 +166,50 @@ class Worker:
             if self._current and self._current[0] == job_id:
                 self._current[1].set()
 
-    def stop(self, timeout_s: float = 30.0) -> None:
-        """Stop taking jobs; the running one stops between chunks and goes back to the
-        queue (it resumes at the next start). Waits up to ``timeout_s`` [s] for it."""
+    def begin_stop(self, wait_s: float = STOP_WAIT_S) -> None:
+        """Stop taking jobs, and ask the running one to stop now (it stops as the chunks
+        in flight end, each recorded in its manifest); it has ``wait_s`` [s] from the
+        first call to do so (``stop_by``). Returns at once."""
+        if not self._stopping.is_set():
+            self.stop_by = time.monotonic() + wait_s
         self._stopping.set()
         self._wake.set()
         with self._lock:
             if self._current:
                 self._current[1].set()
+
+    @property
+    def stopping(self) -> bool:
+        """A stop was asked for (the server is shutting down)."""
+        return self._stopping.is_set()
+
+    @property
+    def stopped(self) -> bool:
+        """No job thread runs (never started, or ended)."""
+        return self._thread is None or not self._thread.is_alive()
+
+    def stop(self, wait_s: float = STOP_WAIT_S) -> None:
+        """Stop taking jobs; the running one stops between chunks and goes back to the
+        queue (it resumes at the next start). Waits for it until ``stop_by`` (``wait_s``
+        [s] after the first begin_stop); a job still in a chunk then is put back in the
+        queue all the same (its manifest has the chunks done; those in flight run again
+        at the next start)."""
+        self.begin_stop(wait_s)
         if self._thread is not None:
-            self._thread.join(timeout_s)
+            self._thread.join(max(0.0, self.stop_by - time.monotonic()))
+        if not self.stopped:
+            self._leave_running_job()
+
+    def _leave_running_job(self) -> None:
+        with self._lock:
+            job_id = self._current[0] if self._current else None
+        if job_id is None:
+            return
+        job = self.store.job(job_id)
+        if job is not None and job.cancel_requested:
+            self.store.finish(job_id, "cancelled")
+        else:
+            self.store.requeue(job_id)
 
     @property
     def designs_per_s(self) -> float:
@@ -208,7 +244,7 @@ class Worker:
         if job.cancel_requested or self._stopping.is_set():
             cancel.set()
         t0 = time.perf_counter()
-        queued_s = (job.started_at or time.time()) - job.created_at
+        queued_s = self._first_wait(job)
         try:
             result = self._sweep(job, cancel)
         except SweepCancelled:
@@ -245,6 +281,12 @@ class Worker:
         finally:
             with self._lock:
                 self._current = None
+
+    def _first_wait(self, job) -> float:
+        """Seconds from the job's submission to its first start (later attempts' waits
+        are in their own rows: Store.attempts)."""
+        attempts = self.store.attempts(job.id)
+        return attempts[0].queued_s if attempts else (job.started_at or time.time()) - job.created_at
 
     @staticmethod
     def _message(exc: PistonnesError, job) -> str:

@@ -130,13 +130,14 @@ async def get_sweep(request: Request, job_id: str):
 
 async def events(request: Request, job_id: str):
     """Server-sent events: ``progress`` (the status JSON) at each change, ``end`` once the
-    job is over. A client that goes away ends only its stream, never the job."""
+    job is over. A client that goes away ends only its stream, never the job; a server
+    that stops ends every stream (no ``end``), so that its shutdown waits for none."""
     await run_in_threadpool(_job, request, job_id)
-    store = _service(request).store
+    store, worker = _service(request).store, _service(request).worker
 
     async def stream():
         last, quiet = None, 0.0
-        while True:
+        while not worker.stopping:
             job = await run_in_threadpool(store.job, job_id)
             if job is None:
                 yield f"event: end\ndata: {json.dumps({'id': job_id, 'state': 'deleted'})}\n\n"
