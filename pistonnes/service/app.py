@@ -13,6 +13,7 @@ when the first job runs, so the server starts in about a second.
 from __future__ import annotations
 
 import contextlib
+import os
 import sys
 import time
 from dataclasses import dataclass
@@ -123,7 +124,7 @@ class _Server(uvicorn.Server):
     """uvicorn's server, whose first SIGINT or SIGTERM asks the job worker to stop at once
     and keeps serving (the listening socket answers) until the job is back in the queue
     or the worker's time is up (Worker.stop_by); only then does uvicorn's own shutdown
-    begin. A second signal is uvicorn's: it ends the server now."""
+    begin. A second signal is uvicorn's: the wait for the job ends there."""
 
     def __init__(self, config: uvicorn.Config, worker: Worker):
         super().__init__(config)
@@ -161,7 +162,23 @@ def serve(root: Path, host: str, port: int, **options) -> None:
         if not app.state.service.store.tokens():
             print(f"pistonnes serve: no tokens yet; make one with: pistonnes token add NAME --root {root}", flush=True)
         config = uvicorn.Config(app, host=host, port=port, log_level="warning", timeout_graceful_shutdown=GRACEFUL_S)
-        _Server(config, app.state.service.worker).run()
+        worker = app.state.service.worker
+        try:
+            _Server(config, worker).run()  # SIGTERM: uvicorn raises it again at the end, which ends the process
+        except KeyboardInterrupt:  # SIGINT, raised again the same way
+            _exit_if_busy(worker, 130)
+            raise
+        _exit_if_busy(worker, 0)
+
+
+def _exit_if_busy(worker: Worker, status: int) -> None:
+    """End the process now where the job thread still waits for a chunk in flight: the
+    job is back in the queue and its manifest has the chunks done, and the interpreter's
+    exit would otherwise wait for the executor's threads to end that chunk."""
+    if not worker.stopped:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
 
 
 __all__ = ["DEFAULT_MAX_DESIGNS", "DEFAULT_ROOT", "Service", "create_app", "serve"]
