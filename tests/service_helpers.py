@@ -22,7 +22,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SMOKE_TEXT = (ROOT / "configs" / "smoke.toml").read_text()
 SMOKE_MAPS = 'maps = [["k_t", "c_t"], ["k_t", "speed_rpm"]]'
 START_S = 60.0  # for a server to answer /api/health on a busy machine
-STOP_S = 30.0  # for it to end after SIGTERM (its job stops between chunks)
+STOP_S = 30.0  # for it to end after SIGTERM before SIGKILL (it ends in about 2 s: docs/service.md)
 
 
 def smoke(maps: str = "[]", cycles: int | None = None) -> str:

@@ -101,6 +101,10 @@ def test_a_stop_puts_a_job_stuck_in_a_chunk_back_in_the_queue_within_seconds_and
         svc.__exit__(None, None, None)  # the lifespan's end: the worker stops
         stop_s = time.monotonic() - t0
     release.set()
+    worker = svc.app.state.service.worker
+    deadline = time.monotonic() + 10
+    while not worker.stopped and time.monotonic() < deadline:  # the old thread ends before the next app
+        time.sleep(0.05)
     assert stop_s < 3.0, stop_s
     assert Store(root).job(job).state == "queued"
     for name in ("alice", "bob", "admin"):  # the next app makes its own tokens
