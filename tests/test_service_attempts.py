@@ -45,6 +45,18 @@ def test_each_attempt_keeps_its_wait_and_run_and_a_later_one_overwrites_none(tmp
     assert store.job("j").attempts == 2 and [j.tries for j in store.jobs()] == [(first, second)]
 
 
+def test_a_late_stop_of_an_attempt_gone_by_leaves_the_running_one(tmp_path, clock):
+    store = Store(tmp_path)
+    store.add_job("j", "alice", "x.toml", "", 36)
+    store.take_next()
+    store.requeue("j", 1)
+    store.take_next()
+    store.requeue("j", 1)  # attempt 1's thread, late: attempt 2 runs on
+    assert store.job("j").state == "running" and [a.outcome for a in store.attempts("j")] == ["requeued", None]
+    store.requeue("j", 2)
+    assert store.job("j").state == "queued" and [a.outcome for a in store.attempts("j")] == ["requeued", "requeued"]
+
+
 def test_an_attempt_a_dead_server_cut_short_is_lost_and_the_next_waits_from_the_restart(tmp_path, clock):
     store = Store(tmp_path)
     store.add_job("j", "alice", "x.toml", "", 36)

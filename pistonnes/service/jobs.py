@@ -206,10 +206,12 @@ class Worker:
         if job_id is None:
             return
         job = self.store.job(job_id)
-        if job is not None and job.cancel_requested:
+        if job is None:
+            return
+        if job.cancel_requested:
             self.store.finish(job_id, "cancelled")
         else:
-            self.store.requeue(job_id)
+            self.store.requeue(job_id, job.attempts)
 
     @property
     def designs_per_s(self) -> float:
@@ -249,7 +251,7 @@ class Worker:
             result = self._sweep(job, cancel)
         except SweepCancelled:
             if self._stopping.is_set() and not self.store.job(job.id).cancel_requested:
-                self.store.requeue(job.id)
+                self.store.requeue(job.id, job.attempts)
             else:
                 self.store.finish(job.id, "cancelled", timings={"queued_s": queued_s, "wall_s": _since(t0)})
         except PistonnesError as exc:

@@ -326,13 +326,16 @@ class Store:
             db.execute(f"UPDATE jobs SET {', '.join(sets)} WHERE id = ?", (*values, job_id))
             _end_attempt(db, job_id, state, values[1])
 
-    def requeue(self, job_id: str) -> None:
-        """A running job the server stopped (a shutdown, not a cancel) waits again."""
+    def requeue(self, job_id: str, attempt: int | None = None) -> None:
+        """A running job the server stopped (a shutdown, not a cancel) waits again;
+        with ``attempt``, only while that attempt is the one running (a late stop of an
+        attempt gone by never puts a later one back)."""
         now = time.time()
+        where = "id = ? AND state = 'running'" + (" AND attempts = ?" if attempt is not None else "")
+        args = (now, job_id) if attempt is None else (now, job_id, attempt)
         with self._tx() as db:
             moved = db.execute(
-                "UPDATE jobs SET state = 'queued', eta_s = NULL, queued_at = ? WHERE id = ? AND state = 'running'",
-                (now, job_id),
+                f"UPDATE jobs SET state = 'queued', eta_s = NULL, queued_at = ? WHERE {where}", args
             ).rowcount
             if moved:
                 _end_attempt(db, job_id, "requeued", now)
