@@ -51,16 +51,6 @@ from pistonnes.model.layout import Model
 MAX_CYCLES = 100_000  # engine cycles a design may run (warm-up and evaluation): over an hour of engine time
 
 
-def _no_sweep() -> SweepSpec:  # the spec modules import this one
-
-    return SweepSpec()
-
-
-def _no_plots() -> PlotsSpec:
-
-    return PlotsSpec()
-
-
 @dataclass(frozen=True, kw_only=True)
 class Config:
     """A whole validated run configuration: the parameter sections, the design space
@@ -73,8 +63,8 @@ class Config:
     absorber: Absorber = field(default_factory=Absorber)  # the first (or only) absorber
     more_absorbers: tuple[Absorber, ...] = ()  # absorbers 2..n: the [[absorber]] tables after the first
     solver: sections.Solver = field(default_factory=sections.Solver)
-    sweep: SweepSpec = field(default_factory=_no_sweep)
-    plots: PlotsSpec = field(default_factory=_no_plots)
+    sweep: SweepSpec = field(default_factory=SweepSpec)
+    plots: PlotsSpec = field(default_factory=PlotsSpec)
     base_dir: str = field(default=".", compare=False)
     source: str = field(default="", compare=False)  # the file it was read from, for error locations
 
